@@ -1,0 +1,173 @@
+"""Inverse dynamics: feedforward joint torques with Pinocchio's RNEA, and the eq. 2 breakdown."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from rv12l_dynamics.errors import InputError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.model import RobotModel
+
+
+class WrenchFrame(str, Enum):
+    """The axes a tool wrench is expressed in. The moment is always about the tool origin.
+
+    TOOL: force and moment components along the tool frame's axes.
+    BASE: components along the base frame's axes (Pinocchio's LOCAL_WORLD_ALIGNED).
+    """
+
+    TOOL = 'tool'
+    BASE = 'base'
+
+
+@dataclass(frozen=True)
+class TorqueTerms:
+    """The paper's eq. 2 split of the joint torque, N m per joint, in model joint order.
+
+    `tau = inertial + coriolis_centrifugal + gravity + external`, where
+    inertial = A(q) qdd, coriolis_centrifugal = 2 B(q)[qd qd] + C(q)[qd^2],
+    gravity = D(q), external = -J(q)^T w_tool.
+    """
+
+    tau: np.ndarray
+    inertial: np.ndarray
+    coriolis_centrifugal: np.ndarray
+    gravity: np.ndarray
+    external: np.ndarray
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {
+            'inertial': self.inertial.tolist(),
+            'coriolis_centrifugal': self.coriolis_centrifugal.tolist(),
+            'gravity': self.gravity.tolist(),
+            'external': self.external.tolist(),
+        }
+
+
+class InverseDynamics:
+    """Joint torques of a RobotModel, tau(q, qd, qdd, w_tool).
+
+    Sign convention: `w_tool = (F, N)` is the force (N) and moment (N m, about the tool
+    origin) that the environment exerts on the torch, the paper's F and N. A wrench pushing
+    on the tool is resisted by the drives, so it enters as `-J^T w`.
+
+    Holds its own Pinocchio data: make one instance per thread or loop, and reuse it.
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        self.model = robot.pin_model
+        self.data = self.model.createData()
+        self._tool = robot.tool_frame_id
+        self._tool_joint = self.model.frames[self._tool].parentJoint
+        self._tool_placement = self.model.frames[self._tool].placement
+        self._base = robot.base_frame_id
+        self._fext = pin.StdVec_Force()
+        for _ in range(self.model.njoints):
+            self._fext.append(pin.Force.Zero())
+        self._zero = np.zeros(robot.nq)
+
+    def _check(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r = self.robot
+        return r.joint_vector('q (rad)', q), r.joint_vector('qd (rad/s)', qd), r.joint_vector('qdd (rad/s^2)', qdd)
+
+    def _tool_force(self, q: np.ndarray, wrench: np.ndarray, frame: WrenchFrame) -> pin.Force:
+        """The wrench as a force on the tool's parent joint, in that joint's local frame."""
+        force, moment = wrench[:3], wrench[3:]
+        if WrenchFrame(frame) is WrenchFrame.BASE:
+            pin.framesForwardKinematics(self.model, self.data, q)
+            rot_base_tool = self.data.oMf[self._base].rotation.T @ self.data.oMf[self._tool].rotation
+            force, moment = rot_base_tool.T @ force, rot_base_tool.T @ moment
+        return self._tool_placement.act(pin.Force(force, moment))
+
+    def _wrench(self, wrench) -> np.ndarray | None:
+        if wrench is None:
+            return None
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise InputError(f'tool wrench must be 6 finite numbers (Fx Fy Fz in N, Nx Ny Nz in N m), got {wrench!r}')
+        return w if np.any(w) else None
+
+    def torque(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
+        """Feedforward joint torques (N m) by RNEA (the paper's eqs. 3-6).
+
+        Args:
+            q: joint positions (rad), qd: velocities (rad/s), qdd: accelerations (rad/s^2).
+            wrench: (Fx, Fy, Fz, Nx, Ny, Nz), N and N m, exerted on the tool; None for none.
+            frame: the axes the wrench is given in (WrenchFrame).
+        """
+        q, qd, qdd = self._check(q, qd, qdd)
+        w = self._wrench(wrench)
+        if w is None:
+            return pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        self._fext[self._tool_joint] = self._tool_force(q, w, frame)
+        try:
+            return pin.rnea(self.model, self.data, q, qd, qdd, self._fext).copy()
+        finally:
+            self._fext[self._tool_joint] = pin.Force.Zero()
+
+    def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> TorqueTerms:
+        """The torque and its eq. 2 breakdown (N m); the four terms sum to the RNEA torque."""
+        q, qd, qdd = self._check(q, qd, qdd)
+        tau = self.torque(q, qd, qdd, wrench, frame)
+        gravity = pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+        velocity = pin.rnea(self.model, self.data, q, qd, self._zero) - gravity
+        inertial = self.mass_matrix(q) @ qdd
+        external = self.external_torque(q, wrench, frame)
+        return TorqueTerms(tau=tau, inertial=inertial, coriolis_centrifugal=velocity,
+                           gravity=gravity, external=external)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space inertia A(q) of eq. 2 (kg m^2), symmetric."""
+        m = pin.crba(self.model, self.data, self.robot.joint_vector('q (rad)', q))
+        return np.triu(m) + np.triu(m, 1).T
+
+    def gravity(self, q) -> np.ndarray:
+        """Gravity torques D(q) of eq. 2 (N m)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self.robot.joint_vector('q (rad)', q)).copy()
+
+    def coriolis_matrix(self, q, qd) -> np.ndarray:
+        """C(q, qd) with C qd the Coriolis plus centrifugal torques, and Mdot - 2C skew."""
+        q = self.robot.joint_vector('q (rad)', q)
+        qd = self.robot.joint_vector('qd (rad/s)', qd)
+        return pin.computeCoriolisMatrix(self.model, self.data, q, qd).copy()
+
+    def tool_jacobian(self, q, frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
+        """Geometric Jacobian of the tool origin, rows (v, w), in tool or base-aligned axes."""
+        q = self.robot.joint_vector('q (rad)', q)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        if WrenchFrame(frame) is WrenchFrame.TOOL:
+            return pin.getFrameJacobian(self.model, self.data, self._tool, pin.LOCAL).copy()
+        jac = pin.getFrameJacobian(self.model, self.data, self._tool, pin.LOCAL_WORLD_ALIGNED)
+        rot_base_world = self.data.oMf[self._base].rotation.T
+        return np.vstack([rot_base_world @ jac[:3], rot_base_world @ jac[3:]])
+
+    def external_torque(self, q, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
+        """Joint torques (N m) that hold the tool wrench: -J^T w."""
+        w = self._wrench(wrench)
+        if w is None:
+            return np.zeros(self.robot.nq)
+        return -self.tool_jacobian(q, frame).T @ w
+
+    def torque_batch(self, q: Sequence, qd: Sequence, qdd: Sequence, wrench=None,
+                     frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
+        """Torques (N m) for N samples at once: arrays of shape (N, nq), wrench (N, 6) or (6,)."""
+        q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
+        if q.ndim != 2 or q.shape[1] != self.robot.nq or qd.shape != q.shape or qdd.shape != q.shape:
+            raise InputError(f'q, qd, qdd must all have shape (N, {self.robot.nq}), got '
+                             f'{q.shape}, {qd.shape}, {qdd.shape}')
+        if wrench is not None:
+            wrench = np.broadcast_to(np.asarray(wrench, dtype=float), (len(q), 6))
+        out = np.empty_like(q)
+        for i in range(len(q)):
+            out[i] = self.torque(q[i], qd[i], qdd[i], None if wrench is None else wrench[i], frame)
+        return out
