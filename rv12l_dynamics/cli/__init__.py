@@ -1,0 +1,46 @@
+"""The `rv12l` command line: one tool, a subcommand per job (also `ros2 run rv12l_dynamics rv12l`)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import TYPE_CHECKING
+
+from rv12l_dynamics.errors import Rv12lError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+# Subcommand modules of this package, each with add_parser(subparsers) and run(args) -> int.
+# Imported lazily so that `rv12l --help` stays fast.
+COMMANDS = ('point',)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='rv12l',
+        description='Dynamics of a 6-axis arc-welding arm: feedforward torques, seam planning, '
+                    'jump detection. Angles typed here are degrees unless an option says '
+                    'otherwise; JSON output is SI (rad, rad/s, N m).')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
+    for name in COMMANDS:
+        importlib.import_module(f'rv12l_dynamics.cli.{name}').add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (2 for a user's mistake, with a one-line message)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except Rv12lError as err:
+        print(f'rv12l {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

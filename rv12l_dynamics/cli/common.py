@@ -1,0 +1,45 @@
+"""Options every robot-facing subcommand shares: which URDF, which chain, which payload."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
+
+
+def add_robot_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group('robot')
+    group.add_argument('--urdf', metavar='PATH',
+                       help='robot URDF file (default: the bundled RV12L, config/rv12l.urdf)')
+    group.add_argument('--base', default='base_link', metavar='LINK',
+                       help='base link of the chain (default: %(default)s)')
+    group.add_argument('--tool', default='tool0', metavar='LINK',
+                       help='tool link of the chain, where the payload and wrench act '
+                            '(default: %(default)s)')
+    group.add_argument('--no-payload', action='store_true',
+                       help='leave the torch out (default: the 12 kg torch of the model notes)')
+    group.add_argument('--payload-mass', type=float, metavar='KG',
+                       help=f'torch mass in kg (default: {DEFAULT_TORCH.mass_kg:g})')
+    group.add_argument('--payload-com', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
+                       help='torch centre of mass in the tool frame, m (default: %s)'
+                            % ' '.join(f'{c:g}' for c in DEFAULT_TORCH.com_m))
+
+
+def robot_from_args(args: argparse.Namespace):
+    """The RobotModel the options name (imported here: pinocchio loads in ~0.3 s)."""
+    from rv12l_dynamics.model import RobotModel, default_urdf_path
+
+    if args.no_payload:
+        payload = Payload.none()
+    else:
+        payload = Payload(
+            mass_kg=DEFAULT_TORCH.mass_kg if args.payload_mass is None else args.payload_mass,
+            com_m=DEFAULT_TORCH.com_m if args.payload_com is None else tuple(args.payload_com),
+            inertia_kgm2=DEFAULT_TORCH.inertia_kgm2)
+    return RobotModel(args.urdf or default_urdf_path(), base_link=args.base, tool_link=args.tool,
+                      payload=payload)
+
+
+def to_radians(values, degrees: bool) -> list[float]:
+    return [math.radians(v) for v in values] if degrees else list(values)
