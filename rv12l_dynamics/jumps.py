@@ -1,0 +1,879 @@
+"""Jump detection on a joint-space motion, one sample at a time, shared by the node, planner and replay."""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, fields
+from enum import Enum, IntEnum
+import math
+import re
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from rv12l_dynamics.errors import InputError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Mapping, Sequence
+
+    from rv12l_dynamics.model import RobotModel
+
+TWO_PI = 2.0 * math.pi
+
+# How the per-joint defaults follow from the URDF limits (see JumpThresholds.for_robot).
+POSITION_JUMP_TIME_S = 0.1
+"""Absolute position jump default: the distance a joint covers at full URDF speed in 0.1 s."""
+ACCELERATION_RAMP_S = 0.2
+"""Acceleration limit default: URDF speed reached from rest in 0.2 s (URDFs carry no
+acceleration limits; 0.2 s is typical of industrial arms of the RV12L's size)."""
+TORQUE_STEP_FRACTION = 0.2
+"""Torque step default: 20 % of the URDF effort limit between two consecutive samples."""
+TORQUE_RATE_TIME_S = 0.05
+"""Torque rate default: the full URDF effort built up in 50 ms (effort / 0.05 s)."""
+LIMIT_MARGIN_FRACTION = 0.02
+"""Joint-limit proximity default: 2 % of the joint's range from either limit."""
+SHOULDER_FRACTION = 0.05
+"""Shoulder singularity default: wrist centre within 5 % of the arm length of axis 1."""
+
+
+class JumpKind(str, Enum):
+    """What a JumpEvent is about."""
+
+    POSITION_JUMP = 'position_jump'
+    VELOCITY = 'velocity'
+    ACCELERATION = 'acceleration'
+    TORQUE_STEP = 'torque_step'
+    TORQUE_RATE = 'torque_rate'
+    BRANCH_FLIP = 'branch_flip'
+    WRIST_FLIP = 'wrist_flip'
+    SINGULARITY = 'singularity'
+    JOINT_LIMIT = 'joint_limit'
+    LIMIT_PROXIMITY = 'limit_proximity'
+    WRAP = 'wrap'
+    INVALID_INPUT = 'invalid_input'
+
+
+class Severity(IntEnum):
+    """Event severity, numbered like diagnostic_msgs/DiagnosticStatus levels."""
+
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class JumpEvent:
+    """One finding of the detector.
+
+    Attributes:
+        t_s: Sample time, s (the caller's clock: ROS time for the node, trajectory time
+            for the planner, bag time for replay).
+        index: Sample index, counting every update() call from 0 (or the last reset()).
+        joint: The joint it concerns, or None for the whole arm (a branch flip, the Jacobian).
+        kind: What was found.
+        cause: One sentence for a person: what happened, how big, against what threshold.
+        magnitude: The measured value, in `unit`.
+        threshold: The threshold it crossed, in `unit`.
+        unit: Unit of magnitude and threshold ('rad', 'rad/s', 'rad/s^2', 'N m', 'N m/s',
+            'm', '1' for a ratio or '' for invalid input).
+        severity: WARN or ERROR.
+    """
+
+    t_s: float
+    index: int
+    joint: str | None
+    kind: JumpKind
+    cause: str
+    magnitude: float
+    threshold: float
+    unit: str
+    severity: Severity
+
+
+@dataclass(frozen=True)
+class CheckState:
+    """Current state of one check, for diagnostics.
+
+    Attributes:
+        kind: The check.
+        active: What is in the condition now (joint names, or 'wrist'/'elbow'/'shoulder'/
+            'jacobian' for singularities, or input field names); empty for checks that
+            only report instants (position jumps, torque steps, flips, wraps).
+        count: Events of this kind since the start or last reset().
+        last: The latest event of this kind, or None.
+    """
+
+    kind: JumpKind
+    active: tuple[str, ...]
+    count: int
+    last: JumpEvent | None
+
+
+def _per_joint(unit: str, doc: str) -> Any:
+    return field(metadata={'unit': unit, 'per_joint': True, 'doc': doc})
+
+
+def _scalar(default: float, unit: str, doc: str) -> Any:
+    return field(default=default, metadata={'unit': unit, 'per_joint': False, 'doc': doc})
+
+
+@dataclass(frozen=True)
+class JumpThresholds:
+    """Every threshold of the JumpDetector: one table, validated, usable as ROS parameters.
+
+    Per-joint fields are maps keyed by joint name; build a complete set from a robot with
+    `JumpThresholds.for_robot(robot)`, change it with `replace(**changes)` (a value per
+    joint or one value for all) or `updated({'torque_step_nm.joint_2': 150.0})` (flat
+    ROS-parameter names). Every value must be positive and finite; an invalid change raises
+    InputError with the reason, so a parameter callback can reject it.
+    """
+
+    position_jump_rad: Mapping[str, float] = _per_joint(
+        'rad', 'Absolute position jump between two samples (MoveIt-style absolute jump '
+        f'threshold). Default: URDF velocity limit x {POSITION_JUMP_TIME_S} s.')
+    velocity_rad_s: Mapping[str, float] = _per_joint(
+        'rad/s', 'Speed above which a velocity spike is reported (ERROR). Default: URDF velocity limit.')
+    acceleration_rad_s2: Mapping[str, float] = _per_joint(
+        'rad/s^2', 'Acceleration above which a spike is reported (WARN). Default: URDF '
+        f'velocity limit / {ACCELERATION_RAMP_S} s (URDFs have no acceleration limits).')
+    torque_step_nm: Mapping[str, float] = _per_joint(
+        'N m', 'Torque change between two samples reported as a torque step (ERROR). '
+        f'Default: {TORQUE_STEP_FRACTION} x URDF effort limit.')
+    torque_rate_nm_s: Mapping[str, float] = _per_joint(
+        'N m/s', 'Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort '
+        f'limit / {TORQUE_RATE_TIME_S} s.')
+    limit_margin_rad: Mapping[str, float] = _per_joint(
+        'rad', 'Distance to a position limit reported as limit proximity (WARN). Default: '
+        f'{LIMIT_MARGIN_FRACTION} x the joint range.')
+    position_jump_factor: float = _scalar(
+        1.5, '1', 'Relative position jump threshold: a step above factor x velocity limit x dt '
+        'is a jump (the joint cannot get there at full speed). Below 1 flags legal motions.')
+    hysteresis_fraction: float = _scalar(
+        0.1, '1', 'A velocity, acceleration, torque-rate or limit condition clears only once '
+        'the value is this fraction back inside its threshold, so noise does not chatter.')
+    wrist_flip_swing_rad: float = _scalar(
+        math.pi / 2, 'rad', 'A wrist flip is joint 5 changing sign while joints 4 and 6 '
+        'swing opposite ways by at least this much each (a full flip is about pi).')
+    wrist_flip_zone_rad: float = _scalar(
+        0.2, 'rad', 'Half-width of the band around q5 = 0 that a flip may take to cross; '
+        'joint 4 and 6 swings are measured from the last sample outside it.')
+    wrist_enter_rad: float = _scalar(
+        math.radians(5.0), 'rad', 'Wrist singularity entered: axes 4 and 6 closer than this to parallel.')
+    wrist_leave_rad: float = _scalar(
+        math.radians(7.5), 'rad', 'Wrist singularity left: axes 4 and 6 farther than this from parallel.')
+    elbow_enter_rad: float = _scalar(
+        math.radians(5.0), 'rad', 'Elbow singularity entered: the forearm (joint 3 to wrist '
+        'centre) closer than this angle to the line of joints 2-3 (stretched or folded).')
+    elbow_leave_rad: float = _scalar(
+        math.radians(7.5), 'rad', 'Elbow singularity left: forearm farther than this from the line of joints 2-3.')
+    shoulder_enter_m: float = _scalar(
+        0.066, 'm', 'Shoulder singularity entered: wrist centre closer than this to axis 1. '
+        f'Default: {SHOULDER_FRACTION} x the arm length (joint 2 to wrist centre).')
+    shoulder_leave_m: float = _scalar(
+        0.099, 'm', 'Shoulder singularity left: wrist centre farther than this from axis 1 '
+        '(default 1.5 x the enter value).')
+    jacobian_enter: float = _scalar(
+        0.005, '1', 'Singularity entered: inverse condition number of the tool Jacobian '
+        '(linear rows divided by the arm length) below this. Reported as its own event only '
+        'for arms without a spherical wrist; otherwise shown with the geometric checks.')
+    jacobian_leave: float = _scalar(
+        0.0075, '1', 'Singularity left: inverse condition number of the scaled Jacobian above this.')
+
+    def __post_init__(self) -> None:
+        names: tuple[str, ...] | None = None
+        for f in fields(self):
+            value = getattr(self, f.name)
+            unit = f.metadata['unit']
+            if f.metadata['per_joint']:
+                if not hasattr(value, 'items'):
+                    raise InputError(f'jump threshold {f.name} must map joint names to values ({unit}), got {value!r}')
+                clean = {}
+                for joint, v in value.items():
+                    clean[str(joint)] = _positive(f'{f.name}.{joint}', v, unit)
+                keys = tuple(clean)
+                if names is None:
+                    names = keys
+                elif set(keys) != set(names):
+                    raise InputError(f'jump threshold {f.name} names joints {", ".join(keys)}; '
+                                     f'expected {", ".join(names)}')
+                object.__setattr__(self, f.name, MappingProxyType({n: clean[n] for n in names}))
+            else:
+                object.__setattr__(self, f.name, _positive(f.name, value, unit))
+        for enter, leave in (('wrist_enter_rad', 'wrist_leave_rad'), ('elbow_enter_rad', 'elbow_leave_rad'),
+                             ('shoulder_enter_m', 'shoulder_leave_m'), ('jacobian_enter', 'jacobian_leave')):
+            if not getattr(self, leave) > getattr(self, enter):
+                raise InputError(f'jump threshold {leave} ({getattr(self, leave):g}) must be greater than '
+                                 f'{enter} ({getattr(self, enter):g}): the gap is the hysteresis')
+        if self.hysteresis_fraction >= 1.0:
+            raise InputError(f'jump threshold hysteresis_fraction must be below 1, got {self.hysteresis_fraction:g}')
+
+    @classmethod
+    def for_robot(cls, robot: RobotModel, **changes: Any) -> JumpThresholds:
+        """Defaults derived from the robot's URDF limits and geometry, then `changes`."""
+        lim = robot.limits
+        names = robot.joint_names
+
+        def per_joint(values: np.ndarray) -> dict[str, float]:
+            # Rounded so that 2.4 / 0.2 reads 12.0 in a parameter listing, not 11.999999999999998.
+            return {n: round(float(v), 9) for n, v in zip(names, values)}
+
+        base = {
+            'position_jump_rad': per_joint(lim.velocity_rad_s * POSITION_JUMP_TIME_S),
+            'velocity_rad_s': per_joint(lim.velocity_rad_s),
+            'acceleration_rad_s2': per_joint(lim.velocity_rad_s / ACCELERATION_RAMP_S),
+            'torque_step_nm': per_joint(lim.effort_nm * TORQUE_STEP_FRACTION),
+            'torque_rate_nm_s': per_joint(lim.effort_nm / TORQUE_RATE_TIME_S),
+            'limit_margin_rad': per_joint((lim.upper_rad - lim.lower_rad) * LIMIT_MARGIN_FRACTION),
+        }
+        geometry = _WristGeometry.of(robot)
+        if geometry is not None:
+            base['shoulder_enter_m'] = SHOULDER_FRACTION * geometry.arm_length_m
+            base['shoulder_leave_m'] = 1.5 * base['shoulder_enter_m']
+        return cls(**base).replace(**changes)
+
+    @classmethod
+    def from_mapping(cls, robot: RobotModel, mapping: Mapping[str, Any]) -> JumpThresholds:
+        """The robot's defaults updated from flat parameter names (see `updated`)."""
+        return cls.for_robot(robot).updated(mapping)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(self.velocity_rad_s)
+
+    def replace(self, **changes: Any) -> JumpThresholds:
+        """A validated copy with `changes`; a per-joint field takes a map of some joints or one number for all."""
+        known = {f.name: f for f in fields(self)}
+        values = {name: getattr(self, name) for name in known}
+        for name, value in changes.items():
+            if name not in known:
+                raise InputError(f'unknown jump threshold {name!r} (known: {", ".join(known)})')
+            if known[name].metadata['per_joint']:
+                merged = dict(values[name])
+                if hasattr(value, 'items'):
+                    for joint, v in value.items():
+                        if joint not in merged:
+                            raise InputError(f'jump threshold {name}: unknown joint {joint!r} '
+                                             f'(joints: {", ".join(merged)})')
+                        merged[joint] = v
+                else:
+                    merged = dict.fromkeys(merged, value)
+                value = merged
+            values[name] = value
+        return type(self)(**values)
+
+    def updated(self, mapping: Mapping[str, Any]) -> JumpThresholds:
+        """A validated copy from flat names: 'position_jump_factor' or 'torque_step_nm.joint_2'.
+
+        A parameter callback passes the changed parameters (prefix stripped) and turns an
+        InputError into a rejection with its message as the reason.
+        """
+        changes: dict[str, Any] = {}
+        for key, value in mapping.items():
+            name, _, joint = key.partition('.')
+            if joint:
+                changes.setdefault(name, {})
+                if not isinstance(changes[name], dict):
+                    raise InputError(f'jump threshold {name} given both for all joints and for {joint}')
+                changes[name][joint] = value
+            else:
+                changes[name] = value
+        return self.replace(**changes)
+
+    def as_parameters(self) -> dict[str, float]:
+        """Flat parameter names to values, in declaration order (per-joint as 'field.joint')."""
+        out: dict[str, float] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.metadata['per_joint']:
+                for joint, v in value.items():
+                    out[f'{f.name}.{joint}'] = v
+            else:
+                out[f.name] = value
+        return out
+
+    @classmethod
+    def describe(cls, name: str) -> str:
+        """Description of a field (or flat parameter name), with its unit, for a ParameterDescriptor."""
+        base = name.partition('.')[0]
+        for f in fields(cls):
+            if f.name == base:
+                return f'{f.metadata["doc"]} Unit: {f.metadata["unit"]}.'
+        raise InputError(f'unknown jump threshold {name!r}')
+
+
+def _positive(name: str, value: Any, unit: str) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as err:
+        raise InputError(f'jump threshold {name} must be a number ({unit}), got {value!r}') from err
+    if not (math.isfinite(x) and x > 0.0):
+        raise InputError(f'jump threshold {name} must be positive and finite ({unit}), got {value!r}')
+    return x
+
+
+@dataclass(frozen=True)
+class _WristGeometry:
+    """Where to look for the spherical-wrist singularities of a 6R arm.
+
+    Joint ids (Pinocchio, 1-based) of joints 1, 2, 3, 5; velocity indices of joints 1, 4, 6
+    (their world axes are columns of the joint Jacobian); the wrist centre (where axes 4, 5
+    and 6 meet) in joint 5's frame; the arm length for scaling.
+    """
+
+    j1: int
+    j2: int
+    j3: int
+    j5: int
+    v1: int
+    v4: int
+    v6: int
+    centre_in_j5: np.ndarray
+    arm_length_m: float
+
+    @classmethod
+    def of(cls, robot: RobotModel) -> _WristGeometry | None:
+        """The geometry, or None when the arm is not a 6R chain with a spherical wrist."""
+        model = robot.pin_model
+        if robot.nq != 6 or model.njoints != 7:
+            return None
+        data = model.createData()
+        q0 = pin.neutral(model)
+        pin.computeJointJacobians(model, data, q0)
+        axes = [np.array(data.J[3:, i]) for i in range(6)]
+        if any(abs(np.linalg.norm(a) - 1.0) > 1e-9 for a in axes):
+            return None  # a prismatic joint: no angular axis
+        origins = [np.array(data.oMi[j].translation) for j in range(1, 7)]
+        # The wrist centre: the point nearest to axes 4, 5, 6 (least squares on the
+        # projections orthogonal to each axis).
+        a_mat = np.zeros((3, 3))
+        b_vec = np.zeros(3)
+        for k in (3, 4, 5):
+            proj = np.eye(3) - np.outer(axes[k], axes[k])
+            a_mat += proj
+            b_vec += proj @ origins[k]
+        try:
+            centre = np.linalg.solve(a_mat, b_vec)
+        except np.linalg.LinAlgError:
+            return None  # parallel wrist axes at zero: not a usable spherical wrist
+        arm = float(np.linalg.norm(origins[2] - origins[1]) + np.linalg.norm(centre - origins[2]))
+        for k in (3, 4, 5):
+            off = centre - origins[k]
+            if np.linalg.norm(off - axes[k] * (off @ axes[k])) > 1e-3 * max(arm, 1e-3):
+                return None  # the wrist axes do not meet
+        m5 = data.oMi[5]
+        centre_j5 = m5.rotation.T @ (centre - m5.translation)
+        return cls(j1=1, j2=2, j3=3, j5=5, v1=0, v4=3, v6=5, centre_in_j5=centre_j5, arm_length_m=arm)
+
+
+def _reach_m(robot: RobotModel) -> float:
+    """Base-to-tool distance at the neutral configuration, m (scales the Jacobian)."""
+    data = robot.new_data()
+    pin.framesForwardKinematics(robot.pin_model, data, pin.neutral(robot.pin_model))
+    return max(1e-3, float(np.linalg.norm(data.oMf[robot.tool_frame_id].translation
+                                          - data.oMf[robot.base_frame_id].translation)))
+
+
+def _branch_parts(label: Any) -> tuple | None:
+    """(shoulder, elbow, wrist) of an IK branch label, when it can be read; else None."""
+    if all(hasattr(label, p) for p in ('shoulder', 'elbow', 'wrist')):
+        return (label.shoulder, label.elbow, label.wrist)
+    if hasattr(label, 'get') and all(p in label for p in ('shoulder', 'elbow', 'wrist')):
+        return (label['shoulder'], label['elbow'], label['wrist'])
+    if isinstance(label, str):
+        parts = [p for p in re.split(r'[\s,;/|]+', label.strip()) if p]
+        if len(parts) == 3:
+            return tuple(parts)
+        return None
+    if isinstance(label, (tuple, list)) and len(label) == 3:
+        return tuple(label)
+    return None
+
+
+_LEVEL_KINDS = (JumpKind.VELOCITY, JumpKind.ACCELERATION, JumpKind.TORQUE_RATE,
+                JumpKind.JOINT_LIMIT, JumpKind.LIMIT_PROXIMITY)
+_SING_NAMES = ('wrist', 'elbow', 'shoulder', 'jacobian')
+
+
+class JumpDetector:
+    """Finds jumps in a joint-space motion fed one sample at a time (see `update`).
+
+    The same code serves the live node (one call per joint_states message), the planner and
+    bag replay (`detect_all`), so all three report the same events for the same motion.
+
+    Instantaneous findings (position jumps, wraps, torque steps, branch and wrist flips)
+    are reported at every sample where they occur. Conditions that last (velocity,
+    acceleration and torque-rate spikes, joint limits and their proximity, singularities,
+    invalid input) are reported once when they start, and clear with hysteresis; `states()`
+    says which are active now.
+
+    Holds its own Pinocchio data and preallocated buffers: one instance per stream.
+    """
+
+    def __init__(self, robot: RobotModel, thresholds: JumpThresholds | None = None,
+                 history: int = 1000) -> None:
+        self.robot = robot
+        self.joint_names = robot.joint_names
+        self._n = robot.nq
+        self._model = robot.pin_model
+        self._data = self._model.createData()
+        self._tool = robot.tool_frame_id
+        self._geometry = _WristGeometry.of(robot)
+        self._arm_length_m = (self._geometry.arm_length_m if self._geometry is not None
+                              else _reach_m(robot))
+        self._lower = robot.limits.lower_rad.copy()
+        self._upper = robot.limits.upper_rad.copy()
+        self._vlim = robot.limits.velocity_rad_s.copy()
+        self.history: deque[JumpEvent] = deque(maxlen=history)
+        n = self._n
+        # Scratch buffers, reused by every update() so that a cycle allocates (almost) nothing.
+        self._buf_a = np.empty(n)
+        self._buf_b = np.empty(n)
+        self._buf_c = np.empty(n)
+        self._mask = np.empty(n, dtype=bool)
+        self._mask2 = np.empty(n, dtype=bool)
+        self._fin = np.empty(n, dtype=bool)
+        self._q_prev = np.empty(n)
+        self._tau_prev = np.empty(n)
+        self.set_thresholds(thresholds if thresholds is not None else JumpThresholds.for_robot(robot))
+        self.reset()
+
+    # -- configuration and state --------------------------------------------------------
+
+    def set_thresholds(self, thresholds: JumpThresholds) -> None:
+        """Use new thresholds from the next sample on (state is kept); InputError if they name other joints."""
+        if set(thresholds.joint_names) != set(self.joint_names):
+            raise InputError(f'jump thresholds are for joints {", ".join(thresholds.joint_names)}; '
+                             f'the robot has {", ".join(self.joint_names)}')
+        self.thresholds = th = thresholds
+
+        def arr(m: Mapping[str, float]) -> np.ndarray:
+            return np.array([m[n] for n in self.joint_names], dtype=float)
+
+        self._pos_abs = arr(th.position_jump_rad)
+        self._pos_rel = self._vlim * th.position_jump_factor  # times dt gives the relative threshold
+        keep = 1.0 - th.hysteresis_fraction
+        self._vel = arr(th.velocity_rad_s)
+        self._vel_clear = self._vel * keep
+        self._acc = arr(th.acceleration_rad_s2)
+        self._acc_clear = self._acc * keep
+        self._step = arr(th.torque_step_nm)
+        self._rate = arr(th.torque_rate_nm_s)
+        self._rate_clear = self._rate * keep
+        self._margin = arr(th.limit_margin_rad)
+        self._margin_clear = self._margin * (1.0 + th.hysteresis_fraction)
+        self._viol_clear = self._margin * th.hysteresis_fraction
+
+    def reset(self) -> None:
+        """Forget the previous samples and all state (a new trajectory, a replay restart)."""
+        n = self._n
+        self._count = 0
+        self._t_last: float | None = None
+        self._t_q: float | None = None
+        self._t_tau: float | None = None
+        self._branch: Any = None
+        self._active = {k: np.zeros(n, dtype=bool) for k in _LEVEL_KINDS}
+        self._sing_active = dict.fromkeys(_SING_NAMES, False)
+        self._bad_input: dict[str, bool] = {}
+        self._anchor: tuple[int, float, float, float] | None = None  # index, sign q5, q4, q6
+        self._counts = dict.fromkeys(JumpKind, 0)
+        self._last: dict[JumpKind, JumpEvent] = {}
+        self.measures: dict[str, float] = {}
+        """Latest singularity measures: wrist_rad, elbow_rad, shoulder_m, jacobian_inv_cond (1)."""
+        self.history.clear()
+
+    @property
+    def samples(self) -> int:
+        """Samples seen (update() calls) since the start or the last reset()."""
+        return self._count
+
+    def states(self) -> dict[JumpKind, CheckState]:
+        """Per-check state now (built on demand: for diagnostics, not for the control loop)."""
+        out = {}
+        for kind in JumpKind:
+            if kind in self._active:
+                active = tuple(n for n, a in zip(self.joint_names, self._active[kind]) if a)
+            elif kind is JumpKind.SINGULARITY:
+                active = tuple(s for s in _SING_NAMES if self._sing_active[s])
+            elif kind is JumpKind.INVALID_INPUT:
+                active = tuple(s for s, bad in self._bad_input.items() if bad)
+            else:
+                active = ()
+            out[kind] = CheckState(kind, active, self._counts[kind], self._last.get(kind))
+        return out
+
+    # -- the per-sample check -----------------------------------------------------------
+
+    def update(self, t_s: float, q: Sequence[float] | np.ndarray, qd: Sequence[float] | np.ndarray | None = None,
+               qdd: Sequence[float] | np.ndarray | None = None, tau: Sequence[float] | np.ndarray | None = None,
+               branch: Any = None) -> list[JumpEvent]:
+        """Check one sample and return the events it raises (usually none).
+
+        Args:
+            t_s: Sample time, s; must increase from sample to sample.
+            q: Joint positions, rad; qd: velocities, rad/s; qdd: accelerations, rad/s^2;
+                tau: joint torques, N m; all in model joint order. qd, qdd and tau may be
+                None (a bag without efforts): their checks are skipped for this sample.
+            branch: The IK branch label of q (a (shoulder, elbow, wrist) tuple, an object or
+                map with those keys, a 'left/up/noflip'-style string, or any comparable
+                label), or None if unknown.
+
+        A non-finite value, or a time that does not increase, is an INVALID_INPUT event
+        (ERROR): the bad field is skipped and the state keeps the last good values. A vector
+        of the wrong length is a caller's bug and raises InputError.
+        """
+        index = self._count
+        self._count += 1
+        events: list[JumpEvent] = []
+        t = float(t_s)
+        if not math.isfinite(t) or (self._t_last is not None and t <= self._t_last):
+            self._input_bad(events, t, index, 'time', f'sample time {t!r} s is not finite or does not increase '
+                            f'(previous {self._t_last!r} s); sample ignored')
+            return events
+        self._t_last = t
+        if self._bad_input.get('time'):
+            self._bad_input['time'] = False
+
+        q = self._checked('q', q, t, index, events)
+        if q is not None:
+            self._check_positions(t, index, q, branch, events)
+            self._check_limits(t, index, q, events)
+            self._check_singularity(t, index, q, events)
+            self._q_prev[:] = q
+            self._t_q = t
+        if branch is not None:
+            self._branch = branch
+        if qd is not None:
+            qd = self._checked('qd', qd, t, index, events)
+            if qd is not None:
+                np.abs(qd, out=self._buf_a)
+                self._level(JumpKind.VELOCITY, t, index, self._buf_a, self._vel, self._vel_clear, qd, 'rad/s',
+                            Severity.ERROR, 'speed {v:.3f} rad/s is above its limit {lim:.3f} rad/s', events)
+        if qdd is not None:
+            qdd = self._checked('qdd', qdd, t, index, events)
+            if qdd is not None:
+                np.abs(qdd, out=self._buf_a)
+                self._level(JumpKind.ACCELERATION, t, index, self._buf_a, self._acc, self._acc_clear, qdd,
+                            'rad/s^2', Severity.WARN,
+                            'acceleration {v:.2f} rad/s^2 is above its limit {lim:.2f} rad/s^2', events)
+        if tau is not None:
+            tau = self._checked('tau', tau, t, index, events)
+            if tau is not None:
+                self._check_torques(t, index, tau, events)
+                self._tau_prev[:] = tau
+                self._t_tau = t
+        for e in events:
+            self._counts[e.kind] += 1
+            self._last[e.kind] = e
+            self.history.append(e)
+        return events
+
+    def _checked(self, name: str, values: Any, t: float, index: int, events: list[JumpEvent]) -> np.ndarray | None:
+        arr = values if type(values) is np.ndarray and values.dtype == np.float64 else np.asarray(values, dtype=float)
+        if arr.shape != (self._n,):
+            raise InputError(f'{name} must have {self._n} values (one per joint {", ".join(self.joint_names)}), '
+                             f'got shape {arr.shape}')
+        np.isfinite(arr, out=self._fin)
+        if self._fin.all():
+            if self._bad_input.get(name):
+                self._bad_input[name] = False
+            return arr
+        bad = [self.joint_names[i] for i in np.flatnonzero(~self._fin)]
+        self._input_bad(events, t, index, name, f'{name} is not finite for {", ".join(bad)}; '
+                        f'its checks are skipped and the last good {name} is kept', joint=bad[0] if len(bad) == 1 else None)
+        return None
+
+    def _input_bad(self, events: list[JumpEvent], t: float, index: int, name: str, cause: str,
+                   joint: str | None = None) -> None:
+        if self._bad_input.get(name):
+            return  # reported when it started; still active
+        self._bad_input[name] = True
+        events.append(JumpEvent(t, index, joint, JumpKind.INVALID_INPUT, cause, math.nan, math.nan, '',
+                                Severity.ERROR))
+
+    def _check_positions(self, t: float, index: int, q: np.ndarray, branch: Any, events: list[JumpEvent]) -> None:
+        """Position jumps and wraps against the last good q; branch flips; wrist flips from q."""
+        jumps: list[tuple[int, float, float]] = []  # joint index, step rad, threshold rad
+        dt = 0.0
+        if self._t_q is not None:
+            dt = t - self._t_q
+            dq, absd, thr = self._buf_a, self._buf_b, self._buf_c
+            np.subtract(q, self._q_prev, out=dq)
+            np.abs(dq, out=absd)
+            # MoveIt-style: a jump if the step beats either the absolute or the relative
+            # (velocity limit x dt x factor) threshold, i.e. the smaller of the two.
+            np.multiply(self._pos_rel, dt, out=thr)
+            np.minimum(thr, self._pos_abs, out=thr)
+            np.greater(absd, thr, out=self._mask)
+            if self._mask.any():
+                for i in np.flatnonzero(self._mask).tolist():
+                    step, th = float(dq[i]), float(thr[i])
+                    turns = round(step / TWO_PI)
+                    if turns != 0 and abs(step - turns * TWO_PI) <= th:
+                        events.append(JumpEvent(
+                            t, index, self.joint_names[i], JumpKind.WRAP,
+                            f'{self.joint_names[i]} changed by {step:+.4f} rad = {turns:+d} x 2 pi in {dt:.4f} s: '
+                            'the same angle written another way (wrap-around), not a motion; unwrap it '
+                            'before commanding it', abs(step), th, 'rad', Severity.WARN))
+                    else:
+                        jumps.append((i, step, th))
+
+        absorbed: set[int] = set()
+        flipped_branch = False
+        if branch is not None and self._branch is not None and branch != self._branch:
+            flipped_branch = True
+            parts_old, parts_new = _branch_parts(self._branch), _branch_parts(branch)
+            if parts_old is not None and parts_new is not None:
+                which = [p for p, a, b in zip(('shoulder', 'elbow', 'wrist'), parts_old, parts_new) if a != b]
+                what = ' and '.join(which) + ' flipped' if which else 'label changed'
+            else:
+                what = 'label changed'
+            biggest = max((abs(s) for _, s, _ in jumps), default=0.0)
+            if jumps:
+                moved = ', '.join(f'{self.joint_names[i]} {s:+.3f} rad' for i, s, _ in jumps)
+                tail = f'; joints jumped in {dt:.4f} s: {moved}'
+                th = min(th for _, _, th in jumps)
+            else:
+                tail = '; the joint motion stayed continuous (a pass through a singularity)'
+                th = 0.0
+            events.append(JumpEvent(
+                t, index, None, JumpKind.BRANCH_FLIP,
+                f'inverse-kinematics branch changed from {self._branch!r} to {branch!r} ({what}){tail}',
+                biggest, th, 'rad', Severity.ERROR if jumps else Severity.WARN))
+            absorbed.update(i for i, _, _ in jumps)
+
+        if self._geometry is not None:
+            flip = self._wrist_flip(index, q)
+            if flip is not None and not flipped_branch:
+                since, d4, d6, q5_old = flip
+                names = self.joint_names
+                one_step = since == index - 1
+                how = f'between two samples ({dt:.4f} s)' if one_step else f'over {index - since} samples'
+                events.append(JumpEvent(
+                    t, index, names[4], JumpKind.WRIST_FLIP,
+                    f'wrist flip: {names[4]} crossed zero ({q5_old:+.3f} -> {float(q[4]):+.3f} rad) while '
+                    f'{names[3]} swung {d4:+.3f} rad and {names[5]} {d6:+.3f} rad {how}',
+                    min(abs(d4), abs(d6)), self.thresholds.wrist_flip_swing_rad, 'rad',
+                    Severity.ERROR if one_step else Severity.WARN))
+                if one_step:
+                    absorbed.update((3, 4, 5))
+
+        for i, step, th in jumps:
+            if i in absorbed:
+                continue
+            name = self.joint_names[i]
+            events.append(JumpEvent(
+                t, index, name, JumpKind.POSITION_JUMP,
+                f'{name} moved {step:+.4f} rad in {dt:.4f} s ({abs(step) / dt:.1f} rad/s); threshold {th:.4f} rad '
+                f'= min(absolute {self._pos_abs[i]:.4f} rad, {self.thresholds.position_jump_factor:g} x '
+                f'{self._vlim[i]:.2f} rad/s x {dt:.4f} s)', abs(step), th, 'rad', Severity.ERROR))
+
+    def _wrist_flip(self, index: int, q: np.ndarray) -> tuple[int, float, float, float] | None:
+        """Joint 5 changed sign while 4 and 6 swung opposite ways: (anchor index, d4, d6, old q5)."""
+        q4, q5, q6 = q[3:6].tolist()
+        th = self.thresholds
+        found = None
+        anchor = self._anchor
+        if anchor is not None and q5 != 0.0 and (q5 > 0.0) != (anchor[1] > 0.0):
+            d4, d6 = q4 - anchor[2], q6 - anchor[3]
+            sw = th.wrist_flip_swing_rad
+            if abs(d4) >= sw and abs(d6) >= sw and d4 * d6 < 0.0:
+                found = (anchor[0], d4, d6, anchor[1])
+                self._anchor = (index, q5, q4, q6)
+        if abs(q5) >= th.wrist_flip_zone_rad:
+            self._anchor = (index, q5, q4, q6)
+        return found
+
+    def _check_limits(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
+        """Joint-limit violation (ERROR) and proximity (WARN), each reported when it starts."""
+        excess, tmp = self._buf_a, self._buf_b
+        # excess > 0: past a limit by that much; excess > -margin: within the margin.
+        np.subtract(q, self._upper, out=excess)
+        np.subtract(self._lower, q, out=tmp)
+        np.maximum(excess, tmp, out=excess)
+        np.negative(excess, out=tmp)  # distance inside the nearest limit
+        viol = self._active[JumpKind.JOINT_LIMIT]
+        prox = self._active[JumpKind.LIMIT_PROXIMITY]
+        np.less(tmp, self._margin, out=self._mask)
+        if not (self._mask.any() or prox.any()):
+            return
+        for i in range(self._n):
+            inside = float(tmp[i])
+            name = self.joint_names[i]
+            side = 'upper' if q[i] > 0.5 * (self._lower[i] + self._upper[i]) else 'lower'
+            limit = self._upper[i] if side == 'upper' else self._lower[i]
+            if not prox[i] and inside < self._margin[i]:
+                prox[i] = True
+                if inside >= 0.0:
+                    events.append(JumpEvent(
+                        t, index, name, JumpKind.LIMIT_PROXIMITY,
+                        f'{name} at {float(q[i]):+.4f} rad is {inside:.4f} rad from its {side} limit '
+                        f'{limit:+.4f} rad (margin {self._margin[i]:.4f} rad)',
+                        inside, float(self._margin[i]), 'rad', Severity.WARN))
+            elif prox[i] and inside > self._margin_clear[i]:
+                prox[i] = False
+            if not viol[i] and inside < 0.0:
+                viol[i] = True
+                events.append(JumpEvent(
+                    t, index, name, JumpKind.JOINT_LIMIT,
+                    f'{name} at {float(q[i]):+.4f} rad is {-inside:.4f} rad past its {side} limit {limit:+.4f} rad',
+                    -inside, 0.0, 'rad', Severity.ERROR))
+            elif viol[i] and inside > self._viol_clear[i]:
+                viol[i] = False
+
+    def _level(self, kind: JumpKind, t: float, index: int, mag: np.ndarray, limit: np.ndarray, clear: np.ndarray,
+               raw: np.ndarray, unit: str, severity: Severity, text: str, events: list[JumpEvent],
+               suppress: set[int] | None = None) -> None:
+        """A lasting condition per joint: report when |value| passes `limit`, clear below `clear`."""
+        active = self._active[kind]
+        np.greater(mag, limit, out=self._mask)
+        if not (self._mask.any() or active.any()):
+            return
+        for i in range(self._n):
+            v = float(mag[i])
+            if not active[i] and v > limit[i]:
+                active[i] = True
+                if suppress and i in suppress:
+                    continue
+                name = self.joint_names[i]
+                events.append(JumpEvent(t, index, name, kind,
+                                        f'{name} ' + text.format(v=float(raw[i]), lim=float(limit[i])),
+                                        v, float(limit[i]), unit, severity))
+            elif active[i] and v < clear[i]:
+                active[i] = False
+
+    def _check_torques(self, t: float, index: int, tau: np.ndarray, events: list[JumpEvent]) -> None:
+        """Torque steps between samples (ERROR, each time) and torque rate (WARN, when it starts)."""
+        if self._t_tau is None:
+            return
+        dt = t - self._t_tau
+        dtau, absd = self._buf_a, self._buf_b
+        np.subtract(tau, self._tau_prev, out=dtau)
+        np.abs(dtau, out=absd)
+        np.greater(absd, self._step, out=self._mask)
+        stepped: set[int] | None = None
+        if self._mask.any():
+            stepped = set()
+            for i in np.flatnonzero(self._mask).tolist():
+                name = self.joint_names[i]
+                stepped.add(i)
+                events.append(JumpEvent(
+                    t, index, name, JumpKind.TORQUE_STEP,
+                    f'{name} torque stepped {float(dtau[i]):+.1f} N m in {dt:.4f} s '
+                    f'({float(self._tau_prev[i]):+.1f} -> {float(tau[i]):+.1f} N m); threshold {self._step[i]:.1f} N m',
+                    float(absd[i]), float(self._step[i]), 'N m', Severity.ERROR))
+        rate = self._buf_c
+        np.divide(absd, dt, out=rate)
+        np.copysign(rate, dtau, out=dtau)  # signed rate for the message, |rate| in `rate`
+        # A step is also a steep rate: the step event says it, the rate state still latches.
+        self._level(JumpKind.TORQUE_RATE, t, index, rate, self._rate, self._rate_clear, dtau, 'N m/s',
+                    Severity.WARN, 'torque rate {v:+.0f} N m/s is above {lim:.0f} N m/s', events, stepped)
+
+    def _check_singularity(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
+        """Closeness to a singularity: the Jacobian's inverse condition number, and the
+        wrist, elbow and shoulder configurations of a spherical-wrist arm, with hysteresis."""
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)  # also the joint placements data.oMi
+        pin.updateFramePlacement(model, data, self._tool)
+        jac = pin.getFrameJacobian(model, data, self._tool, pin.LOCAL)
+        # Divide the linear rows by the arm length so m/rad and rad/rad rows compare.
+        jac[:3] *= 1.0 / self._arm_length_m
+        sv = np.linalg.svd(jac, compute_uv=False)
+        inv_cond = float(sv[-1] / sv[0]) if sv[0] > 0.0 else 0.0
+        measures = self.measures
+        measures['jacobian_inv_cond'] = inv_cond
+        th = self.thresholds
+        geo = self._geometry
+        checks: list[tuple[str, float, float, float, str | None, str]] = []
+        if geo is not None:
+            jw = data.J
+            a1x, a1y, a1z = jw[3:, geo.v1].tolist()
+            a4x, a4y, a4z = jw[3:, geo.v4].tolist()
+            a6x, a6y, a6z = jw[3:, geo.v6].tolist()
+            m5 = data.oMi[geo.j5]
+            wx, wy, wz = (m5.rotation @ geo.centre_in_j5 + m5.translation).tolist()
+            p1x, p1y, p1z = data.oMi[geo.j1].translation.tolist()
+            p2x, p2y, p2z = data.oMi[geo.j2].translation.tolist()
+            p3x, p3y, p3z = data.oMi[geo.j3].translation.tolist()
+            # Wrist: angle between axes 4 and 6, folded to [0, pi/2] (parallel or antiparallel).
+            cx, cy, cz = a4y * a6z - a4z * a6y, a4z * a6x - a4x * a6z, a4x * a6y - a4y * a6x
+            wrist = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), abs(a4x * a6x + a4y * a6y + a4z * a6z))
+            # Elbow: angle of the forearm (joint 3 -> wrist centre) from the line of joints 2-3.
+            ux, uy, uz = p3x - p2x, p3y - p2y, p3z - p2z
+            un = math.sqrt(ux * ux + uy * uy + uz * uz) or 1.0
+            ux, uy, uz = ux / un, uy / un, uz / un
+            fx, fy, fz = wx - p3x, wy - p3y, wz - p3z
+            along = fx * ux + fy * uy + fz * uz
+            ox, oy, oz = fx - along * ux, fy - along * uy, fz - along * uz
+            elbow = math.atan2(math.sqrt(ox * ox + oy * oy + oz * oz), abs(along))
+            # Shoulder: distance of the wrist centre from axis 1.
+            vx, vy, vz = wx - p1x, wy - p1y, wz - p1z
+            along = vx * a1x + vy * a1y + vz * a1z
+            ox, oy, oz = vx - along * a1x, vy - along * a1y, vz - along * a1z
+            shoulder = math.sqrt(ox * ox + oy * oy + oz * oz)
+            measures['wrist_rad'] = wrist
+            measures['elbow_rad'] = elbow
+            measures['shoulder_m'] = shoulder
+            names = self.joint_names
+            checks.append(('wrist', wrist, th.wrist_enter_rad, th.wrist_leave_rad, names[4],
+                           f'wrist singularity: axes of {names[3]} and {names[5]} are {math.degrees(wrist):.2f} deg '
+                           f'from parallel (enter below {math.degrees(th.wrist_enter_rad):.2f} deg)'))
+            checks.append(('elbow', elbow, th.elbow_enter_rad, th.elbow_leave_rad, names[2],
+                           f'elbow singularity: arm stretched or folded, the wrist centre {math.degrees(elbow):.2f} '
+                           f'deg off the line of {names[1]}-{names[2]} (enter below '
+                           f'{math.degrees(th.elbow_enter_rad):.2f} deg)'))
+            checks.append(('shoulder', shoulder, th.shoulder_enter_m, th.shoulder_leave_m, names[0],
+                           f'shoulder singularity: the wrist centre is {shoulder:.4f} m from the axis of {names[0]} '
+                           f'(enter below {th.shoulder_enter_m:.4f} m)'))
+        checks.append(('jacobian', inv_cond, th.jacobian_enter, th.jacobian_leave, None,
+                       f'near a singularity: inverse condition number of the scaled tool Jacobian {inv_cond:.4g} '
+                       f'(enter below {th.jacobian_enter:g})'))
+        active = self._sing_active
+        for name, value, enter, leave, joint, cause in checks:
+            if not active[name] and value < enter:
+                active[name] = True
+                # With the geometric checks available, the Jacobian measure only adds detail.
+                if name == 'jacobian' and geo is not None:
+                    continue
+                unit = 'rad' if name in ('wrist', 'elbow') else ('m' if name == 'shoulder' else '1')
+                events.append(JumpEvent(t, index, joint, JumpKind.SINGULARITY,
+                                        f'{cause}; Jacobian inverse condition number {inv_cond:.4g}',
+                                        value, enter, unit, Severity.WARN))
+            elif active[name] and value > leave:
+                active[name] = False
+
+
+def detect_all(robot: RobotModel, t: Sequence[float] | np.ndarray, q: Sequence | np.ndarray,
+               qd: Sequence | np.ndarray | None = None, qdd: Sequence | np.ndarray | None = None,
+               tau: Sequence | np.ndarray | None = None, branches: Iterable[Any] | None = None,
+               thresholds: JumpThresholds | None = None) -> list[JumpEvent]:
+    """All events of a whole motion (the planner, bag replay), by the same per-sample code.
+
+    Args:
+        t: N sample times, s; q, qd, qdd, tau: arrays (N, nq) in rad, rad/s, rad/s^2, N m,
+            or None to skip those checks; branches: N IK branch labels, or None.
+    """
+    t_arr = np.asarray(t, dtype=float)
+    if t_arr.ndim != 1:
+        raise InputError(f't must be a 1-D array of sample times (s), got shape {t_arr.shape}')
+    n = len(t_arr)
+
+    def rows(name: str, a: Any) -> np.ndarray | None:
+        if a is None:
+            return None
+        arr = np.asarray(a, dtype=float)
+        if arr.shape != (n, robot.nq):
+            raise InputError(f'{name} must have shape ({n}, {robot.nq}) to match t, got {arr.shape}')
+        return arr
+
+    q_a, qd_a, qdd_a, tau_a = rows('q', q), rows('qd', qd), rows('qdd', qdd), rows('tau', tau)
+    labels = list(branches) if branches is not None else None
+    if labels is not None and len(labels) != n:
+        raise InputError(f'branches must have {n} labels to match t, got {len(labels)}')
+    detector = JumpDetector(robot, thresholds, history=1)
+    events: list[JumpEvent] = []
+    for k in range(n):
+        events.extend(detector.update(
+            t_arr[k], q_a[k], None if qd_a is None else qd_a[k], None if qdd_a is None else qdd_a[k],
+            None if tau_a is None else tau_a[k], None if labels is None else labels[k]))
+    return events
