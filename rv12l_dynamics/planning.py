@@ -1,0 +1,407 @@
+"""Seam planning: joint and Cartesian motions sampled in time, with branch jumps recorded."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.ik import IKSolver, UnreachableError, branch_label
+from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
+from rv12l_dynamics.rotations import exp_so3, log_so3, pose_from_xyz_aot_deg
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.model import RobotModel
+
+TWO_PI = 2.0 * math.pi
+
+DEFAULT_JUMP_TOL_RAD = 0.035
+"""A sample-to-sample joint step that misses the Taylor prediction q + qd dt + qdd dt^2/2
+by more than this (rad, ~2 deg) is a jump, whatever its cause."""
+
+START_TOL_M = 1e-3
+START_TOL_RAD = math.radians(0.1)
+"""How far (m, rad) a given start joint vector may miss the start pose: the paper prints
+its joint vectors rounded (they reach the pose within 0.22 mm and 0.02 deg)."""
+
+
+class PlanningError(Rv12lError, ValueError):
+    """A motion that cannot be planned: bad duration or step, bad start, unreachable path."""
+
+
+class StartConfigurationError(PlanningError):
+    """The given start joint vector does not put the tool at the start pose."""
+
+
+@dataclass(frozen=True)
+class JumpEvent:
+    """Where the joint path could not continue its branch smoothly.
+
+    Attributes:
+        time_s: time of the sample after the jump (s); index: that sample's index.
+        q_before, q_after: joint vectors (rad) of the samples either side.
+        jump_rad: q_after - q_before per joint (rad).
+        cause: 'joint_limit', 'unreachable' (the branch ceases to exist), or 'singularity'.
+        jump: False for a singular sample reached smoothly (joint rates damped there).
+        branch_before, branch_after: branch labels either side.
+        detail: a sentence for people (which joint, how close to singular).
+    """
+
+    time_s: float
+    index: int
+    q_before: np.ndarray
+    q_after: np.ndarray
+    jump_rad: np.ndarray
+    cause: str
+    jump: bool
+    branch_before: str
+    branch_after: str
+    detail: str
+    sigma_min: float = math.nan
+
+    def as_dict(self) -> dict:
+        return {'time_s': self.time_s, 'index': self.index, 'q_before_rad': self.q_before.tolist(),
+                'q_after_rad': self.q_after.tolist(), 'jump_rad': self.jump_rad.tolist(),
+                'jump_deg': np.degrees(self.jump_rad).tolist(), 'cause': self.cause, 'jump': self.jump,
+                'branch_before': self.branch_before, 'branch_after': self.branch_after,
+                'sigma_min': self.sigma_min, 'detail': self.detail}
+
+
+@dataclass
+class Trajectory:
+    """A sampled joint trajectory: arrays of shape (N, n), model joint order.
+
+    Attributes:
+        t_s: sample times (s), q (rad), qd (rad/s), qdd (rad/s^2).
+        branches: branch label per sample; events: jumps and singular samples.
+        sigma_min: smallest singular value of the tool Jacobian per sample.
+        solver: the IK solver that answered ('opw', 'numeric', or 'joint' for joint motion).
+        tau: joint torques (N m) once computed (`with_torques`).
+    """
+
+    t_s: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    joint_names: tuple[str, ...]
+    branches: list[str]
+    events: list[JumpEvent] = field(default_factory=list)
+    sigma_min: np.ndarray | None = None
+    solver: str = 'joint'
+    tau: np.ndarray | None = None
+
+    @property
+    def jumps(self) -> list[JumpEvent]:
+        return [e for e in self.events if e.jump]
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1])
+
+    def with_torques(self, robot: RobotModel, wrench=None, frame='tool') -> Trajectory:
+        """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch)."""
+        from rv12l_dynamics.dynamics import InverseDynamics
+
+        self.tau = InverseDynamics(robot).torque_batch(self.q, self.qd, self.qdd, wrench, frame)
+        return self
+
+    def as_dict(self, samples: bool = True) -> dict:
+        out = {'joint_names': list(self.joint_names), 'solver': self.solver, 'n_samples': len(self.t_s),
+               'duration_s': self.duration_s, 'events': [e.as_dict() for e in self.events]}
+        if samples:
+            out.update(t_s=self.t_s.tolist(), q_rad=self.q.tolist(), qd_rad_s=self.qd.tolist(),
+                       qdd_rad_s2=self.qdd.tolist(), branches=self.branches)
+            if self.tau is not None:
+                out['tau_nm'] = self.tau.tolist()
+        return out
+
+
+def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest-to-rest quintic s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its tau derivatives."""
+    t2 = tau * tau
+    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
+    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
+    return s, ds, dds
+
+
+def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
+    """0, dt, 2 dt, ..., duration (s); the last step is shorter if dt does not divide it."""
+    duration_s, dt_s = float(duration_s), float(dt_s)
+    if not (math.isfinite(duration_s) and duration_s > 0.0):
+        raise PlanningError(f'duration must be a positive number of seconds, got {duration_s!r}')
+    if not (math.isfinite(dt_s) and dt_s > 0.0):
+        raise PlanningError(f'time step dt must be a positive number of seconds, got {dt_s!r}')
+    if dt_s > duration_s:
+        raise PlanningError(f'time step dt ({dt_s} s) is longer than the duration ({duration_s} s)')
+    n = math.ceil(duration_s / dt_s - 1e-9)
+    t = np.arange(n + 1) * dt_s
+    t[-1] = duration_s
+    return t
+
+
+def _segments(n_seg: int, duration_s: float, segment_durations_s) -> np.ndarray:
+    if segment_durations_s is None:
+        return np.full(n_seg, duration_s / n_seg)
+    d = np.asarray(segment_durations_s, dtype=float)
+    if d.shape != (n_seg,) or not np.all(d > 0.0):
+        raise PlanningError(f'segment durations must be {n_seg} positive numbers (s), got {segment_durations_s!r}')
+    return d * (duration_s / d.sum())
+
+
+def plan_joint(robot: RobotModel, q_start, q_end, duration_s: float, dt_s: float,
+               via: Sequence = (), segment_durations_s=None) -> Trajectory:
+    """Joint-space motion: quintic rest-to-rest from q_start to q_end (rad), through `via`
+    joint vectors (stopping at each), sampled every dt_s over duration_s."""
+    t = sample_times(duration_s, dt_s)
+    knots = [robot.joint_vector('q_start (rad)', q_start)]
+    knots += [robot.joint_vector(f'via[{i}] (rad)', v) for i, v in enumerate(via)]
+    knots.append(robot.joint_vector('q_end (rad)', q_end))
+    lim = robot.limits
+    for i, k in enumerate(knots):
+        bad = np.flatnonzero((k < lim.lower_rad - 1e-9) | (k > lim.upper_rad + 1e-9))
+        if bad.size:
+            raise PlanningError(f'joint knot {i} is outside the limits of ' + ', '.join(robot.joint_names[j] for j in bad))
+    seg = _segments(len(knots) - 1, float(duration_s), segment_durations_s)
+    bounds = np.concatenate([[0.0], np.cumsum(seg)])
+    n = robot.nq
+    q, qd, qdd = (np.empty((len(t), n)) for _ in range(3))
+    idx = np.clip(np.searchsorted(bounds, t, side='right') - 1, 0, len(seg) - 1)
+    for k, (ti, si) in enumerate(zip(t, idx)):
+        tau = min(max((ti - bounds[si]) / seg[si], 0.0), 1.0)
+        s, ds, dds = quintic(np.array(tau))
+        delta = knots[si + 1] - knots[si]
+        q[k] = knots[si] + s * delta
+        qd[k] = ds / seg[si] * delta
+        qdd[k] = dds / seg[si] ** 2 * delta
+    solver = IKSolver(robot, force_numeric=True)
+    branches = [branch_label(solver.geometric_branch(x)) for x in q]
+    kin = Kinematics(robot)
+    sig = np.array([kin.closeness(x).sigma_min for x in q])
+    return Trajectory(t, q, qd, qdd, robot.joint_names, branches, [], sig, 'joint')
+
+
+class CartesianPath:
+    """Straight-line position, slerp orientation, quintic time scaling, through via poses.
+
+    Each segment is rest-to-rest; `at(t)` gives the pose (4x4, m), twist (v m/s, w rad/s)
+    and its derivative (m/s^2, rad/s^2) along the base axes, all analytic.
+    """
+
+    def __init__(self, poses: Sequence[np.ndarray], duration_s: float, segment_durations_s=None) -> None:
+        self.poses = [np.asarray(p, dtype=float) for p in poses]
+        self.seg = _segments(len(self.poses) - 1, float(duration_s), segment_durations_s)
+        self.bounds = np.concatenate([[0.0], np.cumsum(self.seg)])
+        # Orientation: R(s) = R0 exp(s w), so the angular velocity R0 w sdot has a fixed
+        # direction in space along each segment.
+        self.dp = [b[:3, 3] - a[:3, 3] for a, b in zip(self.poses, self.poses[1:])]
+        self.w = [log_so3(a[:3, :3].T @ b[:3, :3]) for a, b in zip(self.poses, self.poses[1:])]
+        self.w_base = [a[:3, :3] @ w for a, w in zip(self.poses, self.w)]
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        si = int(np.clip(np.searchsorted(self.bounds, t_s, side='right') - 1, 0, len(self.seg) - 1))
+        d = self.seg[si]
+        tau = min(max((t_s - self.bounds[si]) / d, 0.0), 1.0)
+        s, ds, dds = (float(x) for x in quintic(np.array(tau)))
+        sd, sdd = ds / d, dds / (d * d)
+        a = self.poses[si]
+        pose = np.eye(4)
+        pose[:3, :3] = a[:3, :3] @ exp_so3(s * self.w[si])
+        pose[:3, 3] = a[:3, 3] + s * self.dp[si]
+        twist = np.concatenate([sd * self.dp[si], sd * self.w_base[si]])
+        accel = np.concatenate([sdd * self.dp[si], sdd * self.w_base[si]])
+        return pose, twist, accel
+
+
+def _wrap_near(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """q shifted by whole turns per joint to be nearest ref (rad)."""
+    return ref + np.mod(q - ref + math.pi, TWO_PI) - math.pi
+
+
+def _damped(jac: np.ndarray, rhs: np.ndarray, damping: float) -> np.ndarray:
+    return jac.T @ np.linalg.solve(jac @ jac.T + damping * damping * np.eye(6), rhs)
+
+
+def start_solution(solver: IKSolver, start_pose: np.ndarray, q_start=None, branch: str | None = None):
+    """The IK solution the motion starts from: the one nearest q_start (rad), or the
+    first of `branch` ('front/up/noflip'), or the first within limits.
+
+    Raises:
+        StartConfigurationError: q_start misses the start pose (beyond START_TOL_M /
+            START_TOL_RAD) or `branch` has no solution within limits.
+    """
+    sols = solver.solve(start_pose)
+    robot = solver.robot
+    if q_start is not None:
+        q0 = robot.joint_vector('q_start (rad)', q_start)
+        p, r = solver.kin.fk_pr(q0)
+        dp = float(np.linalg.norm(p - start_pose[:3, 3]))
+        dr = float(np.linalg.norm(log_so3(start_pose[:3, :3].T @ r)))
+        if dp > START_TOL_M or dr > START_TOL_RAD:
+            raise StartConfigurationError(
+                f'the start joint vector {np.round(np.degrees(q0), 3).tolist()} deg puts the tool '
+                f'{dp * 1e3:.2f} mm and {math.degrees(dr):.3f} deg from the start pose '
+                f'(tolerance {START_TOL_M * 1e3:.1f} mm, {math.degrees(START_TOL_RAD):.2f} deg): it is '
+                'not a solution of the start pose')
+        best = min(sols, key=lambda s: float(np.max(np.abs(s.q - q0))))
+        if float(np.max(np.abs(best.q - q0))) > 0.05:
+            raise StartConfigurationError('the start joint vector reaches the start pose but matches no '
+                                          'solution within the joint limits')
+        return best
+    if branch is not None:
+        for s in sols:
+            if s.label == branch:
+                return s
+        raise StartConfigurationError(f'branch {branch!r} has no solution of the start pose within limits '
+                                      f'(available: {sorted({s.label for s in sols})})')
+    return sols[0]
+
+
+def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: float,
+                   q_start=None, branch: str | None = None, via: Sequence = (),
+                   segment_durations_s=None, solver: IKSolver | None = None,
+                   jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
+                   min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE) -> Trajectory:
+    """Cartesian motion of the tool (4x4 poses, m, relative to the base), sampled every dt_s.
+
+    The joints follow the start branch: at each sample, the IK solution of that branch
+    nearest the previous q (2 pi multiples considered). Where none continues it smoothly
+    (joint limit, branch ceasing to exist, singularity), the path switches to the nearest
+    feasible solution and a JumpEvent is recorded; the jump stays in q.
+
+    Joint rates are the paper's (section 3.1): qd = J^-1 v, qdd = J^-1 (a - Jdot qd), from
+    the path's analytic twist v and its derivative a; damped least squares where J is
+    singular (flagged as an event).
+
+    Raises:
+        PlanningError: bad duration / dt; StartConfigurationError: bad q_start or branch;
+        UnreachableError: a sample of the path is out of reach for every branch.
+    """
+    t = sample_times(duration_s, dt_s)
+    solver = solver or IKSolver(robot)
+    kin = solver.kin
+    poses = [_as_pose(start_pose, 'start pose')] + [_as_pose(p, f'via pose {i}') for i, p in enumerate(via)]
+    poses.append(_as_pose(end_pose, 'end pose'))
+    path = CartesianPath(poses, float(duration_s), segment_durations_s)
+    first = start_solution(solver, poses[0], q_start, branch)
+    n, count = robot.nq, len(t)
+    q, qd, qdd = (np.empty((count, n)) for _ in range(3))
+    sig = np.empty(count)
+    branches: list[str] = []
+    events: list[JumpEvent] = []
+    cur_branch = first.branch
+    lower, upper = robot.limits.lower_rad, robot.limits.upper_rad
+
+    def rates(k: int, qk: np.ndarray, twist: np.ndarray, accel: np.ndarray) -> float | None:
+        try:
+            qd[k], qdd[k] = kin.joint_rates(qk, twist, accel, min_singular_value)
+            return None
+        except SingularityError as err:
+            jac = kin.jacobian(qk)
+            qd[k] = _damped(jac, twist, min_singular_value)
+            qdd[k] = _damped(jac, accel - kin.jdot_qd(qk, qd[k]), min_singular_value)
+            return err.sigma_min
+
+    for k, tk in enumerate(t):
+        pose, twist, accel = path.at(float(tk))
+        if k == 0:
+            qk = first.q.copy()
+        else:
+            prev = q[k - 1]
+            pred = prev + qd[k - 1] * (tk - t[k - 1]) + 0.5 * qdd[k - 1] * (tk - t[k - 1]) ** 2
+            seeds = (prev,) if solver.solver == 'numeric' else ()
+            sols = solver.solve(pose, seeds=seeds, raise_if_empty=False)
+            same = [s for s in sols if s.branch == cur_branch]
+            cand = min(same, key=lambda s: float(np.max(np.abs(s.q - prev))), default=None)
+            if cand is not None and float(np.max(np.abs(cand.q - pred))) <= jump_tol_rad:
+                qk = cand.q
+            else:
+                if not sols:
+                    raw = solver.solve(pose, within_limits=False, seeds=seeds, raise_if_empty=False)
+                    p = pose[:3, 3]
+                    if not raw:
+                        raise UnreachableError(f'the path leaves the workspace at t = {tk:.3f} s, '
+                                               f'position ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m')
+                    raise PlanningError(f'at t = {tk:.3f} s the path is reachable only outside the joint limits')
+                cause, detail = _diagnose(solver, pose, seeds, cur_branch, prev, pred, jump_tol_rad,
+                                          lower, upper, robot.joint_names, kin)
+                new = min(sols, key=lambda s: float(np.max(np.abs(s.q - prev))))
+                qk = new.q
+                step = qk - prev
+                worst = int(np.argmax(np.abs(step)))
+                events.append(JumpEvent(
+                    time_s=float(tk), index=k, q_before=prev.copy(), q_after=qk.copy(), jump_rad=step,
+                    cause=cause, jump=True, branch_before=branch_label(cur_branch), branch_after=new.label,
+                    detail=f'{detail}; largest jump {math.degrees(step[worst]):+.1f} deg on '
+                           f'{robot.joint_names[worst]}',
+                    sigma_min=kin.closeness(prev).sigma_min))
+                cur_branch = new.branch
+        q[k] = qk
+        singular = rates(k, qk, twist, accel)
+        sig[k] = kin.closeness(qk).sigma_min
+        if singular is not None:
+            events.append(JumpEvent(
+                time_s=float(tk), index=k, q_before=q[max(k - 1, 0)].copy(), q_after=qk.copy(),
+                jump_rad=qk - q[max(k - 1, 0)], cause='singularity', jump=False,
+                branch_before=branch_label(cur_branch), branch_after=branch_label(cur_branch),
+                detail=f'Jacobian near singular (sigma_min {singular:.3g} < {min_singular_value:.3g}); '
+                       'joint rates damped at this sample', sigma_min=singular))
+        branches.append(branch_label(cur_branch))
+    return Trajectory(t, q, qd, qdd, robot.joint_names, branches, events, sig, solver.solver)
+
+
+def _diagnose(solver: IKSolver, pose, seeds, branch, prev, pred, tol, lower, upper, names, kin) -> tuple[str, str]:
+    """Why the branch did not continue: a joint limit, the branch vanishing, or a singularity."""
+    raw = [s for s in solver.solve(pose, within_limits=False, seeds=seeds, raise_if_empty=False)
+           if s.branch == branch]
+    if not raw:
+        return 'unreachable', f'branch {branch_label(branch)} has no solution here (edge of its workspace)'
+    cont = min((_wrap_near(s.q, prev) for s in raw), key=lambda x: float(np.max(np.abs(x - pred))))
+    if float(np.max(np.abs(cont - pred))) <= tol:
+        out = np.flatnonzero((cont < lower - 1e-9) | (cont > upper + 1e-9))
+        if out.size:
+            parts = [f'{names[j]} would need {math.degrees(cont[j]):.1f} deg '
+                     f'(limits {math.degrees(lower[j]):.1f} .. {math.degrees(upper[j]):.1f})' for j in out]
+            return 'joint_limit', 'joint limit: ' + ', '.join(parts)
+    c = kin.closeness(prev)
+    return 'singularity', (f'branch {branch_label(branch)} continues only by a step beyond {math.degrees(tol):.1f} '
+                           f'deg per sample: near a singularity (sigma_min {c.sigma_min:.3g}, '
+                           f'condition number {c.condition_number:.3g} before the jump)')
+
+
+def _as_pose(pose, name: str) -> np.ndarray:
+    arr = np.asarray(pose, dtype=float)
+    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
+        raise PlanningError(f'{name} must be a finite 4x4 transform, got shape {arr.shape}')
+    return arr
+
+
+def plan_seam(robot: RobotModel, start_xyz_m: Sequence[float], start_aot_deg: Sequence[float],
+              end_xyz_m: Sequence[float], end_aot_deg: Sequence[float], duration_s: float, dt_s: float,
+              q_start_deg: Sequence[float] | None = None, branch: str | None = None,
+              via: Sequence[tuple[Sequence[float], Sequence[float]]] = (), with_torques: bool = True,
+              wrench=None, **kw) -> Trajectory:
+    """plan_cartesian with the paper's inputs: positions (m), A, O, T and q_start in degrees.
+
+    `via` is a list of (xyz m, aot deg) pairs. Torques (N m) are filled unless
+    with_torques is False.
+    """
+    q0 = None if q_start_deg is None else np.radians(np.asarray(q_start_deg, dtype=float))
+    traj = plan_cartesian(robot, pose_from_xyz_aot_deg(start_xyz_m, start_aot_deg),
+                          pose_from_xyz_aot_deg(end_xyz_m, end_aot_deg), duration_s, dt_s,
+                          q_start=q0, branch=branch,
+                          via=[pose_from_xyz_aot_deg(p, a) for p, a in via], **kw)
+    return traj.with_torques(robot, wrench) if with_torques else traj
+
+
+def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', topic: str = 'joint_trajectory'):
+    """Write the trajectory as one trajectory_msgs/msg/JointTrajectory to a ROS 2 bag."""
+    from rv12l_dynamics.bagio import write_joint_trajectory_bag
+
+    return write_joint_trajectory_bag(traj.joint_names, traj.t_s, traj.q, traj.qd, traj.qdd, path,
+                                      storage=storage, topic=topic)
