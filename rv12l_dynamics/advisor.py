@@ -1,0 +1,148 @@
+"""Initial-configuration advisor: plan the seam from every IK branch and recommend one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.ik import IKSolver
+from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE
+from rv12l_dynamics.planning import DEFAULT_JUMP_TOL_RAD, plan_cartesian
+from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.model import RobotModel
+
+
+@dataclass
+class BranchReport:
+    """The seam planned from one initial configuration (arrays per joint, model order).
+
+    ok: no jump along the seam. speed_ok / torque_ok: peaks within the URDF's velocity
+    and effort limits. limit_margin_rad: closest approach to a joint limit (rad).
+    """
+
+    index: int
+    q0_rad: np.ndarray
+    branch: str
+    turns: tuple[int, ...]
+    jumps: list[dict]
+    singular_samples: int
+    limit_hits: list[dict]
+    limit_margin_rad: np.ndarray
+    min_sigma: float
+    min_sigma_time_s: float
+    peak_speed_rad_s: np.ndarray
+    peak_torque_nm: np.ndarray
+    peak_torque_rate_nm_s: np.ndarray
+    speed_ok: bool
+    torque_ok: bool
+    ok: bool
+
+    def as_dict(self) -> dict:
+        return {
+            'index': self.index, 'q0': self.q0_rad.tolist(), 'q0_deg': np.degrees(self.q0_rad).tolist(),
+            'branch': self.branch, 'turns': list(self.turns), 'ok': self.ok, 'jumps': self.jumps,
+            'singular_samples': self.singular_samples, 'limit_hits': self.limit_hits,
+            'limit_margin_rad': self.limit_margin_rad.tolist(), 'min_sigma': self.min_sigma,
+            'min_sigma_time_s': self.min_sigma_time_s, 'peak_speed_rad_s': self.peak_speed_rad_s.tolist(),
+            'peak_torque_nm': self.peak_torque_nm.tolist(),
+            'peak_torque_rate_nm_s': self.peak_torque_rate_nm_s.tolist(),
+            'speed_ok': self.speed_ok, 'torque_ok': self.torque_ok,
+        }
+
+
+@dataclass
+class Advice:
+    """Every branch's report, the ranking (best first) and the recommendation.
+
+    recommended: index into `branches` of the advised start, or None (see `reason`).
+    """
+
+    branches: list[BranchReport]
+    ranking: list[int]
+    recommended: int | None
+    reason: str
+    joint_names: tuple[str, ...] = field(default=())
+    solver: str = ''
+
+    def as_dict(self) -> dict:
+        return {'joint_names': list(self.joint_names), 'solver': self.solver,
+                'branches': [b.as_dict() for b in self.branches], 'ranking': self.ranking,
+                'recommended': self.recommended, 'reason': self.reason}
+
+    def to_json(self, **kw) -> str:
+        return json.dumps(self.as_dict(), **kw)
+
+
+def _score(b: BranchReport, limits) -> tuple:
+    speed_ratio = float(np.max(b.peak_speed_rad_s / limits.velocity_rad_s))
+    torque_ratio = float(np.max(b.peak_torque_nm / limits.effort_nm))
+    # Jumps first (the paper's failure), then hardware limits, then how gentle the seam is.
+    return (len(b.jumps), b.singular_samples, not b.speed_ok, not b.torque_ok,
+            -min(b.min_sigma, 1.0), max(speed_ratio, torque_ratio))
+
+
+def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: float,
+           via: Sequence = (), wrench=None, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
+           min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
+           limit_warn_rad: float = math.radians(1.0)) -> Advice:
+    """Plan the seam from every IK solution of the start pose (each branch and each whole
+    turn of joints 4 and 6) and rank them; poses are 4x4 (m) relative to the base.
+
+    Raises what plan_cartesian raises for the path itself (bad duration, unreachable path).
+    """
+    solver = IKSolver(robot)
+    dyn = InverseDynamics(robot)
+    lim = robot.limits
+    sols = solver.solve(np.asarray(start_pose, dtype=float))
+    reports = []
+    for i, sol in enumerate(sols):
+        traj = plan_cartesian(robot, start_pose, end_pose, duration_s, dt_s, q_start=sol.q, via=via,
+                              solver=solver, jump_tol_rad=jump_tol_rad, min_singular_value=min_singular_value)
+        tau = dyn.torque_batch(traj.q, traj.qd, traj.qdd, wrench)
+        dt = np.diff(traj.t_s)[:, None]
+        rate = np.abs(np.diff(tau, axis=0) / dt).max(axis=0) if len(dt) else np.zeros(robot.nq)
+        margin = np.minimum(traj.q - lim.lower_rad, lim.upper_rad - traj.q)
+        hits = [e.as_dict() for e in traj.events if e.cause == 'joint_limit']
+        for j in np.flatnonzero(margin.min(axis=0) < limit_warn_rad):
+            k = int(np.argmin(margin[:, j]))
+            hits.append({'joint': robot.joint_names[j], 'time_s': float(traj.t_s[k]),
+                         'margin_rad': float(margin[k, j])})
+        peak_speed = np.abs(traj.qd).max(axis=0)
+        peak_tau = np.abs(tau).max(axis=0)
+        k_sig = int(np.argmin(traj.sigma_min))
+        jumps = [e.as_dict() for e in traj.jumps]
+        reports.append(BranchReport(
+            index=i, q0_rad=sol.q.copy(), branch=sol.label, turns=sol.turns, jumps=jumps,
+            singular_samples=sum(1 for e in traj.events if not e.jump), limit_hits=hits,
+            limit_margin_rad=margin.min(axis=0), min_sigma=float(traj.sigma_min[k_sig]),
+            min_sigma_time_s=float(traj.t_s[k_sig]), peak_speed_rad_s=peak_speed, peak_torque_nm=peak_tau,
+            peak_torque_rate_nm_s=rate, speed_ok=bool(np.all(peak_speed <= lim.velocity_rad_s)),
+            torque_ok=bool(np.all(peak_tau <= lim.effort_nm)), ok=not jumps))
+    ranking = sorted(range(len(reports)), key=lambda i: _score(reports[i], lim))
+    good = [i for i in ranking if reports[i].ok]
+    if good:
+        best = reports[good[0]]
+        reason = (f'branch {best.branch} (start {np.round(np.degrees(best.q0_rad), 2).tolist()} deg) '
+                  f'follows the seam without a jump; {len(good)} of {len(reports)} starts do')
+        rec = good[0]
+    else:
+        causes = sorted({j['cause'] for r in reports for j in r.jumps})
+        rec, reason = None, f'every start configuration jumps along this seam (causes: {", ".join(causes)})'
+    return Advice(reports, ranking, rec, reason, robot.joint_names, solver.solver)
+
+
+def advise_seam(robot: RobotModel, start_xyz_m: Sequence[float], start_aot_deg: Sequence[float],
+                end_xyz_m: Sequence[float], end_aot_deg: Sequence[float], duration_s: float, dt_s: float,
+                **kw) -> Advice:
+    """advise() with the paper's inputs: positions (m) and A, O, T (deg)."""
+    return advise(robot, pose_from_xyz_aot_deg(start_xyz_m, start_aot_deg),
+                  pose_from_xyz_aot_deg(end_xyz_m, end_aot_deg), duration_s, dt_s, **kw)
