@@ -329,7 +329,9 @@ class _WristGeometry:
     v4: int
     v6: int
     centre_in_j5: np.ndarray
+    centre_is_origin: bool
     arm_length_m: float
+    axis1: tuple[tuple[float, float, float], tuple[float, float, float]]
 
     @classmethod
     def of(cls, robot: RobotModel) -> _WristGeometry | None:
@@ -363,7 +365,9 @@ class _WristGeometry:
                 return None  # the wrist axes do not meet
         m5 = data.oMi[5]
         centre_j5 = m5.rotation.T @ (centre - m5.translation)
-        return cls(j1=1, j2=2, j3=3, j5=5, v1=0, v4=3, v6=5, centre_in_j5=centre_j5, arm_length_m=arm)
+        return cls(j1=1, j2=2, j3=3, j5=5, v1=0, v4=3, v6=5, centre_in_j5=centre_j5,
+                   centre_is_origin=bool(np.linalg.norm(centre_j5) < 1e-12), arm_length_m=arm,
+                   axis1=(tuple(origins[0].tolist()), tuple(axes[0].tolist())))
 
 
 def _reach_m(robot: RobotModel) -> float:
@@ -424,6 +428,8 @@ class JumpDetector:
         self._lower = robot.limits.lower_rad.copy()
         self._upper = robot.limits.upper_rad.copy()
         self._vlim = robot.limits.velocity_rad_s.copy()
+        self._mid = 0.5 * (self._lower + self._upper)
+        self._half_range = 0.5 * (self._upper - self._lower)
         self.history: deque[JumpEvent] = deque(maxlen=history)
         n = self._n
         # Scratch buffers, reused by every update() so that a cycle allocates (almost) nothing.
@@ -574,7 +580,7 @@ class JumpDetector:
             raise InputError(f'{name} must have {self._n} values (one per joint {", ".join(self.joint_names)}), '
                              f'got shape {arr.shape}')
         np.isfinite(arr, out=self._fin)
-        if self._fin.all():
+        if np.count_nonzero(self._fin) == self._n:
             if self._bad_input.get(name):
                 self._bad_input[name] = False
             return arr
@@ -605,7 +611,8 @@ class JumpDetector:
             np.multiply(self._pos_rel, dt, out=thr)
             np.minimum(thr, self._pos_abs, out=thr)
             np.greater(absd, thr, out=self._mask)
-            if self._mask.any():
+            # count_nonzero: a quarter of the cost of ndarray.any() on six booleans.
+            if np.count_nonzero(self._mask):
                 for i in np.flatnonzero(self._mask).tolist():
                     step, th = float(dq[i]), float(thr[i])
                     turns = round(step / TWO_PI)
@@ -686,21 +693,20 @@ class JumpDetector:
 
     def _check_limits(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
         """Joint-limit violation (ERROR) and proximity (WARN), each reported when it starts."""
-        excess, tmp = self._buf_a, self._buf_b
-        # excess > 0: past a limit by that much; excess > -margin: within the margin.
-        np.subtract(q, self._upper, out=excess)
-        np.subtract(self._lower, q, out=tmp)
-        np.maximum(excess, tmp, out=excess)
-        np.negative(excess, out=tmp)  # distance inside the nearest limit
+        tmp = self._buf_b
+        # Distance inside the nearest limit, half range - |q - mid range|: negative past a limit.
+        np.subtract(q, self._mid, out=tmp)
+        np.abs(tmp, out=tmp)
+        np.subtract(self._half_range, tmp, out=tmp)
         viol = self._active[JumpKind.JOINT_LIMIT]
         prox = self._active[JumpKind.LIMIT_PROXIMITY]
         np.less(tmp, self._margin, out=self._mask)
-        if not (self._mask.any() or prox.any()):
+        if not (np.count_nonzero(self._mask) or np.count_nonzero(prox)):
             return
         for i in range(self._n):
             inside = float(tmp[i])
             name = self.joint_names[i]
-            side = 'upper' if q[i] > 0.5 * (self._lower[i] + self._upper[i]) else 'lower'
+            side = 'upper' if q[i] > self._mid[i] else 'lower'
             limit = self._upper[i] if side == 'upper' else self._lower[i]
             if not prox[i] and inside < self._margin[i]:
                 prox[i] = True
@@ -727,7 +733,7 @@ class JumpDetector:
         """A lasting condition per joint: report when |value| passes `limit`, clear below `clear`."""
         active = self._active[kind]
         np.greater(mag, limit, out=self._mask)
-        if not (self._mask.any() or active.any()):
+        if not (np.count_nonzero(self._mask) or np.count_nonzero(active)):
             return
         for i in range(self._n):
             v = float(mag[i])
@@ -752,7 +758,7 @@ class JumpDetector:
         np.abs(dtau, out=absd)
         np.greater(absd, self._step, out=self._mask)
         stepped: set[int] | None = None
-        if self._mask.any():
+        if np.count_nonzero(self._mask):
             stepped = set()
             for i in np.flatnonzero(self._mask).tolist():
                 name = self.joint_names[i]
@@ -784,17 +790,20 @@ class JumpDetector:
         measures['jacobian_inv_cond'] = inv_cond
         th = self.thresholds
         geo = self._geometry
-        checks: list[tuple[str, float, float, float, str | None, str]] = []
         if geo is not None:
-            jw = data.J
-            a1x, a1y, a1z = jw[3:, geo.v1].tolist()
+            jw = data.J  # world-frame joint Jacobian: angular rows are the joint axes
+            oMi = data.oMi
+            # Axis 1 does not move with q: its point and direction were taken once.
+            (p1x, p1y, p1z), (a1x, a1y, a1z) = geo.axis1
             a4x, a4y, a4z = jw[3:, geo.v4].tolist()
             a6x, a6y, a6z = jw[3:, geo.v6].tolist()
-            m5 = data.oMi[geo.j5]
-            wx, wy, wz = (m5.rotation @ geo.centre_in_j5 + m5.translation).tolist()
-            p1x, p1y, p1z = data.oMi[geo.j1].translation.tolist()
-            p2x, p2y, p2z = data.oMi[geo.j2].translation.tolist()
-            p3x, p3y, p3z = data.oMi[geo.j3].translation.tolist()
+            m5 = oMi[geo.j5]
+            if geo.centre_is_origin:
+                wx, wy, wz = m5.translation.tolist()
+            else:
+                wx, wy, wz = (m5.rotation @ geo.centre_in_j5 + m5.translation).tolist()
+            p2x, p2y, p2z = oMi[geo.j2].translation.tolist()
+            p3x, p3y, p3z = oMi[geo.j3].translation.tolist()
             # Wrist: angle between axes 4 and 6, folded to [0, pi/2] (parallel or antiparallel).
             cx, cy, cz = a4y * a6z - a4z * a6y, a4z * a6x - a4x * a6z, a4x * a6y - a4y * a6x
             wrist = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), abs(a4x * a6x + a4y * a6y + a4z * a6z))
@@ -814,33 +823,46 @@ class JumpDetector:
             measures['wrist_rad'] = wrist
             measures['elbow_rad'] = elbow
             measures['shoulder_m'] = shoulder
-            names = self.joint_names
-            checks.append(('wrist', wrist, th.wrist_enter_rad, th.wrist_leave_rad, names[4],
-                           f'wrist singularity: axes of {names[3]} and {names[5]} are {math.degrees(wrist):.2f} deg '
-                           f'from parallel (enter below {math.degrees(th.wrist_enter_rad):.2f} deg)'))
-            checks.append(('elbow', elbow, th.elbow_enter_rad, th.elbow_leave_rad, names[2],
-                           f'elbow singularity: arm stretched or folded, the wrist centre {math.degrees(elbow):.2f} '
-                           f'deg off the line of {names[1]}-{names[2]} (enter below '
-                           f'{math.degrees(th.elbow_enter_rad):.2f} deg)'))
-            checks.append(('shoulder', shoulder, th.shoulder_enter_m, th.shoulder_leave_m, names[0],
-                           f'shoulder singularity: the wrist centre is {shoulder:.4f} m from the axis of {names[0]} '
-                           f'(enter below {th.shoulder_enter_m:.4f} m)'))
-        checks.append(('jacobian', inv_cond, th.jacobian_enter, th.jacobian_leave, None,
-                       f'near a singularity: inverse condition number of the scaled tool Jacobian {inv_cond:.4g} '
-                       f'(enter below {th.jacobian_enter:g})'))
+            self._hysteresis(t, index, 'wrist', wrist, th.wrist_enter_rad, th.wrist_leave_rad, inv_cond, events)
+            self._hysteresis(t, index, 'elbow', elbow, th.elbow_enter_rad, th.elbow_leave_rad, inv_cond, events)
+            self._hysteresis(t, index, 'shoulder', shoulder, th.shoulder_enter_m, th.shoulder_leave_m, inv_cond,
+                             events)
+        self._hysteresis(t, index, 'jacobian', inv_cond, th.jacobian_enter, th.jacobian_leave, inv_cond, events)
+
+    def _hysteresis(self, t: float, index: int, name: str, value: float, enter: float, leave: float,
+                    inv_cond: float, events: list[JumpEvent]) -> None:
         active = self._sing_active
-        for name, value, enter, leave, joint, cause in checks:
-            if not active[name] and value < enter:
-                active[name] = True
-                # With the geometric checks available, the Jacobian measure only adds detail.
-                if name == 'jacobian' and geo is not None:
-                    continue
-                unit = 'rad' if name in ('wrist', 'elbow') else ('m' if name == 'shoulder' else '1')
-                events.append(JumpEvent(t, index, joint, JumpKind.SINGULARITY,
-                                        f'{cause}; Jacobian inverse condition number {inv_cond:.4g}',
-                                        value, enter, unit, Severity.WARN))
-            elif active[name] and value > leave:
+        if active[name]:
+            if value > leave:
                 active[name] = False
+            return
+        if value >= enter:
+            return
+        active[name] = True
+        if name == 'jacobian' and self._geometry is not None:
+            return  # with the geometric checks available, the Jacobian measure only adds detail
+        names, th = self.joint_names, self.thresholds
+        if name == 'wrist':
+            joint, unit = names[4], 'rad'
+            cause = (f'wrist singularity: axes of {names[3]} and {names[5]} are {math.degrees(value):.2f} deg '
+                     f'from parallel (enter below {math.degrees(enter):.2f} deg, leave above '
+                     f'{math.degrees(leave):.2f} deg)')
+        elif name == 'elbow':
+            joint, unit = names[2], 'rad'
+            cause = (f'elbow singularity: arm stretched or folded, the wrist centre {math.degrees(value):.2f} deg '
+                     f'off the line of {names[1]}-{names[2]} (enter below {math.degrees(enter):.2f} deg, '
+                     f'leave above {math.degrees(leave):.2f} deg)')
+        elif name == 'shoulder':
+            joint, unit = names[0], 'm'
+            cause = (f'shoulder singularity: the wrist centre is {value:.4f} m from the axis of {names[0]} '
+                     f'(enter below {enter:.4f} m, leave above {leave:.4f} m)')
+        else:
+            joint, unit = None, '1'
+            cause = (f'near a singularity: inverse condition number of the scaled tool Jacobian {value:.4g} '
+                     f'(enter below {th.jacobian_enter:g}, leave above {th.jacobian_leave:g})')
+        events.append(JumpEvent(t, index, joint, JumpKind.SINGULARITY,
+                                f'{cause}; Jacobian inverse condition number {inv_cond:.4g}',
+                                value, enter, unit, Severity.WARN))
 
 
 def detect_all(robot: RobotModel, t: Sequence[float] | np.ndarray, q: Sequence | np.ndarray,
