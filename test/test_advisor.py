@@ -1,0 +1,82 @@
+"""The initial-configuration advisor on the paper's example 3.3.2."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.advisor import advise_seam
+from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.planning import PlanningError
+
+START = ((0.5, 0.4, 1.7), (30, 50, 60))
+END = ((0.3, -0.7, 1.9), (20, -30, 50))
+PAPER_Q1_DEG = (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48)
+PAPER_Q2_DEG = (49.977, 67.675, 70.594, 94.864, 71.475, 32.93)
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def advice(robot):
+    return advise_seam(robot, *START, *END, 5.0, 0.01)
+
+
+def _find(advice, q_deg):
+    return min(advice.branches, key=lambda b: np.max(np.abs(np.degrees(b.q0_rad) - q_deg)))
+
+
+def test_every_start_is_evaluated(advice):
+    assert len(advice.branches) == 16  # 8 branches x 2 turns of joint 6
+    assert len({b.branch for b in advice.branches}) == 8
+
+
+def test_paper_vectors(advice):
+    bad, good = _find(advice, PAPER_Q1_DEG), _find(advice, PAPER_Q2_DEG)
+    assert not bad.ok and bad.jumps[0]['cause'] == 'joint_limit'
+    assert bad.jumps[0]['time_s'] == pytest.approx(2.35)
+    assert good.ok and good.jumps == []
+
+
+def test_back_shoulder_always_jumps_front_down_never(advice):
+    for b in advice.branches:
+        if b.branch.startswith('back/'):
+            assert not b.ok
+        if b.branch.startswith('front/down/'):
+            assert b.ok
+
+
+def test_recommendation(advice):
+    rec = advice.branches[advice.recommended]
+    assert rec.ok and rec.speed_ok and rec.torque_ok
+    assert advice.ranking[0] == advice.recommended
+    assert rec.branch.startswith('front/')
+
+
+def test_json(advice):
+    d = json.loads(advice.to_json())
+    assert {'branches', 'recommended'} <= set(d)
+    b = d['branches'][0]
+    assert {'q0', 'jumps', 'ok', 'peak_speed_rad_s', 'peak_torque_nm', 'peak_torque_rate_nm_s',
+            'min_sigma', 'limit_hits'} <= set(b)
+    assert isinstance(d['recommended'], int)
+
+
+def test_none_when_every_branch_jumps(robot):
+    # The wrist centre passes 2 cm from the joint 1 axis: joint 1 must turn ~180 deg in an
+    # instant on every branch (shoulder singularity).
+    a = advise_seam(robot, (0.5, 0.02, 1.5), (0, 0, 0), (-0.5, 0.02, 1.5), (0, 0, 0), 2.0, 0.02)
+    assert a.recommended is None
+    assert 'every start' in a.reason and 'singularity' in a.reason
+    assert all(any(j['cause'] == 'singularity' for j in b.jumps) for b in a.branches)
+    assert json.loads(a.to_json())['recommended'] is None
+
+
+def test_bad_duration(robot):
+    with pytest.raises(PlanningError):
+        advise_seam(robot, *START, *END, 0.0, 0.01)

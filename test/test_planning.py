@@ -1,0 +1,180 @@
+"""Seam planning: joint and Cartesian motions, jump recording, the paper's example 3.3.2."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.ik import UnreachableError
+from rv12l_dynamics.kinematics import Kinematics
+from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.planning import (PlanningError, StartConfigurationError, plan_cartesian, plan_joint,
+                                     plan_seam, write_bag)
+from rv12l_dynamics.rotations import log_so3, pose_from_xyz_aot_deg
+
+START = ((0.5, 0.4, 1.7), (30, 50, 60))
+END = ((0.3, -0.7, 1.9), (20, -30, 50))
+PAPER_Q1_DEG = (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48)
+PAPER_Q2_DEG = (49.977, 67.675, 70.594, 94.864, 71.475, 32.93)
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def seam_smooth(robot):
+    return plan_seam(robot, *START, *END, 5.0, 0.01, q_start_deg=PAPER_Q2_DEG)
+
+
+@pytest.fixture(scope='module')
+def seam_jump(robot):
+    return plan_seam(robot, *START, *END, 5.0, 0.01, q_start_deg=PAPER_Q1_DEG)
+
+
+def test_paper_second_vector_is_smooth(seam_smooth):
+    tr = seam_smooth
+    assert tr.solver == 'opw'
+    assert tr.q.shape == (501, 6) and tr.t_s[-1] == 5.0
+    assert tr.events == []
+    assert set(tr.branches) == {'front/down/noflip'}
+    assert np.max(np.abs(np.diff(tr.q, axis=0))) < math.radians(1.0)
+
+
+def test_paper_first_vector_jumps_at_joint_1_limit(seam_jump):
+    """In this model the (-130.02, ...) start runs joint 1 into its -179.5 deg limit at
+    t = 2.35 s; the path has to switch from the back to the front shoulder branch."""
+    tr = seam_jump
+    assert tr.branches[0] == 'back/up/flip'
+    assert len(tr.jumps) == 1
+    ev = tr.jumps[0]
+    assert ev.cause == 'joint_limit' and 'joint_1' in ev.detail
+    assert ev.time_s == pytest.approx(2.35)
+    assert ev.branch_before == 'back/up/flip' and ev.branch_after == 'front/down/flip'
+    assert math.degrees(ev.jump_rad[0]) == pytest.approx(179.4, abs=0.3)
+    assert np.all(np.abs(np.degrees(ev.jump_rad[[1, 3, 4, 5]])) > 15)
+    # Never smoothed away: the jump is in q itself.
+    assert np.allclose(tr.q[ev.index] - tr.q[ev.index - 1], ev.jump_rad)
+    # Before the jump it is on the back branch and joint 1 is close to its lower limit.
+    assert math.degrees(tr.q[ev.index - 1, 0]) < -179.0
+
+
+def _fd_check(tr, skip=()):
+    dt = np.diff(tr.t_s)
+    bad = set()
+    for k in skip:
+        bad.update({k - 1, k, k + 1})
+    mid = np.array([k for k in range(1, len(tr.t_s) - 1) if k not in bad])
+    qd_fd = (tr.q[mid + 1] - tr.q[mid - 1]) / (dt[mid] + dt[mid - 1])[:, None]
+    qdd_fd = (tr.q[mid + 1] - 2 * tr.q[mid] + tr.q[mid - 1]) / (dt[mid] ** 2)[:, None]
+    assert np.max(np.abs(qd_fd - tr.qd[mid])) < 2e-3
+    assert np.max(np.abs(qdd_fd - tr.qdd[mid])) < 2e-2
+
+
+def test_cartesian_rates_match_finite_differences(seam_smooth, seam_jump):
+    _fd_check(seam_smooth)
+    _fd_check(seam_jump, skip=[e.index for e in seam_jump.events])
+
+
+def test_cartesian_path_is_straight_and_slerped(robot, seam_smooth):
+    kin = Kinematics(robot)
+    p0, p1 = np.array(START[0]), np.array(END[0])
+    r0 = pose_from_xyz_aot_deg(*START)[:3, :3]
+    r1 = pose_from_xyz_aot_deg(*END)[:3, :3]
+    w = log_so3(r0.T @ r1)
+    for k in (0, 100, 250, 400, 500):
+        p, r = kin.fk_pr(seam_smooth.q[k])
+        s = float(np.dot(p - p0, p1 - p0) / np.dot(p1 - p0, p1 - p0))
+        assert np.allclose(p, p0 + s * (p1 - p0), atol=1e-9)
+        assert np.allclose(log_so3(r0.T @ r), s * w, atol=1e-7)
+    assert np.allclose(seam_smooth.qd[[0, -1]], 0, atol=1e-12)
+
+
+def test_torques_along_the_seam(seam_smooth):
+    assert seam_smooth.tau.shape == (501, 6) and np.all(np.isfinite(seam_smooth.tau))
+
+
+def test_joint_motion(robot):
+    q0, q1 = np.zeros(6) + 0.1, np.array([0.5, 0.3, -0.2, 1.0, 0.4, -1.0])
+    tr = plan_joint(robot, q0, q1, 2.0, 0.01, via=[np.array([0.3, 0.2, 0.1, 0.5, 0.2, 0.0])])
+    assert np.allclose(tr.q[0], q0) and np.allclose(tr.q[-1], q1)
+    assert np.allclose(tr.q[100], [0.3, 0.2, 0.1, 0.5, 0.2, 0.0])
+    _fd_check(tr, skip=[100])  # the jerk is discontinuous at a via knot
+
+
+def test_via_poses(robot):
+    via = [pose_from_xyz_aot_deg((0.6, 0.0, 1.6), (25, 20, 55))]
+    tr = plan_cartesian(robot, pose_from_xyz_aot_deg(*START), pose_from_xyz_aot_deg(*END), 4.0, 0.01,
+                        q_start=np.radians(PAPER_Q2_DEG), via=via)
+    kin = Kinematics(robot)
+    assert np.allclose(kin.fk(tr.q[200]), via[0], atol=1e-9)
+    assert np.allclose(tr.qd[200], 0, atol=1e-9)
+    _fd_check(tr, skip=[e.index for e in tr.events])
+
+
+@pytest.mark.parametrize(('duration', 'dt'), [(0.0, 0.01), (-1.0, 0.01), (5.0, 0.0), (5.0, -0.1),
+                                               (1.0, 2.0), (float('nan'), 0.1)])
+def test_bad_times(robot, duration, dt):
+    with pytest.raises(PlanningError) as info:
+        plan_seam(robot, *START, *END, duration, dt)
+    assert isinstance(info.value, Rv12lError)
+
+
+def test_start_not_a_solution(robot):
+    with pytest.raises(StartConfigurationError, match='not a solution of the start pose'):
+        plan_seam(robot, *START, *END, 5.0, 0.01, q_start_deg=(0, 10, 20, 30, 40, 50))
+
+
+def test_unreachable_end(robot):
+    with pytest.raises(UnreachableError, match='leaves the workspace'):
+        plan_seam(robot, *START, (2.5, 0, 1.0), (0, 0, 0), 2.0, 0.02, q_start_deg=PAPER_Q2_DEG,
+                  with_torques=False)
+
+
+def test_unreachable_start(robot):
+    with pytest.raises(UnreachableError):
+        plan_seam(robot, (3, 0, 1), (0, 0, 0), *END, 2.0, 0.02)
+
+
+def test_bag_round_trip(tmp_path, seam_smooth):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = write_bag(seam_smooth, tmp_path / 'seam')
+    assert out.is_dir() and not list(tmp_path.glob('.seam.partial-*'))
+    with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        (conn, _, raw), = list(reader.messages())
+        msg = reader.deserialize(raw, conn.msgtype)
+    assert conn.topic == 'joint_trajectory' and conn.msgtype == 'trajectory_msgs/msg/JointTrajectory'
+    assert list(msg.joint_names) == list(seam_smooth.joint_names)
+    assert len(msg.points) == 501
+    last = msg.points[-1]
+    assert (last.time_from_start.sec, last.time_from_start.nanosec) == (5, 0)
+    assert np.allclose(msg.points[250].positions, seam_smooth.q[250])
+    assert np.allclose(msg.points[250].velocities, seam_smooth.qd[250])
+    assert np.allclose(msg.points[250].accelerations, seam_smooth.qdd[250])
+
+
+def test_bag_failure_leaves_nothing(tmp_path, seam_smooth, monkeypatch):
+    from rv12l_dynamics import bagio
+
+    def boom(*a, **k):
+        raise OSError('disk full')
+
+    import rosbags.rosbag2
+    monkeypatch.setattr(rosbags.rosbag2.Writer, 'write', boom)
+    with pytest.raises(bagio.BagError, match='disk full'):
+        write_bag(seam_smooth, tmp_path / 'seam')
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bag_refuses_existing_path(tmp_path, seam_smooth):
+    from rv12l_dynamics.bagio import BagError
+
+    (tmp_path / 'seam').mkdir()
+    with pytest.raises(BagError, match='already exists'):
+        write_bag(seam_smooth, tmp_path / 'seam')
