@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.kinematics import Kinematics
 from rv12l_dynamics.rotations import log_so3, rot_y, rot_z
 
@@ -436,8 +436,6 @@ class IKSolver:
 
 
 def _pose(pose) -> np.ndarray:
-    from rv12l_dynamics.errors import InputError
-
     arr = np.asarray(pose, dtype=float)
     if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
         raise InputError(f'pose must be a finite 4x4 homogeneous transform, got shape {arr.shape}')
