@@ -136,19 +136,18 @@ class RobotModel:
                 known = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
                 raise ModelError(f'{role} link {link!r} is not in the URDF (links: {", ".join(known)})')
 
-        def ancestors(frame_name: str) -> list[int]:
-            jid = full.frames[full.getFrameId(frame_name)].parentJoint
-            chain = []
-            while jid > 0:
-                chain.append(jid)
-                jid = full.parents[jid]
-            return chain
-
-        base_path = ancestors(base_link)
-        tool_path = ancestors(tool_link)
-        if tool_path[len(tool_path) - len(base_path):] != base_path:
-            raise ModelError(f'tool link {tool_link!r} is not below base link {base_link!r} in the URDF')
-        chain = set(tool_path[:len(tool_path) - len(base_path)])
+        # Walk the link tree (frames, so fixed joints count) from the tool up to the base:
+        # the base must be an ancestor of the tool, not merely share a moving parent.
+        base_id = full.getFrameId(base_link)
+        fid, chain_joints = full.getFrameId(tool_link), []
+        while fid != base_id:
+            frame = full.frames[fid]
+            if frame.type == pin.FrameType.JOINT:
+                chain_joints.append(frame.parentJoint)
+            if fid == 0:
+                raise ModelError(f'tool link {tool_link!r} is not below base link {base_link!r} in the URDF')
+            fid = frame.parentFrame
+        chain = set(chain_joints)
         if not chain:
             raise ModelError(f'no moving joint between {base_link!r} and {tool_link!r}')
         locked = [jid for jid in range(1, full.njoints) if jid not in chain]

@@ -93,3 +93,13 @@ def test_bad_payload_is_an_input_error():
         Payload(mass_kg=-1)
     with pytest.raises(InputError, match='positive semi-definite'):
         Payload(inertia_kgm2=(-1.0, 1.0, 1.0))
+
+
+def test_base_must_be_an_ancestor_of_the_tool_in_the_link_tree():
+    """A link beside the arm (a positioner's base) is no base for it, even off one parent."""
+    from pathlib import Path
+
+    urdf = Path(__file__).parent / 'data' / 'ur5e_like.urdf'
+    assert len(RobotModel(urdf).joint_names) == 6
+    with pytest.raises(ModelError, match="not below base link 'positioner_base'"):
+        RobotModel(urdf, base_link='positioner_base')
