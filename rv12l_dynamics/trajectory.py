@@ -1,0 +1,530 @@
+"""Joint trajectories sampled the way ros2_controllers' joint_trajectory_controller does, without ROS."""
+
+from __future__ import annotations
+
+from bisect import bisect_left, bisect_right
+from dataclasses import dataclass
+from enum import IntEnum
+import math
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+
+from rv12l_dynamics.errors import InputError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+DEFAULT_MAX_POINTS = 100_000
+"""Largest number of points a trajectory may have; set() precomputes 6 x n floats per point
+and takes about 1.5 ms per 1000 points, so a huge one would stall the thread calling it."""
+
+
+class TrajectoryError(InputError):
+    """A joint trajectory that cannot be executed, or a sample time that is not a number."""
+
+
+@dataclass(frozen=True)
+class JointTrajectoryData:
+    """A trajectory_msgs/JointTrajectory as plain numbers, built by the ROS node.
+
+    Attributes:
+        joint_names: Names of the trajectory's columns, in any order.
+        start_time_s: header.stamp, s; 0.0 means "when received" (the `now_s` given to set()).
+        time_from_start_s: (P,) each point's time_from_start, s, strictly increasing, >= 0.
+        positions: (P, n) rad, or one sequence per point as the message holds them.
+        velocities: (P, n) rad/s, per-point sequences, or None / empty when not given.
+        accelerations: (P, n) rad/s^2, per-point sequences, or None / empty when not given.
+    """
+
+    joint_names: tuple[str, ...]
+    start_time_s: float
+    time_from_start_s: np.ndarray
+    positions: np.ndarray | Sequence[Sequence[float]]
+    velocities: np.ndarray | Sequence[Sequence[float]] | None = None
+    accelerations: np.ndarray | Sequence[Sequence[float]] | None = None
+
+
+class Phase(IntEnum):
+    """Where a sample time lies relative to the trajectory.
+
+    BEFORE_START: before the trajectory became active; the state given to set() is held
+      (position, zero velocity and acceleration), as JTC holds position.
+    ACTIVE: on the way to a point (the approach from the start state, or between points).
+    FINISHED: at or after the last point; its position is held with zero velocity.
+    """
+
+    BEFORE_START = 0
+    ACTIVE = 1
+    FINISHED = 2
+
+
+class TrajectorySample(NamedTuple):
+    """One sample, in model joint order.
+
+    The three arrays are the sampler's own buffers, overwritten by the next sample():
+    copy them to keep them.
+
+    Attributes:
+        q_rad, qd_rad_s, qdd_rad_s2: Position rad, velocity rad/s, acceleration rad/s^2.
+        phase: See Phase.
+        segment: Index of the trajectory point being approached (JTC's end_segment_itr):
+            0 before the first point (the approach from the start state), i between points
+            i-1 and i, P (the number of points) when finished.
+        generation: Which set() call the sample comes from (1 for the first); while a
+            replaced trajectory still runs before its successor's start time, its own number.
+    """
+
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+    phase: Phase
+    segment: int
+    generation: int
+
+
+def _per_point(field: str, value, n_points: int, n_joints: int) -> np.ndarray | None:
+    """A (P, n) float array from an array or per-point sequences; None when no point has any."""
+    if value is None:
+        return None
+    if isinstance(value, np.ndarray) and value.size == 0:
+        return None
+    rows = list(value) if not isinstance(value, np.ndarray) or value.ndim != 2 else None
+    if rows is not None:
+        if len(rows) == 0:
+            return None
+        lengths = [len(r) for r in rows]
+        given = [i for i, m in enumerate(lengths) if m > 0]
+        if not given:
+            return None
+        if len(rows) != n_points:
+            raise TrajectoryError(f'{field} has {len(rows)} points but time_from_start has {n_points}')
+        if len(given) != n_points:
+            empty = [i for i, m in enumerate(lengths) if m == 0]
+            raise TrajectoryError(
+                f'{field} are given on some points and not on points {_few(empty)}: every point '
+                'must have the same fields')
+        wrong = [i for i, m in enumerate(lengths) if m != n_joints]
+        if wrong:
+            raise TrajectoryError(
+                f'{field} must have {n_joints} values per point (one per joint name), point '
+                f'{wrong[0]} has {lengths[wrong[0]]}')
+        try:
+            arr = np.array(rows, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise TrajectoryError(f'{field} are not numbers: {err}') from err
+    else:
+        arr = np.asarray(value, dtype=float)
+    if arr.shape != (n_points, n_joints):
+        raise TrajectoryError(
+            f'{field} must have shape ({n_points}, {n_joints}) (points x joint names), got {arr.shape}')
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        point, col = np.argwhere(bad)[0]
+        raise TrajectoryError(f'{field} is not finite at point {point}, column {col}')
+    return arr
+
+
+def _few(indices: Sequence[int], limit: int = 5) -> str:
+    shown = ', '.join(str(i) for i in indices[:limit])
+    return shown + (f' and {len(indices) - limit} more' if len(indices) > limit else '')
+
+
+def validate(traj: JointTrajectoryData, joint_names: Sequence[str], now_s: float, *,
+             max_points: int = DEFAULT_MAX_POINTS) -> JointTrajectoryData:
+    """Check a trajectory as JTC does before accepting it; return it in model joint order.
+
+    Args:
+        traj: The received trajectory.
+        joint_names: The model's joints, in model order. The trajectory must name each once,
+            and no other (JTC's allow_partial_joints_goal is not supported).
+        now_s: Time of reception, s, on the clock of the header stamps.
+        max_points: Cap on the number of points, so that a huge message is refused before
+            set() spends time and memory on it.
+
+    Returns:
+        The trajectory with columns in `joint_names` order, float arrays, velocities and
+        accelerations None when absent, and start_time_s resolved (0.0 replaced by now_s).
+
+    Raises:
+        TrajectoryError: a sentence naming the first problem found.
+    """
+    model_names = tuple(joint_names)
+    try:
+        finite_now = math.isfinite(now_s)
+    except TypeError:
+        finite_now = False
+    if not finite_now:
+        raise TrajectoryError(f'now_s must be a finite time in s, got {now_s!r}')
+    names = tuple(traj.joint_names)
+    seen: set[str] = set()
+    duplicated = [n for n in names if n in seen or seen.add(n)]
+    if duplicated:
+        raise TrajectoryError(f'joint names appear twice in the trajectory: {", ".join(duplicated)}')
+    unknown = [n for n in names if n not in model_names]
+    if unknown:
+        raise TrajectoryError(f'the trajectory names joints the model does not have: {", ".join(unknown)} '
+                              f'(model joints: {", ".join(model_names)})')
+    missing = [n for n in model_names if n not in seen]
+    if missing:
+        raise TrajectoryError(f'the trajectory lacks model joints {", ".join(missing)}; partial '
+                              'joint sets are not supported')
+
+    tfs = np.asarray(traj.time_from_start_s, dtype=float)
+    if tfs.ndim != 1:
+        raise TrajectoryError(f'time_from_start_s must be one time per point, got shape {tfs.shape}')
+    n_points = tfs.shape[0]
+    if n_points == 0:
+        raise TrajectoryError('the trajectory has no points')
+    if n_points > max_points:
+        raise TrajectoryError(f'the trajectory has {n_points} points, more than the limit of {max_points}')
+    if not np.all(np.isfinite(tfs)):
+        i = int(np.flatnonzero(~np.isfinite(tfs))[0])
+        raise TrajectoryError(f'time_from_start is not finite at point {i}')
+    if tfs[0] < 0.0:
+        raise TrajectoryError(f'time_from_start is negative at point 0 ({tfs[0]} s)')
+    steps = np.diff(tfs)
+    if np.any(steps <= 0.0):
+        i = int(np.flatnonzero(steps <= 0.0)[0]) + 1
+        raise TrajectoryError(
+            f'time_from_start is not strictly increasing at point {i} ({tfs[i - 1]} s then {tfs[i]} s)')
+    start = float(traj.start_time_s)
+    if not math.isfinite(start) or start < 0.0:
+        raise TrajectoryError(f'start_time_s must be a finite time >= 0 s (0 means now), got {start}')
+
+    n = len(names)
+    positions = _per_point('positions', traj.positions, n_points, n)
+    if positions is None:
+        raise TrajectoryError('the trajectory has no positions: trajectories of velocities or '
+                              'accelerations only are not supported')
+    velocities = _per_point('velocities', traj.velocities, n_points, n)
+    accelerations = _per_point('accelerations', traj.accelerations, n_points, n)
+    if accelerations is not None and velocities is None:
+        # JTC's interpolation has no branch for this case and commands zeros.
+        raise TrajectoryError('the trajectory has accelerations but no velocities; give both or neither')
+
+    if start == 0.0:
+        start = float(now_s)
+    end = start + float(tfs[-1])
+    if end < now_s:
+        raise TrajectoryError(
+            f'the trajectory ends in the past ({end} s, now is {now_s} s): all its points are late')
+
+    order = np.array([names.index(m) for m in model_names], dtype=int)
+    return JointTrajectoryData(
+        joint_names=model_names,
+        start_time_s=start,
+        time_from_start_s=tfs.copy(),
+        positions=positions[:, order],
+        velocities=None if velocities is None else velocities[:, order],
+        accelerations=None if accelerations is None else accelerations[:, order],
+    )
+
+
+def _spline_coefficients(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
+                         durations: np.ndarray, out: np.ndarray) -> None:
+    """Write into out (K, 6, n) every segment's polynomial, as JTC's interpolate_between_points.
+
+    q(tau) = sum_j out[k, j] tau^j, rad, with tau in s since the segment start: linear if only
+    positions are given, cubic with velocities, quintic with velocities and accelerations.
+    Rows a linear or cubic spline does not use are left as they are (zero).
+    """
+    T1 = durations[:, None]
+    T2 = T1 * T1
+    T3 = T2 * T1
+    qa, qb = q[:-1], q[1:]
+    out[:, 0] = qa
+    if v is None:
+        out[:, 1] = (qb - qa) / T1
+    elif a is None:
+        va, vb = v[:-1], v[1:]
+        out[:, 1] = va
+        out[:, 2] = (-3.0 * qa + 3.0 * qb - 2.0 * va * T1 - vb * T1) / T2
+        out[:, 3] = (2.0 * qa - 2.0 * qb + va * T1 + vb * T1) / T3
+    else:
+        va, vb, aa, ab = v[:-1], v[1:], a[:-1], a[1:]
+        out[:, 1] = va
+        out[:, 2] = 0.5 * aa
+        out[:, 3] = (-20.0 * qa + 20.0 * qb - 3.0 * aa * T2 + ab * T2
+                     - 12.0 * va * T1 - 8.0 * vb * T1) / (2.0 * T3)
+        out[:, 4] = (30.0 * qa - 30.0 * qb + 3.0 * aa * T2 - 2.0 * ab * T2
+                     + 16.0 * va * T1 + 14.0 * vb * T1) / (2.0 * T2 * T2)
+        out[:, 5] = (-12.0 * qa + 12.0 * qb - aa * T2 + ab * T2
+                     - 6.0 * va * T1 - 6.0 * vb * T1) / (2.0 * T2 * T3)
+
+
+def _fill_powers(powers: np.ndarray, tau: float) -> None:
+    """Rows of powers (3, 6): d^r/dtau^r of tau^j, so that powers @ coef = (q, qd, qdd).
+
+    Only the entries that depend on tau are written; the constant ones are set once.
+    """
+    t2 = tau * tau
+    t3 = t2 * tau
+    powers[0, 1] = tau
+    powers[0, 2] = t2
+    powers[0, 3] = t3
+    powers[0, 4] = t2 * t2
+    powers[0, 5] = t3 * t2
+    powers[1, 2] = 2.0 * tau
+    powers[1, 3] = 3.0 * t2
+    powers[1, 4] = 4.0 * t3
+    powers[1, 5] = 5.0 * t2 * t2
+    powers[2, 3] = 6.0 * tau
+    powers[2, 4] = 12.0 * t2
+    powers[2, 5] = 20.0 * t3
+
+
+def _new_powers() -> np.ndarray:
+    powers = np.zeros((3, 6))
+    powers[0, 0] = 1.0
+    powers[1, 1] = 1.0
+    powers[2, 2] = 2.0
+    return powers
+
+
+@dataclass
+class _Plan:
+    """What sample() reads: immutable once built (set() swaps in a new one), except `hint`.
+
+    Segment k covers [bounds[k], bounds[k + 1]) (the last one to +inf) and is a polynomial
+    in tau = t - origins[k]; hold segments ignore tau.
+    """
+
+    before: np.ndarray  # (3, n) q, 0, 0 returned before bounds[0]
+    before_generation: int
+    bounds: list[float]
+    origins: list[float]
+    hold: list[bool]
+    coef: np.ndarray  # (K, 6, n), see _spline_coefficients
+    phases: list[Phase]
+    segments: list[int]
+    generations: list[int]
+    hint: int = 0
+
+
+class TrajectorySampler:
+    """The active trajectory of a feedforward node, sampled at the control rate.
+
+    Behaves as joint_trajectory_controller with the spline interpolation:
+    - set() makes a trajectory active at max(now, start time). Before its first point it
+      moves from the start state (the given current state) to the first point, then
+      from point to point (linear, cubic or quintic by the fields given), then holds the last
+      position with zero velocity and acceleration.
+    - A trajectory with a start time in the future does not cut the running one short: the
+      old one runs until the new start time, and the new one starts from the old one's
+      desired state at that time (JTC's allow_trajectory_replacement with
+      interpolate_from_desired_state: the state measured at handoff is not known here).
+      A later set() replaces everything from its own start time on.
+
+    Times are float seconds on one clock; at ROS epoch stamps (about 1.7e9 s) a float
+    resolves 0.24 us, which the node may avoid by passing seconds since its own start.
+
+    sample() allocates no arrays: it reuses three output buffers, finds the segment from the
+    previous one (or by bisection) and evaluates coefficients computed by set().
+
+    Args:
+        joint_names: The model's joints (RobotModel.joint_names): the order of every output.
+        max_points: Cap on the points of one trajectory; see validate().
+    """
+
+    def __init__(self, joint_names: Sequence[str], *, max_points: int = DEFAULT_MAX_POINTS) -> None:
+        self.joint_names: tuple[str, ...] = tuple(joint_names)
+        self.max_points = max_points
+        n = len(self.joint_names)
+        self._n = n
+        self._plan: _Plan | None = None
+        self._generation = 0
+        self._powers = _new_powers()
+        self._out = np.zeros((3, n))  # rows q, qd, qdd
+        self._q, self._qd, self._qdd = self._out
+        # set() evaluates the old plan with its own buffers, so that a sample the control
+        # thread still holds is not overwritten from the subscription thread.
+        self._set_powers = _new_powers()
+        self._set_out = np.zeros((3, n))
+
+    @property
+    def has_trajectory(self) -> bool:
+        """Whether set() has been called: before it, sample() raises."""
+        return self._plan is not None
+
+    @property
+    def end_time_s(self) -> float | None:
+        """Time of the last point of the newest trajectory, s (None before any set())."""
+        plan = self._plan
+        if plan is None:
+            return None
+        return plan.origins[-1]
+
+    def _state(self, current_state) -> np.ndarray:
+        n = self._n
+        values = (tuple(current_state) + (None, None))[:3]
+        out = np.zeros((3, n))
+        for i, (label, value) in enumerate(zip(('current position', 'current velocity',
+                                                'current acceleration'), values)):
+            if value is None:
+                if i == 0:
+                    raise TrajectoryError('the current state needs a position')
+                continue
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+                raise TrajectoryError(f'{label} must be {n} finite numbers (one per joint '
+                                      f'{", ".join(self.joint_names)}), got {value!r}')
+            out[i] = arr
+        return out
+
+    def set(self, traj: JointTrajectoryData, now_s: float,
+            current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None]) -> JointTrajectoryData:
+        """Validate a trajectory and make it the active one.
+
+        Args:
+            traj: The received trajectory (any joint order).
+            now_s: Time of reception, s, on the clock of the header stamps.
+            current_state: (q rad, qd rad/s, qdd rad/s^2) at now_s in model order; qd and
+                qdd may be None (zero). The start state when the trajectory starts now; when
+                it starts later and nothing runs, its position is held until then; when it
+                starts later and another trajectory runs, it is not used.
+
+        Returns:
+            The validated trajectory in model joint order (see validate()).
+
+        Raises:
+            TrajectoryError: the trajectory or the current state is not acceptable; the
+                active trajectory is then left unchanged, as JTC rejects a goal.
+        """
+        checked = validate(traj, self.joint_names, now_s, max_points=self.max_points)
+        state = self._state(current_state)
+        now = float(now_s)
+        activation = max(now, checked.start_time_s)
+        generation = self._generation + 1
+        old = self._plan
+
+        if activation > now and old is not None:
+            # Deferred: the old plan runs until the new start, from its segment holding now;
+            # a segment of it starting exactly at the new start is replaced, not kept.
+            first = max(0, bisect_right(old.bounds, now) - 1)
+            last = bisect_left(old.bounds, activation, lo=first)
+            start_state = _evaluate(old, activation, self._set_powers, self._set_out).copy()
+            new = self._new_plan(checked, activation, start_state, generation,
+                                 old.before, old.before_generation, kept=(old, first, last))
+        elif activation > now:
+            # Nothing runs: hold the current position until the start time.
+            held = _held(state[0])
+            new = self._new_plan(checked, activation, held, generation, held, generation)
+        else:
+            new = self._new_plan(checked, activation, state, generation, _held(state[0]), generation)
+        self._plan = new  # one assignment: sample() in another thread sees the old or the new plan
+        self._generation = generation
+        return checked
+
+    def _new_plan(self, checked: JointTrajectoryData, activation: float, start_state: np.ndarray,
+                  generation: int, before: np.ndarray, before_generation: int,
+                  kept: tuple[_Plan, int, int] | None = None) -> _Plan:
+        """The plan: kept segments [first, last) of an old plan, then the new trajectory's."""
+        times = checked.start_time_s + checked.time_from_start_s  # absolute point times, s
+        q, v, a = checked.positions, checked.velocities, checked.accelerations
+        n_points = times.shape[0]
+        approach = bool(times[0] > activation)
+        origins = ([activation] if approach else []) + times.tolist()
+        segments = ([0] if approach else []) + list(range(1, n_points + 1))
+        # A start in the past (JTC samples such a trajectory where it is now): drop the
+        # segments over before activation, keep the one holding it.
+        drop = max(0, bisect_right(origins, activation) - 1)
+        n_old = 0 if kept is None else kept[2] - kept[1]
+        n_new = len(origins) - drop
+        coef = np.zeros((n_old + n_new + drop, 6, self._n))  # dropped rows are computed, then cut
+        if kept is not None:
+            old, first, last = kept
+            coef[:n_old] = old.coef[first:last]
+        mine = coef[n_old:]
+        if approach:
+            # From the start state to the first point, with the first point's fields.
+            _spline_coefficients(np.vstack([start_state[0], q[0]]),
+                                 None if v is None else np.vstack([start_state[1], v[0]]),
+                                 None if a is None else np.vstack([start_state[2], a[0]]),
+                                 np.array([times[0] - activation]), mine[:1])
+        if n_points > 1:
+            _spline_coefficients(q, v, a, np.diff(times), mine[int(approach):-1])
+        mine[-1, 0] = q[-1]  # the hold after the last point
+        if drop:
+            coef = np.concatenate([coef[:n_old], mine[drop:]])
+        hold = [False] * (len(origins) - 1) + [True]
+        phases = [Phase.ACTIVE] * (len(origins) - 1) + [Phase.FINISHED]
+        bounds = [max(o, activation) for o in origins[drop:]]
+        if kept is not None:
+            sl = slice(first, last)
+            bounds = old.bounds[sl] + bounds
+            origins = old.origins[sl] + origins[drop:]
+            hold = old.hold[sl] + hold[drop:]
+            phases = old.phases[sl] + phases[drop:]
+            segments = old.segments[sl] + segments[drop:]
+            generations = old.generations[sl] + [generation] * n_new
+        else:
+            origins, hold, phases, segments = origins[drop:], hold[drop:], phases[drop:], segments[drop:]
+            generations = [generation] * n_new
+        bounds.append(math.inf)  # sentinel: the last segment never ends
+        return _Plan(before=before, before_generation=before_generation, bounds=bounds,
+                     origins=origins, hold=hold, coef=coef, phases=phases, segments=segments,
+                     generations=generations)
+
+    def sample(self, t_s: float) -> TrajectorySample:
+        """The desired state at t_s (s, the clock of set()'s now_s), in model joint order.
+
+        Depends only on t_s and the set() calls so far, not on earlier samples (the cached
+        segment index only speeds the search up). Times before the latest set()'s now_s
+        are not meant to be sampled: they answer from what that set() kept.
+
+        Raises:
+            TrajectoryError: no trajectory has been set, or t_s is not finite.
+        """
+        plan = self._plan
+        if plan is None:
+            raise TrajectoryError('no trajectory has been set')
+        if not math.isfinite(t_s):
+            raise TrajectoryError(f'sample time must be finite, got {t_s!r}')
+        bounds = plan.bounds
+        k = plan.hint
+        # Control loops sample forward: try the cached segment and its successor first.
+        if not (bounds[k] <= t_s < bounds[k + 1]):
+            if k + 2 < len(bounds) and bounds[k + 1] <= t_s < bounds[k + 2]:
+                k += 1
+            else:
+                k = bisect_right(bounds, t_s) - 1
+                if k < 0:
+                    self._out[:] = plan.before
+                    return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
+                                            0, plan.before_generation)
+            plan.hint = k
+        _fill_powers(self._powers, 0.0 if plan.hold[k] else t_s - plan.origins[k])
+        np.dot(self._powers, plan.coef[k], out=self._out)
+        return TrajectorySample(self._q, self._qd, self._qdd, plan.phases[k], plan.segments[k],
+                                plan.generations[k])
+
+    def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample at each of times_s (s), for offline replay: (T, n) arrays of q, qd, qdd.
+
+        Each row is what sample() returns at that time, bit for bit (it is sample() in a loop).
+        """
+        times = np.asarray(times_s, dtype=float).reshape(-1)
+        out = np.empty((3, times.shape[0], self._n))
+        for i, t in enumerate(times.tolist()):
+            self.sample(t)
+            out[:, i] = self._out
+        return out[0], out[1], out[2]
+
+
+def _evaluate(plan: _Plan, t: float, powers: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """sample() without the cached index, into the given buffers."""
+    k = bisect_right(plan.bounds, t) - 1
+    if k < 0:
+        out[:] = plan.before
+        return out
+    _fill_powers(powers, 0.0 if plan.hold[k] else t - plan.origins[k])
+    np.dot(powers, plan.coef[k], out=out)
+    return out
+
+
+def _held(q: np.ndarray) -> np.ndarray:
+    """A state (3, n) holding q (rad) with zero velocity and acceleration."""
+    out = np.zeros((3, q.shape[0]))
+    out[0] = q
+    return out
