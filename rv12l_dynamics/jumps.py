@@ -74,7 +74,7 @@ class JumpEvent:
         kind: What was found.
         cause: One sentence for a person: what happened, how big, against what threshold.
         magnitude: The measured value, in `unit`.
-        threshold: The threshold it crossed, in `unit`.
+        threshold: The threshold it crossed, in `unit` (for JOINT_LIMIT: magnitude is q, threshold the limit).
         unit: Unit of magnitude and threshold ('rad', 'rad/s', 'rad/s^2', 'N m', 'N m/s',
             'm', '1' for a ratio or '' for invalid input).
         severity: WARN or ERROR.
@@ -547,8 +547,9 @@ class JumpDetector:
             self._check_singularity(t, index, q, events)
             self._q_prev[:] = q
             self._t_q = t
-        if branch is not None:
-            self._branch = branch
+            # Kept with its q: a label arriving with a bad q is compared at the next good one.
+            if branch is not None:
+                self._branch = branch
         if qd is not None:
             qd = self._checked('qd', qd, t, index, events)
             if qd is not None:
@@ -723,7 +724,7 @@ class JumpDetector:
                 events.append(JumpEvent(
                     t, index, name, JumpKind.JOINT_LIMIT,
                     f'{name} at {float(q[i]):+.4f} rad is {-inside:.4f} rad past its {side} limit {limit:+.4f} rad',
-                    -inside, 0.0, 'rad', Severity.ERROR))
+                    float(q[i]), float(limit), 'rad', Severity.ERROR))
             elif viol[i] and inside > self._viol_clear[i]:
                 viol[i] = False
 
