@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
 
 import pytest
+
+REPO = Path(__file__).resolve().parent
 
 # Set before any rclpy process starts, so that Fast DDS discovery never leaves loopback.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -24,3 +30,20 @@ def ros_env() -> dict[str, str]:
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain)
     return env
+
+
+@pytest.fixture(scope='session')
+def colcon_install(tmp_path_factory) -> Path:
+    """`colcon build` of a copy of this package; returns the install/ folder."""
+    colcon = Path(sys.prefix) / 'bin' / 'colcon'
+    if not colcon.is_file():
+        colcon = Path(shutil.which('colcon') or 'colcon')
+    ws = tmp_path_factory.mktemp('ws')
+    (ws / 'src').mkdir()
+    # A copy, not the live tree: colcon must build from what the package declares.
+    shutil.copytree(REPO, ws / 'src' / 'rv12l_dynamics',
+                    ignore=shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log',
+                                                  '*.egg-info', '__pycache__', 'demo_output'))
+    subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=ws, check=True,
+                   capture_output=True, text=True)
+    return ws / 'install'

@@ -36,6 +36,7 @@ setup(
     entry_points={
         'console_scripts': [
             f'rv12l = {PACKAGE}.cli:main',
+            f'torque_node = {PACKAGE}.torque_node:main',
         ],
     },
 )

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-import shutil
 import subprocess
 import sys
 
@@ -32,22 +31,6 @@ def test_pip_installed_rv12l_runs():
     assert exe.is_file(), 'pip install -e . must put rv12l into the environment bin/'
     out = subprocess.run([str(exe), *POINT_ARGS], capture_output=True, text=True, check=True)
     np.testing.assert_allclose(json.loads(out.stdout)['tau'], expected_tau(), rtol=1e-12)
-
-
-@pytest.fixture(scope='module')
-def colcon_install(tmp_path_factory) -> Path:
-    colcon = Path(sys.prefix) / 'bin' / 'colcon'
-    if not colcon.is_file():
-        colcon = Path(shutil.which('colcon') or 'colcon')
-    ws = tmp_path_factory.mktemp('ws')
-    (ws / 'src').mkdir()
-    # A copy, not the live tree: colcon must build from what the package declares.
-    shutil.copytree(REPO, ws / 'src' / 'rv12l_dynamics',
-                    ignore=shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log',
-                                                  '*.egg-info', '__pycache__', 'demo_output'))
-    subprocess.run([str(colcon), 'build', '--base-paths', 'src'], cwd=ws, check=True,
-                   capture_output=True, text=True)
-    return ws / 'install'
 
 
 def test_colcon_layout(colcon_install):

@@ -1,0 +1,237 @@
+# Parameters of rv12l_dynamics torque_node, with their defaults.
+# Generated from rv12l_dynamics/params.py by `rv12l params --yaml`; do not edit by hand.
+# Use: ros2 run rv12l_dynamics torque_node --ros-args --params-file config/rv12l.yaml
+torque_node:
+  ros__parameters:
+    # URDF XML of the robot (the ROS robot_description convention). Empty: use
+    # urdf_path. (read-only)
+    robot_description: ""
+    # Path of a URDF file, used when robot_description is empty. Empty: the bundled
+    # RV12L (share/rv12l_dynamics/config/rv12l.urdf). (read-only)
+    urdf_path: ""
+    # First link of the chain; gravity and base-frame wrenches are expressed in its
+    # axes. (read-only)
+    base_link: "base_link"
+    # Last link of the chain: where the torch payload and the process wrench act. (read-
+    # only)
+    tool_link: "tool0"
+    # Joint names, in the order of the effort command array (the joints parameter of the
+    # forward_command_controller). [""] or []: every joint of the chain, base to tool.
+    # (read-only)
+    joints: [""]
+    # Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling
+    # mount. (read-only)
+    gravity_m_s2: [0.0, 0.0, -9.80665]
+    # Rate of the control loop that samples the trajectory and publishes efforts, Hz.
+    # Holds 1 kHz and 2 kHz on the events executor. (read-only)
+    control_rate_hz: 500.0
+    # "events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz);
+    # "single_threaded": the classic executor. (read-only)
+    executor: "events"
+    # What the torques are computed for. "trajectory": the active joint_trajectory only;
+    # "measured": gravity and velocity terms at the measured joint_states; "auto": the
+    # trajectory while one is active, else the measured state.
+    command_source: "auto"
+    # joint_states older than this (by header stamp, and by arrival) are stale, s. 0
+    # disables the check.
+    joint_state_timeout_s: 0.1
+    # With command_source "trajectory": how long after the end of the last trajectory it
+    # is still held before the input is treated as stale, s. 0: hold forever.
+    trajectory_timeout_s: 0.0
+    # A tool_wrench older than this is dropped (treated as zero, with a warning), s. 0:
+    # a wrench never expires.
+    wrench_timeout_s: 0.1
+    # What the node commands when its input is stale. "gravity_hold": gravity
+    # compensation at the last measured joint positions; "stop": publish nothing.
+    stale_behavior: "gravity_hold"
+    # Clamp commanded torques to the effort limits (each clamp is reported). false:
+    # publish them unclamped, still reported.
+    clamp_efforts: true
+    # Factor on the URDF effort limits used for clamping and the torque checks (0 <
+    # scale <= 1 tightens them).
+    effort_limit_scale: 1.0
+    payload:
+      # Torch mass, kg (0: no torch). Can change at run time.
+      mass_kg: 12.0
+      # Torch centre of mass in the tool_link frame, m. Can change at run time.
+      com_m: [0.0, 0.0, 0.1]
+      # Torch principal moments of inertia about its centre of mass, in tool_link axes,
+      # kg m^2. Can change at run time.
+      inertia_kgm2: [0.06, 0.06, 0.03]
+    diagnostics:
+      # Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater
+      # default). Jump warnings go out the cycle they are detected.
+      period_s: 1.0
+      # hardware_id of every diagnostic status (the cell or robot serial).
+      hardware_id: "rv12l"
+    qos:
+      # History depth of every subscription and publisher. (read-only)
+      depth: 10
+      # "reliable" or "best_effort" for joint_states and the effort commands;
+      # best_effort matches sensor-data publishers. (read-only)
+      reliability: "reliable"
+    effort_limits_nm:
+      # Effort limit of joint_1, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_1: 600.0
+      # Effort limit of joint_2, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_2: 1200.0
+      # Effort limit of joint_3, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_3: 450.0
+      # Effort limit of joint_4, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_4: 70.0
+      # Effort limit of joint_5, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_5: 70.0
+      # Effort limit of joint_6, N m, for clamping and the torque checks. Default: the
+      # URDF <limit effort>.
+      joint_6: 35.0
+    jumps:
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_1: 0.24
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_2: 0.24
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_3: 0.24
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_4: 0.46
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_5: 0.46
+      # Absolute position jump between two samples (MoveIt-style absolute jump
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      position_jump_rad.joint_6: 0.68
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_1: 2.4
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_2: 2.4
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_3: 2.4
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_4: 4.6
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_5: 4.6
+      # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
+      # limit. Unit: rad/s.
+      velocity_rad_s.joint_6: 6.8
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_1: 12.0
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_2: 12.0
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_3: 12.0
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_4: 23.0
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_5: 23.0
+      # Acceleration above which a spike is reported (WARN). Default: URDF velocity
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      acceleration_rad_s2.joint_6: 34.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_1: 120.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_2: 240.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_3: 90.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_4: 14.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_5: 14.0
+      # Torque change between two samples reported as a torque step (ERROR). Default:
+      # 0.2 x URDF effort limit. Unit: N m.
+      torque_step_nm.joint_6: 7.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_1: 12000.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_2: 24000.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_3: 9000.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_4: 1400.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_5: 1400.0
+      # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
+      # 0.05 s. Unit: N m/s.
+      torque_rate_nm_s.joint_6: 700.0
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_1: 0.12531464
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_2: 0.07504914
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_3: 0.09424778
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_4: 0.13962636
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_5: 0.0858702
+      # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
+      # the joint range. Unit: rad.
+      limit_margin_rad.joint_6: 0.2513274
+      # Relative position jump threshold: a step above factor x velocity limit x dt is a
+      # jump (the joint cannot get there at full speed). Below 1 flags legal motions.
+      # Unit: 1.
+      position_jump_factor: 1.5
+      # A velocity, acceleration, torque-rate or limit condition clears only once the
+      # value is this fraction back inside its threshold, so noise does not chatter.
+      # Unit: 1.
+      hysteresis_fraction: 0.1
+      # A wrist flip is joint 5 changing sign while joints 4 and 6 swing opposite ways
+      # by at least this much each (a full flip is about pi). Unit: rad.
+      wrist_flip_swing_rad: 1.5707963267948966
+      # Half-width of the band around q5 = 0 that a flip may take to cross; joint 4 and
+      # 6 swings are measured from the last sample outside it. Unit: rad.
+      wrist_flip_zone_rad: 0.2
+      # Wrist singularity entered: axes 4 and 6 closer than this to parallel. Unit: rad.
+      wrist_enter_rad: 0.08726646259971647
+      # Wrist singularity left: axes 4 and 6 farther than this from parallel. Unit: rad.
+      wrist_leave_rad: 0.1308996938995747
+      # Elbow singularity entered: the forearm (joint 3 to wrist centre) closer than
+      # this angle to the line of joints 2-3 (stretched or folded). Unit: rad.
+      elbow_enter_rad: 0.08726646259971647
+      # Elbow singularity left: forearm farther than this from the line of joints 2-3.
+      # Unit: rad.
+      elbow_leave_rad: 0.1308996938995747
+      # Shoulder singularity entered: wrist centre closer than this to axis 1. Default:
+      # 0.05 x the arm length (joint 2 to wrist centre). Unit: m.
+      shoulder_enter_m: 0.06555
+      # Shoulder singularity left: wrist centre farther than this from axis 1 (default
+      # 1.5 x the enter value). Unit: m.
+      shoulder_leave_m: 0.098325
+      # Singularity entered: inverse condition number of the tool Jacobian (linear rows
+      # divided by the arm length) below this. Reported as its own event only for arms
+      # without a spherical wrist; otherwise shown with the geometric checks. Unit: 1.
+      jacobian_enter: 0.005
+      # Singularity left: inverse condition number of the scaled Jacobian above this.
+      # Unit: 1.
+      jacobian_leave: 0.0075

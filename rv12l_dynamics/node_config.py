@@ -1,0 +1,74 @@
+"""From node parameter values to the core's objects: pipeline config, payload, thresholds.
+
+Kept apart from torque_node.py so that it is testable without rclpy, and so that bag replay
+builds its pipeline from the same parameters file as the live node.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rv12l_dynamics.jumps import JumpThresholds
+from rv12l_dynamics.params import NODE_PARAMETERS, ParamSpec, positive
+from rv12l_dynamics.payload import Payload
+from rv12l_dynamics.pipeline import PipelineConfig
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from rv12l_dynamics.model import RobotModel
+
+JUMPS_PREFIX = 'jumps.'
+EFFORT_PREFIX = 'effort_limits_nm.'
+
+
+def robot_parameters(robot: RobotModel) -> list[ParamSpec]:
+    """The parameters whose names or defaults depend on the robot: per-joint maps."""
+    specs = [ParamSpec(f'{EFFORT_PREFIX}{joint}', float(limit),
+                       f'Effort limit of {joint}, N m, for clamping and the torque checks. '
+                       'Default: the URDF <limit effort>.', check=positive)
+             for joint, limit in zip(robot.joint_names, robot.limits.effort_nm)]
+    for name, value in JumpThresholds.for_robot(robot).as_parameters().items():
+        specs.append(ParamSpec(f'{JUMPS_PREFIX}{name}', float(value), JumpThresholds.describe(name)))
+    return specs
+
+
+def full_parameter_table(robot: RobotModel | None = None) -> dict[str, ParamSpec]:
+    """Every parameter of torque_node; the robot-dependent ones for `robot` (default: the RV12L)."""
+    if robot is None:
+        from rv12l_dynamics.model import RobotModel
+
+        robot = RobotModel.default()
+    table = {p.name: p for p in NODE_PARAMETERS}
+    table.update({p.name: p for p in robot_parameters(robot)})
+    return table
+
+
+def payload_from_params(values: Mapping[str, Any]) -> Payload:
+    return Payload(mass_kg=values['payload.mass_kg'], com_m=tuple(values['payload.com_m']),
+                   inertia_kgm2=tuple(values['payload.inertia_kgm2']))
+
+
+def thresholds_from_params(values: Mapping[str, Any], robot: RobotModel) -> JumpThresholds:
+    return JumpThresholds.from_mapping(robot, {k[len(JUMPS_PREFIX):]: v for k, v in values.items()
+                                               if k.startswith(JUMPS_PREFIX)})
+
+
+def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> PipelineConfig:
+    limits = np.array([values.get(f'{EFFORT_PREFIX}{j}', robot.limits.effort_nm[i])
+                       for i, j in enumerate(robot.joint_names)], dtype=float)
+    return PipelineConfig(
+        command_source=values['command_source'],
+        joint_state_timeout_s=values['joint_state_timeout_s'],
+        trajectory_timeout_s=values['trajectory_timeout_s'],
+        wrench_timeout_s=values['wrench_timeout_s'],
+        stale_behavior=values['stale_behavior'],
+        clamp_efforts=values['clamp_efforts'],
+        effort_limits_nm=limits * values['effort_limit_scale'],
+    )
+
+
+def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
+    return {name: spec.default for name, spec in table.items()}

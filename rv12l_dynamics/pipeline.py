@@ -1,0 +1,330 @@
+"""The control cycle of torque_node, without ROS: inputs in, torques, events and faults out.
+
+The live node and bag replay both drive this class, so that the same messages give the
+same torques and the same warnings whether they come over DDS or out of a bag. Times are
+seconds on one clock (the node's ROS clock, or the bag's), never wall time read in here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rv12l_dynamics.dynamics import InverseDynamics, TorqueTerms
+from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.jumps import JumpDetector, JumpThresholds
+from rv12l_dynamics.payload import Payload
+from rv12l_dynamics import diagnostics
+from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.jumps import JumpEvent
+    from rv12l_dynamics.model import RobotModel
+
+
+@dataclass
+class PipelineConfig:
+    """The pipeline's share of the node parameters (see params.py for their descriptions)."""
+
+    command_source: str = 'auto'
+    joint_state_timeout_s: float = 0.1
+    trajectory_timeout_s: float = 0.0
+    wrench_timeout_s: float = 0.1
+    stale_behavior: str = 'gravity_hold'
+    clamp_efforts: bool = True
+    effort_limits_nm: np.ndarray | None = None
+
+
+@dataclass
+class InputFault:
+    """The latest problem with one input, for the input-freshness diagnostic."""
+
+    input: str
+    reason: str
+    t_s: float
+
+
+@dataclass
+class CycleResult:
+    """What one control cycle decided.
+
+    Attributes:
+        publish: False when nothing may be commanded (stale input with stale_behavior
+            "stop", no state yet, or a non-finite result): publish no effort command.
+        source: "trajectory", "measured", "gravity_hold" or "none".
+        tau_nm: Commanded joint torques, N m, after clamping, in model joint order.
+        q_rad, qd_rad_s, qdd_rad_s2: The state the torques were computed for.
+        terms: The eq. 2 breakdown (before clamping).
+        clamped: Per joint, True where the torque was beyond its effort limit.
+        events: Jump events first detected this cycle.
+    """
+
+    publish: bool
+    source: str
+    tau_nm: np.ndarray
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+    terms: TorqueTerms | None
+    clamped: np.ndarray
+    events: list = field(default_factory=list)
+
+
+class TorquePipeline:
+    """Feedforward torques for a stream of joint states, trajectories and tool wrenches."""
+
+    def __init__(self, robot: RobotModel, config: PipelineConfig | None = None,
+                 thresholds: JumpThresholds | None = None) -> None:
+        self.robot = robot
+        self.config = config or PipelineConfig()
+        if self.config.effort_limits_nm is None:
+            self.config.effort_limits_nm = robot.limits.effort_nm.copy()
+        self.dynamics = InverseDynamics(robot)
+        self.sampler = TrajectorySampler(robot.joint_names)
+        self.detector = JumpDetector(robot, thresholds)
+        n = robot.nq
+        self.q_meas = np.zeros(n)
+        self.qd_meas = np.zeros(n)
+        self.have_state = False
+        self.state_stamp_s = -math.inf
+        self.state_arrival_s = -math.inf
+        self.wrench = np.zeros(6)
+        self.wrench_frame = 'tool'
+        self.wrench_stamp_s = -math.inf
+        self.wrench_arrival_s = -math.inf
+        self.faults: dict[str, InputFault] = {}
+        self.stale = False
+        self.trajectories_accepted = 0
+        self.trajectories_rejected = 0
+        self.clamp_count = 0
+        self.nonfinite_count = 0
+        self.last: CycleResult | None = None
+        self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._zero = np.zeros(n)
+        self._no_clamp = np.zeros(n, dtype=bool)
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _fault(self, name: str, reason: str, now_s: float) -> str:
+        self.faults[name] = InputFault(name, reason, now_s)
+        return reason
+
+    def joint_state(self, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
+                    stamp_s: float, now_s: float) -> str | None:
+        """Take a measured joint state; returns the reason it was rejected, or None.
+
+        Joints are matched by name; extra joints (a positioner) are ignored. An empty
+        velocity array means zero velocity, as joint_state_broadcaster allows.
+        """
+        key = tuple(names)
+        try:
+            if self._names_cache is None or self._names_cache[0] != key:
+                self._names_cache = (key, self.robot.index_of(key))
+            idx = self._names_cache[1]
+            if len(position) != len(key):
+                raise InputError(f'{len(position)} positions for {len(key)} names')
+            if len(velocity) not in (0, len(key)):
+                raise InputError(f'{len(velocity)} velocities for {len(key)} names')
+            q = np.asarray(position, dtype=float)[idx]
+            qd = np.asarray(velocity, dtype=float)[idx] if len(velocity) else self._zero
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+                bad = [self.robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
+                raise InputError(f'non-finite position or velocity for {", ".join(bad)}')
+            if not math.isfinite(stamp_s):
+                raise InputError('header stamp is not finite')
+        except InputError as err:
+            self._names_cache = None
+            return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
+        if stamp_s < self.state_stamp_s and self.have_state:
+            return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is older '
+                               f'than the last one ({self.state_stamp_s:.6f} s)', now_s)
+        self.q_meas[:] = q
+        self.qd_meas[:] = qd
+        self.have_state = True
+        self.state_stamp_s = stamp_s
+        self.state_arrival_s = now_s
+        self.faults.pop('joint_states', None)
+        return None
+
+    def trajectory(self, traj: JointTrajectoryData, now_s: float) -> str | None:
+        """Take a new trajectory (it replaces the rest of the old one); the reason if rejected.
+
+        A rejected trajectory leaves the one in force untouched.
+        """
+        try:
+            self.sampler.set(traj, now_s, self._current_state())
+        except InputError as err:
+            self.trajectories_rejected += 1
+            return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
+        self.trajectories_accepted += 1
+        self.faults.pop('joint_trajectory', None)
+        return None
+
+    def tool_wrench(self, frame_id: str, force_n: Sequence[float], torque_nm: Sequence[float],
+                    stamp_s: float, now_s: float) -> str | None:
+        """Take the process wrench on the torch; frame_id must be the tool or base link.
+
+        The force is the one the environment exerts on the torch (N), the torque its moment
+        about the tool origin (N m), along the axes of frame_id.
+        """
+        w = np.concatenate([np.asarray(force_n, dtype=float), np.asarray(torque_nm, dtype=float)])
+        if frame_id in ('', self.robot.tool_link):
+            frame = 'tool'
+        elif frame_id == self.robot.base_link:
+            frame = 'base'
+        else:
+            return self._fault('tool_wrench', f'tool_wrench rejected: frame_id {frame_id!r} is '
+                               f'neither the tool link {self.robot.tool_link!r} nor the base link '
+                               f'{self.robot.base_link!r}', now_s)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            return self._fault('tool_wrench', 'tool_wrench rejected: not finite', now_s)
+        self.wrench[:] = w
+        self.wrench_frame = frame
+        self.wrench_stamp_s = stamp_s
+        self.wrench_arrival_s = now_s
+        self.faults.pop('tool_wrench', None)
+        return None
+
+    def set_payload(self, payload: Payload) -> None:
+        """Change the torch; the dynamics switch over from the next cycle."""
+        self.robot = self.robot.with_payload(payload)
+        self.dynamics = InverseDynamics(self.robot)
+
+    # -- the cycle ------------------------------------------------------------------------
+
+    def _current_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where a new trajectory starts from: the desired state while one is being
+        followed (JTC's interpolate_from_desired_state), else the measured state."""
+        if self.last is not None and self.last.source == 'trajectory':
+            return self.last.q_rad.copy(), self.last.qd_rad_s.copy(), self.last.qdd_rad_s2.copy()
+        return self.q_meas.copy(), self.qd_meas.copy(), np.zeros(self.robot.nq)
+
+    def joint_state_age_s(self, now_s: float) -> float:
+        """Age of the joint state, s: the larger of stamp age and time since arrival."""
+        return max(now_s - self.state_stamp_s, now_s - self.state_arrival_s)
+
+    def _joint_state_stale(self, now_s: float) -> bool:
+        timeout = self.config.joint_state_timeout_s
+        return not self.have_state or (timeout > 0 and self.joint_state_age_s(now_s) > timeout)
+
+    def _wrench_now(self, now_s: float) -> tuple[np.ndarray | None, str]:
+        timeout = self.config.wrench_timeout_s
+        if self.wrench_arrival_s == -math.inf:
+            return None, 'tool'
+        age = max(now_s - self.wrench_stamp_s, now_s - self.wrench_arrival_s)
+        if timeout > 0 and age > timeout:
+            if 'tool_wrench' not in self.faults:
+                self._fault('tool_wrench', f'tool_wrench stale ({age:.3f} s old > {timeout:g} s): '
+                            'treated as zero', now_s)
+            return None, 'tool'
+        return self.wrench, self.wrench_frame
+
+    def cycle(self, now_s: float) -> CycleResult:
+        """One control cycle at time now_s (s): choose the source, compute, check, clamp."""
+        cfg = self.config
+        n = self.robot.nq
+        stale_state = self._joint_state_stale(now_s)
+        sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
+        traj_stale = False
+        if cfg.command_source == 'trajectory':
+            use_traj = True
+            traj_stale = sample is None or (
+                cfg.trajectory_timeout_s > 0 and now_s > self.sampler.end_time_s + cfg.trajectory_timeout_s)
+        elif cfg.command_source == 'auto':
+            # Before its start and after its end, compensating the measured state is better
+            # than holding the trajectory's position.
+            use_traj = sample is not None and sample.phase is Phase.ACTIVE
+        else:
+            use_traj = False
+        # Stale joint_states mean the robot's driver is not reporting: the safe behaviour,
+        # whatever the source, since nothing says the arm is where the torques assume.
+        self.stale = stale_state or traj_stale
+        if self.stale:
+            if 'freshness' not in self.faults:
+                if not self.have_state:
+                    reason = 'no joint_states received yet'
+                elif stale_state:
+                    reason = (f'joint_states stale: {self.joint_state_age_s(now_s):.3f} s old '
+                              f'> {cfg.joint_state_timeout_s:g} s')
+                else:
+                    reason = 'no trajectory in force (command_source "trajectory")'
+                self._fault('freshness', reason, now_s)
+            if cfg.stale_behavior == 'stop' or not self.have_state:
+                result = CycleResult(False, 'none', self._zero.copy(), self.q_meas.copy(), self._zero.copy(),
+                                     self._zero.copy(), None, self._no_clamp)
+                self.last = result
+                return result
+            q, qd, qdd, source = self.q_meas.copy(), self._zero.copy(), self._zero.copy(), 'gravity_hold'
+        else:
+            self.faults.pop('freshness', None)
+            if use_traj:
+                q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
+                source = 'trajectory'
+            else:
+                q, qd, qdd, source = self.q_meas.copy(), self.qd_meas.copy(), self._zero.copy(), 'measured'
+        wrench, frame = self._wrench_now(now_s)
+        if source == 'gravity_hold':
+            wrench = None
+        terms = self.dynamics.terms(q, qd, qdd, wrench, frame)
+        tau = terms.tau
+        if not np.all(np.isfinite(tau)):
+            # Never on the wire: a non-finite torque is dropped and reported.
+            self.nonfinite_count += 1
+            self._fault('output', 'computed torque not finite: command withheld', now_s)
+            result = CycleResult(False, source, self._zero.copy(), q, qd, qdd, terms, self._no_clamp)
+            self.last = result
+            return result
+        limits = cfg.effort_limits_nm
+        clamped = np.abs(tau) > limits
+        if clamped.any():
+            self.clamp_count += 1
+            if cfg.clamp_efforts:
+                tau = np.clip(tau, -limits, limits)
+        events = self.detector.update(now_s, q, qd, qdd, terms.tau) if source != 'gravity_hold' else []
+        result = CycleResult(True, source, tau, q, qd, qdd, terms, clamped, events)
+        self.last = result
+        return result
+
+    # -- diagnostics ----------------------------------------------------------------------
+
+    def statuses(self, node_name: str, now_s: float, hardware_id: str = '') -> list[diagnostics.Status]:
+        """The full status set but loop timing (which the node measures on the wall clock)."""
+        out = diagnostics.detector_statuses(self.detector, node_name, now_s, hardware_id=hardware_id)
+        ages = {'joint_states': self.joint_state_age_s(now_s) if self.have_state else None,
+                'tool_wrench': (now_s - self.wrench_arrival_s) if self.wrench_arrival_s > -math.inf else None}
+        fresh = diagnostics.input_freshness_status(
+            node_name, {'joint_states': ages['joint_states']},
+            self.config.joint_state_timeout_s or math.inf, hardware_id=hardware_id)
+        if ages['tool_wrench'] is not None:
+            fresh.values.append(('tool_wrench.age_s', f'{ages["tool_wrench"]:.6g}'))
+        if self.stale:
+            fresh.level = diagnostics.ERROR
+            fresh.message = self.faults['freshness'].reason + (
+                '; holding gravity compensation at the last measured position'
+                if self.config.stale_behavior == 'gravity_hold' and self.have_state else '; not commanding')
+        out.append(fresh)
+        rejected = [f for k, f in self.faults.items() if k != 'freshness']
+        level = diagnostics.OK
+        if rejected:
+            level = diagnostics.ERROR if any(f.input in ('joint_trajectory', 'output') for f in rejected) \
+                else diagnostics.WARN
+        out.append(diagnostics.Status(
+            level, f'{node_name}: input validation',
+            '; '.join(f.reason for f in rejected) if rejected else 'inputs valid', hardware_id,
+            [('trajectories_accepted', str(self.trajectories_accepted)),
+             ('trajectories_rejected', str(self.trajectories_rejected)),
+             ('nonfinite_torques_withheld', str(self.nonfinite_count)),
+             *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
+        clamped = self.last is not None and bool(self.last.clamped.any())
+        out.append(diagnostics.Status(
+            diagnostics.WARN if clamped else diagnostics.OK, f'{node_name}: effort limits',
+            (('clamped' if self.config.clamp_efforts else 'beyond limits, not clamped') + ': ' + ', '.join(
+                j for j, c in zip(self.robot.joint_names, self.last.clamped) if c)) if clamped else 'within effort limits',
+            hardware_id, [('cycles_beyond_limits', str(self.clamp_count)),
+                          *[(f'limit_nm.{j}', f'{v:g}') for j, v in zip(self.robot.joint_names, self.config.effort_limits_nm)]]))
+        return out

@@ -1,0 +1,258 @@
+"""torque_node: the ROS 2 shell around TorquePipeline (messages in, calls, messages out)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import diagnostic_msgs.msg
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory
+
+from rv12l_dynamics import diagnostics
+from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.model import RobotModel, default_urdf_path
+from rv12l_dynamics.node_config import (
+    config_from_params, full_parameter_table, payload_from_params, thresholds_from_params)
+from rv12l_dynamics.params import validate_updates
+from rv12l_dynamics.pipeline import TorquePipeline
+from rv12l_dynamics.trajectory import JointTrajectoryData
+
+TERMS = ('inertial', 'coriolis_centrifugal', 'gravity', 'external')
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def trajectory_data(msg: JointTrajectory) -> JointTrajectoryData:
+    """The message as plain per-point sequences; trajectory.validate() judges them."""
+    pts = msg.points
+    return JointTrajectoryData(
+        joint_names=tuple(msg.joint_names),
+        start_time_s=stamp_s(msg.header.stamp),
+        time_from_start_s=np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in pts]),
+        positions=[p.positions for p in pts], velocities=[p.velocities for p in pts],
+        accelerations=[p.accelerations for p in pts])
+
+
+class TorqueNode(Node):
+    """Feedforward joint torques for ros2_control's forward_command_controller.
+
+    Subscribes joint_states, joint_trajectory, tool_wrench; publishes
+    effort_controller/commands, ~/feedforward, ~/torque_terms and /diagnostics.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('torque_node', **kwargs)
+        base_table = full_parameter_table()
+        for spec in base_table.values():
+            if not spec.name.startswith('effort_limits_nm.'):
+                self._declare(spec)
+        self.robot = self._load_robot()
+        # Per-joint settings are maps keyed by joint name, declared once the joints are known.
+        self.table = full_parameter_table(self.robot)
+        for spec in self.table.values():
+            if not self.has_parameter(spec.name):
+                self._declare(spec)
+        values = {name: self.get_parameter(name).value for name in self.table}
+        for name, value in values.items():
+            self.table[name].validate(value)  # a bad params file stops the node with the reason
+        self.values = values
+        self.joints = self._command_joints()
+        self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
+                                       thresholds_from_params(values, self.robot))
+        self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        depth = values['qos.depth']
+        reliability = (ReliabilityPolicy.BEST_EFFORT if values['qos.reliability'] == 'best_effort'
+                       else ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=reliability)
+        reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state, qos)
+        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory, reliable)
+        self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench, qos)
+        self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
+        self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
+        self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
+
+        # Messages are made once and refilled each cycle: the loop allocates no message classes.
+        self.effort_msg = Float64MultiArray()
+        self.feedforward_msg = JointState()
+        self.feedforward_msg.name = list(self.joints)
+        self.terms_msg = Float64MultiArray()
+        n = len(self.joints)
+        self.terms_msg.layout.dim = [
+            MultiArrayDimension(label='term:' + ','.join(TERMS), size=len(TERMS), stride=len(TERMS) * n),
+            MultiArrayDimension(label='joint:' + ','.join(self.joints), size=n, stride=n)]
+        self.terms_buf = np.zeros((len(TERMS), n))
+
+        period = 1.0 / values['control_rate_hz']
+        self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
+        self._was_clamped = False
+        self.create_timer(period, self._on_cycle)
+        self.create_timer(values['diagnostics.period_s'], self._publish_diagnostics)
+        self.get_logger().info(
+            f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
+            f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
+            f'payload {self.robot.payload.mass_kg:g} kg)')
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _declare(self, spec) -> None:
+        self.declare_parameter(spec.name, spec.default, ParameterDescriptor(
+            description=spec.description, read_only=spec.read_only))
+
+    def _load_robot(self) -> RobotModel:
+        p = {name: self.get_parameter(name).value for name in
+             ('robot_description', 'urdf_path', 'base_link', 'tool_link', 'gravity_m_s2')}
+        source = p['robot_description'] or p['urdf_path'] or default_urdf_path()
+        payload = payload_from_params({n: self.get_parameter(n).value for n in
+                                       ('payload.mass_kg', 'payload.com_m', 'payload.inertia_kgm2')})
+        return RobotModel(source, p['base_link'], p['tool_link'], payload, p['gravity_m_s2'])
+
+    def _command_joints(self) -> tuple[str, ...]:
+        joints = [j for j in self.values['joints'] if j]
+        if not joints:
+            return self.robot.joint_names
+        unknown = [j for j in joints if j not in self.robot.joint_names]
+        if unknown:
+            raise InputError(f'parameter joints: {", ".join(unknown)} not in the chain '
+                             f'({", ".join(self.robot.joint_names)})')
+        if sorted(joints) != sorted(self.robot.joint_names):
+            raise InputError('parameter joints must list every joint of the chain once')
+        return tuple(joints)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        updates = {p.name: p.value for p in params if p.name in self.table}
+        try:
+            checked = validate_updates(self.table, updates)
+            merged = dict(self.values, **checked)
+            thresholds = thresholds_from_params(merged, self.robot)
+            config = config_from_params(merged, self.robot)
+            payload = payload_from_params(merged)
+        except Rv12lError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.values = merged
+        self.pipeline.detector.set_thresholds(thresholds)
+        self.pipeline.config = config
+        if payload != self.pipeline.robot.payload:
+            self.pipeline.set_payload(payload)
+        return SetParametersResult(successful=True)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), self.now_s())
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        reason = self.pipeline.trajectory(trajectory_data(msg), self.now_s())
+        if reason:
+            self.get_logger().warn(reason)
+            self._publish_diagnostics()
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        f, t = msg.wrench.force, msg.wrench.torque
+        reason = self.pipeline.tool_wrench(msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z),
+                                           stamp_s(msg.header.stamp), self.now_s())
+        if reason:
+            self.get_logger().warn(reason, throttle_duration_sec=1.0)
+
+    # -- the cycle ------------------------------------------------------------------------
+
+    def _on_cycle(self) -> None:
+        start = time.perf_counter()
+        now = self.get_clock().now()
+        result = self.pipeline.cycle(now.nanoseconds * 1e-9)
+        if result.publish:
+            idx = self._command_index
+            self.effort_msg.data = result.tau_nm[idx].tolist()
+            self.effort_pub.publish(self.effort_msg)
+            ff = self.feedforward_msg
+            ff.header.stamp = now.to_msg()
+            ff.position = result.q_rad[idx].tolist()
+            ff.velocity = result.qd_rad_s[idx].tolist()
+            ff.effort = self.effort_msg.data
+            self.feedforward_pub.publish(ff)
+            terms = result.terms
+            for row, name in enumerate(TERMS):
+                self.terms_buf[row] = getattr(terms, name)[idx]
+            self.terms_msg.data = self.terms_buf.ravel().tolist()
+            self.terms_pub.publish(self.terms_msg)
+        clamped = bool(result.clamped.any())
+        if result.events or (clamped and not self._was_clamped):
+            self._publish_events(result.events)
+        self._was_clamped = clamped
+        self.timer_stats.cycle(start, time.perf_counter())
+
+    def _publish_events(self, events) -> None:
+        """A jump goes out the cycle it is detected: the statuses of the checks it touches."""
+        hw = self.values['diagnostics.hardware_id']
+        statuses = self.pipeline.statuses(self.get_name(), self.now_s(), hw)
+        self._send([s for s in statuses if s.level != diagnostics.OK])
+
+    def _publish_diagnostics(self) -> None:
+        hw = self.values['diagnostics.hardware_id']
+        statuses = self.pipeline.statuses(self.get_name(), self.now_s(), hw)
+        statuses.append(self.timer_stats.status(self.get_name(), time.perf_counter(), hw))
+        self._send(statuses)
+
+    def _send(self, statuses) -> None:
+        self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,
+                                                       self.get_clock().now().to_msg()))
+
+
+def spin(node: Node, executor_name: str) -> None:
+    """Spin until shutdown. The EventsExecutor is looped on spin_once(timeout) because its
+    spin() busy-waits at 100 % CPU and ignores SIGINT/SIGTERM in rclpy 7.1.6."""
+    if executor_name == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`ros2 run rv12l_dynamics torque_node [--ros-args ...]`."""
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = TorqueNode()
+        spin(node, node.values['executor'])
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Rv12lError as err:
+        print(f'torque_node: error: {err}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""torque_node end to end: the node as its own process, a user's publisher in this one, real DDS."""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.planning import plan_joint, plan_seam
+from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+
+from ros_peer import NodeProcess, Peer
+
+NAMES = tuple(f'joint_{i}' for i in range(1, 7))
+Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+
+
+@pytest.fixture(scope='module')
+def robot() -> RobotModel:
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def dyn(robot) -> InverseDynamics:
+    return InverseDynamics(robot)
+
+
+class Cell:
+    """A running node plus the peer, with a joint-state publisher that can be paused."""
+
+    def __init__(self, env, args=(), command=None, namespace=''):
+        self.node = NodeProcess(env, list(args), command)
+        self.peer = Peer(int(env['ROS_DOMAIN_ID']), namespace)
+        self.q = Q_HOME.copy()
+        self.qd = np.zeros(6)
+        self.names = list(NAMES)
+
+    def publish_state(self, stamp_s=None):
+        self.peer.publish_joint_state(self.names, self.q, self.qd, stamp_s)
+
+    def stream(self, seconds, rate_hz=200.0):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.publish_state()
+            time.sleep(1.0 / rate_hz)
+
+    def wait_efforts(self, count=1, timeout_s=15.0):
+        start = len(self.peer.efforts)
+
+        def enough():
+            self.publish_state()
+            return len(self.peer.efforts) >= start + count
+        assert self.peer.wait_for(enough, timeout_s, 0.005), (
+            f'no effort commands from torque_node; its output:\n{self.node.output()}')
+
+    def close(self):
+        self.peer.close()
+        return self.node.stop()
+
+
+@pytest.fixture
+def cell(ros_env):
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0'])
+    yield c
+    c.close()
+
+
+def latest_status(peer, check, since=0.0):
+    found = [s for _, s in peer.statuses(since) if s.name == f'torque_node: {check}']
+    return found[-1] if found else None
+
+
+def values(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def level(status) -> int:
+    return status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+
+
+def test_measured_state_gets_gravity_and_velocity_torques(cell, dyn):
+    cell.qd = np.array([0.1, -0.2, 0.15, 0.3, -0.1, 0.2])
+    cell.wait_efforts(20)
+    t0 = time.monotonic()
+    cell.stream(0.3)
+    with cell.peer.lock:
+        recent = [data for t, data in cell.peer.efforts if t > t0 + 0.1]
+    assert recent
+    expected = dyn.torque(cell.q, cell.qd, np.zeros(6))
+    for data in recent:
+        np.testing.assert_allclose(data, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_extra_and_shuffled_joints_are_matched_by_name(cell, dyn):
+    order = [5, 0, 3, 2, 4, 1]
+    cell.names = ['positioner_1'] + [NAMES[i] for i in order]
+    q, cell.q = cell.q, None
+
+    def publish_state(stamp_s=None):
+        cell.peer.publish_joint_state(cell.names, [0.7] + [q[i] for i in order], [], stamp_s)
+    cell.publish_state = publish_state
+    cell.wait_efforts(20)
+    time.sleep(0.05)
+    with cell.peer.lock:
+        last = cell.peer.efforts[-1][1]
+    np.testing.assert_allclose(last, dyn.torque(q, np.zeros(6), np.zeros(6)), rtol=1e-9, atol=1e-9)
+
+
+def joint_trajectory(robot, q_start, q_end, duration_s=1.0, dt_s=0.01):
+    traj = plan_joint(robot, q_start, q_end, duration_s, dt_s)
+    return traj.t_s, traj.q, traj.qd, traj.qdd
+
+
+def test_trajectory_torques_equal_the_core(cell, robot, dyn):
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]))
+    start = cell.peer.now_s() + 0.5
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+    # The same samples, computed here by the core: the trajectory sampler and the RNEA.
+    sampler = TrajectorySampler(robot.joint_names)
+    sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 0.5, (Q_HOME, None, None))
+    with cell.peer.lock:
+        ff = [m for m in cell.peer.feedforward
+              if start + 0.01 < m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < start + t[-1] - 0.01]
+    assert len(ff) > 0.8 * (t[-1] - 0.02) * 500, f'only {len(ff)} feedforward messages during the trajectory'
+    worst = 0.0
+    for m in ff:
+        ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        s = sampler.sample(ts)
+        expected = dyn.torque(s.q_rad, s.qd_rad_s, s.qdd_rad_s2)
+        np.testing.assert_allclose(m.position, s.q_rad, atol=1e-6)
+        worst = max(worst, float(np.max(np.abs(np.array(m.effort) - expected))))
+    # Stamps carry ns; the node sampled at the same ns as float seconds: the only difference
+    # is the float rounding of a ~1.8e9 s time (0.24 us), times torque rates of ~1e3 N m/s.
+    assert worst < 1e-3, f'feedforward torque differs from the core by {worst} N m'
+
+
+def test_jump_in_trajectory_raises_warning_within_one_cycle(cell, robot):
+    """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
+    seam = plan_seam(robot, (0.5, 0.4, 1.7), (30, 50, 60), (0.3, -0.7, 1.9), (20, -30, 50), 5.0, 0.01,
+                     q_start_deg=(-130.02, -2.95, 70.594, 72.93, -81.23, -68.48), with_torques=False)
+    jump_index = seam.jumps[0].index
+    window = slice(jump_index - 20, jump_index + 20)
+    t = seam.t_s[window] - seam.t_s[window][0]
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + 0.5
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    jump_t = start + t[20]
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 10, 0.005)
+    continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
+                  and level(s) >= 1 and 'event.t_s' in values(s)]
+    assert continuity, 'no trajectory-continuity warning for the branch flip'
+    first = continuity[0]
+    event_t = float(values(first)['event.t_s'])
+    # The spline between the two samples either side of the flip carries it; the detector
+    # must see it at the first control cycle (2 ms) inside that interval.
+    assert t[19] + start - 1e-6 <= event_t <= jump_t + 0.002 + 1e-6, (event_t - start, t[19], t[20])
+    assert values(first)['event.kind'] in ('velocity', 'position_jump', 'acceleration', 'branch_flip')
+
+
+def test_stale_joint_states_hold_gravity_then_recover(cell, dyn):
+    cell.qd = np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
+    cell.wait_efforts(20)
+    since = time.monotonic()
+    time.sleep(0.6)  # joint_states stop: timeout 0.1 s
+    with cell.peer.lock:
+        last = cell.peer.efforts[-1][1]
+    np.testing.assert_allclose(last, dyn.gravity(cell.q), rtol=1e-9, atol=1e-9)
+    assert cell.peer.wait_for(lambda: (s := latest_status(cell.peer, 'input freshness', since)) is not None
+                              and level(s) == 2, 5)
+    assert 'stale' in latest_status(cell.peer, 'input freshness', since).message
+    since = time.monotonic()
+    cell.stream(1.5)
+    with cell.peer.lock:
+        last = cell.peer.efforts[-1][1]
+    np.testing.assert_allclose(last, dyn.torque(cell.q, cell.qd, np.zeros(6)), rtol=1e-9, atol=1e-9)
+    assert level(latest_status(cell.peer, 'input freshness', since)) == 0
+
+
+def test_stop_behaviour_publishes_nothing_when_stale(ros_env):
+    c = Cell(ros_env, ['-p', 'stale_behavior:=stop', '-p', 'control_rate_hz:=500.0'])
+    try:
+        c.wait_efforts(10)
+        time.sleep(0.3)
+        n = len(c.peer.efforts)
+        time.sleep(0.5)
+        assert len(c.peer.efforts) == n, 'efforts published with stale joint_states and stale_behavior stop'
+        c.wait_efforts(10)
+    finally:
+        c.close()
+
+
+def test_invalid_trajectories_are_rejected_and_the_old_one_stays(cell, robot):
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([30, 0, 0, 0, 0, 0]), 3.0, 0.05)
+    start = cell.peer.now_s() + 0.2
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + 0.5)[1], 5, 0.005)
+    bad = {
+        'non-increasing': (NAMES, [0.0, 0.5, 0.5], [Q_HOME] * 3, None),
+        'NaN': (NAMES, [0.0, 0.5], [Q_HOME, np.full(6, np.nan)], None),
+        'unknown joint': (('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'wrist_9'), [0.0, 0.5], [Q_HOME] * 2, None),
+        'lengths': (NAMES, [0.0, 0.5], [Q_HOME, Q_HOME[:4]], None),
+        'past': (NAMES, [0.0, 0.5], [Q_HOME] * 2, cell.peer.now_s() - 100.0),
+    }
+    for count, (label, (names, times, pos, stamp)) in enumerate(bad.items(), start=1):
+        since = time.monotonic()
+        cell.peer.publish_trajectory(names, times, pos, start_s=stamp if stamp is not None else 0.0)
+
+        def rejected():
+            cell.publish_state()
+            s = latest_status(cell.peer, 'input validation', since)
+            return s is not None and values(s)['trajectories_rejected'] == str(count)
+        assert cell.peer.wait_for(rejected, 5, 0.005), label
+        status = latest_status(cell.peer, 'input validation', since)
+        assert level(status) == 2 and 'trajectory rejected' in status.message, (label, status.message)
+    # The first trajectory is still the one followed: the feedforward position is on it.
+    sampler = TrajectorySampler(robot.joint_names)
+    sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 0.2, (Q_HOME, None, None))
+    with cell.peer.lock:
+        m = cell.peer.feedforward[-1]
+    ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+    assert ts < start + t[-1]
+    np.testing.assert_allclose(m.position, sampler.sample(ts).q_rad, atol=1e-6)
+
+
+def test_nan_joint_states_never_reach_the_wire(cell, dyn):
+    cell.wait_efforts(10)
+    since = time.monotonic()
+    for _ in range(50):
+        cell.peer.publish_joint_state(NAMES, [math.nan] + list(Q_HOME[1:]), [])
+        cell.peer.publish_joint_state(NAMES, list(Q_HOME[:5]) + [math.inf], [])
+        cell.peer.publish_joint_state(NAMES, Q_HOME[:3], [])
+        time.sleep(0.005)
+    assert cell.peer.wait_for(
+        lambda: (s := latest_status(cell.peer, 'input validation', since)) is not None and level(s) >= 1, 5)
+    assert 'joint_states rejected' in latest_status(cell.peer, 'input validation', since).message
+    with cell.peer.lock:
+        assert all(np.all(np.isfinite(d)) for _, d in cell.peer.efforts)
+    cell.stream(0.3)
+    with cell.peer.lock:
+        last = cell.peer.efforts[-1][1]
+    np.testing.assert_allclose(last, dyn.gravity(cell.q), rtol=1e-9, atol=1e-9)
+    assert node_alive(cell)
+
+
+def node_alive(cell) -> bool:
+    return cell.node.alive()
+
+
+def test_wrench_in_tool_and_base_frames(cell, dyn):
+    cell.wait_efforts(5)
+    w = np.array([30.0, -20.0, 80.0, 1.0, -2.0, 0.5])
+    for frame_id, frame in (('tool0', 'tool'), ('base_link', 'base')):
+        end = time.monotonic() + 0.3
+        while time.monotonic() < end:
+            cell.peer.publish_wrench(frame_id, w[:3], w[3:])
+            cell.publish_state()
+            time.sleep(0.005)
+        with cell.peer.lock:
+            last = cell.peer.efforts[-1][1]
+        np.testing.assert_allclose(last, dyn.torque(cell.q, cell.qd, np.zeros(6), w, frame), rtol=1e-9, atol=1e-9)
+    since = time.monotonic()
+    cell.peer.publish_wrench('camera_link', w[:3], w[3:])
+    assert cell.peer.wait_for(lambda: (s := latest_status(cell.peer, 'input validation', since)) is not None
+                              and "frame_id 'camera_link'" in s.message, 5)
+
+
+def test_efforts_beyond_limits_are_clamped_and_reported(ros_env, dyn, robot):
+    c = Cell(ros_env, ['-p', 'effort_limits_nm.joint_2:=100.0'])
+    try:
+        c.q = np.radians([0, 90, 0, 0, 0, 0])  # arm horizontal: joint 2 holds ~830 N m
+        since = time.monotonic()
+        c.wait_efforts(20)
+        with c.peer.lock:
+            last = c.peer.efforts[-1][1]
+        assert abs(last[1]) == pytest.approx(100.0)
+        assert c.peer.wait_for(lambda: (s := latest_status(c.peer, 'effort limits', since)) is not None
+                               and level(s) == 1 and 'joint_2' in s.message, 5)
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_shutdown_is_clean_and_quick(ros_env, sig):
+    c = Cell(ros_env)
+    c.wait_efforts(5)
+    c.peer.close()
+    code, seconds = c.node.stop(sig)
+    assert code == 0, c.node.output()
+    assert seconds < 3.0
+    assert 'Traceback' not in c.node.output()
+
+
+def test_namespace_per_cell(ros_env, dyn):
+    c = Cell(ros_env, ['-r', '__ns:=/cell_7'], namespace='/cell_7')
+    try:
+        c.wait_efforts(10)
+        with c.peer.lock:
+            last = c.peer.efforts[-1][1]
+        np.testing.assert_allclose(last, dyn.gravity(Q_HOME), rtol=1e-9, atol=1e-9)
+    finally:
+        c.close()
+
+
+def test_colcon_built_torque_node(ros_env, colcon_install, dyn):
+    exe = colcon_install / 'rv12l_dynamics' / 'lib' / 'rv12l_dynamics' / 'torque_node'
+    assert exe.is_file()
+    env = dict(ros_env)
+    env['PYTHONPATH'] = str(next((colcon_install / 'rv12l_dynamics' / 'lib').glob('python3*/site-packages')))
+    env['AMENT_PREFIX_PATH'] = str(colcon_install / 'rv12l_dynamics')
+    c = Cell(env, command=[str(exe)])
+    try:
+        c.wait_efforts(10)
+        with c.peer.lock:
+            last = c.peer.efforts[-1][1]
+        np.testing.assert_allclose(last, dyn.gravity(Q_HOME), rtol=1e-9, atol=1e-9)
+    finally:
+        c.close()
