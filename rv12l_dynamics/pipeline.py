@@ -328,3 +328,33 @@ class TorquePipeline:
             hardware_id, [('cycles_beyond_limits', str(self.clamp_count)),
                           *[(f'limit_nm.{j}', f'{v:g}') for j, v in zip(self.robot.joint_names, self.config.effort_limits_nm)]]))
         return out
+
+
+class DiagnosticsSchedule:
+    """When the node publishes /diagnostics: the full set every period_s, and the
+    statuses that are not OK in the very cycle a jump is detected or a clamp starts.
+
+    Driven by the same clock as the pipeline, so bag replay emits the same arrays at the
+    same times as the live node did.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.next_s: float | None = None
+        self._was_clamped = False
+
+    def due(self, pipeline: TorquePipeline, result: CycleResult, now_s: float, node_name: str,
+            hardware_id: str = '') -> tuple[list[diagnostics.Status], bool] | None:
+        """(statuses, periodic) to publish after this cycle, or None."""
+        clamped = bool(result.clamped.any())
+        clamp_started = clamped and not self._was_clamped
+        self._was_clamped = clamped
+        if self.next_s is None or now_s < self.next_s - self.period_s:
+            self.next_s = now_s + self.period_s  # first cycle, or the clock jumped back (bag loop)
+        if now_s >= self.next_s:
+            self.next_s += self.period_s * max(1, math.floor((now_s - self.next_s) / self.period_s) + 1)
+            return pipeline.statuses(node_name, now_s, hardware_id), True
+        if result.events or clamp_started:
+            statuses = pipeline.statuses(node_name, now_s, hardware_id)
+            return [s for s in statuses if s.level != diagnostics.OK], False
+        return None

@@ -21,30 +21,12 @@ from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
 from rv12l_dynamics.model import RobotModel, default_urdf_path
 from rv12l_dynamics.node_config import (
     config_from_params, full_parameter_table, payload_from_params, thresholds_from_params)
 from rv12l_dynamics.params import validate_updates
-from rv12l_dynamics.pipeline import TorquePipeline
-from rv12l_dynamics.trajectory import JointTrajectoryData
-
-TERMS = ('inertial', 'coriolis_centrifugal', 'gravity', 'external')
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def trajectory_data(msg: JointTrajectory) -> JointTrajectoryData:
-    """The message as plain per-point sequences; trajectory.validate() judges them."""
-    pts = msg.points
-    return JointTrajectoryData(
-        joint_names=tuple(msg.joint_names),
-        start_time_s=stamp_s(msg.header.stamp),
-        time_from_start_s=np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in pts]),
-        positions=[p.positions for p in pts], velocities=[p.velocities for p in pts],
-        accelerations=[p.accelerations for p in pts])
-
+from rv12l_dynamics.pipeline import DiagnosticsSchedule, TorquePipeline
 
 class TorqueNode(Node):
     """Feedforward joint torques for ros2_control's forward_command_controller.
@@ -94,16 +76,14 @@ class TorqueNode(Node):
         self.feedforward_msg.name = list(self.joints)
         self.terms_msg = Float64MultiArray()
         n = len(self.joints)
-        self.terms_msg.layout.dim = [
-            MultiArrayDimension(label='term:' + ','.join(TERMS), size=len(TERMS), stride=len(TERMS) * n),
-            MultiArrayDimension(label='joint:' + ','.join(self.joints), size=n, stride=n)]
-        self.terms_buf = np.zeros((len(TERMS), n))
+        self.terms_msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                                     for label, size, stride in torque_terms_layout(self.joints)]
+        self.terms_buf = np.zeros((len(TORQUE_TERMS), n))
 
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
-        self._was_clamped = False
+        self.schedule = DiagnosticsSchedule(values['diagnostics.period_s'])
         self.create_timer(period, self._on_cycle)
-        self.create_timer(values['diagnostics.period_s'], self._publish_diagnostics)
         self.get_logger().info(
             f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
@@ -167,9 +147,8 @@ class TorqueNode(Node):
             self._publish_diagnostics()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        f, t = msg.wrench.force, msg.wrench.torque
-        reason = self.pipeline.tool_wrench(msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z),
-                                           stamp_s(msg.header.stamp), self.now_s())
+        frame_id, force, torque, stamp = wrench_parts(msg)
+        reason = self.pipeline.tool_wrench(frame_id, force, torque, stamp, self.now_s())
         if reason:
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
 
@@ -190,27 +169,24 @@ class TorqueNode(Node):
             ff.effort = self.effort_msg.data
             self.feedforward_pub.publish(ff)
             terms = result.terms
-            for row, name in enumerate(TERMS):
+            for row, name in enumerate(TORQUE_TERMS):
                 self.terms_buf[row] = getattr(terms, name)[idx]
             self.terms_msg.data = self.terms_buf.ravel().tolist()
             self.terms_pub.publish(self.terms_msg)
-        clamped = bool(result.clamped.any())
-        if result.events or (clamped and not self._was_clamped):
-            self._publish_events(result.events)
-        self._was_clamped = clamped
+        due = self.schedule.due(self.pipeline, result, now.nanoseconds * 1e-9, self.get_name(),
+                                self.values['diagnostics.hardware_id'])
+        if due is not None:
+            statuses, periodic = due
+            if periodic:
+                statuses.append(self.timer_stats.status(self.get_name(), start,
+                                                        self.values['diagnostics.hardware_id']))
+            self._send(statuses)
         self.timer_stats.cycle(start, time.perf_counter())
 
-    def _publish_events(self, events) -> None:
-        """A jump goes out the cycle it is detected: the statuses of the checks it touches."""
-        hw = self.values['diagnostics.hardware_id']
-        statuses = self.pipeline.statuses(self.get_name(), self.now_s(), hw)
-        self._send([s for s in statuses if s.level != diagnostics.OK])
-
     def _publish_diagnostics(self) -> None:
-        hw = self.values['diagnostics.hardware_id']
-        statuses = self.pipeline.statuses(self.get_name(), self.now_s(), hw)
-        statuses.append(self.timer_stats.status(self.get_name(), time.perf_counter(), hw))
-        self._send(statuses)
+        """Publish the statuses now (a rejected trajectory is reported at once)."""
+        statuses = self.pipeline.statuses(self.get_name(), self.now_s(), self.values['diagnostics.hardware_id'])
+        self._send([s for s in statuses if s.level != diagnostics.OK])
 
     def _send(self, statuses) -> None:
         self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,

@@ -1,0 +1,48 @@
+"""ROS messages to the core's plain types, duck-typed: rclpy messages and rosbags' alike.
+
+The live node and bag replay call the same functions here, so a message gives the same
+numbers whether it came over DDS or out of a bag. Nothing here imports ROS.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rv12l_dynamics.trajectory import JointTrajectoryData
+
+
+def stamp_s(stamp: Any) -> float:
+    """builtin_interfaces/Time (or Duration) as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def trajectory_data(msg: Any) -> JointTrajectoryData:
+    """trajectory_msgs/JointTrajectory as per-point sequences; trajectory.validate() judges them."""
+    pts = msg.points
+    return JointTrajectoryData(
+        joint_names=tuple(msg.joint_names),
+        start_time_s=stamp_s(msg.header.stamp),
+        time_from_start_s=np.array([stamp_s(p.time_from_start) for p in pts], dtype=float),
+        positions=[p.positions for p in pts], velocities=[p.velocities for p in pts],
+        accelerations=[p.accelerations for p in pts])
+
+
+def wrench_parts(msg: Any) -> tuple[str, tuple[float, float, float], tuple[float, float, float], float]:
+    """geometry_msgs/WrenchStamped as (frame_id, force N, torque N m, stamp s)."""
+    f, t = msg.wrench.force, msg.wrench.torque
+    return msg.header.frame_id, (f.x, f.y, f.z), (t.x, t.y, t.z), stamp_s(msg.header.stamp)
+
+
+TORQUE_TERMS = ('inertial', 'coriolis_centrifugal', 'gravity', 'external')
+"""Row order of ~/torque_terms: a Float64MultiArray of shape (4, n joints), row-major, with
+layout dim[0] labelled 'term:inertial,coriolis_centrifugal,gravity,external' and dim[1]
+'joint:<joint names>'."""
+
+
+def torque_terms_layout(joints: tuple[str, ...]) -> list[tuple[str, int, int]]:
+    """(label, size, stride) of the two MultiArrayDimensions of ~/torque_terms."""
+    n = len(joints)
+    return [('term:' + ','.join(TORQUE_TERMS), len(TORQUE_TERMS), len(TORQUE_TERMS) * n),
+            ('joint:' + ','.join(joints), n, n)]
