@@ -25,6 +25,11 @@ torque_node:
     # Rate of the control loop that samples the trajectory and publishes efforts, Hz.
     # Holds 1 kHz and 2 kHz on the events executor. (read-only)
     control_rate_hz: 500.0
+    # "timer": a control cycle every 1/control_rate_hz on the node clock;
+    # "joint_states": a cycle on every joint_states message, right after it (the lowest
+    # latency from the measured state to the command, at the rate of the robot's state
+    # publisher), with the timer still running as a watchdog for staleness. (read-only)
+    cycle_trigger: "timer"
     # "events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz);
     # "single_threaded": the classic executor. (read-only)
     executor: "events"

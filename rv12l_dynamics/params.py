@@ -121,6 +121,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('control_rate_hz', 500.0,
               'Rate of the control loop that samples the trajectory and publishes efforts, Hz. '
               'Holds 1 kHz and 2 kHz on the events executor.', read_only=True, check=positive),
+    ParamSpec('cycle_trigger', 'timer',
+              '"timer": a control cycle every 1/control_rate_hz on the node clock; '
+              '"joint_states": a cycle on every joint_states message, right after it (the lowest '
+              'latency from the measured state to the command, at the rate of the robot\'s '
+              'state publisher), with the timer still running as a watchdog for staleness.',
+              read_only=True, check=one_of('timer', 'joint_states')),
     ParamSpec('executor', 'events',
               '"events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz); '
               '"single_threaded": the classic executor.', read_only=True,

@@ -208,7 +208,8 @@ class TorquePipeline:
         """Age of the joint state, s: the larger of stamp age and time since arrival."""
         return max(now_s - self.state_stamp_s, now_s - self.state_arrival_s)
 
-    def _joint_state_stale(self, now_s: float) -> bool:
+    def joint_state_stale(self, now_s: float) -> bool:
+        """No joint_states yet, or the last one older than joint_state_timeout_s."""
         timeout = self.config.joint_state_timeout_s
         return not self.have_state or (timeout > 0 and self.joint_state_age_s(now_s) > timeout)
 
@@ -228,7 +229,7 @@ class TorquePipeline:
         """One control cycle at time now_s (s): choose the source, compute, check, clamp."""
         cfg = self.config
         n = self.robot.nq
-        stale_state = self._joint_state_stale(now_s)
+        stale_state = self.joint_state_stale(now_s)
         sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
         traj_stale = False
         if cfg.command_source == 'trajectory':

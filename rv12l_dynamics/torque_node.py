@@ -83,7 +83,10 @@ class TorqueNode(Node):
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
         self.schedule = DiagnosticsSchedule(values['diagnostics.period_s'])
-        self.create_timer(period, self._on_cycle)
+        self._triggered = values['cycle_trigger'] == 'joint_states'
+        # Triggered by joint_states, the timer only keeps the staleness checks and the
+        # diagnostics going when the robot stops reporting.
+        self.create_timer(period, self._on_watchdog if self._triggered else self._on_cycle)
         self.get_logger().info(
             f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
@@ -139,6 +142,8 @@ class TorqueNode(Node):
 
     def _on_joint_state(self, msg: JointState) -> None:
         self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), self.now_s())
+        if self._triggered:
+            self._on_cycle()
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         reason = self.pipeline.trajectory(trajectory_data(msg), self.now_s())
@@ -182,6 +187,11 @@ class TorqueNode(Node):
                                                         self.values['diagnostics.hardware_id']))
             self._send(statuses)
         self.timer_stats.cycle(start, time.perf_counter())
+
+    def _on_watchdog(self) -> None:
+        """With cycle_trigger "joint_states": cycle only once they have gone stale."""
+        if self.pipeline.joint_state_stale(self.now_s()):
+            self._on_cycle()
 
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""

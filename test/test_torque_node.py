@@ -325,3 +325,78 @@ def test_colcon_built_torque_node(ros_env, colcon_install, dyn):
         np.testing.assert_allclose(last, dyn.gravity(Q_HOME), rtol=1e-9, atol=1e-9)
     finally:
         c.close()
+
+
+def set_parameters(peer, **params):
+    """Set parameters of /torque_node over its parameter service; the results."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(peer.node, 'torque_node')
+    assert client.wait_for_services(timeout_sec=10.0)
+    future = client.set_parameters([Parameter(k.replace('__', '.'), value=v) for k, v in params.items()])
+    assert peer.wait_for(future.done, 10)
+    return future.result().results
+
+
+def test_runtime_parameters_are_validated(cell, dyn, robot):
+    from rv12l_dynamics.payload import Payload
+
+    cell.wait_efforts(10)
+    bad = set_parameters(cell.peer, payload__mass_kg=-3.0)
+    assert not bad[0].successful and 'payload.mass_kg' in bad[0].reason
+    bad = set_parameters(cell.peer, jumps__torque_step_nm__joint_2=0.0)
+    assert not bad[0].successful and 'torque_step_nm.joint_2' in bad[0].reason
+    ro = set_parameters(cell.peer, control_rate_hz=100.0)
+    assert not ro[0].successful
+    ok = set_parameters(cell.peer, payload__mass_kg=4.0)
+    assert ok[0].successful
+    cell.stream(0.3)
+    with cell.peer.lock:
+        last = cell.peer.efforts[-1][1]
+    lighter = InverseDynamics(robot.with_payload(Payload(mass_kg=4.0)))
+    np.testing.assert_allclose(last, lighter.gravity(cell.q), rtol=1e-9, atol=1e-9)
+
+
+def test_params_file_and_sim_time(ros_env, dyn):
+    """With use_sim_time the node runs on /clock, as in a bag replay with `ros2 bag play --clock`."""
+    from rosgraph_msgs.msg import Clock
+
+    from ros_peer import REPO, to_time
+
+    c = Cell(ros_env, ['--params-file', str(REPO / 'config' / 'rv12l.yaml'), '-p', 'use_sim_time:=true'])
+    try:
+        clock_pub = c.peer.node.create_publisher(Clock, '/clock', 10)
+        sim_t = 1000.0
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end and len(c.peer.efforts) < 20:
+            sim_t += 0.01
+            clock_pub.publish(Clock(clock=to_time(sim_t)))
+            c.publish_state(stamp_s=sim_t)
+            time.sleep(0.01)
+        assert len(c.peer.efforts) >= 20, c.node.output()
+        with c.peer.lock:
+            stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in c.peer.feedforward]
+        assert 1000.0 < stamps[-1] <= sim_t + 1e-6, 'feedforward is stamped on the simulated clock'
+    finally:
+        c.close()
+
+
+def test_cycle_on_joint_states(ros_env, dyn):
+    c = Cell(ros_env, ['-p', 'cycle_trigger:=joint_states', '-p', 'control_rate_hz:=1000.0'])
+    try:
+        c.wait_efforts(5)
+        time.sleep(0.05)  # let the commands still in flight arrive
+        n0 = len(c.peer.efforts)
+        for _ in range(100):
+            c.publish_state()
+            time.sleep(0.004)
+        time.sleep(0.03)  # less than joint_state_timeout_s: no watchdog cycles yet
+        n = len(c.peer.efforts) - n0
+        # One command per joint_states message (the watchdog adds none while they are fresh).
+        assert 95 <= n <= 102, n
+        time.sleep(0.5)
+        # Once they are stale the watchdog takes over: gravity hold at the control rate.
+        assert len(c.peer.efforts) - n0 - n > 200
+    finally:
+        c.close()
