@@ -9,24 +9,30 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.ik import IKSolver
+from rv12l_dynamics.jumps import Severity
 from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE
-from rv12l_dynamics.planning import DEFAULT_JUMP_TOL_RAD, plan_cartesian
+from rv12l_dynamics.planning import DEFAULT_JUMP_TOL_RAD, detector_event_dict, plan_cartesian
 from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from rv12l_dynamics.jumps import JumpThresholds
     from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.planning import Trajectory
 
 
 @dataclass
 class BranchReport:
     """The seam planned from one initial configuration (arrays per joint, model order).
 
-    ok: no jump along the seam. speed_ok / torque_ok: peaks within the URDF's velocity
-    and effort limits. limit_margin_rad: closest approach to a joint limit (rad).
+    ok: no jump along the seam: neither the planner's branch switches (`jumps`) nor an
+    ERROR of the shared jump detector (`detections`, jumps.detect_all over t, q, qd, qdd,
+    tau and the branch labels: the same code the node and replay run). speed_ok /
+    torque_ok: peaks within the URDF's velocity and effort limits. limit_margin_rad:
+    closest approach to a joint limit (rad).
     """
 
     index: int
@@ -45,6 +51,15 @@ class BranchReport:
     speed_ok: bool
     torque_ok: bool
     ok: bool
+    detections: list[dict] = field(default_factory=list)
+
+    @property
+    def detector_errors(self) -> int:
+        return sum(1 for d in self.detections if d['severity'] == 'ERROR')
+
+    @property
+    def detector_warnings(self) -> int:
+        return sum(1 for d in self.detections if d['severity'] == 'WARN')
 
     def as_dict(self) -> dict:
         return {
@@ -56,6 +71,8 @@ class BranchReport:
             'peak_torque_nm': self.peak_torque_nm.tolist(),
             'peak_torque_rate_nm_s': self.peak_torque_rate_nm_s.tolist(),
             'speed_ok': self.speed_ok, 'torque_ok': self.torque_ok,
+            'detections': self.detections, 'detector_errors': self.detector_errors,
+            'detector_warnings': self.detector_warnings,
         }
 
 
@@ -85,17 +102,61 @@ class Advice:
 def _score(b: BranchReport, limits) -> tuple:
     speed_ratio = float(np.max(b.peak_speed_rad_s / limits.velocity_rad_s))
     torque_ratio = float(np.max(b.peak_torque_nm / limits.effort_nm))
-    # Jumps first (the paper's failure), then hardware limits, then how gentle the seam is.
-    return (len(b.jumps), b.singular_samples, not b.speed_ok, not b.torque_ok,
-            -min(b.min_sigma, 1.0), max(speed_ratio, torque_ratio))
+    # Jumps first (the paper's failure: the planner's branch switches, then the detector's
+    # ERRORs), then hardware limits and the detector's warnings, then how gentle the seam is.
+    return (len(b.jumps), b.detector_errors, b.singular_samples, not b.speed_ok, not b.torque_ok,
+            b.detector_warnings, -min(b.min_sigma, 1.0), max(speed_ratio, torque_ratio))
+
+
+def branch_report(robot: RobotModel, traj: Trajectory, index: int = 0, turns: Sequence[int] = (),
+                  wrench=None, wrench_frame: WrenchFrame | str = WrenchFrame.TOOL,
+                  thresholds: JumpThresholds | None = None,
+                  limit_warn_rad: float = math.radians(1.0), dyn: InverseDynamics | None = None) -> BranchReport:
+    """Evaluate one planned seam: jumps (the planner's and the shared detector's), limit
+    hits, closest approach to a singularity, per-joint peaks. Fills traj.tau (N m) with
+    the wrench if it is not there yet, and traj.detections (planning.Trajectory.detect)."""
+    lim = robot.limits
+    if traj.tau is None:
+        dyn = dyn or InverseDynamics(robot)
+        traj.tau = dyn.torque_batch(traj.q, traj.qd, traj.qdd, wrench, wrench_frame)
+    tau = traj.tau
+    dt = np.diff(traj.t_s)[:, None]
+    rate = np.abs(np.diff(tau, axis=0) / dt).max(axis=0) if len(dt) else np.zeros(robot.nq)
+    margin = np.minimum(traj.q - lim.lower_rad, lim.upper_rad - traj.q)
+    hits = [e.as_dict() for e in traj.events if e.cause == 'joint_limit']
+    for j in np.flatnonzero(margin.min(axis=0) < limit_warn_rad):
+        k = int(np.argmin(margin[:, j]))
+        hits.append({'joint': robot.joint_names[j], 'time_s': float(traj.t_s[k]),
+                     'margin_rad': float(margin[k, j])})
+    peak_speed = np.abs(traj.qd).max(axis=0)
+    peak_tau = np.abs(tau).max(axis=0)
+    k_sig = int(np.argmin(traj.sigma_min))
+    jumps = [e.as_dict() for e in traj.jumps]
+    detections = [detector_event_dict(e) for e in traj.detect(robot, thresholds)]
+    errors = any(d['severity'] == Severity.ERROR.name for d in detections)
+    return BranchReport(
+        index=index, q0_rad=traj.q[0].copy(), branch=traj.branches[0], turns=tuple(turns), jumps=jumps,
+        singular_samples=sum(1 for e in traj.events if not e.jump), limit_hits=hits,
+        limit_margin_rad=margin.min(axis=0), min_sigma=float(traj.sigma_min[k_sig]),
+        min_sigma_time_s=float(traj.t_s[k_sig]), peak_speed_rad_s=peak_speed, peak_torque_nm=peak_tau,
+        peak_torque_rate_nm_s=rate, speed_ok=bool(np.all(peak_speed <= lim.velocity_rad_s)),
+        torque_ok=bool(np.all(peak_tau <= lim.effort_nm)), ok=not jumps and not errors,
+        detections=detections)
 
 
 def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: float,
            via: Sequence = (), wrench=None, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
            min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
-           limit_warn_rad: float = math.radians(1.0)) -> Advice:
+           limit_warn_rad: float = math.radians(1.0),
+           wrench_frame: WrenchFrame | str = WrenchFrame.TOOL,
+           thresholds: JumpThresholds | None = None) -> Advice:
     """Plan the seam from every IK solution of the start pose (each branch and each whole
     turn of joints 4 and 6) and rank them; poses are 4x4 (m) relative to the base.
+
+    Each seam is also run through the shared jump detector (jumps.detect_all, with
+    `thresholds`, default JumpThresholds.for_robot); a detector ERROR makes a start not ok
+    and ranks it behind every start without one. `wrench` (N, N m) acts on the tool, in
+    `wrench_frame` axes.
 
     Raises what plan_cartesian raises for the path itself (bad duration, unreachable path).
     """
@@ -107,26 +168,9 @@ def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: flo
     for i, sol in enumerate(sols):
         traj = plan_cartesian(robot, start_pose, end_pose, duration_s, dt_s, q_start=sol.q, via=via,
                               solver=solver, jump_tol_rad=jump_tol_rad, min_singular_value=min_singular_value)
-        tau = dyn.torque_batch(traj.q, traj.qd, traj.qdd, wrench)
-        dt = np.diff(traj.t_s)[:, None]
-        rate = np.abs(np.diff(tau, axis=0) / dt).max(axis=0) if len(dt) else np.zeros(robot.nq)
-        margin = np.minimum(traj.q - lim.lower_rad, lim.upper_rad - traj.q)
-        hits = [e.as_dict() for e in traj.events if e.cause == 'joint_limit']
-        for j in np.flatnonzero(margin.min(axis=0) < limit_warn_rad):
-            k = int(np.argmin(margin[:, j]))
-            hits.append({'joint': robot.joint_names[j], 'time_s': float(traj.t_s[k]),
-                         'margin_rad': float(margin[k, j])})
-        peak_speed = np.abs(traj.qd).max(axis=0)
-        peak_tau = np.abs(tau).max(axis=0)
-        k_sig = int(np.argmin(traj.sigma_min))
-        jumps = [e.as_dict() for e in traj.jumps]
-        reports.append(BranchReport(
-            index=i, q0_rad=sol.q.copy(), branch=sol.label, turns=sol.turns, jumps=jumps,
-            singular_samples=sum(1 for e in traj.events if not e.jump), limit_hits=hits,
-            limit_margin_rad=margin.min(axis=0), min_sigma=float(traj.sigma_min[k_sig]),
-            min_sigma_time_s=float(traj.t_s[k_sig]), peak_speed_rad_s=peak_speed, peak_torque_nm=peak_tau,
-            peak_torque_rate_nm_s=rate, speed_ok=bool(np.all(peak_speed <= lim.velocity_rad_s)),
-            torque_ok=bool(np.all(peak_tau <= lim.effort_nm)), ok=not jumps))
+        reports.append(branch_report(robot, traj, i, sol.turns, wrench, wrench_frame, thresholds,
+                                     limit_warn_rad, dyn))
+        reports[-1].branch = sol.label
     ranking = sorted(range(len(reports)), key=lambda i: _score(reports[i], lim))
     good = [i for i in ranking if reports[i].ok]
     if good:
@@ -136,7 +180,13 @@ def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: flo
         rec = good[0]
     else:
         causes = sorted({j['cause'] for r in reports for j in r.jumps})
-        rec, reason = None, f'every start configuration jumps along this seam (causes: {", ".join(causes)})'
+        found = sorted({d['kind'] for r in reports for d in r.detections if d['severity'] == 'ERROR'})
+        parts = []
+        if causes:
+            parts.append('planner: ' + ', '.join(causes))
+        if found:
+            parts.append('jump detector errors: ' + ', '.join(found))
+        rec, reason = None, f'every start configuration jumps along this seam ({"; ".join(parts)})'
     return Advice(reports, ranking, rec, reason, robot.joint_names, solver.solver)
 
 

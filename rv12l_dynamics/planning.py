@@ -10,12 +10,14 @@ import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.ik import IKSolver, UnreachableError, branch_label
+from rv12l_dynamics.jumps import detect_all
 from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
 from rv12l_dynamics.rotations import exp_so3, log_so3, pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from rv12l_dynamics import jumps
     from rv12l_dynamics.model import RobotModel
 
 TWO_PI = 2.0 * math.pi
@@ -82,6 +84,9 @@ class Trajectory:
         sigma_min: smallest singular value of the tool Jacobian per sample.
         solver: the IK solver that answered ('opw', 'numeric', or 'joint' for joint motion).
         tau: joint torques (N m) once computed (`with_torques`).
+        detections: the shared jump detector's events (jumps.JumpEvent) once run (`detect`):
+            the planner's `events` say why the path left its branch; the detector says what
+            a controller (the node, replay) would see in the motion and its torques.
     """
 
     t_s: np.ndarray
@@ -94,6 +99,7 @@ class Trajectory:
     sigma_min: np.ndarray | None = None
     solver: str = 'joint'
     tau: np.ndarray | None = None
+    detections: list[jumps.JumpEvent] | None = None
 
     @property
     def jumps(self) -> list[JumpEvent]:
@@ -104,21 +110,38 @@ class Trajectory:
         return float(self.t_s[-1])
 
     def with_torques(self, robot: RobotModel, wrench=None, frame='tool') -> Trajectory:
-        """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch)."""
+        """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch); `wrench`
+        (N, N m) on the tool in `frame` axes ('tool' or 'base')."""
         from rv12l_dynamics.dynamics import InverseDynamics
 
         self.tau = InverseDynamics(robot).torque_batch(self.q, self.qd, self.qdd, wrench, frame)
         return self
 
+    def detect(self, robot: RobotModel, thresholds: jumps.JumpThresholds | None = None) -> list[jumps.JumpEvent]:
+        """Run the shared jump detector (jumps.detect_all, the node's and replay's code) over
+        t, q, qd, qdd, tau (when computed) and the branch labels; stores and returns the events."""
+        self.detections = detect_all(robot, self.t_s, self.q, self.qd, self.qdd, self.tau, self.branches,
+                                     thresholds)
+        return self.detections
+
     def as_dict(self, samples: bool = True) -> dict:
         out = {'joint_names': list(self.joint_names), 'solver': self.solver, 'n_samples': len(self.t_s),
                'duration_s': self.duration_s, 'events': [e.as_dict() for e in self.events]}
+        if self.detections is not None:
+            out['detections'] = [detector_event_dict(e) for e in self.detections]
         if samples:
             out.update(t_s=self.t_s.tolist(), q_rad=self.q.tolist(), qd_rad_s=self.qd.tolist(),
                        qdd_rad_s2=self.qdd.tolist(), branches=self.branches)
             if self.tau is not None:
                 out['tau_nm'] = self.tau.tolist()
         return out
+
+
+def detector_event_dict(event: jumps.JumpEvent) -> dict:
+    """A jump detector event as JSON-ready SI values (kind, joint, time, severity, ...)."""
+    return {'kind': event.kind.value, 'joint': event.joint, 'time_s': float(event.t_s), 'index': int(event.index),
+            'severity': event.severity.name, 'magnitude': float(event.magnitude),
+            'threshold': float(event.threshold), 'unit': event.unit, 'cause': event.cause}
 
 
 def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -385,18 +408,24 @@ def plan_seam(robot: RobotModel, start_xyz_m: Sequence[float], start_aot_deg: Se
               end_xyz_m: Sequence[float], end_aot_deg: Sequence[float], duration_s: float, dt_s: float,
               q_start_deg: Sequence[float] | None = None, branch: str | None = None,
               via: Sequence[tuple[Sequence[float], Sequence[float]]] = (), with_torques: bool = True,
-              wrench=None, **kw) -> Trajectory:
+              wrench=None, wrench_frame: str = 'tool', detect: bool = True,
+              thresholds: jumps.JumpThresholds | None = None, **kw) -> Trajectory:
     """plan_cartesian with the paper's inputs: positions (m), A, O, T and q_start in degrees.
 
-    `via` is a list of (xyz m, aot deg) pairs. Torques (N m) are filled unless
-    with_torques is False.
+    `via` is a list of (xyz m, aot deg) pairs. Torques (N m, with `wrench` on the tool in
+    `wrench_frame` axes) are filled unless with_torques is False; then, unless detect is
+    False, the shared jump detector runs over the result (`Trajectory.detections`).
     """
     q0 = None if q_start_deg is None else np.radians(np.asarray(q_start_deg, dtype=float))
     traj = plan_cartesian(robot, pose_from_xyz_aot_deg(start_xyz_m, start_aot_deg),
                           pose_from_xyz_aot_deg(end_xyz_m, end_aot_deg), duration_s, dt_s,
                           q_start=q0, branch=branch,
                           via=[pose_from_xyz_aot_deg(p, a) for p, a in via], **kw)
-    return traj.with_torques(robot, wrench) if with_torques else traj
+    if with_torques:
+        traj.with_torques(robot, wrench, wrench_frame)
+    if detect:
+        traj.detect(robot, thresholds)
+    return traj
 
 
 def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', topic: str = 'joint_trajectory'):

@@ -80,3 +80,37 @@ def test_none_when_every_branch_jumps(robot):
 def test_bad_duration(robot):
     with pytest.raises(PlanningError):
         advise_seam(robot, *START, *END, 0.0, 0.01)
+
+
+def test_shared_detector_runs_on_every_start(advice):
+    bad, good = _find(advice, PAPER_Q1_DEG), _find(advice, PAPER_Q2_DEG)
+    kinds = {(d['kind'], d['severity']) for d in bad.detections}
+    assert ('branch_flip', 'ERROR') in kinds and ('torque_step', 'ERROR') in kinds
+    flip = next(d for d in bad.detections if d['kind'] == 'branch_flip')
+    assert flip['time_s'] == pytest.approx(bad.jumps[0]['time_s']) and flip['joint'] is None
+    assert good.detections == [] and good.detector_errors == 0
+    assert json.loads(advice.to_json())['branches'][0]['detections'] is not None
+
+
+def test_detector_error_alone_makes_a_start_not_ok(robot):
+    """No planner jump on a short, smooth seam, but a torque-step threshold no motion can
+    meet: every start has detector ERRORs, so none is recommended, and the reason says why."""
+    from rv12l_dynamics.jumps import JumpThresholds
+
+    strict = JumpThresholds.for_robot(robot, torque_step_nm=1e-6)
+    a = advise_seam(robot, *START, (0.5, 0.3, 1.7), (30, 50, 60), 0.5, 0.05, thresholds=strict)
+    assert all(b.jumps == [] for b in a.branches if b.branch.startswith('front/down/'))
+    assert all(not b.ok and b.detector_errors > 0 for b in a.branches)
+    assert a.recommended is None and 'jump detector errors: torque_step' in a.reason
+    lenient = advise_seam(robot, *START, (0.5, 0.3, 1.7), (30, 50, 60), 0.5, 0.05)
+    assert lenient.recommended is not None
+
+
+def test_ranking_puts_detector_errors_after_clean_starts(advice, robot):
+    from dataclasses import replace
+
+    from rv12l_dynamics.advisor import _score
+
+    good = _find(advice, PAPER_Q2_DEG)
+    flagged = replace(good, detections=[{'severity': 'ERROR', 'kind': 'torque_step'}])
+    assert _score(good, robot.limits) < _score(flagged, robot.limits)

@@ -178,3 +178,11 @@ def test_bag_refuses_existing_path(tmp_path, seam_smooth):
     (tmp_path / 'seam').mkdir()
     with pytest.raises(BagError, match='already exists'):
         write_bag(seam_smooth, tmp_path / 'seam')
+
+
+def test_plan_seam_runs_the_shared_detector(seam_smooth, seam_jump):
+    assert seam_smooth.detections == []
+    kinds = {e.kind.value for e in seam_jump.detections}
+    assert {'branch_flip', 'torque_step'} <= kinds
+    d = seam_jump.as_dict(samples=False)
+    assert {'kind', 'joint', 'time_s', 'severity'} <= set(d['detections'][0])
