@@ -6,27 +6,50 @@ import argparse
 import json
 import math
 
+import numpy as np
+
 from rv12l_dynamics.cli.common import add_robot_options, robot_from_args, to_radians
-from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.cli.poses import add_pose_options, describe_pose, pose_of_args
+from rv12l_dynamics.errors import InputError, Rv12lError
+
+
+class SingularPoseError(Rv12lError):
+    """The hand pose puts an IK solution at or near a singularity: J^-1 v is undefined."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         'point', help='joint torques and their eq. 2 breakdown at one instant',
-        description='Joint torques at one instant (the paper\'s example 3.3.1): from joint '
-                    'positions, velocities and accelerations and a tool wrench, print q, qd, '
-                    'qdd, tau and the eq. 2 breakdown (inertial, Coriolis + centrifugal, '
-                    'gravity, external). Joint values are typed in degrees (deg, deg/s, '
-                    'deg/s^2) unless --radians is given.',
+        description='Joint torques at one instant (the paper\'s example 3.3.1). Either joint '
+                    'values (--q, --qd, --qdd), or the paper\'s hand inputs: a pose (--pose X Y Z '
+                    'A O T or --quat), twist (--twist) and acceleration (--accel); then inverse '
+                    'kinematics gives q for each branch, qd = J^-1 v and qdd = J^-1 (a - Jdot qd). '
+                    'Prints q, qd, qdd, tau and the eq. 2 breakdown (inertial, Coriolis + '
+                    'centrifugal, gravity, external). Angles are typed in degrees (deg, deg/s, '
+                    'deg/s^2) unless --radians is given; JSON is SI (rad). With --pose/--quat and '
+                    'no --branch, one row per IK branch (JSON: a list of objects, one per branch, '
+                    'each with its branch label and solver).',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    joints = p.add_argument_group('joint state')
+    joints = p.add_argument_group('joint state (one route)')
     joints.add_argument('--q', type=float, nargs='+', metavar='Q', help='joint positions, deg')
     joints.add_argument('--qd', type=float, nargs='+', metavar='QD',
                         help='joint velocities, deg/s (default: zeros)')
     joints.add_argument('--qdd', type=float, nargs='+', metavar='QDD',
                         help='joint accelerations, deg/s^2 (default: zeros)')
-    joints.add_argument('--radians', action='store_true',
-                        help='read --q/--qd/--qdd as rad, rad/s, rad/s^2')
+    hand = p.add_argument_group('hand state (the other route, the paper\'s inputs; base axes, tool0 origin)')
+    add_pose_options(hand)
+    hand.add_argument('--twist', type=float, nargs=6, metavar=('VX', 'VY', 'VZ', 'WX', 'WY', 'WZ'),
+                      help='hand linear velocity (m/s) and angular velocity (deg/s) (default: at rest)')
+    hand.add_argument('--accel', type=float, nargs=6, metavar=('AX', 'AY', 'AZ', 'BX', 'BY', 'BZ'),
+                      help='hand linear acceleration (m/s^2) and angular acceleration (deg/s^2) '
+                           '(default: zeros)')
+    hand.add_argument('--branch', metavar='LABEL',
+                      help='IK branch SHOULDER/ELBOW/WRIST, e.g. front/down/noflip (see `rv12l ik`); '
+                           'default: every branch, one row each (joint values principal, in '
+                           '-180..180 deg, where the limits allow)')
+    p.add_argument('--radians', action='store_true',
+                   help='read every typed angle as rad (--q/--qd/--qdd, A O T, the angular parts of '
+                        '--twist/--accel)')
     wrench = p.add_argument_group('tool wrench (exerted by the environment on the torch)')
     wrench.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'NX', 'NY', 'NZ'),
                         help='force (N) and moment about the tool origin (N m)')
@@ -38,30 +61,149 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    hand_route = args.pose is not None or args.quat is not None
+    if hand_route:
+        if args.q is not None or args.qd is not None or args.qdd is not None:
+            raise InputError('give either joint values (--q/--qd/--qdd) or a hand pose (--pose/--quat), not both')
+        return run_pose(args)
+    for opt, val in (('--twist', args.twist), ('--accel', args.accel), ('--branch', args.branch)):
+        if val is not None:
+            raise InputError(f'{opt} needs a hand pose (--pose or --quat); with --q give --qd/--qdd instead')
+    return run_joints(args)
+
+
+def run_joints(args: argparse.Namespace) -> int:
     from rv12l_dynamics.dynamics import InverseDynamics
 
     robot = robot_from_args(args)
     n = robot.nq
     degrees = not args.radians
     if args.q is None:
-        raise InputError('--q is required (one value per joint: ' + ', '.join(robot.joint_names) + ')')
+        raise InputError('--q is required (one value per joint: ' + ', '.join(robot.joint_names)
+                         + '), or a hand pose with --pose X Y Z A O T / --quat')
     q = robot.joint_vector('--q', to_radians(args.q, degrees))
     qd = robot.joint_vector('--qd', to_radians(args.qd, degrees) if args.qd else [0.0] * n)
     qdd = robot.joint_vector('--qdd', to_radians(args.qdd, degrees) if args.qdd else [0.0] * n)
     terms = InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame)
     if args.json:
-        print(json.dumps({
-            'joint_names': list(robot.joint_names),
-            'q': q.tolist(), 'qd': qd.tolist(), 'qdd': qdd.tolist(),
-            'tau': terms.tau.tolist(), 'terms': terms.as_dict(),
-            'wrench': list(args.wrench or [0.0] * 6), 'wrench_frame': args.wrench_frame,
-        }))
+        print(json.dumps(_record(robot, q, qd, qdd, terms, args)))
         return 0
     print_table(robot.joint_names, q, qd, qdd, terms)
+    _print_wrench(args, robot)
+    return 0
+
+
+def _record(robot, q, qd, qdd, terms, args) -> dict:
+    return {
+        'joint_names': list(robot.joint_names),
+        'q': q.tolist(), 'qd': qd.tolist(), 'qdd': qdd.tolist(),
+        'tau': terms.tau.tolist(), 'terms': terms.as_dict(),
+        'wrench': list(args.wrench or [0.0] * 6), 'wrench_frame': args.wrench_frame,
+    }
+
+
+def _hand_vector(name: str, values, radians: bool) -> np.ndarray:
+    if values is None:
+        return np.zeros(6)
+    v = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(v)):
+        raise InputError(f'{name} values must be finite numbers')
+    if not radians:
+        v[3:] = np.radians(v[3:])
+    return v
+
+
+def select_solutions(solutions, branch: str | None):
+    """One solution per branch (fewest whole turns added), or the one of `branch`."""
+    from rv12l_dynamics.ik import ALL_BRANCHES, branch_label
+
+    labels = [branch_label(b) for b in ALL_BRANCHES]
+    if branch is not None and branch not in labels:
+        raise InputError(f'--branch must be one of {", ".join(labels)}; got {branch!r}')
+    best: dict[str, object] = {}
+    for s in solutions:
+        key = (sum(abs(t) for t in s.turns), float(np.sum(np.abs(s.q))))
+        if s.label not in best or key < best[s.label][0]:
+            best[s.label] = (key, s)
+    chosen = [best[lab][1] for lab in labels if lab in best]
+    if branch is not None:
+        chosen = [s for s in chosen if s.label == branch]
+        if not chosen:
+            raise InputError(f'branch {branch} has no solution of this pose within the joint limits '
+                             f'(available: {", ".join(best)})')
+    return chosen
+
+
+def run_pose(args: argparse.Namespace) -> int:
+    from rv12l_dynamics.dynamics import InverseDynamics
+    from rv12l_dynamics.ik import IKSolver
+    from rv12l_dynamics.kinematics import Kinematics, SingularityError
+
+    robot = robot_from_args(args)
+    pose = pose_of_args(args, args.radians)
+    twist = _hand_vector('--twist', args.twist, args.radians)
+    accel = _hand_vector('--accel', args.accel, args.radians)
+    solver = IKSolver(robot)
+    chosen = select_solutions(solver.solve(pose), args.branch)
+    kin, dyn = Kinematics(robot), InverseDynamics(robot)
+    records = []
+    rates = {}
+    for sol in chosen:
+        try:
+            rates[sol.label] = kin.joint_rates(sol.q, twist, accel)
+        except SingularityError as err:
+            rates[sol.label] = err
+    singular = [s for s in chosen if isinstance(rates[s.label], SingularityError)]
+    if singular:
+        sol = singular[0]
+        fine = [s.label for s in chosen if not isinstance(rates[s.label], SingularityError)]
+        which = (f'every IK solution of this pose is singular; e.g. branch {sol.label}' if not fine
+                 else f'branch {sol.label}')
+        hint = f'; not singular: --branch {" | ".join(fine)}' if fine else ''
+        raise SingularPoseError(f'{which}: {rates[sol.label]}{hint} (--q gives the torques at a joint '
+                                'vector without J^-1)')
+    for sol in chosen:
+        qd, qdd = rates[sol.label]
+        terms = dyn.terms(sol.q, qd, qdd, args.wrench, args.wrench_frame)
+        rec = _record(robot, sol.q, qd, qdd, terms, args)
+        rec.update(branch=sol.label, solver=sol.solver, turns=list(sol.turns),
+                   closeness=kin.closeness(sol.q).as_dict(),
+                   pose=pose.tolist(), twist=twist.tolist(), accel=accel.tolist())
+        records.append((sol, terms, rec))
+    if args.json:
+        out = [r for _, _, r in records]
+        print(json.dumps(out[0] if args.branch is not None else out))
+        return 0
+    print(f'hand pose {describe_pose(pose)}')
+    print(f'hand twist v = ({_fmt(twist[:3])}) m/s, w = ({_fmt(np.degrees(twist[3:]))}) deg/s; '
+          f'acceleration ({_fmt(accel[:3])}) m/s^2, ({_fmt(np.degrees(accel[3:]))}) deg/s^2')
+    if args.branch is not None:
+        sol, terms, rec = records[0]
+        c = rec['closeness']
+        print(f'branch {sol.label} (solver {sol.solver}); sigma_min {c["sigma_min"]:.4g}, '
+              f'condition number {c["condition_number"]:.4g}')
+        print_table(robot.joint_names, sol.q, np.asarray(rec['qd']), np.asarray(rec['qdd']), terms)
+    else:
+        n = robot.nq
+        print(f'{len(records)} IK branches within limits (solver {solver.solver}); --branch LABEL for '
+              'joint rates and the eq. 2 breakdown of one')
+        print(f'{"branch":<18}' + ''.join(f'{"q" + str(i + 1) + " deg":>9}' for i in range(n))
+              + '  ' + ''.join(f'{"tau" + str(i + 1) + " N m":>10}' for i in range(n)) + f'{"sigma_min":>10}')
+        for sol, terms, rec in records:
+            print(f'{sol.label:<18}' + ''.join(f'{math.degrees(v):>9.2f}' for v in sol.q) + '  '
+                  + ''.join(f'{v:>10.1f}' for v in terms.tau) + f'{rec["closeness"]["sigma_min"]:>10.4f}')
+    _print_wrench(args, robot)
+    return 0
+
+
+def _fmt(values) -> str:
+    return ', '.join(f'{v:g}' for v in np.round(values, 6))
+
+
+def _print_wrench(args, robot) -> None:
     print(f'wrench ({args.wrench_frame} axes, N and N m): '
           + (' '.join(f'{w:g}' for w in args.wrench) if args.wrench else 'none')
           + f'; payload {robot.payload.mass_kg:g} kg on {robot.tool_link}')
-    return 0
 
 
 def print_table(names, q, qd, qdd, terms) -> None:
