@@ -8,6 +8,7 @@ import sys
 import pytest
 
 RV12L = [sys.executable, '-m', 'rv12l_dynamics.cli']
+PLAN = ['plan', '--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50']
 
 
 def rv12l(*args: str) -> subprocess.CompletedProcess:
@@ -21,6 +22,20 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
     (['point', '--q', '0', '0', '0', '0', '0', '0', '--tool', 'flange'], "tool link 'flange' is not in the URDF"),
     (['point', '--q', '0', '0', '0', '0', '0', '0', '--payload-mass', '-3'], 'payload mass must be'),
     (['point'], '--q is required'),
+    (['point', '--pose', '3', '0', '1', '0', '0', '0'], 'is out of reach'),
+    (['point', '--pose', '0', '0', '2.2', '0', '0', '0'], 'singularity: smallest singular value'),
+    (['point', '--pose', '0.3', '-0.6', '1.8', '20', '40', '60', '--branch', 'left'], '--branch must be one of'),
+    (['point', '--q', '0', '0', '0', '0', '0', '0', '--twist', '0', '0', '0', '0', '0', '0'], '--twist needs a hand pose'),
+    (['ik', '3', '0', '1', '0', '0', '0'], 'is out of reach'),
+    ([*PLAN[:-6], '3', '0', '1', '0', '0', '0', '--duration', '5'], '--end pose at (3, 0, 1) m is out of reach'),
+    (['plan', '--start', '0', '0', '2.5', '0', '0', '0', *PLAN[8:], '--duration', '5'], '--start pose at (0, 0, 2.5) m is out of reach'),
+    ([*PLAN, '--duration', '5', '--initial', '0', '0', '0', '0', '0', '0'], 'not a solution of the start pose'),
+    ([*PLAN, '--duration', '0'], 'duration must be a positive number'),
+    ([*PLAN, '--duration', '-5'], 'duration must be a positive number'),
+    ([*PLAN, '--duration', '5', '--dt', '0'], 'dt must be a positive number'),
+    ([*PLAN, '--duration', '5', '--dt', 'nan'], 'dt must be a positive number'),
+    ([*PLAN, '--duration', '5', '--branch', 'front/sideways/flip'], "branch 'front/sideways/flip' has no solution"),
+    ([*PLAN, '--duration', '5', '-o', '/no/such/dir/bag'], 'directory /no/such/dir does not exist'),
 ])
 def test_user_mistakes_exit_2_with_one_line(args, message, tmp_path):
     out = rv12l(*args)
@@ -44,3 +59,22 @@ def test_every_subcommand_has_help():
     for name in COMMANDS:
         out = rv12l(name, '--help')
         assert out.returncode == 0 and 'usage: rv12l ' + name in out.stdout
+
+
+@pytest.mark.parametrize('args', [
+    [*PLAN, '--duration', '5', '--initial', '1', '2', '3'],
+    ['plan', '--start', '0.5', '0.4', '1.7', '30', '50', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50',
+     '--duration', '5'],
+    ['point', '--pose', '0.3', '-0.6', '1.8', '20', '40'],
+    ['point', '--pose', '0.3', '-0.6', '1.8', '20', '40', '60', '--twist', '1', '2'],
+])
+def test_wrong_count_of_numbers_exits_2(args):
+    out = rv12l(*args)
+    assert out.returncode == 2 and 'expected 6 arguments' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_failed_plan_leaves_no_bag(tmp_path):
+    bag = tmp_path / 'bag'
+    out = rv12l(*PLAN, '--duration', '5', '--initial', '0', '0', '0', '0', '0', '0', '-o', str(bag))
+    assert out.returncode == 2 and 'Traceback' not in out.stderr
+    assert list(tmp_path.iterdir()) == []

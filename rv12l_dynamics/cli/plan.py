@@ -1,0 +1,327 @@
+"""`rv12l plan`: the paper's example 3.3.2 as a command: plan a seam, find its jumps, advise a start."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import shutil
+
+import numpy as np
+
+from rv12l_dynamics.cli.common import add_robot_options, robot_from_args
+from rv12l_dynamics.cli.poses import AOT_METAVAR, xyz_aot_pose
+from rv12l_dynamics.errors import InputError, Rv12lError
+
+
+class BagPathError(Rv12lError):
+    """The -o path cannot take the bag (it exists without --force, or is not a bag to replace)."""
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        'plan', help='plan a Cartesian seam, report its jumps and torques, advise a start branch',
+        description='Plan the tool along a seam (the paper\'s example 3.3.2): straight lines between '
+                    'the start, via and end poses, orientation by slerp, quintic rest-to-rest time '
+                    'scaling per segment, sampled every --dt. The joints follow the IK branch of '
+                    'the start configuration; where that branch cannot continue (joint limit, '
+                    'singularity, edge of its workspace) the path jumps to another, and the jump '
+                    'is reported with its cause. Joint rates are the paper\'s qd = J^-1 v, '
+                    'qdd = J^-1 (a - Jdot qd); torques by Newton-Euler. Every seam also runs '
+                    'through the jump detector that torque_node and replay use (jumps.detect_all). '
+                    'Poses: X Y Z in m and the paper\'s A O T in deg, R = Rz(A) Ry(O) Rx(T). '
+                    'Tables in degrees where a person reads joint positions, JSON in SI (rad, '
+                    'rad/s, N m). Exit status 2 on bad input; no bag is left behind on failure.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    seam = p.add_argument_group('seam')
+    seam.add_argument('--start', type=float, nargs=6, metavar=AOT_METAVAR, required=True,
+                      help='start pose of the tool: X Y Z (m), A O T (deg)')
+    seam.add_argument('--end', type=float, nargs=6, metavar=AOT_METAVAR, required=True,
+                      help='end pose of the tool: X Y Z (m), A O T (deg)')
+    seam.add_argument('--via', type=float, nargs=6, metavar=AOT_METAVAR, action='append', default=[],
+                      help='a pose to pass through, stopping there (repeat for several, in order)')
+    seam.add_argument('--duration', type=float, required=True, metavar='S',
+                      help='total time of the seam, s (split evenly between segments)')
+    seam.add_argument('--dt', type=float, default=0.01, metavar='S', help='sample step, s')
+    start = p.add_argument_group('start configuration (one of; default: the first IK solution of '
+                                 'the start pose, see `rv12l ik`)')
+    ex = start.add_mutually_exclusive_group()
+    ex.add_argument('--initial', type=float, nargs=6, metavar=('Q1', 'Q2', 'Q3', 'Q4', 'Q5', 'Q6'),
+                    help='start joint vector, deg; must put the tool at the start pose (within 1 mm '
+                         'and 0.1 deg, the paper prints its vectors rounded)')
+    ex.add_argument('--branch', metavar='LABEL',
+                    help='start on this IK branch, e.g. front/down/noflip')
+    ex.add_argument('--advise', action='store_true',
+                    help='plan from every IK solution of the start pose, report each, rank them and '
+                         'recommend one (with -o, the recommended seam is written)')
+    dyn = p.add_argument_group('torques')
+    dyn.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'NX', 'NY', 'NZ'),
+                     help='constant force (N) and moment about the tool origin (N m) exerted on the '
+                          'torch (default: none)')
+    dyn.add_argument('--wrench-frame', choices=('base', 'tool'), default='base',
+                     help='axes the wrench is given in')
+    dyn.add_argument('--jump-tol', type=float, default=2.0, metavar='DEG',
+                     help='a sample-to-sample joint step missing its Taylor prediction by more than '
+                          'this is a jump, deg')
+    out = p.add_argument_group('output')
+    out.add_argument('-o', '--output', metavar='BAG',
+                     help='write the joint trajectory as one trajectory_msgs/JointTrajectory message '
+                          'to a new ROS 2 bag directory (topic /joint_trajectory)')
+    out.add_argument('--force', action='store_true',
+                     help='replace an existing bag at -o (only once the new one is complete)')
+    out.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3',
+                     help='bag storage plugin')
+    out.add_argument('--json', action='store_true', help='print JSON (SI units, radians)')
+    out.add_argument('--samples', action='store_true',
+                     help='with --json (not --advise), include every sample (t, q, qd, qdd, tau)')
+    add_robot_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rv12l_dynamics.planning import sample_times
+
+    sample_times(args.duration, args.dt)  # duration and dt checked before anything is loaded
+    if not (math.isfinite(args.jump_tol) and args.jump_tol > 0.0):
+        raise InputError(f'--jump-tol must be a positive number of degrees, got {args.jump_tol!r}')
+    if args.wrench is not None and not all(math.isfinite(w) for w in args.wrench):
+        raise InputError('--wrench values must be finite numbers')
+    if args.initial is not None and not all(math.isfinite(v) for v in args.initial):
+        raise InputError('--initial values must be finite numbers (deg)')
+    bag = Path(args.output) if args.output else None
+    if bag is not None:
+        _check_bag_path(bag, args.force)
+    robot = robot_from_args(args)
+    start = xyz_aot_pose('--start', args.start)
+    end = xyz_aot_pose('--end', args.end)
+    via = [xyz_aot_pose(f'--via {i + 1}', v) for i, v in enumerate(args.via)]
+    _check_reachable(robot, [('--start', start), *((f'--via {i + 1}', v) for i, v in enumerate(via)),
+                             ('--end', end)])
+    if args.advise:
+        return _run_advise(args, robot, start, end, via, bag)
+    return _run_plan(args, robot, start, end, via, bag)
+
+
+def _check_reachable(robot, poses) -> None:
+    """Every knot pose must have an IK solution within the joint limits, before any planning."""
+    from rv12l_dynamics.ik import IKSolver, OutOfLimitsError, UnreachableError
+
+    solver = IKSolver(robot)
+    for name, pose in poses:
+        p = pose[:3, 3]
+        where = f'{name} pose at ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m'
+        try:
+            solver.solve(pose)
+        except UnreachableError:
+            raise UnreachableError(f'{where} is out of reach (solver {solver.solver})') from None
+        except OutOfLimitsError as err:
+            raise OutOfLimitsError(f'{where}: {err}') from None
+
+
+def _run_plan(args, robot, start, end, via, bag) -> int:
+    from rv12l_dynamics.advisor import branch_report
+    from rv12l_dynamics.ik import IKSolver
+    from rv12l_dynamics.planning import plan_cartesian, start_solution
+
+    solver = IKSolver(robot)
+    q0 = None if args.initial is None else np.radians(args.initial)
+    first = start_solution(solver, start, q0, args.branch)
+    traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=first.q, via=via, solver=solver,
+                          jump_tol_rad=math.radians(args.jump_tol))
+    traj.with_torques(robot, args.wrench, args.wrench_frame)
+    report = branch_report(robot, traj, 0, first.turns)
+    written = _write(traj, bag, args) if bag is not None else None
+    if args.json:
+        d = report.as_dict()
+        d.update(joint_names=list(robot.joint_names), solver=traj.solver, n_samples=len(traj.t_s),
+                 duration_s=traj.duration_s, dt_s=args.dt, bag=None if written is None else str(written),
+                 wrench=list(args.wrench or [0.0] * 6), wrench_frame=args.wrench_frame)
+        if args.samples:
+            d['samples'] = traj.as_dict(samples=True)
+        print(json.dumps(d))
+        return 0
+    names = robot.joint_names
+    print(f'seam: {len(traj.t_s)} samples over {traj.duration_s:g} s (dt {args.dt:g} s), '
+          f'{len(via)} via pose(s), IK solver {traj.solver}')
+    print(f'start branch {first.label}, q0 = ({_deg(first.q)}) deg'
+          + (' (the exact IK solution nearest --initial)' if args.initial is not None else ''))
+    _print_jumps(report, names)
+    print(f'closest to a singularity: sigma_min {report.min_sigma:.4g} at t = {report.min_sigma_time_s:.2f} s')
+    _print_limit_hits(report, names)
+    print(f'{"per joint":<22}' + ''.join(f'{n:>11}' for n in names))
+    _row('peak speed rad/s', report.peak_speed_rad_s)
+    _row('  URDF limit rad/s', robot.limits.velocity_rad_s)
+    _row('peak |torque| N m', report.peak_torque_nm)
+    _row('  URDF effort N m', robot.limits.effort_nm)
+    _row('peak |dtau/dt| N m/s', report.peak_torque_rate_nm_s)
+    verdict = 'smooth' if report.ok else 'JUMPS'
+    print(f'verdict: {verdict}' + ('' if report.ok else ' (try --advise for a start that does not)'))
+    if written is not None:
+        print(f'bag: {written} ({len(traj.t_s)} points, {args.storage})')
+    return 0
+
+
+def _run_advise(args, robot, start, end, via, bag) -> int:
+    from rv12l_dynamics.advisor import advise
+    from rv12l_dynamics.planning import plan_cartesian
+
+    advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
+                    wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
+    written = None
+    if bag is not None:
+        if advice.recommended is None:
+            raise Rv12lError(f'no bag written: no start is recommended ({advice.reason})')
+        rec = advice.branches[advice.recommended]
+        traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
+                              jump_tol_rad=math.radians(args.jump_tol))
+        written = _write(traj, bag, args)
+    if args.json:
+        d = advice.as_dict()
+        d['bag'] = None if written is None else str(written)
+        print(json.dumps(d))
+        return 0
+    names = robot.joint_names
+    lim = robot.limits
+    print(f'{len(advice.branches)} start configurations (IK solutions of the start pose, solver '
+          f'{advice.solver}), each planned over {args.duration:g} s at dt {args.dt:g} s; best first')
+    print(f'{"rank":>4} {"#":>3}  {"branch":<18}{"q0 (deg)":<50}{"jumps":>6}{"det E/W":>9}'
+          f'{"limit":>7}{"min sigma":>11}{"speed":>7}{"torque":>8}  verdict')
+    for rank, i in enumerate(advice.ranking, 1):
+        b = advice.branches[i]
+        speed = float(np.max(b.peak_speed_rad_s / lim.velocity_rad_s))
+        torque = float(np.max(b.peak_torque_nm / lim.effort_nm))
+        verdict = 'RECOMMENDED' if i == advice.recommended else ('ok' if b.ok else 'jumps')
+        q0 = ' '.join(f'{v:8.2f}' for v in np.degrees(b.q0_rad))
+        print(f'{rank:>4} {i:>3}  {b.branch:<18}{q0:<50}{len(b.jumps):>6}'
+              f'{f"{b.detector_errors}/{b.detector_warnings}":>9}{len(b.limit_hits):>7}'
+              f'{b.min_sigma:>11.4f}{speed:>6.0%}{torque:>8.0%}  {verdict}')
+    print('(jumps: the planner\'s branch switches; det E/W: jump-detector errors/warnings; limit: joint-limit '
+          'hits and approaches within 1 deg; min sigma: smallest singular value of the tool Jacobian; '
+          'speed, torque: peak as a share of the URDF limit, worst joint)')
+    print()
+    print('events per start (planner jumps; jump detector events, grouped; joint-limit approaches):')
+    for i in advice.ranking:
+        b = advice.branches[i]
+        if not (b.jumps or b.detections or b.limit_hits):
+            continue
+        print(f'  #{i} {b.branch}:')
+        for line in _compact_events(b, names):
+            print(f'      {line}')
+    if not any(b.jumps or b.detections or b.limit_hits for b in advice.branches):
+        print('  none')
+    for title, key in (('peak joint speed, rad/s', 'peak_speed_rad_s'), ('peak |torque|, N m', 'peak_torque_nm'),
+                       ('peak |dtau/dt|, N m/s', 'peak_torque_rate_nm_s')):
+        print()
+        print(f'{title:<26}' + ''.join(f'{n:>11}' for n in names))
+        for i in advice.ranking:
+            b = advice.branches[i]
+            print(f'  #{i:<3}{b.branch:<20}' + ''.join(f'{v:>11.1f}' if abs(v) >= 100 else f'{v:>11.3f}'
+                                                   for v in getattr(b, key)))
+    print()
+    if advice.recommended is None:
+        print(f'recommendation: none: {advice.reason}')
+    else:
+        b = advice.branches[advice.recommended]
+        print(f'recommendation: #{advice.recommended} {b.branch}, --initial {_deg(b.q0_rad, sep=" ", digits=3)}')
+        print(f'  {advice.reason}')
+    if written is not None:
+        print(f'bag: {written} (recommended seam, {len(traj.t_s)} points, {args.storage})')
+    return 0
+
+
+def _print_jumps(report, names, indent: str = '', header: bool = True) -> None:
+    if header:
+        print(f'{indent}planner jumps: {len(report.jumps) or "none"}')
+    for j in report.jumps:
+        step = np.degrees(j['jump_rad'])
+        big = [f'{names[k]} {step[k]:+.1f}' for k in np.argsort(-np.abs(step)) if abs(step[k]) >= 1.0]
+        print(f'{indent}  t = {j["time_s"]:.2f} s  {j["cause"]}: {j["branch_before"]} -> {j["branch_after"]}; '
+              f'joints (deg) {", ".join(big)}')
+        print(f'{indent}    {j["detail"]}')
+    if header:
+        e, w = report.detector_errors, report.detector_warnings
+        print(f'{indent}jump detector (jumps.detect_all): ' + ('none' if not report.detections
+                                                                else f'{e} error(s), {w} warning(s)'))
+    for d in report.detections:
+        print(f'{indent}  t = {d["time_s"]:.2f} s  {d["severity"]:<5} {d["kind"]:<16} '
+              f'{d["joint"] or "arm":<8} {d["cause"]}')
+
+
+def _compact_events(b, names) -> list[str]:
+    lines = []
+    for j in b.jumps:
+        step = np.degrees(j['jump_rad'])
+        big = [f'{names[k]} {step[k]:+.1f}' for k in np.argsort(-np.abs(step)) if abs(step[k]) >= 1.0]
+        why = j['detail'].split('; largest jump')[0]
+        lines.append(f'jump t = {j["time_s"]:.2f} s, {j["cause"]}, {j["branch_before"]} -> {j["branch_after"]}: '
+                     f'{", ".join(big)} deg ({why})')
+    groups: dict[tuple, list[str]] = {}
+    for d in b.detections:
+        groups.setdefault((d['time_s'], d['severity'], d['kind']), []).append(d['joint'] or 'arm')
+    if groups:
+        lines.append('detector: ' + '; '.join(f'{t:.2f} s {sev} {kind} {", ".join(joints)}'
+                                              for (t, sev, kind), joints in groups.items()))
+    near = [h for h in b.limit_hits if 'margin_rad' in h]
+    if near:
+        lines.append('limits: ' + '; '.join(f'{h["joint"]} within {math.degrees(h["margin_rad"]):.2f} deg at '
+                                            f'{h["time_s"]:.2f} s' for h in near))
+    return lines
+
+
+def _print_limit_hits(report, names) -> None:
+    near = [h for h in report.limit_hits if 'margin_rad' in h]
+    if not near:
+        m = np.degrees(report.limit_margin_rad)
+        k = int(np.argmin(m))
+        print(f'joint limits: no hit; closest approach {m[k]:.1f} deg ({names[k]})')
+        return
+    for h in near:
+        print(f'joint limit: {h["joint"]} within {math.degrees(h["margin_rad"]):.2f} deg of a limit '
+              f'at t = {h["time_s"]:.2f} s')
+
+
+def _row(title: str, values) -> None:
+    print(f'{title:<22}' + ''.join(f'{v:>11.1f}' if abs(v) >= 100 else f'{v:>11.3f}' for v in values))
+
+
+def _deg(q, sep: str = ', ', digits: int = 2) -> str:
+    return sep.join(f'{v:.{digits}f}' for v in np.degrees(q))
+
+
+def _check_bag_path(path: Path, force: bool) -> None:
+    if not path.parent.is_dir():
+        raise BagPathError(f'cannot write bag {path}: directory {path.parent} does not exist')
+    if path.exists() or path.is_symlink():
+        if not force:
+            raise BagPathError(f'bag path already exists: {path} (--force replaces it)')
+        if not _is_replaceable(path):
+            raise BagPathError(f'refusing to replace {path}: not a ROS 2 bag directory (no metadata.yaml)')
+
+
+def _is_replaceable(path: Path) -> bool:
+    return path.is_dir() and not path.is_symlink() and ((path / 'metadata.yaml').is_file() or not any(path.iterdir()))
+
+
+def _write(traj, path: Path, args) -> Path:
+    """Write the bag; with --force the old one is removed only once the new one is complete."""
+    from rv12l_dynamics.planning import write_bag
+
+    if not path.exists():
+        return write_bag(traj, path, storage=args.storage)
+    new = path.with_name(f'.{path.name}.new-{os.getpid()}')
+    old = path.with_name(f'.{path.name}.old-{os.getpid()}')
+    write_bag(traj, new, storage=args.storage)
+    try:
+        os.rename(path, old)
+        try:
+            os.rename(new, path)
+        except OSError:
+            os.rename(old, path)
+            raise
+    except OSError as err:
+        shutil.rmtree(new, ignore_errors=True)
+        raise BagPathError(f'cannot replace bag {path}: {err}') from err
+    shutil.rmtree(old, ignore_errors=True)
+    return path
