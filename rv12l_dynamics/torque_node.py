@@ -215,7 +215,14 @@ def spin(node: Node, executor_name: str) -> None:
     executor.add_node(node)
     try:
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except ExternalShutdownException:
+                break
+            except Exception:
+                if not rclpy.ok():
+                    break  # a callback raced SIGINT/SIGTERM: its publish found the context gone
+                raise
     finally:
         executor.remove_node(node)
         executor.shutdown()
