@@ -1,0 +1,172 @@
+"""Bags over DDS: play a bag's messages with their timing, record topics into a bag.
+
+`ros2 bag play` and `ros2 bag record` are not installable from PyPI; these two small tools
+do what the demo and the tests need of them with rclpy and rosbags. Messages travel as the
+serialized bytes the bag holds (rclpy publishes and receives raw CDR), so nothing is
+converted on the way. rclpy is imported only when they run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import importlib
+import os
+from pathlib import Path
+import shutil
+import time
+from typing import TYPE_CHECKING
+
+from rv12l_dynamics.errors import Rv12lError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping, Sequence
+
+
+class PlaybackError(Rv12lError):
+    """A bag that cannot be played, or a recording that cannot be written."""
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of 'pkg/msg/Name'."""
+    pkg, _, name = msgtype.split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError) as err:
+        raise PlaybackError(f'message type {msgtype} is not installed') from err
+
+
+def _qos(depth: int = 1000):
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass
+class PlayStats:
+    """What play() sent: messages, bag span (s) and wall time it took (s)."""
+
+    messages: int
+    bag_duration_s: float
+    wall_s: float
+
+
+def play(node, bag: str | Path, *, rate: float = 1.0, clock_hz: float = 0.0,
+         topics: Sequence[str] | None = None, remap: Mapping[str, str] | None = None,
+         spin: Callable[[float], None] | None = None, should_stop: Callable[[], bool] | None = None) -> PlayStats:
+    """Publish a bag's messages from `node` at their recorded times (scaled by 1/rate).
+
+    Args:
+        node: an rclpy Node to publish from.
+        bag: the bag directory (sqlite3 or MCAP).
+        rate: playback speed factor (2.0: twice as fast).
+        clock_hz: also publish /clock (rosgraph_msgs/Clock) at this rate, s of bag time, as
+            `ros2 bag play --clock HZ` does, for nodes with use_sim_time; 0: no clock.
+        topics: only these topics (default: all).
+        remap: topic name changes, bag name to published name.
+        spin: called with the seconds to wait between messages (e.g. an executor's
+            spin_once), default time.sleep.
+        should_stop: polled between messages; True ends the playback early.
+    """
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from rosgraph_msgs.msg import Clock
+
+    remap = dict(remap or {})
+    wait = spin or time.sleep
+    try:
+        reader = AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a bad bag
+        raise PlaybackError(f'cannot open bag {bag}: {err}') from err
+    clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz > 0 else None
+    try:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        pubs = {c.id: node.create_publisher(message_class(c.msgtype), remap.get(c.topic, c.topic), _qos())
+                for c in conns}
+        time.sleep(0.5)  # let discovery match the subscribers before the first message
+        t0_bag = reader.start_time
+        t0_wall = time.monotonic()
+        clock_period_ns = int(1e9 / clock_hz) if clock_hz > 0 else 0
+        next_clock_ns = t0_bag
+        count = 0
+
+        def publish_clock(upto_ns: int) -> None:
+            nonlocal next_clock_ns
+            while clock_pub is not None and next_clock_ns <= upto_ns:
+                msg = Clock()
+                msg.clock.sec, msg.clock.nanosec = divmod(next_clock_ns, 1_000_000_000)
+                clock_pub.publish(msg)
+                next_clock_ns += clock_period_ns
+
+        def wait_until(t_ns: int) -> None:
+            while True:
+                due = t0_wall + (t_ns - t0_bag) * 1e-9 / rate
+                left = due - time.monotonic()
+                if left <= 0:
+                    return
+                if clock_pub is not None and next_clock_ns < t_ns:
+                    # Sleep only to the next clock tick, then publish it.
+                    tick_due = t0_wall + (next_clock_ns - t0_bag) * 1e-9 / rate
+                    wait(max(0.0, tick_due - time.monotonic()))
+                    publish_clock(min(t_ns, t0_bag + int((time.monotonic() - t0_wall) * rate * 1e9)))
+                else:
+                    wait(min(left, 0.05))
+
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            if should_stop is not None and should_stop():
+                break
+            wait_until(t_ns)
+            publish_clock(t_ns)
+            pubs[conn.id].publish(bytes(raw))
+            count += 1
+        end_ns = reader.end_time
+        return PlayStats(count, (end_ns - t0_bag) * 1e-9, time.monotonic() - t0_wall)
+    finally:
+        reader.close()
+
+
+class Recorder:
+    """Records topics received by `node` into memory, then writes them as a bag.
+
+    Messages are kept as the serialized bytes DDS delivered, stamped with the node's
+    clock at reception (sim time with use_sim_time), as `ros2 bag record` does.
+    """
+
+    def __init__(self, node, topics: Mapping[str, str]) -> None:
+        """topics: name to message type ('sensor_msgs/msg/JointState')."""
+        self.node = node
+        self.topics = dict(topics)
+        self.messages: list[tuple[str, int, bytes]] = []
+        for topic, msgtype in self.topics.items():
+            node.create_subscription(message_class(msgtype), topic,
+                                     lambda raw, topic=topic: self._take(topic, raw), _qos(), raw=True)
+
+    def _take(self, topic: str, raw: bytes) -> None:
+        self.messages.append((topic, self.node.get_clock().now().nanoseconds, raw))
+
+    def count(self, topic: str) -> int:
+        return sum(1 for t, _, _ in self.messages if t == topic)
+
+    def write(self, path: str | Path, storage: str = 'sqlite3') -> Path:
+        """Write what was recorded to a new bag at `path` (temporary name, then renamed)."""
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        path = Path(path)
+        if path.exists():
+            raise PlaybackError(f'output bag already exists: {path}')
+        plugin = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}[storage]
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        tmp = path.with_name(f'.{path.name}.partial-{os.getpid()}')
+        try:
+            with Writer(tmp, version=9, storage_plugin=plugin) as writer:
+                conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+                         for topic, msgtype in self.topics.items()}
+                for topic, t_ns, raw in sorted(self.messages, key=lambda m: m[1]):
+                    writer.write(conns[topic], t_ns, raw)
+            os.rename(tmp, path)
+        except Exception as err:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise PlaybackError(f'cannot write bag {path}: {err}') from err
+        return path
