@@ -102,10 +102,16 @@ class Advice:
 def _score(b: BranchReport, limits) -> tuple:
     speed_ratio = float(np.max(b.peak_speed_rad_s / limits.velocity_rad_s))
     torque_ratio = float(np.max(b.peak_torque_nm / limits.effort_nm))
+    # Each joint's room to its limits along the seam, as a share of its range, worst first:
+    # of starts that are otherwise alike (a wrist flip, a turn of joint 6) the one that
+    # keeps furthest from the limits leaves the most room for the next seam.
+    room = tuple(-round(float(r), 4) for r in np.sort(b.limit_margin_rad / (limits.upper_rad - limits.lower_rad)))
     # Jumps first (the paper's failure: the planner's branch switches, then the detector's
-    # ERRORs), then hardware limits and the detector's warnings, then how gentle the seam is.
+    # ERRORs), then hardware limits and the detector's warnings, then how gentle the seam is
+    # (to 0.1 %: round-off must not decide), then the room to the limits.
     return (len(b.jumps), b.detector_errors, b.singular_samples, not b.speed_ok, not b.torque_ok,
-            b.detector_warnings, -min(b.min_sigma, 1.0), max(speed_ratio, torque_ratio))
+            b.detector_warnings, round(-min(b.min_sigma, 1.0), 4), round(max(speed_ratio, torque_ratio), 3),
+            room)
 
 
 def branch_report(robot: RobotModel, traj: Trajectory, index: int = 0, turns: Sequence[int] = (),
