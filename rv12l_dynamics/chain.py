@@ -10,6 +10,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from rv12l_dynamics.errors import ModelError
+from rv12l_dynamics.urdf import read_urdf
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -195,7 +196,7 @@ def load_chain(urdf: str | Path, base_link: str = 'base_link', tool_link: str = 
     Raises:
         ModelError: unreadable URDF, unknown links, no path, or an unsupported joint type.
     """
-    root = _parse(urdf)
+    _, root = read_urdf(urdf)
     links = {link.get('name'): link for link in root.findall('link')}
     joints = root.findall('joint')
     parent_joint: dict[str, ET.Element] = {}
@@ -280,18 +281,3 @@ def load_chain(urdf: str | Path, base_link: str = 'base_link', tool_link: str = 
     return chain if payload is None else chain.with_payload(payload)
 
 
-def _parse(urdf: str | Path) -> ET.Element:
-    if isinstance(urdf, str) and urdf.lstrip().startswith('<'):
-        xml = urdf
-    else:
-        try:
-            xml = Path(urdf).read_text(encoding='utf-8')
-        except OSError as err:
-            raise ModelError(f'URDF file cannot be read: {urdf}: {err.strerror}') from err
-    try:
-        root = ET.fromstring(xml)
-    except ET.ParseError as err:
-        raise ModelError(f'URDF does not parse as XML: {err}') from err
-    if root.tag != 'robot':
-        raise ModelError(f'URDF root element must be <robot>, got <{root.tag}>')
-    return root

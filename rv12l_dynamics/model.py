@@ -6,13 +6,13 @@ from dataclasses import dataclass
 from pathlib import Path
 import sys
 from typing import TYPE_CHECKING
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError, ModelError
 from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
+from rv12l_dynamics.urdf import read_urdf
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -39,31 +39,6 @@ def default_urdf_path() -> Path:
     if source_tree.is_file():
         return source_tree
     raise ModelError('the bundled RV12L URDF was not found; pass a URDF path explicitly')
-
-
-def read_urdf(source: str | Path) -> str:
-    """Return URDF XML from a file path or from the XML itself (ROS robot_description).
-
-    Raises:
-        ModelError: the file is missing or unreadable, or the text is not a URDF.
-    """
-    if isinstance(source, str) and source.lstrip().startswith('<'):
-        xml = source
-    else:
-        path = Path(source)
-        try:
-            xml = path.read_text(encoding='utf-8')
-        except FileNotFoundError as err:
-            raise ModelError(f'URDF file not found: {path}') from err
-        except OSError as err:
-            raise ModelError(f'URDF file cannot be read: {path}: {err.strerror}') from err
-    try:
-        root = ET.fromstring(xml)
-    except ET.ParseError as err:
-        raise ModelError(f'URDF does not parse as XML: {err}') from err
-    if root.tag != 'robot':
-        raise ModelError(f'URDF root element must be <robot>, got <{root.tag}>')
-    return xml
 
 
 @dataclass(frozen=True)
@@ -95,7 +70,7 @@ class RobotModel:
     def __init__(self, urdf: str | Path, base_link: str = 'base_link', tool_link: str = 'tool0',
                  payload: Payload = DEFAULT_TORCH,
                  gravity_m_s2: Sequence[float] = STANDARD_GRAVITY_M_S2) -> None:
-        self.urdf_xml = read_urdf(urdf)
+        self.urdf_xml, _ = read_urdf(urdf)
         self.base_link = base_link
         self.tool_link = tool_link
         try:

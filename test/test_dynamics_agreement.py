@@ -184,7 +184,7 @@ def test_chain_errors():
         load_chain(UR5E, base_link='positioner_base')
     with pytest.raises(ModelError, match='no moving joint'):
         load_chain(UR5E, base_link='world', tool_link='base_link')
-    with pytest.raises(ModelError, match='cannot be read'):
+    with pytest.raises(ModelError, match='URDF file not found'):
         load_chain(ROOT / 'no_such.urdf')
     with pytest.raises(ModelError, match='parse as XML'):
         load_chain('<robot><link></robot>')
