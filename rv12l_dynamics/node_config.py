@@ -72,3 +72,30 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
 
 def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
     return {name: spec.default for name, spec in table.items()}
+
+
+def robot_from_params(values: Mapping[str, Any]) -> RobotModel:
+    """The RobotModel torque_node builds from its parameters: robot_description, else
+    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload."""
+    from rv12l_dynamics.model import RobotModel, default_urdf_path
+
+    source = values['robot_description'] or values['urdf_path'] or default_urdf_path()
+    return RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
+                      values['gravity_m_s2'])
+
+
+def command_joints(values: Mapping[str, Any], robot: RobotModel) -> tuple[str, ...]:
+    """The joints parameter resolved as torque_node does: the order of the effort command
+    array; every joint of the chain, base to tool, when it is empty or [""]."""
+    from rv12l_dynamics.errors import InputError
+
+    joints = [j for j in values['joints'] if j]
+    if not joints:
+        return robot.joint_names
+    unknown = [j for j in joints if j not in robot.joint_names]
+    if unknown:
+        raise InputError(f'parameter joints: {", ".join(unknown)} not in the chain '
+                         f'({", ".join(robot.joint_names)})')
+    if sorted(joints) != sorted(robot.joint_names):
+        raise InputError('parameter joints must list every joint of the chain once')
+    return tuple(joints)

@@ -1,0 +1,988 @@
+"""Offline bag replay: a recorded ROS 2 bag through TorquePipeline exactly as torque_node, into a new bag.
+
+No rclpy here: bags are read and written with rosbags (sqlite3 and MCAP), messages are
+turned into pipeline calls by the same functions of messages.py the live node uses, and
+the control cycle runs on the bag's own clock: cycle k at t0 + k / control_rate_hz, where
+t0 is the log time of the first input, after every input logged at or before that time.
+The same bag and parameters give the same output bag, message for message, byte for byte.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+import re
+import shutil
+import sys
+import time
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rv12l_dynamics import diagnostics
+from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator, Mapping, Sequence
+
+    from rv12l_dynamics.jumps import JumpEvent
+    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.pipeline import CycleResult, TorquePipeline
+
+NODE_NAME = 'torque_node'
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+TRAJECTORY = 'trajectory_msgs/msg/JointTrajectory'
+WRENCH = 'geometry_msgs/msg/WrenchStamped'
+FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
+DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
+
+INPUTS: dict[str, str] = {'joint_states': JOINT_STATE, 'joint_trajectory': TRAJECTORY, 'tool_wrench': WRENCH}
+"""torque_node's subscriptions: name as the node writes it -> message type."""
+
+OUTPUTS: dict[str, str] = {'effort_controller/commands': FLOAT_ARRAY, '~/feedforward': JOINT_STATE,
+                           '~/torque_terms': FLOAT_ARRAY, '/diagnostics': DIAGNOSTICS}
+"""torque_node's publishers: name as the node writes it -> message type."""
+
+STORAGES = ('sqlite3', 'mcap')
+OUTPUT_SUFFIX = '_replay'
+"""A bag's replay goes beside it as <bag>_replay unless an output path is given."""
+
+
+class ReplayError(Rv12lError):
+    """A bag that cannot be replayed: missing, unreadable, without the needed topics, of
+    unexpected message types, a bad parameters file, or an output path that is taken."""
+
+
+# -- names --------------------------------------------------------------------------------
+
+def _normalize_namespace(namespace: str) -> str:
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    if ns and not re.fullmatch(r'(/[A-Za-z_][A-Za-z0-9_]*)+', ns):
+        raise ReplayError(f'namespace {namespace!r} is not a valid ROS namespace')
+    return ns
+
+
+def resolve_name(name: str, namespace: str = '', node: str = NODE_NAME) -> str:
+    """A topic name as written in the node, fully qualified as rcl expands it:
+    '~/x' -> '<ns>/<node>/x', 'x' -> '<ns>/x', '/x' stays."""
+    ns = _normalize_namespace(namespace)
+    if name.startswith('~'):
+        return f'{ns}/{node}{name[1:]}'
+    if name.startswith('/'):
+        return name
+    return f'{ns}/{name}'
+
+
+class TopicMap:
+    """Where each of the node's topics is, after its namespace and remapping rules.
+
+    Rules are 'from:=to' as on a `--ros-args -r` command line; both sides are expanded in
+    the node's namespace before matching, as rcl does, so 'joint_states:=/cell1/joint_states'
+    and '/joint_states:=/cell1/joint_states' mean the same.
+    """
+
+    def __init__(self, namespace: str = '', remaps: Sequence[str] | Mapping[str, str] = ()) -> None:
+        self.namespace = _normalize_namespace(namespace)
+        pairs = remaps.items() if hasattr(remaps, 'items') else [parse_remap(r) for r in remaps]
+        rules = {resolve_name(a, self.namespace): resolve_name(b, self.namespace) for a, b in pairs}
+        self.names: dict[str, str] = {}
+        for name in (*INPUTS, *OUTPUTS):
+            full = resolve_name(name, self.namespace)
+            self.names[name] = rules.pop(full, full)
+        if rules:
+            known = ', '.join(resolve_name(n, self.namespace) for n in (*INPUTS, *OUTPUTS))
+            raise ReplayError(f'remapping rule(s) for {", ".join(rules)} match none of the node\'s '
+                              f'topics ({known})')
+
+    def __getitem__(self, name: str) -> str:
+        return self.names[name]
+
+
+def parse_remap(rule: str) -> tuple[str, str]:
+    """'from:=to' -> (from, to)."""
+    if ':=' not in rule:
+        raise ReplayError(f'topic remapping {rule!r} must read FROM:=TO, e.g. joint_states:=/cell1/joint_states')
+    a, b = (s.strip() for s in rule.split(':=', 1))
+    if not a or not b:
+        raise ReplayError(f'topic remapping {rule!r} has an empty side')
+    return a, b
+
+
+# -- parameters ---------------------------------------------------------------------------
+
+def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            _flatten(name + '.', value, out)
+        else:
+            out[name] = value
+
+
+def _node_key_matches(key: str, fqn: str) -> bool:
+    """rcl's params-file node matching: '/**' any namespaces, '*' one name part."""
+    key = '/' + key.lstrip('/')
+    pattern = re.escape(key).replace(r'/\*\*', '(/[^/]+)*').replace(r'\*', '[^/]+')
+    return re.fullmatch(pattern, fqn) is not None or key == fqn
+
+
+def load_params_file(path: str | Path, namespace: str = '', node: str = NODE_NAME) -> dict[str, Any]:
+    """The parameter values a ROS 2 params YAML gives the node `<namespace>/<node>`:
+    every matching section (`torque_node:`, `/**:`, `/cell1/torque_node:`) in file order,
+    its `ros__parameters` flattened to dotted names."""
+    import yaml
+
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except FileNotFoundError as err:
+        raise ReplayError(f'parameters file not found: {path}') from err
+    except OSError as err:
+        raise ReplayError(f'parameters file cannot be read: {path}: {err.strerror}') from err
+    except yaml.YAMLError as err:
+        raise ReplayError(f'parameters file {path} is not valid YAML: {err}') from err
+    if not isinstance(doc, dict):
+        raise ReplayError(f'parameters file {path} must map node names to ros__parameters')
+    fqn = f'{_normalize_namespace(namespace)}/{node}'
+    values: dict[str, Any] = {}
+    matched = False
+    for key, section in doc.items():
+        if not _node_key_matches(str(key), fqn):
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
+            raise ReplayError(f'parameters file {path}: section {key!r} has no ros__parameters mapping')
+        matched = True
+        _flatten('', section['ros__parameters'], values)
+    if not matched:
+        raise ReplayError(f'parameters file {path} has no section for {fqn} (expected "{node}:" or "/**:")')
+    return values
+
+
+@dataclass
+class NodeSetup:
+    """What torque_node builds from its parameters, built the same way without ROS."""
+
+    values: dict[str, Any]
+    robot: RobotModel
+    joints: tuple[str, ...]
+    ignored: list[str]
+
+    @classmethod
+    def from_values(cls, given: Mapping[str, Any]) -> NodeSetup:
+        """Validate `given` against the parameter table (defaults for the rest), build the robot."""
+        from rv12l_dynamics.node_config import (
+            EFFORT_PREFIX, JUMPS_PREFIX, command_joints, default_values, full_parameter_table,
+            robot_from_params)
+        from rv12l_dynamics.params import NODE_PARAMETERS
+
+        base = {p.name: p for p in NODE_PARAMETERS}
+        values = {name: spec.validate(given[name]) if name in given else spec.default
+                  for name, spec in base.items()}
+        robot = robot_from_params(values)
+        table = full_parameter_table(robot)
+        values = default_values(table)
+        for name, value in given.items():
+            if name in table:
+                values[name] = table[name].validate(value)
+        # As rclpy, a params file may set parameters the node never declares: they are ignored.
+        ignored = sorted(n for n in given if n not in table
+                         and not n.startswith(('use_sim_time', 'qos_overrides.')))
+        for name in ignored:
+            if name.startswith((EFFORT_PREFIX, JUMPS_PREFIX)):
+                raise ReplayError(f'parameter {name} names no joint of the chain '
+                                  f'({", ".join(robot.joint_names)})')
+        return cls(values, robot, command_joints(values, robot), ignored)
+
+    def pipeline(self) -> TorquePipeline:
+        from rv12l_dynamics.node_config import config_from_params, thresholds_from_params
+        from rv12l_dynamics.pipeline import TorquePipeline
+
+        return TorquePipeline(self.robot, config_from_params(self.values, self.robot),
+                              thresholds_from_params(self.values, self.robot))
+
+
+def parse_param(text: str) -> tuple[str, Any]:
+    """'name:=value' (value in YAML, as `ros2 run ... -p`) -> (name, value)."""
+    import yaml
+
+    if ':=' not in text:
+        raise ReplayError(f'parameter {text!r} must read NAME:=VALUE, e.g. control_rate_hz:=1000.0')
+    name, raw = text.split(':=', 1)
+    try:
+        return name.strip(), yaml.safe_load(raw)
+    except yaml.YAMLError as err:
+        raise ReplayError(f'parameter {name}: value {raw!r} is not valid YAML: {err}') from err
+
+
+# -- options and results ------------------------------------------------------------------
+
+@dataclass
+class ReplayOptions:
+    """How to replay.
+
+    Attributes:
+        params_file: The node's ROS 2 params YAML (None: the table defaults).
+        parameters: NAME -> value overrides applied after the file (as `-p NAME:=VALUE`).
+        namespace: The node's namespace ('' or '/cell1'); relative topic names expand in it.
+        remaps: Topic remapping rules 'FROM:=TO'.
+        with_inputs: Copy the input topics into the output bag too.
+        force: Replace an existing output bag.
+        storage: Output storage 'sqlite3' or 'mcap' (None: the input bag's).
+        progress: Progress bar on stderr (None: only when stderr is a TTY).
+        record: Keep the per-cycle series (for reports) in the summary.
+    """
+
+    params_file: str | Path | None = None
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+    namespace: str = ''
+    remaps: Sequence[str] = ()
+    with_inputs: bool = False
+    force: bool = False
+    storage: str | None = None
+    progress: bool | None = None
+    record: bool = False
+
+
+@dataclass
+class ReplaySeries:
+    """The published cycles of a replay, columnar, command joint order.
+
+    Attributes:
+        joint_names: Column order of the per-joint arrays.
+        t_s: Cycle times, s, on the bag clock; t0_s is the first input's log time (s).
+        q_rad, qd_rad_s, qdd_rad_s2: State the torques were computed for.
+        tau_nm: Commanded torques, N m (after clamping).
+        terms_nm: Eq. 2 terms, N m, keyed as messages.TORQUE_TERMS (before clamping).
+        source: Per cycle: 'trajectory', 'measured' or 'gravity_hold'.
+        events: Every jump-detector event, in time order.
+    """
+
+    joint_names: tuple[str, ...]
+    t0_s: float
+    t_s: np.ndarray
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+    tau_nm: np.ndarray
+    terms_nm: dict[str, np.ndarray]
+    source: list[str]
+    events: list[JumpEvent]
+
+
+@dataclass
+class ReplaySummary:
+    """What a replay did (see `format()` for the printed form).
+
+    Attributes:
+        bag, output: Input bag and the output bag written (None: none written).
+        cycles: Control cycles run; commands: those that published an effort command.
+        inputs: Messages delivered per input ('joint_states', ...).
+        rejected: Inputs the pipeline rejected, per input.
+        diagnostics: DiagnosticArray messages written.
+        duration_s: Bag time covered by the cycles, s.
+        wall_s: Wall time of the replay, s.
+        events: Every jump-detector event; peak_torque_nm |tau| (N m) per joint and
+            peak_time_s when, s after t0_s (the first input's log time, s).
+        damaged: Why reading stopped early (the output holds what was read), else None.
+        warnings: Anything else the user should know.
+        series: The per-cycle series when ReplayOptions.record.
+    """
+
+    bag: Path
+    output: Path | None
+    joint_names: tuple[str, ...]
+    cycles: int = 0
+    commands: int = 0
+    inputs: Counter = field(default_factory=Counter)
+    rejected: Counter = field(default_factory=Counter)
+    diagnostics: int = 0
+    duration_s: float = 0.0
+    wall_s: float = 0.0
+    events: list = field(default_factory=list)
+    peak_torque_nm: dict[str, float] = field(default_factory=dict)
+    peak_time_s: dict[str, float] = field(default_factory=dict)
+    clamped_cycles: int = 0
+    t0_s: float = 0.0
+    damaged: str | None = None
+    warnings: list[str] = field(default_factory=list)
+    series: ReplaySeries | None = None
+
+    @property
+    def jumps_by_kind(self) -> Counter:
+        return Counter(e.kind.value for e in self.events)
+
+    @property
+    def speed_x(self) -> float:
+        """Bag time replayed per wall second (x real time)."""
+        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    @property
+    def exit_status(self) -> int:
+        """0: clean; 1: the bag was damaged or messages were skipped (output written anyway)."""
+        return 1 if self.damaged or any('skipped' in w for w in self.warnings) else 0
+
+    def format(self) -> str:
+        lines = [f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
+        ins = ', '.join(f'{n} {self.inputs[n]}' for n in INPUTS if self.inputs[n]) or 'none'
+        lines.append(f'  inputs: {ins}' + (
+            '; rejected: ' + ', '.join(f'{k} {v}' for k, v in sorted(self.rejected.items()))
+            if self.rejected else ''))
+        lines.append(f'  samples: {self.cycles} cycles, {self.commands} effort commands, '
+                     f'{self.diagnostics} diagnostic arrays; {self.clamped_cycles} cycles beyond effort limits')
+        lines.append(f'  duration: {self.duration_s:.3f} s of bag time in {self.wall_s:.2f} s '
+                     f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} cycles/s)')
+        kinds = self.jumps_by_kind
+        lines.append('  jumps: ' + (', '.join(f'{k} {v}' for k, v in sorted(kinds.items())) if kinds else 'none'))
+        if self.peak_torque_nm:
+            lines.append('  peak |torque|, N m: ' + ', '.join(
+                f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)' for j in self.joint_names))
+        for w in self.warnings:
+            lines.append(f'  warning: {w}')
+        if self.damaged:
+            lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds what was read before')
+        return '\n'.join(lines)
+
+    def row(self) -> dict[str, Any]:
+        """One line of the folder summary table."""
+        out: dict[str, Any] = {'bag': self.bag.name, 'output': str(self.output or ''), 'cycles': self.cycles,
+                               'duration_s': f'{self.duration_s:.3f}', 'jumps': len(self.events)}
+        for kind, n in sorted(self.jumps_by_kind.items()):
+            out[f'jumps.{kind}'] = n
+        for j in self.joint_names:
+            out[f'peak_nm.{j}'] = f'{self.peak_torque_nm.get(j, 0.0):.3f}'
+        out['speed_x'] = f'{self.speed_x:.1f}'
+        out['damaged'] = self.damaged or ''
+        return out
+
+
+# -- reading ------------------------------------------------------------------------------
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _storage_of(bag: Path) -> str:
+    meta = bag / 'metadata.yaml'
+    try:
+        text = meta.read_text(encoding='utf-8')
+    except OSError:
+        return 'sqlite3'
+    m = re.search(r'storage_identifier:\s*(\S+)', text)
+    return m.group(1) if m and m.group(1) in STORAGES else 'sqlite3'
+
+
+@dataclass
+class _Stream:
+    """The needed messages of a bag in log-time order, and what went wrong reading them."""
+
+    topics: dict[str, str]  # bag topic -> input name ('joint_states', ...)
+    start_ns: int
+    end_ns: int
+    expected: int
+    messages: Iterator[tuple[str, int, bytes]]
+    deserialize: Callable[[bytes, str], Any]
+    damaged: str | None = None
+
+
+def _select(bag: Path, topics: TopicMap, available: Sequence[tuple[str, str]]) -> dict[str, str]:
+    """bag topic -> input name for the node's inputs among `available` (topic, type) pairs."""
+    wanted = {topics[name]: name for name in INPUTS}
+    chosen = {}
+    for topic, msgtype in available:
+        name = wanted.get(topic)
+        if name is None:
+            continue
+        if msgtype != INPUTS[name]:
+            raise ReplayError(f'bag {bag}: topic {topic} carries {msgtype}, but torque_node\'s '
+                              f'{name} input is {INPUTS[name]}')
+        chosen[topic] = name
+    if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
+        have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
+        raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
+                          f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
+                          'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names')
+    return chosen
+
+
+def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts) -> _Stream:
+    """Open `bag` and select the node's input topics (typed errors for everything wrong);
+    a bag rosbags cannot open is salvaged (bagsalvage) up to its damage."""
+    from rosbags.highlevel import AnyReader
+
+    if not bag.exists():
+        raise ReplayError(f'bag not found: {bag}')
+    if not bag.is_dir() or not (bag / 'metadata.yaml').is_file():
+        raise ReplayError(f'{bag} is not a ROS 2 bag: a bag is a folder with a metadata.yaml')
+    reader = AnyReader([bag], default_typestore=ts)
+    try:
+        reader.open()
+    except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a broken bag
+        return _salvaged(bag, topics, ts, err)
+    reader_box.append(reader)
+    chosen = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
+    conns = [c for c in reader.connections if c.topic in chosen]
+
+    def gen() -> Iterator[tuple[str, int, bytes]]:
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            yield conn.topic, t_ns, raw
+
+    return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns), gen(),
+                   reader.deserialize)
+
+
+def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
+    from rv12l_dynamics.bagsalvage import SalvageError, salvage
+
+    try:
+        got = salvage(bag, wanted=[topics[name] for name in INPUTS])
+    except SalvageError as err:
+        raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) nor salvaged '
+                          f'({err})') from cause
+    if not got.messages:
+        raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) and no input '
+                          f'message could be salvaged from it ({got.error or "no messages"})') from cause
+    chosen = _select(bag, topics, sorted(got.topics.items()))
+    msgs = [m for m in got.messages if m[0] in chosen]
+    start = msgs[0][1] if msgs else 0
+    end = msgs[-1][1] if msgs else 0
+    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: ts.deserialize_cdr(raw, typ))
+    stream.damaged = (f'the storage file is damaged ({cause}); salvaged {len(msgs)} input messages '
+                      f'up to log time {end * 1e-9:.6f} s by reading it front to back'
+                      + (f' ({got.error})' if got.error else ''))
+    return stream
+
+
+# -- writing ------------------------------------------------------------------------------
+
+class _Output:
+    """The output bag, written under a temporary name beside `path` and renamed on close."""
+
+    def __init__(self, path: Path, storage: str, force: bool, ts) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        if storage not in STORAGES:
+            raise ReplayError(f'output storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+        if path.exists() and not force:
+            raise ReplayError(f'output {path} exists; pass --force to replace it')
+        if not path.parent.is_dir():
+            raise ReplayError(f'output folder {path.parent} does not exist')
+        self.path = path
+        # rosbags names the storage file after the bag folder, so the bag is written under its
+        # own name inside a temporary folder, then moved out of it.
+        self.tmpdir = path.with_name(f'.{path.name}.partial-{os.getpid()}')
+        shutil.rmtree(self.tmpdir, ignore_errors=True)
+        self.tmpdir.mkdir()
+        self.tmp = self.tmpdir / path.name
+        plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
+        self.ts = ts
+        self.writer = Writer(self.tmp, version=9, storage_plugin=plugin)
+        self.conns: dict[str, Any] = {}
+        try:
+            self.writer.open()
+        except Exception as err:  # noqa: BLE001
+            shutil.rmtree(self.tmpdir, ignore_errors=True)
+            raise ReplayError(f'cannot create output bag {path}: {err}') from err
+
+    def connection(self, topic: str, msgtype: str) -> Any:
+        conn = self.conns.get(topic)
+        if conn is None:
+            conn = self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
+        return conn
+
+    def write(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
+        self.writer.write(self.connection(topic, msgtype), t_ns, data)
+
+    def commit(self, custom: Mapping[str, str]) -> None:
+        """Close the bag and rename it into place (replacing an old one only now)."""
+        for key, value in custom.items():
+            self.writer.set_custom_data(key, value)
+        self.writer.close()
+        old = None
+        if self.path.exists():
+            old = self.path.with_name(f'.{self.path.name}.old-{os.getpid()}')
+            os.rename(self.path, old)
+        os.rename(self.tmp, self.path)
+        self.tmpdir.rmdir()
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink()
+
+    def abort(self) -> None:
+        try:
+            self.writer.close()
+        except Exception:  # noqa: BLE001 - the temporary bag goes anyway
+            pass
+        shutil.rmtree(self.tmpdir, ignore_errors=True)
+
+
+class _Messages:
+    """The node's output messages as rosbags objects, made once and refilled each cycle."""
+
+    def __init__(self, ts, joints: tuple[str, ...]) -> None:
+        t = ts.types
+        self.ts = ts
+        self.Time = t['builtin_interfaces/msg/Time']
+        header = t['std_msgs/msg/Header']
+        layout = t['std_msgs/msg/MultiArrayLayout']
+        dim = t['std_msgs/msg/MultiArrayDimension']
+        empty = np.empty(0, dtype=np.float64)
+        self.effort = t[FLOAT_ARRAY](layout=layout(dim=[], data_offset=0), data=empty)
+        self.feedforward = t[JOINT_STATE](header=header(stamp=self.Time(sec=0, nanosec=0), frame_id=''),
+                                          name=list(joints), position=empty, velocity=empty, effort=empty)
+        self.terms = t[FLOAT_ARRAY](layout=layout(dim=[dim(label=label, size=size, stride=stride)
+                                                       for label, size, stride in torque_terms_layout(joints)],
+                                                  data_offset=0), data=empty)
+        status, keyvalue, array = (t['diagnostic_msgs/msg/DiagnosticStatus'], t['diagnostic_msgs/msg/KeyValue'],
+                                   t[DIAGNOSTICS])
+        # diagnostics.to_ros builds rclpy-style messages (level as bytes, header by default);
+        # this shim gives it rosbags classes with the same fields.
+        self.diag_module = SimpleNamespace(
+            DiagnosticStatus=lambda level, **kw: status(level=level[0] if isinstance(level, bytes) else int(level),
+                                                        **kw),
+            KeyValue=keyvalue,
+            DiagnosticArray=lambda status: array(header=header(stamp=self.Time(sec=0, nanosec=0), frame_id=''),
+                                                 status=status))
+
+    def stamp(self, t_ns: int) -> Any:
+        return self.Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+# -- the replay ---------------------------------------------------------------------------
+
+class _Progress:
+    """A one-line progress bar on stderr, redrawn at most every 0.1 s of wall time."""
+
+    def __init__(self, enabled: bool, start_ns: int, end_ns: int, label: str) -> None:
+        self.enabled = enabled
+        self.start_ns, self.span = start_ns, max(end_ns - start_ns, 1)
+        self.label = label
+        self.next_draw = 0.0
+
+    def update(self, t_ns: int, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now < self.next_draw and not force:
+            return
+        self.next_draw = now + 0.1
+        frac = min(max((t_ns - self.start_ns) / self.span, 0.0), 1.0)
+        bar = '#' * int(30 * frac)
+        sys.stderr.write(f'\r{self.label} [{bar:<30}] {100 * frac:5.1f}% '
+                         f'{(t_ns - self.start_ns) * 1e-9:8.2f}/{self.span * 1e-9:.2f} s')
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write('\n')
+            sys.stderr.flush()
+
+
+class Replayer:
+    """Drives one TorquePipeline over a bag's messages as torque_node's callbacks would.
+
+    Use `replay_bag()`; this class is the loop, kept apart so that it can be fed messages
+    from any source (`feed(input name, log time ns, message)` then `run_until(t ns)`).
+    """
+
+    def __init__(self, setup: NodeSetup, topics: TopicMap, ts, out: _Output | None, summary: ReplaySummary,
+                 record: bool) -> None:
+        self.setup = setup
+        self.values = setup.values
+        self.pipeline = setup.pipeline()
+        self.joints = setup.joints
+        self.idx = np.array([setup.robot.joint_names.index(j) for j in self.joints])
+        from rv12l_dynamics.pipeline import DiagnosticsSchedule
+
+        self.schedule = DiagnosticsSchedule(self.values['diagnostics.period_s'])
+        self.hardware_id = self.values['diagnostics.hardware_id']
+        self.rate_hz = float(self.values['control_rate_hz'])
+        self.period_ns = 1e9 / self.rate_hz
+        # Parameter added with torque_node's joint_states-triggered cycle; 'timer' before it.
+        self.triggered = self.values.get('cycle_trigger', 'timer') == 'joint_states'
+        self.topics = topics
+        self.out = out
+        self.msgs = _Messages(ts, self.joints)
+        self.ts = ts
+        self.summary = summary
+        self.t0_ns: int | None = None
+        self.k = 0  # next timer cycle
+        self.last_cycle_ns: int | None = None
+        n = len(self.joints)
+        self.terms_buf = np.zeros((len(TORQUE_TERMS), n))
+        self.peak = np.zeros(n)
+        self.peak_t = np.zeros(n)
+        self.record = record
+        self.rows: dict[str, list] = {k: [] for k in ('t', 'q', 'qd', 'qdd', 'tau', 'terms', 'source')}
+        self.topic_ns = {name: topics[name] for name in OUTPUTS}
+
+    # -- the clock --
+
+    def cycle_ns(self, k: int) -> int:
+        """Time of timer cycle k, ns: t0 + k / rate, rounded to the ns (a ROS time)."""
+        return self.t0_ns + round(k * self.period_ns)
+
+    def run_until(self, t_ns: int) -> None:
+        """Run every timer cycle strictly before t_ns (inputs at t_ns come first)."""
+        if self.t0_ns is None:
+            self.t0_ns = t_ns
+        while self.cycle_ns(self.k) < t_ns:
+            self._timer(self.cycle_ns(self.k))
+            self.k += 1
+
+    def finish(self, last_ns: int) -> None:
+        """Cycles up to and including the first one at or after the last input."""
+        if self.t0_ns is None:
+            return
+        while self.k == 0 or self.cycle_ns(self.k - 1) < last_ns:
+            self._timer(self.cycle_ns(self.k))
+            self.k += 1
+
+    def _timer(self, t_ns: int) -> None:
+        if self.triggered:
+            # torque_node's watchdog: a cycle only when joint_states have stopped coming.
+            if self.pipeline.joint_state_age_s(t_ns * 1e-9) > 1.5 / self.rate_hz:
+                self.cycle(t_ns)
+        else:
+            self.cycle(t_ns)
+
+    # -- inputs, as torque_node's callbacks --
+
+    def feed(self, name: str, t_ns: int, msg: Any) -> None:
+        now = t_ns * 1e-9
+        s = self.summary
+        s.inputs[name] += 1
+        if name == 'joint_states':
+            reason = self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), now)
+            if self.triggered:
+                self.cycle(t_ns)
+        elif name == 'joint_trajectory':
+            reason = self.pipeline.trajectory(trajectory_data(msg), now)
+            if reason:
+                # torque_node publishes a rejected trajectory's statuses at once.
+                statuses = self.pipeline.statuses(NODE_NAME, now, self.hardware_id)
+                self._send([st for st in statuses if st.level != diagnostics.OK], t_ns)
+        else:
+            frame_id, force, torque, stamp = wrench_parts(msg)
+            reason = self.pipeline.tool_wrench(frame_id, force, torque, stamp, now)
+        if reason:
+            s.rejected[name] += 1
+            if s.rejected[name] == 1:
+                s.warnings.append(f'first rejected {name} at t={now:.6f} s: {reason}')
+
+    # -- the cycle, as torque_node._on_cycle --
+
+    def cycle(self, t_ns: int) -> None:
+        now = t_ns * 1e-9
+        result = self.pipeline.cycle(now)
+        s = self.summary
+        s.cycles += 1
+        self.last_cycle_ns = t_ns
+        if result.publish:
+            s.commands += 1
+            self._publish(result, t_ns)
+        if result.events:
+            s.events.extend(result.events)
+        if result.clamped.any():
+            s.clamped_cycles += 1
+        due = self.schedule.due(self.pipeline, result, now, NODE_NAME, self.hardware_id)
+        if due is not None:
+            # The node adds the loop-timing status (wall clock) to the periodic set; a bag has
+            # no wall clock to report, so replay leaves it out rather than invent one.
+            self._send(due[0], t_ns)
+
+    def _publish(self, result: CycleResult, t_ns: int) -> None:
+        idx = self.idx
+        m = self.msgs
+        tau = result.tau_nm[idx]
+        terms = result.terms
+        for row, name in enumerate(TORQUE_TERMS):
+            self.terms_buf[row] = getattr(terms, name)[idx]
+        a = np.abs(tau)
+        better = a > self.peak
+        if better.any():
+            self.peak[better] = a[better]
+            self.peak_t[better] = (t_ns - self.t0_ns) * 1e-9
+        if self.record:
+            r = self.rows
+            r['t'].append(t_ns)
+            r['q'].append(result.q_rad[idx])
+            r['qd'].append(result.qd_rad_s[idx])
+            r['qdd'].append(result.qdd_rad_s2[idx])
+            r['tau'].append(tau)
+            r['terms'].append(self.terms_buf.copy())
+            r['source'].append(result.source)
+        if self.out is None:
+            return
+        ser = self.ts.serialize_cdr
+        m.effort.data = tau
+        self.out.write(self.topic_ns['effort_controller/commands'], FLOAT_ARRAY, t_ns, ser(m.effort, FLOAT_ARRAY))
+        ff = m.feedforward
+        ff.header.stamp = m.stamp(t_ns)
+        ff.position = result.q_rad[idx]
+        ff.velocity = result.qd_rad_s[idx]
+        ff.effort = tau
+        self.out.write(self.topic_ns['~/feedforward'], JOINT_STATE, t_ns, ser(ff, JOINT_STATE))
+        m.terms.data = self.terms_buf.ravel()
+        self.out.write(self.topic_ns['~/torque_terms'], FLOAT_ARRAY, t_ns, ser(m.terms, FLOAT_ARRAY))
+
+    def _send(self, statuses: list[diagnostics.Status], t_ns: int) -> None:
+        self.summary.diagnostics += 1
+        if self.out is None:
+            return
+        arr = diagnostics.to_ros_array(statuses, self.msgs.diag_module, self.msgs.stamp(t_ns))
+        self.out.write(self.topic_ns['/diagnostics'], DIAGNOSTICS, t_ns, self.ts.serialize_cdr(arr, DIAGNOSTICS))
+
+    def series(self) -> ReplaySeries:
+        r = self.rows
+        n = len(self.joints)
+
+        def stack(key: str) -> np.ndarray:
+            return np.array(r[key], dtype=float).reshape(-1, n)
+
+        terms = np.array(r['terms'], dtype=float).reshape(-1, len(TORQUE_TERMS), n)
+        return ReplaySeries(self.joints, (self.t0_ns or 0) * 1e-9, np.array(r['t'], dtype=np.int64) * 1e-9,
+                            stack('q'), stack('qd'), stack('qdd'), stack('tau'),
+                            {name: terms[:, i, :] for i, name in enumerate(TORQUE_TERMS)}, list(r['source']),
+                            list(self.summary.events))
+
+
+def default_output(bag: Path) -> Path:
+    """Where a bag's replay goes by default: `<bag>_replay` beside it."""
+    bag = Path(bag)
+    name = bag.name[:-len(bag.suffix)] if bag.is_file() and bag.suffix else bag.name
+    return bag.with_name(name + OUTPUT_SUFFIX)
+
+
+def setup_from_options(options: ReplayOptions) -> NodeSetup:
+    given: dict[str, Any] = {}
+    if options.params_file is not None:
+        given.update(load_params_file(options.params_file, options.namespace))
+    given.update(options.parameters)
+    try:
+        return NodeSetup.from_values(given)
+    except ReplayError:
+        raise
+    except Rv12lError as err:
+        where = f' (from {options.params_file})' if options.params_file else ''
+        raise ReplayError(f'{err}{where}') from err
+
+
+def replay_bag(bag: str | Path, output: str | Path | None = None, options: ReplayOptions | None = None,
+               setup: NodeSetup | None = None) -> ReplaySummary:
+    """Replay `bag` through the pipeline and write what torque_node would have published.
+
+    Args:
+        bag: A ROS 2 bag folder (sqlite3 or MCAP storage).
+        output: The output bag folder; None writes none (summary and series only).
+        options: See ReplayOptions.
+        setup: A prebuilt NodeSetup (else built from options' parameters).
+
+    Returns:
+        The summary; `damaged` is set when the bag broke off mid-way (then the output holds
+        every cycle up to the last message read, and exit_status is 1).
+
+    Raises:
+        ReplayError: the bag or parameters cannot be used at all, or output exists without force.
+    """
+    options = options or ReplayOptions()
+    bag = Path(bag)
+    wall0 = time.perf_counter()
+    topics = TopicMap(options.namespace, options.remaps)
+    setup = setup or setup_from_options(options)
+    summary = ReplaySummary(bag, Path(output) if output is not None else None, setup.joints)
+    if setup.ignored:
+        summary.warnings.append('parameters not declared by torque_node (ignored, as the node does): '
+                                + ', '.join(setup.ignored))
+    if output is not None:
+        out_path = Path(output)
+        if out_path.resolve() == bag.resolve():
+            raise ReplayError(f'output {out_path} is the input bag itself')
+        if out_path.exists() and not options.force:
+            raise ReplayError(f'output {out_path} exists; pass --force to replace it')
+    ts = _typestore()
+    reader_box: list = []
+    out = None
+    try:
+        stream = _open_bag(bag, topics, reader_box, ts)
+        summary.damaged = stream.damaged
+        if output is not None:
+            out = _Output(Path(output), options.storage or _storage_of(bag), options.force, ts)
+        rep = Replayer(setup, topics, ts, out, summary, options.record)
+        show = options.progress if options.progress is not None else sys.stderr.isatty()
+        progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
+        last_ns = None
+        read = 0
+        skipped = 0
+        messages = iter(stream.messages)
+        while True:
+            try:
+                topic, t_ns, raw = next(messages)
+            except StopIteration:
+                break
+            except Exception as err:  # noqa: BLE001 - whatever the storage layer raises
+                # The storage broke mid-stream (truncated file, corrupt page or chunk): keep
+                # what was read, finish the cycles up to it, and say so.
+                where = (f'after {read} messages (log time {last_ns * 1e-9:.6f} s)' if last_ns is not None
+                         else 'before any message')
+                summary.damaged = f'reading {bag} failed {where}: {type(err).__name__}: {err}'
+
+                break
+            name = stream.topics[topic]
+            try:
+                msg = stream.deserialize(raw, INPUTS[name])
+            except Exception as err:  # noqa: BLE001 - one bad message; the rest may be fine
+                skipped += 1
+                if skipped == 1:
+                    summary.warnings.append(f'message on {topic} at log time {t_ns * 1e-9:.6f} s cannot '
+                                            f'be decoded ({err}): skipped')
+                continue
+            read += 1
+            rep.run_until(t_ns)
+            if out is not None and options.with_inputs:
+                out.write(topic, INPUTS[name], t_ns, raw)
+            rep.feed(name, t_ns, msg)
+            last_ns = t_ns
+            progress.update(t_ns)
+        if skipped > 1:
+            summary.warnings.append(f'{skipped} undecodable messages skipped in all')
+        if not summary.damaged and read + skipped < stream.expected:
+            summary.damaged = (f'the bag index lists {stream.expected} input messages but only '
+                               f'{read + skipped} could be read (truncated storage file?)')
+        if last_ns is not None:
+            rep.finish(last_ns)
+        progress.update(last_ns or 0, force=True)
+        progress.close()
+        if rep.t0_ns is not None:
+            summary.t0_s = rep.t0_ns * 1e-9
+        if rep.t0_ns is not None and rep.last_cycle_ns is not None:
+            summary.duration_s = (rep.last_cycle_ns - rep.t0_ns) * 1e-9
+        if summary.commands:
+            summary.peak_torque_nm = {j: float(v) for j, v in zip(setup.joints, rep.peak)}
+            summary.peak_time_s = {j: float(v) for j, v in zip(setup.joints, rep.peak_t)}
+        if options.record:
+            summary.series = rep.series()
+        if out is not None:
+            custom = {'rv12l_dynamics.replay_of': str(bag.name)}
+            if summary.damaged:
+                custom['rv12l_dynamics.damaged'] = summary.damaged
+            out.commit(custom)
+            out = None
+    finally:
+        if out is not None:
+            out.abort()
+        for r in reader_box:
+            try:
+                r.close()
+            except Exception:  # noqa: BLE001 - a broken bag may fail to close too
+                pass
+    summary.wall_s = time.perf_counter() - wall0
+    return summary
+
+
+# -- folders ------------------------------------------------------------------------------
+
+def find_bags(folder: str | Path) -> list[Path]:
+    """The bags in a folder (sub-folders with a metadata.yaml), not the replays of them."""
+    folder = Path(folder)
+    bags = []
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith('.') or not (p / 'metadata.yaml').is_file():
+            continue
+        if p.name.endswith(OUTPUT_SUFFIX) or 'rv12l_dynamics.replay_of' in (p / 'metadata.yaml').read_text(
+                encoding='utf-8', errors='replace'):
+            continue
+        bags.append(p)
+    return bags
+
+
+def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | str:
+    bag, output, options = args
+    try:
+        return replay_bag(bag, output, options)
+    except Rv12lError as err:
+        return f'{bag.name}: {err}'
+
+
+def replay_folder(folder: str | Path, options: ReplayOptions | None = None, workers: int | None = None,
+                  table: str | Path | None = None) -> tuple[list[ReplaySummary], list[str], Path]:
+    """Replay every bag of `folder` in parallel (one process per core), each to <bag>_replay
+    beside it; write the summary table (CSV) to `table` (default <folder>/replay_summary.csv).
+
+    Returns (summaries, errors, table path); a bag that cannot be replayed is an error line,
+    not a stop for the others.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    import csv
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReplayError(f'folder not found: {folder}')
+    bags = find_bags(folder)
+    if not bags:
+        raise ReplayError(f'no ROS 2 bags (folders with a metadata.yaml) in {folder}')
+    options = options or ReplayOptions()
+    # A progress bar per worker would interleave on one terminal.
+    from dataclasses import replace
+
+    options = replace(options, progress=False, record=False)
+    if options.params_file is not None:
+        setup_from_options(options)  # a bad params file is one error, not one per bag
+    jobs = [(b, default_output(b), options) for b in bags]
+    workers = workers or min(len(bags), os.cpu_count() or 1)
+    if workers == 1:
+        results = [_replay_one(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_replay_one, jobs))
+    summaries = [r for r in results if isinstance(r, ReplaySummary)]
+    errors = [r for r in results if isinstance(r, str)]
+    table = Path(table) if table is not None else folder / 'replay_summary.csv'
+    rows = [s.row() for s in summaries]
+    columns: list[str] = []
+    for r in rows:
+        columns.extend(k for k in r if k not in columns)
+    tmp = table.with_name(f'.{table.name}.partial-{os.getpid()}')
+    with tmp.open('w', newline='', encoding='utf-8') as f:
+        w = csv.DictWriter(f, fieldnames=columns, restval=0)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, table)
+    return summaries, errors, table
+
+
+def format_table(summaries: Sequence[ReplaySummary]) -> str:
+    """The folder summary as a fixed-width text table: jumps per seam, peak torques (N m)."""
+    if not summaries:
+        return '(no bags replayed)'
+    joints = summaries[0].joint_names
+    head = ['bag', 'duration_s', 'jumps', 'by kind'] + [f'{j} N m' for j in joints] + ['status']
+    rows = []
+    for s in summaries:
+        kinds = ' '.join(f'{k}:{v}' for k, v in sorted(s.jumps_by_kind.items())) or '-'
+        rows.append([s.bag.name, f'{s.duration_s:.2f}', str(len(s.events)), kinds]
+                    + [f'{s.peak_torque_nm.get(j, 0.0):.1f}' for j in joints]
+                    + ['DAMAGED' if s.damaged else 'ok'])
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in [head, *rows])
+
+
+def read_messages(bag: str | Path, topics: Sequence[str] | None = None) -> list[tuple[str, int, bytes]]:
+    """Every message of a bag as (topic, log time ns, raw CDR bytes), sorted: for comparing bags."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(bag)], default_typestore=_typestore()) as reader:
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        out = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages(connections=conns)]
+    return sorted(out, key=lambda m: (m[1], m[0]))
+
+
+__all__ = ['ReplayError', 'ReplayOptions', 'ReplaySummary', 'ReplaySeries', 'NodeSetup', 'TopicMap',
+           'Replayer', 'replay_bag', 'replay_folder', 'find_bags', 'format_table', 'load_params_file',
+           'parse_param', 'parse_remap', 'resolve_name', 'default_output', 'read_messages']

@@ -1,0 +1,302 @@
+"""Bag replay: same input same output, the node's conventions, the shipped bags, damaged and wrong bags."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.cli import main as cli_main
+from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.replay import (
+    NodeSetup, ReplayError, ReplayOptions, TopicMap, find_bags, format_table, load_params_file, read_messages,
+    replay_bag, replay_folder)
+from rv12l_dynamics.synthbags import Recording, write_recording
+
+REPO = Path(__file__).resolve().parent.parent
+BAGS = REPO / 'bags'
+PARAMS = REPO / 'config' / 'rv12l.yaml'
+SHIPPED = ('paper_seam_jump', 'paper_seam_smooth', 'seam_with_wrench', 'gravity_only')
+NAMES = tuple(f'joint_{i}' for i in range(1, 7))
+Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+
+# Torques against the committed expectations: the replay is deterministic, so on the machine
+# that made them they agree exactly; elsewhere only the float rounding of pinocchio's RNEA
+# and numpy (another BLAS, another compiler) can differ, ~1e-12 relative. 1e-6 N m absolute
+# plus 1e-9 relative is far above that and far below anything a user would care about.
+TAU_ATOL_NM = 1e-6
+TAU_RTOL = 1e-9
+
+
+def still_bag(path: Path, seconds: float = 0.5, rate_hz: float = 250.0, storage: str = 'sqlite3',
+              topics=None) -> Path:
+    """joint_states at rest at Q_HOME: the smallest bag the node does something with."""
+    rec = Recording(NAMES, states=lambda t: (Q_HOME, np.zeros(6)), states_duration_s=seconds,
+                    state_rate_hz=rate_hz)
+    return write_recording(rec, path, storage, topics=topics)
+
+
+@pytest.fixture(scope='module')
+def setup() -> NodeSetup:
+    return NodeSetup.from_values(load_params_file(PARAMS))
+
+
+@pytest.fixture(scope='module')
+def jump_replay(tmp_path_factory, setup):
+    out = tmp_path_factory.mktemp('jump') / 'out'
+    summary = replay_bag(BAGS / 'paper_seam_jump', out, ReplayOptions(with_inputs=True, record=True), setup=setup)
+    return summary, out
+
+
+def test_same_input_same_output_byte_for_byte(jump_replay, setup, tmp_path):
+    _, first = jump_replay
+    second = tmp_path / 'again'
+    replay_bag(BAGS / 'paper_seam_jump', second, ReplayOptions(with_inputs=True), setup=setup)
+    a, b = read_messages(first), read_messages(second)
+    assert len(a) > 5000
+    assert a == b
+
+
+def test_outputs_follow_the_node(jump_replay):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    summary, out = jump_replay
+    with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types == {'/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
+                         '/torque_node/feedforward': 'sensor_msgs/msg/JointState',
+                         '/torque_node/torque_terms': 'std_msgs/msg/Float64MultiArray',
+                         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+                         '/joint_states': 'sensor_msgs/msg/JointState',
+                         '/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory'}
+        t0 = round(summary.t0_s * 1e9)
+        ff, terms, efforts, diags = [], [], [], []
+        for conn, t, raw in reader.messages():
+            if conn.topic.startswith('/joint'):
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            {'/torque_node/feedforward': ff, '/torque_node/torque_terms': terms,
+             '/effort_controller/commands': efforts, '/diagnostics': diags}[conn.topic].append((t, msg))
+    # Cycles on the bag clock: t0 + k / 500 Hz, stamped with the cycle time.
+    assert all((t - t0) % 2_000_000 == 0 for t, _ in efforts)
+    assert len(efforts) == len(ff) == len(terms) == summary.commands
+    for (t, m), (_, e) in zip(ff, efforts):
+        assert m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == t
+        assert list(m.name) == list(NAMES)
+        np.testing.assert_array_equal(m.effort, e.data)
+    dims = [(d.label, d.size, d.stride) for d in terms[0][1].layout.dim]
+    assert dims == [('term:inertial,coriolis_centrifugal,gravity,external', 4, 24), ('joint:' + ','.join(NAMES), 6, 6)]
+    # Where nothing was clamped the eq. 2 terms add up to the command.
+    unclamped = [(m.data.reshape(4, 6), e.data) for (_, m), (_, e) in zip(terms, efforts)
+                 if np.all(np.abs(e.data) < [600, 1200, 450, 70, 70, 35])]
+    assert len(unclamped) > 2000
+    for rows, tau in unclamped[::50]:
+        np.testing.assert_allclose(rows.sum(axis=0), tau, atol=1e-9)
+    # The jump goes out on /diagnostics in the cycle it is detected, stamped then.
+    first_event = summary.events[0]
+    # (t_s is the float of a ~1.7e9 s time: 0.24 us resolution.)
+    at = [m for t, m in diags if abs(t - first_event.t_s * 1e9) < 1000]
+    assert at and any(s.level >= 1 for s in at[0].status)
+    assert all(s.name.startswith('torque_node: ') for _, m in diags for s in m.status)
+    assert not any(s.name.endswith('loop timing') for _, m in diags for s in m.status)
+
+
+def _event_key(e: dict) -> tuple:
+    return (e['kind'], e['joint'], e['index'], e['severity'], e['t_rel_s'], e['unit'])
+
+
+@pytest.mark.parametrize('name', SHIPPED)
+def test_shipped_bag_replays_as_expected(name, setup):
+    expected = json.loads((BAGS / 'expected' / f'{name}.json').read_text())
+    summary = replay_bag(BAGS / name, None, ReplayOptions(record=True), setup=setup)
+    s = summary.series
+    assert summary.damaged is None and summary.exit_status == 0
+    assert (summary.cycles, summary.commands) == (expected['cycles'], expected['commands'])
+    assert round(s.t0_s * 1e9) == expected['t0_ns']
+    tau = s.tau_nm[::expected['decimation']]
+    np.testing.assert_allclose(tau, np.array(expected['tau_nm']), atol=TAU_ATOL_NM, rtol=TAU_RTOL)
+    events = [{'kind': e.kind.value, 'joint': e.joint, 'index': int(e.index), 'severity': e.severity.name,
+               't_rel_s': round(float(e.t_s - s.t0_s), 6), 'unit': e.unit} for e in s.events]
+    assert [_event_key(e) for e in events] == [_event_key(e) for e in expected['events']]
+
+
+def test_paper_seams_jump_at_2_35_s_or_not_at_all():
+    jump = json.loads((BAGS / 'expected' / 'paper_seam_jump.json').read_text())
+    smooth = json.loads((BAGS / 'expected' / 'paper_seam_smooth.json').read_text())
+    assert smooth['events'] == []
+    kinds = {e['kind'] for e in jump['events']}
+    assert {'position_jump', 'torque_step', 'velocity'} <= kinds
+    # The goal takes effect 0.2 s after the bag starts; the branch change is between the
+    # planner's samples at 2.34 and 2.35 s of the seam.
+    motion = [e['t_rel_s'] - 0.2 for e in jump['events'] if e['kind'] != 'limit_proximity']
+    assert 2.34 <= min(motion) <= 2.35 + 0.002
+
+
+def test_replay_torques_match_the_planner_at_its_samples(setup):
+    """At the cycles that fall on the plan's samples the spline passes through them: the
+    torques are the planner's own RNEA torques there. Tolerance 1e-3 N m: the cycle time is a
+    float of ~1.7e9 s (0.24 us resolution) times torque rates of up to ~1e3 N m/s."""
+    from rv12l_dynamics.planning import plan_seam
+
+    sys.path.insert(0, str(REPO / 'scripts'))
+    import make_bags
+
+    robot = setup.robot
+    plan = plan_seam(robot, *make_bags.SEAM, make_bags.DURATION_S, make_bags.DT_S,
+                     q_start_deg=make_bags.Q_SMOOTH_DEG, detect=False)
+    summary = replay_bag(BAGS / 'paper_seam_smooth', None, ReplayOptions(record=True), setup=setup)
+    s = summary.series
+    rel = np.round((s.t_s - s.t0_s - 0.2) * 1000).astype(int)  # ms into the seam
+    on_knot = [(i, r // 10) for i, r in enumerate(rel) if r % 10 == 0 and 0 < r < 5000]
+    assert len(on_knot) > 400
+    worst = max(float(np.max(np.abs(s.tau_nm[i] - plan.tau[k]))) for i, k in on_knot)
+    assert worst < 1e-3
+
+
+def test_truncated_sqlite_bag_replays_what_was_read(tmp_path, setup):
+    bag = tmp_path / 'cut'
+    shutil.copytree(BAGS / 'paper_seam_jump', bag)
+    db = next(bag.glob('*.db3'))
+    db.write_bytes(db.read_bytes()[: db.stat().st_size // 2])
+    out = tmp_path / 'out'
+    summary = replay_bag(bag, out, ReplayOptions(), setup=setup)
+    assert summary.damaged and 'salvaged' in summary.damaged
+    assert summary.exit_status == 1
+    assert 500 < summary.inputs['joint_states'] < 2750
+    msgs = read_messages(out)
+    assert msgs and max(t for _, t, _ in msgs) <= round((summary.t0_s + summary.duration_s) * 1e9)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith('.')] == []
+    assert 'DAMAGED' in summary.format()
+
+
+def test_truncated_mcap_bag_replays_what_was_read(tmp_path, setup):
+    bag = tmp_path / 'cut'
+    shutil.copytree(BAGS / 'paper_seam_smooth', bag)
+    f = next(bag.glob('*.mcap'))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size * 2 // 3])
+    summary = replay_bag(bag, tmp_path / 'out', ReplayOptions(), setup=setup)
+    assert summary.damaged and summary.exit_status == 1
+    assert 1000 < summary.inputs['joint_states'] < 2750
+    assert summary.commands > 1000
+    # Exit status 1 from the command line, output written.
+    assert cli_main(['replay', str(bag), '-o', str(tmp_path / 'cli'), '--params-file', str(PARAMS)]) == 1
+    assert (tmp_path / 'cli' / 'metadata.yaml').is_file()
+
+
+def test_bad_bags_are_typed_errors(tmp_path, setup):
+    with pytest.raises(ReplayError, match='not found'):
+        replay_bag(tmp_path / 'nope', None, setup=setup)
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(ReplayError, match='metadata.yaml'):
+        replay_bag(tmp_path / 'empty', None, setup=setup)
+    garbage = tmp_path / 'garbage'
+    shutil.copytree(BAGS / 'gravity_only', garbage)
+    next(garbage.glob('*.db3')).write_bytes(b'this is not sqlite' * 100)
+    with pytest.raises(ReplayError, match='cannot be opened'):
+        replay_bag(garbage, tmp_path / 'g_out', setup=setup)
+    assert not (tmp_path / 'g_out').exists()
+    # Topics the node does not subscribe: say which ones the bag has.
+    other = still_bag(tmp_path / 'other', topics={'joint_states': '/robot/joint_states'})
+    with pytest.raises(ReplayError, match='/robot/joint_states'):
+        replay_bag(other, None, setup=setup)
+    assert issubclass(ReplayError, Rv12lError)
+
+
+def test_wrong_message_type_on_an_input_topic(tmp_path, setup):
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(tmp_path / 'typed', version=9) as w:
+        c = w.add_connection('/joint_states', 'std_msgs/msg/String', typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String'](data='hi'), 'std_msgs/msg/String'))
+    with pytest.raises(ReplayError, match='std_msgs/msg/String'):
+        replay_bag(tmp_path / 'typed', None, setup=setup)
+
+
+def test_existing_output_is_kept_without_force(tmp_path, setup):
+    bag = still_bag(tmp_path / 'still')
+    out = tmp_path / 'out'
+    replay_bag(bag, out, setup=setup)
+    before = read_messages(out)
+    with pytest.raises(ReplayError, match='--force'):
+        replay_bag(bag, out, ReplayOptions(with_inputs=True), setup=setup)
+    assert read_messages(out) == before
+    assert cli_main(['replay', str(bag), '-o', str(out)]) == 2
+    replay_bag(bag, out, ReplayOptions(with_inputs=True, force=True), setup=setup)
+    assert len(read_messages(out)) > len(before)
+    with pytest.raises(ReplayError, match='input bag itself'):
+        replay_bag(bag, bag, ReplayOptions(force=True), setup=setup)
+
+
+def test_namespace_and_remapping(tmp_path, setup):
+    bag = still_bag(tmp_path / 'cell', seconds=1.5, topics={'joint_states': '/cell1/joint_states'})
+    with pytest.raises(ReplayError, match='--namespace'):
+        replay_bag(bag, None, setup=setup)
+    summary = replay_bag(bag, tmp_path / 'ns', ReplayOptions(namespace='/cell1'), setup=setup)
+    assert summary.commands > 100
+    topics = {t for t, _, _ in read_messages(tmp_path / 'ns')}
+    assert topics == {'/cell1/effort_controller/commands', '/cell1/torque_node/feedforward',
+                      '/cell1/torque_node/torque_terms', '/diagnostics'}
+    summary = replay_bag(bag, tmp_path / 'remap', ReplayOptions(remaps=['joint_states:=/cell1/joint_states']),
+                         setup=setup)
+    assert summary.commands > 100
+    assert '/effort_controller/commands' in {t for t, _, _ in read_messages(tmp_path / 'remap')}
+    assert TopicMap('/a', ['~/feedforward:=ff'])['~/feedforward'] == '/a/ff'
+    with pytest.raises(ReplayError, match='match none'):
+        TopicMap('', ['chatter:=/x'])
+
+
+def test_params_file_forms_and_validation(tmp_path):
+    (tmp_path / 'star.yaml').write_text('/**:\n  ros__parameters:\n    control_rate_hz: 250.0\n'
+                                        '    effort_limits_nm:\n      joint_6: 20.0\n')
+    values = load_params_file(tmp_path / 'star.yaml', '/cell1')
+    assert values == {'control_rate_hz': 250.0, 'effort_limits_nm.joint_6': 20.0}
+    setup = NodeSetup.from_values(values)
+    assert setup.pipeline().config.effort_limits_nm[5] == 20.0
+    (tmp_path / 'bad.yaml').write_text('torque_node:\n  ros__parameters:\n    control_rate_hz: -5.0\n')
+    with pytest.raises(ReplayError, match='control_rate_hz'):
+        replay_bag(BAGS / 'gravity_only', None, ReplayOptions(params_file=tmp_path / 'bad.yaml'))
+    (tmp_path / 'other.yaml').write_text('some_node:\n  ros__parameters:\n    x: 1\n')
+    with pytest.raises(ReplayError, match='no section'):
+        load_params_file(tmp_path / 'other.yaml')
+    with pytest.raises(ReplayError, match='not found'):
+        load_params_file(tmp_path / 'missing.yaml')
+
+
+def test_control_rate_sets_the_cycles(tmp_path):
+    bag = still_bag(tmp_path / 'still', seconds=1.0)
+    setup = NodeSetup.from_values({'control_rate_hz': 100.0})
+    summary = replay_bag(bag, None, setup=setup)
+    assert summary.cycles == 101  # 0 .. 1.0 s at 100 Hz, the last at or after the last input
+
+
+def test_folder_replay_in_parallel_writes_one_table(tmp_path, capsys):
+    for name in ('gravity_only', 'seam_with_wrench'):
+        shutil.copytree(BAGS / name, tmp_path / name)
+    summaries, errors, table = replay_folder(tmp_path, ReplayOptions(params_file=PARAMS), workers=2)
+    assert errors == []
+    assert sorted(s.bag.name for s in summaries) == ['gravity_only', 'seam_with_wrench']
+    assert (tmp_path / 'gravity_only_replay' / 'metadata.yaml').is_file()
+    lines = table.read_text().splitlines()
+    assert lines[0].startswith('bag,output,cycles,duration_s,jumps') and 'peak_nm.joint_2' in lines[0]
+    assert len(lines) == 3
+    assert 'seam_with_wrench' in format_table(summaries)
+    # The replays are not bags to replay again.
+    assert [b.name for b in find_bags(tmp_path)] == ['gravity_only', 'seam_with_wrench']
+    assert cli_main(['replay', str(tmp_path), '--force', '--jobs', '1']) == 0
+    assert 'gravity_only' in capsys.readouterr().out
+
+
+def test_cli_replay_prints_the_summary(tmp_path, capsys):
+    out = tmp_path / 'out'
+    assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(out), '--params-file', str(PARAMS),
+                     '-p', 'diagnostics.period_s:=0.5']) == 0
+    text = capsys.readouterr().out
+    assert 'samples: 2249 cycles' in text and 'peak |torque|' in text and 'x real time' in text
+    assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(tmp_path / 'x'), '-p', 'nonsense']) == 2
