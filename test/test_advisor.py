@@ -10,11 +10,8 @@ import pytest
 from rv12l_dynamics.advisor import advise_seam
 from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.planning import PlanningError
+from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
-START = ((0.5, 0.4, 1.7), (30, 50, 60))
-END = ((0.3, -0.7, 1.9), (20, -30, 50))
-PAPER_Q1_DEG = (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48)
-PAPER_Q2_DEG = (49.977, 67.675, 70.594, 94.864, 71.475, 32.93)
 
 
 @pytest.fixture(scope='module')

@@ -10,11 +10,13 @@ import sys
 import numpy as np
 import pytest
 
+from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG, SEAM_Q0_SMOOTH_DEG
+
 RV12L = [sys.executable, '-m', 'rv12l_dynamics.cli']
 SEAM = ['--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50',
         '--duration', '5', '--dt', '0.01']
-PAPER_Q1_DEG = ('-130.02', '-2.95', '70.594', '72.93', '-81.23', '-68.48')
-PAPER_Q2_DEG = ('49.977', '67.675', '70.594', '94.864', '71.475', '32.93')
+PAPER_Q1_DEG = tuple(f'{v:g}' for v in SEAM_Q0_JUMP_DEG)
+PAPER_Q2_DEG = tuple(f'{v:g}' for v in SEAM_Q0_SMOOTH_DEG)
 POSE_331 = ('0.3', '-0.6', '1.8', '20', '40', '60')
 TWIST_331 = ('0.34', '-0.46', '0.13', '34', '76', '25')
 ACCEL_331 = ('0.12', '-0.15', '0.067', '23', '34', '18')

@@ -12,10 +12,11 @@ from rv12l_dynamics.dynamics import InverseDynamics
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector, JumpKind, JumpThresholds, Severity, detect_all
 from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG, SEAM_Q0_SMOOTH_DEG
 
 # The paper's smooth start of example 3.3.2 (deg): far from limits and singularities.
-Q_SMOOTH = np.radians([49.977, 67.675, 70.594, 94.864, 71.475, 32.93])
-Q_JUMPY = np.radians([-130.02, -2.95, 70.594, 72.93, -81.23, -68.48])
+Q_SMOOTH = np.radians(SEAM_Q0_SMOOTH_DEG)
+Q_JUMPY = np.radians(SEAM_Q0_JUMP_DEG)
 Q_END = np.radians([-20.0, 30.0, 40.0, 10.0, 40.0, 100.0])
 
 

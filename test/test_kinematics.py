@@ -10,9 +10,8 @@ from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.kinematics import Kinematics, SingularityError
 from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.rotations import log_so3, matrix_to_aot_deg
+from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG
 
-PAPER_Q1_DEG = (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48)
-PAPER_Q2_DEG = (49.977, 67.675, 70.594, 94.864, 71.475, 32.93)
 
 
 @pytest.fixture(scope='module')

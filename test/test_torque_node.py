@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from rv12l_dynamics import paper
 from rv12l_dynamics.dynamics import InverseDynamics
 from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.planning import plan_joint, plan_seam
@@ -143,8 +144,8 @@ def test_trajectory_torques_equal_the_core(cell, robot, dyn):
 
 def test_jump_in_trajectory_raises_warning_within_one_cycle(cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
-    seam = plan_seam(robot, (0.5, 0.4, 1.7), (30, 50, 60), (0.3, -0.7, 1.9), (20, -30, 50), 5.0, 0.01,
-                     q_start_deg=(-130.02, -2.95, 70.594, 72.93, -81.23, -68.48), with_torques=False)
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     jump_index = seam.jumps[0].index
     window = slice(jump_index - 20, jump_index + 20)
     t = seam.t_s[window] - seam.t_s[window][0]
