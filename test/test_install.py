@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from rv12l_dynamics.dynamics import InverseDynamics
 from rv12l_dynamics.model import RobotModel
