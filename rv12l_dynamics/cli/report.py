@@ -1,0 +1,40 @@
+"""`rv12l report`: the paper's figures 4-7 for a seam in a bag: positions, torques, jumps, eq. 2 terms."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from rv12l_dynamics.cli.replay import add_replay_options, options_from_args
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        'report', help='figures and tables of a seam in a bag (replays it offline)',
+        description='Replay a bag as `rv12l replay` does (no output bag) and write the seam report '
+                    'into DIR: positions.png (joint positions, deg, over time: the paper\'s figs. 4 '
+                    'and 6), torques.png (drive torques, N m: figs. 5 and 7), torque_terms.png (the '
+                    'eq. 2 breakdown: inertial, Coriolis + centrifugal, gravity, external), with the '
+                    'jump detector\'s events marked and labelled; report.html (one self-contained '
+                    'page, images embedded, events table); series.csv and events.csv. Times are s '
+                    'since the bag\'s first input message. Exit status as `rv12l replay`.')
+    p.add_argument('bag', type=Path, metavar='BAG', help='a bag folder (sqlite3 or MCAP, with metadata.yaml)')
+    p.add_argument('-o', '--output', type=Path, required=True, metavar='DIR', help='report folder (created)')
+    p.add_argument('--title', help='title of the figures and page (default: "Seam <bag name>")')
+    p.add_argument('--force', action='store_true', help='replace DIR if it holds files (default: refuse)')
+    p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                   help='progress bar on stderr (default: only when stderr is a terminal)')
+    add_replay_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rv12l_dynamics.replay import replay_bag
+    from rv12l_dynamics.report import check_report_dir, write_report
+
+    check_report_dir(args.output, args.force)
+    summary = replay_bag(args.bag, None, options_from_args(args, record=True, progress=args.progress))
+    print(summary.format())
+    files = write_report(summary, args.output, title=args.title, force=args.force)
+    print(f'report: {files["html"]} (+ {", ".join(n for n in files if n not in ("html", "report.html"))})')
+    return summary.exit_status

@@ -1,0 +1,267 @@
+"""Seam reports: the paper's figures 4-7 (joint positions and drive torques over time) for any replayed seam.
+
+From a replay's series (replay.ReplaySeries): joint positions (deg) and drive torques
+(N m) over time with the jump detector's events marked and labelled, the eq. 2 torque
+breakdown (inertial, Coriolis + centrifugal, gravity, external) per joint, and a table of
+the events; written as PNG files (matplotlib, Agg backend), one self-contained HTML page
+(the images embedded as base64) and CSV files of the series and events. Times are seconds
+from the first input message of the bag.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import os
+from pathlib import Path
+import shutil
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.messages import TORQUE_TERMS
+
+if TYPE_CHECKING:
+    from rv12l_dynamics.replay import ReplaySeries, ReplaySummary
+
+TERM_LABELS = {'inertial': 'inertial A(q) qdd', 'coriolis_centrifugal': 'Coriolis + centrifugal',
+               'gravity': 'gravity D(q)', 'external': 'external (tool wrench)'}
+CLUSTER_S = 0.05
+"""Events closer than this (s) are marked as one group: a jump fires several checks at once."""
+FILES = ('positions.png', 'torques.png', 'torque_terms.png', 'report.html', 'series.csv', 'events.csv')
+
+
+class ReportError(Rv12lError):
+    """A report that cannot be written: the folder is taken, or there is nothing to plot."""
+
+
+def check_report_dir(path: str | Path, force: bool = False) -> None:
+    """Refuse a report folder that holds files, unless force (checked before a long replay)."""
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())) and not force:
+        raise ReportError(f'report folder {path} exists and is not empty; pass --force to replace it')
+
+
+def event_groups(events, t0_s: float, cluster_s: float = CLUSTER_S) -> list[dict]:
+    """Events in time order, grouped when within cluster_s of the group's first: for marking.
+
+    Each group: t_s (from t0), level (1 WARN, 2 ERROR), label (kinds with joints), events.
+    """
+    groups: list[dict] = []
+    for e in sorted(events, key=lambda e: (e.t_s, e.index)):
+        t = e.t_s - t0_s
+        if groups and t - groups[-1]['t_s'] <= cluster_s:
+            g = groups[-1]
+        else:
+            g = {'t_s': t, 'events': [], 'level': 0}
+            groups.append(g)
+        g['events'].append(e)
+        g['level'] = max(g['level'], int(e.severity))
+    for g in groups:
+        kinds: dict[str, list[str]] = {}
+        for e in g['events']:
+            joints = kinds.setdefault(e.kind.value, [])
+            j = (e.joint or 'arm').replace('joint_', 'j')
+            if j not in joints:
+                joints.append(j)
+        g['label'] = f't={g["t_s"]:.3f} s: ' + '; '.join(f'{k} {",".join(v)}' for k, v in kinds.items())
+    return groups
+
+
+def _mark(ax, groups, label: bool) -> None:
+    for n, g in enumerate(groups):
+        color = '#c0392b' if g['level'] >= 2 else '#e67e22'
+        ax.axvline(g['t_s'], color=color, lw=1.2, ls='--', alpha=0.8, zorder=0)
+        if label:  # staggered, so that labels of close groups do not overprint
+            ax.annotate(f'E{n + 1}', xy=(g['t_s'], 1.0), xycoords=('data', 'axes fraction'),
+                        xytext=(2, -12 - 11 * (n % 3)), textcoords='offset points', color=color, fontsize=9,
+                        fontweight='bold')
+
+
+def _legend_events(fig, groups) -> None:
+    if not groups:
+        fig.text(0.01, 0.005, 'jump detector: no events', fontsize=9, color='#27ae60')
+        return
+    shown = groups[:6]
+    text = '\n'.join(f'E{n + 1} {g["label"]}' for n, g in enumerate(shown))
+    if len(groups) > len(shown):
+        text += f'\n... {len(groups) - len(shown)} more event groups (see the events table)'
+    fig.text(0.01, 0.005, text, fontsize=8, va='bottom', family='monospace', color='#7b241c')
+
+
+def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
+    """The three PNG figures in `out`; returns name -> path."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    t = series.t_s - series.t0_s
+    names = series.joint_names
+    groups = event_groups(series.events, series.t0_s)
+    n_lines = min(len(groups), 6) + (1 if len(groups) > 6 else 0) if groups else 1
+    bottom = 0.06 + 0.022 * n_lines
+    paths = {}
+
+    # Figs. 4 and 6: the joint positions over the seam.
+    fig, ax = plt.subplots(figsize=(11, 6.5))
+    for j, name in enumerate(names):
+        ax.plot(t, np.degrees(series.q_rad[:, j]), lw=1.4, label=name)
+    _mark(ax, groups, label=True)
+    ax.set_xlabel('time since the first input, s')
+    ax.set_ylabel('joint position, deg')
+    ax.set_title(f'{title}: joint positions')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='upper left', bbox_to_anchor=(1.0, 1.0), title='joint')
+    fig.subplots_adjust(left=0.08, right=0.86, top=0.93, bottom=bottom + 0.06)
+    _legend_events(fig, groups)
+    paths['positions.png'] = out / 'positions.png'
+    fig.savefig(paths['positions.png'], dpi=110)
+    plt.close(fig)
+
+    # Figs. 5 and 7: the drive torques, one panel per joint (their scales differ 100-fold).
+    rows = (len(names) + 1) // 2
+    fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows + 1.4), sharex=True, squeeze=False)
+    for j, name in enumerate(names):
+        ax = axes[j // 2][j % 2]
+        ax.plot(t, series.tau_nm[:, j], lw=1.2, color=f'C{j}')
+        _mark(ax, groups, label=(j < 2))
+        ax.set_ylabel(f'{name}, N m')
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('time since the first input, s')
+    for k in range(len(names), rows * 2):
+        axes[k // 2][k % 2].set_visible(False)
+    fig.suptitle(f'{title}: drive torques (commanded, after clamping)')
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=bottom + 0.05, hspace=0.25, wspace=0.22)
+    _legend_events(fig, groups)
+    paths['torques.png'] = out / 'torques.png'
+    fig.savefig(paths['torques.png'], dpi=110)
+    plt.close(fig)
+
+    # Eq. 2 breakdown: M = A(q) qdd + [Coriolis + centrifugal] + D(q) (+ the tool wrench).
+    fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows + 1.4), sharex=True, squeeze=False)
+    for j, name in enumerate(names):
+        ax = axes[j // 2][j % 2]
+        for k, term in enumerate(TORQUE_TERMS):
+            ax.plot(t, series.terms_nm[term][:, j], lw=1.0, label=TERM_LABELS[term], color=f'C{k}')
+        total = sum(series.terms_nm[term][:, j] for term in TORQUE_TERMS)
+        ax.plot(t, total, lw=1.0, color='k', ls=':', label='sum (before clamping)')
+        _mark(ax, groups, label=False)
+        ax.set_ylabel(f'{name}, N m')
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('time since the first input, s')
+    for k in range(len(names), rows * 2):
+        axes[k // 2][k % 2].set_visible(False)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.suptitle(f'{title}: torque breakdown (eq. 2), N m', y=0.99)
+    fig.legend(handles, labels, loc='upper center', bbox_to_anchor=(0.5, 0.955), ncol=5, fontsize=9)
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.89, bottom=0.08, hspace=0.25, wspace=0.22)
+    paths['torque_terms.png'] = out / 'torque_terms.png'
+    fig.savefig(paths['torque_terms.png'], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def write_series_csv(series: ReplaySeries, path: Path) -> None:
+    """One row per published cycle: time (s), source, q (rad), qd (rad/s), tau and eq. 2 terms (N m)."""
+    names = series.joint_names
+    head = ['t_s', 'source'] + [f'q_rad.{j}' for j in names] + [f'qd_rad_s.{j}' for j in names] \
+        + [f'tau_nm.{j}' for j in names] + [f'{term}_nm.{j}' for term in TORQUE_TERMS for j in names]
+    t = series.t_s - series.t0_s
+    cols = np.hstack([series.q_rad, series.qd_rad_s, series.tau_nm,
+                      *[series.terms_nm[term] for term in TORQUE_TERMS]])
+    with path.open('w', newline='', encoding='utf-8') as f:
+        w = csv.writer(f)
+        w.writerow(head)
+        for i in range(len(t)):
+            w.writerow([f'{t[i]:.6f}', series.source[i], *(f'{v:.9g}' for v in cols[i])])
+
+
+def event_rows(series: ReplaySeries) -> list[dict]:
+    return [{'t_s': f'{e.t_s - series.t0_s:.6f}', 'kind': e.kind.value, 'joint': e.joint or '',
+             'severity': e.severity.name, 'magnitude': f'{e.magnitude:.6g}', 'threshold': f'{e.threshold:.6g}',
+             'unit': e.unit, 'cause': e.cause} for e in series.events]
+
+
+def _html(summary: ReplaySummary, title: str, images: dict[str, Path], events: list[dict]) -> str:
+    def img(name: str, alt: str) -> str:
+        data = base64.b64encode(images[name].read_bytes()).decode('ascii')
+        return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+    kinds = summary.jumps_by_kind
+    rows = ''.join(
+        '<tr>' + ''.join(f'<td>{html.escape(str(e[k]))}</td>' for k in
+                         ('t_s', 'kind', 'joint', 'severity', 'magnitude', 'threshold', 'unit', 'cause')) + '</tr>'
+        for e in events)
+    peaks = ''.join(f'<tr><td>{html.escape(j)}</td><td>{summary.peak_torque_nm.get(j, 0.0):.2f}</td>'
+                    f'<td>{summary.peak_time_s.get(j, 0.0):.3f}</td></tr>' for j in summary.joint_names)
+    verdict = (f'<p class="bad">{len(summary.events)} jump-detector events: '
+               + html.escape(', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))) + '</p>') if kinds \
+        else '<p class="good">No jumps: joint motion and torques are continuous.</p>'
+    damaged = f'<p class="bad">Damaged bag: {html.escape(summary.damaged)}</p>' if summary.damaged else ''
+    return f'''<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; margin: 2em; max-width: 1250px; color: #222; }}
+table {{ border-collapse: collapse; margin: 1em 0; font-size: 0.9em; }}
+td, th {{ border: 1px solid #bbb; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }}
+th {{ background: #eee; }} img {{ max-width: 100%; }} figure {{ margin: 1.5em 0; }}
+.bad {{ color: #a93226; font-weight: bold; }} .good {{ color: #1e8449; font-weight: bold; }}
+</style></head><body>
+<h1>{html.escape(title)}</h1>
+<p>Bag <code>{html.escape(str(summary.bag))}</code>: {summary.cycles} control cycles over {summary.duration_s:.3f} s
+of bag time, {summary.commands} effort commands; inputs {html.escape(', '.join(f'{k} {v}' for k, v in summary.inputs.items()))}.
+Times are seconds since the first input message.</p>
+{verdict}{damaged}
+<h2>Joint positions (figs. 4 and 6)</h2>{img('positions.png', 'Joint positions over time, deg, with the jump events marked')}
+<h2>Drive torques (figs. 5 and 7)</h2>{img('torques.png', 'Commanded drive torques over time, N m, with the jump events marked')}
+<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m')}
+<h2>Peak torques</h2>
+<table><tr><th>joint</th><th>peak |torque|, N m</th><th>at t, s</th></tr>{peaks}</table>
+<h2>Events ({len(events)})</h2>
+<table><tr><th>t, s</th><th>kind</th><th>joint</th><th>severity</th><th>magnitude</th><th>threshold</th><th>unit</th><th>cause</th></tr>{rows}</table>
+</body></html>
+'''
+
+
+def write_report(summary: ReplaySummary, out_dir: str | Path, title: str | None = None,
+                 force: bool = False) -> dict[str, Path]:
+    """Write the report of a replay made with ReplayOptions(record=True) into out_dir.
+
+    Written into a temporary folder beside out_dir and renamed when complete. Returns
+    file name -> path ('html' is the page).
+    """
+    series = summary.series
+    if series is None:
+        raise ReportError('the replay kept no series: replay with ReplayOptions(record=True)')
+    if len(series.t_s) == 0:
+        raise ReportError(f'bag {summary.bag} produced no torque commands: nothing to plot')
+    out_dir = Path(out_dir)
+    check_report_dir(out_dir, force)
+    title = title or f'Seam {summary.bag.name}'
+    tmp = out_dir.with_name(f'.{out_dir.name}.partial-{os.getpid()}')
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    try:
+        images = figures(series, title, tmp)
+        write_series_csv(series, tmp / 'series.csv')
+        events = event_rows(series)
+        with (tmp / 'events.csv').open('w', newline='', encoding='utf-8') as f:
+            w = csv.DictWriter(f, fieldnames=['t_s', 'kind', 'joint', 'severity', 'magnitude', 'threshold',
+                                              'unit', 'cause'])
+            w.writeheader()
+            w.writerows(events)
+        (tmp / 'report.html').write_text(_html(summary, title, images, events), encoding='utf-8')
+        if out_dir.exists():
+            shutil.rmtree(out_dir) if out_dir.is_dir() else out_dir.unlink()
+        os.rename(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    files = {name: out_dir / name for name in FILES}
+    files['html'] = out_dir / 'report.html'
+    return files
