@@ -300,3 +300,21 @@ def test_cli_replay_prints_the_summary(tmp_path, capsys):
     text = capsys.readouterr().out
     assert 'samples: 2249 cycles' in text and 'peak |torque|' in text and 'x real time' in text
     assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(tmp_path / 'x'), '-p', 'nonsense']) == 2
+
+
+def test_cycles_triggered_by_joint_states(tmp_path):
+    """cycle_trigger joint_states: a cycle right after each joint_states message (at its log
+    time), the timer only as a watchdog when they stop (here: a 0.2 s gap)."""
+    rec = Recording(NAMES, states=lambda t: (Q_HOME, np.zeros(6)), states_duration_s=1.0, state_rate_hz=250.0,
+                    gaps_s=[(0.4, 0.6)])
+    bag = write_recording(rec, tmp_path / 'gap', 'sqlite3')
+    setup = NodeSetup.from_values({'cycle_trigger': 'joint_states'})
+    summary = replay_bag(bag, tmp_path / 'out', ReplayOptions(with_inputs=True), setup=setup)
+    msgs = read_messages(tmp_path / 'out')
+    states = [t for topic, t, _ in msgs if topic == '/joint_states']
+    commands = [t for topic, t, _ in msgs if topic == '/effort_controller/commands']
+    assert set(states) <= set(commands)
+    watchdog = [t for t in commands if t not in set(states)]
+    # In the gap the 500 Hz timer takes over once the state is 1.5 periods old.
+    assert 80 <= len(watchdog) <= 110
+    assert summary.cycles == len(commands)
