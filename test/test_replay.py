@@ -318,3 +318,26 @@ def test_cycles_triggered_by_joint_states(tmp_path):
     # In the gap the 500 Hz timer takes over once the state is 1.5 periods old.
     assert 80 <= len(watchdog) <= 110
     assert summary.cycles == len(commands)
+
+
+def test_replay_never_imports_rclpy(tmp_path):
+    import subprocess
+
+    code = ('import sys; from rv12l_dynamics.replay import replay_bag; import rv12l_dynamics.report, '
+            'rv12l_dynamics.cli.replay; replay_bag(sys.argv[1], None); '
+            'assert "rclpy" not in sys.modules, "rclpy imported"')
+    subprocess.run([sys.executable, '-c', code, str(BAGS / 'gravity_only')], check=True, timeout=60)
+
+
+def test_corrupt_message_is_skipped_and_reported(tmp_path, setup):
+    import sqlite3
+
+    bag = tmp_path / 'bad'
+    shutil.copytree(BAGS / 'gravity_only', bag)
+    db = sqlite3.connect(next(bag.glob('*.db3')))
+    db.execute("UPDATE messages SET data = X'00010000' WHERE id = 100")
+    db.commit()
+    db.close()
+    summary = replay_bag(bag, None, setup=setup)
+    assert summary.exit_status == 1 and any('skipped' in w for w in summary.warnings)
+    assert summary.inputs['joint_states'] == 1061
