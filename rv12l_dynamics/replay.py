@@ -945,9 +945,10 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
     errors = [r for r in results if isinstance(r, str)]
     table = Path(table) if table is not None else folder / 'replay_summary.csv'
     rows = [s.row() for s in summaries]
-    columns: list[str] = []
-    for r in rows:
-        columns.extend(k for k in r if k not in columns)
+    keys = {k for r in rows for k in r}
+    first = ['bag', 'output', 'cycles', 'duration_s', 'jumps']
+    columns = first + sorted(k for k in keys if k.startswith('jumps.')) \
+        + [k for k in (rows[0] if rows else {}) if k.startswith('peak_nm.')] + ['speed_x', 'damaged']
     tmp = table.with_name(f'.{table.name}.partial-{os.getpid()}')
     with tmp.open('w', newline='', encoding='utf-8') as f:
         w = csv.DictWriter(f, fieldnames=columns, restval=0)
