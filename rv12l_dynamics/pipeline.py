@@ -27,6 +27,11 @@ if TYPE_CHECKING:
     from rv12l_dynamics.model import RobotModel
 
 
+FAULT_HOLD_S = diagnostics.DEFAULT_HOLD_S
+"""How long (s) a rejected joint_states or tool_wrench message, or a withheld torque, keeps
+the input validation status at WARN or ERROR after good input is back."""
+
+
 @dataclass
 class PipelineConfig:
     """The pipeline's share of the node parameters (see params.py for their descriptions)."""
@@ -103,6 +108,7 @@ class TorquePipeline:
         self.trajectories_rejected = 0
         self.clamp_count = 0
         self.nonfinite_count = 0
+        self.rejected = {'joint_states': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
         self._zero = np.zeros(n)
@@ -112,7 +118,16 @@ class TorquePipeline:
 
     def _fault(self, name: str, reason: str, now_s: float) -> str:
         self.faults[name] = InputFault(name, reason, now_s)
+        if name in self.rejected and 'rejected' in reason:
+            self.rejected[name] += 1
         return reason
+
+    def _clear(self, name: str, now_s: float) -> None:
+        """Good input again: drop the fault once it is FAULT_HOLD_S old, so that a lone bad
+        message between good ones still reaches the next periodic /diagnostics."""
+        f = self.faults.get(name)
+        if f is not None and not (0.0 <= now_s - f.t_s < FAULT_HOLD_S):
+            del self.faults[name]
 
     def joint_state(self, names: Sequence[str], position: Sequence[float], velocity: Sequence[float],
                     stamp_s: float, now_s: float) -> str | None:
@@ -148,7 +163,7 @@ class TorquePipeline:
         self.have_state = True
         self.state_stamp_s = stamp_s
         self.state_arrival_s = now_s
-        self.faults.pop('joint_states', None)
+        self._clear('joint_states', now_s)
         return None
 
     def trajectory(self, traj: JointTrajectoryData, now_s: float) -> str | None:
@@ -187,7 +202,7 @@ class TorquePipeline:
         self.wrench_frame = frame
         self.wrench_stamp_s = stamp_s
         self.wrench_arrival_s = now_s
-        self.faults.pop('tool_wrench', None)
+        self._clear('tool_wrench', now_s)
         return None
 
     def set_payload(self, payload: Payload) -> None:
@@ -280,6 +295,7 @@ class TorquePipeline:
             result = CycleResult(False, source, self._zero.copy(), q, qd, qdd, terms, self._no_clamp)
             self.last = result
             return result
+        self._clear('output', now_s)
         limits = cfg.effort_limits_nm
         clamped = np.abs(tau) > limits
         if clamped.any():
@@ -320,6 +336,7 @@ class TorquePipeline:
             [('trajectories_accepted', str(self.trajectories_accepted)),
              ('trajectories_rejected', str(self.trajectories_rejected)),
              ('nonfinite_torques_withheld', str(self.nonfinite_count)),
+             *[(f'{k}_rejected', str(v)) for k, v in self.rejected.items()],
              *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
         clamped = self.last is not None and bool(self.last.clamped.any())
         out.append(diagnostics.Status(
