@@ -286,9 +286,13 @@ class TorquePipeline:
         wrench, frame = self._wrench_now(now_s)
         if source == 'gravity_hold':
             wrench = None
-        terms = self.dynamics.terms(q, qd, qdd, wrench, frame)
-        tau = terms.tau
-        if not np.all(np.isfinite(tau)):
+        try:
+            terms = self.dynamics.terms(q, qd, qdd, wrench, frame)
+        except InputError:
+            # A trajectory sample that overflowed (huge positions over tiny steps).
+            terms, source = None, 'none'
+        tau = terms.tau if terms is not None else None
+        if terms is None or not np.all(np.isfinite(tau)):
             # Never on the wire: a non-finite torque is dropped and reported.
             self.nonfinite_count += 1
             self._fault('output', 'computed torque not finite: command withheld', now_s)

@@ -412,6 +412,9 @@ class TrajectorySampler:
             new = self._new_plan(checked, activation, held, generation, held, generation)
         else:
             new = self._new_plan(checked, activation, state, generation, _held(state[0]), generation)
+        if not np.all(np.isfinite(new.coef)):
+            raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
+                                  'are too large for its time steps')
         self._plan = new  # one assignment: sample() in another thread sees the old or the new plan
         self._generation = generation
         return checked
