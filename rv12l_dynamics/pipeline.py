@@ -32,6 +32,11 @@ FAULT_HOLD_S = diagnostics.DEFAULT_HOLD_S
 the input validation status at WARN or ERROR after good input is back."""
 
 
+FUTURE_STAMP_S = 1.0
+"""joint_states stamped more than this (s) ahead of the node clock are rejected: accepted,
+one such stamp made every later, correctly stamped message "older than the last one"."""
+
+
 @dataclass
 class PipelineConfig:
     """The pipeline's share of the node parameters (see params.py for their descriptions)."""
@@ -155,13 +160,18 @@ class TorquePipeline:
         except InputError as err:
             self._names_cache = None
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
+        if stamp_s > now_s + FUTURE_STAMP_S:
+            return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is '
+                               f'{stamp_s - now_s:.3f} s ahead of the node clock ({now_s:.6f} s); '
+                               'are the clocks synchronised?', now_s)
         if stamp_s < self.state_stamp_s and self.have_state:
             return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is older '
                                f'than the last one ({self.state_stamp_s:.6f} s)', now_s)
         self.q_meas[:] = q
         self.qd_meas[:] = qd
         self.have_state = True
-        self.state_stamp_s = stamp_s
+        # A stamp slightly ahead orders the next ones from the node's time, not its own.
+        self.state_stamp_s = min(stamp_s, now_s)
         self.state_arrival_s = now_s
         self._clear('joint_states', now_s)
         return None
