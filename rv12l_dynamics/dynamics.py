@@ -74,6 +74,8 @@ class InverseDynamics:
         for _ in range(self.model.njoints):
             self._fext.append(pin.Force.Zero())
         self._zero = np.zeros(robot.nq)
+        # Below the diagonal of the joint-space inertia, for mass_matrix's symmetrising.
+        self._lower = np.tril_indices(robot.nq, -1)
 
     def _check(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = self.robot
@@ -105,7 +107,11 @@ class InverseDynamics:
             frame: the axes the wrench is given in (WrenchFrame).
         """
         q, qd, qdd = self._check(q, qd, qdd)
-        w = self._wrench(wrench)
+        return self._rnea(q, qd, qdd, self._wrench(wrench), frame)
+
+    def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: np.ndarray | None,
+              frame: WrenchFrame | str) -> np.ndarray:
+        """torque() on checked arrays and a checked wrench (None for none)."""
         if w is None:
             return pin.rnea(self.model, self.data, q, qd, qdd).copy()
         self._fext[self._tool_joint] = self._tool_force(q, w, frame)
@@ -116,19 +122,28 @@ class InverseDynamics:
 
     def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> TorqueTerms:
         """The torque and its eq. 2 breakdown (N m); the four terms sum to the RNEA torque."""
+        # Once per call: the inputs are checked here and the parts below take them as they are
+        # (this runs in every control cycle).
         q, qd, qdd = self._check(q, qd, qdd)
-        tau = self.torque(q, qd, qdd, wrench, frame)
-        gravity = pin.computeGeneralizedGravity(self.model, self.data, q).copy()
-        velocity = pin.rnea(self.model, self.data, q, qd, self._zero) - gravity
-        inertial = self.mass_matrix(q) @ qdd
-        external = self.external_torque(q, wrench, frame)
+        w = self._wrench(wrench)
+        model, data = self.model, self.data
+        tau = self._rnea(q, qd, qdd, w, frame)
+        gravity = pin.computeGeneralizedGravity(model, data, q).copy()
+        velocity = pin.rnea(model, data, q, qd, self._zero) - gravity
+        inertial = self._symmetric(pin.crba(model, data, q)) @ qdd
+        external = np.zeros(self.robot.nq) if w is None else -self._jacobian(q, frame).T @ w
         return TorqueTerms(tau=tau, inertial=inertial, coriolis_centrifugal=velocity,
                            gravity=gravity, external=external)
 
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space inertia A(q) of eq. 2 (kg m^2), symmetric."""
-        m = pin.crba(self.model, self.data, self.robot.joint_vector('q (rad)', q))
-        return np.triu(m) + np.triu(m, 1).T
+        return self._symmetric(pin.crba(self.model, self.data, self.robot.joint_vector('q (rad)', q)))
+
+    def _symmetric(self, m: np.ndarray) -> np.ndarray:
+        """CRBA fills the upper triangle: a C-ordered symmetric copy (np.triu(m) + np.triu(m, 1).T)."""
+        out = np.array(m, order='C')
+        out[self._lower] = out.T[self._lower]
+        return out
 
     def gravity(self, q) -> np.ndarray:
         """Gravity torques D(q) of eq. 2 (N m)."""
@@ -142,7 +157,10 @@ class InverseDynamics:
 
     def tool_jacobian(self, q, frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
         """Geometric Jacobian of the tool origin, rows (v, w), in tool or base-aligned axes."""
-        q = self.robot.joint_vector('q (rad)', q)
+        return self._jacobian(self.robot.joint_vector('q (rad)', q), frame)
+
+    def _jacobian(self, q: np.ndarray, frame: WrenchFrame | str) -> np.ndarray:
+        """tool_jacobian() of a checked q."""
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         if WrenchFrame(frame) is WrenchFrame.TOOL:
