@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 import sys
 import time
 
@@ -71,14 +72,28 @@ class TorqueNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
 
         # Messages are made once and refilled each cycle: the loop allocates no message classes.
+        # Their float arrays are array.array buffers (what rclpy keeps for float64[] fields)
+        # with numpy views on them, so a cycle writes the numbers in place: no lists, and no
+        # field setters checking every value.
+        n = len(self.joints)
         self.effort_msg = Float64MultiArray()
+        self.effort_msg.data = array.array('d', bytes(8 * n))
         self.feedforward_msg = JointState()
         self.feedforward_msg.name = list(self.joints)
+        self.feedforward_msg.position = array.array('d', bytes(8 * n))
+        self.feedforward_msg.velocity = array.array('d', bytes(8 * n))
+        self.feedforward_msg.effort = array.array('d', bytes(8 * n))
         self.terms_msg = Float64MultiArray()
-        n = len(self.joints)
         self.terms_msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
                                      for label, size, stride in torque_terms_layout(self.joints)]
-        self.terms_buf = np.zeros((len(TORQUE_TERMS), n))
+        self.terms_msg.data = array.array('d', bytes(8 * len(TORQUE_TERMS) * n))
+        self._effort_out = np.frombuffer(self.effort_msg.data, dtype=np.float64)
+        self._position_out = np.frombuffer(self.feedforward_msg.position, dtype=np.float64)
+        self._velocity_out = np.frombuffer(self.feedforward_msg.velocity, dtype=np.float64)
+        self._ff_effort_out = np.frombuffer(self.feedforward_msg.effort, dtype=np.float64)
+        self.terms_buf = np.frombuffer(self.terms_msg.data, dtype=np.float64).reshape(len(TORQUE_TERMS), n)
+        self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
+        self._name = self.get_name()
 
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
@@ -161,29 +176,32 @@ class TorqueNode(Node):
 
     def _on_cycle(self) -> None:
         start = time.perf_counter()
-        now = self.get_clock().now()
-        result = self.pipeline.cycle(now.nanoseconds * 1e-9)
+        now_ns = self.get_clock().now().nanoseconds
+        now_s = now_ns * 1e-9
+        result = self.pipeline.cycle(now_s)
         if result.publish:
+            # rclpy converts a message when publish() is called: the buffers can be refilled
+            # in the next cycle.
             idx = self._command_index
-            self.effort_msg.data = result.tau_nm[idx].tolist()
+            np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self.effort_msg)
             ff = self.feedforward_msg
-            ff.header.stamp = now.to_msg()
-            ff.position = result.q_rad[idx].tolist()
-            ff.velocity = result.qd_rad_s[idx].tolist()
-            ff.effort = self.effort_msg.data
+            stamp = ff.header.stamp
+            stamp.sec, stamp.nanosec = divmod(now_ns, 1_000_000_000)  # Time.to_msg()
+            np.take(result.q_rad, idx, out=self._position_out)
+            np.take(result.qd_rad_s, idx, out=self._velocity_out)
+            self._ff_effort_out[:] = self._effort_out
             self.feedforward_pub.publish(ff)
             terms = result.terms
-            for row, name in enumerate(TORQUE_TERMS):
-                self.terms_buf[row] = getattr(terms, name)[idx]
-            self.terms_msg.data = self.terms_buf.ravel().tolist()
+            for name, row in self._terms_rows:
+                np.take(getattr(terms, name), idx, out=row)
             self.terms_pub.publish(self.terms_msg)
-        due = self.schedule.due(self.pipeline, result, now.nanoseconds * 1e-9, self.get_name(),
+        due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
         if due is not None:
             statuses, periodic = due
             if periodic:
-                statuses.append(self.timer_stats.status(self.get_name(), start,
+                statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
             self._send(statuses)
         self.timer_stats.cycle(start, time.perf_counter())
