@@ -122,21 +122,23 @@ def pattern_table(rate_hz: float) -> tuple[list[array.array], list[array.array]]
     return pos, vel
 
 
-def trajectory_msg(duration_s: float, start_ns: int):
-    """A slow varying JointTrajectory with a point every 0.1 s (quintic: q, qd, qdd given)."""
+def trajectory_msg(duration_s: float, start_ns: int, variant: int = 0):
+    """A slow varying JointTrajectory with a point every 0.1 s (quintic: q, qd, qdd given);
+    `variant` shifts its phase and amplitude, for a stream of different ones."""
     from builtin_interfaces.msg import Duration
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     msg = JointTrajectory()
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
     msg.joint_names = list(NAMES)
-    amp = np.radians([15.0, 8.0, 10.0, 20.0, 10.0, 25.0])
+    amp = np.radians([15.0, 8.0, 10.0, 20.0, 10.0, 25.0]) * (1.0 - 0.05 * (variant % 5))
     w = 2 * math.pi / 7.0
+    phase = 0.7 * variant
     for t in np.arange(0.0, duration_s, 0.1):
         p = JointTrajectoryPoint()
-        p.positions = (Q_HOME + amp * np.sin(w * t)).tolist()
-        p.velocities = (amp * w * np.cos(w * t)).tolist()
-        p.accelerations = (-amp * w * w * np.sin(w * t)).tolist()
+        p.positions = (Q_HOME + amp * np.sin(w * t + phase)).tolist()
+        p.velocities = (amp * w * np.cos(w * t + phase)).tolist()
+        p.accelerations = (-amp * w * w * np.sin(w * t + phase)).tolist()
         p.time_from_start = Duration(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
         msg.points.append(p)
     return msg
@@ -226,8 +228,12 @@ def run_pub(args: argparse.Namespace) -> int:
     print(f'STREAMING {time.time_ns()}', flush=True)
     next_ns = time.monotonic_ns()
     k = 0
+    every = int(args.traj_every * args.rate) if args.trajectory and args.traj_every > 0 else 0
     try:
         while k < n:
+            if every and k and k % every == 0:
+                # The next one, starting now: it replaces the rest of the one in force.
+                traj_pub.publish(trajectory_msg(args.traj_every * 1.5, time.time_ns(), k // every))
             now = time.monotonic_ns()
             if now < next_ns:
                 time.sleep((next_ns - now) * 1e-9)
@@ -573,6 +579,7 @@ def main() -> int:
     pp.add_argument('--out', required=True)
     pp.add_argument('--wait-js', action='store_true')
     pp.add_argument('--trajectory', action='store_true')
+    pp.add_argument('--traj-every', type=float, default=0.0, help='a new trajectory every this many s (0: one)')
     c = sub.add_parser('cycle', help='CPU per cycle in-process, by part (no DDS peer)')
     c.add_argument('--rate', type=float, default=1000.0)
     c.add_argument('--cycles', type=int, default=3000)
