@@ -136,17 +136,23 @@ class Recorder:
     def __init__(self, node, topics: Mapping[str, str]) -> None:
         """topics: name to message type ('sensor_msgs/msg/JointState')."""
         self.node = node
-        self.topics = dict(topics)
+        self.topics: dict[str, str] = {}
+        self._resolved: dict[str, str] = {}
         self.messages: list[tuple[str, int, bytes]] = []
-        for topic, msgtype in self.topics.items():
-            node.create_subscription(message_class(msgtype), topic,
-                                     lambda raw, topic=topic: self._take(topic, raw), _qos(), raw=True)
+        for topic, msgtype in topics.items():
+            # The bag holds fully qualified names, as `ros2 bag record` writes them.
+            name = self._resolved[topic] = node.resolve_topic_name(topic)
+            node.create_subscription(message_class(msgtype), name,
+                                     lambda raw, name=name: self._take(name, raw), _qos(), raw=True)
+            self.topics[name] = msgtype
 
     def _take(self, topic: str, raw: bytes) -> None:
         self.messages.append((topic, self.node.get_clock().now().nanoseconds, raw))
 
     def count(self, topic: str) -> int:
-        return sum(1 for t, _, _ in self.messages if t == topic)
+        """Messages recorded on `topic` (as given to the constructor, or fully qualified)."""
+        name = self._resolved.get(topic, topic)
+        return sum(1 for t, _, _ in self.messages if t == name)
 
     def write(self, path: str | Path, storage: str = 'sqlite3') -> Path:
         """Write what was recorded to a new bag at `path` (temporary name, then renamed)."""

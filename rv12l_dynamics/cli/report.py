@@ -11,7 +11,8 @@ from rv12l_dynamics.cli.replay import add_replay_options, options_from_args
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         'report', help='figures and tables of a seam in a bag (replays it offline)',
-        description='Replay a bag as `rv12l replay` does (no output bag) and write the seam report '
+        description='Replay a bag as `rv12l replay` does (no output bag), or read a recording of a '
+                    'live torque_node (a bag holding torque_node/feedforward), and write the seam report '
                     'into DIR: positions.png (joint positions, deg, over time: the paper\'s figs. 4 '
                     'and 6), torques.png (drive torques, N m: figs. 5 and 7), torque_terms.png (the '
                     'eq. 2 breakdown: inertial, Coriolis + centrifugal, gravity, external), with the '
@@ -32,8 +33,14 @@ def run(args: argparse.Namespace) -> int:
     from rv12l_dynamics.replay import replay_bag
     from rv12l_dynamics.report import check_report_dir, write_report
 
+    from rv12l_dynamics.recording import is_recording, summary_from_recording
+
     check_report_dir(args.output, args.force)
-    summary = replay_bag(args.bag, None, options_from_args(args, record=True, progress=args.progress))
+    if is_recording(args.bag, args.namespace or ''):
+        # A recording of a live torque_node: draw what it published, do not replay.
+        summary = summary_from_recording(args.bag, args.namespace or '')
+    else:
+        summary = replay_bag(args.bag, None, options_from_args(args, record=True, progress=args.progress))
     print(summary.format())
     files = write_report(summary, args.output, title=args.title, force=args.force)
     print(f'report: {files["html"]} (+ {", ".join(n for n in files if n not in ("html", "report.html"))})')

@@ -1,0 +1,34 @@
+"""`make demo`'s script end to end: the paper's two seams through a live torque_node over DDS."""
+
+from __future__ import annotations
+
+from pathlib import Path
+import subprocess
+import sys
+
+from rv12l_dynamics.recording import summary_from_recording
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_path):
+    out = subprocess.run([sys.executable, str(REPO / 'scripts' / 'demo.py'), '-o', str(tmp_path / 'demo')],
+                         env=ros_env, capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'recommended: front/down/' in out.stdout
+    for seam in ('paper_seam_jump', 'paper_seam_smooth'):
+        report = tmp_path / 'demo' / seam / 'report'
+        for name in ('report.html', 'positions.png', 'torques.png', 'torque_terms.png', 'series.csv', 'events.csv'):
+            assert (report / name).stat().st_size > 0, (seam, name)
+    jump = summary_from_recording(tmp_path / 'demo' / 'paper_seam_jump' / 'recorded')
+    smooth = summary_from_recording(tmp_path / 'demo' / 'paper_seam_smooth' / 'recorded')
+    # The live node commanded through the 5.5 s on the bag's clock (sim time). A sim-time
+    # timer fires at most once per /clock message (500 Hz from the player), so a loaded
+    # machine loses some cycles: no rate is asserted here (bench/ measures it).
+    assert jump.cycles > 0.3 * 5.5 * 500 and smooth.cycles > 0.3 * 5.5 * 500
+    kinds = {e.kind.value for e in jump.events}
+    assert {'torque_step', 'position_jump'} <= kinds, kinds
+    # The flip is at 2.35 s into the seam, which starts 0.2 s after the bag does.
+    assert all(2.3 < e.t_s - jump.t0_s < 2.6 for e in jump.events if e.kind.value == 'torque_step')
+    assert smooth.events == []
+    assert 'paper_seam_jump: 0 jump' not in out.stdout and 'paper_seam_smooth: 0 jump warning(s)' in out.stdout
