@@ -6,6 +6,7 @@ numbers whether it came over DDS or out of a bag. Nothing here imports ROS.
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,32 @@ def trajectory_data(msg: Any) -> JointTrajectoryData:
         time_from_start_s=np.array([stamp_s(p.time_from_start) for p in pts], dtype=float),
         positions=[p.positions for p in pts], velocities=[p.velocities for p in pts],
         accelerations=[p.accelerations for p in pts])
+
+
+def cdr_trajectory_point_count(raw: bytes) -> int | None:
+    """The number of points of a serialized trajectory_msgs/JointTrajectory, read without
+    deserializing it (rclpy takes 2 s to convert 200 000 points); None if the bytes are not
+    plain CDR (the encapsulation rmw sends) or end too soon."""
+    if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
+        return None
+    fmt = '<I' if raw[1] == 1 else '>I'
+    body = memoryview(raw)[4:]
+
+    def u32(pos: int) -> tuple[int, int]:
+        pos = (pos + 3) & ~3
+        if pos + 4 > len(body):
+            raise ValueError('truncated')
+        return struct.unpack_from(fmt, body, pos)[0], pos + 4
+
+    try:
+        n, pos = u32(8)  # after header.stamp: header.frame_id
+        names, pos = u32(pos + n)
+        for _ in range(names):
+            n, pos = u32(pos)
+            pos += n
+        return u32(pos)[0]
+    except ValueError:
+        return None
 
 
 def wrench_parts(msg: Any) -> tuple[str, tuple[float, float, float], tuple[float, float, float], float]:

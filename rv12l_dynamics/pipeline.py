@@ -176,6 +176,16 @@ class TorquePipeline:
         self._clear('joint_states', now_s)
         return None
 
+    def trajectory_too_long(self, n_points: int | None, now_s: float) -> str | None:
+        """Refuse, by its point count alone, a trajectory over the sampler's cap (the node
+        counts the points of the serialized message before converting it); None if it is not."""
+        cap = self.sampler.max_points
+        if n_points is None or n_points <= cap:
+            return None
+        self.trajectories_rejected += 1
+        return self._fault('joint_trajectory', f'trajectory rejected: the trajectory has {n_points} '
+                           f'points, more than the limit of {cap}', now_s)
+
     def trajectory(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         """Take a new trajectory (it replaces the rest of the old one); the reason if rejected.
 

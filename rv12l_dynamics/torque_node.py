@@ -12,6 +12,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,7 +23,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
-from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
+from rv12l_dynamics.messages import (
+    TORQUE_TERMS, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.model import RobotModel, default_urdf_path
 from rv12l_dynamics.node_config import (
     config_from_params, full_parameter_table, payload_from_params, thresholds_from_params)
@@ -64,7 +66,7 @@ class TorqueNode(Node):
         qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=reliability)
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, qos)
-        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory, reliable)
+        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw, reliable, raw=True)
         self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench, qos)
         self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
@@ -159,6 +161,16 @@ class TorqueNode(Node):
         self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), self.now_s())
         if self._triggered:
             self._on_cycle()
+
+    def _on_trajectory_raw(self, raw: bytes) -> None:
+        """Count the points before deserializing: rclpy takes 2 s to convert 200 000 of them,
+        a stall of the control loop only for the point cap to refuse them."""
+        reason = self.pipeline.trajectory_too_long(cdr_trajectory_point_count(raw), self.now_s())
+        if reason:
+            self.get_logger().warn(reason)
+            self._publish_diagnostics()
+            return
+        self._on_trajectory(deserialize_message(raw, JointTrajectory))
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         reason = self.pipeline.trajectory(trajectory_data(msg), self.now_s())
