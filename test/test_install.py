@@ -36,6 +36,9 @@ def test_colcon_layout(colcon_install):
     share = colcon_install / 'rv12l_dynamics' / 'share'
     assert (share / 'rv12l_dynamics' / 'package.xml').is_file()
     assert (share / 'rv12l_dynamics' / 'config' / 'rv12l.urdf').is_file()
+    assert (share / 'rv12l_dynamics' / 'config' / 'rv12l.yaml').is_file()
+    for bag in ('paper_seam_jump', 'paper_seam_smooth', 'seam_with_wrench', 'gravity_only'):
+        assert (share / 'rv12l_dynamics' / 'bags' / bag / 'metadata.yaml').is_file(), bag
     assert (share / 'ament_index' / 'resource_index' / 'packages' / 'rv12l_dynamics').is_file()
     assert (colcon_install / 'rv12l_dynamics' / 'lib' / 'rv12l_dynamics' / 'rv12l').is_file()
 

@@ -1,0 +1,56 @@
+"""`rv12l point --json` against the paper's other formulations (numpy Newton-Euler, Lagrange)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics import lagrange, newton_euler
+from rv12l_dynamics.chain import load_chain
+from rv12l_dynamics.model import default_urdf_path
+from rv12l_dynamics.payload import DEFAULT_TORCH
+
+UR5E = Path(__file__).resolve().parent / 'data' / 'ur5e_like.urdf'
+Q_DEG = [12.0, -35.0, 48.0, -20.0, 75.0, 160.0]
+QD_DEG = [20.0, -15.0, 30.0, 45.0, -60.0, 90.0]
+QDD_DEG = [-50.0, 40.0, 25.0, -80.0, 100.0, -30.0]
+WRENCH = [40.0, -25.0, 120.0, 3.0, -6.0, 1.5]
+
+
+def point_json(*extra: str) -> dict:
+    args = ['point', '--q', *map(str, Q_DEG), '--qd', *map(str, QD_DEG), '--qdd', *map(str, QDD_DEG),
+            '--wrench', *map(str, WRENCH), '--json', *extra]
+    out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', *args], capture_output=True, text=True,
+                         check=True, timeout=60)
+    return json.loads(out.stdout)
+
+
+@pytest.mark.parametrize('urdf, extra, payload', [
+    (default_urdf_path(), [], DEFAULT_TORCH),
+    (default_urdf_path(), ['--no-payload'], None),
+    (UR5E, ['--urdf', str(UR5E)], DEFAULT_TORCH),
+    (UR5E, ['--urdf', str(UR5E), '--wrench-frame', 'tool', '--no-payload'], None),
+])
+def test_point_json_matches_newton_euler_and_lagrange(urdf, extra, payload):
+    d = point_json(*extra)
+    frame = 'tool' if 'tool' in extra else 'base'
+    chain = load_chain(urdf, payload=payload)
+    q, qd, qdd = (np.radians(v) for v in (Q_DEG, QD_DEG, QDD_DEG))
+    np.testing.assert_allclose(d['q'], q, rtol=1e-15)
+    tau_ne = newton_euler.torque(chain, q, qd, qdd, WRENCH, frame)
+    lag = lagrange.inverse_dynamics(chain, q, qd, qdd, WRENCH, frame)
+    scale = np.max(np.abs(tau_ne))
+    # Double round-off over a 6-link recursion: 1e-9 of the torque scale is ample (measured ~1e-15).
+    np.testing.assert_allclose(d['tau'], tau_ne, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(d['tau'], lag.tau, rtol=0, atol=1e-9 * scale)
+    terms = d['terms']
+    np.testing.assert_allclose(terms['gravity'], lag.gravity, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(terms['inertial'], lag.inertial, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(terms['coriolis_centrifugal'], lag.velocity, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(terms['external'], lag.external, rtol=0, atol=1e-9 * scale)
+    assert d['wrench_frame'] == frame
