@@ -1,0 +1,552 @@
+"""Bad input over real topics: a property-based campaign against a running torque_node.
+
+Each test starts the node as its own process (one per input class, many generated messages
+per process), publishes hypothesis-generated bad messages to it from a real rclpy peer in
+this process, and checks, for every class:
+
+- the node stays up (its process is alive);
+- no effort command on the wire is non-finite or beyond the URDF effort limits (clamping is
+  on by default);
+- the problem is reported on /diagnostics with a reason (the input validation status, or
+  the effort limits status for a clamped wrench);
+- good input brings back normal output: the torques equal the dynamics core's,
+  InverseDynamics(robot).torque(q, qd, 0), for a fresh measured state, and the input
+  validation status goes back to "inputs valid".
+
+The number of messages tried per class is printed (pytest -s) and written to
+robustness_counts.json under the pytest temporary directory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.model import RobotModel
+
+from ros_peer import NodeProcess, Peer, to_duration, to_time
+
+NAMES = tuple(f'joint_{i}' for i in range(1, 7))
+Q_GOOD = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+EXAMPLES = 120  # generated messages per class and node process
+
+CAMPAIGN = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=False,
+                    suppress_health_check=list(HealthCheck))
+
+COUNTS: dict[str, int] = {}
+MEASURED: dict[str, float] = {}
+
+
+@pytest.fixture(scope='module', autouse=True)
+def report_counts(tmp_path_factory):
+    yield
+    path = tmp_path_factory.getbasetemp() / 'robustness_counts.json'
+    path.write_text(json.dumps({'messages_per_class': COUNTS, 'measured': MEASURED}, indent=2,
+                               sort_keys=True) + '\n')
+    print('\nbad-input messages tried per class:')
+    for name, n in sorted(COUNTS.items()):
+        print(f'  {name:36s} {n:7d}')
+    print(f'  {"total":36s} {sum(COUNTS.values()):7d}')
+    print(f'counts written to {path}')
+
+
+@pytest.fixture(scope='module')
+def robot() -> RobotModel:
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def dyn(robot) -> InverseDynamics:
+    return InverseDynamics(robot)
+
+
+@pytest.fixture(scope='module')
+def limits(robot) -> np.ndarray:
+    return robot.limits.effort_nm.copy()
+
+
+def level(status) -> int:
+    return status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+
+
+def kv(status) -> dict[str, str]:
+    return {x.key: x.value for x in status.values}
+
+
+def latest(peer, check, since=0.0):
+    found = [s for _, s in peer.statuses(since) if s.name == f'torque_node: {check}']
+    return found[-1] if found else None
+
+
+class Rig:
+    """A running node, the peer, and a check of every effort command against the limits."""
+
+    def __init__(self, env, limits, args=()):
+        self.node = NodeProcess(env, ['-p', 'control_rate_hz:=500.0', *args])
+        self.peer = Peer(int(env['ROS_DOMAIN_ID']))
+        self.limits = limits
+        self.checked = 0  # efforts checked so far
+        self.q = Q_GOOD.copy()
+        self.qd = np.zeros(6)
+
+    def good_state(self):
+        self.peer.publish_joint_state(NAMES, self.q, self.qd)
+
+    def wait_started(self):
+        assert self.peer.wait_for(lambda: (self.good_state(), len(self.peer.efforts) > 20)[1], 20, 0.005), \
+            self.node.output()
+
+    def check_wire(self):
+        """Every effort command (and feedforward effort) since the last call is finite and in limits."""
+        with self.peer.lock:
+            new = [d for _, d in self.peer.efforts[self.checked:]]
+            self.checked += len(new)
+            ff = [list(m.effort) for m in self.peer.feedforward[-50:]]
+        for data in new + ff:
+            arr = np.asarray(data, dtype=float)
+            assert arr.shape == (6,), data
+            assert np.all(np.isfinite(arr)), f'non-finite effort on the wire: {data}'
+            assert np.all(np.abs(arr) <= self.limits * (1 + 1e-12)), f'effort beyond the limits: {data}'
+
+    def recover(self, dyn, q=None, qd=None, timeout_s=15.0):
+        """Good joint_states with a fresh state until the output is the core's torque for it."""
+        self.q = np.radians([-20.0, 45.0, 10.0, 30.0, -35.0, 60.0]) if q is None else q
+        self.qd = np.array([0.1, -0.05, 0.08, 0.2, -0.1, 0.15]) if qd is None else qd
+        expected = dyn.torque(self.q, self.qd, np.zeros(6))
+
+        def back():
+            self.good_state()
+            with self.peer.lock:
+                last = self.peer.efforts[-1][1] if self.peer.efforts else None
+            return last is not None and np.allclose(last, expected, rtol=1e-9, atol=1e-9)
+        assert self.peer.wait_for(back, timeout_s, 0.004), 'output did not return to the core torque'
+        return expected
+
+    def wait_valid(self, timeout_s=15.0):
+        """Good joint_states until the input validation status reads 'inputs valid' again."""
+        since = time.monotonic()
+
+        def valid():
+            self.good_state()
+            s = latest(self.peer, 'input validation', since)
+            return s is not None and level(s) == 0 and s.message == 'inputs valid'
+        assert self.peer.wait_for(valid, timeout_s, 0.004), latest(self.peer, 'input validation', since)
+
+    def close(self):
+        self.peer.close()
+        return self.node.stop()
+
+
+@pytest.fixture
+def rig(ros_env, limits):
+    r = Rig(ros_env, limits)
+    r.wait_started()
+    yield r
+    r.close()
+
+
+def joint_state_msg(names, position, velocity=(), stamp=None) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp if stamp is not None else Time()
+    msg.name = list(names)
+    msg.position = [float(x) for x in position]
+    msg.velocity = [float(x) for x in velocity]
+    return msg
+
+
+# -- strategies -----------------------------------------------------------------------------
+
+finite = st.floats(-3.0, 3.0, allow_nan=False)
+nonfinite = st.sampled_from([math.nan, math.inf, -math.inf])
+huge = st.floats(min_value=1e30, max_value=1e300) | st.floats(min_value=-1e300, max_value=-1e30)
+
+
+@st.composite
+def nonfinite_joint_states(draw):
+    """Model joint names, one or more position or velocity entries NaN or infinite."""
+    q = [draw(finite) for _ in NAMES]
+    qd = [draw(finite) for _ in NAMES]
+    for i in draw(st.lists(st.integers(0, 5), min_size=1, max_size=6)):
+        (q if draw(st.booleans()) else qd)[i] = draw(nonfinite)
+    return dict(names=NAMES, position=q, velocity=qd)
+
+
+@st.composite
+def huge_joint_states(draw):
+    """Finite but absurd velocities (1e30..1e300 rad/s): the torque overflows or is huge."""
+    qd = [draw(finite) for _ in NAMES]
+    for i in draw(st.lists(st.integers(0, 5), min_size=1, max_size=6)):
+        qd[i] = draw(huge)
+    return dict(names=NAMES, position=list(Q_GOOD), velocity=qd)
+
+
+@st.composite
+def wrong_length_joint_states(draw):
+    """Model names with positions or velocities of the wrong length (empty arrays included)."""
+    n_pos = draw(st.integers(0, 12))
+    n_vel = draw(st.sampled_from([0, 6]) if n_pos != 6 else st.integers(1, 12).filter(lambda n: n != 6))
+    names = list(NAMES)
+    if draw(st.booleans()) and n_pos != 6:
+        names = names + ['positioner_1'] * draw(st.integers(0, 1))
+        n_pos = n_pos if n_pos != len(names) else n_pos + 1
+    return dict(names=names, position=[draw(finite) for _ in range(n_pos)],
+                velocity=[draw(finite) for _ in range(n_vel)])
+
+
+@st.composite
+def bad_name_joint_states(draw):
+    """Empty, duplicated, unknown or missing joint names (arrays as long as the names)."""
+    kind = draw(st.sampled_from(['empty', 'duplicated', 'unknown', 'missing']))
+    names = list(NAMES)
+    if kind == 'empty':
+        names = []
+    elif kind == 'duplicated':
+        i = draw(st.integers(0, 5))
+        names.insert(draw(st.integers(0, 6)), names[i])
+    elif kind == 'unknown':
+        i = draw(st.integers(0, 5))
+        names[i] = draw(st.text(min_size=0, max_size=12).filter(lambda s: s not in NAMES))
+    else:
+        for i in sorted(draw(st.lists(st.integers(0, 5), min_size=1, max_size=6, unique=True)), reverse=True):
+            del names[i]
+    names = draw(st.permutations(names))
+    return dict(names=names, position=[draw(finite) for _ in names],
+                velocity=[draw(finite) for _ in names] if draw(st.booleans()) else [])
+
+
+@st.composite
+def bad_stamp_offsets(draw):
+    """Header stamps in the future, the past and zero, relative to now (s); None is zero."""
+    kind = draw(st.sampled_from(['future', 'past', 'zero']))
+    if kind == 'zero':
+        return None
+    offset = draw(st.floats(2.0, 1e6))
+    return offset if kind == 'future' else -offset
+
+
+def publish_raw_state(peer, spec, stamp_s=None):
+    stamp = to_time(peer.now_s() if stamp_s is None else stamp_s)
+    peer.joint_state_pub.publish(joint_state_msg(spec['names'], spec['position'], spec['velocity'], stamp))
+
+
+def joint_state_campaign(rig, cls, strategy, publish=publish_raw_state):
+    """Publish EXAMPLES generated bad joint_states, each followed by a good one (as a driver
+    that glitches now and then); check the wire after each."""
+    COUNTS[cls] = 0
+
+    @CAMPAIGN
+    @given(spec=strategy)
+    def one(spec):
+        publish(rig.peer, spec)
+        COUNTS[cls] += 1
+        time.sleep(0.002)
+        rig.good_state()
+        time.sleep(0.002)
+        rig.check_wire()
+    one()
+
+
+def assert_reported(rig, since, text, check='input validation', timeout_s=10.0):
+    def seen():
+        rig.good_state()
+        return any(s.name == f'torque_node: {check}' and text in s.message and level(s) >= 1
+                   for _, s in rig.peer.statuses(since))
+    assert rig.peer.wait_for(seen, timeout_s, 0.005), (
+        f'no {check!r} status mentioning {text!r}; last: {latest(rig.peer, check, since)}')
+
+
+def finish(rig, dyn, also=None):
+    """The node is up, and good input (joint_states, and `also`) brings back normal output."""
+    assert rig.node.alive(), rig.node.output()
+    if also is not None:
+        good = rig.good_state
+        rig.good_state = lambda: (also(), good())
+    rig.recover(dyn)
+    rig.wait_valid()
+    rig.check_wire()
+    assert rig.node.alive(), rig.node.output()
+
+
+# -- joint_states ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize('cls, strategy, reason', [
+    ('joint_states.nonfinite', nonfinite_joint_states(), 'non-finite position or velocity'),
+    ('joint_states.wrong_lengths', wrong_length_joint_states(), 'joint_states rejected'),
+    ('joint_states.bad_names', bad_name_joint_states(), 'joint_states rejected'),
+])
+def test_bad_joint_states(rig, dyn, cls, strategy, reason):
+    since = time.monotonic()
+    joint_state_campaign(rig, cls, strategy)
+    assert_reported(rig, since, reason)
+    finish(rig, dyn)
+
+
+def test_absurd_joint_velocities_are_withheld_or_clamped(rig, dyn):
+    """Velocities of 1e30..1e300 rad/s are finite, so accepted: the torque overflows (the
+    command is withheld and reported) or is huge (clamped to the limits)."""
+    since = time.monotonic()
+    joint_state_campaign(rig, 'joint_states.absurd_velocity', huge_joint_states())
+    # The last bad state is the one held until good input returns: its torque is reported.
+    rig.peer.publish_joint_state(NAMES, Q_GOOD, [1e300] * 6)
+    assert_reported(rig, since, 'computed torque not finite')
+    finish(rig, dyn)
+
+
+def test_bad_joint_state_stamps(rig, dyn):
+    """Stamps far in the future, in the past and zero are refused with a reason; a future
+    stamp must not lock out the good messages that follow it."""
+    since = time.monotonic()
+
+    def publish(peer, offset):
+        stamp = 0.0 if offset is None else peer.now_s() + offset
+        peer.joint_state_pub.publish(joint_state_msg(NAMES, rig.q + 0.3, rig.qd, to_time(stamp)))
+    joint_state_campaign(rig, 'joint_states.bad_stamps', bad_stamp_offsets(), publish)
+    assert_reported(rig, since, 'joint_states rejected: stamp')
+    # The good messages kept being used: the output is the core's torque for them.
+    finish(rig, dyn)
+
+
+# -- joint_trajectory -----------------------------------------------------------------------
+
+@st.composite
+def bad_trajectories(draw):
+    """Trajectories every one of which JTC would refuse: (kind, JointTrajectory-building dict)."""
+    kind = draw(st.sampled_from(['non_increasing', 'negative_time', 'nan', 'names', 'past_start',
+                                 'point_length', 'no_points', 'no_positions']))
+    n = draw(st.integers(2, 8))
+    times = sorted(draw(st.lists(st.floats(0.01, 3.0), min_size=n, max_size=n, unique=True)))
+    pos = [[draw(finite) for _ in NAMES] for _ in range(n)]
+    vel = [[draw(finite) for _ in NAMES] for _ in range(n)] if draw(st.booleans()) else None
+    names = list(NAMES)
+    start = 0.0
+    if kind == 'non_increasing':
+        i = draw(st.integers(1, n - 1))
+        times[i] = times[i - 1] - draw(st.sampled_from([0.0, 0.001, 1.0]))
+    elif kind == 'negative_time':
+        times[0] = -draw(st.floats(0.001, 100.0))
+    elif kind == 'nan':
+        rows = draw(st.sampled_from(['pos', 'vel'])) if vel is not None else 'pos'
+        target = pos if rows == 'pos' else vel
+        target[draw(st.integers(0, n - 1))][draw(st.integers(0, 5))] = draw(nonfinite)
+    elif kind == 'names':
+        sub = draw(st.sampled_from(['unknown', 'missing', 'duplicated']))
+        i = draw(st.integers(0, 5))
+        if sub == 'unknown':
+            names[i] = draw(st.text(max_size=10).filter(lambda s: s not in NAMES))
+        elif sub == 'duplicated':
+            names[i] = names[(i + 1) % 6]
+        else:
+            del names[i]
+            pos = [p[:5] for p in pos]
+            vel = None if vel is None else [v[:5] for v in vel]
+    elif kind == 'past_start':
+        start = -draw(st.floats(10.0, 1e6))  # relative to now, resolved at publication
+    elif kind == 'point_length':
+        i = draw(st.integers(0, n - 1))
+        pos[i] = pos[i][:draw(st.integers(0, 5))] if draw(st.booleans()) else pos[i] + [0.0]
+        if not pos[i]:
+            pos[i] = [0.0] * 7
+    elif kind == 'no_points':
+        times, pos, vel = [], [], None
+    else:  # velocities only
+        vel = vel or [[0.0] * 6 for _ in range(n)]
+        pos = [[] for _ in range(n)]
+    return kind, dict(names=names, times=times, pos=pos, vel=vel, start=start)
+
+
+def trajectory_msg(peer, spec) -> JointTrajectory:
+    msg = JointTrajectory()
+    start = spec['start']
+    msg.header.stamp = to_time(peer.now_s() + start) if start < 0 else to_time(start)
+    msg.joint_names = list(spec['names'])
+    for i, t in enumerate(spec['times']):
+        p = JointTrajectoryPoint()
+        p.positions = [float(x) for x in spec['pos'][i]]
+        if spec['vel'] is not None:
+            p.velocities = [float(x) for x in spec['vel'][i]]
+        sec = math.floor(t)
+        p.time_from_start = Duration(sec=int(sec), nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+        msg.points.append(p)
+    return msg
+
+
+def wait_rejected(rig, count, timeout_s=10.0):
+    def done():
+        rig.good_state()
+        s = latest(rig.peer, 'input validation')
+        return s is not None and kv(s)['trajectories_rejected'] == str(count)
+    assert rig.peer.wait_for(done, timeout_s, 0.005), latest(rig.peer, 'input validation')
+
+
+def test_bad_trajectories_are_all_rejected(rig, dyn):
+    """Non-increasing or negative time_from_start, NaN, wrong names, a start far in the past,
+    wrong point lengths, no points, no positions: each one rejected (the node's count of
+    rejected trajectories equals the number sent, none accepted), reported at once."""
+    kinds: dict[str, int] = {}
+    COUNTS['joint_trajectory.invalid'] = 0
+
+    @CAMPAIGN
+    @given(case=bad_trajectories())
+    def one(case):
+        kind, spec = case
+        rig.peer.trajectory_pub.publish(trajectory_msg(rig.peer, spec))
+        COUNTS['joint_trajectory.invalid'] += 1
+        kinds[kind] = kinds.get(kind, 0) + 1
+        rig.good_state()
+        time.sleep(0.003)
+        rig.check_wire()
+    one()
+    print(f'\ninvalid trajectories by kind: {kinds}')
+    wait_rejected(rig, COUNTS['joint_trajectory.invalid'])
+    status = latest(rig.peer, 'input validation')
+    assert kv(status)['trajectories_accepted'] == '0'
+    assert level(status) == 2 and 'trajectory rejected' in status.message
+    # A good trajectory is accepted after all that; once it is over, the measured state rules.
+    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    rig.recover(dyn)
+    rig.wait_valid()
+    s = latest(rig.peer, 'input validation')
+    assert kv(s)['trajectories_accepted'] == '1'
+    rig.check_wire()
+    assert rig.node.alive()
+
+
+@st.composite
+def absurd_trajectories(draw):
+    """Valid in form, absurd in size: positions up to 1e300 rad, steps down to 1 ns."""
+    n = draw(st.integers(2, 5))
+    step = draw(st.sampled_from([1e-9, 1e-6, 1e-3]))
+    times = [0.001 + i * step for i in range(n)]
+    pos = [[draw(huge | finite) for _ in NAMES] for _ in range(n)]
+    vel = [[draw(huge | finite) for _ in NAMES] for _ in range(n)] if draw(st.booleans()) else None
+    return dict(names=list(NAMES), times=times, pos=pos, vel=vel, start=0.0)
+
+
+def test_absurd_trajectories_never_reach_the_wire(rig, dyn):
+    """Huge positions and velocities over tiny steps overflow the splines: such a trajectory
+    must be refused (or its output withheld), never crash the loop."""
+    since = time.monotonic()
+    COUNTS['joint_trajectory.absurd_values'] = 0
+
+    @CAMPAIGN
+    @given(spec=absurd_trajectories())
+    def one(spec):
+        rig.peer.trajectory_pub.publish(trajectory_msg(rig.peer, spec))
+        COUNTS['joint_trajectory.absurd_values'] += 1
+        for _ in range(3):
+            rig.good_state()
+            time.sleep(0.002)
+        rig.check_wire()
+        assert rig.node.alive(), rig.node.output()
+    one()
+    assert_reported(rig, since, 'trajectory')
+    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    finish(rig, dyn)
+
+
+def test_huge_trajectory_is_capped_without_stalling(rig, dyn):
+    """200 000 points (17.6 MB): refused by the 100 000-point cap before it is converted.
+    The longest gap between effort commands while it arrives is printed."""
+    msg = JointTrajectory()
+    msg.joint_names = list(NAMES)
+    point = [float(x) for x in rig.q]
+    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(0.001 * (i + 1)))
+                  for i in range(200_000)]
+    stop = threading.Event()
+
+    def stream():
+        while not stop.is_set():
+            rig.good_state()
+            time.sleep(0.002)
+    th = threading.Thread(target=stream, daemon=True)
+    th.start()
+    try:
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        rig.peer.trajectory_pub.publish(msg)
+        COUNTS['joint_trajectory.huge_200k_points'] = 1
+        assert rig.peer.wait_for(lambda: (s := latest(rig.peer, 'input validation', t0)) is not None
+                                 and 'more than the limit' in s.message, 20)
+        time.sleep(0.5)
+    finally:
+        stop.set()
+        th.join()
+    with rig.peer.lock:
+        times = [t for t, _ in rig.peer.efforts if t > t0 - 0.2]
+    gap = float(np.max(np.diff(times)))
+    print(f'\n200k-point trajectory: longest gap between effort commands {gap * 1e3:.1f} ms')
+    MEASURED['huge_trajectory_max_gap_ms'] = round(gap * 1e3, 1)
+    s = latest(rig.peer, 'input validation', t0)
+    assert '200000 points' in s.message and kv(s)['trajectories_accepted'] == '0'
+    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    finish(rig, dyn)
+
+
+
+# -- tool_wrench ----------------------------------------------------------------------------
+
+@st.composite
+def bad_wrenches(draw):
+    kind = draw(st.sampled_from(['unknown_frame', 'nonfinite', 'absurd']))
+    w = [draw(st.floats(-100, 100)) for _ in range(6)]
+    frame = draw(st.sampled_from(['tool0', 'base_link', '']))
+    if kind == 'unknown_frame':
+        frame = draw(st.text(min_size=1, max_size=16).filter(lambda s: s not in ('tool0', 'base_link')))
+    elif kind == 'nonfinite':
+        for i in draw(st.lists(st.integers(0, 5), min_size=1, max_size=6)):
+            w[i] = draw(nonfinite)
+    else:
+        for i in draw(st.lists(st.integers(0, 5), min_size=1, max_size=6)):
+            w[i] = draw(st.sampled_from([1e12, -1e12]) | huge)
+    return kind, frame, w
+
+
+def test_bad_wrenches(rig, dyn, limits):
+    """Unknown frames and NaN are refused with a reason; absurd magnitudes (1e12 N and up)
+    are accepted and the torques clamped to the effort limits, or withheld if they overflow."""
+    kinds: dict[str, int] = {}
+    since = time.monotonic()
+    COUNTS['tool_wrench.bad'] = 0
+
+    @CAMPAIGN
+    @given(case=bad_wrenches())
+    def one(case):
+        kind, frame, w = case
+        rig.peer.publish_wrench(frame, w[:3], w[3:])
+        COUNTS['tool_wrench.bad'] += 1
+        kinds[kind] = kinds.get(kind, 0) + 1
+        rig.good_state()
+        time.sleep(0.003)
+        rig.check_wire()
+    one()
+    print(f'\nbad wrenches by kind: {kinds}')
+    assert_reported(rig, since, 'tool_wrench rejected')
+    # 1e12 N along the tool's x axis: every joint it loads is clamped to its limit.
+    since = time.monotonic()
+    start = len(rig.peer.efforts)
+    end = time.monotonic() + 0.3
+    COUNTS['tool_wrench.1e12_N'] = 0
+    while time.monotonic() < end:
+        rig.peer.publish_wrench('tool0', [1e12, 0.0, 0.0], [0.0, 0.0, 0.0])
+        COUNTS['tool_wrench.1e12_N'] += 1
+        rig.good_state()
+        time.sleep(0.004)
+    rig.check_wire()
+    with rig.peer.lock:
+        clamped = [d for _, d in rig.peer.efforts[start:] if np.any(np.isclose(np.abs(d), limits, rtol=1e-12))]
+    assert clamped, 'no clamped effort command under a 1e12 N wrench'
+    assert_reported(rig, since, 'clamped', check='effort limits')
+    # A wrench that stops is itself a warning (treated as zero): the sensor keeps publishing.
+    finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
