@@ -118,6 +118,7 @@ class TorquePipeline:
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
         self._zero = np.zeros(n)
         self._no_clamp = np.zeros(n, dtype=bool)
+        self._clock_s = -math.inf  # the latest now_s seen
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -126,6 +127,29 @@ class TorquePipeline:
         if name in self.rejected and 'rejected' in reason:
             self.rejected[name] += 1
         return reason
+
+    def _clock_went_back(self, now_s: float) -> None:
+        """The clock went back (a bag loop under use_sim_time, a clock step): a new time line.
+
+        Stamps and arrival times of the old one are brought to now_s, so that messages
+        stamped on the new one are not "older than the last one"; the jump detector starts
+        over; a trajectory in force is dropped (its times are on the old time line).
+        """
+        back = self._clock_s - now_s
+        self.state_stamp_s = min(self.state_stamp_s, now_s)
+        self.state_arrival_s = min(self.state_arrival_s, now_s)
+        self.wrench_stamp_s = min(self.wrench_stamp_s, now_s)
+        self.wrench_arrival_s = min(self.wrench_arrival_s, now_s)
+        for f in self.faults.values():
+            f.t_s = min(f.t_s, now_s)
+        self.detector.reset()
+        dropped = ''
+        if self.sampler.has_trajectory:
+            self.sampler = TrajectorySampler(self.robot.joint_names, max_points=self.sampler.max_points)
+            dropped = ', the trajectory in force dropped'
+        self.last = None
+        self._fault('clock', f'clock jumped back {back:.3f} s: a new time line, jump detector '
+                    f'restarted{dropped}', now_s)
 
     def _clear(self, name: str, now_s: float) -> None:
         """Good input again: drop the fault once it is FAULT_HOLD_S old, so that a lone bad
@@ -141,6 +165,9 @@ class TorquePipeline:
         Joints are matched by name; extra joints (a positioner) are ignored. An empty
         velocity array means zero velocity, as joint_state_broadcaster allows.
         """
+        if now_s < self._clock_s:
+            self._clock_went_back(now_s)
+        self._clock_s = now_s
         key = tuple(names)
         try:
             if self._names_cache is None or self._names_cache[0] != key:
@@ -191,6 +218,9 @@ class TorquePipeline:
 
         A rejected trajectory leaves the one in force untouched.
         """
+        if now_s < self._clock_s:
+            self._clock_went_back(now_s)
+        self._clock_s = now_s
         try:
             self.sampler.set(traj, now_s, self._current_state())
         except InputError as err:
@@ -264,6 +294,10 @@ class TorquePipeline:
         """One control cycle at time now_s (s): choose the source, compute, check, clamp."""
         cfg = self.config
         n = self.robot.nq
+        if now_s < self._clock_s:
+            self._clock_went_back(now_s)
+        self._clock_s = now_s
+        self._clear('clock', now_s)
         stale_state = self.joint_state_stale(now_s)
         sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
         traj_stale = False
