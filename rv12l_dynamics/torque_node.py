@@ -136,7 +136,9 @@ class TorqueNode(Node):
         return tuple(joints)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        updates = {p.name: p.value for p in params if p.name in self.table}
+        # Arrays set over the parameter service arrive as array.array, not list.
+        updates = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value
+                   for p in params if p.name in self.table}
         try:
             checked = validate_updates(self.table, updates)
             merged = dict(self.values, **checked)
