@@ -310,11 +310,13 @@ def run_rec(args: argparse.Namespace) -> int:
         np.savez(args.out, bare_arrival_ns=arr[:, 0].astype(np.int64), bare_stamp_s=arr[:, 1],
                  bare_js_s=arr[:, 2], **{k: v for k, v in counts.items()})
     else:
-        by_tau = {}
+        by_tau: dict[bytes, list[int]] = {}
         for t, key in effort:
-            by_tau.setdefault(key, t)
-        # Join each feedforward with the effort command of the same cycle (the same torques).
-        rows = [(t_ff, stamp, r, by_tau.get(key, -1)) for t_ff, stamp, r, key in ff]
+            by_tau.setdefault(key, []).append(t)
+        # Join each feedforward with the effort command of the same cycle: the same torques,
+        # the arrival nearest to its own (the torques recur with the joint_states pattern).
+        rows = [(t_ff, stamp, r, min(by_tau[key], key=lambda t, t_ff=t_ff: abs(t - t_ff)) if key in by_tau else -1)
+                for t_ff, stamp, r, key in ff]
         arr = np.array(rows, dtype=np.int64).reshape(-1, 4)
         np.savez(args.out, ff_arrival_ns=arr[:, 0], ff_stamp_ns=arr[:, 1], ff_residue=arr[:, 2],
                  effort_arrival_ns=arr[:, 3], efforts=len(effort), **counts)
