@@ -236,6 +236,9 @@ class ReplayOptions:
         storage: Output storage 'sqlite3' or 'mcap' (None: the input bag's).
         progress: Progress bar on stderr (None: only when stderr is a TTY).
         record: Keep the per-cycle series (for reports) in the summary.
+        columnar: Take the columnar fast path (rv12l_dynamics.columnar) for the regular
+            stretches of the bag; the output is the same, byte for byte. False: every
+            message and cycle one at a time.
     """
 
     params_file: str | Path | None = None
@@ -247,6 +250,7 @@ class ReplayOptions:
     storage: str | None = None
     progress: bool | None = None
     record: bool = False
+    columnar: bool = True
 
 
 @dataclass
@@ -312,6 +316,7 @@ class ReplaySummary:
     damaged: str | None = None
     warnings: list[str] = field(default_factory=list)
     series: ReplaySeries | None = None
+    columnar: dict[str, int] | None = None
 
     @property
     def jumps_by_kind(self) -> Counter:
@@ -753,6 +758,46 @@ class Replayer:
                             list(self.summary.events))
 
 
+class _Loop:
+    """replay_bag's per-message step, one message at a time (the general path)."""
+
+    def __init__(self, bag: Path, stream: _Stream, rep: Replayer, out: _Output | None, with_inputs: bool,
+                 summary: ReplaySummary, progress: _Progress) -> None:
+        self.bag, self.stream, self.rep, self.out = bag, stream, rep, out
+        self.with_inputs = with_inputs
+        self.summary = summary
+        self.progress = progress
+        self.read = 0
+        self.skipped = 0
+        self.last_ns: int | None = None
+
+    def message(self, topic: str, t_ns: int, raw: bytes) -> None:
+        stream, summary = self.stream, self.summary
+        name = stream.topics[topic]
+        try:
+            msg = stream.deserialize(raw, INPUTS[name])
+        except Exception as err:  # noqa: BLE001 - one bad message; the rest may be fine
+            self.skipped += 1
+            if self.skipped == 1:
+                summary.warnings.append(f'message on {topic} at log time {t_ns * 1e-9:.6f} s cannot '
+                                        f'be decoded ({err}): skipped')
+            return
+        self.read += 1
+        self.rep.run_until(t_ns)
+        if self.out is not None and self.with_inputs:
+            self.out.write(topic, INPUTS[name], t_ns, raw)
+        self.rep.feed(name, t_ns, msg)
+        self.last_ns = t_ns
+        self.progress.update(t_ns)
+
+    def broke(self, err: Exception) -> None:
+        """The storage broke mid-stream (truncated file, corrupt page or chunk): keep what was
+        read, finish the cycles up to it, and say so."""
+        where = (f'after {self.read} messages (log time {self.last_ns * 1e-9:.6f} s)' if self.last_ns is not None
+                 else 'before any message')
+        self.summary.damaged = f'reading {self.bag} failed {where}: {type(err).__name__}: {err}'
+
+
 def default_output(bag: Path) -> Path:
     """Where a bag's replay goes by default: `<bag>_replay` beside it."""
     bag = Path(bag)
@@ -817,39 +862,40 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         rep = Replayer(setup, topics, ts, out, summary, options.record)
         show = options.progress if options.progress is not None else sys.stderr.isatty()
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
-        last_ns = None
-        read = 0
-        skipped = 0
-        messages = iter(stream.messages)
-        while True:
-            try:
-                topic, t_ns, raw = next(messages)
-            except StopIteration:
-                break
-            except Exception as err:  # noqa: BLE001 - whatever the storage layer raises
-                # The storage broke mid-stream (truncated file, corrupt page or chunk): keep
-                # what was read, finish the cycles up to it, and say so.
-                where = (f'after {read} messages (log time {last_ns * 1e-9:.6f} s)' if last_ns is not None
-                         else 'before any message')
-                summary.damaged = f'reading {bag} failed {where}: {type(err).__name__}: {err}'
+        loop = _Loop(bag, stream, rep, out, options.with_inputs, summary, progress)
+        runner = None
+        if options.columnar and not stream.damaged:
+            from rv12l_dynamics.columnar import ColumnarRunner, NotColumnar
 
-                break
-            name = stream.topics[topic]
             try:
-                msg = stream.deserialize(raw, INPUTS[name])
-            except Exception as err:  # noqa: BLE001 - one bad message; the rest may be fine
-                skipped += 1
-                if skipped == 1:
-                    summary.warnings.append(f'message on {topic} at log time {t_ns * 1e-9:.6f} s cannot '
-                                            f'be decoded ({err}): skipped')
-                continue
-            read += 1
-            rep.run_until(t_ns)
-            if out is not None and options.with_inputs:
-                out.write(topic, INPUTS[name], t_ns, raw)
-            rep.feed(name, t_ns, msg)
-            last_ns = t_ns
-            progress.update(t_ns)
+                runner = ColumnarRunner(rep, out, options.with_inputs)
+            except NotColumnar:
+                runner = None
+        if runner is not None:
+            # The fast path wants the messages at hand: read them all, then replay.
+            msgs: list[tuple[str, int, bytes]] = []
+            err = None
+            try:
+                for m in stream.messages:
+                    msgs.append(m)
+            except Exception as e:  # noqa: BLE001 - whatever the storage layer raises
+                err = e
+            runner.run(msgs, stream.topics, loop)
+            if err is not None:
+                loop.broke(err)
+            summary.columnar = dict(runner.stats)
+        else:
+            messages = iter(stream.messages)
+            while True:
+                try:
+                    topic, t_ns, raw = next(messages)
+                except StopIteration:
+                    break
+                except Exception as err:  # noqa: BLE001 - whatever the storage layer raises
+                    loop.broke(err)
+                    break
+                loop.message(topic, t_ns, raw)
+        read, skipped, last_ns = loop.read, loop.skipped, loop.last_ns
         if skipped > 1:
             summary.warnings.append(f'{skipped} undecodable messages skipped in all')
         if not summary.damaged and read + skipped < stream.expected:

@@ -1,0 +1,878 @@
+"""Columnar fast path of bag replay: the same output bag, summary and events as the
+one-message-at-a-time path of replay.py, for the regular stretches of a bag.
+
+A *block* is a run of consecutive joint_states messages with one fixed CDR layout (the
+same joint names, frame_id and array lengths, little-endian), finite values, and stamps the
+pipeline accepts. For a block, everything the control cycles between its messages compute
+is done column-wise: the messages are decoded with numpy at fixed offsets, the trajectory
+is sampled for every cycle time at once, the dynamics run the same Pinocchio calls
+(rnea batched through rneaInParallel, the same C++ per sample), the jump checks are
+evaluated over the arrays, and the three per-cycle output messages are filled into byte
+templates and written with one executemany.
+
+Any cycle where something *could* happen goes through the general code instead
+(`Replayer.cycle`, i.e. TorquePipeline.cycle with the real JumpDetector, the diagnostics
+schedule and rosbags' serializer): the first cycle of a block, every /diagnostics period,
+stale inputs, a trajectory outside its active phase where that matters, non-finite
+results, the start of a clamp, and every sample where a jump check is within reach of a
+threshold or a hysteresis state could change (found by exact element-wise re-evaluation of
+the detector's tests, and for the singularity measures by a numpy forward kinematics with
+a safety margin). Between such cycles the pipeline's and detector's state is
+fast-forwarded to exactly what the per-sample path would have left. Messages outside blocks
+(trajectories, wrenches, irregular joint_states) go through the general path one by one;
+after the first tool_wrench the rest of the bag does.
+
+Everything here is checked against the general path, byte for byte, in test/test_columnar.py.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_left
+from dataclasses import dataclass
+import math
+import struct
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin
+
+from rv12l_dynamics.dynamics import TorqueTerms
+from rv12l_dynamics.jumps import JumpKind
+from rv12l_dynamics.messages import TORQUE_TERMS
+from rv12l_dynamics.trajectory import Phase
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.replay import Replayer
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
+
+SING_MARGIN = 1e-6
+"""Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
+within which the approximate measures send a sample to the exact detector. The numpy
+forward kinematics agrees with Pinocchio's to ~1e-14."""
+
+
+class NotColumnar(Exception):
+    """This bag or block cannot take the fast path (the general path is used)."""
+
+
+# -- CDR layouts ----------------------------------------------------------------------------
+
+def _align(pos: int, n: int) -> int:
+    return (pos + n - 1) & ~(n - 1)
+
+
+@dataclass(frozen=True)
+class JointStateLayout:
+    """Byte layout of one little-endian CDR sensor_msgs/JointState (offsets in the raw
+    message, encapsulation header included)."""
+
+    size: int
+    frame_id: str
+    names: tuple[str, ...]
+    counts: tuple[int, int, int]  # position, velocity, effort lengths
+    offsets: tuple[int, int, int]  # where each float64 array starts
+
+    @classmethod
+    def parse(cls, raw: bytes | memoryview) -> JointStateLayout:
+        raw = bytes(raw)
+        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
+            raise NotColumnar('not little-endian plain CDR')
+        body = 4
+
+        def u32(pos: int) -> tuple[int, int]:
+            pos = body + _align(pos - body, 4)
+            if pos + 4 > len(raw):
+                raise NotColumnar('truncated')
+            return struct.unpack_from('<I', raw, pos)[0], pos + 4
+
+        def string(pos: int) -> tuple[str, int]:
+            n, pos = u32(pos)
+            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
+                raise NotColumnar('bad string')
+            return raw[pos:pos + n - 1].decode('utf-8'), pos + n
+
+        pos = body + 8
+        frame_id, pos = string(pos)
+        count, pos = u32(pos)
+        names = []
+        for _ in range(count):
+            s, pos = string(pos)
+            names.append(s)
+        counts, offsets = [], []
+        for _ in range(3):
+            n, pos = u32(pos)
+            if n:
+                pos = body + _align(pos - body, 8)
+            counts.append(n)
+            offsets.append(pos)
+            pos += 8 * n
+        if pos != len(raw):
+            raise NotColumnar('trailing bytes')
+        return cls(len(raw), frame_id, tuple(names), tuple(counts), tuple(offsets))
+
+    def fixed_mask(self) -> np.ndarray:
+        """True for the bytes every message of this layout must share (all but stamp and floats)."""
+        mask = np.ones(self.size, dtype=bool)
+        mask[4:12] = False
+        for n, off in zip(self.counts, self.offsets):
+            mask[off:off + 8 * n] = False
+        return mask
+
+
+@dataclass
+class JointStateColumns:
+    """Decoded joint_states of one layout: row i is message i (only where ok[i])."""
+
+    layout: JointStateLayout
+    ok: np.ndarray  # bool (N,): the message has this layout and finite values
+    sec: np.ndarray  # int64 (N,)
+    nanosec: np.ndarray  # int64 (N,)
+    position: np.ndarray  # (N, len(names))
+    velocity: np.ndarray  # (N, len(names)) or (N, 0)
+
+
+def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLayout) -> JointStateColumns:
+    """Decode every message of `raws` that has exactly `layout` (others: ok False)."""
+    n = len(raws)
+    size = layout.size
+    same = np.fromiter((len(r) == size for r in raws), dtype=bool, count=n)
+    rows = np.flatnonzero(same)
+    buf = np.frombuffer(b''.join(bytes(raws[i]) if not isinstance(raws[i], bytes) else raws[i]
+                                 for i in rows.tolist()), dtype=np.uint8).reshape(len(rows), size)
+    tmpl = np.frombuffer(_template_bytes(layout), dtype=np.uint8)
+    mask = layout.fixed_mask()
+    good = (buf[:, mask] == tmpl[mask]).all(axis=1) if len(rows) else np.zeros(0, dtype=bool)
+    k = len(layout.names)
+    npos, nvel, _ = layout.counts
+    pos = np.zeros((n, k))
+    vel = np.zeros((n, k if nvel else 0))
+    sec = np.zeros(n, dtype=np.int64)
+    nsec = np.zeros(n, dtype=np.int64)
+    if len(rows):
+        flat = buf.reshape(-1)
+        sec[rows] = buf[:, 4:8].copy().view('<i4')[:, 0]
+        nsec[rows] = buf[:, 8:12].copy().view('<u4')[:, 0]
+        if npos:
+            o = layout.offsets[0]
+            pos[rows] = buf[:, o:o + 8 * npos].copy().view('<f8')
+        if nvel:
+            o = layout.offsets[1]
+            vel[rows] = buf[:, o:o + 8 * nvel].copy().view('<f8')
+        del flat
+    ok = np.zeros(n, dtype=bool)
+    ok[rows] = good
+    ok &= np.isfinite(pos).all(axis=1)
+    if nvel:
+        ok &= np.isfinite(vel).all(axis=1)
+    return JointStateColumns(layout, ok, sec, nsec, pos, vel)
+
+
+def _template_bytes(layout: JointStateLayout) -> bytes:
+    """A message of `layout` with zero stamp and floats (rosbags' zero padding)."""
+    out = bytearray(layout.size)
+    out[0:4] = b'\x00\x01\x00\x00'
+    pos = 12
+
+    def put_u32(p: int, v: int) -> int:
+        p = 4 + _align(p - 4, 4)
+        struct.pack_into('<I', out, p, v)
+        return p + 4
+
+    def put_str(p: int, s: str) -> int:
+        b = s.encode('utf-8') + b'\x00'
+        p = put_u32(p, len(b))
+        out[p:p + len(b)] = b
+        return p + len(b)
+
+    pos = put_str(pos, layout.frame_id)
+    pos = put_u32(pos, len(layout.names))
+    for s in layout.names:
+        pos = put_str(pos, s)
+    for n, off in zip(layout.counts, layout.offsets):
+        pos = put_u32(pos, n)
+        pos = off + 8 * n
+    return bytes(out)
+
+
+class _Encoder:
+    """The three per-cycle output messages as byte templates with float64 fields patched."""
+
+    def __init__(self, ts, msgs, n: int) -> None:
+        # Templates from rosbags' own serializer; the float fields are found by writing
+        # distinct sentinel values and must sit where the layout says.
+        sentinel = np.arange(1, 4 * n + 1, dtype=np.float64) * 1.0000001
+        m = msgs.effort
+        m.data = sentinel[:n].copy()
+        eff = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
+        self.eff_len, self.eff_off = len(eff), len(eff) - 8 * n
+        if eff[self.eff_off:] != sentinel[:n].tobytes():
+            raise NotColumnar('unexpected Float64MultiArray layout')
+        m = msgs.terms
+        m.data = sentinel.copy()
+        terms = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
+        self.terms_len, self.terms_off = len(terms), len(terms) - 8 * 4 * n
+        if terms[self.terms_off:] != sentinel.tobytes():
+            raise NotColumnar('unexpected Float64MultiArray layout')
+        ff = msgs.feedforward
+        ff.header.stamp = msgs.stamp(1_234_567_890_123_456_789)
+        ff.position, ff.velocity, ff.effort = sentinel[:n].copy(), sentinel[n:2 * n].copy(), sentinel[2 * n:3 * n].copy()
+        ffb = bytes(ts.serialize_cdr(ff, JOINT_STATE))
+        lay = JointStateLayout.parse(ffb)
+        if lay.counts != (n, n, n) or struct.unpack_from('<iI', ffb, 4) != (1_234_567_890, 123_456_789):
+            raise NotColumnar('unexpected JointState layout')
+        for k, off in enumerate(lay.offsets):
+            if ffb[off:off + 8 * n] != sentinel[k * n:(k + 1) * n].tobytes():
+                raise NotColumnar('unexpected JointState layout')
+        self.ff_len, self.ff_offsets = len(ffb), lay.offsets
+        self.eff_tmpl = np.frombuffer(eff, dtype=np.uint8)
+        self.terms_tmpl = np.frombuffer(terms, dtype=np.uint8)
+        self.ff_tmpl = np.frombuffer(ffb, dtype=np.uint8)
+        self.n = n
+
+    def encode(self, t_ns: np.ndarray, tau: np.ndarray, q: np.ndarray, qd: np.ndarray,
+               terms: np.ndarray) -> tuple[memoryview, memoryview, memoryview]:
+        """(effort, feedforward, torque_terms) buffers, message i at [i * len, (i + 1) * len)."""
+        rows, n = len(t_ns), self.n
+        eff = np.empty((rows, self.eff_len), dtype=np.uint8)
+        eff[:] = self.eff_tmpl
+        eff[:, self.eff_off:].view('<f8')[:] = tau
+        trm = np.empty((rows, self.terms_len), dtype=np.uint8)
+        trm[:] = self.terms_tmpl
+        trm[:, self.terms_off:].view('<f8')[:] = terms.reshape(rows, -1)
+        ff = np.empty((rows, self.ff_len), dtype=np.uint8)
+        ff[:] = self.ff_tmpl
+        sec, nsec = np.divmod(t_ns, 1_000_000_000)
+        ff[:, 4:8].view('<i4')[:, 0] = sec
+        ff[:, 8:12].view('<u4')[:, 0] = nsec
+        for arr, off in zip((q, qd, tau), self.ff_offsets):
+            ff[:, off:off + 8 * n].view('<f8')[:] = arr
+        return memoryview(eff.reshape(-1)), memoryview(ff.reshape(-1)), memoryview(trm.reshape(-1))
+
+
+# -- vectorised pieces of the pipeline -------------------------------------------------------
+
+def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(phase, q, qd, qdd) of sampler.sample(t) for each t of `times` (finite), bit for bit.
+
+    The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
+    _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS
+    call sample()'s np.dot makes, through a stacked matmul.
+    """
+    plan = sampler._plan
+    n = sampler._n
+    times = np.asarray(times, dtype=float)
+    bounds = np.asarray(plan.bounds, dtype=float)
+    k = np.searchsorted(bounds, times, side='right') - 1
+    before = k < 0
+    kk = np.where(before, 0, k)
+    hold = np.asarray(plan.hold, dtype=bool)[kk]
+    origins = np.asarray(plan.origins, dtype=float)
+    tau = np.where(hold, 0.0, times - origins[kk])
+    t2 = tau * tau
+    t3 = t2 * tau
+    powers = np.zeros((len(times), 3, 6))
+    powers[:, 0, 0] = 1.0
+    powers[:, 1, 1] = 1.0
+    powers[:, 2, 2] = 2.0
+    powers[:, 0, 1] = tau
+    powers[:, 0, 2] = t2
+    powers[:, 0, 3] = t3
+    powers[:, 0, 4] = t2 * t2
+    powers[:, 0, 5] = t3 * t2
+    powers[:, 1, 2] = 2.0 * tau
+    powers[:, 1, 3] = 3.0 * t2
+    powers[:, 1, 4] = 4.0 * t3
+    powers[:, 1, 5] = 5.0 * t2 * t2
+    powers[:, 2, 3] = 6.0 * tau
+    powers[:, 2, 4] = 12.0 * t2
+    powers[:, 2, 5] = 20.0 * t3
+    out = np.matmul(powers, plan.coef[kk])
+    if before.any():
+        out[before] = plan.before
+    phases = np.asarray([int(p) for p in plan.phases], dtype=np.int64)[kk]
+    phases[before] = int(Phase.BEFORE_START)
+    return phases, out[:, 0, :], out[:, 1, :], out[:, 2, :]
+
+
+class _Dynamics:
+    """InverseDynamics.terms without a wrench, for many samples, with the same calls."""
+
+    def __init__(self, dyn) -> None:
+        self.dyn = dyn
+        self.model, self.data = dyn.model, dyn.data
+        self.n = dyn.robot.nq
+        self.pool = None
+        if hasattr(pin, 'rneaInParallel') and hasattr(pin, 'ModelPool'):
+            try:
+                self.pool = pin.ModelPool(self.model, 1)
+            except Exception:  # noqa: BLE001 - a build without it: the plain loop
+                self.pool = None
+        self._lower = np.tril_indices(self.n, -1)
+
+    def _rnea_many(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        rows = len(q)
+        if self.pool is not None and rows > 1:
+            out = np.zeros((self.n, rows), order='F')
+            pin.rneaInParallel(1, self.pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
+                               np.asfortranarray(qdd.T), out)
+            return np.ascontiguousarray(out.T)
+        out = np.empty((rows, self.n))
+        rnea, model, data = pin.rnea, self.model, self.data
+        for i in range(rows):
+            out[i] = rnea(model, data, q[i], qd[i], qdd[i])
+        return out
+
+    def terms(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
+        rows, n = len(q), self.n
+        model, data = self.model, self.data
+        tau = self._rnea_many(q, qd, qdd)
+        vel = self._rnea_many(q, qd, np.zeros_like(q))
+        grav = np.empty((rows, n))
+        mass = np.empty((rows, n, n))
+        gg, crba = pin.computeGeneralizedGravity, pin.crba
+        for i in range(rows):
+            qi = q[i]
+            grav[i] = gg(model, data, qi)
+            mass[i] = crba(model, data, qi)
+        vel -= grav
+        lo = self._lower
+        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
+        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
+        return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
+                'external': np.zeros((rows, n))}
+
+
+def _rot(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations about a unit axis (Rodrigues)."""
+    x, y, z = axis
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+class _SingularityScreen:
+    """The detector's singularity measures, approximately (numpy forward kinematics), for
+    many samples: only to decide where the exact detector must run."""
+
+    def __init__(self, detector) -> None:
+        model = detector._model
+        self.model = model
+        self.geo = detector._geometry
+        self.tool = detector._tool
+        self.arm = detector._arm_length_m
+        self.joints = []  # (parent, R placement, p placement, axis, q index)
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            name = jm.shortname()
+            if name in ('JointModelRX', 'JointModelRY', 'JointModelRZ'):
+                axis = np.eye(3)['XYZ'.index(name[-1])]
+            elif name == 'JointModelRevoluteUnaligned':
+                axis = np.array(jm.extract().axis, dtype=float)
+            else:
+                raise NotColumnar(f'joint type {name} not supported by the singularity screen')
+            pl = model.jointPlacements[j]
+            self.joints.append((model.parents[j], np.array(pl.rotation), np.array(pl.translation), axis,
+                                model.idx_qs[j]))
+        frame = model.frames[self.tool]
+        self.tool_joint = frame.parentJoint
+        self.tool_p = np.array(frame.placement.translation)
+        self.nv = model.nv
+
+    def measures(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        rows = len(q)
+        rot = {0: np.broadcast_to(np.eye(3), (rows, 3, 3))}
+        pos = {0: np.zeros((rows, 3))}
+        axes = {}
+        for j, (parent, rp, pp, axis, iq) in enumerate(self.joints, start=1):
+            r_par, p_par = rot[parent], pos[parent]
+            base = r_par @ rp
+            pos[j] = p_par + r_par @ pp
+            rot[j] = base @ _rot(axis, q[:, iq])
+            axes[j] = rot[j] @ axis
+        tj = self.tool_joint
+        p_tool = pos[tj] + rot[tj] @ self.tool_p
+        jac = np.zeros((rows, 6, self.nv))
+        for j in range(1, len(self.joints) + 1):
+            a = axes[j]
+            jac[:, :3, j - 1] = np.cross(a, p_tool - pos[j]) / self.arm
+            jac[:, 3:, j - 1] = a
+        out: dict[str, np.ndarray] = {}
+        # Inverse condition number: a cheap lower bound |det| / |J|_F^6 where it settles the
+        # question, the singular values where it does not.
+        det = np.abs(np.linalg.det(jac)) if self.nv == 6 else np.zeros(rows)
+        fro = np.sqrt((jac * jac).sum(axis=(1, 2)))
+        bound = det / np.maximum(fro, 1e-300) ** 6 if self.nv == 6 else np.zeros(rows)
+        inv = bound.copy()
+        need = np.flatnonzero(bound < 0.05)
+        if len(need):
+            sv = np.linalg.svd(jac[need], compute_uv=False)
+            inv[need] = np.where(sv[:, 0] > 0.0, sv[:, -1] / np.where(sv[:, 0] > 0.0, sv[:, 0], 1.0), 0.0)
+        out['jacobian'] = inv
+        out['jacobian_exact'] = np.zeros(rows, dtype=bool)
+        out['jacobian_exact'][need] = True
+        geo = self.geo
+        if geo is not None:
+            a4 = axes[geo.v4 + 1]
+            a6 = axes[geo.v6 + 1]
+            c = np.cross(a4, a6)
+            out['wrist'] = np.arctan2(np.sqrt((c * c).sum(1)), np.abs((a4 * a6).sum(1)))
+            w = pos[geo.j5] + (rot[geo.j5] @ geo.centre_in_j5)
+            p2, p3 = pos[geo.j2], pos[geo.j3]
+            u = p3 - p2
+            un = np.sqrt((u * u).sum(1))
+            un = np.where(un == 0.0, 1.0, un)
+            u = u / un[:, None]
+            f = w - p3
+            along = (f * u).sum(1)
+            o = f - along[:, None] * u
+            out['elbow'] = np.arctan2(np.sqrt((o * o).sum(1)), np.abs(along))
+            p1, a1 = (np.array(v) for v in geo.axis1)
+            v = w - p1
+            along = v @ a1
+            o = v - along[:, None] * a1
+            out['shoulder'] = np.sqrt((o * o).sum(1))
+        return out
+
+
+# -- the block runner -----------------------------------------------------------------------
+
+def _first_at_or_after(idx: np.ndarray, p: int) -> int:
+    """First element of sorted `idx` >= p, or a large number."""
+    i = bisect_left(idx, p) if isinstance(idx, list) else int(np.searchsorted(idx, p))
+    return int(idx[i]) if i < len(idx) else 1 << 62
+
+
+class ColumnarRunner:
+    """Runs a bag's messages through a Replayer with the fast path for regular blocks.
+
+    Use through replay.replay_bag (ReplayOptions.columnar); `stats` counts what went where.
+    """
+
+    def __init__(self, rep: Replayer, out, with_inputs: bool) -> None:
+        if rep.triggered:
+            raise NotColumnar('cycle_trigger "joint_states"')
+        self.rep = rep
+        self.out = out
+        self.with_inputs = with_inputs
+        p = rep.pipeline
+        self.p = p
+        self.det = p.detector
+        if p.robot.nq != len(p.robot.joint_names):
+            raise NotColumnar('model with nq != joints')
+        self.screen = _SingularityScreen(self.det)
+        self.dyn = _Dynamics(p.dynamics)
+        self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
+        self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
+        self.layout: JointStateLayout | None = None
+
+    # -- writing --
+
+    def _conn_ids(self) -> tuple[Any, Any, Any]:
+        o, topics = self.out, self.rep.topic_ns
+        return (o.connection(topics['effort_controller/commands'], FLOAT_ARRAY),
+                o.connection(topics['~/feedforward'], JOINT_STATE),
+                o.connection(topics['~/torque_terms'], FLOAT_ARRAY))
+
+    def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
+        """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
+        writer = self.out.writer
+        storage = getattr(writer, 'storage', None)
+        cursor = getattr(storage, 'cursor', None)
+        counts = getattr(writer, 'counts', None)
+        plain = (cursor is not None and counts is not None and hasattr(writer, 'min_timestamp')
+                 and getattr(writer, 'compression_mode', None) is not None
+                 and getattr(writer.compression_mode, 'name', '') == 'NONE'
+                 and type(storage).__name__ == 'Sqlite3Writer')
+        if not plain:
+            for conn, t, data in rows:
+                writer.write(conn, t, data)
+            return
+        cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                           [(c.id, t, d) for c, t, d in rows])
+        for c, _t, _d in rows:
+            counts[c.id] += 1
+        ts = [t for _, t, _ in rows]
+        if ts:
+            writer.min_timestamp = min(min(ts), writer.min_timestamp)
+            writer.max_timestamp = max(max(ts), writer.max_timestamp)
+
+    # -- the bag --
+
+    _DETECTOR_PARTS = ('_count', '_t_last', '_q_prev', '_t_q', '_tau_prev', '_t_tau', '_bad_input', '_anchor',
+                       '_active', '_sing_active', '_check_singularity', '_geometry', '_pos_rel', '_pos_abs',
+                       '_vel', '_vel_clear', '_acc', '_acc_clear', '_step', '_rate', '_rate_clear', '_margin',
+                       '_margin_clear', '_viol_clear', '_mid', '_half_range', 'thresholds', 'measures')
+
+    def run(self, msgs: list[tuple[str, int, Any]], topics: dict[str, str], loop) -> None:
+        """Replay `msgs` ((topic, log ns, raw) in log order; topics: bag topic -> input name);
+        `loop` is replay's general per-message loop (its message(), read, last_ns, progress)."""
+        for part in self._DETECTOR_PARTS:
+            if not hasattr(self.det, part):
+                raise NotColumnar(f'JumpDetector has no {part}')
+        self.msgs, self.loop = msgs, loop
+        n = len(msgs)
+        self.t_ns = np.fromiter((m[1] for m in msgs), dtype=np.int64, count=n)
+        ok = np.zeros(n, dtype=bool)
+        js = [i for i, m in enumerate(msgs) if topics[m[0]] == 'joint_states']
+        self.q = self.qd = self.stamp = None
+        if js:
+            try:
+                self._decode(js, ok, loop)
+            except NotColumnar:
+                ok[:] = False
+        bad = np.flatnonzero(~ok)
+        i = 0
+        p = self.p
+        while i < n:
+            if ok[i] and self.rep.t0_ns is not None and p.wrench_arrival_s == -math.inf:
+                k = int(np.searchsorted(bad, i))
+                j = int(bad[k]) if k < len(bad) else n
+                j = min(j, i + BLOCK_MESSAGES)
+                i = self._block(i, j)
+            else:
+                loop.message(*msgs[i])
+                self.stats['general_messages'] += 1
+                i += 1
+
+    def _decode(self, js: list[int], ok: np.ndarray, loop) -> None:
+        msgs = self.msgs
+        first = msgs[js[0]][2]
+        layout = JointStateLayout.parse(first)
+        names = layout.names
+        npos, nvel, _ = layout.counts
+        if npos != len(names) or nvel not in (0, len(names)):
+            raise NotColumnar('array lengths do not match the names')
+        try:
+            idx = self.p.robot.index_of(names)
+        except Exception as err:  # noqa: BLE001 - InputError: the general path rejects them
+            raise NotColumnar(str(err)) from err
+        # The layout must agree with rosbags' own decoding of the first message.
+        ref = loop.stream.deserialize(first, JOINT_STATE)
+        cols = decode_joint_states([first], layout)
+        if (tuple(ref.name) != names or ref.header.frame_id != layout.frame_id
+                or np.asarray(ref.position, dtype=float).tobytes() != cols.position[0].tobytes()
+                or (nvel and np.asarray(ref.velocity, dtype=float).tobytes() != cols.velocity[0].tobytes())
+                or (ref.header.stamp.sec, ref.header.stamp.nanosec) != (int(cols.sec[0]), int(cols.nanosec[0]))):
+            raise NotColumnar('columnar decoding disagrees with rosbags')
+        cols = decode_joint_states([msgs[i][2] for i in js], layout)
+        rows = np.asarray(js, dtype=np.int64)
+        ok[rows] = cols.ok
+        n = len(msgs)
+        self.q = np.zeros((n, self.p.robot.nq))
+        self.qd = np.zeros((n, self.p.robot.nq))
+        self.stamp = np.zeros(n)
+        self.q[rows] = cols.position[:, idx]
+        if nvel:
+            self.qd[rows] = cols.velocity[:, idx]
+        # messages.stamp_s: sec + nanosec * 1e-9 (int + float, as floats)
+        self.stamp[rows] = cols.sec.astype(np.float64) + cols.nanosec.astype(np.float64) * 1e-9
+        self.layout, self.names_key, self.names_idx = layout, names, idx
+
+    # -- one block of regular joint_states --
+
+    def _block(self, i: int, j: int) -> int:
+        """Feed messages [i, j) (regular joint_states) and run the cycles before message j
+        (to the end when j is the last); returns the next message index."""
+        from rv12l_dynamics.pipeline import FUTURE_STAMP_S
+
+        rep, p, loop = self.rep, self.p, self.loop
+        rep.run_until(int(self.t_ns[i]))
+        t_msg = self.t_ns[i:j]
+        now_m = t_msg * 1e-9
+        stamp = self.stamp[i:j]
+        st_state = np.minimum(stamp, now_m)
+        prev = np.empty(j - i)
+        prev[0] = p.state_stamp_s if p.have_state else -math.inf
+        prev[1:] = st_state[:-1]
+        rejected = (stamp > now_m + FUTURE_STAMP_S) | (stamp < prev)
+        if rejected.any():
+            r = int(np.argmax(rejected))
+            if r == 0:
+                loop.message(*self.msgs[i])
+                self.stats['general_messages'] += 1
+                return i + 1
+            j = i + r
+            t_msg, now_m, stamp, st_state = t_msg[:r], now_m[:r], stamp[:r], st_state[:r]
+        self.stats['blocks'] += 1
+        self.block_i = i
+        self.fed = i - 1  # last message of the block fed to the pipeline
+        # The block's cycles: before message j, or when j is the end, up to and including the
+        # first at or after the last message (Replayer.finish).
+        t0, period = rep.t0_ns, rep.period_ns
+        last = int(t_msg[-1])
+        limit = int(self.t_ns[j]) if j < len(self.msgs) else last
+        k_hi = rep.k + int(math.ceil((limit - rep.cycle_ns(rep.k)) / period)) + 3
+        ks = np.arange(rep.k, max(k_hi, rep.k + 1), dtype=np.int64)
+        c = t0 + np.rint(ks * period).astype(np.int64)
+        if j < len(self.msgs):
+            c = c[c < limit]
+        else:
+            stop = int(np.searchsorted(c, last, side='left'))  # first cycle at or after the last input
+            c = c[:stop + 1]
+        if len(c):
+            self._cycles(c, i, t_msg, now_m, st_state)
+        self._sync_inputs(j - 1)
+        return j
+
+    def _cycles(self, c: np.ndarray, i: int, t_msg: np.ndarray, now_m: np.ndarray, st_state: np.ndarray) -> None:
+        rep, p, det = self.rep, self.p, self.det
+        cfg = p.config
+        N = len(c)
+        nowc = c * 1e-9
+        mi = np.searchsorted(t_msg, c, side='right') - 1  # message (block index) each cycle sees
+        self.mi = mi
+        qm, qdm = self.q[i + mi], self.qd[i + mi]
+        age = np.maximum(nowc - st_state[mi], nowc - now_m[mi])
+        timeout = cfg.joint_state_timeout_s
+        special = (age > timeout) if timeout > 0 else np.zeros(N, dtype=bool)
+        sampler = p.sampler
+        has_traj = sampler.has_trajectory
+        if has_traj:
+            phase, qt, qdt, qddt = sample_columns(sampler, nowc)
+        if cfg.command_source == 'trajectory':
+            use = np.ones(N, dtype=bool)
+            if not has_traj:
+                special[:] = True
+            elif cfg.trajectory_timeout_s > 0:
+                special |= nowc > sampler.end_time_s + cfg.trajectory_timeout_s
+        elif cfg.command_source == 'auto' and has_traj:
+            use = phase == int(Phase.ACTIVE)
+        else:
+            use = np.zeros(N, dtype=bool)
+        if has_traj and use.any():
+            q = np.where(use[:, None], qt, qm)
+            qd = np.where(use[:, None], qdt, qdm)
+            qdd = np.where(use[:, None], qddt, 0.0)
+        else:
+            q, qd, qdd = qm, qdm, np.zeros_like(qm)
+        finite = np.isfinite(q).all(1) & np.isfinite(qd).all(1) & np.isfinite(qdd).all(1)
+        if not finite.all():
+            special |= ~finite
+            q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
+        terms = self.dyn.terms(q, qd, qdd)
+        tau = terms['tau']
+        special |= ~np.isfinite(tau).all(1)
+        lim = cfg.effort_limits_nm
+        clamped = np.abs(tau) > lim
+        any_cl = clamped.any(1)
+        tau_out = tau
+        if cfg.clamp_efforts and any_cl.any():
+            tau_out = tau.copy()
+            tau_out[any_cl] = np.clip(tau[any_cl], -lim, lim)
+        special[0] = True
+        # -- the detector's checks, element-wise as it makes them, assuming each cycle's
+        # previous detector sample is the previous cycle (else that cycle is special) --
+        dt = np.empty(N)
+        dt[0] = 1.0
+        dt[1:] = nowc[1:] - nowc[:-1]
+        if N > 1:
+            dq = np.abs(q[1:] - q[:-1])
+            thr = np.minimum(det._pos_rel * dt[1:, None], det._pos_abs)
+            special[1:] |= (dq > thr).any(1)
+            dtau = np.abs(tau[1:] - tau[:-1])
+            special[1:] |= (dtau > det._step).any(1)
+            special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
+        rate = np.zeros((N, q.shape[1]))
+        if N > 1:
+            rate[1:] = dtau / dt[1:, None]
+        inside = det._half_range - np.abs(q - det._mid)
+        # (on condition, off condition) per level kind, (N, n) each
+        levels = {
+            JumpKind.VELOCITY: (np.abs(qd) > det._vel, np.abs(qd) < det._vel_clear),
+            JumpKind.ACCELERATION: (np.abs(qdd) > det._acc, np.abs(qdd) < det._acc_clear),
+            JumpKind.TORQUE_RATE: (rate > det._rate, rate < det._rate_clear),
+            JumpKind.LIMIT_PROXIMITY: (inside < det._margin, inside > det._margin_clear),
+            JumpKind.JOINT_LIMIT: (inside < 0.0, inside > det._viol_clear),
+        }
+        self.level_idx = {kind: [(np.flatnonzero(on[:, jn]), np.flatnonzero(off[:, jn])) for jn in range(q.shape[1])]
+                          for kind, (on, off) in levels.items()}
+        th = det.thresholds
+        meas = self.screen.measures(q)
+        sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave)}
+        if det._geometry is not None:
+            sing.update(wrist=(th.wrist_enter_rad, th.wrist_leave_rad), elbow=(th.elbow_enter_rad, th.elbow_leave_rad),
+                        shoulder=(th.shoulder_enter_m, th.shoulder_leave_m))
+            q5 = q[:, 4]
+            special |= np.abs(q5) < th.wrist_flip_zone_rad
+            if N > 1:
+                special[1:] |= (q5[1:] > 0.0) != (q5[:-1] > 0.0)
+        eps = SING_MARGIN
+        self.sing_idx = {name: (np.flatnonzero(meas[name] < enter + eps), np.flatnonzero(meas[name] > leave - eps))
+                         for name, (enter, leave) in sing.items()}
+        self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
+                        any_cl=any_cl, use=use, terms=terms)
+        static = np.flatnonzero(special)
+        sched = rep.schedule
+        force = False
+        pos = 0
+        while pos < N:
+            s = pos if force else self._next_special(pos, static, nowc, any_cl, q, sched)
+            if s > pos:
+                self._commit(pos, s)
+            if s >= N:
+                break
+            self._sync_inputs(i + int(mi[s]))
+            rep.cycle(int(c[s]))
+            rep.k += 1
+            self.stats['general_cycles'] += 1
+            last = p.last
+            force = not (last.publish and last.source == ('trajectory' if use[s] else 'measured')
+                         and det._t_q == nowc[s] and det._t_tau == nowc[s]
+                         and last.q_rad.tobytes() == q[s].tobytes() and det._tau_prev.tobytes() == tau[s].tobytes())
+            if force and last.publish and last.source in ('trajectory', 'measured') and not p.stale and (
+                    last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != tau_out[s].tobytes()):
+                self.stats['mismatches'] = self.stats.get('mismatches', 0) + 1
+            pos = s + 1
+
+    def _next_special(self, pos: int, static: np.ndarray, nowc: np.ndarray, any_cl: np.ndarray, q: np.ndarray,
+                      sched) -> int:
+        det = self.det
+        if sched.next_s is None or nowc[pos] < sched.next_s - sched.period_s:
+            return pos
+        if any_cl[pos] and not sched._was_clamped:
+            return pos
+        anchor = det._anchor
+        if det._geometry is not None and anchor is not None and (q[pos, 4] > 0.0) != (anchor[1] > 0.0):
+            return pos
+        best = _first_at_or_after(static, pos)
+        best = min(best, int(np.searchsorted(nowc, sched.next_s, side='left')))
+        for kind, per_joint in self.level_idx.items():
+            active = det._active[kind]
+            for jn, (on, off) in enumerate(per_joint):
+                best = min(best, _first_at_or_after(off if active[jn] else on, pos))
+        for name, (on, off) in self.sing_idx.items():
+            best = min(best, _first_at_or_after(off if det._sing_active[name] else on, pos))
+        return max(best, pos)
+
+    def _sync_inputs(self, upto: int) -> None:
+        """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted)."""
+        if upto <= self.fed:
+            return
+        from rv12l_dynamics.pipeline import FAULT_HOLD_S
+
+        a, b = self.fed + 1, upto
+        p, rep, loop = self.p, self.rep, self.loop
+        t_b = int(self.t_ns[b])
+        now_b = t_b * 1e-9
+        stamp_b = float(self.stamp[b])
+        p.q_meas[:] = self.q[b]
+        p.qd_meas[:] = self.qd[b]
+        p.have_state = True
+        p.state_stamp_s = min(stamp_b, now_b)
+        p.state_arrival_s = now_b
+        p._names_cache = (self.names_key, self.names_idx)
+        if hasattr(p, '_clock_s'):
+            p._clock_s = max(p._clock_s, now_b)
+        f = p.faults.get('joint_states')
+        if f is not None:
+            nows = self.t_ns[a:b + 1] * 1e-9
+            if (~((0.0 <= nows - f.t_s) & (nows - f.t_s < FAULT_HOLD_S))).any():
+                del p.faults['joint_states']
+        count = b - a + 1
+        rep.summary.inputs['joint_states'] += count
+        if self.out is not None and self.with_inputs:
+            rows = [(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in self.msgs[a:b + 1]]
+            self.write_rows(rows)
+        loop.read += count
+        loop.last_ns = t_b
+        loop.progress.update(t_b)
+        self.fed = b
+
+    def _commit(self, a: int, b: int) -> None:
+        """Cycles [a, b) of the current block, none of which can raise an event, a status or
+        a state change beyond what is fast-forwarded here."""
+        from rv12l_dynamics.pipeline import FAULT_HOLD_S, CycleResult
+
+        rep, p, det, cy = self.rep, self.p, self.det, self.cyc
+        self._sync_inputs(self.block_i + int(self.mi[b - 1]))
+        n = b - a
+        L = b - 1
+        c, nowc = cy['c'], cy['nowc']
+        q, qd, qdd, tau, tau_out = cy['q'], cy['qd'], cy['qdd'], cy['tau'], cy['tau_out']
+        terms = cy['terms']
+        idx = rep.idx
+        sl = slice(a, b)
+        tau_cmd = tau_out[sl][:, idx]
+        terms_cmd = np.stack([terms[name][sl][:, idx] for name in TORQUE_TERMS], axis=1)
+        if self.out is not None:
+            t_list = c[sl].tolist()
+            eff, ff, trm = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
+            ce, cf, ct = self._conn_ids()
+            le, lf, lt = self.encoder.eff_len, self.encoder.ff_len, self.encoder.terms_len
+            rows = []
+            for k, t in enumerate(t_list):
+                rows.append((ce, t, eff[k * le:(k + 1) * le]))
+                rows.append((cf, t, ff[k * lf:(k + 1) * lf]))
+                rows.append((ct, t, trm[k * lt:(k + 1) * lt]))
+            self.write_rows(rows)
+        # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
+        p.faults.pop('freshness', None)
+        for name in ('output', 'clock'):  # TorquePipeline._clear(name, now) in every such cycle
+            f = p.faults.get(name)
+            if f is not None:
+                d = nowc[sl] - f.t_s
+                if (~((0.0 <= d) & (d < FAULT_HOLD_S))).any():
+                    del p.faults[name]
+        if hasattr(p, '_clock_s'):
+            p._clock_s = float(nowc[L])
+        p.stale = False
+        n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
+        p.clamp_count += n_cl
+        src = 'trajectory' if cy['use'][L] else 'measured'
+        p.last = CycleResult(True, src, tau_out[L].copy(), q[L].copy(), qd[L].copy(), qdd[L].copy(),
+                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [])
+        # The detector: n samples without an event.
+        first_index = det._count
+        det._count += n
+        t_last = float(nowc[L])
+        det._t_last = t_last
+        det._q_prev[:] = q[L]
+        det._t_q = t_last
+        det._tau_prev[:] = tau[L]
+        det._t_tau = t_last
+        for key, bad in det._bad_input.items():
+            if bad:
+                det._bad_input[key] = False
+        index_last = first_index + n - 1
+        if det._geometry is not None:
+            q4, q5, q6 = q[L, 3:6].tolist()
+            det._anchor = (index_last, q5, q4, q6)
+        before = dict(det._sing_active)
+        events: list = []
+        det._check_singularity(t_last, index_last, q[L], events)
+        if events or det._sing_active != before:
+            raise RuntimeError('columnar replay: the singularity screen missed a transition '
+                               f'at t={t_last:.6f} s ({events or det._sing_active})')
+        rep.schedule._was_clamped = bool(cy['any_cl'][L])
+        s = rep.summary
+        s.cycles += n
+        s.commands += n
+        s.clamped_cycles += n_cl
+        rep.k += n
+        rep.last_cycle_ns = int(c[L])
+        mag = np.abs(tau_cmd)
+        top = mag.max(axis=0)
+        better = top > rep.peak
+        if better.any():
+            at = mag.argmax(axis=0)
+            rep.peak[better] = top[better]
+            rep.peak_t[better] = (c[sl][at[better]] - rep.t0_ns) * 1e-9
+        if rep.record:
+            r = rep.rows
+            r['t'].extend(c[sl].tolist())
+            r['q'].extend(q[sl][:, idx])
+            r['qd'].extend(qd[sl][:, idx])
+            r['qdd'].extend(qdd[sl][:, idx])
+            r['tau'].extend(tau_cmd)
+            r['terms'].extend(terms_cmd)
+            r['source'].extend(['trajectory' if u else 'measured' for u in cy['use'][sl].tolist()])
+        self.stats['fast_cycles'] += n
+        self.loop.progress.update(int(c[L]))
+
+
+BLOCK_MESSAGES = 20_000
+"""Longest block, in messages: bounds the per-block arrays (a 10-minute 1 kHz bag is 30 blocks)."""
