@@ -1,0 +1,452 @@
+"""Faults around a running torque_node, over real topics; each test's docstring states the
+node's behaviour it checks (the README's reliability section quotes them).
+
+The node runs as its own process; the publishers that fail are rclpy nodes in this process
+(each with a context of its own, so that one can be destroyed and another started, as a
+robot driver restarting), in the test's own ROS domain on loopback.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.planning import plan_joint
+from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+
+from ros_peer import NodeProcess, Peer, to_duration, to_time
+
+NAMES = tuple(f'joint_{i}' for i in range(1, 7))
+Q_A = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+QD_A = np.array([0.1, -0.1, 0.05, 0.2, 0.0, -0.1])
+Q_B = np.radians([-25.0, 50.0, -10.0, 35.0, -30.0, 70.0])
+QD_B = np.array([-0.05, 0.15, -0.1, 0.0, 0.1, 0.2])
+
+
+@pytest.fixture(scope='module')
+def robot() -> RobotModel:
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def dyn(robot) -> InverseDynamics:
+    return InverseDynamics(robot)
+
+
+def level(status) -> int:
+    return status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+
+
+def kv(status) -> dict[str, str]:
+    return {x.key: x.value for x in status.values}
+
+
+def latest(peer, check, since=0.0):
+    found = [s for _, s in peer.statuses(since) if s.name == f'torque_node: {check}']
+    return found[-1] if found else None
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class Driver:
+    """A robot driver's joint_states publisher: its own rclpy context and node, streaming from
+    a thread at rate_hz; pause() stalls it, close() kills it (a new Driver is a restart)."""
+
+    def __init__(self, domain_id: int, q, qd, rate_hz: float = 250.0, name: str = 'fake_driver',
+                 stamp_fn=None):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.pub = self.node.create_publisher(
+            JointState, 'joint_states', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        self.q, self.qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+        self.period = 1.0 / rate_hz
+        self.stamp_fn = stamp_fn or (lambda: self.node.get_clock().now().nanoseconds * 1e-9)
+        self.sent = 0
+        self.paused = threading.Event()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        msg = JointState()
+        msg.name = list(NAMES)
+        while not self._stop.is_set():
+            if not self.paused.is_set():
+                msg.header.stamp = to_time(self.stamp_fn())
+                msg.position = self.q.tolist()
+                msg.velocity = self.qd.tolist()
+                self.pub.publish(msg)
+                self.sent += 1
+            time.sleep(self.period)
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(timeout=2)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Rig:
+    def __init__(self, env, args=()):
+        self.env = env
+        self.domain = int(env['ROS_DOMAIN_ID'])
+        self.node = NodeProcess(env, ['-p', 'control_rate_hz:=500.0', *args])
+        self.peer = Peer(self.domain)
+        self.drivers: list[Driver] = []
+
+    def driver(self, q=Q_A, qd=QD_A, **kw) -> Driver:
+        d = Driver(self.domain, q, qd, **kw)
+        self.drivers.append(d)
+        return d
+
+    def efforts_since(self, t0):
+        with self.peer.lock:
+            return [(t, d) for t, d in self.peer.efforts if t > t0]
+
+    def wait_output(self, expected, timeout_s=15.0, what=''):
+        def ok():
+            with self.peer.lock:
+                last = self.peer.efforts[-1][1] if self.peer.efforts else None
+            return last is not None and np.allclose(last, expected, rtol=1e-9, atol=1e-9)
+        assert self.peer.wait_for(ok, timeout_s, 0.005), (
+            f'output never became {what}: last {self.peer.efforts[-1][1] if self.peer.efforts else None}\n'
+            f'{self.node.output()[-3000:]}')
+
+    def wait_status(self, check, pred, since, timeout_s=15.0):
+        def ok():
+            s = latest(self.peer, check, since)
+            return s is not None and pred(s)
+        assert self.peer.wait_for(ok, timeout_s, 0.01), (check, latest(self.peer, check, since))
+        return latest(self.peer, check, since)
+
+    def close(self):
+        for d in self.drivers:
+            d.close()
+        self.peer.close()
+        return self.node.stop()
+
+
+@pytest.fixture
+def rig(ros_env):
+    r = Rig(ros_env)
+    yield r
+    r.close()
+
+
+# -- the joint_states publisher --------------------------------------------------------------
+
+def test_joint_states_stall_holds_gravity_then_recovers(rig, dyn):
+    """joint_states stop for 2.5 s (a driver that stalls, then resumes).
+
+    Behaviour: 0.1 s (joint_state_timeout_s) after the last message the node commands gravity
+    compensation at the last measured position (no velocity term, no trajectory, no wrench),
+    still at the control rate; input freshness goes to ERROR "joint_states stale ...;
+    holding gravity compensation at the last measured position". When messages resume,
+    the next cycle computes from them again and freshness returns to OK.
+    """
+    d = rig.driver()
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)), what='the measured-state torque')
+    d.paused.set()
+    t_stall = time.monotonic()
+    rig.wait_output(dyn.gravity(Q_A), what='the gravity hold')
+    s = rig.wait_status('input freshness', lambda s: level(s) == 2, t_stall)
+    assert 'stale' in s.message and 'holding gravity' in s.message, s.message
+    while time.monotonic() < t_stall + 2.5:
+        time.sleep(0.05)
+    held = rig.efforts_since(t_stall + 0.5)
+    assert len(held) > 500, f'only {len(held)} commands in 2 s of gravity hold at 500 Hz'
+    for _, e in held:
+        np.testing.assert_allclose(e, dyn.gravity(Q_A), rtol=1e-9, atol=1e-9)
+    t_resume = time.monotonic()
+    d.q, d.qd = Q_B.copy(), QD_B.copy()
+    d.paused.clear()
+    rig.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), what='the torque of the resumed state')
+    rig.wait_status('input freshness', lambda s: level(s) == 0, t_resume)
+    assert rig.node.alive()
+
+
+def test_joint_states_publisher_restart(rig, dyn):
+    """The driver's node dies and a new one (another rclpy context and node) starts 1 s later.
+
+    Behaviour: while no publisher exists, gravity hold at the last position with freshness
+    ERROR; the new publisher is discovered and matched with no action on the node's side,
+    and its first messages bring back the measured-state torques (their stamps are newer,
+    so they are accepted).
+    """
+    d = rig.driver()
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)))
+    d.close()
+    rig.drivers.remove(d)
+    t_dead = time.monotonic()
+    rig.wait_output(dyn.gravity(Q_A), what='the gravity hold')
+    rig.wait_status('input freshness', lambda s: level(s) == 2, t_dead)
+    time.sleep(1.0)
+    t_new = time.monotonic()
+    rig.driver(Q_B, QD_B, name='fake_driver_restarted')
+    rig.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), what='the torque of the new driver\'s state')
+    rig.wait_status('input freshness', lambda s: level(s) == 0, t_new)
+    assert rig.node.alive()
+
+
+# -- the trajectory publisher ----------------------------------------------------------------
+
+def publish_trajectory_from_own_node(domain, t, q, qd, qdd, start_s) -> None:
+    """A planner that publishes one trajectory and dies right after (mid-seam for the node)."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = Node('seam_planner', context=ctx)
+    pub = node.create_publisher(JointTrajectory, 'joint_trajectory',
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    msg = JointTrajectory()
+    msg.header.stamp = to_time(start_s)
+    msg.joint_names = list(NAMES)
+    for i, ti in enumerate(t):
+        msg.points.append(JointTrajectoryPoint(positions=q[i].tolist(), velocities=qd[i].tolist(),
+                                               accelerations=qdd[i].tolist(), time_from_start=to_duration(ti)))
+    pub.publish(msg)
+    time.sleep(0.3)  # let reliable delivery finish, then die mid-seam
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('source', ['auto', 'trajectory'])
+def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
+    """The trajectory's publisher dies 0.3 s into a 2 s trajectory.
+
+    Behaviour: nothing changes for the node: a JointTrajectory is a whole plan, received
+    at once, so the node follows it to its end, sample for sample as the core's sampler.
+    After the last point, command_source "auto" compensates the measured joint_states
+    (torque(q, qd, 0)); command_source "trajectory" holds the last point (position, zero
+    velocity and acceleration: gravity there) for as long as trajectory_timeout_s allows
+    (0, the default: forever), with input validation OK throughout.
+    """
+    r = Rig(ros_env, ['-p', f'command_source:={source}'])
+    try:
+        d = r.driver()
+        r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_A))
+        traj = plan_joint(robot, Q_A, Q_B, 2.0, 0.01)
+        start = r.peer.now_s() + 0.3
+        publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, start)
+        assert r.peer.wait_for(lambda: r.peer.now_s() > start + traj.t_s[-1] + 0.5, 10)
+        sampler = TrajectorySampler(robot.joint_names)
+        sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.3,
+                    (Q_A, None, None))
+        with r.peer.lock:
+            during = [m for m in r.peer.feedforward if start + 0.35 < stamp(m) < start + traj.t_s[-1] - 0.01]
+        assert len(during) > 500, len(during)  # the part after the planner died
+        worst = max(float(np.max(np.abs(np.array(m.position) - sampler.sample(stamp(m)).q_rad))) for m in during)
+        assert worst < 1e-6, worst
+        after = dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_B)
+        r.wait_output(after, what='the post-trajectory command')
+        s = r.wait_status('input validation', lambda s: True, time.monotonic())
+        assert level(s) == 0 and kv(s)['trajectories_accepted'] == '1', s
+        assert r.node.alive()
+    finally:
+        r.close()
+
+
+# -- the clock -------------------------------------------------------------------------------
+
+class SimClock:
+    """/clock from this process at real rate from t0 (s), as `ros2 bag play --clock`; jump_back
+    moves it back, as a bag loop does."""
+
+    def __init__(self, peer, t0=1000.0):
+        self.pub = peer.node.create_publisher(Clock, '/clock', 10)
+        self.lock = threading.Lock()
+        self.t = t0
+        self._last = time.monotonic()
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def now(self) -> float:
+        with self.lock:
+            wall = time.monotonic()
+            self.t += wall - self._last
+            self._last = wall
+            return self.t
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.pub.publish(Clock(clock=to_time(self.now())))
+            time.sleep(0.002)
+
+    def jump_back(self, by_s):
+        with self.lock:
+            self.t -= by_s
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(timeout=2)
+
+
+def test_sim_clock_jumps_back(ros_env, robot, dyn):
+    """use_sim_time, and /clock goes back 5 s while joint_states (stamped on /clock) flow, as
+    when `ros2 bag play --clock --loop` starts over.
+
+    Behaviour: the node keeps commanding at the control rate; joint_states stamped on the
+    new, earlier time line are accepted (the node sees its clock go back, so an older stamp
+    is not "older than the last one"); the jump detector starts over on the new time line
+    (no "time does not increase" error) and a trajectory in force is dropped (its times are
+    on the old time line); input validation reports "clock jumped back 5.0 s" (WARN) for
+    2 s, then OK; the periodic diagnostics keep coming, once per period.
+    """
+    r = Rig(ros_env, ['-p', 'use_sim_time:=true'])
+    clock = SimClock(r.peer)
+    try:
+        d = r.driver(stamp_fn=clock.now)
+        r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)), what='the measured-state torque on sim time')
+        # A long trajectory in force at the jump.
+        traj = plan_joint(robot, Q_A, Q_B, 20.0, 0.05)
+        r.peer.publish_trajectory(NAMES, traj.t_s, traj.q, traj.qd, traj.qdd, start_s=clock.now() + 0.2)
+        r.wait_status('input validation', lambda s: kv(s)['trajectories_accepted'] == '1', 0.0)
+        time.sleep(1.0)
+        t_jump = time.monotonic()
+        clock.jump_back(5.0)
+        d.q, d.qd = Q_B.copy(), QD_B.copy()
+        # Fresh states on the new time line rule the output again (the trajectory is gone).
+        r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), what='the torque of the state after the jump')
+        s = r.wait_status('input validation', lambda s: 'clock jumped back' in s.message, t_jump)
+        assert level(s) == 1, s
+        r.wait_status('input validation', lambda s: level(s) == 0, t_jump + 0.5)
+        r.wait_status('trajectory continuity', lambda s: level(s) == 0, t_jump + 0.5)
+        r.wait_status('input freshness', lambda s: level(s) == 0, t_jump + 0.5)
+        # The periodic set keeps its period on the new time line.
+        t0 = time.monotonic()
+        assert r.peer.wait_for(lambda: sum(1 for _, s in r.peer.statuses(t0)
+                                           if s.name == 'torque_node: loop timing') >= 3, 10)
+        n = len(r.efforts_since(t0))
+        assert n > 0 and r.node.alive()
+    finally:
+        clock.close()
+        r.close()
+
+
+# -- the node process ------------------------------------------------------------------------
+
+def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
+    """torque_node is killed with SIGKILL during a 10 s trajectory and started again.
+
+    Behaviour: the new process starts from nothing: no trajectory (the one published before
+    the kill is not resumed: the node's subscription is volatile, so not even a latched
+    publisher's copy would reach it), counters at zero, and the first fresh joint_states
+    give the measured-state torque; the peer's publishers and subscriptions match the new
+    process without being restarted.
+    """
+    r = Rig(ros_env)
+    try:
+        d = r.driver()
+        r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)))
+        traj = plan_joint(robot, Q_A, Q_B, 10.0, 0.05)
+        r.peer.publish_trajectory(NAMES, traj.t_s, traj.q, traj.qd, traj.qdd, start_s=r.peer.now_s() + 0.1)
+        r.wait_status('input validation', lambda s: kv(s)['trajectories_accepted'] == '1', 0.0)
+        time.sleep(1.0)
+        code, _ = r.node.stop(signal.SIGKILL)
+        assert code == -signal.SIGKILL
+        t_restart = time.monotonic()
+        r.node = NodeProcess(r.env, ['-p', 'control_rate_hz:=500.0'])
+        d.q, d.qd = Q_B.copy(), QD_B.copy()
+        r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), 30, what='the measured-state torque after restart')
+        s = r.wait_status('input validation', lambda s: True, t_restart)
+        assert kv(s)['trajectories_accepted'] == '0' and level(s) == 0, s
+        time.sleep(0.5)  # the old trajectory would now be mid-way: still the measured state
+        with r.peer.lock:
+            last = r.peer.efforts[-1][1]
+        np.testing.assert_allclose(last, dyn.torque(Q_B, QD_B, np.zeros(6)), rtol=1e-9, atol=1e-9)
+        assert r.node.alive()
+    finally:
+        r.close()
+
+
+# -- run-time parameters ---------------------------------------------------------------------
+
+def parameter_client(peer):
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(peer.node, 'torque_node')
+    assert client.wait_for_services(timeout_sec=10.0)
+    return client
+
+
+def call(peer, future):
+    assert peer.wait_for(future.done, 10)
+    return future.result()
+
+
+INVALID = [
+    ('payload.mass_kg', -3.0), ('payload.mass_kg', float('nan')), ('payload.mass_kg', float('inf')),
+    ('payload.com_m', [0.0, 0.1]), ('payload.inertia_kgm2', [0.1, -0.1, 0.1]),
+    ('effort_limits_nm.joint_2', 0.0), ('effort_limits_nm.joint_2', -50.0),
+    ('effort_limit_scale', 0.0), ('diagnostics.period_s', 0.0), ('joint_state_timeout_s', -1.0),
+    ('command_source', 'bogus'), ('stale_behavior', 'explode'), ('wrench_timeout_s', float('nan')),
+    ('jumps.torque_step_nm.joint_2', 0.0), ('payload.mass_kg', 'heavy'), ('clamp_efforts', 3),
+    ('control_rate_hz', 100.0), ('qos.depth', 5),
+]
+
+
+def test_invalid_runtime_parameters_are_refused(rig, dyn):
+    """Parameters set at run time to invalid values (out of range, NaN, wrong length, wrong
+    type, unknown choice, read-only).
+
+    Behaviour: each set is refused with a reason naming the parameter, the old value stays
+    (get_parameters returns it) and the output does not change; a batch with one bad value
+    is refused as a whole (set_parameters_atomically); a valid change afterwards applies.
+    """
+    from rclpy.parameter import Parameter
+
+    rig.driver()
+    expected = dyn.torque(Q_A, QD_A, np.zeros(6))
+    rig.wait_output(expected)
+    client = parameter_client(rig.peer)
+    names = sorted({n for n, _ in INVALID})
+    before = {n: v for n, v in zip(names, call(rig.peer, client.get_parameters(names)).values)}
+    reasons = {}
+    for name, value in INVALID:
+        res = call(rig.peer, client.set_parameters([Parameter(name, value=value)])).results[0]
+        assert not res.successful, (name, value)
+        assert res.reason, (name, value)
+        reasons[f'{name}={value!r}'] = res.reason
+    after = {n: v for n, v in zip(names, call(rig.peer, client.get_parameters(names)).values)}
+    assert after == before
+    batch = call(rig.peer, client.set_parameters_atomically(
+        [Parameter('payload.mass_kg', value=4.0), Parameter('payload.com_m', value=[0.0])])).result
+    assert not batch.successful and 'payload.com_m' in batch.reason, batch
+    time.sleep(0.2)
+    with rig.peer.lock:
+        last = rig.peer.efforts[-1][1]
+    np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
+    print('\nrefusals:\n' + '\n'.join(f'  {k}: {v}' for k, v in reasons.items()))
+    # Arrays arrive over the parameter service as array.array: refused for their values,
+    # not their container.
+    assert 'must be 3 finite numbers' in reasons['payload.com_m=[0.0, 0.1]'], reasons
+    assert 'every value must be >= 0' in reasons['payload.inertia_kgm2=[0.1, -0.1, 0.1]'], reasons
+    ok = call(rig.peer, client.set_parameters([Parameter('payload.mass_kg', value=6.0),
+                                               Parameter('payload.com_m', value=[0.0, 0.05, 0.2])])).results
+    assert all(x.successful for x in ok), ok
+    from rv12l_dynamics.payload import Payload
+
+    torch = Payload(mass_kg=6.0, com_m=(0.0, 0.05, 0.2), inertia_kgm2=(0.06, 0.06, 0.03))
+    rig.wait_output(InverseDynamics(dyn.robot.with_payload(torch)).torque(Q_A, QD_A, np.zeros(6)),
+                    what='the torque with the new torch')
+    assert rig.node.alive()
