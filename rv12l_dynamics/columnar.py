@@ -49,6 +49,10 @@ if TYPE_CHECKING:
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
+SVD_ANCHOR = 16
+"""The singularity screen computes the Jacobian's singular values every SVD_ANCHOR-th sample
+and bounds them in between."""
+
 SING_MARGIN = 1e-6
 """Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
 within which the approximate measures send a sample to the exact detector. The numpy
@@ -382,7 +386,9 @@ class _SingularityScreen:
         self.tool_p = np.array(frame.placement.translation)
         self.nv = model.nv
 
-    def measures(self, q: np.ndarray) -> dict[str, np.ndarray]:
+    def measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
+        """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
+        (an interval holding the inverse condition number)."""
         rows = len(q)
         rot = {0: np.broadcast_to(np.eye(3), (rows, 3, 3))}
         pos = {0: np.zeros((rows, 3))}
@@ -401,19 +407,30 @@ class _SingularityScreen:
             jac[:, :3, j - 1] = np.cross(a, p_tool - pos[j]) / self.arm
             jac[:, 3:, j - 1] = a
         out: dict[str, np.ndarray] = {}
-        # Inverse condition number: a cheap lower bound |det| / |J|_F^6 where it settles the
-        # question, the singular values where it does not.
-        det = np.abs(np.linalg.det(jac)) if self.nv == 6 else np.zeros(rows)
-        fro = np.sqrt((jac * jac).sum(axis=(1, 2)))
-        bound = det / np.maximum(fro, 1e-300) ** 6 if self.nv == 6 else np.zeros(rows)
-        inv = bound.copy()
-        need = np.flatnonzero(bound < 0.05)
-        if len(need):
-            sv = np.linalg.svd(jac[need], compute_uv=False)
-            inv[need] = np.where(sv[:, 0] > 0.0, sv[:, -1] / np.where(sv[:, 0] > 0.0, sv[:, 0], 1.0), 0.0)
-        out['jacobian'] = inv
-        out['jacobian_exact'] = np.zeros(rows, dtype=bool)
-        out['jacobian_exact'][need] = True
+        # Inverse condition number: exact singular values every ANCHOR-th sample, and in
+        # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
+        # singular values are computed where that interval reaches a threshold.
+        enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
+        eps = SING_MARGIN
+        anchors = np.arange(0, rows, SVD_ANCHOR)
+        sv = np.linalg.svd(jac[anchors], compute_uv=False)
+        owner = np.arange(rows) // SVD_ANCHOR
+        smin, smax = sv[owner, -1], sv[owner, 0]
+        diff = jac - jac[anchors][owner]
+        d = np.sqrt((diff * diff).sum(axis=(1, 2)))
+        lo = np.maximum(smin - d, 0.0) / (smax + d)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
+        need = (((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps)))
+        need[anchors] = True
+        idx = np.flatnonzero(need)
+        if len(idx):
+            sv = np.linalg.svd(jac[idx], compute_uv=False)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                v = np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
+            lo[idx] = v
+            hi[idx] = v
+        out['jacobian_lo'], out['jacobian_hi'] = lo, hi
         geo = self.geo
         if geo is not None:
             a4 = axes[geo.v4 + 1]
@@ -691,18 +708,21 @@ class ColumnarRunner:
         self.level_idx = {kind: [(np.flatnonzero(on[:, jn]), np.flatnonzero(off[:, jn])) for jn in range(q.shape[1])]
                           for kind, (on, off) in levels.items()}
         th = det.thresholds
-        meas = self.screen.measures(q)
-        sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave)}
+        meas = self.screen.measures(q, th)
+        sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])}
         if det._geometry is not None:
-            sing.update(wrist=(th.wrist_enter_rad, th.wrist_leave_rad), elbow=(th.elbow_enter_rad, th.elbow_leave_rad),
-                        shoulder=(th.shoulder_enter_m, th.shoulder_leave_m))
+            for name, enter, leave in (('wrist', th.wrist_enter_rad, th.wrist_leave_rad),
+                                       ('elbow', th.elbow_enter_rad, th.elbow_leave_rad),
+                                       ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m)):
+                sing[name] = (enter, leave, meas[name], meas[name])
             q5 = q[:, 4]
             special |= np.abs(q5) < th.wrist_flip_zone_rad
             if N > 1:
                 special[1:] |= (q5[1:] > 0.0) != (q5[:-1] > 0.0)
         eps = SING_MARGIN
-        self.sing_idx = {name: (np.flatnonzero(meas[name] < enter + eps), np.flatnonzero(meas[name] > leave - eps))
-                         for name, (enter, leave) in sing.items()}
+        # (could turn on while inactive, could turn off while active), as sample indices
+        self.sing_idx = {name: (np.flatnonzero(lo < enter + eps), np.flatnonzero(hi > leave - eps))
+                         for name, (enter, leave, lo, hi) in sing.items()}
         self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
                         any_cl=any_cl, use=use, terms=terms)
         static = np.flatnonzero(special)

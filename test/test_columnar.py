@@ -1,0 +1,341 @@
+"""The columnar fast path of bag replay gives what the one-message-at-a-time path gives:
+the same output bag (topics, log times, serialized bytes), summary, events and series."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.columnar import (
+    JointStateLayout, NotColumnar, _SingularityScreen, decode_joint_states, sample_columns)
+from rv12l_dynamics.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
+from rv12l_dynamics.synthbags import EPOCH_NS, Recording, write_recording
+
+REPO = Path(__file__).resolve().parent.parent
+BAGS = REPO / 'bags'
+PARAMS = REPO / 'config' / 'rv12l.yaml'
+SHIPPED = ('paper_seam_jump', 'paper_seam_smooth', 'seam_with_wrench', 'gravity_only')
+NAMES = tuple(f'joint_{i}' for i in range(1, 7))
+Q_MID = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+AMP = np.radians([20.0, 10.0, 10.0, 30.0, 20.0, 40.0])
+W = 2 * np.pi * np.array([0.10, 0.13, 0.17, 0.20, 0.23, 0.29])
+
+
+def _ts():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def sine(t_s: float):
+    return Q_MID + AMP * np.sin(W * t_s), AMP * W * np.cos(W * t_s)
+
+
+@pytest.fixture(scope='module')
+def setup() -> NodeSetup:
+    return NodeSetup.from_values(load_params_file(PARAMS))
+
+
+def _summary_lines(s) -> list[str]:
+    return [line for line in s.format().splitlines()[1:] if not line.lstrip().startswith('duration:')]
+
+
+def both(bag: Path, tmp: Path, setup: NodeSetup, with_inputs: bool = True, expect_fast: bool = True,
+         parameters: dict | None = None, **kw):
+    """Replay `bag` both ways (config/rv12l.yaml, then `parameters`); assert the outputs
+    agree; return the fast summary."""
+    if parameters:
+        setup = NodeSetup.from_values({**load_params_file(PARAMS), **parameters})
+    tmp.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for col in (False, True):
+        o = tmp / ('fast' if col else 'general') / bag.name
+        o.parent.mkdir(exist_ok=True)
+        s = replay_bag(bag, o, ReplayOptions(columnar=col, with_inputs=with_inputs, record=True, **kw), setup=setup)
+        out[col] = (s, o)
+    (g, og), (f, of) = out[False], out[True]
+    mg, mf = read_messages(og), read_messages(of)
+    assert len(mg) == len(mf)
+    for a, b in zip(mg, mf):
+        assert a == b, f'first difference at {a[:2]} / {b[:2]}'
+    assert _summary_lines(g) == _summary_lines(f)
+    assert g.events == f.events
+    for attr in ('cycles', 'commands', 'diagnostics', 'clamped_cycles', 'inputs', 'rejected', 'duration_s',
+                 'peak_torque_nm', 'peak_time_s', 't0_s', 'damaged', 'warnings'):
+        assert getattr(g, attr) == getattr(f, attr), attr
+    sg, sf = g.series, f.series
+    assert sg.source == sf.source and sg.events == sf.events
+    for attr in ('t_s', 'q_rad', 'qd_rad_s', 'qdd_rad_s2', 'tau_nm'):
+        assert getattr(sg, attr).tobytes() == getattr(sf, attr).tobytes(), attr
+    for k in sg.terms_nm:
+        assert sg.terms_nm[k].tobytes() == sf.terms_nm[k].tobytes(), k
+    assert (f.columnar or {}).get('mismatches', 0) == 0
+    if expect_fast:
+        assert f.columnar is not None and f.columnar['fast_cycles'] > 0, f.columnar
+    return f
+
+
+def write_bag(path: Path, messages: list[tuple[str, str, int, bytes]], storage: str = 'sqlite3') -> Path:
+    """A bag of (topic, msgtype, log ns, raw CDR) messages."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = _ts()
+    plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conns = {}
+        for topic, typ, t, raw in sorted(messages, key=lambda m: m[2]):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=ts)
+            w.write(conns[topic], t, raw)
+    return path
+
+
+def bag_messages(bag: Path) -> list[tuple[str, str, int, bytes]]:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag], default_typestore=_ts()) as r:
+        return [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages()]
+
+
+def joint_state_raw(t_ns: int, q, qd, names=NAMES, stamp_ns: int | None = None) -> bytes:
+    ts = _ts()
+    t = ts.types
+    s = t_ns - 250_000 if stamp_ns is None else stamp_ns
+    msg = t['sensor_msgs/msg/JointState'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=s // 10**9, nanosec=s % 10**9),
+                                        frame_id=''),
+        name=list(names), position=np.ascontiguousarray(q, dtype=np.float64),
+        velocity=np.ascontiguousarray(qd, dtype=np.float64),
+        effort=np.empty(0))
+    return bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
+
+
+def trajectory_raw(start_ns: int, q_from, q_to, duration_s: float, names=NAMES) -> bytes:
+    ts = _ts()
+    t = ts.types
+    pts = []
+    for k in range(11):
+        f = k / 10
+        d = round(f * duration_s * 1e9)
+        pts.append(t['trajectory_msgs/msg/JointTrajectoryPoint'](
+            positions=np.asarray(q_from + f * (q_to - q_from), dtype=np.float64),
+            velocities=np.empty(0), accelerations=np.empty(0), effort=np.empty(0),
+            time_from_start=t['builtin_interfaces/msg/Duration'](sec=d // 10**9, nanosec=d % 10**9)))
+    msg = t['trajectory_msgs/msg/JointTrajectory'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=start_ns // 10**9,
+                                                                               nanosec=start_ns % 10**9),
+                                        frame_id=''),
+        joint_names=list(names), points=pts)
+    return bytes(ts.serialize_cdr(msg, 'trajectory_msgs/msg/JointTrajectory'))
+
+
+# -- pieces ---------------------------------------------------------------------------------
+
+def test_joint_state_decoding_matches_rosbags():
+    ts = _ts()
+    rng = np.random.default_rng(1)
+    raws = [joint_state_raw(EPOCH_NS + k * 1_000_000, rng.normal(size=6), rng.normal(size=6)) for k in range(50)]
+    raws.append(joint_state_raw(EPOCH_NS, rng.normal(size=6), rng.normal(size=6), names=NAMES[::-1]))
+    raws.append(joint_state_raw(EPOCH_NS, [math.nan] * 6, np.zeros(6)))
+    raws.append(joint_state_raw(EPOCH_NS, rng.normal(size=7), rng.normal(size=7), names=NAMES + ('rail',)))
+    layout = JointStateLayout.parse(raws[0])
+    cols = decode_joint_states(raws, layout)
+    assert cols.ok.tolist() == [True] * 50 + [False, False, False]
+    for k in range(50):
+        m = ts.deserialize_cdr(raws[k], 'sensor_msgs/msg/JointState')
+        assert cols.position[k].tobytes() == m.position.tobytes()
+        assert cols.velocity[k].tobytes() == m.velocity.tobytes()
+        assert (cols.sec[k], cols.nanosec[k]) == (m.header.stamp.sec, m.header.stamp.nanosec)
+    with pytest.raises(NotColumnar):
+        JointStateLayout.parse(b'\x01\x00\x00\x00' + raws[0][4:])  # big-endian
+
+
+def test_sample_columns_is_sample_bit_for_bit():
+    from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+
+    rng = np.random.default_rng(2)
+    s = TrajectorySampler(NAMES)
+    tfs = np.cumsum(rng.uniform(0.01, 0.2, 40))
+    q = np.cumsum(rng.normal(scale=0.05, size=(40, 6)), axis=0)
+    for v, a in ((None, None), (rng.normal(size=(40, 6)), None), (rng.normal(size=(40, 6)), rng.normal(size=(40, 6)))):
+        s.set(JointTrajectoryData(NAMES, 100.5, tfs, q, v, a), 100.0, (np.zeros(6), None, None))
+        times = np.concatenate([np.linspace(99.0, 100.5 + tfs[-1] + 1.0, 5001), 100.5 + tfs])
+        phase, cq, cqd, cqdd = sample_columns(s, times)
+        for k, t in enumerate(times.tolist()):
+            ref = s.sample(t)
+            assert int(ref.phase) == phase[k]
+            assert ref.q_rad.tobytes() == cq[k].tobytes()
+            assert ref.qd_rad_s.tobytes() == cqd[k].tobytes()
+            assert ref.qdd_rad_s2.tobytes() == cqdd[k].tobytes()
+
+
+def test_batched_dynamics_are_the_per_sample_terms(setup):
+    from rv12l_dynamics.columnar import _Dynamics
+
+    p = setup.pipeline()
+    rng = np.random.default_rng(3)
+    q, qd, qdd = (rng.uniform(-3, 3, size=(500, 6)) for _ in range(3))
+    got = _Dynamics(p.dynamics).terms(q, qd, qdd)
+    for k in range(500):
+        ref = p.dynamics.terms(q[k], qd[k], qdd[k])
+        for name in ('tau', 'inertial', 'coriolis_centrifugal', 'gravity', 'external'):
+            assert getattr(ref, name).tobytes() == got[name][k].tobytes(), (name, k)
+
+
+def test_singularity_screen_is_close_to_the_detector(setup):
+    p = setup.pipeline()
+    det = p.detector
+    screen = _SingularityScreen(det)
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-3, 3, size=(300, 6))
+    q[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
+    m = screen.measures(q, det.thresholds)
+    for k in range(300):
+        det._check_singularity(float(k), k, q[k], [])
+        for name in ('wrist', 'elbow', 'shoulder'):
+            assert abs(det.measures[f'{name}_{"m" if name == "shoulder" else "rad"}'] - m[name][k]) < 1e-9
+        lo, hi = m['jacobian_lo'][k], m['jacobian_hi'][k]
+        assert lo - 1e-12 <= det.measures['jacobian_inv_cond'] <= hi + 1e-12
+
+
+# -- whole bags -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize('name', SHIPPED)
+def test_shipped_bags(name, setup, tmp_path):
+    f = both(BAGS / name, tmp_path, setup, expect_fast=name != 'seam_with_wrench')
+    if name == 'paper_seam_jump':
+        assert f.events  # the jump is found on the fast path too
+
+
+def test_regular_sine_bag_is_almost_all_fast(setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=sine, states_duration_s=3.0, state_rate_hz=1000.0,
+                                    state_offset_s=0.0), tmp_path / 'sine', 'sqlite3')
+    f = both(bag, tmp_path, setup, parameters={'control_rate_hz': 1000.0})
+    assert f.columnar['general_cycles'] <= 10
+    assert f.columnar['fast_cycles'] >= 2900
+
+
+def test_mcap_and_without_inputs(setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=sine, states_duration_s=1.5, state_rate_hz=500.0),
+                          tmp_path / 'sine_mcap', 'mcap')
+    both(bag, tmp_path, setup, with_inputs=False)
+
+
+def _messy_states(t_s: float):
+    """A motion with everything the detector looks at: jumps, velocity and acceleration
+    spikes, a joint near and past its limit, the wrist through q5 = 0 (flip and
+    singularity), a stretched elbow."""
+    q, qd = sine(t_s)
+    q = q.copy()
+    qd = qd.copy()
+    if 0.5 <= t_s < 0.52:
+        q[1] += 0.4  # a position jump there and back
+    if 0.8 <= t_s < 1.0:
+        qd[0] = 3.0  # velocity spike
+    if 1.2 <= t_s < 1.6:
+        q[0] = np.radians(176.0) + (t_s - 1.2) * 0.5  # limit proximity, then past it
+    if 1.7 <= t_s < 2.3:
+        q[4] = 0.6 - 2.0 * (t_s - 1.7)  # wrist through zero, slowly
+    if 2.0 <= t_s < 2.02:
+        q[3] += 3.0
+        q[5] -= 3.0  # a wrist flip-like swing
+    if 2.4 <= t_s < 2.6:
+        q[2] = np.radians(-90.0)  # elbow stretched
+    if 2.8 <= t_s < 2.803:
+        q[3] += 2 * np.pi  # wrap
+    return q, qd
+
+
+def test_bag_with_jumps_and_singularities(setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=_messy_states, states_duration_s=3.2, state_rate_hz=500.0),
+                          tmp_path / 'messy', 'sqlite3')
+    f = both(bag, tmp_path, setup)
+    kinds = f.jumps_by_kind
+    for kind in ('position_jump', 'velocity', 'limit_proximity', 'joint_limit', 'singularity', 'wrist_flip',
+                 'torque_step', 'torque_rate', 'wrap'):
+        assert kinds[kind], (kind, kinds)
+
+
+def test_clamped_torques_and_other_parameters(setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=_messy_states, states_duration_s=3.2, state_rate_hz=500.0),
+                          tmp_path / 'messy', 'sqlite3')
+    f = both(bag, tmp_path, setup, parameters={'effort_limit_scale': 0.5})
+    assert 0 < f.clamped_cycles < f.cycles / 2
+    both(bag, tmp_path / 'x', setup, parameters={'effort_limit_scale': 0.3, 'clamp_efforts': False,
+                                                 'stale_behavior': 'stop', 'joint_state_timeout_s': 0.0})
+
+
+def test_nan_names_and_stamps_mid_bag(setup, tmp_path):
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=2.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    out = []
+    for k, (topic, typ, t, raw) in enumerate(msgs):
+        q, qd = sine((t - EPOCH_NS) * 1e-9)
+        if k in (100, 101, 102):
+            raw = joint_state_raw(t, [math.nan] + list(q[1:]), qd)  # NaN position
+        elif k == 300:
+            raw = joint_state_raw(t, q, [math.inf] * 6)
+        elif 400 <= k < 450:
+            raw = joint_state_raw(t, q[::-1], qd[::-1], names=NAMES[::-1])  # another joint order
+        elif k == 500:
+            raw = joint_state_raw(t, q, qd, stamp_ns=t - 50_000_000)  # older than the last one
+        elif k == 600:
+            raw = joint_state_raw(t, q, qd, stamp_ns=t + 5_000_000_000)  # from the future
+        elif k == 700:
+            raw = raw[:20]  # undecodable
+        out.append((topic, typ, t, raw))
+    bag = write_bag(tmp_path / 'nan', out)
+    f = both(bag, tmp_path, setup)
+    assert f.rejected['joint_states'] >= 5
+
+
+def test_trajectories_mid_bag(setup, tmp_path):
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=3.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    q0 = sine(0.5)[0]
+    t1 = EPOCH_NS + 500_000_000
+    t2 = EPOCH_NS + 1_400_000_000
+    msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', t1,
+                 trajectory_raw(t1 + 100_000_000, q0, q0 + 0.3, 1.0)))
+    # A second one replacing the first mid-way, starting later; then an invalid one.
+    msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', t2,
+                 trajectory_raw(t2 + 50_000_000, q0 + 0.2, q0 - 0.2, 0.8)))
+    msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', t2 + 600_000_000,
+                 trajectory_raw(t2, q0, q0, 0.5, names=NAMES[:5])))
+    bag = write_bag(tmp_path / 'traj', msgs)
+    f = both(bag, tmp_path, setup)
+    assert 'trajectory' in f.series.source
+    for source in ('trajectory', 'measured'):
+        both(bag, tmp_path / source, setup, parameters={'command_source': source, 'trajectory_timeout_s': 0.3})
+
+
+def test_wrench_mid_bag(setup, tmp_path):
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=2.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    ts = _ts()
+    t = ts.types
+    for k in range(20):
+        tn = EPOCH_NS + 1_000_000_000 + k * 10_000_000 + 300_000
+        v = t['geometry_msgs/msg/Vector3']
+        m = t['geometry_msgs/msg/WrenchStamped'](
+            header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=tn // 10**9,
+                                                                                   nanosec=tn % 10**9),
+                                            frame_id='tool0'),
+            wrench=t['geometry_msgs/msg/Wrench'](force=v(x=1.0, y=2.0, z=-30.0), torque=v(x=0.1, y=0.0, z=0.0)))
+        msgs.append(('/tool_wrench', 'geometry_msgs/msg/WrenchStamped', tn,
+                     bytes(ts.serialize_cdr(m, 'geometry_msgs/msg/WrenchStamped'))))
+    bag = write_bag(tmp_path / 'wrench', msgs)
+    both(bag, tmp_path, setup)
+
+
+def test_joint_states_trigger_takes_the_general_path(setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=sine, states_duration_s=0.5, state_rate_hz=500.0),
+                          tmp_path / 'trig', 'sqlite3')
+    f = both(bag, tmp_path, setup, expect_fast=False, parameters={'cycle_trigger': 'joint_states'})
+    assert f.columnar is None
