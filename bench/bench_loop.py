@@ -440,8 +440,10 @@ def analyse(subject: str, mode: str, rate: float, window: tuple[int, int], rec, 
                 cand = idx_all[r::PATTERN]
                 cand = cand[stamps[cand] <= c]
                 js[i] = stamps[cand[-1]] if len(cand) else -1
-            good = js >= 0
+            # A latency beyond half the pattern's period is a match to the wrong repeat: dropped, counted.
+            good = (js >= 0) & (np.abs(eff[ok] - js) < PATTERN / rate / 2 * 1e9)
             out['matched'] = int(good.sum())
+            out['mismatched'] = int((~good).sum())
             out['in_out_us'] = (eff[ok][good] - js[good]) / 1e3
             out['in_cycle_us'] = (cyc[ok][good] - js[good]) / 1e3
     cyc = np.sort(cyc)
