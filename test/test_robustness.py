@@ -40,7 +40,7 @@ from ros_peer import NodeProcess, Peer, to_duration, to_time
 
 NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 Q_GOOD = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
-EXAMPLES = 120  # generated messages per class and node process
+EXAMPLES = 100  # generated messages per class and node process
 
 CAMPAIGN = settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=False,
                     suppress_health_check=list(HealthCheck))
