@@ -129,7 +129,8 @@ def test_trajectory_torques_equal_the_core(cell, robot, dyn):
     with cell.peer.lock:
         ff = [m for m in cell.peer.feedforward
               if start + 0.01 < m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < start + t[-1] - 0.01]
-    assert len(ff) > 0.8 * (t[-1] - 0.02) * 500, f'only {len(ff)} feedforward messages during the trajectory'
+    # Enough samples to compare (the rate itself is measured by bench/bench_loop.py, not here).
+    assert len(ff) > 50, f'only {len(ff)} feedforward messages during the trajectory'
     worst = 0.0
     for m in ff:
         ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
