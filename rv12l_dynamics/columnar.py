@@ -31,6 +31,7 @@ from bisect import bisect_left
 from dataclasses import dataclass
 import math
 import struct
+from time import perf_counter
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -175,6 +176,108 @@ def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLa
     return JointStateColumns(layout, ok, sec, nsec, pos, vel)
 
 
+def decode_trajectory(raw: bytes | memoryview):
+    """A little-endian CDR trajectory_msgs/JointTrajectory as messages.trajectory_data()
+    makes it, when every point has the same array lengths (positions given; velocities,
+    accelerations each on all points or none; one per joint name); else None."""
+    from rv12l_dynamics.trajectory import JointTrajectoryData
+
+    raw = bytes(raw)
+    if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
+        return None
+    body = 4
+    try:
+        def u32(pos: int) -> tuple[int, int]:
+            pos = body + _align(pos - body, 4)
+            if pos + 4 > len(raw):
+                raise ValueError('truncated')
+            return struct.unpack_from('<I', raw, pos)[0], pos + 4
+
+        def string(pos: int) -> tuple[str, int]:
+            n, pos = u32(pos)
+            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
+                raise ValueError('bad string')
+            return raw[pos:pos + n - 1].decode('utf-8'), pos + n
+
+        sec, nsec = struct.unpack_from('<iI', raw, body)
+        _frame, pos = string(body + 8)
+        count, pos = u32(pos)
+        names = []
+        for _ in range(count):
+            name, pos = string(pos)
+            names.append(name)
+        n_points, pos = u32(pos)
+        if n_points == 0:
+            return None
+        k = len(names)
+        # A point's layout depends only on where it starts modulo 8 (the float64 alignment):
+        # (count offsets, float offsets, time offset, size) for both phases, from the first
+        # point's counts; every point must then carry those counts.
+        first_counts = []
+        p = pos
+        for _ in range(4):  # positions, velocities, accelerations, effort
+            n, p = u32(p)
+            first_counts.append(n)
+            if n:
+                p = body + _align(p - body, 8)
+            p += 8 * n
+        counts = first_counts
+        if counts[0] != k or counts[1] not in (0, k) or counts[2] not in (0, k):
+            return None
+
+        def layout(phase: int):
+            p = phase
+            cnt, flt = [], []
+            for n in counts:
+                p = _align(p, 4)
+                cnt.append(p - phase)
+                p += 4
+                if n:
+                    p = _align(p, 8)
+                flt.append(p - phase)
+                p += 8 * n
+            p = _align(p, 4)
+            return cnt, flt, p - phase, p + 8 - phase
+
+        layouts = {ph: layout(ph) for ph in (0, 4)}
+        starts = np.empty(n_points, dtype=np.int64)
+        phases = np.empty(n_points, dtype=np.int64)
+        p = pos - body
+        if p % 4:
+            return None
+        for i in range(n_points):
+            ph = p % 8
+            starts[i] = p
+            phases[i] = ph
+            p += layouts[ph][3]
+        if p + body != len(raw):
+            return None
+        buf = np.frombuffer(raw, dtype=np.uint8)[body:]
+
+        def gather(field: int, width: int, which: int) -> np.ndarray:
+            rel = np.array([layouts[0][which][field] if which < 2 else layouts[0][2],
+                            layouts[4][which][field] if which < 2 else layouts[4][2]])
+            at = starts + rel[phases // 4]
+            return buf[at[:, None] + np.arange(width)]
+
+        for f, n in enumerate(counts):
+            got = gather(f, 4, 0).copy().view('<u4')[:, 0]
+            if not (got == n).all():
+                return None
+        pos_arr, vel, acc = (gather(f, 8 * counts[f], 1).copy().view('<f8') if counts[f] else None
+                             for f in range(3))
+        t = gather(0, 8, 2).copy()
+        t_sec = t[:, :4].copy().view('<i4')[:, 0].astype(np.float64)
+        t_nsec = t[:, 4:].copy().view('<u4')[:, 0].astype(np.float64)
+    except (ValueError, UnicodeDecodeError, struct.error):
+        return None
+    # messages.trajectory_data: stamp_s() per point (sec + nanosec * 1e-9), the arrays per point
+    return JointTrajectoryData(
+        joint_names=tuple(names), start_time_s=sec + nsec * 1e-9,
+        time_from_start_s=t_sec + t_nsec * 1e-9, positions=pos_arr,
+        velocities=vel, accelerations=acc)
+
+
 def _template_bytes(layout: JointStateLayout) -> bytes:
     """A message of `layout` with zero stamp and floats (rosbags' zero padding)."""
     out = bytearray(layout.size)
@@ -238,7 +341,7 @@ class _Encoder:
         self.n = n
 
     def encode(self, t_ns: np.ndarray, tau: np.ndarray, q: np.ndarray, qd: np.ndarray,
-               terms: np.ndarray) -> tuple[memoryview, memoryview, memoryview]:
+               terms: np.ndarray) -> tuple[bytes, bytes, bytes]:
         """(effort, feedforward, torque_terms) buffers, message i at [i * len, (i + 1) * len)."""
         rows, n = len(t_ns), self.n
         eff = np.empty((rows, self.eff_len), dtype=np.uint8)
@@ -254,7 +357,7 @@ class _Encoder:
         ff[:, 8:12].view('<u4')[:, 0] = nsec
         for arr, off in zip((q, qd, tau), self.ff_offsets):
             ff[:, off:off + 8 * n].view('<f8')[:] = arr
-        return memoryview(eff.reshape(-1)), memoryview(ff.reshape(-1)), memoryview(trm.reshape(-1))
+        return eff.tobytes(), ff.tobytes(), trm.tobytes()
 
 
 # -- vectorised pieces of the pipeline -------------------------------------------------------
@@ -350,12 +453,18 @@ class _Dynamics:
                 'external': np.zeros((rows, n))}
 
 
-def _rot(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotations about a unit axis (Rodrigues)."""
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+def _rmul(r: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """r[k] @ m for a stack r (N, 3, 3) and one matrix (3, 3) or vector (3,): one gemm."""
+    out = r.reshape(-1, 3) @ m
+    return out.reshape(r.shape[0], 3, 3) if m.ndim == 2 else out.reshape(r.shape[0], 3)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 class _SingularityScreen:
@@ -368,7 +477,7 @@ class _SingularityScreen:
         self.geo = detector._geometry
         self.tool = detector._tool
         self.arm = detector._arm_length_m
-        self.joints = []  # (parent, R placement, p placement, axis, q index)
+        self.joints = []  # (parent, R placement, p placement, axis, K, K^2, q index)
         for j in range(1, model.njoints):
             jm = model.joints[j]
             name = jm.shortname()
@@ -378,13 +487,19 @@ class _SingularityScreen:
                 axis = np.array(jm.extract().axis, dtype=float)
             else:
                 raise NotColumnar(f'joint type {name} not supported by the singularity screen')
+            if model.nqs[j] != 1 or model.nvs[j] != 1:
+                raise NotColumnar('joint with more than one degree of freedom')
+            x, y, z = axis
+            k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
             pl = model.jointPlacements[j]
-            self.joints.append((model.parents[j], np.array(pl.rotation), np.array(pl.translation), axis,
+            self.joints.append((model.parents[j], np.array(pl.rotation), np.array(pl.translation), axis, k, k @ k,
                                 model.idx_qs[j]))
         frame = model.frames[self.tool]
         self.tool_joint = frame.parentJoint
         self.tool_p = np.array(frame.placement.translation)
         self.nv = model.nv
+        if self.nv != len(self.joints):
+            raise NotColumnar('the singularity screen needs one velocity per joint')
 
     def measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
         """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
@@ -393,18 +508,25 @@ class _SingularityScreen:
         rot = {0: np.broadcast_to(np.eye(3), (rows, 3, 3))}
         pos = {0: np.zeros((rows, 3))}
         axes = {}
-        for j, (parent, rp, pp, axis, iq) in enumerate(self.joints, start=1):
+        for j, (parent, rp, pp, axis, k, kk, iq) in enumerate(self.joints, start=1):
             r_par, p_par = rot[parent], pos[parent]
-            base = r_par @ rp
-            pos[j] = p_par + r_par @ pp
-            rot[j] = base @ _rot(axis, q[:, iq])
-            axes[j] = rot[j] @ axis
+            if parent == 0:
+                base = np.broadcast_to(rp, (rows, 3, 3))
+                pos[j] = np.broadcast_to(pp, (rows, 3))
+            else:
+                base = _rmul(r_par, rp)
+                pos[j] = p_par + _rmul(r_par, pp)
+            # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
+            s_, c_ = np.sin(q[:, iq])[:, None, None], np.cos(q[:, iq])[:, None, None]
+            rot[j] = base + s_ * _rmul(np.ascontiguousarray(base), k) + (1.0 - c_) * _rmul(
+                np.ascontiguousarray(base), kk)
+            axes[j] = _rmul(rot[j], axis)
         tj = self.tool_joint
-        p_tool = pos[tj] + rot[tj] @ self.tool_p
-        jac = np.zeros((rows, 6, self.nv))
+        p_tool = pos[tj] + _rmul(rot[tj], self.tool_p)
+        jac = np.empty((rows, 6, self.nv))
         for j in range(1, len(self.joints) + 1):
             a = axes[j]
-            jac[:, :3, j - 1] = np.cross(a, p_tool - pos[j]) / self.arm
+            jac[:, :3, j - 1] = _cross(a, p_tool - pos[j]) * (1.0 / self.arm)
             jac[:, 3:, j - 1] = a
         out: dict[str, np.ndarray] = {}
         # Inverse condition number: exact singular values every ANCHOR-th sample, and in
@@ -435,9 +557,9 @@ class _SingularityScreen:
         if geo is not None:
             a4 = axes[geo.v4 + 1]
             a6 = axes[geo.v6 + 1]
-            c = np.cross(a4, a6)
+            c = _cross(a4, a6)
             out['wrist'] = np.arctan2(np.sqrt((c * c).sum(1)), np.abs((a4 * a6).sum(1)))
-            w = pos[geo.j5] + (rot[geo.j5] @ geo.centre_in_j5)
+            w = pos[geo.j5] + _rmul(rot[geo.j5], geo.centre_in_j5)
             p2, p3 = pos[geo.j2], pos[geo.j3]
             u = p3 - p2
             un = np.sqrt((u * u).sum(1))
@@ -484,6 +606,8 @@ class ColumnarRunner:
         self.dyn = _Dynamics(p.dynamics)
         self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
+        self.seconds = dict.fromkeys(('decode', 'sample', 'dynamics', 'screen', 'encode', 'write', 'general'), 0.0)
+        """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
 
     # -- writing --
@@ -494,24 +618,42 @@ class ColumnarRunner:
                 o.connection(topics['~/feedforward'], JOINT_STATE),
                 o.connection(topics['~/torque_terms'], FLOAT_ARRAY))
 
+    def _plain_sqlite(self) -> bool:
+        writer = self.out.writer
+        storage = getattr(writer, 'storage', None)
+        return (getattr(storage, 'cursor', None) is not None and isinstance(getattr(writer, 'counts', None), dict)
+                and hasattr(writer, 'min_timestamp') and hasattr(writer, 'max_timestamp')
+                and getattr(getattr(writer, 'compression_mode', None), 'name', '') == 'NONE'
+                and type(storage).__name__ == 'Sqlite3Writer')
+
+    def write_cycles(self, conns: Sequence[Any], t_list: list[int], parts: list[list[bytes]]) -> None:
+        """Per cycle, one message on each of `conns` (in that order) at its time."""
+        if not t_list:
+            return
+        if not self._plain_sqlite():
+            self.write_rows([(c, t, d) for k, t in enumerate(t_list) for c, d in zip(conns, (p[k] for p in parts))])
+            return
+        writer = self.out.writer
+        ids = [c.id for c in conns]
+        params = [row for k, t in enumerate(t_list) for row in ((ids[0], t, parts[0][k]), (ids[1], t, parts[1][k]),
+                                                                (ids[2], t, parts[2][k]))]
+        writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', params)
+        for i in ids:
+            writer.counts[i] += len(t_list)
+        writer.min_timestamp = min(t_list[0], writer.min_timestamp)
+        writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
+
     def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
         """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
         writer = self.out.writer
-        storage = getattr(writer, 'storage', None)
-        cursor = getattr(storage, 'cursor', None)
-        counts = getattr(writer, 'counts', None)
-        plain = (cursor is not None and counts is not None and hasattr(writer, 'min_timestamp')
-                 and getattr(writer, 'compression_mode', None) is not None
-                 and getattr(writer.compression_mode, 'name', '') == 'NONE'
-                 and type(storage).__name__ == 'Sqlite3Writer')
-        if not plain:
+        if not self._plain_sqlite():
             for conn, t, data in rows:
                 writer.write(conn, t, data)
             return
-        cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                           [(c.id, t, d) for c, t, d in rows])
+        writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                                          [(c.id, t, d) for c, t, d in rows])
         for c, _t, _d in rows:
-            counts[c.id] += 1
+            writer.counts[c.id] += 1
         ts = [t for _, t, _ in rows]
         if ts:
             writer.min_timestamp = min(min(ts), writer.min_timestamp)
@@ -537,10 +679,12 @@ class ColumnarRunner:
         js = [i for i, m in enumerate(msgs) if topics[m[0]] == 'joint_states']
         self.q = self.qd = self.stamp = None
         if js:
+            t = perf_counter()
             try:
                 self._decode(js, ok, loop)
             except NotColumnar:
                 ok[:] = False
+            self.seconds['decode'] += perf_counter() - t
         bad = np.flatnonzero(~ok)
         i = 0
         p = self.p
@@ -551,7 +695,11 @@ class ColumnarRunner:
                 j = min(j, i + BLOCK_MESSAGES)
                 i = self._block(i, j)
             else:
-                loop.message(*msgs[i])
+                t = perf_counter()
+                topic, t_ns, raw = msgs[i]
+                data = decode_trajectory(raw) if topics[topic] == 'joint_trajectory' else None
+                loop.message(topic, t_ns, raw, data)
+                self.seconds['general'] += perf_counter() - t
                 self.stats['general_messages'] += 1
                 i += 1
 
@@ -648,8 +796,10 @@ class ColumnarRunner:
         special = (age > timeout) if timeout > 0 else np.zeros(N, dtype=bool)
         sampler = p.sampler
         has_traj = sampler.has_trajectory
+        t = perf_counter()
         if has_traj:
             phase, qt, qdt, qddt = sample_columns(sampler, nowc)
+        self.seconds['sample'] += perf_counter() - t
         if cfg.command_source == 'trajectory':
             use = np.ones(N, dtype=bool)
             if not has_traj:
@@ -670,7 +820,10 @@ class ColumnarRunner:
         if not finite.all():
             special |= ~finite
             q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
+        t = perf_counter()
         terms = self.dyn.terms(q, qd, qdd)
+        self.seconds['dynamics'] += perf_counter() - t
+        t_screen = perf_counter()
         tau = terms['tau']
         special |= ~np.isfinite(tau).all(1)
         lim = cfg.effort_limits_nm
@@ -726,6 +879,7 @@ class ColumnarRunner:
         self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
                         any_cl=any_cl, use=use, terms=terms)
         static = np.flatnonzero(special)
+        self.seconds['screen'] += perf_counter() - t_screen
         sched = rep.schedule
         force = False
         pos = 0
@@ -735,9 +889,11 @@ class ColumnarRunner:
                 self._commit(pos, s)
             if s >= N:
                 break
+            t = perf_counter()
             self._sync_inputs(i + int(mi[s]))
             rep.cycle(int(c[s]))
             rep.k += 1
+            self.seconds['general'] += perf_counter() - t
             self.stats['general_cycles'] += 1
             last = p.last
             force = not (last.publish and last.source == ('trajectory' if use[s] else 'measured')
@@ -819,16 +975,16 @@ class ColumnarRunner:
         tau_cmd = tau_out[sl][:, idx]
         terms_cmd = np.stack([terms[name][sl][:, idx] for name in TORQUE_TERMS], axis=1)
         if self.out is not None:
+            t_enc = perf_counter()
             t_list = c[sl].tolist()
             eff, ff, trm = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
-            ce, cf, ct = self._conn_ids()
-            le, lf, lt = self.encoder.eff_len, self.encoder.ff_len, self.encoder.terms_len
-            rows = []
-            for k, t in enumerate(t_list):
-                rows.append((ce, t, eff[k * le:(k + 1) * le]))
-                rows.append((cf, t, ff[k * lf:(k + 1) * lf]))
-                rows.append((ct, t, trm[k * lt:(k + 1) * lt]))
-            self.write_rows(rows)
+            conns = self._conn_ids()
+            lens = (self.encoder.eff_len, self.encoder.ff_len, self.encoder.terms_len)
+            parts = [[buf[k * ln:(k + 1) * ln] for k in range(n)] for buf, ln in zip((eff, ff, trm), lens)]
+            t = perf_counter()
+            self.seconds['encode'] += t - t_enc
+            self.write_cycles(conns, t_list, parts)
+            self.seconds['write'] += perf_counter() - t
         # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
         p.faults.pop('freshness', None)
         for name in ('output', 'clock'):  # TorquePipeline._clear(name, now) in every such cycle

@@ -26,6 +26,7 @@ import numpy as np
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
+from rv12l_dynamics.trajectory import JointTrajectoryData
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -296,6 +297,8 @@ class ReplaySummary:
         damaged: Why reading stopped early (the output holds what was read), else None.
         warnings: Anything else the user should know.
         series: The per-cycle series when ReplayOptions.record.
+        columnar: What the columnar fast path did (cycles and messages it and the general
+            code took, blocks, 'seconds' per part), or None when it was not used.
     """
 
     bag: Path
@@ -316,7 +319,7 @@ class ReplaySummary:
     damaged: str | None = None
     warnings: list[str] = field(default_factory=list)
     series: ReplaySeries | None = None
-    columnar: dict[str, int] | None = None
+    columnar: dict[str, Any] | None = None
 
     @property
     def jumps_by_kind(self) -> Counter:
@@ -668,7 +671,9 @@ class Replayer:
             if self.triggered:
                 self.cycle(t_ns)
         elif name == 'joint_trajectory':
-            reason = self.pipeline.trajectory(trajectory_data(msg), now)
+            # (the columnar path hands over the trajectory already decoded)
+            data = msg if isinstance(msg, JointTrajectoryData) else trajectory_data(msg)
+            reason = self.pipeline.trajectory(data, now)
             if reason:
                 # torque_node publishes a rejected trajectory's statuses at once.
                 statuses = self.pipeline.statuses(NODE_NAME, now, self.hardware_id)
@@ -771,17 +776,19 @@ class _Loop:
         self.skipped = 0
         self.last_ns: int | None = None
 
-    def message(self, topic: str, t_ns: int, raw: bytes) -> None:
+    def message(self, topic: str, t_ns: int, raw: bytes, msg: Any = None) -> None:
+        """One input message; `msg` is its decoded form if the caller has it already."""
         stream, summary = self.stream, self.summary
         name = stream.topics[topic]
-        try:
-            msg = stream.deserialize(raw, INPUTS[name])
-        except Exception as err:  # noqa: BLE001 - one bad message; the rest may be fine
-            self.skipped += 1
-            if self.skipped == 1:
-                summary.warnings.append(f'message on {topic} at log time {t_ns * 1e-9:.6f} s cannot '
-                                        f'be decoded ({err}): skipped')
-            return
+        if msg is None:
+            try:
+                msg = stream.deserialize(raw, INPUTS[name])
+            except Exception as err:  # noqa: BLE001 - one bad message; the rest may be fine
+                self.skipped += 1
+                if self.skipped == 1:
+                    summary.warnings.append(f'message on {topic} at log time {t_ns * 1e-9:.6f} s cannot '
+                                            f'be decoded ({err}): skipped')
+                return
         self.read += 1
         self.rep.run_until(t_ns)
         if self.out is not None and self.with_inputs:
@@ -875,15 +882,17 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
             # The fast path wants the messages at hand: read them all, then replay.
             msgs: list[tuple[str, int, bytes]] = []
             err = None
+            t_read = time.perf_counter()
             try:
                 for m in stream.messages:
                     msgs.append(m)
             except Exception as e:  # noqa: BLE001 - whatever the storage layer raises
                 err = e
+            runner.seconds['read'] = time.perf_counter() - t_read
             runner.run(msgs, stream.topics, loop)
             if err is not None:
                 loop.broke(err)
-            summary.columnar = dict(runner.stats)
+            summary.columnar = {**runner.stats, 'seconds': dict(runner.seconds)}
         else:
             messages = iter(stream.messages)
             while True:

@@ -339,3 +339,52 @@ def test_joint_states_trigger_takes_the_general_path(setup, tmp_path):
                           tmp_path / 'trig', 'sqlite3')
     f = both(bag, tmp_path, setup, expect_fast=False, parameters={'cycle_trigger': 'joint_states'})
     assert f.columnar is None
+
+
+def test_trajectory_decoding_matches_rosbags():
+    from rv12l_dynamics.columnar import decode_trajectory
+    from rv12l_dynamics.messages import trajectory_data
+    from rv12l_dynamics.trajectory import validate
+
+    ts = _ts()
+    t = ts.types
+    rng = np.random.default_rng(5)
+    for fields in ((1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1)):
+        for n_points in (1, 2, 7):
+            pts = [t['trajectory_msgs/msg/JointTrajectoryPoint'](
+                positions=rng.normal(size=6), velocities=rng.normal(size=6 * fields[1]),
+                accelerations=rng.normal(size=6 * fields[2]), effort=np.empty(0),
+                time_from_start=t['builtin_interfaces/msg/Duration'](sec=k, nanosec=int(rng.integers(0, 10**9))))
+                for k in range(n_points)]
+            msg = t['trajectory_msgs/msg/JointTrajectory'](
+                header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=1_700_000_000,
+                                                                                       nanosec=123_456_789),
+                                                frame_id='x' * int(rng.integers(0, 5))),
+                joint_names=list(NAMES[::-1]), points=pts)
+            raw = bytes(ts.serialize_cdr(msg, 'trajectory_msgs/msg/JointTrajectory'))
+            got = decode_trajectory(raw)
+            ref = trajectory_data(ts.deserialize_cdr(raw, 'trajectory_msgs/msg/JointTrajectory'))
+            assert got is not None
+            assert got.joint_names == ref.joint_names and got.start_time_s == ref.start_time_s
+            assert got.time_from_start_s.tobytes() == ref.time_from_start_s.tobytes()
+            def checked(traj):
+                try:
+                    return validate(traj, NAMES, 1_699_999_999.0)
+                except Exception as err:  # noqa: BLE001 - the same refusal either way
+                    return str(err)
+
+            va, vb = checked(got), checked(ref)
+            if isinstance(vb, str):
+                assert va == vb
+                continue
+            for f in ('positions', 'velocities', 'accelerations'):
+                x, y = getattr(va, f), getattr(vb, f)
+                assert (x is None and y is None) or x.tobytes() == y.tobytes(), f
+    # mixed fields: not columnar (the general path reports the error)
+    pts = [t['trajectory_msgs/msg/JointTrajectoryPoint'](
+        positions=np.zeros(6), velocities=np.zeros(6 if k else 0), accelerations=np.empty(0), effort=np.empty(0),
+        time_from_start=t['builtin_interfaces/msg/Duration'](sec=k, nanosec=0)) for k in range(3)]
+    msg = t['trajectory_msgs/msg/JointTrajectory'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
+        joint_names=list(NAMES), points=pts)
+    assert decode_trajectory(bytes(ts.serialize_cdr(msg, 'trajectory_msgs/msg/JointTrajectory'))) is None
