@@ -89,7 +89,7 @@ class Driver:
         msg.name = list(NAMES)
         while not self._stop.is_set():
             if not self.paused.is_set():
-                msg.header.stamp = to_time(self.stamp_fn())
+                msg.header.stamp = clock_time(self.stamp_fn())
                 msg.position = self.q.tolist()
                 msg.velocity = self.qd.tolist()
                 self.pub.publish(msg)
@@ -267,6 +267,13 @@ def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
 
 # -- the clock -------------------------------------------------------------------------------
 
+def clock_time(t_s: float):
+    """builtin_interfaces/Time from integer nanoseconds (ros_peer.to_time wraps x.9999999995 s
+    to x.0 s without carrying the second: a spurious 1 s jump back on /clock)."""
+    ns = round(t_s * 1e9)
+    return to_time(0.0).__class__(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
 class SimClock:
     """/clock from this process at real rate from t0 (s), as `ros2 bag play --clock`; jump_back
     moves it back, as a bag loop does."""
@@ -289,7 +296,7 @@ class SimClock:
 
     def _run(self):
         while not self._stop.is_set():
-            self.pub.publish(Clock(clock=to_time(self.now())))
+            self.pub.publish(Clock(clock=clock_time(self.now())))
             time.sleep(0.002)
 
     def jump_back(self, by_s):
