@@ -32,14 +32,19 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 REPO = Path(__file__).resolve().parent.parent
 
 
+def _sec_nanosec(t_s: float) -> tuple[int, int]:
+    # Through integer nanoseconds, so that x.9999999995 s carries into the next second.
+    return divmod(int(round(t_s * 1e9)), 1_000_000_000)
+
+
 def to_time(t_s: float) -> Time:
-    sec = int(t_s // 1)
-    return Time(sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+    sec, nanosec = _sec_nanosec(t_s)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def to_duration(t_s: float) -> Duration:
-    sec = int(t_s // 1)
-    return Duration(sec=sec, nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+    sec, nanosec = _sec_nanosec(t_s)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def node_command() -> list[str]:

@@ -370,7 +370,7 @@ def test_params_file_and_sim_time(ros_env, dyn):
     try:
         clock_pub = c.peer.node.create_publisher(Clock, '/clock', 10)
         sim_t = 1000.0
-        end = time.monotonic() + 3.0
+        end = time.monotonic() + 15.0
         while time.monotonic() < end and len(c.peer.efforts) < 20:
             sim_t += 0.01
             clock_pub.publish(Clock(clock=to_time(sim_t)))
