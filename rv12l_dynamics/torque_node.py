@@ -22,13 +22,13 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics import diagnostics
-from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.messages import (
     TORQUE_TERMS, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
-from rv12l_dynamics.model import RobotModel, default_urdf_path
 from rv12l_dynamics.node_config import (
-    config_from_params, full_parameter_table, payload_from_params, thresholds_from_params)
-from rv12l_dynamics.params import validate_updates
+    command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
+    robot_parameters, thresholds_from_params)
+from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.pipeline import DiagnosticsSchedule, TorquePipeline
 
 class TorqueNode(Node):
@@ -40,21 +40,19 @@ class TorqueNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('torque_node', **kwargs)
-        base_table = full_parameter_table()
-        for spec in base_table.values():
-            if not spec.name.startswith('effort_limits_nm.'):
-                self._declare(spec)
-        self.robot = self._load_robot()
-        # Per-joint settings are maps keyed by joint name, declared once the joints are known.
+        # The robot's own parameters (per-joint maps keyed by joint name, thresholds derived
+        # from its limits) can only be declared once the robot they describe is loaded.
+        for spec in NODE_PARAMETERS:
+            self._declare(spec)
+        self.robot = robot_from_params({spec.name: self.get_parameter(spec.name).value for spec in NODE_PARAMETERS})
         self.table = full_parameter_table(self.robot)
-        for spec in self.table.values():
-            if not self.has_parameter(spec.name):
-                self._declare(spec)
+        for spec in robot_parameters(self.robot):
+            self._declare(spec)
         values = {name: self.get_parameter(name).value for name in self.table}
         for name, value in values.items():
             self.table[name].validate(value)  # a bad params file stops the node with the reason
         self.values = values
-        self.joints = self._command_joints()
+        self.joints = command_joints(values, self.robot)
         self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
                                        thresholds_from_params(values, self.robot))
         self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
@@ -114,26 +112,6 @@ class TorqueNode(Node):
     def _declare(self, spec) -> None:
         self.declare_parameter(spec.name, spec.default, ParameterDescriptor(
             description=spec.description, read_only=spec.read_only))
-
-    def _load_robot(self) -> RobotModel:
-        p = {name: self.get_parameter(name).value for name in
-             ('robot_description', 'urdf_path', 'base_link', 'tool_link', 'gravity_m_s2')}
-        source = p['robot_description'] or p['urdf_path'] or default_urdf_path()
-        payload = payload_from_params({n: self.get_parameter(n).value for n in
-                                       ('payload.mass_kg', 'payload.com_m', 'payload.inertia_kgm2')})
-        return RobotModel(source, p['base_link'], p['tool_link'], payload, p['gravity_m_s2'])
-
-    def _command_joints(self) -> tuple[str, ...]:
-        joints = [j for j in self.values['joints'] if j]
-        if not joints:
-            return self.robot.joint_names
-        unknown = [j for j in joints if j not in self.robot.joint_names]
-        if unknown:
-            raise InputError(f'parameter joints: {", ".join(unknown)} not in the chain '
-                             f'({", ".join(self.robot.joint_names)})')
-        if sorted(joints) != sorted(self.robot.joint_names):
-            raise InputError('parameter joints must list every joint of the chain once')
-        return tuple(joints)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         # Arrays set over the parameter service arrive as array.array, not list.

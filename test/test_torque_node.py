@@ -402,3 +402,33 @@ def test_cycle_on_joint_states(ros_env, dyn):
         assert len(c.peer.efforts) - n0 - n > 200
     finally:
         c.close()
+
+
+def test_another_robot_from_its_urdf(ros_env):
+    """A UR5e-like URDF with a positioner beside it: its own joints, limits and thresholds."""
+    from ros_peer import REPO
+
+    urdf = REPO / 'test' / 'data' / 'ur5e_like.urdf'
+    ur = RobotModel(urdf)
+    c = Cell(ros_env, ['-p', f'urdf_path:={urdf}', '-p', 'payload.mass_kg:=2.0'])
+    try:
+        c.names = list(ur.joint_names)
+        c.q = np.radians([10, -60, 45, -30, 80, 20])
+        c.wait_efforts(10)
+        with c.peer.lock:
+            last = c.peer.efforts[-1][1]
+        from rv12l_dynamics.payload import Payload
+        expected = InverseDynamics(ur.with_payload(Payload(mass_kg=2.0))).gravity(c.q)
+        np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
+        ok = set_parameters(c.peer, **{f'jumps__torque_step_nm__{ur.joint_names[1]}': 50.0})
+        assert ok[0].successful, ok[0].reason
+    finally:
+        c.close()
+
+
+def test_bad_params_file_stops_the_node_with_the_reason(ros_env, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('torque_node:\n  ros__parameters:\n    control_rate_hz: -5.0\n')
+    node = NodeProcess(ros_env, ['--params-file', str(bad)])
+    assert node.proc.wait(20) == 2
+    assert 'control_rate_hz' in node.output() and 'Traceback' not in node.output()
