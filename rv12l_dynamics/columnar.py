@@ -144,10 +144,10 @@ def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLa
     """Decode every message of `raws` that has exactly `layout` (others: ok False)."""
     n = len(raws)
     size = layout.size
-    same = np.fromiter((len(r) == size for r in raws), dtype=bool, count=n)
+    same = np.fromiter(map(len, raws), dtype=np.int64, count=n) == size
     rows = np.flatnonzero(same)
-    buf = np.frombuffer(b''.join(bytes(raws[i]) if not isinstance(raws[i], bytes) else raws[i]
-                                 for i in rows.tolist()), dtype=np.uint8).reshape(len(rows), size)
+    picked = raws if len(rows) == n else [raws[i] for i in rows.tolist()]
+    buf = np.frombuffer(b''.join(picked), dtype=np.uint8).reshape(len(rows), size)
     tmpl = np.frombuffer(_template_bytes(layout), dtype=np.uint8)
     mask = layout.fixed_mask()
     good = (buf[:, mask] == tmpl[mask]).all(axis=1) if len(rows) else np.zeros(0, dtype=bool)
@@ -441,8 +441,7 @@ class _Dynamics:
         grav = np.empty((rows, n))
         mass = np.empty((rows, n, n))
         gg, crba = pin.computeGeneralizedGravity, pin.crba
-        for i in range(rows):
-            qi = q[i]
+        for i, qi in enumerate(q):
             grav[i] = gg(model, data, qi)
             mass[i] = crba(model, data, qi)
         vel -= grav
@@ -514,13 +513,26 @@ class _SingularityScreen:
                 base = np.broadcast_to(rp, (rows, 3, 3))
                 pos[j] = np.broadcast_to(pp, (rows, 3))
             else:
-                base = _rmul(r_par, rp)
+                base = r_par if np.array_equal(rp, np.eye(3)) else _rmul(r_par, rp)
                 pos[j] = p_par + _rmul(r_par, pp)
-            # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
-            s_, c_ = np.sin(q[:, iq])[:, None, None], np.cos(q[:, iq])[:, None, None]
-            rot[j] = base + s_ * _rmul(np.ascontiguousarray(base), k) + (1.0 - c_) * _rmul(
-                np.ascontiguousarray(base), kk)
-            axes[j] = _rmul(rot[j], axis)
+            s_, c_ = np.sin(q[:, iq]), np.cos(q[:, iq])
+            which = np.flatnonzero(axis == 1.0)
+            if len(which) == 1 and np.count_nonzero(axis) == 1:
+                # base @ R_axis(q): two columns turn, the axis column stays
+                a0 = int(which[0])
+                i1, i2 = (a0 + 1) % 3, (a0 + 2) % 3
+                r = np.empty((rows, 3, 3))
+                b1, b2 = base[:, :, i1], base[:, :, i2]
+                r[:, :, a0] = base[:, :, a0]
+                r[:, :, i1] = b1 * c_[:, None] + b2 * s_[:, None]
+                r[:, :, i2] = b2 * c_[:, None] - b1 * s_[:, None]
+                rot[j] = r
+                axes[j] = r[:, :, a0]
+            else:
+                # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
+                bc = np.ascontiguousarray(base)
+                rot[j] = bc + s_[:, None, None] * _rmul(bc, k) + (1.0 - c_)[:, None, None] * _rmul(bc, kk)
+                axes[j] = _rmul(rot[j], axis)
         tj = self.tool_joint
         p_tool = pos[tj] + _rmul(rot[tj], self.tool_p)
         jac = np.empty((rows, 6, self.nv))
