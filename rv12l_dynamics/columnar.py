@@ -618,7 +618,8 @@ class ColumnarRunner:
         self.dyn = _Dynamics(p.dynamics)
         self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
-        self.seconds = dict.fromkeys(('decode', 'sample', 'dynamics', 'screen', 'encode', 'write', 'general'), 0.0)
+        self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'encode', 'write',
+                                      'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
 
@@ -678,17 +679,45 @@ class ColumnarRunner:
                        '_vel', '_vel_clear', '_acc', '_acc_clear', '_step', '_rate', '_rate_clear', '_margin',
                        '_margin_clear', '_viol_clear', '_mid', '_half_range', 'thresholds', 'measures')
 
-    def run(self, msgs: list[tuple[str, int, Any]], topics: dict[str, str], loop) -> None:
-        """Replay `msgs` ((topic, log ns, raw) in log order; topics: bag topic -> input name);
-        `loop` is replay's general per-message loop (its message(), read, last_ns, progress)."""
+    def run(self, messages, topics: dict[str, str], loop) -> Exception | None:
+        """Replay `messages` ((topic, log ns, raw) in log order; topics: bag topic -> input
+        name), CHUNK_MESSAGES at a time; `loop` is replay's general per-message loop (its
+        message(), read, last_ns, progress). Returns the exception the message iterator
+        raised (a damaged bag: what came before it is replayed), or None."""
         for part in self._DETECTOR_PARTS:
             if not hasattr(self.det, part):
                 raise NotColumnar(f'JumpDetector has no {part}')
-        self.msgs, self.loop = msgs, loop
-        n = len(msgs)
-        self.t_ns = np.fromiter((m[1] for m in msgs), dtype=np.int64, count=n)
+        self.loop = loop
+        it = iter(messages)
+        err = None
+        done = False
+        pending: list = []
+        while True:
+            t = perf_counter()
+            while not done and len(pending) <= CHUNK_MESSAGES:
+                try:
+                    pending.append(next(it))
+                except StopIteration:
+                    done = True
+                except Exception as e:  # noqa: BLE001 - whatever the storage layer raises
+                    err, done = e, True
+            self.seconds['read'] += perf_counter() - t
+            if not pending:
+                return err
+            # Keep one message back: the cycles before it belong to this chunk.
+            n_proc = len(pending) if done else len(pending) - 1
+            self._chunk(pending, n_proc, topics)
+            pending = pending[n_proc:]
+            if done and not pending:
+                return err
+
+    def _chunk(self, msgs: list, n: int, topics: dict[str, str]) -> None:
+        """Messages [0, n) of msgs; msgs[n], if there, is the next one (not yet fed)."""
+        loop = self.loop
+        self.msgs = msgs
+        self.t_ns = np.fromiter((m[1] for m in msgs), dtype=np.int64, count=len(msgs))
         ok = np.zeros(n, dtype=bool)
-        js = [i for i, m in enumerate(msgs) if topics[m[0]] == 'joint_states']
+        js = [i for i in range(n) if topics[msgs[i][0]] == 'joint_states']
         self.q = self.qd = self.stamp = None
         if js:
             t = perf_counter()
@@ -1064,3 +1093,5 @@ class ColumnarRunner:
 
 BLOCK_MESSAGES = 20_000
 """Longest block, in messages: bounds the per-block arrays (a 10-minute 1 kHz bag is 30 blocks)."""
+CHUNK_MESSAGES = 100_000
+"""Messages read ahead at a time: bounds the memory of a long bag."""

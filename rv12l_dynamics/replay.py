@@ -879,17 +879,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
             except NotColumnar:
                 runner = None
         if runner is not None:
-            # The fast path wants the messages at hand: read them all, then replay.
-            msgs: list[tuple[str, int, bytes]] = []
-            err = None
-            t_read = time.perf_counter()
-            try:
-                for m in stream.messages:
-                    msgs.append(m)
-            except Exception as e:  # noqa: BLE001 - whatever the storage layer raises
-                err = e
-            runner.seconds['read'] = time.perf_counter() - t_read
-            runner.run(msgs, stream.topics, loop)
+            err = runner.run(stream.messages, stream.topics, loop)
             if err is not None:
                 loop.broke(err)
             summary.columnar = {**runner.stats, 'seconds': dict(runner.seconds)}

@@ -218,6 +218,17 @@ def test_regular_sine_bag_is_almost_all_fast(setup, tmp_path):
     assert f.columnar['fast_cycles'] >= 2900
 
 
+def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
+    import rv12l_dynamics.columnar as columnar
+
+    monkeypatch.setattr(columnar, 'CHUNK_MESSAGES', 777)
+    monkeypatch.setattr(columnar, 'BLOCK_MESSAGES', 313)
+    bag = write_recording(Recording(NAMES, states=_messy_states, states_duration_s=3.2, state_rate_hz=500.0),
+                          tmp_path / 'messy', 'sqlite3')
+    f = both(bag, tmp_path, setup)
+    assert f.columnar['blocks'] >= 6
+
+
 def test_mcap_and_without_inputs(setup, tmp_path):
     bag = write_recording(Recording(NAMES, states=sine, states_duration_s=1.5, state_rate_hz=500.0),
                           tmp_path / 'sine_mcap', 'mcap')
