@@ -399,3 +399,36 @@ def test_trajectory_decoding_matches_rosbags():
         header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
         joint_names=list(NAMES), points=pts)
     assert decode_trajectory(bytes(ts.serialize_cdr(msg, 'trajectory_msgs/msg/JointTrajectory'))) is None
+
+
+def test_truncated_mcap_bag(setup, tmp_path):
+    import shutil
+
+    bag = tmp_path / 'cut'
+    shutil.copytree(BAGS / 'paper_seam_smooth', bag)
+    f = next(bag.glob('*.mcap'))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size * 2 // 3])
+    s = both(bag, tmp_path, setup, expect_fast=False)  # salvaged: the general path
+    assert s.damaged and s.exit_status == 1
+
+
+def test_storage_breaking_mid_stream(setup, tmp_path, monkeypatch):
+    import rv12l_dynamics.replay as replay
+
+    real = replay._open_bag
+
+    def breaking(*args, **kw):
+        stream = real(*args, **kw)
+        inner = stream.messages
+
+        def gen():
+            for k, m in enumerate(inner):
+                if k == 1234:
+                    raise OSError('disk gone')
+                yield m
+        stream.messages = gen()
+        return stream
+
+    monkeypatch.setattr(replay, '_open_bag', breaking)
+    s = both(BAGS / 'paper_seam_jump', tmp_path, setup)
+    assert s.damaged and 'disk gone' in s.damaged
