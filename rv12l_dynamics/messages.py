@@ -73,3 +73,37 @@ def torque_terms_layout(joints: tuple[str, ...]) -> list[tuple[str, int, int]]:
     n = len(joints)
     return [('term:' + ','.join(TORQUE_TERMS), len(TORQUE_TERMS), len(TORQUE_TERMS) * n),
             ('joint:' + ','.join(joints), n, n)]
+
+
+class SerializedTemplate:
+    """A serialized message whose float64 arrays and header stamp are patched in place.
+
+    Publishing the CDR bytes (rclpy's publish of `bytes`) skips rclpy's conversion of a Python
+    message for every publication, a third of the CPU of a publish at 1 kHz. The template is
+    made from a real serialization of the message with distinct sentinel values in its
+    float64 arrays (and stamp), so the offsets are found, not assumed, and each must occur
+    exactly once.
+    """
+
+    def __init__(self, raw: bytes, sentinels: list[np.ndarray], stamp: tuple[int, int] | None = None) -> None:
+        self.buf = bytearray(raw)
+        self.arrays: list[np.ndarray] = []
+        for values in sentinels:
+            needle = np.asarray(values, dtype='<f8').tobytes()
+            offset = raw.find(needle)
+            if offset < 0 or raw.find(needle, offset + 1) >= 0:
+                raise ValueError('a float64 field is not found exactly once in the serialized template')
+            self.arrays.append(np.frombuffer(self.buf, dtype='<f8', count=len(values), offset=offset))
+        self._stamp = None
+        if stamp is not None:
+            # A header stamp opens the message, after the 4-byte CDR encapsulation header.
+            if struct.unpack_from('<iI', raw, 4) != stamp:
+                raise ValueError('the header stamp is not where CDR puts it')
+            self._stamp = np.frombuffer(self.buf, dtype='<u4', count=2, offset=4)
+
+    def set_stamp_ns(self, t_ns: int) -> None:
+        """Header stamp from integer nanoseconds (as rclpy's Time.to_msg())."""
+        self._stamp[0], self._stamp[1] = divmod(t_ns, 1_000_000_000)
+
+    def bytes(self) -> bytes:
+        return bytes(self.buf)

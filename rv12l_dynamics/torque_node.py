@@ -12,7 +12,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,7 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.messages import (
-    TORQUE_TERMS, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
+    TORQUE_TERMS, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.node_config import (
     command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
     robot_parameters, thresholds_from_params)
@@ -87,11 +87,23 @@ class TorqueNode(Node):
         self.terms_msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
                                      for label, size, stride in torque_terms_layout(self.joints)]
         self.terms_msg.data = array.array('d', bytes(8 * len(TORQUE_TERMS) * n))
-        self._effort_out = np.frombuffer(self.effort_msg.data, dtype=np.float64)
-        self._position_out = np.frombuffer(self.feedforward_msg.position, dtype=np.float64)
-        self._velocity_out = np.frombuffer(self.feedforward_msg.velocity, dtype=np.float64)
-        self._ff_effort_out = np.frombuffer(self.feedforward_msg.effort, dtype=np.float64)
-        self.terms_buf = np.frombuffer(self.terms_msg.data, dtype=np.float64).reshape(len(TORQUE_TERMS), n)
+        # The three per-cycle messages go out as serialized templates patched in place.
+        n_terms = len(TORQUE_TERMS) * n
+        sentinel = (np.arange(1, 3 * n + n_terms + 1, dtype=np.float64) + 0.123456789) * 1.0000001
+        self.effort_msg.data = array.array('d', sentinel[:n])
+        self._effort_raw = SerializedTemplate(serialize_message(self.effort_msg), [sentinel[:n]])
+        ff = self.feedforward_msg
+        ff.header.stamp.sec, ff.header.stamp.nanosec = 1_234_567_890, 123_456_789
+        ff.position = array.array('d', sentinel[:n])
+        ff.velocity = array.array('d', sentinel[n:2 * n])
+        ff.effort = array.array('d', sentinel[2 * n:3 * n])
+        self._ff_raw = SerializedTemplate(serialize_message(ff), [sentinel[:n], sentinel[n:2 * n], sentinel[2 * n:3 * n]],
+                                          stamp=(1_234_567_890, 123_456_789))
+        self.terms_msg.data = array.array('d', sentinel[3 * n:])
+        self._terms_raw = SerializedTemplate(serialize_message(self.terms_msg), [sentinel[3 * n:]])
+        self._effort_out, = self._effort_raw.arrays
+        self._position_out, self._velocity_out, self._ff_effort_out = self._ff_raw.arrays
+        self.terms_buf = self._terms_raw.arrays[0].reshape(len(TORQUE_TERMS), n)
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
         self._name = self.get_name()
 
@@ -172,22 +184,18 @@ class TorqueNode(Node):
         now_s = now_ns * 1e-9
         result = self.pipeline.cycle(now_s)
         if result.publish:
-            # rclpy converts a message when publish() is called: the buffers can be refilled
-            # in the next cycle.
             idx = self._command_index
             np.take(result.tau_nm, idx, out=self._effort_out)
-            self.effort_pub.publish(self.effort_msg)
-            ff = self.feedforward_msg
-            stamp = ff.header.stamp
-            stamp.sec, stamp.nanosec = divmod(now_ns, 1_000_000_000)  # Time.to_msg()
+            self.effort_pub.publish(self._effort_raw.bytes())
+            self._ff_raw.set_stamp_ns(now_ns)
             np.take(result.q_rad, idx, out=self._position_out)
             np.take(result.qd_rad_s, idx, out=self._velocity_out)
             self._ff_effort_out[:] = self._effort_out
-            self.feedforward_pub.publish(ff)
+            self.feedforward_pub.publish(self._ff_raw.bytes())
             terms = result.terms
             for name, row in self._terms_rows:
                 np.take(getattr(terms, name), idx, out=row)
-            self.terms_pub.publish(self.terms_msg)
+            self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
         if due is not None:
