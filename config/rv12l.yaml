@@ -30,6 +30,12 @@ torque_node:
     # latency from the measured state to the command, at the rate of the robot's state
     # publisher), with the timer still running as a watchdog for staleness. (read-only)
     cycle_trigger: "timer"
+    # Rate of ~/feedforward and ~/torque_terms, Hz (joint_trajectory_controller's
+    # state_publish_rate). 0: every control cycle. The effort command always goes out
+    # every cycle; at 1 kHz each extra publication costs about as much CPU as the whole
+    # cycle's dynamics, so lower this when CPU matters more than a per-cycle record.
+    # (read-only)
+    state_publish_rate_hz: 0.0
     # "events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz);
     # "single_threaded": the classic executor. (read-only)
     executor: "events"

@@ -434,3 +434,25 @@ class DiagnosticsSchedule:
             statuses = pipeline.statuses(node_name, now_s, hardware_id)
             return [s for s in statuses if s.level != diagnostics.OK], False
         return None
+
+
+class StateSchedule:
+    """When the node publishes ~/feedforward and ~/torque_terms: every cycle (rate 0), or
+    at state_publish_rate_hz, as joint_trajectory_controller's state_publish_rate.
+
+    Driven by the pipeline's clock, so that bag replay publishes in the same cycles.
+    """
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_s = 1.0 / rate_hz if rate_hz > 0 else 0.0
+        self.next_s: float | None = None
+
+    def due(self, now_s: float) -> bool:
+        if self.period_s == 0.0:
+            return True
+        if self.next_s is None or now_s < self.next_s - self.period_s:
+            self.next_s = now_s  # first cycle, or the clock jumped back (bag loop)
+        if now_s >= self.next_s:
+            self.next_s += self.period_s * max(1, math.floor((now_s - self.next_s) / self.period_s) + 1)
+            return True
+        return False

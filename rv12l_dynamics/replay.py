@@ -606,9 +606,11 @@ class Replayer:
         self.pipeline = setup.pipeline()
         self.joints = setup.joints
         self.idx = np.array([setup.robot.joint_names.index(j) for j in self.joints])
-        from rv12l_dynamics.pipeline import DiagnosticsSchedule
+        from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule
 
         self.schedule = DiagnosticsSchedule(self.values['diagnostics.period_s'])
+        self.state_rate_hz = float(self.values.get('state_publish_rate_hz', 0.0))
+        self.state_schedule = StateSchedule(self.state_rate_hz)
         self.hardware_id = self.values['diagnostics.hardware_id']
         self.rate_hz = float(self.values['control_rate_hz'])
         self.period_ns = 1e9 / self.rate_hz
@@ -733,6 +735,8 @@ class Replayer:
         ser = self.ts.serialize_cdr
         m.effort.data = tau
         self.out.write(self.topic_ns['effort_controller/commands'], FLOAT_ARRAY, t_ns, ser(m.effort, FLOAT_ARRAY))
+        if not self.state_schedule.due(t_ns * 1e-9):
+            return  # as the node: ~/feedforward and ~/torque_terms at state_publish_rate_hz
         ff = m.feedforward
         ff.header.stamp = m.stamp(t_ns)
         ff.position = result.q_rad[idx]
@@ -871,7 +875,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
         loop = _Loop(bag, stream, rep, out, options.with_inputs, summary, progress)
         runner = None
-        if options.columnar and not stream.damaged:
+        if options.columnar and not stream.damaged and rep.state_rate_hz == 0.0:
             from rv12l_dynamics.columnar import ColumnarRunner, NotColumnar
 
             try:

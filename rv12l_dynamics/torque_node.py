@@ -29,7 +29,7 @@ from rv12l_dynamics.node_config import (
     command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
     robot_parameters, thresholds_from_params)
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
-from rv12l_dynamics.pipeline import DiagnosticsSchedule, TorquePipeline
+from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
 
 class TorqueNode(Node):
     """Feedforward joint torques for ros2_control's forward_command_controller.
@@ -110,6 +110,7 @@ class TorqueNode(Node):
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
         self.schedule = DiagnosticsSchedule(values['diagnostics.period_s'])
+        self.state_schedule = StateSchedule(values['state_publish_rate_hz'])
         self._triggered = values['cycle_trigger'] == 'joint_states'
         # Triggered by joint_states, the timer only keeps the staleness checks and the
         # diagnostics going when the robot stops reporting.
@@ -187,15 +188,16 @@ class TorqueNode(Node):
             idx = self._command_index
             np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self._effort_raw.bytes())
-            self._ff_raw.set_stamp_ns(now_ns)
-            np.take(result.q_rad, idx, out=self._position_out)
-            np.take(result.qd_rad_s, idx, out=self._velocity_out)
-            self._ff_effort_out[:] = self._effort_out
-            self.feedforward_pub.publish(self._ff_raw.bytes())
-            terms = result.terms
-            for name, row in self._terms_rows:
-                np.take(getattr(terms, name), idx, out=row)
-            self.terms_pub.publish(self._terms_raw.bytes())
+            if self.state_schedule.due(now_s):
+                self._ff_raw.set_stamp_ns(now_ns)
+                np.take(result.q_rad, idx, out=self._position_out)
+                np.take(result.qd_rad_s, idx, out=self._velocity_out)
+                self._ff_effort_out[:] = self._effort_out
+                self.feedforward_pub.publish(self._ff_raw.bytes())
+                terms = result.terms
+                for name, row in self._terms_rows:
+                    np.take(getattr(terms, name), idx, out=row)
+                self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
         if due is not None:
