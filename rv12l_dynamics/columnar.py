@@ -648,9 +648,28 @@ class ColumnarRunner:
             return
         writer = self.out.writer
         ids = [c.id for c in conns]
-        params = [row for k, t in enumerate(t_list) for row in ((ids[0], t, parts[0][k]), (ids[1], t, parts[1][k]),
-                                                                (ids[2], t, parts[2][k]))]
-        writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', params)
+        n = len(t_list)
+        k = len(conns)
+        flat: list = [None] * (3 * k * n)
+        for j, (cid, part) in enumerate(zip(ids, parts)):
+            flat[3 * j::3 * k] = [cid] * n
+            flat[3 * j + 1::3 * k] = t_list
+            flat[3 * j + 2::3 * k] = part
+        # Many rows per INSERT statement: the same rows in the same order (ids ascending),
+        # a third of the per-row statement overhead of executemany.
+        import sqlite3
+
+        per = 3000 if sqlite3.sqlite_version_info >= (3, 32, 0) else 333
+        width = 3 * per
+        full = len(flat) // width * width
+        cursor = writer.storage.cursor
+        if full:
+            sql = 'INSERT INTO messages (topic_id, timestamp, data) VALUES ' + ','.join(['(?, ?, ?)'] * per)
+            cursor.executemany(sql, [flat[i:i + width] for i in range(0, full, width)])
+        if full < len(flat):
+            rest = flat[full:]
+            cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                               [rest[i:i + 3] for i in range(0, len(rest), 3)])
         for i in ids:
             writer.counts[i] += len(t_list)
         writer.min_timestamp = min(t_list[0], writer.min_timestamp)

@@ -4,6 +4,7 @@ the same output bag (topics, log times, serialized bytes), summary, events and s
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -432,3 +433,54 @@ def test_storage_breaking_mid_stream(setup, tmp_path, monkeypatch):
     monkeypatch.setattr(replay, '_open_bag', breaking)
     s = both(BAGS / 'paper_seam_jump', tmp_path, setup)
     assert s.damaged and 'disk gone' in s.damaged
+
+
+@pytest.mark.parametrize('seed', [int(s) for s in os.environ.get('COLUMNAR_SEEDS', '11 12 13 14').split()])
+def test_random_glitches(seed, setup, tmp_path):
+    """A 2.5 s bag with glitches at random places: jumps, NaNs, out-of-order and future
+    stamps, dropouts, another joint order, undecodable bytes, trajectories; random
+    control rates and parameters."""
+    rng = np.random.default_rng(seed)
+    rate = float(rng.choice([250.0, 500.0, 1000.0]))
+    state_rate = float(rng.choice([rate, 333.3, 500.0]))
+    base = write_recording(Recording(NAMES, states=_messy_states if seed % 2 else sine, states_duration_s=2.5,
+                                     state_rate_hz=state_rate, gaps_s=[(float(rng.uniform(0.3, 2.0)), 0.0)]),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    out = []
+    n = len(msgs)
+    glitch = {int(k): int(rng.integers(0, 8)) for k in rng.choice(n, size=12, replace=False)}
+    gap = sorted(rng.choice(n, size=2, replace=False).tolist())
+    for k, (topic, typ, t, raw) in enumerate(msgs):
+        if gap[0] <= k < gap[0] + int(rng.integers(0, 80)):
+            continue  # a dropout
+        q, qd = (_messy_states if seed % 2 else sine)((t - EPOCH_NS) * 1e-9)
+        g = glitch.get(k)
+        if g == 1:
+            raw = joint_state_raw(t, q + rng.normal(scale=0.5, size=6), qd)
+        elif g == 2:
+            bad = q.copy()
+            bad[int(rng.integers(0, 6))] = math.nan
+            raw = joint_state_raw(t, bad, qd)
+        elif g == 3:
+            raw = joint_state_raw(t, q, qd, stamp_ns=t - int(rng.integers(1, 10**8)))
+        elif g == 4:
+            raw = joint_state_raw(t, q, qd, stamp_ns=t + int(rng.integers(10**9, 3 * 10**9)))
+        elif g == 5:
+            raw = joint_state_raw(t, q[::-1], qd[::-1], names=NAMES[::-1])
+        elif g == 6:
+            raw = raw[: int(rng.integers(0, len(raw)))]
+        elif g == 7:
+            q0 = q + rng.normal(scale=0.1, size=6)
+            out.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', t,
+                        trajectory_raw(t + int(rng.integers(0, 3 * 10**8)), q0, q0 + rng.normal(scale=0.3, size=6),
+                                       float(rng.uniform(0.1, 1.0)))))
+        out.append((topic, typ, t, raw))
+    bag = write_bag(tmp_path / 'glitches', out)
+    params = {'control_rate_hz': rate,
+              'command_source': str(rng.choice(['auto', 'auto', 'trajectory', 'measured'])),
+              'effort_limit_scale': float(rng.choice([1.0, 0.6])),
+              'joint_state_timeout_s': float(rng.choice([0.1, 0.02, 0.0])),
+              'stale_behavior': str(rng.choice(['gravity_hold', 'stop'])),
+              'diagnostics.period_s': float(rng.choice([1.0, 0.25]))}
+    f = both(bag, tmp_path, setup, parameters=params, expect_fast=False)
