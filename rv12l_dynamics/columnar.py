@@ -622,6 +622,7 @@ class ColumnarRunner:
                                       'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
+        self.submit = None  # set while the output is written on another thread
 
     # -- writing --
 
@@ -638,6 +639,14 @@ class ColumnarRunner:
                 and hasattr(writer, 'min_timestamp') and hasattr(writer, 'max_timestamp')
                 and getattr(getattr(writer, 'compression_mode', None), 'name', '') == 'NONE'
                 and type(storage).__name__ == 'Sqlite3Writer')
+
+    def _submit(self, fn) -> None:
+        """Run fn, the write of some rows (a hook: a writer thread was tried and did not pay,
+        the GIL is held for most of an insert's time)."""
+        if self.submit is None:
+            fn()
+        else:
+            self.submit(fn)
 
     def write_cycles(self, conns: Sequence[Any], t_list: list[int], parts: list[list[bytes]]) -> None:
         """Per cycle, one message on each of `conns` (in that order) at its time."""
@@ -662,34 +671,44 @@ class ColumnarRunner:
         per = 3000 if sqlite3.sqlite_version_info >= (3, 32, 0) else 333
         width = 3 * per
         full = len(flat) // width * width
-        cursor = writer.storage.cursor
-        if full:
-            sql = 'INSERT INTO messages (topic_id, timestamp, data) VALUES ' + ','.join(['(?, ?, ?)'] * per)
-            cursor.executemany(sql, [flat[i:i + width] for i in range(0, full, width)])
-        if full < len(flat):
-            rest = flat[full:]
-            cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                               [rest[i:i + 3] for i in range(0, len(rest), 3)])
-        for i in ids:
-            writer.counts[i] += len(t_list)
-        writer.min_timestamp = min(t_list[0], writer.min_timestamp)
-        writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
+        many = [flat[i:i + width] for i in range(0, full, width)]
+        rest = flat[full:]
+        few = [rest[i:i + 3] for i in range(0, len(rest), 3)]
+        sql = 'INSERT INTO messages (topic_id, timestamp, data) VALUES ' + ','.join(['(?, ?, ?)'] * per)
+
+        def write() -> None:
+            cursor = writer.storage.cursor
+            if many:
+                cursor.executemany(sql, many)
+            if few:
+                cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', few)
+            for i in ids:
+                writer.counts[i] += n
+            writer.min_timestamp = min(t_list[0], writer.min_timestamp)
+            writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
+
+        self._submit(write)
 
     def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
         """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
         writer = self.out.writer
         if not self._plain_sqlite():
-            for conn, t, data in rows:
-                writer.write(conn, t, data)
-            return
-        writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                                          [(c.id, t, d) for c, t, d in rows])
-        for c, _t, _d in rows:
-            writer.counts[c.id] += 1
-        ts = [t for _, t, _ in rows]
-        if ts:
-            writer.min_timestamp = min(min(ts), writer.min_timestamp)
-            writer.max_timestamp = max(max(ts), writer.max_timestamp)
+            def write() -> None:
+                for conn, t, data in rows:
+                    writer.write(conn, t, data)
+        else:
+            params = [(c.id, t, d) for c, t, d in rows]
+
+            def write() -> None:
+                writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
+                                                  params)
+                for c, _t, _d in rows:
+                    writer.counts[c.id] += 1
+                ts = [t for _, t, _ in rows]
+                if ts:
+                    writer.min_timestamp = min(min(ts), writer.min_timestamp)
+                    writer.max_timestamp = max(max(ts), writer.max_timestamp)
+        self._submit(write)
 
     # -- the bag --
 
