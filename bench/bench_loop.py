@@ -465,7 +465,8 @@ def one_run(args: argparse.Namespace, subject: str, executor: str, mode: str, tm
     if subject == 'node':
         source = 'measured' if mode == 'joint_states' else 'auto'
         cmd = [*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}', '-p', f'executor:={executor}',
-               '-p', f'cycle_trigger:={mode}', '-p', f'command_source:={source}']
+               '-p', f'cycle_trigger:={mode}', '-p', f'command_source:={source}',
+               *[a for p in args.node_param for a in ('-p', p)]]
     else:
         cmd = [sys.executable, str(HERE), 'bare', '--rate', str(args.rate), '--executor', executor,
                '--mode', 'timer' if mode == 'timer' else 'echo']
@@ -570,6 +571,10 @@ def main() -> int:
         q.add_argument('--subjects', default='bare,node')
         q.add_argument('--domain', type=int, default=60, help='ROS_DOMAIN_ID of the runs (default 60)')
         q.add_argument('--json', help='write the figures to this file')
+        q.add_argument('--node-param', action='append', default=[], metavar='NAME:=VALUE',
+                       help='another torque_node parameter (repeatable). With state_publish_rate_hz the '
+                            '~/feedforward stamps that time the cycles are decimated: read CPU only, and '
+                            'the node\'s own loop-timing diagnostic for its rate')
         q.add_argument('--keep', help='copy the process logs to this folder')
         q.add_argument('--pythonpath', help='import rv12l_dynamics for torque_node from this folder first '
                        '(before/after comparisons: `git archive <commit> rv12l_dynamics | tar -x -C DIR`)')
