@@ -83,6 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument('--no-trajectory', action='store_true', help='joint_states only, no trajectory goal')
     ap.add_argument('--repeat', type=int, default=3, help='best of this many runs (default: %(default)s)')
     ap.add_argument('--profile', action='store_true', help="print the fast path's time per part")
+    ap.add_argument('--skip-general', action='store_true',
+                    help='time the columnar path only (a long bag); the output is then not compared')
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix='bench_replay_'))
     try:
@@ -99,8 +101,9 @@ def main(argv=None) -> int:
         print(f'rosbags read + deserialize:   {n} messages in {dt:.3f} s = {n / dt:,.0f} msg/s, '
               f'{dur / dt:.1f}x real time')
         rows = {}
-        for label, col, out in (('general, no output bag', False, False), ('general, writing the bag', False, True),
-                                ('columnar, no output bag', True, False), ('columnar, writing the bag', True, True)):
+        runs = (('general, no output bag', False, False), ('general, writing the bag', False, True),
+                ('columnar, no output bag', True, False), ('columnar, writing the bag', True, True))
+        for label, col, out in runs[2:] if args.skip_general else runs:
             def run(col=col, out=out, label=label):
                 o = work / ('out_fast' if col else 'out_general') if out else None
                 if o is not None:
@@ -111,15 +114,21 @@ def main(argv=None) -> int:
             rows[label] = s
             print(f'{label + ":":29s} {s.cycles} cycles in {wall:.3f} s = {s.cycles / wall:,.0f} cycles/s, '
                   f'{s.speed_x:.1f}x real time')
-        g0, g1 = rows['general, no output bag'], rows['general, writing the bag']
         f0, f1 = rows['columnar, no output bag'], rows['columnar, writing the bag']
-        same = read_messages(work / 'out_general') == read_messages(work / 'out_fast')
-        print(f'output bags identical (topics, log times, bytes): {same}; '
+        if args.skip_general:
+            print(f"columnar takes {f0.wall_s / dt:.2f}x the time of rosbags' read+decode without output, "
+                  f'{f1.wall_s / dt:.2f}x with it')
+            g0 = g1 = None
+        else:
+            g0, g1 = rows['general, no output bag'], rows['general, writing the bag']
+        same = args.skip_general or read_messages(work / 'out_general') == read_messages(work / 'out_fast')
+        print(f'output bags identical (topics, log times, bytes): {"not compared" if args.skip_general else same}; '
               f'fast path took {f1.columnar["fast_cycles"]} cycles, the general code {f1.columnar["general_cycles"]}')
-        print(f'ratios: columnar / general speed {g0.wall_s / f0.wall_s:.1f}x without output, '
-              f'{g1.wall_s / f1.wall_s:.1f}x writing the bag; columnar takes {f0.wall_s / dt:.2f}x '
-              f"the time of rosbags' read+decode without output, {f1.wall_s / dt:.2f}x with it; "
-              f"issue 7's 100x real time: {f1.speed_x / 100:.0%} of it writing the bag, "
+        if g0 is not None:
+            print(f'ratios: columnar / general speed {g0.wall_s / f0.wall_s:.1f}x without output, '
+                  f'{g1.wall_s / f1.wall_s:.1f}x writing the bag; columnar takes {f0.wall_s / dt:.2f}x '
+                  f"the time of rosbags' read+decode without output, {f1.wall_s / dt:.2f}x with it")
+        print(f"issue 7's 100x real time: {f1.speed_x / 100:.0%} of it writing the bag, "
               f'{f0.speed_x / 100:.0%} without output')
         if args.profile:
             for label, s in (('no output', f0), ('writing', f1)):

@@ -438,12 +438,11 @@ class _Dynamics:
         model, data = self.model, self.data
         tau = self._rnea_many(q, qd, qdd)
         vel = self._rnea_many(q, qd, np.zeros_like(q))
-        grav = np.empty((rows, n))
-        mass = np.empty((rows, n, n))
         gg, crba = pin.computeGeneralizedGravity, pin.crba
-        for i, qi in enumerate(q):
-            grav[i] = gg(model, data, qi)
-            mass[i] = crba(model, data, qi)
+        rows_q = list(q)
+        # The same calls as InverseDynamics.terms, per sample (their results depend on q alone).
+        grav = np.array([gg(model, data, qi).copy() for qi in rows_q]).reshape(rows, n)
+        mass = np.array([crba(model, data, qi).copy() for qi in rows_q]).reshape(rows, n, n)
         vel -= grav
         lo = self._lower
         mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
