@@ -8,7 +8,8 @@ is done column-wise: the messages are decoded with numpy at fixed offsets, the t
 is sampled for every cycle time at once, the dynamics run the same Pinocchio calls
 (rnea batched through rneaInParallel, the same C++ per sample), the jump checks are
 evaluated over the arrays, and the three per-cycle output messages are filled into byte
-templates and written with one executemany.
+templates and inserted many rows per statement (sqlite3; MCAP through rosbags' Writer).
+Trajectories with the same array lengths on every point are decoded with numpy too.
 
 Any cycle where something *could* happen goes through the general code instead
 (`Replayer.cycle`, i.e. TorquePipeline.cycle with the real JumpDetector, the diagnostics
