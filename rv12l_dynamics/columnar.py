@@ -342,8 +342,8 @@ class _Encoder:
         self.n = n
 
     def encode(self, t_ns: np.ndarray, tau: np.ndarray, q: np.ndarray, qd: np.ndarray,
-               terms: np.ndarray) -> tuple[bytes, bytes, bytes]:
-        """(effort, feedforward, torque_terms) buffers, message i at [i * len, (i + 1) * len)."""
+               terms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(effort, feedforward, torque_terms) messages, (N, message length) uint8 each."""
         rows, n = len(t_ns), self.n
         eff = np.empty((rows, self.eff_len), dtype=np.uint8)
         eff[:] = self.eff_tmpl
@@ -358,7 +358,7 @@ class _Encoder:
         ff[:, 8:12].view('<u4')[:, 0] = nsec
         for arr, off in zip((q, qd, tau), self.ff_offsets):
             ff[:, off:off + 8 * n].view('<f8')[:] = arr
-        return eff.tobytes(), ff.tobytes(), trm.tobytes()
+        return eff, ff, trm
 
 
 # -- vectorised pieces of the pipeline -------------------------------------------------------
@@ -689,6 +689,103 @@ class ColumnarRunner:
 
         self._submit(write)
 
+    def _plain_mcap(self) -> bool:
+        writer = self.out.writer
+        storage = getattr(writer, 'storage', None)
+        chunk = getattr(storage, 'chunk', None)
+        return (type(storage).__name__ == 'McapWriter' and chunk is not None
+                and all(hasattr(chunk, a) for a in ('bio', 'msgs', 'message_start_time', 'message_end_time'))
+                and all(hasattr(storage, a) for a in ('close_chunk', 'channel_stats', 'message_start_time',
+                                                      'message_end_time'))
+                and isinstance(getattr(writer, 'counts', None), dict) and hasattr(writer, 'min_timestamp')
+                and getattr(getattr(writer, 'compression_mode', None), 'name', '') in ('NONE', 'STORAGE'))
+
+    def write_cycles_mcap(self, conns: Sequence[Any], t_ns: np.ndarray, arrays: Sequence[np.ndarray]) -> None:
+        """write_cycles for rosbags' MCAP writer: the records McapWriter.write makes, message
+        for message (opcode 5, length, channel, sequence 0, log and publish time, data), built
+        with numpy and appended to the pending chunk, which is closed where write() would."""
+        writer = self.out.writer
+        storage = writer.storage
+        n, k = len(t_ns), len(conns)
+        if not n:
+            return
+        ids = [c.id for c in conns]
+        sizes = [31 + a.shape[1] for a in arrays]
+        row = sum(sizes)
+        buf = np.empty((n, row), dtype=np.uint8)
+        off = 0
+        t = np.asarray(t_ns, dtype=np.int64).astype('<u8')
+        for cid, arr, size in zip(ids, arrays, sizes):
+            ln = arr.shape[1]
+            buf[:, off] = 0x05
+            buf[:, off + 1:off + 9].view('<u8')[:, 0] = 22 + ln
+            buf[:, off + 9:off + 11].view('<u2')[:, 0] = cid
+            buf[:, off + 11:off + 15] = 0
+            buf[:, off + 15:off + 23].view('<u8')[:, 0] = t
+            buf[:, off + 23:off + 31].view('<u8')[:, 0] = t
+            buf[:, off + 31:off + size] = arr
+            off += size
+        flat = memoryview(buf.reshape(-1))
+        rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
+        kinds = np.tile(np.arange(k), n)
+        t_list = np.repeat(np.asarray(t_ns, dtype=np.int64), k).tolist()
+        total = n * k
+        first, byte_pos = 0, 0
+        limit = 2 ** 20
+        while first < total:
+            chunk = storage.chunk
+            tell0 = chunk.bio.tell()
+            ends = tell0 + np.cumsum(rec_sizes[first:])
+            over = int(np.searchsorted(ends, limit, side='right'))  # first message ending past the limit
+            last = first + min(over + 1, total - first)  # messages [first, last) go into this chunk
+            nbytes = int(ends[last - first - 1]) - tell0
+            starts = (ends[:last - first] - rec_sizes[first:last]).tolist()
+            chunk.bio.write(flat[byte_pos:byte_pos + nbytes])
+            kind = kinds[first:last]
+            times = t_list[first:last]
+            # chunk.msgs per channel, channels in the order they first appear (a dict's order)
+            order = [int(kind[0] + j) % k for j in range(k)]
+            for j in order:
+                sel = np.flatnonzero(kind == j).tolist()
+                if sel:
+                    chunk.msgs[ids[j]].extend([(times[i], starts[i]) for i in sel])
+                    storage.channel_stats[ids[j]] += len(sel)
+                    writer.counts[ids[j]] += len(sel)
+            lo, hi = times[0], times[-1]
+            chunk.message_start_time = min(lo, chunk.message_start_time)
+            chunk.message_end_time = max(hi, chunk.message_end_time)
+            storage.message_start_time = min(lo, storage.message_start_time)
+            storage.message_end_time = max(hi, storage.message_end_time)
+            writer.min_timestamp = min(lo, writer.min_timestamp)
+            writer.max_timestamp = max(hi, writer.max_timestamp)
+            byte_pos += nbytes
+            first = last
+            if chunk.bio.tell() > limit:
+                storage.close_chunk()
+
+    def _write_with_inputs(self, conns: Sequence[Any], c: np.ndarray, arrays: Sequence[np.ndarray],
+                           inputs: list[tuple[str, int, Any]]) -> None:
+        parts = []
+        n = len(c)
+        for arr in arrays:
+            buf, ln = arr.tobytes(), arr.shape[1]
+            parts.append([buf[k * ln:(k + 1) * ln] for k in range(n)])
+        before = np.searchsorted(c, np.fromiter((m[1] for m in inputs), dtype=np.int64, count=len(inputs)),
+                                 side='left').tolist()
+        t_list = c.tolist()
+        rows: list = []
+        m = 0
+        for k in range(n):
+            while m < len(inputs) and before[m] <= k:
+                topic, t_in, raw = inputs[m]
+                rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
+                m += 1
+            for conn, part in zip(conns, parts):
+                rows.append((conn, t_list[k], part[k]))
+        for topic, t_in, raw in inputs[m:]:
+            rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
+        self.write_rows(rows)
+
     def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
         """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
         writer = self.out.writer
@@ -1003,10 +1100,11 @@ class ColumnarRunner:
             best = min(best, _first_at_or_after(off if det._sing_active[name] else on, pos))
         return max(best, pos)
 
-    def _sync_inputs(self, upto: int) -> None:
-        """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted)."""
+    def _sync_inputs(self, upto: int, write: bool = True) -> list[tuple[str, int, Any]]:
+        """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted);
+        with_inputs, write them (or, write False, return them for the caller to write)."""
         if upto <= self.fed:
-            return
+            return []
         from rv12l_dynamics.pipeline import FAULT_HOLD_S
 
         a, b = self.fed + 1, upto
@@ -1029,13 +1127,17 @@ class ColumnarRunner:
                 del p.faults['joint_states']
         count = b - a + 1
         rep.summary.inputs['joint_states'] += count
+        fed = []
         if self.out is not None and self.with_inputs:
-            rows = [(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in self.msgs[a:b + 1]]
-            self.write_rows(rows)
+            fed = self.msgs[a:b + 1]
+            if write:
+                self.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
+                fed = []
         loop.read += count
         loop.last_ns = t_b
         loop.progress.update(t_b)
         self.fed = b
+        return fed
 
     def _commit(self, a: int, b: int) -> None:
         """Cycles [a, b) of the current block, none of which can raise an event, a status or
@@ -1043,7 +1145,7 @@ class ColumnarRunner:
         from rv12l_dynamics.pipeline import FAULT_HOLD_S, CycleResult
 
         rep, p, det, cy = self.rep, self.p, self.det, self.cyc
-        self._sync_inputs(self.block_i + int(self.mi[b - 1]))
+        inputs = self._sync_inputs(self.block_i + int(self.mi[b - 1]), write=False)
         n = b - a
         L = b - 1
         c, nowc = cy['c'], cy['nowc']
@@ -1056,13 +1158,26 @@ class ColumnarRunner:
         if self.out is not None:
             t_enc = perf_counter()
             t_list = c[sl].tolist()
-            eff, ff, trm = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
+            arrays = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
             conns = self._conn_ids()
-            lens = (self.encoder.eff_len, self.encoder.ff_len, self.encoder.terms_len)
-            parts = [[buf[k * ln:(k + 1) * ln] for k in range(n)] for buf, ln in zip((eff, ff, trm), lens)]
-            t = perf_counter()
-            self.seconds['encode'] += t - t_enc
-            self.write_cycles(conns, t_list, parts)
+            if inputs:
+                # Inputs between the cycles, in the general path's order: an input logged at t
+                # after the outputs of the cycles before t.
+                t = perf_counter()
+                self.seconds['encode'] += t - t_enc
+                self._write_with_inputs(conns, c[sl], arrays, inputs)
+            elif self._plain_mcap():
+                t = perf_counter()
+                self.seconds['encode'] += t - t_enc
+                self.write_cycles_mcap(conns, c[sl], arrays)
+            else:
+                parts = []
+                for arr in arrays:
+                    buf, ln = arr.tobytes(), arr.shape[1]
+                    parts.append([buf[k * ln:(k + 1) * ln] for k in range(n)])
+                t = perf_counter()
+                self.seconds['encode'] += t - t_enc
+                self.write_cycles(conns, t_list, parts)
             self.seconds['write'] += perf_counter() - t
         # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
         p.faults.pop('freshness', None)

@@ -62,6 +62,11 @@ def both(bag: Path, tmp: Path, setup: NodeSetup, with_inputs: bool = True, expec
     assert len(mg) == len(mf)
     for a, b in zip(mg, mf):
         assert a == b, f'first difference at {a[:2]} / {b[:2]}'
+    # Written in the same order, the storage files themselves are the same, byte for byte.
+    files = sorted(p.name for p in og.iterdir())
+    assert files == sorted(p.name for p in of.iterdir())
+    for name in files:
+        assert (og / name).read_bytes() == (of / name).read_bytes(), name
     assert _summary_lines(g) == _summary_lines(f)
     assert g.events == f.events
     for attr in ('cycles', 'commands', 'diagnostics', 'clamped_cycles', 'inputs', 'rejected', 'duration_s',
