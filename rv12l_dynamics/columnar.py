@@ -159,7 +159,6 @@ def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLa
     sec = np.zeros(n, dtype=np.int64)
     nsec = np.zeros(n, dtype=np.int64)
     if len(rows):
-        flat = buf.reshape(-1)
         sec[rows] = buf[:, 4:8].copy().view('<i4')[:, 0]
         nsec[rows] = buf[:, 8:12].copy().view('<u4')[:, 0]
         if npos:
@@ -168,7 +167,6 @@ def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLa
         if nvel:
             o = layout.offsets[1]
             vel[rows] = buf[:, o:o + 8 * nvel].copy().view('<f8')
-        del flat
     ok = np.zeros(n, dtype=bool)
     ok[rows] = good
     ok &= np.isfinite(pos).all(axis=1)
@@ -371,7 +369,6 @@ def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     call sample()'s np.dot makes, through a stacked matmul.
     """
     plan = sampler._plan
-    n = sampler._n
     times = np.asarray(times, dtype=float)
     bounds = np.asarray(plan.bounds, dtype=float)
     k = np.searchsorted(bounds, times, side='right') - 1
@@ -946,7 +943,7 @@ class ColumnarRunner:
         t0, period = rep.t0_ns, rep.period_ns
         last = int(t_msg[-1])
         limit = int(self.t_ns[j]) if j < len(self.msgs) else last
-        k_hi = rep.k + int(math.ceil((limit - rep.cycle_ns(rep.k)) / period)) + 3
+        k_hi = rep.k + math.ceil((limit - rep.cycle_ns(rep.k)) / period) + 3
         ks = np.arange(rep.k, max(k_hi, rep.k + 1), dtype=np.int64)
         c = t0 + np.rint(ks * period).astype(np.int64)
         if j < len(self.msgs):

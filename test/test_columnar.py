@@ -488,4 +488,4 @@ def test_random_glitches(seed, setup, tmp_path):
               'joint_state_timeout_s': float(rng.choice([0.1, 0.02, 0.0])),
               'stale_behavior': str(rng.choice(['gravity_hold', 'stop'])),
               'diagnostics.period_s': float(rng.choice([1.0, 0.25]))}
-    f = both(bag, tmp_path, setup, parameters=params, expect_fast=False)
+    both(bag, tmp_path, setup, parameters=params, expect_fast=False)
