@@ -594,6 +594,25 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     return int(idx[i]) if i < len(idx) else 1 << 62
 
 
+KNOWN_STATE = {
+    'TorquePipeline': {
+        '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
+        'have_state', 'last', 'nonfinite_count', 'q_meas', 'qd_meas', 'rejected', 'robot', 'sampler', 'stale',
+        'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
+        'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
+    'JumpDetector': {
+        '_acc', '_acc_clear', '_active', '_anchor', '_arm_length_m', '_bad_input', '_branch', '_buf_a', '_buf_b',
+        '_buf_c', '_count', '_counts', '_data', '_fin', '_geometry', '_half_range', '_last', '_lower', '_margin',
+        '_margin_clear', '_mask', '_mask2', '_mid', '_model', '_n', '_pos_abs', '_pos_rel', '_q_prev', '_rate',
+        '_rate_clear', '_sing_active', '_step', '_t_last', '_t_q', '_t_tau', '_tau_prev', '_tool', '_upper', '_vel',
+        '_vel_clear', '_viol_clear', '_vlim', 'history', 'joint_names', 'measures', 'robot', 'thresholds'},
+}
+"""The attributes of the pipeline and the detector whose per-cycle evolution the fast path
+reproduces (or that do not change in a cycle). Other attributes, new state the fast path
+would not fast-forward, turn it off (NotColumnar) until it is taught them: then
+test/test_columnar.py, which asserts the fast path runs, fails and says so."""
+
+
 class ColumnarRunner:
     """Runs a bag's messages through a Replayer with the fast path for regular blocks.
 
@@ -609,6 +628,14 @@ class ColumnarRunner:
         p = rep.pipeline
         self.p = p
         self.det = p.detector
+        for obj in (p, p.detector):
+            extra = set(vars(obj)) - KNOWN_STATE.get(type(obj).__name__, set())
+            if extra:
+                raise NotColumnar(f'{type(obj).__name__} has state the columnar path does not know: '
+                                  f'{", ".join(sorted(extra))}')
+        for part in self._DETECTOR_PARTS:
+            if not hasattr(self.det, part):
+                raise NotColumnar(f'JumpDetector has no {part}')
         if p.robot.nq != len(p.robot.joint_names):
             raise NotColumnar('model with nq != joints')
         self.screen = _SingularityScreen(self.det)
@@ -816,9 +843,6 @@ class ColumnarRunner:
         name), CHUNK_MESSAGES at a time; `loop` is replay's general per-message loop (its
         message(), read, last_ns, progress). Returns the exception the message iterator
         raised (a damaged bag: what came before it is replayed), or None."""
-        for part in self._DETECTOR_PARTS:
-            if not hasattr(self.det, part):
-                raise NotColumnar(f'JumpDetector has no {part}')
         self.loop = loop
         it = iter(messages)
         err = None

@@ -489,3 +489,13 @@ def test_random_glitches(seed, setup, tmp_path):
               'stale_behavior': str(rng.choice(['gravity_hold', 'stop'])),
               'diagnostics.period_s': float(rng.choice([1.0, 0.25]))}
     both(bag, tmp_path, setup, parameters=params, expect_fast=False)
+
+
+def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeypatch):
+    from rv12l_dynamics import columnar
+
+    known = dict(columnar.KNOWN_STATE)
+    known['TorquePipeline'] = known['TorquePipeline'] - {'stale'}
+    monkeypatch.setattr(columnar, 'KNOWN_STATE', known)
+    s = replay_bag(BAGS / 'gravity_only', None, ReplayOptions(), setup=setup)
+    assert s.columnar is None and s.cycles > 0
