@@ -413,7 +413,11 @@ class _Dynamics:
         self.pool = None
         if hasattr(pin, 'rneaInParallel') and hasattr(pin, 'ModelPool'):
             try:
-                self.pool = pin.ModelPool(self.model, 1)
+                import os
+
+                # Each sample is one rnea() on its own Data, whatever the thread: the same bits.
+                self.threads = max(1, min(2, os.cpu_count() or 1))
+                self.pool = pin.ModelPool(self.model, self.threads)
             except Exception:  # noqa: BLE001 - a build without it: the plain loop
                 self.pool = None
         self._lower = np.tril_indices(self.n, -1)
@@ -422,7 +426,7 @@ class _Dynamics:
         rows = len(q)
         if self.pool is not None and rows > 1:
             out = np.zeros((self.n, rows), order='F')
-            pin.rneaInParallel(1, self.pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
+            pin.rneaInParallel(self.threads, self.pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
                                np.asfortranarray(qdd.T), out)
             return np.ascontiguousarray(out.T)
         out = np.empty((rows, self.n))
