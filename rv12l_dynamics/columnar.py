@@ -598,6 +598,66 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     return int(idx[i]) if i < len(idx) else 1 << 62
 
 
+def _install_fast_close_chunk(storage) -> bool:
+    """Give rosbags' McapWriter `storage` a close_chunk that writes the same bytes with the
+    message indexes (16 bytes per message) packed by numpy instead of two calls per message."""
+    import types
+
+    try:
+        from collections import defaultdict
+        from io import BytesIO
+
+        from rosbags.rosbag2.storage_mcap import (
+            PendingChunk, write_record, write_string, write_uint16, write_uint32, write_uint64)
+    except ImportError:
+        return False
+
+    def close_chunk(self) -> None:  # rosbags 0.11 McapWriter.close_chunk, the index loop packed
+        rec = BytesIO()
+        write_uint64(rec, self.chunk.message_start_time)
+        write_uint64(rec, self.chunk.message_end_time)
+        write_uint64(rec, self.chunk.bio.tell())
+        write_uint32(rec, 0)
+
+        compressed = self.compressor(self.chunk.bio.getvalue())
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        rec.write(compressed)
+
+        chunk_start = self.bio.tell()
+        write_record(self.bio, 0x06, rec)
+        chunk_end = self.bio.tell()
+
+        offsets: list[tuple[int, int]] = []
+        for cid, msgs in self.chunk.msgs.items():
+            offsets.append((cid, self.bio.tell()))
+            rec = BytesIO()
+            write_uint16(rec, cid)
+            write_uint32(rec, len(msgs) * 16)
+            rec.write(np.array(msgs, dtype='<u8').reshape(-1).tobytes())
+            write_record(self.bio, 0x07, rec)
+
+        rec = BytesIO()
+        write_uint64(rec, self.chunk.message_start_time)
+        write_uint64(rec, self.chunk.message_end_time)
+        write_uint64(rec, chunk_start)
+        write_uint64(rec, chunk_end - chunk_start)
+        write_uint32(rec, len(offsets) * 10)
+        for cid, offset in offsets:
+            write_uint16(rec, cid)
+            write_uint64(rec, offset)
+        write_uint64(rec, self.bio.tell() - chunk_end)
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        write_uint64(rec, self.chunk.bio.tell())
+        self.chunks.append(rec)
+
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+    storage.close_chunk = types.MethodType(close_chunk, storage)
+    return True
+
+
 KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
@@ -651,6 +711,11 @@ class ColumnarRunner:
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
         self.submit = None  # set while the output is written on another thread
+        if out is not None and self._plain_mcap():
+            from importlib.metadata import version
+
+            if version('rosbags').startswith('0.11.'):
+                _install_fast_close_chunk(out.writer.storage)
 
     # -- writing --
 
