@@ -413,10 +413,9 @@ class _Dynamics:
         self.pool = None
         if hasattr(pin, 'rneaInParallel') and hasattr(pin, 'ModelPool'):
             try:
-                import os
-
-                # Each sample is one rnea() on its own Data, whatever the thread: the same bits.
-                self.threads = max(1, min(2, os.cpu_count() or 1))
+                # One thread: an OpenMP team in this process would hang the children that
+                # replay_folder forks (libgomp is not fork-safe). Two threads gave ~0.04 s in 0.6.
+                self.threads = 1
                 self.pool = pin.ModelPool(self.model, self.threads)
             except Exception:  # noqa: BLE001 - a build without it: the plain loop
                 self.pool = None
