@@ -856,7 +856,7 @@ class ColumnarRunner:
                 storage.close_chunk()
 
     def _write_with_inputs(self, conns: Sequence[Any], c: np.ndarray, arrays: Sequence[np.ndarray],
-                           inputs: list[tuple[str, int, Any]]) -> None:
+                           inputs: list[tuple[str, int, Any]], due: list[bool] | None = None) -> None:
         parts = []
         n = len(c)
         for arr in arrays:
@@ -872,8 +872,9 @@ class ColumnarRunner:
                 topic, t_in, raw = inputs[m]
                 rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
                 m += 1
-            for conn, part in zip(conns, parts):
-                rows.append((conn, t_list[k], part[k]))
+            for j, (conn, part) in enumerate(zip(conns, parts)):
+                if j == 0 or due is None or due[k]:
+                    rows.append((conn, t_list[k], part[k]))
         for topic, t_in, raw in inputs[m:]:
             rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
         self.write_rows(rows)
@@ -1249,12 +1250,20 @@ class ColumnarRunner:
             t_list = c[sl].tolist()
             arrays = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
             conns = self._conn_ids()
-            if inputs:
+            # Replayer._publish: ~/feedforward and ~/torque_terms when the state schedule says
+            # so (every cycle at state_publish_rate_hz 0), asked once per published cycle.
+            sched = getattr(rep, 'state_schedule', None)
+            due = None
+            if sched is not None and sched.period_s != 0.0:
+                due = [sched.due(x) for x in (c[sl] * 1e-9).tolist()]
+                if all(due):
+                    due = None
+            if inputs or due is not None:
                 # Inputs between the cycles, in the general path's order: an input logged at t
                 # after the outputs of the cycles before t.
                 t = perf_counter()
                 self.seconds['encode'] += t - t_enc
-                self._write_with_inputs(conns, c[sl], arrays, inputs)
+                self._write_with_inputs(conns, c[sl], arrays, inputs, due)
             elif self._plain_mcap():
                 t = perf_counter()
                 self.seconds['encode'] += t - t_enc

@@ -875,7 +875,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
         loop = _Loop(bag, stream, rep, out, options.with_inputs, summary, progress)
         runner = None
-        if options.columnar and not stream.damaged and rep.state_rate_hz == 0.0:
+        if options.columnar and not stream.damaged:
             from rv12l_dynamics.columnar import ColumnarRunner, NotColumnar
 
             try:

@@ -351,6 +351,14 @@ def test_wrench_mid_bag(setup, tmp_path):
     both(bag, tmp_path, setup)
 
 
+@pytest.mark.parametrize('rate', [100.0, 333.0])
+def test_state_publish_rate(rate, setup, tmp_path):
+    bag = write_recording(Recording(NAMES, states=_messy_states, states_duration_s=2.0, state_rate_hz=500.0),
+                          tmp_path / 'messy', 'sqlite3')
+    both(bag, tmp_path, setup, parameters={'state_publish_rate_hz': rate})
+    both(bag, tmp_path / 'no_inputs', setup, with_inputs=False, parameters={'state_publish_rate_hz': rate})
+
+
 def test_joint_states_trigger_takes_the_general_path(setup, tmp_path):
     bag = write_recording(Recording(NAMES, states=sine, states_duration_s=0.5, state_rate_hz=500.0),
                           tmp_path / 'trig', 'sqlite3')
