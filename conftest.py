@@ -12,6 +12,22 @@ import pytest
 
 REPO = Path(__file__).resolve().parent
 
+
+@pytest.fixture(scope='session')
+def robot():
+    """The bundled RV12L with its 12 kg torch (immutable: safe to share)."""
+    from rv12l_dynamics.model import RobotModel
+
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def dyn(robot):
+    """InverseDynamics of the default robot (holds its own scratch data: one per module)."""
+    from rv12l_dynamics.dynamics import InverseDynamics
+
+    return InverseDynamics(robot)
+
 # Set before any rclpy process starts, so that Fast DDS discovery never leaves loopback.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

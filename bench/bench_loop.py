@@ -332,7 +332,6 @@ def run_cycle(args: argparse.Namespace) -> int:
     """CPU per control cycle, in this process: TorqueNode._on_joint_state (which runs the cycle,
     cycle_trigger joint_states, command_source auto on an active trajectory) and its parts."""
     import rclpy
-    from rclpy.parameter import Parameter
 
     from rv12l_dynamics.messages import trajectory_data
     from rv12l_dynamics.torque_node import TorqueNode

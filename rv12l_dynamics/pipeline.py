@@ -23,7 +23,6 @@ from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySamp
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.jumps import JumpEvent
     from rv12l_dynamics.model import RobotModel
 
 
@@ -293,7 +292,6 @@ class TorquePipeline:
     def cycle(self, now_s: float) -> CycleResult:
         """One control cycle at time now_s (s): choose the source, compute, check, clamp."""
         cfg = self.config
-        n = self.robot.nq
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s

@@ -8,15 +8,9 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.advisor import advise_seam
-from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.planning import PlanningError
 from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
-
-
-@pytest.fixture(scope='module')
-def robot():
-    return RobotModel.default()
 
 
 @pytest.fixture(scope='module')

@@ -10,14 +10,8 @@ from rv12l_dynamics.diagnostics import LoopTimer, Status, detector_statuses, inp
     loop_timing_status, to_ros, to_ros_array
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector
-from rv12l_dynamics.model import RobotModel
 
 Q0 = np.radians([49.977, 67.675, 70.594, 94.864, 71.475, 32.93])
-
-
-@pytest.fixture(scope='module')
-def robot() -> RobotModel:
-    return RobotModel.default()
 
 
 def by_check(statuses):

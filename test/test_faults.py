@@ -24,7 +24,6 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.planning import plan_joint
 from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
 
@@ -35,16 +34,6 @@ Q_A = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
 QD_A = np.array([0.1, -0.1, 0.05, 0.2, 0.0, -0.1])
 Q_B = np.radians([-25.0, 50.0, -10.0, 35.0, -30.0, 70.0])
 QD_B = np.array([-0.05, 0.15, -0.1, 0.0, 0.1, 0.2])
-
-
-@pytest.fixture(scope='module')
-def robot() -> RobotModel:
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
-def dyn(robot) -> InverseDynamics:
-    return InverseDynamics(robot)
 
 
 def level(status) -> int:

@@ -18,11 +18,6 @@ from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOT
 
 
 @pytest.fixture(scope='module')
-def robot():
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
 def solver(robot):
     return IKSolver(robot)
 

@@ -8,26 +8,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rv12l_dynamics.dynamics import InverseDynamics
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector, JumpKind, JumpThresholds, Severity, detect_all
-from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG, SEAM_Q0_SMOOTH_DEG
 
 # The paper's smooth start of example 3.3.2 (deg): far from limits and singularities.
 Q_SMOOTH = np.radians(SEAM_Q0_SMOOTH_DEG)
 Q_JUMPY = np.radians(SEAM_Q0_JUMP_DEG)
 Q_END = np.radians([-20.0, 30.0, 40.0, 10.0, 40.0, 100.0])
-
-
-@pytest.fixture(scope='module')
-def robot() -> RobotModel:
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
-def dyn(robot) -> InverseDynamics:
-    return InverseDynamics(robot)
 
 
 def quintic(q0, q1, duration_s: float, dt_s: float):

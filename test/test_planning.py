@@ -10,17 +10,11 @@ import pytest
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.ik import UnreachableError
 from rv12l_dynamics.kinematics import Kinematics
-from rv12l_dynamics.model import RobotModel
 from rv12l_dynamics.planning import (PlanningError, StartConfigurationError, plan_cartesian, plan_joint,
                                      plan_seam, write_bag)
 from rv12l_dynamics.rotations import log_so3, pose_from_xyz_aot_deg
 from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
-
-
-@pytest.fixture(scope='module')
-def robot():
-    return RobotModel.default()
 
 
 @pytest.fixture(scope='module')

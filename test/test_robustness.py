@@ -29,12 +29,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.model import RobotModel
 
 from ros_peer import NodeProcess, Peer, to_duration, to_time
 
@@ -60,16 +57,6 @@ def report_counts(tmp_path_factory):
         print(f'  {name:36s} {n:7d}')
     print(f'  {"total":36s} {sum(COUNTS.values()):7d}')
     print(f'counts written to {path}')
-
-
-@pytest.fixture(scope='module')
-def robot() -> RobotModel:
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
-def dyn(robot) -> InverseDynamics:
-    return InverseDynamics(robot)
 
 
 @pytest.fixture(scope='module')

@@ -21,16 +21,6 @@ NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
 
 
-@pytest.fixture(scope='module')
-def robot() -> RobotModel:
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
-def dyn(robot) -> InverseDynamics:
-    return InverseDynamics(robot)
-
-
 class Cell:
     """A running node plus the peer, with a joint-state publisher that can be paused."""
 
