@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 import subprocess
 import sys
 
@@ -78,3 +79,12 @@ def test_failed_plan_leaves_no_bag(tmp_path):
     out = rv12l(*PLAN, '--duration', '5', '--initial', '0', '0', '0', '0', '0', '0', '-o', str(bag))
     assert out.returncode == 2 and 'Traceback' not in out.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_replay_no_columnar_gives_the_same_bag(tmp_path):
+    from rv12l_dynamics.replay import read_messages
+
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'gravity_only'
+    assert rv12l('replay', str(bag), '-o', str(tmp_path / 'fast')).returncode == 0
+    assert rv12l('replay', str(bag), '-o', str(tmp_path / 'slow'), '--no-columnar').returncode == 0
+    assert read_messages(tmp_path / 'fast') == read_messages(tmp_path / 'slow')

@@ -26,6 +26,9 @@ def add_replay_options(p: argparse.ArgumentParser) -> None:
                       help='remap a topic as --ros-args -r does, e.g. joint_states:=/cell1/joint_states '
                            '(repeatable; inputs joint_states, joint_trajectory, tool_wrench; outputs '
                            'effort_controller/commands, ~/feedforward, ~/torque_terms, /diagnostics)')
+    node.add_argument('--no-columnar', dest='columnar', action='store_false',
+                      help='run every cycle through the one-message-at-a-time path (the oracle of the '
+                           'columnar fast path, whose output is the same byte for byte; default: fast path)')
 
 
 def options_from_args(args: argparse.Namespace, **kw):
@@ -33,7 +36,7 @@ def options_from_args(args: argparse.Namespace, **kw):
 
     params = dict(parse_param(p) for p in args.param)
     return ReplayOptions(params_file=args.params_file, parameters=params, namespace=args.namespace,
-                         remaps=list(args.topic), **kw)
+                         remaps=list(args.topic), columnar=args.columnar, **kw)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
