@@ -531,6 +531,7 @@ def run_all(args: argparse.Namespace) -> int:
                     results.append(res)
                     print(fmt(res), flush=True)
                     if args.keep:
+                        Path(args.keep).mkdir(parents=True, exist_ok=True)
                         for f in tmp.glob('*.log'):
                             (Path(args.keep) / f.name).write_text(f.read_text())
     print('# CPU ratio node / bare (same executor, same mode, this run):')

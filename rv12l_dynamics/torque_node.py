@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -23,7 +24,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics import diagnostics
-from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.messages import (
     TORQUE_TERMS, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.node_config import (
@@ -45,13 +46,13 @@ class TorqueNode(Node):
         # from its limits) can only be declared once the robot they describe is loaded.
         for spec in NODE_PARAMETERS:
             self._declare(spec)
-        self.robot = robot_from_params({spec.name: self.get_parameter(spec.name).value for spec in NODE_PARAMETERS})
+        # A bad params file or override stops the node with the reason (exit 2).
+        self.robot = robot_from_params({spec.name: spec.validate(self.get_parameter(spec.name).value)
+                                        for spec in NODE_PARAMETERS})
         self.table = full_parameter_table(self.robot)
         for spec in robot_parameters(self.robot):
             self._declare(spec)
-        values = {name: self.get_parameter(name).value for name in self.table}
-        for name, value in values.items():
-            self.table[name].validate(value)  # a bad params file stops the node with the reason
+        values = {name: spec.validate(self.get_parameter(name).value) for name, spec in self.table.items()}
         self.values = values
         self.joints = command_joints(values, self.robot)
         self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
@@ -124,8 +125,17 @@ class TorqueNode(Node):
     # -- set-up ---------------------------------------------------------------------------
 
     def _declare(self, spec) -> None:
-        self.declare_parameter(spec.name, spec.default, ParameterDescriptor(
-            description=spec.description, read_only=spec.read_only))
+        # Numbers are typed by the table, not by rclpy: `control_rate_hz:=1000` (an integer) is
+        # what people type for a double parameter, and rclpy's static typing would refuse it
+        # with a traceback. The table's validate() converts it or gives the reason.
+        numeric = isinstance(spec.default, float) or (
+            isinstance(spec.default, list) and spec.default and isinstance(spec.default[0], float))
+        descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                                         dynamic_typing=bool(numeric))
+        try:
+            self.declare_parameter(spec.name, spec.default, descriptor)
+        except InvalidParameterTypeException as err:
+            raise InputError(f'parameter {spec.name}: wrong type ({err.args[0]})') from None
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         # Arrays set over the parameter service arrive as array.array, not list.

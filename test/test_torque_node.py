@@ -341,8 +341,10 @@ def test_runtime_parameters_are_validated(cell, dyn, robot):
     assert not bad[0].successful and 'torque_step_nm.joint_2' in bad[0].reason
     ro = set_parameters(cell.peer, control_rate_hz=100.0)
     assert not ro[0].successful
-    ok = set_parameters(cell.peer, payload__mass_kg=4.0)
-    assert ok[0].successful
+    bad = set_parameters(cell.peer, payload__mass_kg='heavy')
+    assert not bad[0].successful and 'payload.mass_kg' in bad[0].reason
+    ok = set_parameters(cell.peer, payload__mass_kg=4)  # an integer for a double: taken as 4.0
+    assert ok[0].successful, ok[0].reason
     cell.stream(0.3)
     with cell.peer.lock:
         last = cell.peer.efforts[-1][1]
@@ -422,3 +424,29 @@ def test_bad_params_file_stops_the_node_with_the_reason(ros_env, tmp_path):
     node = NodeProcess(ros_env, ['--params-file', str(bad)])
     assert node.proc.wait(20) == 2
     assert 'control_rate_hz' in node.output() and 'Traceback' not in node.output()
+
+
+def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot):
+    """`control_rate_hz:=1000` or `mass_kg: 4` in a params file: what people type for a double."""
+    from rv12l_dynamics.payload import Payload
+
+    params = tmp_path / 'ints.yaml'
+    params.write_text('torque_node:\n  ros__parameters:\n    payload:\n      mass_kg: 4\n'
+                      '      com_m: [0, 0, 0]\n')
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=250', '--params-file', str(params)])
+    try:
+        c.wait_efforts(10)
+        assert 'at 250 Hz' in c.node.output()
+        with c.peer.lock:
+            last = c.peer.efforts[-1][1]
+        lighter = InverseDynamics(robot.with_payload(Payload(mass_kg=4.0, com_m=(0.0, 0.0, 0.0))))
+        np.testing.assert_allclose(last, lighter.gravity(c.q), rtol=1e-9, atol=1e-9)
+    finally:
+        c.close()
+
+
+def test_a_parameter_of_the_wrong_type_stops_the_node_with_the_reason(ros_env):
+    for override, name in (('executor:=3', 'executor'), ('control_rate_hz:=fast', 'control_rate_hz')):
+        node = NodeProcess(ros_env, ['-p', override])
+        assert node.proc.wait(20) == 2, node.output()
+        assert name in node.output() and 'Traceback' not in node.output(), node.output()
