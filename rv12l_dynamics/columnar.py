@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from dataclasses import dataclass
+from itertools import islice
 import math
 import struct
 from time import perf_counter
@@ -919,13 +920,16 @@ class ColumnarRunner:
         pending: list = []
         while True:
             t = perf_counter()
-            while not done and len(pending) <= CHUNK_MESSAGES:
+            if not done:
+                want = max(0, CHUNK_MESSAGES + 1 - len(pending))
+                have = len(pending)
                 try:
-                    pending.append(next(it))
-                except StopIteration:
-                    done = True
+                    # list.extend keeps what the iterator gave before it raised
+                    pending.extend(islice(it, want))
                 except Exception as e:  # noqa: BLE001 - whatever the storage layer raises
                     err, done = e, True
+                else:
+                    done = len(pending) - have < want
             self.seconds['read'] += perf_counter() - t
             if not pending:
                 return err

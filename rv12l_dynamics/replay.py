@@ -420,9 +420,11 @@ def _select(bag: Path, topics: TopicMap, available: Sequence[tuple[str, str]]) -
     return chosen
 
 
-def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts) -> _Stream:
+def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:
     """Open `bag` and select the node's input topics (typed errors for everything wrong);
-    a bag rosbags cannot open is salvaged (bagsalvage) up to its damage."""
+    a bag rosbags cannot open is salvaged (bagsalvage) up to its damage. With `bulk`, the
+    messages come from rv12l_dynamics.bagread where it can read the storage (the same
+    messages, order and errors as rosbags', with fewer calls per message)."""
     from rosbags.highlevel import AnyReader
 
     if not bag.exists():
@@ -442,8 +444,13 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts) -> _Stream:
         for conn, t_ns, raw in reader.messages(connections=conns):
             yield conn.topic, t_ns, raw
 
-    return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns), gen(),
-                   reader.deserialize)
+    messages = None
+    if bulk:
+        from rv12l_dynamics.bagread import bulk_messages
+
+        messages = bulk_messages(reader, conns)
+    return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns),
+                   gen() if messages is None else messages, reader.deserialize)
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
@@ -866,7 +873,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     reader_box: list = []
     out = None
     try:
-        stream = _open_bag(bag, topics, reader_box, ts)
+        stream = _open_bag(bag, topics, reader_box, ts, bulk=options.columnar)
         summary.damaged = stream.damaged
         if output is not None:
             out = _Output(Path(output), options.storage or _storage_of(bag), options.force, ts)
