@@ -43,6 +43,7 @@ import json
 import math
 from pathlib import Path
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -329,9 +330,11 @@ def run_rec(args: argparse.Namespace) -> int:
 # -- the cycle in-process ------------------------------------------------------------------
 
 def run_cycle(args: argparse.Namespace) -> int:
-    """CPU per control cycle, in this process: TorqueNode._on_joint_state (which runs the cycle,
+    """CPU per control cycle, in this process: TorqueNode._on_joint_state_raw (which runs the cycle,
     cycle_trigger joint_states, command_source auto on an active trajectory) and its parts."""
     import rclpy
+
+    from rclpy.serialization import serialize_message
 
     from rv12l_dynamics.messages import trajectory_data
     from rv12l_dynamics.torque_node import TorqueNode
@@ -345,14 +348,17 @@ def run_cycle(args: argparse.Namespace) -> int:
     pos, vel = pattern_table(args.rate)
     js = JointState()
     js.name = list(NAMES)
+    raws = []
+    for r in range(min(PATTERN, 4 * args.cycles)):  # serialized as DDS delivers them; stamps patched in
+        js.position, js.velocity = pos[r], vel[r]
+        raws.append(bytearray(serialize_message(js)))
     k = [0]
 
     def feed():
-        r = k[0] % PATTERN
+        raw = raws[k[0] % len(raws)]
         k[0] += 1
-        js.position, js.velocity = pos[r], vel[r]
-        js.header.stamp.sec, js.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
-        node._on_joint_state(js)
+        struct.pack_into('<iI', raw, 4, *divmod(time.time_ns(), 1_000_000_000))
+        node._on_joint_state_raw(bytes(raw))
 
     q, qd, qdd = np.array(pos[0]), np.array(vel[0]), np.full(6, 0.3)
     from rv12l_dynamics.jumps import JumpDetector

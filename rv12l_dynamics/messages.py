@@ -107,3 +107,86 @@ class SerializedTemplate:
 
     def bytes(self) -> bytes:
         return bytes(self.buf)
+
+
+
+class JointStateDecoder:
+    """sensor_msgs/JointState straight from its CDR bytes, for the live node's 1 kHz input.
+
+    rclpy's conversion of a serialized JointState into a Python message costs ~80 us of CPU
+    a message when the loop is paced at 1 kHz (measured; 13 us back to back), more than
+    the whole dynamics of a cycle. A robot's state publisher sends the same joint names and
+    array lengths in every message, so once one message's layout is known the next ones
+    are read at fixed offsets, after checking that their meaningful fixed bytes (lengths,
+    names) are the known ones. Fast-CDR leaves alignment padding and a few bytes at the end
+    uninitialised, so those are never compared.
+    """
+
+    def __init__(self) -> None:
+        self._size = -1
+        self._runs: tuple[tuple[int, int, bytes], ...] = ()
+        self._names: tuple[str, ...] = ()
+        self._arrays: tuple[tuple[int, int], tuple[int, int]] = ((0, 0), (0, 0))
+
+    def decode(self, raw: bytes) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, float] | None:
+        """(names, position rad, velocity rad/s, header stamp s) of the message; None if the
+        bytes are not little-endian plain CDR of a JointState (decode it another way)."""
+        if len(raw) != self._size or any(raw[a:b] != known for a, b, known in self._runs):
+            if not self._learn(raw):
+                return None
+        sec, nanosec = struct.unpack_from('<iI', raw, 4)
+        (n_pos, o_pos), (n_vel, o_vel) = self._arrays
+        return (self._names, np.frombuffer(raw, '<f8', n_pos, o_pos), np.frombuffer(raw, '<f8', n_vel, o_vel),
+                sec + nanosec * 1e-9)
+
+    def _learn(self, raw: bytes) -> bool:
+        """Parse the layout of raw; False if it is not one this decoder reads."""
+        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
+            return False
+        meaningful = bytearray(len(raw))  # 1 where a byte must repeat in the next messages
+        meaningful[:4] = b'\x01' * 4
+
+        def u32(pos: int) -> tuple[int, int]:
+            pos = 4 + ((pos - 4 + 3) & ~3)  # CDR aligns from the end of the 4-byte encapsulation
+            if pos + 4 > len(raw):
+                raise ValueError('truncated')
+            meaningful[pos:pos + 4] = b'\x01' * 4
+            return struct.unpack_from('<I', raw, pos)[0], pos + 4
+
+        def string(pos: int) -> tuple[str, int]:
+            n, pos = u32(pos)
+            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
+                raise ValueError('bad string')
+            meaningful[pos:pos + n] = b'\x01' * n
+            return raw[pos:pos + n - 1].decode('utf-8'), pos + n
+
+        try:
+            _, pos = string(12)  # header.frame_id, after the stamp
+            count, pos = u32(pos)
+            names = []
+            for _ in range(count):
+                name, pos = string(pos)
+                names.append(name)
+            arrays = []
+            for _ in range(3):  # position, velocity, effort
+                n, pos = u32(pos)
+                if n:
+                    pos = 4 + ((pos - 4 + 7) & ~7)
+                arrays.append((n, pos))
+                pos += 8 * n
+        except (ValueError, UnicodeDecodeError):
+            return False
+        if not 0 <= len(raw) - pos <= 32:
+            # Fast-CDR sizes its buffer for the worst-case alignment of each array and sends
+            # the slack (8 bytes seen); much more is left to rclpy to judge.
+            return False
+        runs, start = [], None
+        for i, m in enumerate(meaningful + b'\x00'):
+            if m and start is None:
+                start = i
+            elif not m and start is not None:
+                runs.append((start, i, bytes(raw[start:i])))
+                start = None
+        self._size, self._runs, self._names = len(raw), tuple(runs), tuple(names)
+        self._arrays = (arrays[0], arrays[1])
+        return True

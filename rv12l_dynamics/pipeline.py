@@ -202,6 +202,11 @@ class TorquePipeline:
         self._clear('joint_states', now_s)
         return None
 
+    def input_rejected(self, name: str, reason: str, now_s: float) -> str:
+        """A message on input `name` ('joint_states', 'tool_wrench', ...) the node could not
+        even decode: recorded as rejected, for the input validation diagnostic."""
+        return self._fault(name, f'{name} rejected: {reason}', now_s)
+
     def trajectory_too_long(self, n_points: int | None, now_s: float) -> str | None:
         """Refuse, by its point count alone, a trajectory over the sampler's cap (the node
         counts the points of the serialized message before converting it); None if it is not."""

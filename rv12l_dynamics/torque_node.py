@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import array
+import gc
 import sys
 import time
 
@@ -26,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.messages import (
-    TORQUE_TERMS, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
+    TORQUE_TERMS, JointStateDecoder, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.node_config import (
     command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
     robot_parameters, thresholds_from_params)
@@ -65,7 +66,8 @@ class TorqueNode(Node):
                        else ReliabilityPolicy.RELIABLE)
         qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=reliability)
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state, qos)
+        self._js_decoder = JointStateDecoder()
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw, reliable, raw=True)
         self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench, qos)
         self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
@@ -161,8 +163,17 @@ class TorqueNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------
 
-    def _on_joint_state(self, msg: JointState) -> None:
-        self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), self.now_s())
+    def _on_joint_state_raw(self, raw: bytes) -> None:
+        decoded = self._js_decoder.decode(raw)
+        if decoded is None:  # not little-endian plain CDR: rclpy's conversion
+            try:
+                msg = deserialize_message(raw, JointState)
+            except Exception as err:  # noqa: BLE001 - reported, the loop goes on
+                reason = self.pipeline.input_rejected('joint_states', f'cannot decode ({err})', self.now_s())
+                self.get_logger().warn(reason, throttle_duration_sec=1.0)
+                return
+            decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
+        self.pipeline.joint_state(*decoded, self.now_s())
         if self._triggered:
             self._on_cycle()
 
@@ -277,6 +288,11 @@ def main(argv: list[str] | None = None) -> int:
     node = None
     try:
         node = TorqueNode()
+        # Everything made so far (rclpy, Pinocchio, numpy: ~40 000 objects) lives as long as
+        # the process. Frozen, the collector's full passes no longer walk it: such a pass took
+        # 39 ms here (dozens of 1 kHz cycles); gaps of 105-123 ms were seen in the live loop.
+        gc.collect()
+        gc.freeze()
         spin(node, node.values['executor'])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
