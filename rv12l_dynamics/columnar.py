@@ -52,7 +52,7 @@ if TYPE_CHECKING:
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
-SVD_ANCHOR = 16
+SVD_ANCHOR = 32
 """The singularity screen computes the Jacobian's singular values every SVD_ANCHOR-th sample
 and bounds them in between."""
 
@@ -441,10 +441,14 @@ class _Dynamics:
         tau = self._rnea_many(q, qd, qdd)
         vel = self._rnea_many(q, qd, np.zeros_like(q))
         gg, crba = pin.computeGeneralizedGravity, pin.crba
-        rows_q = list(q)
-        # The same calls as InverseDynamics.terms, per sample (their results depend on q alone).
-        grav = np.array([gg(model, data, qi).copy() for qi in rows_q]).reshape(rows, n)
-        mass = np.array([crba(model, data, qi).copy() for qi in rows_q]).reshape(rows, n, n)
+        # The same calls as InverseDynamics.terms, per sample (their results depend on q alone),
+        # each result copied straight into its row.
+        grav = np.empty((rows, n))
+        mass = np.empty((rows, n, n))
+        for qi, row in zip(q, grav):
+            row[...] = gg(model, data, qi)
+        for qi, row in zip(q, mass):
+            row[...] = crba(model, data, qi)
         vel -= grav
         lo = self._lower
         mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
@@ -453,17 +457,25 @@ class _Dynamics:
                 'external': np.zeros((rows, n))}
 
 
-def _rmul(r: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """r[k] @ m for a stack r (N, 3, 3) and one matrix (3, 3) or vector (3,): one gemm."""
-    out = r.reshape(-1, 3) @ m
-    return out.reshape(r.shape[0], 3, 3) if m.ndim == 2 else out.reshape(r.shape[0], 3)
+def _mm(a: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """a @ m for a stack of rotations a (3, 3, N), samples last, and one matrix m (3, 3)."""
+    out = np.empty(a.shape)
+    for j in range(3):
+        out[:, j] = a[:, 0] * m[0, j] + a[:, 1] * m[1, j] + a[:, 2] * m[2, j]
+    return out
+
+
+def _mv(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """a @ v for a stack a (3, 3, N) and one vector v (3,): (3, N)."""
+    return a[:, 0] * v[0] + a[:, 1] * v[1] + a[:, 2] * v[2]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    """a x b for stacks of vectors (3, N)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
     return out
 
 
@@ -471,13 +483,16 @@ class _SingularityScreen:
     """The detector's singularity measures, approximately (numpy forward kinematics), for
     many samples: only to decide where the exact detector must run."""
 
+    BLOCK = 4096
+    """Samples per pass (the arrays of a pass stay in cache)."""
+
     def __init__(self, detector) -> None:
         model = detector._model
         self.model = model
         self.geo = detector._geometry
         self.tool = detector._tool
         self.arm = detector._arm_length_m
-        self.joints = []  # (parent, R placement, p placement, axis, K, K^2, q index)
+        self.joints = []  # (parent, R placement or None for I, p placement or None for 0, axis, K, K^2, q index)
         for j in range(1, model.njoints):
             jm = model.joints[j]
             name = jm.shortname()
@@ -492,8 +507,9 @@ class _SingularityScreen:
             x, y, z = axis
             k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
             pl = model.jointPlacements[j]
-            self.joints.append((model.parents[j], np.array(pl.rotation), np.array(pl.translation), axis, k, k @ k,
-                                model.idx_qs[j]))
+            rp, pp = np.array(pl.rotation), np.array(pl.translation)
+            self.joints.append((model.parents[j], None if np.array_equal(rp, np.eye(3)) else rp,
+                                pp if pp.any() else None, axis, k, k @ k, model.idx_qs[j]))
         frame = model.frames[self.tool]
         self.tool_joint = frame.parentJoint
         self.tool_p = np.array(frame.placement.translation)
@@ -505,59 +521,74 @@ class _SingularityScreen:
         """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
         (an interval holding the inverse condition number)."""
         rows = len(q)
-        rot = {0: np.broadcast_to(np.eye(3), (rows, 3, 3))}
-        pos = {0: np.zeros((rows, 3))}
+        parts = [self._measures(q[i:i + self.BLOCK], thresholds) for i in range(0, max(rows, 1), self.BLOCK)]
+        if len(parts) == 1:
+            return parts[0]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def _measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
+        rows = len(q)
+        qt = np.ascontiguousarray(q.T)
+        # Forward kinematics with the samples last: rot[j] (3, 3, N), pos[j] (3, N), axes (3, N)
+        rot: dict[int, np.ndarray] = {0: np.eye(3)[:, :, None]}
+        pos: dict[int, np.ndarray] = {0: np.zeros((3, 1))}
         axes = {}
         for j, (parent, rp, pp, axis, k, kk, iq) in enumerate(self.joints, start=1):
             r_par, p_par = rot[parent], pos[parent]
-            if parent == 0:
-                base = np.broadcast_to(rp, (rows, 3, 3))
-                pos[j] = np.broadcast_to(pp, (rows, 3))
-            else:
-                base = r_par if np.array_equal(rp, np.eye(3)) else _rmul(r_par, rp)
-                pos[j] = p_par + _rmul(r_par, pp)
-            s_, c_ = np.sin(q[:, iq]), np.cos(q[:, iq])
-            which = np.flatnonzero(axis == 1.0)
-            if len(which) == 1 and np.count_nonzero(axis) == 1:
+            base = r_par if rp is None else _mm(r_par, rp)
+            pos[j] = p_par if pp is None else p_par + _mv(r_par, pp)
+            s_, c_ = np.sin(qt[iq]), np.cos(qt[iq])
+            which = np.flatnonzero(axis)
+            if len(which) == 1 and abs(axis[which[0]]) == 1.0:
                 # base @ R_axis(q): two columns turn, the axis column stays
                 a0 = int(which[0])
+                sign = float(axis[a0])
+                if sign < 0.0:
+                    s_ = -s_
                 i1, i2 = (a0 + 1) % 3, (a0 + 2) % 3
-                r = np.empty((rows, 3, 3))
-                b1, b2 = base[:, :, i1], base[:, :, i2]
-                r[:, :, a0] = base[:, :, a0]
-                r[:, :, i1] = b1 * c_[:, None] + b2 * s_[:, None]
-                r[:, :, i2] = b2 * c_[:, None] - b1 * s_[:, None]
+                r = np.empty((3, 3, rows))
+                b1, b2 = base[:, i1], base[:, i2]
+                r[:, a0] = base[:, a0]
+                r[:, i1] = b1 * c_ + b2 * s_
+                r[:, i2] = b2 * c_ - b1 * s_
                 rot[j] = r
-                axes[j] = r[:, :, a0]
+                axes[j] = r[:, a0] if sign > 0.0 else -r[:, a0]
             else:
                 # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
-                bc = np.ascontiguousarray(base)
-                rot[j] = bc + s_[:, None, None] * _rmul(bc, k) + (1.0 - c_)[:, None, None] * _rmul(bc, kk)
-                axes[j] = _rmul(rot[j], axis)
+                b = np.broadcast_to(base, (3, 3, rows))
+                rot[j] = b + s_ * _mm(b, k) + (1.0 - c_) * _mm(b, kk)
+                axes[j] = _mv(rot[j], axis)
         tj = self.tool_joint
-        p_tool = pos[tj] + _rmul(rot[tj], self.tool_p)
-        jac = np.empty((rows, 6, self.nv))
-        for j in range(1, len(self.joints) + 1):
+        p_tool = pos[tj] + _mv(rot[tj], self.tool_p)
+        nv = self.nv
+        # The Jacobian at the tool point, world axes, linear rows / arm length: (N, 6, nv)
+        jt = np.empty((6, nv, rows))
+        inv_arm = 1.0 / self.arm
+        for j in range(1, nv + 1):
             a = axes[j]
-            jac[:, :3, j - 1] = _cross(a, p_tool - pos[j]) * (1.0 / self.arm)
-            jac[:, 3:, j - 1] = a
+            jt[:3, j - 1] = _cross(a, p_tool - pos[j]) * inv_arm
+            jt[3:, j - 1] = a
+        jac = np.ascontiguousarray(jt.transpose(2, 0, 1))
         out: dict[str, np.ndarray] = {}
-        # Inverse condition number: exact singular values every ANCHOR-th sample, and in
+        # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
         # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
         # singular values are computed where that interval reaches a threshold.
         enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
         eps = SING_MARGIN
-        anchors = np.arange(0, rows, SVD_ANCHOR)
-        sv = np.linalg.svd(jac[anchors], compute_uv=False)
-        owner = np.arange(rows) // SVD_ANCHOR
-        smin, smax = sv[owner, -1], sv[owner, 0]
-        diff = jac - jac[anchors][owner]
-        d = np.sqrt((diff * diff).sum(axis=(1, 2)))
+        step = SVD_ANCHOR
+        n_anchor = -(-rows // step)
+        sv = np.linalg.svd(jac[::step], compute_uv=False)
+        smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
+        flat = np.zeros((n_anchor * step, 6 * nv))
+        flat[:rows] = jac.reshape(rows, -1)
+        flat = flat.reshape(n_anchor, step, -1)
+        flat -= flat[:, :1]
+        d = np.sqrt(np.einsum('ij,ij->i', flat.reshape(n_anchor * step, -1), flat.reshape(n_anchor * step, -1)))[:rows]
         lo = np.maximum(smin - d, 0.0) / (smax + d)
         with np.errstate(divide='ignore', invalid='ignore'):
             hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
         need = (((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps)))
-        need[anchors] = True
+        need[::step] = True
         idx = np.flatnonzero(need)
         if len(idx):
             sv = np.linalg.svd(jac[idx], compute_uv=False)
@@ -571,22 +602,22 @@ class _SingularityScreen:
             a4 = axes[geo.v4 + 1]
             a6 = axes[geo.v6 + 1]
             c = _cross(a4, a6)
-            out['wrist'] = np.arctan2(np.sqrt((c * c).sum(1)), np.abs((a4 * a6).sum(1)))
-            w = pos[geo.j5] + _rmul(rot[geo.j5], geo.centre_in_j5)
+            out['wrist'] = np.arctan2(np.sqrt((c * c).sum(0)), np.abs((a4 * a6).sum(0)))
+            w = pos[geo.j5] + _mv(rot[geo.j5], np.asarray(geo.centre_in_j5, dtype=float))
             p2, p3 = pos[geo.j2], pos[geo.j3]
-            u = p3 - p2
-            un = np.sqrt((u * u).sum(1))
+            u = np.broadcast_to(p3 - p2, (3, rows))
+            un = np.sqrt((u * u).sum(0))
             un = np.where(un == 0.0, 1.0, un)
-            u = u / un[:, None]
+            u = u / un
             f = w - p3
-            along = (f * u).sum(1)
-            o = f - along[:, None] * u
-            out['elbow'] = np.arctan2(np.sqrt((o * o).sum(1)), np.abs(along))
-            p1, a1 = (np.array(v) for v in geo.axis1)
-            v = w - p1
-            along = v @ a1
-            o = v - along[:, None] * a1
-            out['shoulder'] = np.sqrt((o * o).sum(1))
+            along = (f * u).sum(0)
+            o = f - along * u
+            out['elbow'] = np.arctan2(np.sqrt((o * o).sum(0)), np.abs(along))
+            p1, a1 = (np.array(v, dtype=float) for v in geo.axis1)
+            v = w - p1[:, None]
+            along = a1 @ v
+            o = v - along * a1[:, None]
+            out['shoulder'] = np.sqrt((o * o).sum(0))
         return out
 
 
