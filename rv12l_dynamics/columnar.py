@@ -629,9 +629,32 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     return int(idx[i]) if i < len(idx) else 1 << 62
 
 
+def _index_bytes(msgs: list) -> tuple[int, bytes]:
+    """A chunk's message index entries for one channel, as McapWriter.write appends them
+    ((log time, offset) tuples) or as write_cycles_mcap does ((m, 2) uint64 arrays), packed:
+    (entries, bytes)."""
+    parts: list[np.ndarray] = []
+    run: list = []
+    for x in msgs:
+        if isinstance(x, np.ndarray):
+            if run:
+                parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
+                run = []
+            parts.append(x)
+        else:
+            run.append(x)
+    if run:
+        parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
+    if not parts:
+        return 0, b''
+    idx = parts[0] if len(parts) == 1 else np.concatenate(parts)
+    return len(idx), idx.astype('<u8', copy=False).tobytes()
+
+
 def _install_fast_close_chunk(storage) -> bool:
     """Give rosbags' McapWriter `storage` a close_chunk that writes the same bytes with the
-    message indexes (16 bytes per message) packed by numpy instead of two calls per message."""
+    message indexes (16 bytes per message) packed by numpy instead of two calls per message;
+    the pending chunk's index lists may then hold (m, 2) arrays of entries (_index_bytes)."""
     import types
 
     try:
@@ -662,10 +685,11 @@ def _install_fast_close_chunk(storage) -> bool:
         offsets: list[tuple[int, int]] = []
         for cid, msgs in self.chunk.msgs.items():
             offsets.append((cid, self.bio.tell()))
+            count, packed = _index_bytes(msgs)
             rec = BytesIO()
             write_uint16(rec, cid)
-            write_uint32(rec, len(msgs) * 16)
-            rec.write(np.array(msgs, dtype='<u8').reshape(-1).tobytes())
+            write_uint32(rec, count * 16)
+            rec.write(packed)
             write_record(self.bio, 0x07, rec)
 
         rec = BytesIO()
@@ -742,11 +766,12 @@ class ColumnarRunner:
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
         self.submit = None  # set while the output is written on another thread
+        self.array_index = False  # MCAP chunk index entries as arrays (our close_chunk installed)
         if out is not None and self._plain_mcap():
             from importlib.metadata import version
 
             if version('rosbags').startswith('0.11.'):
-                _install_fast_close_chunk(out.writer.storage)
+                self.array_index = _install_fast_close_chunk(out.writer.storage)
 
     # -- writing --
 
@@ -852,7 +877,7 @@ class ColumnarRunner:
         flat = memoryview(buf.reshape(-1))
         rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
         kinds = np.tile(np.arange(k), n)
-        t_list = np.repeat(np.asarray(t_ns, dtype=np.int64), k).tolist()
+        t_all = np.repeat(np.asarray(t_ns, dtype=np.int64), k)
         total = n * k
         first, byte_pos = 0, 0
         limit = 2 ** 20
@@ -863,19 +888,25 @@ class ColumnarRunner:
             over = int(np.searchsorted(ends, limit, side='right'))  # first message ending past the limit
             last = first + min(over + 1, total - first)  # messages [first, last) go into this chunk
             nbytes = int(ends[last - first - 1]) - tell0
-            starts = (ends[:last - first] - rec_sizes[first:last]).tolist()
+            starts = ends[:last - first] - rec_sizes[first:last]
             chunk.bio.write(flat[byte_pos:byte_pos + nbytes])
             kind = kinds[first:last]
-            times = t_list[first:last]
+            times = t_all[first:last]
             # chunk.msgs per channel, channels in the order they first appear (a dict's order)
             order = [int(kind[0] + j) % k for j in range(k)]
             for j in order:
-                sel = np.flatnonzero(kind == j).tolist()
-                if sel:
-                    chunk.msgs[ids[j]].extend([(times[i], starts[i]) for i in sel])
+                sel = np.flatnonzero(kind == j)
+                if len(sel):
+                    if self.array_index:
+                        entries = np.empty((len(sel), 2), dtype='<u8')
+                        entries[:, 0] = times[sel]
+                        entries[:, 1] = starts[sel]
+                        chunk.msgs[ids[j]].append(entries)
+                    else:
+                        chunk.msgs[ids[j]].extend(zip(times[sel].tolist(), starts[sel].tolist()))
                     storage.channel_stats[ids[j]] += len(sel)
                     writer.counts[ids[j]] += len(sel)
-            lo, hi = times[0], times[-1]
+            lo, hi = int(times[0]), int(times[-1])
             chunk.message_start_time = min(lo, chunk.message_start_time)
             chunk.message_end_time = max(hi, chunk.message_end_time)
             storage.message_start_time = min(lo, storage.message_start_time)
