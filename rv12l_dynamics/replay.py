@@ -51,6 +51,10 @@ OUTPUTS: dict[str, str] = {'effort_controller/commands': FLOAT_ARRAY, '~/feedfor
 """torque_node's publishers: name as the node writes it -> message type."""
 
 STORAGES = ('sqlite3', 'mcap')
+DEFAULT_STORAGE = 'mcap'
+"""The output bag's storage unless one is asked for: MCAP, ros2 bag's default since Iron (so
+Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
+rest of a replayed cycle; see README, Performance)."""
 OUTPUT_SUFFIX = '_replay'
 """A bag's replay goes beside it as <bag>_replay unless an output path is given."""
 
@@ -234,7 +238,8 @@ class ReplayOptions:
         remaps: Topic remapping rules 'FROM:=TO'.
         with_inputs: Copy the input topics into the output bag too.
         force: Replace an existing output bag.
-        storage: Output storage 'sqlite3' or 'mcap' (None: the input bag's).
+        storage: Output storage 'sqlite3' or 'mcap' (None: DEFAULT_STORAGE, MCAP, whatever the
+            input bag's storage).
         progress: Progress bar on stderr (None: only when stderr is a TTY).
         record: Keep the per-cycle series (for reports) in the summary.
         columnar: Take the columnar fast path (rv12l_dynamics.columnar) for the regular
@@ -375,16 +380,6 @@ def _typestore():
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
-
-
-def _storage_of(bag: Path) -> str:
-    meta = bag / 'metadata.yaml'
-    try:
-        text = meta.read_text(encoding='utf-8')
-    except OSError:
-        return 'sqlite3'
-    m = re.search(r'storage_identifier:\s*(\S+)', text)
-    return m.group(1) if m and m.group(1) in STORAGES else 'sqlite3'
 
 
 @dataclass
@@ -876,7 +871,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         stream = _open_bag(bag, topics, reader_box, ts, bulk=options.columnar)
         summary.damaged = stream.damaged
         if output is not None:
-            out = _Output(Path(output), options.storage or _storage_of(bag), options.force, ts)
+            out = _Output(Path(output), options.storage or DEFAULT_STORAGE, options.force, ts)
         rep = Replayer(setup, topics, ts, out, summary, options.record)
         show = options.progress if options.progress is not None else sys.stderr.isatty()
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)

@@ -219,9 +219,10 @@ def test_shipped_bags(name, setup, tmp_path):
 def test_regular_sine_bag_is_almost_all_fast(setup, tmp_path):
     bag = write_recording(Recording(NAMES, states=sine, states_duration_s=3.0, state_rate_hz=1000.0,
                                     state_offset_s=0.0), tmp_path / 'sine', 'sqlite3')
-    f = both(bag, tmp_path, setup, parameters={'control_rate_hz': 1000.0})
-    assert f.columnar['general_cycles'] <= 10
-    assert f.columnar['fast_cycles'] >= 2900
+    for storage in ('mcap', 'sqlite3'):  # the default output storage, and the other
+        f = both(bag, tmp_path / storage, setup, parameters={'control_rate_hz': 1000.0}, storage=storage)
+        assert f.columnar['general_cycles'] <= 10
+        assert f.columnar['fast_cycles'] >= 2900
 
 
 def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
@@ -233,6 +234,7 @@ def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
                           tmp_path / 'messy', 'sqlite3')
     f = both(bag, tmp_path, setup)
     assert f.columnar['blocks'] >= 6
+    both(bag, tmp_path / 'sqlite3', setup, storage='sqlite3')
 
 
 def test_mcap_and_without_inputs(setup, tmp_path):
@@ -270,6 +272,7 @@ def test_bag_with_jumps_and_singularities(setup, tmp_path):
     bag = write_recording(Recording(NAMES, states=_messy_states, states_duration_s=3.2, state_rate_hz=500.0),
                           tmp_path / 'messy', 'sqlite3')
     f = both(bag, tmp_path, setup)
+    both(bag, tmp_path / 'sqlite3', setup, storage='sqlite3')
     kinds = f.jumps_by_kind
     for kind in ('position_jump', 'velocity', 'limit_proximity', 'joint_limit', 'singularity', 'wrist_flip',
                  'torque_step', 'torque_rate', 'wrap'):
@@ -282,7 +285,8 @@ def test_clamped_torques_and_other_parameters(setup, tmp_path):
     f = both(bag, tmp_path, setup, parameters={'effort_limit_scale': 0.5})
     assert 0 < f.clamped_cycles < f.cycles / 2
     both(bag, tmp_path / 'x', setup, parameters={'effort_limit_scale': 0.3, 'clamp_efforts': False,
-                                                 'stale_behavior': 'stop', 'joint_state_timeout_s': 0.0})
+                                                 'stale_behavior': 'stop', 'joint_state_timeout_s': 0.0},
+         storage='sqlite3')
 
 
 def test_nan_names_and_stamps_mid_bag(setup, tmp_path):
@@ -357,6 +361,7 @@ def test_state_publish_rate(rate, setup, tmp_path):
                           tmp_path / 'messy', 'sqlite3')
     both(bag, tmp_path, setup, parameters={'state_publish_rate_hz': rate})
     both(bag, tmp_path / 'no_inputs', setup, with_inputs=False, parameters={'state_publish_rate_hz': rate})
+    both(bag, tmp_path / 'sqlite3', setup, parameters={'state_publish_rate_hz': rate}, storage='sqlite3')
 
 
 def test_joint_states_trigger_takes_the_general_path(setup, tmp_path):
@@ -496,7 +501,7 @@ def test_random_glitches(seed, setup, tmp_path):
               'joint_state_timeout_s': float(rng.choice([0.1, 0.02, 0.0])),
               'stale_behavior': str(rng.choice(['gravity_hold', 'stop'])),
               'diagnostics.period_s': float(rng.choice([1.0, 0.25]))}
-    both(bag, tmp_path, setup, parameters=params, expect_fast=False)
+    both(bag, tmp_path, setup, parameters=params, expect_fast=False, storage=('mcap', 'sqlite3')[seed % 2])
 
 
 def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeypatch):

@@ -188,6 +188,22 @@ def test_truncated_mcap_bag_replays_what_was_read(tmp_path, setup):
     assert (tmp_path / 'cli' / 'metadata.yaml').is_file()
 
 
+def test_output_storage_is_mcap_unless_asked(tmp_path, setup):
+    """MCAP by default (ros2 bag's default since Iron), whatever the input's storage; sqlite3 on
+    request; the same messages either way."""
+    a = tmp_path / 'default'
+    replay_bag(BAGS / 'gravity_only', a, ReplayOptions(), setup=setup)  # an sqlite3 bag
+    assert [p.suffix for p in a.iterdir() if p.name != 'metadata.yaml'] == ['.mcap']
+    b = tmp_path / 'sqlite3'
+    replay_bag(BAGS / 'gravity_only', b, ReplayOptions(storage='sqlite3'), setup=setup)
+    assert [p.suffix for p in b.iterdir() if p.name != 'metadata.yaml'] == ['.db3']
+    assert read_messages(a) == read_messages(b)
+    c = tmp_path / 'cli'
+    assert cli_main(['replay', str(BAGS / 'paper_seam_smooth'), '-o', str(c), '--storage', 'sqlite3',
+                     '--params-file', str(PARAMS)]) == 0
+    assert (c / 'cli.db3').is_file()
+
+
 def test_bad_bags_are_typed_errors(tmp_path, setup):
     with pytest.raises(ReplayError, match='not found'):
         replay_bag(tmp_path / 'nope', None, setup=setup)
