@@ -142,35 +142,60 @@ class JointStateColumns:
     velocity: np.ndarray  # (N, len(names)) or (N, 0)
 
 
+def _fixed_bytes_match(buf: np.ndarray, layout: JointStateLayout) -> np.ndarray:
+    """Per row of `buf` (m, layout.size): all the bytes every message of `layout` shares
+    (fixed_mask) are the template's."""
+    tmpl = np.frombuffer(_template_bytes(layout), dtype=np.uint8)
+    mask = layout.fixed_mask()
+    if not len(buf):
+        return np.zeros(0, dtype=bool)
+    if layout.size % 8 == 0:
+        # eight bytes at a time: (row ^ template) & mask is zero where they match
+        words = buf.view('<u8')
+        diff = (words ^ tmpl.view('<u8')) & np.where(mask, 0xFF, 0).astype(np.uint8).view('<u8')
+        return ~diff.any(axis=1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    good = np.ones(len(buf), dtype=bool)
+    for lo, hi in zip(edges[::2].tolist(), edges[1::2].tolist()):
+        good &= (buf[:, lo:hi] == tmpl[lo:hi]).all(axis=1)
+    return good
+
+
 def decode_joint_states(raws: Sequence[bytes | memoryview], layout: JointStateLayout) -> JointStateColumns:
     """Decode every message of `raws` that has exactly `layout` (others: ok False)."""
     n = len(raws)
     size = layout.size
     same = np.fromiter(map(len, raws), dtype=np.int64, count=n) == size
+    every = bool(same.all())
     rows = np.flatnonzero(same)
-    picked = raws if len(rows) == n else [raws[i] for i in rows.tolist()]
+    picked = raws if every else [raws[i] for i in rows.tolist()]
     buf = np.frombuffer(b''.join(picked), dtype=np.uint8).reshape(len(rows), size)
-    tmpl = np.frombuffer(_template_bytes(layout), dtype=np.uint8)
-    mask = layout.fixed_mask()
-    good = (buf[:, mask] == tmpl[mask]).all(axis=1) if len(rows) else np.zeros(0, dtype=bool)
+    good = _fixed_bytes_match(buf, layout)
     k = len(layout.names)
     npos, nvel, _ = layout.counts
-    pos = np.zeros((n, k))
-    vel = np.zeros((n, k if nvel else 0))
-    sec = np.zeros(n, dtype=np.int64)
-    nsec = np.zeros(n, dtype=np.int64)
-    if len(rows):
-        sec[rows] = buf[:, 4:8].copy().view('<i4')[:, 0]
-        nsec[rows] = buf[:, 8:12].copy().view('<u4')[:, 0]
-        if npos:
-            o = layout.offsets[0]
-            pos[rows] = buf[:, o:o + 8 * npos].copy().view('<f8')
-        if nvel:
-            o = layout.offsets[1]
-            vel[rows] = buf[:, o:o + 8 * nvel].copy().view('<f8')
-    ok = np.zeros(n, dtype=bool)
-    ok[rows] = good
-    ok &= np.isfinite(pos).all(axis=1)
+
+    def column(part: np.ndarray, width: int, dtype) -> np.ndarray:
+        """Rows of `part` at their messages (zero for the others)."""
+        if every:
+            return part
+        out = np.zeros((n, width) if width >= 0 else n, dtype=dtype)
+        out[rows] = part
+        return out
+
+    sec = column(buf[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64), -1, np.int64)
+    nsec = column(buf[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64), -1, np.int64)
+    if npos:
+        o = layout.offsets[0]
+        pos = column(buf[:, o:o + 8 * npos].copy().view('<f8'), k, np.float64)
+    else:
+        pos = np.zeros((n, k))
+    if nvel:
+        o = layout.offsets[1]
+        vel = column(buf[:, o:o + 8 * nvel].copy().view('<f8'), k, np.float64)
+    else:
+        vel = np.zeros((n, 0))
+    ok = column(good, -1, bool)
+    ok = ok & np.isfinite(pos).all(axis=1)
     if nvel:
         ok &= np.isfinite(vel).all(axis=1)
     return JointStateColumns(layout, ok, sec, nsec, pos, vel)
