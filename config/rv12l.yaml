@@ -28,7 +28,8 @@ torque_node:
     # "timer": a control cycle every 1/control_rate_hz on the node clock;
     # "joint_states": a cycle on every joint_states message, right after it (the lowest
     # latency from the measured state to the command, at the rate of the robot's state
-    # publisher), with the timer still running as a watchdog for staleness. (read-only)
+    # publisher). When they go stale (noticed within 10 ms of joint_state_timeout_s) the
+    # cycles go on at control_rate_hz on the timer. (read-only)
     cycle_trigger: "timer"
     # Rate of ~/feedforward and ~/torque_terms, Hz (joint_trajectory_controller's
     # state_publish_rate). 0: every control cycle. The effort command always goes out

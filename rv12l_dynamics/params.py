@@ -125,7 +125,8 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               '"timer": a control cycle every 1/control_rate_hz on the node clock; '
               '"joint_states": a cycle on every joint_states message, right after it (the lowest '
               'latency from the measured state to the command, at the rate of the robot\'s '
-              'state publisher), with the timer still running as a watchdog for staleness.',
+              'state publisher). When they go stale (noticed within 10 ms of '
+              'joint_state_timeout_s) the cycles go on at control_rate_hz on the timer.',
               read_only=True, check=one_of('timer', 'joint_states')),
     ParamSpec('state_publish_rate_hz', 0.0,
               'Rate of ~/feedforward and ~/torque_terms, Hz (joint_trajectory_controller\'s '

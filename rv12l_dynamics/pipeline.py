@@ -178,7 +178,7 @@ class TorquePipeline:
                 raise InputError(f'{len(velocity)} velocities for {len(key)} names')
             q = np.asarray(position, dtype=float)[idx]
             qd = np.asarray(velocity, dtype=float)[idx] if len(velocity) else self._zero
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 bad = [self.robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
                 raise InputError(f'non-finite position or velocity for {", ".join(bad)}')
             if not math.isfinite(stamp_s):

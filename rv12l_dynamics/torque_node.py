@@ -34,6 +34,11 @@ from rv12l_dynamics.node_config import (
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
 
+WATCHDOG_PERIOD_S = 0.01
+"""With cycle_trigger "joint_states", how often (s) the node checks that they still come:
+stale joint_states are noticed at most this long after joint_state_timeout_s."""
+
+
 class TorqueNode(Node):
     """Feedforward joint torques for ros2_control's forward_command_controller.
 
@@ -110,15 +115,22 @@ class TorqueNode(Node):
         self.terms_buf = self._terms_raw.arrays[0].reshape(len(TORQUE_TERMS), n)
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
         self._name = self.get_name()
+        self._clock_handle = self.get_clock().handle
 
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
         self.schedule = DiagnosticsSchedule(values['diagnostics.period_s'])
         self.state_schedule = StateSchedule(values['state_publish_rate_hz'])
         self._triggered = values['cycle_trigger'] == 'joint_states'
-        # Triggered by joint_states, the timer only keeps the staleness checks and the
-        # diagnostics going when the robot stops reporting.
-        self.create_timer(period, self._on_watchdog if self._triggered else self._on_cycle)
+        if self._triggered:
+            # The cycles come with joint_states. A slow check notices when they stop; only
+            # then does a timer at the control rate hold gravity compensation and keep the
+            # diagnostics going. (A 1 kHz timer that only checked the age of the state cost
+            # a seventh of a core.)
+            self._hold_timer = self.create_timer(period, self._on_hold, autostart=False)
+            self.create_timer(max(period, WATCHDOG_PERIOD_S), self._on_watchdog)
+        else:
+            self.create_timer(period, self._on_cycle)
         self.get_logger().info(
             f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
@@ -158,8 +170,15 @@ class TorqueNode(Node):
             self.pipeline.set_payload(payload)
         return SetParametersResult(successful=True)
 
+    def now_ns(self) -> int:
+        """The node's ROS clock (sim time under use_sim_time), ns. Clock.now() builds a Time
+        object with checks, three times the cost of this read twice a cycle."""
+        handle = self._clock_handle
+        with handle:
+            return handle.get_now().nanoseconds
+
     def now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self.now_ns() * 1e-9
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -203,7 +222,7 @@ class TorqueNode(Node):
 
     def _on_cycle(self) -> None:
         start = time.perf_counter()
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self.now_ns()
         now_s = now_ns * 1e-9
         result = self.pipeline.cycle(now_s)
         if result.publish:
@@ -231,9 +250,18 @@ class TorqueNode(Node):
         self.timer_stats.cycle(start, time.perf_counter())
 
     def _on_watchdog(self) -> None:
-        """With cycle_trigger "joint_states": cycle only once they have gone stale."""
+        """With cycle_trigger "joint_states": once they have gone stale, cycle now and start
+        the control-rate timer."""
+        if self._hold_timer.is_canceled() and self.pipeline.joint_state_stale(self.now_s()):
+            self._on_cycle()
+            self._hold_timer.reset()
+
+    def _on_hold(self) -> None:
+        """Cycles at the control rate while joint_states are stale; stops when they are back."""
         if self.pipeline.joint_state_stale(self.now_s()):
             self._on_cycle()
+        else:
+            self._hold_timer.cancel()
 
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""

@@ -392,6 +392,17 @@ def test_cycle_on_joint_states(ros_env, dyn):
         time.sleep(0.5)
         # Once they are stale the watchdog takes over: gravity hold at the control rate.
         assert len(c.peer.efforts) - n0 - n > 200
+        # Back again: one command per message, the hold timer stopped.
+        for _ in range(5):
+            c.publish_state()
+            time.sleep(0.004)
+        time.sleep(0.05)
+        n1 = len(c.peer.efforts)
+        for _ in range(100):
+            c.publish_state()
+            time.sleep(0.004)
+        time.sleep(0.03)
+        assert 95 <= len(c.peer.efforts) - n1 <= 102, len(c.peer.efforts) - n1
     finally:
         c.close()
 
