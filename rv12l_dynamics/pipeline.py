@@ -70,7 +70,9 @@ class CycleResult:
         q_rad, qd_rad_s, qdd_rad_s2: The state the torques were computed for.
         terms: The eq. 2 breakdown (before clamping).
         clamped: Per joint, True where the torque was beyond its effort limit.
-        events: Jump events first detected this cycle.
+        events: Jump events first detected this cycle (filled by TorquePipeline.check).
+        unchecked: True between command() and check(): the jump detector has yet to see
+            this cycle.
     """
 
     publish: bool
@@ -82,6 +84,7 @@ class CycleResult:
     terms: TorqueTerms | None
     clamped: np.ndarray
     events: list = field(default_factory=list)
+    unchecked: bool = False
 
 
 class TorquePipeline:
@@ -295,7 +298,26 @@ class TorquePipeline:
         return self.wrench, self.wrench_frame
 
     def cycle(self, now_s: float) -> CycleResult:
-        """One control cycle at time now_s (s): choose the source, compute, check, clamp."""
+        """One control cycle at time now_s (s): command(), then check()."""
+        result = self.command(now_s)
+        self.check(result, now_s)
+        return result
+
+    def check(self, result: CycleResult, now_s: float) -> list:
+        """The jump detector's look at the cycle command() computed; its new events.
+
+        Apart from command() so that the node can put the effort command on the wire first:
+        nothing here changes the torques, and the detector is half a cycle's CPU.
+        """
+        if result.unchecked:
+            result.unchecked = False
+            result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2,
+                                                 result.terms.tau)
+        return result.events
+
+    def command(self, now_s: float) -> CycleResult:
+        """The torques of the control cycle at time now_s (s): choose the source, compute,
+        clamp. The result is unchecked (see check()) unless nothing was computed."""
         cfg = self.config
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
@@ -363,8 +385,7 @@ class TorquePipeline:
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
-        events = self.detector.update(now_s, q, qd, qdd, terms.tau) if source != 'gravity_hold' else []
-        result = CycleResult(True, source, tau, q, qd, qdd, terms, clamped, events)
+        result = CycleResult(True, source, tau, q, qd, qdd, terms, clamped, unchecked=source != 'gravity_hold')
         self.last = result
         return result
 

@@ -224,11 +224,13 @@ class TorqueNode(Node):
         start = time.perf_counter()
         now_ns = self.now_ns()
         now_s = now_ns * 1e-9
-        result = self.pipeline.cycle(now_s)
+        result = self.pipeline.command(now_s)
         if result.publish:
             idx = self._command_index
             np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self._effort_raw.bytes())
+        self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
+        if result.publish:
             if self.state_schedule.due(now_s):
                 self._ff_raw.set_stamp_ns(now_ns)
                 np.take(result.q_rad, idx, out=self._position_out)

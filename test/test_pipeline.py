@@ -1,0 +1,46 @@
+"""TorquePipeline without ROS: the node's split cycle (command, publish, check) is cycle()."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rv12l_dynamics import paper
+from rv12l_dynamics.pipeline import TorquePipeline
+from rv12l_dynamics.planning import plan_seam
+from rv12l_dynamics.trajectory import JointTrajectoryData
+
+
+def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
+    """The node puts the effort command out between command() and check(); the torques and
+    the events must be those of cycle(), cycle for cycle."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
+    whole, split = TorquePipeline(robot), TorquePipeline(robot)
+    for p in (whole, split):
+        p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 9.9, 9.9)
+        assert p.trajectory(traj, 9.9) is None
+    kinds = []
+    for k, now_s in enumerate(np.arange(10.0, 10.0 + seam.t_s[-1] - seam.t_s[0], 0.002)):
+        if k % 5 == 0:  # fresh joint_states every 10 ms
+            for p in (whole, split):
+                p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
+        a = whole.cycle(now_s)
+        b = split.command(now_s)
+        assert b.publish and b.unchecked and not b.events
+        seen = split.detector._count
+        np.testing.assert_array_equal(a.tau_nm, b.tau_nm)
+        events = split.check(b, now_s)
+        assert split.detector._count == seen + 1 and not b.unchecked
+        assert split.check(b, now_s) is b.events and split.detector._count == seen + 1  # once only
+        assert [(e.kind, e.joint, e.cause) for e in events] == [(e.kind, e.joint, e.cause) for e in a.events]
+        kinds += [e.kind.value for e in events]
+    assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
+
+
+def test_gravity_hold_is_not_checked(robot):
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 1.0, 1.0)
+    r = p.command(5.0)  # joint_states 4 s old: stale
+    assert r.source == 'gravity_hold' and r.publish and not r.unchecked
+    assert p.check(r, 5.0) == [] and p.detector._count == 0
