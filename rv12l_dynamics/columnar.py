@@ -56,6 +56,10 @@ SVD_ANCHOR = 32
 """The singularity screen computes the Jacobian's singular values every SVD_ANCHOR-th sample
 and bounds them in between."""
 
+SVD_SUB = 8
+"""... and every SVD_SUB-th sample of an SVD_ANCHOR run where a bound reaches a threshold
+(SVD_ANCHOR a multiple of it)."""
+
 SING_MARGIN = 1e-6
 """Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
 within which the approximate measures send a sample to the exact detector. The numpy
@@ -504,6 +508,34 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def _inv_cond(sv: np.ndarray) -> np.ndarray:
+    """The inverse condition number from singular values (rows, descending), as the detector
+    takes it (0 for a zero matrix)."""
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
+
+
+def _inv_cond_interval(jac: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) holding each Jacobian's inverse condition number: singular values of every
+    step-th matrix (the anchors: lo = hi, the value), and in between Weyl's bound
+    |s_i(J) - s_i(J_a)| <= |J - J_a|_F from the anchor before."""
+    rows = len(jac)
+    sv = np.linalg.svd(jac[::step], compute_uv=False)
+    n_anchor = len(sv)
+    smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
+    flat = np.zeros((n_anchor * step, jac[0].size))
+    flat[:rows] = jac.reshape(rows, -1)
+    flat = flat.reshape(n_anchor, step, -1)
+    flat -= flat[:, :1]
+    flat = flat.reshape(n_anchor * step, -1)[:rows]
+    d = np.sqrt(np.einsum('ij,ij->i', flat, flat))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        lo = np.maximum(smin - d, 0.0) / (smax + d)
+        hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
+    lo[::step] = hi[::step] = _inv_cond(sv)
+    return lo, hi
+
+
 class _SingularityScreen:
     """The detector's singularity measures, approximately (numpy forward kinematics), for
     many samples: only to decide where the exact detector must run."""
@@ -600,27 +632,24 @@ class _SingularityScreen:
         # singular values are computed where that interval reaches a threshold.
         enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
         eps = SING_MARGIN
-        step = SVD_ANCHOR
-        n_anchor = -(-rows // step)
-        sv = np.linalg.svd(jac[::step], compute_uv=False)
-        smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
-        flat = np.zeros((n_anchor * step, 6 * nv))
-        flat[:rows] = jac.reshape(rows, -1)
-        flat = flat.reshape(n_anchor, step, -1)
-        flat -= flat[:, :1]
-        d = np.sqrt(np.einsum('ij,ij->i', flat.reshape(n_anchor * step, -1), flat.reshape(n_anchor * step, -1)))[:rows]
-        lo = np.maximum(smin - d, 0.0) / (smax + d)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
-        need = (((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps)))
-        need[::step] = True
-        idx = np.flatnonzero(need)
-        if len(idx):
-            sv = np.linalg.svd(jac[idx], compute_uv=False)
-            with np.errstate(divide='ignore', invalid='ignore'):
-                v = np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
-            lo[idx] = v
-            hi[idx] = v
+
+        def straddles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+            return ((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps))
+
+        lo, hi = _inv_cond_interval(jac, SVD_ANCHOR)
+        need = straddles(lo, hi)
+        if need.any():
+            # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
+            # SVD_ANCHOR-sample runs (an interval as tight as both), then the exact values.
+            runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
+            at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
+            at = at[at < rows]
+            lo2, hi2 = _inv_cond_interval(jac[at], SVD_SUB)
+            lo[at] = np.maximum(lo[at], lo2)
+            hi[at] = np.minimum(hi[at], hi2)
+            idx = at[straddles(lo[at], hi[at])]
+            if len(idx):
+                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(jac[idx], compute_uv=False))
         out['jacobian_lo'], out['jacobian_hi'] = lo, hi
         geo = self.geo
         if geo is not None:
