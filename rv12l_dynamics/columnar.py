@@ -30,8 +30,9 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from dataclasses import dataclass
-from itertools import islice
+from itertools import compress, islice
 import math
+from operator import itemgetter
 import struct
 from time import perf_counter
 from typing import TYPE_CHECKING, Any
@@ -1060,9 +1061,13 @@ class ColumnarRunner:
         """Messages [0, n) of msgs; msgs[n], if there, is the next one (not yet fed)."""
         loop = self.loop
         self.msgs = msgs
-        self.t_ns = np.fromiter((m[1] for m in msgs), dtype=np.int64, count=len(msgs))
+        self.t_ns = np.fromiter(map(itemgetter(1), msgs), dtype=np.int64, count=len(msgs))
         ok = np.zeros(n, dtype=bool)
-        js = [i for i in range(n) if topics[msgs[i][0]] == 'joint_states']
+        js_topics = {t for t, name in topics.items() if name == 'joint_states'}
+        if len(js_topics) == 1:
+            js = list(compress(range(n), map(next(iter(js_topics)).__eq__, map(itemgetter(0), msgs[:n]))))
+        else:
+            js = [i for i in range(n) if msgs[i][0] in js_topics]
         self.q = self.qd = self.stamp = None
         if js:
             t = perf_counter()
@@ -1109,7 +1114,7 @@ class ColumnarRunner:
                 or (nvel and np.asarray(ref.velocity, dtype=float).tobytes() != cols.velocity[0].tobytes())
                 or (ref.header.stamp.sec, ref.header.stamp.nanosec) != (int(cols.sec[0]), int(cols.nanosec[0]))):
             raise NotColumnar('columnar decoding disagrees with rosbags')
-        cols = decode_joint_states([msgs[i][2] for i in js], layout)
+        cols = decode_joint_states(list(map(itemgetter(2), map(msgs.__getitem__, js))), layout)
         rows = np.asarray(js, dtype=np.int64)
         ok[rows] = cols.ok
         n = len(msgs)
