@@ -296,8 +296,9 @@ def run_rec(args: argparse.Namespace) -> int:
         counts['diagnostics'] += 1
 
     node.create_subscription(Float64MultiArray, 'effort_controller/commands', on_effort, qos)
-    node.create_subscription(JointState, 'torque_node/feedforward', on_ff, qos)
-    node.create_subscription(Float64MultiArray, 'torque_node/torque_terms', on_terms, qos)
+    if not args.commands_only:
+        node.create_subscription(JointState, 'torque_node/feedforward', on_ff, qos)
+        node.create_subscription(Float64MultiArray, 'torque_node/torque_terms', on_terms, qos)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
     executor = EventsExecutor()
     executor.add_node(node)
@@ -310,6 +311,10 @@ def run_rec(args: argparse.Namespace) -> int:
         arr = np.array(bare, dtype=float).reshape(-1, 3)
         np.savez(args.out, bare_arrival_ns=arr[:, 0].astype(np.int64), bare_stamp_s=arr[:, 1],
                  bare_js_s=arr[:, 2], **{k: v for k, v in counts.items()})
+    elif args.commands_only:
+        arr = np.array([t for t, _ in effort], dtype=np.int64)
+        tau = np.frombuffer(b''.join(k for _, k in effort), dtype=np.float64).reshape(len(effort), -1)
+        np.savez(args.out, effort_arrival_ns=arr, effort_tau=tau, **counts)
     else:
         by_tau: dict[bytes, list[int]] = {}
         for t, key in effort:
@@ -417,12 +422,53 @@ def run_cycle(args: argparse.Namespace) -> int:
 
 # -- the orchestration --------------------------------------------------------------------
 
-def analyse(subject: str, mode: str, rate: float, window: tuple[int, int], rec, stamps: np.ndarray) -> dict:
+def effort_rows(rate: float) -> dict[bytes, int]:
+    """The effort command torque_node sends for each joint_states row of the pattern (mode
+    joint_states, command_source measured, no wrench), bit for bit: the same code on the same
+    numbers. It identifies the message each command was computed from when the subscriber
+    takes the commands only."""
+    from rv12l_dynamics.dynamics import InverseDynamics
+    from rv12l_dynamics.node_config import robot_from_params
+    from rv12l_dynamics.params import NODE_PARAMETERS
+
+    robot = robot_from_params({spec.name: spec.default for spec in NODE_PARAMETERS})
+    dyn = InverseDynamics(robot)
+    limits = robot.limits.effort_nm
+    pos, vel = pattern_table(rate)
+    zero = np.zeros(robot.nq)
+    table = {}
+    for k, (q, qd) in enumerate(zip(pos, vel)):
+        tau = dyn.terms(np.asarray(q), np.asarray(qd), zero, None, 'tool').tau
+        table[np.clip(tau, -limits, limits).tobytes()] = k
+    return table
+
+
+def analyse(subject: str, mode: str, rate: float, window: tuple[int, int], rec, stamps: np.ndarray,
+            commands_only: bool = False) -> dict:
     t_a, t_b = window
     period = 1e9 / rate
     expected = (t_b - t_a) / period
     out: dict = {}
-    if subject == 'bare':
+    if subject == 'node' and commands_only:
+        # The cycles as the controller sees them: the commands' arrivals.
+        arrival = rec['effort_arrival_ns']
+        sel = (arrival >= t_a) & (arrival < t_b)
+        cyc = arrival[sel]
+        if mode == 'joint_states':
+            table = effort_rows(rate)
+            rows = np.array([table.get(t.tobytes(), -1) for t in rec['effort_tau'][sel]], dtype=np.int64)
+            js = np.full(len(cyc), -1, dtype=np.int64)
+            for i, (r, a) in enumerate(zip(rows.tolist(), cyc.tolist())):
+                if r >= 0:
+                    cand = stamps[r::PATTERN]
+                    cand = cand[cand <= a]
+                    js[i] = cand[-1] if len(cand) else -1
+            good = (js >= 0) & (cyc - js < PATTERN / rate / 2 * 1e9)
+            out['matched'] = int(good.sum())
+            out['mismatched'] = int((~good).sum())
+            out['in_out_us'] = (cyc[good] - js[good]) / 1e3
+            out['in_cycle_us'] = np.zeros(0)
+    elif subject == 'bare':
         cyc = (rec['bare_stamp_s'] * 1e9).astype(np.int64)
         arrival = rec['bare_arrival_ns']
         js = (rec['bare_js_s'] * 1e9).astype(np.int64)
@@ -430,7 +476,9 @@ def analyse(subject: str, mode: str, rate: float, window: tuple[int, int], rec, 
         cyc, arrival, js = cyc[sel], arrival[sel], js[sel]
         if mode == 'joint_states':
             out['in_out_us'] = (arrival - js) / 1e3
-            out['in_cycle_us'] = (cyc - js) / 1e3
+            out['in_cycle_us'] = (cyc - js) / 1e3 if not commands_only else np.zeros(0)
+        if commands_only:
+            cyc = arrival  # timed as the node is: by arrival at the subscriber
     else:
         cyc = rec['ff_stamp_ns']
         sel = (cyc >= t_a) & (cyc < t_b)
@@ -476,8 +524,11 @@ def one_run(args: argparse.Namespace, subject: str, executor: str, mode: str, tm
         cmd = [sys.executable, str(HERE), 'bare', '--rate', str(args.rate), '--executor', executor,
                '--mode', 'timer' if mode == 'timer' else 'echo']
     subj = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+    commands_only = args.subscriber == 'commands'
     rec = subprocess.Popen([sys.executable, str(HERE), 'rec', '--rate', str(args.rate), '--out', str(tmp / f'{tag}_rec.npz'),
-                            *(['--bare'] if subject == 'bare' else [])], env=env, stdout=log, stderr=subprocess.STDOUT)
+                            *(['--bare'] if subject == 'bare' else []),
+                            *(['--commands-only'] if commands_only else [])],
+                           env=env, stdout=log, stderr=subprocess.STDOUT)
     total = args.warmup + args.seconds + 1.0
     pub = subprocess.Popen([sys.executable, str(HERE), 'pub', '--rate', str(args.rate), '--seconds', str(total),
                             '--out', str(tmp / f'{tag}_js.npy'),
@@ -504,7 +555,7 @@ def one_run(args: argparse.Namespace, subject: str, executor: str, mode: str, tm
     span = m_b - m_a
     rec_data = np.load(tmp / f'{tag}_rec.npz')
     stamps = np.load(tmp / f'{tag}_js.npy')
-    res = analyse(subject, mode, args.rate, (t_a, t_b), rec_data, stamps)
+    res = analyse(subject, mode, args.rate, (t_a, t_b), rec_data, stamps, commands_only)
     res.update(subject=subject, executor=executor, mode=mode, rate=args.rate, seconds=span,
                cpu_pct=100 * (c1 - c0) / span, pub_cpu_pct=100 * (p1 - p0) / span,
                rec_cpu_pct=100 * (r1 - r0) / span, load=f'{load_a} -> {load_b}', exit=code)
@@ -515,8 +566,10 @@ def fmt(res: dict) -> str:
     lat = ''
     if 'in_out_us' in res:
         io, ic = res['in_out_us'], res['in_cycle_us']
-        lat = (f' in->out p50 {pct(io, 50):6.0f} p99 {pct(io, 99):6.0f} max {np.max(io) if len(io) else math.nan:6.0f} us'
-               f' | in->cycle p50 {pct(ic, 50):5.0f} p99 {pct(ic, 99):5.0f} us (n {len(io)})')
+        lat = f' in->out p50 {pct(io, 50):6.0f} p99 {pct(io, 99):6.0f} max {np.max(io) if len(io) else math.nan:6.0f} us'
+        if len(ic):
+            lat += f' | in->cycle p50 {pct(ic, 50):5.0f} p99 {pct(ic, 99):5.0f} us'
+        lat += f' (n {len(io)})'
     return (f'{res["subject"]:4s} {res["executor"]:15s} {res["mode"]:12s} {res["rate"]:5.0f} Hz '
             f'on time {res["on_time_pct"]:7.3f} % ({res["cycles"]}/{res["expected"]:.0f}) '
             f'gap p99 {res["gap_p99_us"]:5.0f} max {res["gap_max_us"]:6.0f} us '
@@ -526,7 +579,7 @@ def fmt(res: dict) -> str:
 
 def run_all(args: argparse.Namespace) -> int:
     print(f'# bench_loop: rate {args.rate:g} Hz, {args.seconds:g} s per run after {args.warmup:g} s warm-up, '
-          f'domain {args.domain}, {os.cpu_count()} cpus, load {load()}', flush=True)
+          f'domain {args.domain}, {os.cpu_count()} cpus, subscriber takes {args.subscriber}, load {load()}', flush=True)
     results = []
     with tempfile.TemporaryDirectory(prefix='bench_loop_') as tmpdir:
         tmp = Path(tmpdir)
@@ -581,6 +634,12 @@ def main() -> int:
                        help='another torque_node parameter (repeatable). With state_publish_rate_hz the '
                             '~/feedforward stamps that time the cycles are decimated: read CPU only, and '
                             'the node\'s own loop-timing diagnostic for its rate')
+        q.add_argument('--subscriber', choices=('all', 'commands'), default='all',
+                       help='what the subscriber process takes: "all" the subject publishes (cycles timed '
+                            'by the ~/feedforward stamps, taken at the start of each cycle), or "commands": '
+                            'the effort commands (and /diagnostics) only, as forward_command_controller '
+                            'does; cycles are then timed by the commands\' arrival, for both subjects, and '
+                            'each command is matched to its joint_states message by its torques')
         q.add_argument('--keep', help='copy the process logs to this folder')
         q.add_argument('--pythonpath', help='import rv12l_dynamics for torque_node from this folder first '
                        '(before/after comparisons: `git archive <commit> rv12l_dynamics | tar -x -C DIR`)')
@@ -605,6 +664,7 @@ def main() -> int:
     r.add_argument('--rate', type=float, default=1000.0)
     r.add_argument('--out', required=True)
     r.add_argument('--bare', action='store_true')
+    r.add_argument('--commands-only', action='store_true')
     args = parser.parse_args()
     if args.cmd == 'bare':
         return run_bare(args)
