@@ -2,7 +2,8 @@
 """Replay speed on a 60 s, 1 kHz, 6-joint bag with a trajectory: rosbags' own read-and-decode, the general (one-message-at-a-time) path, and the columnar fast path.
 
     .venv/bin/python bench/bench_replay.py [--seconds 60] [--rate 1000] [--storage sqlite3]
-                                           [--no-trajectory] [--repeat 3] [--profile]
+                                           [--out-storage mcap] [--no-trajectory] [--repeat 3]
+                                           [--profile] [--skip-general]
 
 Makes a bag of what `ros2 bag record` holds when a robot follows a trajectory: one
 joint_trajectory goal (a slow sinusoidal motion of all six joints, a point every 10 ms,
@@ -13,14 +14,19 @@ joint_states alone), then times, on the same bag:
   2. the general path (ReplayOptions(columnar=False)) without and with an output bag;
   3. the columnar fast path (the default) without and with an output bag, and checks that
      its output bag is the general path's, message for message, byte for byte.
-Each timing is the best of --repeat runs (the machine may be shared). Prints cycles per
-second, x real time, the ratios, and with --profile where the fast path's time goes.
+The input bag is --storage (sqlite3 by default); the output bags are --out-storage (by default
+replay's own default, MCAP). A replay's time is replay_bag's wall time: opening the input,
+reading, decoding, the cycles, encoding, writing and closing the output bag (not the
+process's start-up and imports). Each timing is the best of --repeat runs (the machine may
+be shared); the columnar path's first run is printed too. Prints cycles per second, x real
+time, the ratios, the load average, and with --profile where the fast path's time goes.
 Issue 7 asks for >= 100x real time at 1 kHz with the output bag written.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import shutil
 import sys
@@ -32,7 +38,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rv12l_dynamics.replay import NodeSetup, ReplayOptions, read_messages, replay_bag  # noqa: E402
+from rv12l_dynamics.replay import (  # noqa: E402
+    DEFAULT_STORAGE, NodeSetup, ReplayOptions, read_messages, replay_bag)
 from rv12l_dynamics.synthbags import Recording, write_recording  # noqa: E402
 
 NAMES = tuple(f'joint_{i}' for i in range(1, 7))
@@ -79,7 +86,10 @@ def main(argv=None) -> int:
     ap.add_argument('--seconds', type=float, default=60.0, help='bag length, s (default: %(default)s)')
     ap.add_argument('--rate', type=float, default=1000.0,
                     help='joint_states rate and control rate, Hz (default: %(default)s)')
-    ap.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3', help='bag storage (default: %(default)s)')
+    ap.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3',
+                    help='input bag storage (default: %(default)s)')
+    ap.add_argument('--out-storage', choices=('sqlite3', 'mcap'), default=DEFAULT_STORAGE,
+                    help="output bag storage (default: replay's default, %(default)s)")
     ap.add_argument('--no-trajectory', action='store_true', help='joint_states only, no trajectory goal')
     ap.add_argument('--repeat', type=int, default=3, help='best of this many runs (default: %(default)s)')
     ap.add_argument('--profile', action='store_true', help="print the fast path's time per part")
@@ -93,7 +103,9 @@ def main(argv=None) -> int:
         write_recording(recording(args.seconds, args.rate, not args.no_trajectory), bag, args.storage)
         what = 'joint_states' if args.no_trajectory else 'a trajectory and joint_states'
         print(f'bag: {args.seconds:g} s of {what} at {args.rate:g} Hz ({args.storage}, '
-              f'{sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB), made in {time.perf_counter() - t:.1f} s')
+              f'{sum(f.stat().st_size for f in bag.iterdir()) / 1e6:.1f} MB), made in {time.perf_counter() - t:.1f} s; '
+              f'output bags: {args.out_storage}')
+        print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
         setup = NodeSetup.from_values({'control_rate_hz': args.rate})
         dur = args.seconds
 
@@ -108,12 +120,15 @@ def main(argv=None) -> int:
                 o = work / ('out_fast' if col else 'out_general') if out else None
                 if o is not None:
                     shutil.rmtree(o, ignore_errors=True)
-                s = replay_bag(bag, o, ReplayOptions(progress=False, columnar=col), setup=setup)
+                s = replay_bag(bag, o, ReplayOptions(progress=False, columnar=col, storage=args.out_storage),
+                               setup=setup)
                 return s, s.wall_s
-            s, wall = best(1 if not col else args.repeat, run)
+            results = [run() for _ in range(1 if not col else args.repeat)]
+            s, wall = min(results, key=lambda r: r[-1])
             rows[label] = s
+            first = f' (first run {dur / results[0][1]:.1f}x)' if len(results) > 1 else ''
             print(f'{label + ":":29s} {s.cycles} cycles in {wall:.3f} s = {s.cycles / wall:,.0f} cycles/s, '
-                  f'{s.speed_x:.1f}x real time')
+                  f'{s.speed_x:.1f}x real time{first}')
         f0, f1 = rows['columnar, no output bag'], rows['columnar, writing the bag']
         if args.skip_general:
             print(f"columnar takes {f0.wall_s / dt:.2f}x the time of rosbags' read+decode without output, "
@@ -136,6 +151,7 @@ def main(argv=None) -> int:
                 other = s.wall_s - sum(secs.values())
                 parts = ', '.join(f'{k} {v:.3f}' for k, v in secs.items() if v) + f', other {other:.3f}'
                 print(f'columnar {label}, s: {parts} (total {s.wall_s:.3f})')
+        print('load average at the end: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
         if not same:
             return 1
     finally:

@@ -63,7 +63,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='copy the input topics into the output bag too (default: outputs only)')
     p.add_argument('--storage', choices=('sqlite3', 'mcap'),
                    help='output storage (default: mcap, as ros2 bag records since Iron, whatever the '
-                        "input's; sqlite3 writes a replay about twice as slowly)")
+                        "input's; sqlite3 makes a replay 2-3 times slower)")
     p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                    help='progress bar on stderr (default: only when stderr is a terminal)')
     p.add_argument('--report', type=Path, metavar='DIR',
