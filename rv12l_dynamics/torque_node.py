@@ -230,17 +230,16 @@ class TorqueNode(Node):
             np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
-        if result.publish:
-            if self.state_schedule.due(now_s):
-                self._ff_raw.set_stamp_ns(now_ns)
-                np.take(result.q_rad, idx, out=self._position_out)
-                np.take(result.qd_rad_s, idx, out=self._velocity_out)
-                self._ff_effort_out[:] = self._effort_out
-                self.feedforward_pub.publish(self._ff_raw.bytes())
-                terms = result.terms
-                for name, row in self._terms_rows:
-                    np.take(getattr(terms, name), idx, out=row)
-                self.terms_pub.publish(self._terms_raw.bytes())
+        if result.publish and self.state_schedule.due(now_s):
+            self._ff_raw.set_stamp_ns(now_ns)
+            np.take(result.q_rad, idx, out=self._position_out)
+            np.take(result.qd_rad_s, idx, out=self._velocity_out)
+            self._ff_effort_out[:] = self._effort_out
+            self.feedforward_pub.publish(self._ff_raw.bytes())
+            terms = result.terms
+            for name, row in self._terms_rows:
+                np.take(getattr(terms, name), idx, out=row)
+            self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
         if due is not None:
