@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from dataclasses import dataclass
-from itertools import compress, islice
+from itertools import islice
 import math
 from operator import itemgetter
 import struct
@@ -1065,7 +1065,8 @@ class ColumnarRunner:
         ok = np.zeros(n, dtype=bool)
         js_topics = {t for t, name in topics.items() if name == 'joint_states'}
         if len(js_topics) == 1:
-            js = list(compress(range(n), map(next(iter(js_topics)).__eq__, map(itemgetter(0), msgs[:n]))))
+            (top,) = js_topics
+            js = [i for i in range(n) if msgs[i][0] == top]
         else:
             js = [i for i in range(n) if msgs[i][0] in js_topics]
         self.q = self.qd = self.stamp = None
