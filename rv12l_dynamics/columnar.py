@@ -1250,8 +1250,10 @@ class ColumnarRunner:
             JumpKind.LIMIT_PROXIMITY: (inside < det._margin, inside > det._margin_clear),
             JumpKind.JOINT_LIMIT: (inside < 0.0, inside > det._viol_clear),
         }
-        self.level_idx = {kind: [(np.flatnonzero(on[:, jn]), np.flatnonzero(off[:, jn])) for jn in range(q.shape[1])]
-                          for kind, (on, off) in levels.items()}
+        # per kind, (on, off) as (n, N) rows; a row's sample indices are found when first asked
+        self.level_rows = {kind: (np.ascontiguousarray(on.T), np.ascontiguousarray(off.T))
+                           for kind, (on, off) in levels.items()}
+        self.level_idx: dict[tuple, np.ndarray] = {}
         th = det.thresholds
         meas = self.screen.measures(q, th)
         sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])}
@@ -1266,8 +1268,9 @@ class ColumnarRunner:
                 special[1:] |= (q5[1:] > 0.0) != (q5[:-1] > 0.0)
         eps = SING_MARGIN
         # (could turn on while inactive, could turn off while active), as sample indices
-        self.sing_idx = {name: (np.flatnonzero(lo < enter + eps), np.flatnonzero(hi > leave - eps))
-                         for name, (enter, leave, lo, hi) in sing.items()}
+        # (the masks; their sample indices are found when first asked)
+        self.sing_rows = {name: (lo < enter + eps, hi > leave - eps) for name, (enter, leave, lo, hi) in sing.items()}
+        self.sing_idx: dict[tuple, np.ndarray] = {}
         self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
                         any_cl=any_cl, use=use, terms=terms)
         static = np.flatnonzero(special)
@@ -1308,12 +1311,20 @@ class ColumnarRunner:
             return pos
         best = _first_at_or_after(static, pos)
         best = min(best, int(np.searchsorted(nowc, sched.next_s, side='left')))
-        for kind, per_joint in self.level_idx.items():
+        for kind, rows in self.level_rows.items():
             active = det._active[kind]
-            for jn, (on, off) in enumerate(per_joint):
-                best = min(best, _first_at_or_after(off if active[jn] else on, pos))
-        for name, (on, off) in self.sing_idx.items():
-            best = min(best, _first_at_or_after(off if det._sing_active[name] else on, pos))
+            for jn in range(len(rows[0])):
+                key = (kind, jn, bool(active[jn]))
+                idx = self.level_idx.get(key)
+                if idx is None:
+                    idx = self.level_idx[key] = np.flatnonzero(rows[1 if key[2] else 0][jn])
+                best = min(best, _first_at_or_after(idx, pos))
+        for name, rows in self.sing_rows.items():
+            key = (name, bool(det._sing_active[name]))
+            idx = self.sing_idx.get(key)
+            if idx is None:
+                idx = self.sing_idx[key] = np.flatnonzero(rows[1 if key[1] else 0])
+            best = min(best, _first_at_or_after(idx, pos))
         return max(best, pos)
 
     def _sync_inputs(self, upto: int, write: bool = True) -> list[tuple[str, int, Any]]:
