@@ -196,8 +196,11 @@ def test_joint_states_publisher_restart(rig, dyn):
 
 # -- the trajectory publisher ----------------------------------------------------------------
 
-def publish_trajectory_from_own_node(domain, t, q, qd, qdd, start_s) -> None:
-    """A planner that publishes one trajectory and dies right after (mid-seam for the node)."""
+def publish_trajectory_from_own_node(domain, t, q, qd, qdd, lead_s) -> float:
+    """A planner that publishes one trajectory and dies right after (mid-seam for the node).
+
+    The trajectory starts lead_s after the planner has matched the node (discovery alone
+    took over 1 s on a loaded machine); returns that start, s on the system clock."""
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = Node('seam_planner', context=ctx)
@@ -206,6 +209,7 @@ def publish_trajectory_from_own_node(domain, t, q, qd, qdd, start_s) -> None:
     deadline = time.monotonic() + 10
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.02)
+    start_s = node.get_clock().now().nanoseconds * 1e-9 + lead_s
     msg = JointTrajectory()
     msg.header.stamp = to_time(start_s)
     msg.joint_names = list(NAMES)
@@ -216,6 +220,7 @@ def publish_trajectory_from_own_node(domain, t, q, qd, qdd, start_s) -> None:
     time.sleep(0.3)  # let reliable delivery finish, then die mid-seam
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    return start_s
 
 
 @pytest.mark.parametrize('source', ['auto', 'trajectory'])
@@ -234,8 +239,7 @@ def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
         d = r.driver()
         r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_A))
         traj = plan_joint(robot, Q_A, Q_B, 2.0, 0.01)
-        start = r.peer.now_s() + 0.3
-        publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, start)
+        start = publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, 0.3)
         assert r.peer.wait_for(lambda: r.peer.now_s() > start + traj.t_s[-1] + 0.5, 10)
         sampler = TrajectorySampler(robot.joint_names)
         sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.3,
