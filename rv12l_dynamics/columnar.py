@@ -728,13 +728,21 @@ def _install_fast_close_chunk(storage) -> bool:
         write_uint64(rec, self.chunk.bio.tell())
         write_uint32(rec, 0)
 
-        compressed = self.compressor(self.chunk.bio.getvalue())
+        # the chunk record as write_record(self.bio, 0x06, head + data) writes it, with the
+        # uncompressed data written from the pending chunk's buffer (not copied twice first)
+        raw = self.chunk.bio.getbuffer()
+        compressed = self.compressor(bytes(raw)) if self.compression else raw
         write_string(rec, self.compression)
         write_uint64(rec, len(compressed))
-        rec.write(compressed)
 
         chunk_start = self.bio.tell()
-        write_record(self.bio, 0x06, rec)
+        self.bio.write(b'\x06')
+        write_uint64(self.bio, rec.tell() + len(compressed))
+        self.bio.write(rec.getbuffer())
+        self.bio.write(compressed)
+        compressed_size = len(compressed)
+        del compressed
+        raw.release()
         chunk_end = self.bio.tell()
 
         offsets: list[tuple[int, int]] = []
@@ -758,7 +766,7 @@ def _install_fast_close_chunk(storage) -> bool:
             write_uint64(rec, offset)
         write_uint64(rec, self.bio.tell() - chunk_end)
         write_string(rec, self.compression)
-        write_uint64(rec, len(compressed))
+        write_uint64(rec, compressed_size)
         write_uint64(rec, self.chunk.bio.tell())
         self.chunks.append(rec)
 
