@@ -40,6 +40,12 @@ torque_node:
     # "events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz);
     # "single_threaded": the classic executor. (read-only)
     executor: "events"
+    # SCHED_FIFO priority (1-99) of the node's threads (the control cycles, their timer,
+    # DDS), as ros2_control's controller_manager thread_priority; 0: normal scheduling.
+    # On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a
+    # group with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the
+    # node says so once and runs at normal priority. (read-only)
+    thread_priority: 0
     # What the torques are computed for. "trajectory": the active joint_trajectory only;
     # "measured": gravity and velocity terms at the measured joint_states; "auto": the
     # trajectory while one is active, else the measured state.

@@ -138,6 +138,13 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               '"events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz); '
               '"single_threaded": the classic executor.', read_only=True,
               check=one_of('events', 'single_threaded')),
+    ParamSpec('thread_priority', 0,
+              'SCHED_FIFO priority (1-99) of the node\'s threads (the control cycles, their timer, '
+              'DDS), as ros2_control\'s controller_manager thread_priority; 0: normal scheduling. '
+              'On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a group '
+              'with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the node says '
+              'so once and runs at normal priority.',
+              read_only=True, check=lambda v: None if 0 <= v <= 99 else 'must be 0 (off) or 1-99'),
     ParamSpec('command_source', 'auto',
               'What the torques are computed for. "trajectory": the active joint_trajectory '
               'only; "measured": gravity and velocity terms at the measured joint_states; '

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import array
 import gc
+import os
 import sys
 import time
 
@@ -311,6 +312,33 @@ def spin(node: Node, executor_name: str) -> None:
         executor.shutdown()
 
 
+def configure_sched_fifo(priority: int) -> str | None:
+    """Put every thread of the process under SCHED_FIFO at `priority` (threads started later
+    inherit it), as realtime_tools::configure_sched_fifo does for ros2_control's loop; the
+    reason if it could not be done.
+
+    A timer cycle that waits for a core behind ordinary processes is a late or a skipped
+    cycle. All threads, not only the one that runs the callbacks: the DDS threads that
+    deliver joint_states and take the commands out hold locks the cycle waits for, and left
+    at normal priority they made the latency worse (priority inversion, measured).
+    """
+    if priority <= 0:
+        return None
+    try:
+        param = os.sched_param(priority)
+        for tid in os.listdir('/proc/self/task'):
+            try:
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+            except ProcessLookupError:
+                pass  # a thread that has just ended
+    except (OSError, AttributeError) as err:
+        return (f'could not enable SCHED_FIFO at priority {priority} ({err}): the control loop runs at '
+                'normal priority. Give the user rtprio (e.g. "@realtime - rtprio 99" in '
+                '/etc/security/limits.d/ and the user in group realtime), or set thread_priority:=0 '
+                'to silence this.')
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """`ros2 run rv12l_dynamics torque_node [--ros-args ...]`."""
     rclpy.init(args=argv)
@@ -322,6 +350,10 @@ def main(argv: list[str] | None = None) -> int:
         # 39 ms here (dozens of 1 kHz cycles); gaps of 105-123 ms were seen in the live loop.
         gc.collect()
         gc.freeze()
+        # Before spin() makes the executor, whose timer thread inherits the policy.
+        problem = configure_sched_fifo(node.values['thread_priority'])
+        if problem:
+            node.get_logger().warn(problem)
         spin(node, node.values['executor'])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -461,3 +461,39 @@ def test_a_parameter_of_the_wrong_type_stops_the_node_with_the_reason(ros_env):
         node = NodeProcess(ros_env, ['-p', override])
         assert node.proc.wait(20) == 2, node.output()
         assert name in node.output() and 'Traceback' not in node.output(), node.output()
+
+
+def _policies(pid: int) -> list[int]:
+    """SCHED_* policy of each thread of a process (field 41 of /proc/<pid>/task/<tid>/stat)."""
+    from pathlib import Path
+
+    out = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            out.append(int(task.joinpath('stat').read_text().rsplit(')', 1)[1].split()[38]))
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that just ended
+    return out
+
+
+def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
+    import os
+
+    c = Cell(ros_env, ['-p', 'thread_priority:=10'])
+    try:
+        c.wait_efforts(5)
+        policies = _policies(c.node.proc.pid)
+        if os.geteuid() == 0:  # root here (CI): allowed, every thread FIFO (1)
+            assert policies and set(policies) == {1}, policies
+        else:  # not allowed: said once, normal scheduling, still commanding
+            assert 'could not enable SCHED_FIFO' in c.node.output() and set(policies) == {0}
+    finally:
+        c.close()
+
+
+def test_sched_fifo_refused_is_a_reason_not_a_crash():
+    from rv12l_dynamics.torque_node import configure_sched_fifo
+
+    assert configure_sched_fifo(0) is None
+    reason = configure_sched_fifo(100)  # beyond SCHED_FIFO's 1-99: refused by the kernel
+    assert reason is not None and 'thread_priority:=0' in reason
