@@ -6,6 +6,7 @@ numbers whether it came over DDS or out of a bag. Nothing here imports ROS.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import struct
 from typing import Any
 
@@ -110,6 +111,87 @@ class SerializedTemplate:
 
 
 
+
+@dataclass(frozen=True)
+class JointStateLayout:
+    """Byte layout of one little-endian plain-CDR sensor_msgs/JointState, as DDS delivers it
+    and `ros2 bag record` stores it: offsets in the raw message, encapsulation included.
+
+    Fast-CDR leaves alignment padding uninitialised and sizes its buffer for the worst-case
+    alignment of every array, sending the slack (up to 8 bytes seen at the end), so messages
+    of one layout agree only on their `meaningful` bytes: the encapsulation, lengths, frame_id
+    and names. The stamp (bytes 4-12) and the float64 arrays are the payload.
+    """
+
+    size: int
+    frame_id: str
+    names: tuple[str, ...]
+    counts: tuple[int, int, int]  # position, velocity, effort lengths
+    offsets: tuple[int, int, int]  # where each float64 array starts
+    meaningful: bytes  # one byte per message byte: 1 where every message of the layout agrees
+
+    MAX_SLACK = 32
+    """Bytes after the effort array taken as Fast-CDR's slack; more is not a JointState."""
+
+    @classmethod
+    def parse(cls, raw: bytes | memoryview) -> JointStateLayout:
+        """The layout of raw, or ValueError saying why it is not one."""
+        raw = bytes(raw)
+        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
+            raise ValueError('not little-endian plain CDR')
+        meaningful = bytearray(len(raw))
+        meaningful[:4] = b'\x01' * 4
+
+        def u32(pos: int) -> tuple[int, int]:
+            pos = 4 + ((pos - 4 + 3) & ~3)  # CDR aligns from the end of the 4-byte encapsulation
+            if pos + 4 > len(raw):
+                raise ValueError('truncated')
+            meaningful[pos:pos + 4] = b'\x01' * 4
+            return struct.unpack_from('<I', raw, pos)[0], pos + 4
+
+        def string(pos: int) -> tuple[str, int]:
+            n, pos = u32(pos)
+            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
+                raise ValueError('bad string')
+            meaningful[pos:pos + n] = b'\x01' * n
+            try:
+                return raw[pos:pos + n - 1].decode('utf-8'), pos + n
+            except UnicodeDecodeError as err:
+                raise ValueError('a string is not UTF-8') from err
+
+        frame_id, pos = string(12)  # after header.stamp
+        count, pos = u32(pos)
+        names = []
+        for _ in range(count):
+            name, pos = string(pos)
+            names.append(name)
+        counts, offsets = [], []
+        for _ in range(3):  # position, velocity, effort
+            n, pos = u32(pos)
+            if n:
+                pos = 4 + ((pos - 4 + 7) & ~7)
+            if pos + 8 * n > len(raw):
+                raise ValueError('truncated')
+            counts.append(n)
+            offsets.append(pos)
+            pos += 8 * n
+        if len(raw) - pos > cls.MAX_SLACK:
+            raise ValueError('trailing bytes')
+        return cls(len(raw), frame_id, tuple(names), (counts[0], counts[1], counts[2]),
+                   (offsets[0], offsets[1], offsets[2]), bytes(meaningful))
+
+    def fixed_runs(self, raw: bytes) -> tuple[tuple[int, int, bytes], ...]:
+        """(start, end, bytes) of each run of meaningful bytes, as raw has them."""
+        runs, start = [], None
+        for i, m in enumerate(self.meaningful + b'\x00'):
+            if m and start is None:
+                start = i
+            elif not m and start is not None:
+                runs.append((start, i, bytes(raw[start:i])))
+                start = None
+        return tuple(runs)
+
+
 class JointStateDecoder:
     """sensor_msgs/JointState straight from its CDR bytes, for the live node's 1 kHz input.
 
@@ -117,9 +199,8 @@ class JointStateDecoder:
     a message when the loop is paced at 1 kHz (measured; 13 us back to back), more than
     the whole dynamics of a cycle. A robot's state publisher sends the same joint names and
     array lengths in every message, so once one message's layout is known the next ones
-    are read at fixed offsets, after checking that their meaningful fixed bytes (lengths,
-    names) are the known ones. Fast-CDR leaves alignment padding and a few bytes at the end
-    uninitialised, so those are never compared.
+    are read at fixed offsets, after checking that their meaningful bytes (lengths, names)
+    are the known ones (see JointStateLayout).
     """
 
     def __init__(self) -> None:
@@ -139,53 +220,10 @@ class JointStateDecoder:
                 sec + nanosec * 1e-9)
 
     def _learn(self, raw: bytes) -> bool:
-        """Parse the layout of raw; False if it is not one this decoder reads."""
-        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
-            return False
-        meaningful = bytearray(len(raw))  # 1 where a byte must repeat in the next messages
-        meaningful[:4] = b'\x01' * 4
-
-        def u32(pos: int) -> tuple[int, int]:
-            pos = 4 + ((pos - 4 + 3) & ~3)  # CDR aligns from the end of the 4-byte encapsulation
-            if pos + 4 > len(raw):
-                raise ValueError('truncated')
-            meaningful[pos:pos + 4] = b'\x01' * 4
-            return struct.unpack_from('<I', raw, pos)[0], pos + 4
-
-        def string(pos: int) -> tuple[str, int]:
-            n, pos = u32(pos)
-            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
-                raise ValueError('bad string')
-            meaningful[pos:pos + n] = b'\x01' * n
-            return raw[pos:pos + n - 1].decode('utf-8'), pos + n
-
         try:
-            _, pos = string(12)  # header.frame_id, after the stamp
-            count, pos = u32(pos)
-            names = []
-            for _ in range(count):
-                name, pos = string(pos)
-                names.append(name)
-            arrays = []
-            for _ in range(3):  # position, velocity, effort
-                n, pos = u32(pos)
-                if n:
-                    pos = 4 + ((pos - 4 + 7) & ~7)
-                arrays.append((n, pos))
-                pos += 8 * n
-        except (ValueError, UnicodeDecodeError):
+            lay = JointStateLayout.parse(raw)
+        except ValueError:
             return False
-        if not 0 <= len(raw) - pos <= 32:
-            # Fast-CDR sizes its buffer for the worst-case alignment of each array and sends
-            # the slack (8 bytes seen); much more is left to rclpy to judge.
-            return False
-        runs, start = [], None
-        for i, m in enumerate(meaningful + b'\x00'):
-            if m and start is None:
-                start = i
-            elif not m and start is not None:
-                runs.append((start, i, bytes(raw[start:i])))
-                start = None
-        self._size, self._runs, self._names = len(raw), tuple(runs), tuple(names)
-        self._arrays = (arrays[0], arrays[1])
+        self._size, self._runs, self._names = lay.size, lay.fixed_runs(raw), lay.names
+        self._arrays = ((lay.counts[0], lay.offsets[0]), (lay.counts[1], lay.offsets[1]))
         return True
