@@ -76,6 +76,24 @@ def read_decode(bag: Path) -> tuple[int, float]:
     return n, time.perf_counter() - start
 
 
+def rnea_reference_us(setup) -> float:
+    """us per pinocchio RNEA of the robot, batched (best of 5 x 20000 samples): how fast the
+    machine is just now (the fast path spends ~40 % of its time in such calls), beside the load."""
+    import pinocchio as pin
+
+    model = setup.robot.pin_model
+    pool = pin.ModelPool(model, 1)
+    rng = np.random.default_rng(0)
+    q = np.asfortranarray(rng.uniform(-1.0, 1.0, (model.nq, 20000)))
+    out = np.zeros_like(q)
+    times = []
+    for _ in range(5):
+        t = time.perf_counter()
+        pin.rneaInParallel(1, pool, q, q, q, out)
+        times.append(time.perf_counter() - t)
+    return min(times) / q.shape[1] * 1e6
+
+
 def best(runs: int, fn):
     results = [fn() for _ in range(runs)]
     return min(results, key=lambda r: r[-1])
@@ -108,6 +126,8 @@ def main(argv=None) -> int:
         print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
         setup = NodeSetup.from_values({'control_rate_hz': args.rate})
         dur = args.seconds
+        print(f'machine reference: {rnea_reference_us(setup):.2f} us per batched RNEA (0.80 when this 2-core '
+              'machine was quiet)')
 
         n, dt = best(args.repeat, lambda: read_decode(bag))
         print(f'rosbags read + deserialize:   {n} messages in {dt:.3f} s = {n / dt:,.0f} msg/s, '
@@ -151,7 +171,8 @@ def main(argv=None) -> int:
                 other = s.wall_s - sum(secs.values())
                 parts = ', '.join(f'{k} {v:.3f}' for k, v in secs.items() if v) + f', other {other:.3f}'
                 print(f'columnar {label}, s: {parts} (total {s.wall_s:.3f})')
-        print('load average at the end: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
+        print('load average at the end: {:.2f} {:.2f} {:.2f}; machine reference: {:.2f} us per RNEA'.format(
+            *os.getloadavg(), rnea_reference_us(setup)))
         if not same:
             return 1
     finally:
