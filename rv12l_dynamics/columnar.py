@@ -42,7 +42,7 @@ import pinocchio as pin
 
 from rv12l_dynamics.dynamics import TorqueTerms
 from rv12l_dynamics.jumps import JumpKind
-from rv12l_dynamics.messages import TORQUE_TERMS
+from rv12l_dynamics.messages import TORQUE_TERMS, JointStateLayout
 from rv12l_dynamics.trajectory import Phase
 
 if TYPE_CHECKING:
@@ -77,62 +77,11 @@ def _align(pos: int, n: int) -> int:
     return (pos + n - 1) & ~(n - 1)
 
 
-@dataclass(frozen=True)
-class JointStateLayout:
-    """Byte layout of one little-endian CDR sensor_msgs/JointState (offsets in the raw
-    message, encapsulation header included)."""
-
-    size: int
-    frame_id: str
-    names: tuple[str, ...]
-    counts: tuple[int, int, int]  # position, velocity, effort lengths
-    offsets: tuple[int, int, int]  # where each float64 array starts
-
-    @classmethod
-    def parse(cls, raw: bytes | memoryview) -> JointStateLayout:
-        raw = bytes(raw)
-        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
-            raise NotColumnar('not little-endian plain CDR')
-        body = 4
-
-        def u32(pos: int) -> tuple[int, int]:
-            pos = body + _align(pos - body, 4)
-            if pos + 4 > len(raw):
-                raise NotColumnar('truncated')
-            return struct.unpack_from('<I', raw, pos)[0], pos + 4
-
-        def string(pos: int) -> tuple[str, int]:
-            n, pos = u32(pos)
-            if n < 1 or pos + n > len(raw) or raw[pos + n - 1] != 0:
-                raise NotColumnar('bad string')
-            return raw[pos:pos + n - 1].decode('utf-8'), pos + n
-
-        pos = body + 8
-        frame_id, pos = string(pos)
-        count, pos = u32(pos)
-        names = []
-        for _ in range(count):
-            s, pos = string(pos)
-            names.append(s)
-        counts, offsets = [], []
-        for _ in range(3):
-            n, pos = u32(pos)
-            if n:
-                pos = body + _align(pos - body, 8)
-            counts.append(n)
-            offsets.append(pos)
-            pos += 8 * n
-        if pos != len(raw):
-            raise NotColumnar('trailing bytes')
-        return cls(len(raw), frame_id, tuple(names), tuple(counts), tuple(offsets))
-
-    def fixed_mask(self) -> np.ndarray:
-        """True for the bytes every message of this layout must share (all but stamp and floats)."""
-        mask = np.ones(self.size, dtype=bool)
-        mask[4:12] = False
-        for n, off in zip(self.counts, self.offsets):
-            mask[off:off + 8 * n] = False
-        return mask
+def _layout(raw: bytes | memoryview) -> JointStateLayout:
+    try:
+        return JointStateLayout.parse(raw)
+    except ValueError as err:
+        raise NotColumnar(str(err)) from None
 
 
 @dataclass
@@ -149,9 +98,10 @@ class JointStateColumns:
 
 def _fixed_bytes_match(buf: np.ndarray, layout: JointStateLayout) -> np.ndarray:
     """Per row of `buf` (m, layout.size): all the bytes every message of `layout` shares
-    (fixed_mask) are the template's."""
+    (layout.meaningful) are the template's."""
     tmpl = np.frombuffer(_template_bytes(layout), dtype=np.uint8)
-    mask = layout.fixed_mask()
+    # The meaningful bytes only: Fast-CDR leaves padding uninitialised in what rclpy serializes.
+    mask = np.frombuffer(layout.meaningful, dtype=np.uint8).astype(bool)
     if not len(buf):
         return np.zeros(0, dtype=bool)
     if layout.size % 8 == 0:
@@ -358,7 +308,7 @@ class _Encoder:
         ff.header.stamp = msgs.stamp(1_234_567_890_123_456_789)
         ff.position, ff.velocity, ff.effort = sentinel[:n].copy(), sentinel[n:2 * n].copy(), sentinel[2 * n:3 * n].copy()
         ffb = bytes(ts.serialize_cdr(ff, JOINT_STATE))
-        lay = JointStateLayout.parse(ffb)
+        lay = _layout(ffb)
         if lay.counts != (n, n, n) or struct.unpack_from('<iI', ffb, 4) != (1_234_567_890, 123_456_789):
             raise NotColumnar('unexpected JointState layout')
         for k, off in enumerate(lay.offsets):
@@ -1106,7 +1056,7 @@ class ColumnarRunner:
     def _decode(self, js: list[int], ok: np.ndarray, loop) -> None:
         msgs = self.msgs
         first = msgs[js[0]][2]
-        layout = JointStateLayout.parse(first)
+        layout = _layout(first)
         names = layout.names
         npos, nvel, _ = layout.counts
         if npos != len(names) or nvel not in (0, len(names)):

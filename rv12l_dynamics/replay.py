@@ -382,6 +382,33 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+CDR_SLACK = 32
+"""Bytes after the end of a message's CDR content that deserialize_cdr lets pass."""
+
+
+def deserialize_cdr(ts: Any, raw: bytes | memoryview, typename: str) -> Any:
+    """rosbags' typestore.deserialize_cdr, also for the messages rclpy itself reads.
+
+    A message published from rclpy.serialization.serialize_message() carries Fast-CDR's slack
+    at its end (8 bytes for a JointState with no efforts, seen); rclpy's subscribers and
+    torque_node read it, rosbags refuses anything past 3 bytes ("size mismatch"), so a bag of
+    such joint_states would replay as nothing. Content past CDR_SLACK bytes is still refused.
+    """
+    from rosbags.serde import SerdeError
+
+    try:
+        return ts.deserialize_cdr(raw, typename)
+    except SerdeError as err:
+        if 'size mismatch' not in str(err):
+            raise
+        msgdef = ts.get_msgdef(typename)
+        func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+        message, pos = func(raw[4:], 0, msgdef.cls, ts)
+        if len(raw) - 4 - pos > CDR_SLACK:
+            raise
+        return message
+
+
 @dataclass
 class _Stream:
     """The needed messages of a bag in log-time order, and what went wrong reading them."""
@@ -445,7 +472,8 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
 
         messages = bulk_messages(reader, conns)
     return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns),
-                   gen() if messages is None else messages, reader.deserialize)
+                   gen() if messages is None else messages,
+                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ))
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
@@ -463,7 +491,7 @@ def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
     msgs = [m for m in got.messages if m[0] in chosen]
     start = msgs[0][1] if msgs else 0
     end = msgs[-1][1] if msgs else 0
-    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: ts.deserialize_cdr(raw, typ))
+    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: deserialize_cdr(ts, raw, typ))
     stream.damaged = (f'the storage file is damaged ({cause}); salvaged {len(msgs)} input messages '
                       f'up to log time {end * 1e-9:.6f} s by reading it front to back'
                       + (f' ({got.error})' if got.error else ''))

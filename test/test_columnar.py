@@ -155,7 +155,7 @@ def test_joint_state_decoding_matches_rosbags():
         assert cols.position[k].tobytes() == m.position.tobytes()
         assert cols.velocity[k].tobytes() == m.velocity.tobytes()
         assert (cols.sec[k], cols.nanosec[k]) == (m.header.stamp.sec, m.header.stamp.nanosec)
-    with pytest.raises(NotColumnar):
+    with pytest.raises(ValueError):
         JointStateLayout.parse(b'\x01\x00\x00\x00' + raws[0][4:])  # big-endian
 
 
@@ -223,6 +223,29 @@ def test_regular_sine_bag_is_almost_all_fast(setup, tmp_path):
         f = both(bag, tmp_path / storage, setup, parameters={'control_rate_hz': 1000.0}, storage=storage)
         assert f.columnar['general_cycles'] <= 10
         assert f.columnar['fast_cycles'] >= 2900
+
+
+def test_joint_states_as_rclpy_serializes_them(setup, tmp_path):
+    """A bag of joint_states from a publisher of rclpy.serialization.serialize_message()
+    bytes: Fast-CDR leaves its padding uninitialised (garbage after frame_id's NUL) and 8
+    bytes of slack after an empty effort array, which rosbags alone refuses. Both paths
+    replay every message, the same way, and the fast path takes the regular stretch."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    msgs = []
+    for k in range(3000):
+        t_ns = EPOCH_NS + k * 1_000_000
+        q, qd = sine(k * 1e-3)
+        m = JointState()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t_ns - 250_000, 1_000_000_000)
+        m.name, m.position, m.velocity = list(NAMES), q.tolist(), qd.tolist()
+        msgs.append(('/joint_states', 'sensor_msgs/msg/JointState', t_ns, serialize_message(m)))
+    assert len(msgs[0][3]) > len(joint_state_raw(EPOCH_NS, *sine(0.0)))  # the slack is there
+    bag = write_bag(tmp_path / 'rclpy_states', msgs)
+    f = both(bag, tmp_path / 'out', setup, parameters={'control_rate_hz': 1000.0})
+    assert f.inputs.get('joint_states') == 3000 and not f.warnings, (f.inputs, f.warnings)
+    assert f.columnar['fast_cycles'] >= 2900
 
 
 def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
