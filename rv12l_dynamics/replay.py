@@ -383,16 +383,19 @@ def _typestore():
 
 
 CDR_SLACK = 32
-"""Bytes after the end of a message's CDR content that deserialize_cdr lets pass."""
+"""Bytes after the end of a message's CDR content that deserialize_cdr lets pass, plus half
+the content's length."""
 
 
 def deserialize_cdr(ts: Any, raw: bytes | memoryview, typename: str) -> Any:
     """rosbags' typestore.deserialize_cdr, also for the messages rclpy itself reads.
 
     A message published from rclpy.serialization.serialize_message() carries Fast-CDR's slack
-    at its end (8 bytes for a JointState with no efforts, seen); rclpy's subscribers and
-    torque_node read it, rosbags refuses anything past 3 bytes ("size mismatch"), so a bag of
-    such joint_states would replay as nothing. Content past CDR_SLACK bytes is still refused.
+    at its end: its buffer is sized for the worst-case alignment of every array (8 bytes for a
+    JointState with no efforts, 8 more per JointTrajectory point: 800 for 100 points, seen).
+    rclpy's subscribers and torque_node read such messages; rosbags refuses anything past 3
+    bytes ("size mismatch"), so a bag of them would replay as nothing. More than CDR_SLACK
+    bytes plus half the content is still refused: not a message of that type.
     """
     from rosbags.serde import SerdeError
 
@@ -404,7 +407,7 @@ def deserialize_cdr(ts: Any, raw: bytes | memoryview, typename: str) -> Any:
         msgdef = ts.get_msgdef(typename)
         func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
         message, pos = func(raw[4:], 0, msgdef.cls, ts)
-        if len(raw) - 4 - pos > CDR_SLACK:
+        if len(raw) - 4 - pos > CDR_SLACK + pos // 2:
             raise
         return message
 

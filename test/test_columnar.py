@@ -248,6 +248,33 @@ def test_joint_states_as_rclpy_serializes_them(setup, tmp_path):
     assert f.columnar['fast_cycles'] >= 2900
 
 
+def test_trajectories_as_rclpy_serializes_them(setup, tmp_path):
+    """Fast-CDR's end slack grows by 8 bytes a JointTrajectory point (800 for 100 points):
+    such a trajectory in a bag is replayed, not skipped, the same way by both paths."""
+    from builtin_interfaces.msg import Duration
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    start_ns = EPOCH_NS + 200_000_000
+    traj = JointTrajectory()
+    traj.header.stamp.sec, traj.header.stamp.nanosec = divmod(start_ns, 1_000_000_000)
+    traj.joint_names = list(NAMES)
+    for k in range(100):
+        q, _ = sine(k * 0.01)
+        traj.points.append(JointTrajectoryPoint(positions=q.tolist(), time_from_start=Duration(
+            sec=0, nanosec=k * 10_000_000)))
+    raw = serialize_message(traj)
+    assert len(raw) - len(trajectory_raw(start_ns, Q_MID, Q_MID, 1.0)) > 500  # slack, and more points
+    msgs = [('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', EPOCH_NS + 100_000_000, raw)]
+    for k in range(1500):
+        t_ns = EPOCH_NS + k * 1_000_000
+        msgs.append(('/joint_states', 'sensor_msgs/msg/JointState', t_ns, joint_state_raw(t_ns, *sine(k * 1e-3))))
+    bag = write_bag(tmp_path / 'rclpy_trajectory', msgs)
+    f = both(bag, tmp_path / 'out', setup, parameters={'control_rate_hz': 1000.0})
+    assert f.inputs.get('joint_trajectory') == 1 and not f.warnings, (f.inputs, f.warnings)
+    assert 'trajectory' in set(f.series.source)
+
+
 def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
     import rv12l_dynamics.columnar as columnar
 
