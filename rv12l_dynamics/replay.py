@@ -689,8 +689,11 @@ class Replayer:
 
     def _timer(self, t_ns: int) -> None:
         if self.triggered:
-            # torque_node's watchdog: a cycle only when joint_states have stopped coming.
-            if self.pipeline.joint_state_age_s(t_ns * 1e-9) > 1.5 / self.rate_hz:
+            # torque_node's hold timer: cycles at the control rate only while joint_states are
+            # stale (older than joint_state_timeout_s). The node's 100 Hz watchdog starts that
+            # timer up to 10 ms after they go stale; here the first hold cycle is the first
+            # control-rate instant after, the node's own phase being unknown to a bag.
+            if self.pipeline.joint_state_stale(t_ns * 1e-9):
                 self.cycle(t_ns)
         else:
             self.cycle(t_ns)

@@ -331,8 +331,11 @@ def test_cycles_triggered_by_joint_states(tmp_path):
     commands = [t for topic, t, _ in msgs if topic == '/effort_controller/commands']
     assert set(states) <= set(commands)
     watchdog = [t for t in commands if t not in set(states)]
-    # In the gap the 500 Hz timer takes over once the state is 1.5 periods old.
-    assert 80 <= len(watchdog) <= 110
+    # As torque_node: in the 0.2 s gap the 500 Hz hold timer takes over once the state is
+    # joint_state_timeout_s (0.1 s) old, until joint_states come back: about 50 cycles.
+    assert 45 <= len(watchdog) <= 52, len(watchdog)
+    last_before = max(t for t in states if t < watchdog[0])
+    assert 0.1 <= (watchdog[0] - last_before) * 1e-9 <= 0.1 + 2 / 500
     assert summary.cycles == len(commands)
 
 
