@@ -35,6 +35,12 @@ from rv12l_dynamics.node_config import (
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
 
+def _numeric(spec) -> bool:
+    """A double or double-array parameter (typed by the table, not by rclpy)."""
+    return isinstance(spec.default, float) or (
+        isinstance(spec.default, list) and bool(spec.default) and isinstance(spec.default[0], float))
+
+
 WATCHDOG_PERIOD_S = 0.01
 """With cycle_trigger "joint_states", how often (s) the node checks that they still come:
 stale joint_states are noticed at most this long after joint_state_timeout_s."""
@@ -65,7 +71,14 @@ class TorqueNode(Node):
         self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
                                        thresholds_from_params(values, self.robot))
         self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
+        self.add_pre_set_parameters_callback(self._as_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # An integer given at start-up for a double is stored as an integer by rclpy; stored
+        # again as a double, `ros2 param get` and other nodes' as_double() see its type.
+        # (Read-only parameters cannot be set again: they keep the type they were given.)
+        self.set_parameters(self._as_declared_types(
+            [self.get_parameter(name) for name, spec in self.table.items()
+             if not spec.read_only and _numeric(spec) and self._is_int(self.get_parameter(name).value)]))
 
         depth = values['qos.depth']
         reliability = (ReliabilityPolicy.BEST_EFFORT if values['qos.reliability'] == 'best_effort'
@@ -139,14 +152,30 @@ class TorqueNode(Node):
 
     # -- set-up ---------------------------------------------------------------------------
 
+    @staticmethod
+    def _is_int(value) -> bool:
+        if isinstance(value, (list, tuple, array.array)):
+            return any(isinstance(v, int) and not isinstance(v, bool) for v in value)
+        return isinstance(value, int) and not isinstance(value, bool)
+
+    def _as_declared_types(self, params: list[Parameter]) -> list[Parameter]:
+        """Integers set for a double (or a double array) parameter, as doubles."""
+        out = []
+        for p in params:
+            spec = self.table.get(p.name)
+            if spec is not None and _numeric(spec) and self._is_int(p.value):
+                value = p.value
+                value = [float(v) for v in value] if isinstance(value, (list, tuple, array.array)) else float(value)
+                p = Parameter(p.name, value=value)
+            out.append(p)
+        return out
+
     def _declare(self, spec) -> None:
         # Numbers are typed by the table, not by rclpy: `control_rate_hz:=1000` (an integer) is
         # what people type for a double parameter, and rclpy's static typing would refuse it
         # with a traceback. The table's validate() converts it or gives the reason.
-        numeric = isinstance(spec.default, float) or (
-            isinstance(spec.default, list) and spec.default and isinstance(spec.default[0], float))
         descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
-                                         dynamic_typing=bool(numeric))
+                                         dynamic_typing=_numeric(spec))
         try:
             self.declare_parameter(spec.name, spec.default, descriptor)
         except InvalidParameterTypeException as err:

@@ -331,6 +331,17 @@ def set_parameters(peer, **params):
     return future.result().results
 
 
+def get_parameter_types(peer, *names):
+    """The ParameterType of each named parameter of /torque_node, over its service."""
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(peer.node, 'torque_node')
+    assert client.wait_for_services(timeout_sec=10.0)
+    future = client.get_parameters(list(names))
+    assert peer.wait_for(future.done, 10)
+    return [v.type for v in future.result().values]
+
+
 def test_runtime_parameters_are_validated(cell, dyn, robot):
     from rv12l_dynamics.payload import Payload
 
@@ -345,6 +356,8 @@ def test_runtime_parameters_are_validated(cell, dyn, robot):
     assert not bad[0].successful and 'payload.mass_kg' in bad[0].reason
     ok = set_parameters(cell.peer, payload__mass_kg=4)  # an integer for a double: taken as 4.0
     assert ok[0].successful, ok[0].reason
+    from rcl_interfaces.msg import ParameterType
+    assert get_parameter_types(cell.peer, 'payload.mass_kg') == [ParameterType.PARAMETER_DOUBLE]
     cell.stream(0.3)
     with cell.peer.lock:
         last = cell.peer.efforts[-1][1]
@@ -448,6 +461,10 @@ def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot)
     try:
         c.wait_efforts(10)
         assert 'at 250 Hz' in c.node.output()
+        from rcl_interfaces.msg import ParameterType
+        # Stored as doubles, as declared (control_rate_hz is read-only: kept as given).
+        assert get_parameter_types(c.peer, 'payload.mass_kg', 'payload.com_m') == [
+            ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY]
         with c.peer.lock:
             last = c.peer.efforts[-1][1]
         lighter = InverseDynamics(robot.with_payload(Payload(mass_kg=4.0, com_m=(0.0, 0.0, 0.0))))
