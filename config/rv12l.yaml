@@ -46,6 +46,11 @@ torque_node:
     # group with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the
     # node says so once and runs at normal priority. (read-only)
     thread_priority: 0
+    # The CPU core (0, 1, ...) to bind every thread of the node to, as
+    # ros2_control_node's cpu_affinity; -1: not bound. The cycle, its timer and the DDS
+    # threads that hand them their messages then share one core and its caches; best an
+    # isolated one (isolcpus). (read-only)
+    cpu_affinity: -1
     # What the torques are computed for. "trajectory": the active joint_trajectory only;
     # "measured": gravity and velocity terms at the measured joint_states; "auto": the
     # trajectory while one is active, else the measured state.

@@ -145,6 +145,11 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the node says '
               'so once and runs at normal priority.',
               read_only=True, check=lambda v: None if 0 <= v <= 99 else 'must be 0 (off) or 1-99'),
+    ParamSpec('cpu_affinity', -1,
+              'The CPU core (0, 1, ...) to bind every thread of the node to, as ros2_control_node\'s '
+              'cpu_affinity; -1: not bound. The cycle, its timer and the DDS threads that hand them '
+              'their messages then share one core and its caches; best an isolated one (isolcpus).',
+              read_only=True, check=lambda v: None if v >= -1 else 'must be -1 (not bound) or a core number'),
     ParamSpec('command_source', 'auto',
               'What the torques are computed for. "trajectory": the active joint_trajectory '
               'only; "measured": gravity and velocity terms at the measured joint_states; '

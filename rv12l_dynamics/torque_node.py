@@ -355,16 +355,35 @@ def configure_sched_fifo(priority: int) -> str | None:
         return None
     try:
         param = os.sched_param(priority)
-        for tid in os.listdir('/proc/self/task'):
-            try:
-                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
-            except ProcessLookupError:
-                pass  # a thread that has just ended
+        _all_threads(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
     except (OSError, AttributeError) as err:
         return (f'could not enable SCHED_FIFO at priority {priority} ({err}): the control loop runs at '
                 'normal priority. Give the user rtprio (e.g. "@realtime - rtprio 99" in '
                 '/etc/security/limits.d/ and the user in group realtime), or set thread_priority:=0 '
                 'to silence this.')
+    return None
+
+
+def _all_threads(apply) -> None:
+    """apply(tid) for every thread of this process (threads started later inherit the setting)."""
+    for tid in os.listdir('/proc/self/task'):
+        try:
+            apply(int(tid))
+        except ProcessLookupError:
+            pass  # a thread that has just ended
+
+
+def configure_cpu_affinity(core: int) -> str | None:
+    """Bind every thread of the process to one core, as ros2_control_node's cpu_affinity; the
+    reason if it could not be done (-1: leave them be)."""
+    if core < 0:
+        return None
+    try:
+        _all_threads(lambda tid: os.sched_setaffinity(tid, {core}))
+    except (OSError, AttributeError) as err:
+        allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else []
+        return (f'could not bind the node to CPU {core} ({err}); the cores it may use: '
+                f'{", ".join(map(str, allowed)) or "unknown"}. It runs unbound.')
     return None
 
 
@@ -379,10 +398,11 @@ def main(argv: list[str] | None = None) -> int:
         # 39 ms here (dozens of 1 kHz cycles); gaps of 105-123 ms were seen in the live loop.
         gc.collect()
         gc.freeze()
-        # Before spin() makes the executor, whose timer thread inherits the policy.
-        problem = configure_sched_fifo(node.values['thread_priority'])
-        if problem:
-            node.get_logger().warn(problem)
+        # Before spin() makes the executor, whose timer thread inherits policy and affinity.
+        for problem in (configure_sched_fifo(node.values['thread_priority']),
+                        configure_cpu_affinity(node.values['cpu_affinity'])):
+            if problem:
+                node.get_logger().warn(problem)
         spin(node, node.values['executor'])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -514,3 +514,42 @@ def test_sched_fifo_refused_is_a_reason_not_a_crash():
     assert configure_sched_fifo(0) is None
     reason = configure_sched_fifo(100)  # beyond SCHED_FIFO's 1-99: refused by the kernel
     assert reason is not None and 'thread_priority:=0' in reason
+
+
+def _affinities(pid: int) -> list[str]:
+    """Cpus_allowed_list of each thread of a process."""
+    from pathlib import Path
+
+    out = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            out += [line.split(':', 1)[1].strip() for line in task.joinpath('status').read_text().splitlines()
+                    if line.startswith('Cpus_allowed_list:')]
+        except (FileNotFoundError, ProcessLookupError):
+            pass
+    return out
+
+
+def test_cpu_affinity_binds_every_thread_of_the_node(ros_env):
+    import os
+
+    core = max(os.sched_getaffinity(0))  # one this process may use
+    c = Cell(ros_env, ['-p', f'cpu_affinity:={core}'])
+    try:
+        c.wait_efforts(5)
+        cores = _affinities(c.node.proc.pid)
+        assert len(cores) > 3 and set(cores) == {str(core)}, cores  # DDS and executor threads too
+    finally:
+        c.close()
+
+
+def test_cpu_affinity_refused_is_a_reason_not_a_crash():
+    import os
+
+    from rv12l_dynamics.torque_node import configure_cpu_affinity
+
+    before = os.sched_getaffinity(0)
+    assert configure_cpu_affinity(-1) is None
+    reason = configure_cpu_affinity(4096)  # no such core
+    assert reason is not None and 'runs unbound' in reason
+    assert os.sched_getaffinity(0) == before
