@@ -120,14 +120,19 @@ class InverseDynamics:
         finally:
             self._fext[self._tool_joint] = pin.Force.Zero()
 
-    def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> TorqueTerms:
-        """The torque and its eq. 2 breakdown (N m); the four terms sum to the RNEA torque."""
+    def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL,
+              tau: np.ndarray | None = None) -> TorqueTerms:
+        """The torque and its eq. 2 breakdown (N m); the four terms sum to the RNEA torque.
+
+        tau: torque(q, qd, qdd, wrench, frame) if already computed (it is not computed again).
+        """
         # Once per call: the inputs are checked here and the parts below take them as they are
         # (this runs in every control cycle).
         q, qd, qdd = self._check(q, qd, qdd)
         w = self._wrench(wrench)
         model, data = self.model, self.data
-        tau = self._rnea(q, qd, qdd, w, frame)
+        if tau is None:
+            tau = self._rnea(q, qd, qdd, w, frame)
         gravity = pin.computeGeneralizedGravity(model, data, q).copy()
         velocity = pin.rnea(model, data, q, qd, self._zero) - gravity
         inertial = self._symmetric(pin.crba(model, data, q)) @ qdd

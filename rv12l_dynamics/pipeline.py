@@ -21,7 +21,7 @@ from rv12l_dynamics import diagnostics
 from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from rv12l_dynamics.model import RobotModel
 
@@ -68,11 +68,13 @@ class CycleResult:
         source: "trajectory", "measured", "gravity_hold" or "none".
         tau_nm: Commanded joint torques, N m, after clamping, in model joint order.
         q_rad, qd_rad_s, qdd_rad_s2: The state the torques were computed for.
-        terms: The eq. 2 breakdown (before clamping).
+        breakdown: The eq. 2 breakdown (before clamping), or the function that computes it
+            (read `terms`: the breakdown costs three more Pinocchio calls, made only if asked).
         clamped: Per joint, True where the torque was beyond its effort limit.
         events: Jump events first detected this cycle (filled by TorquePipeline.check).
         unchecked: True between command() and check(): the jump detector has yet to see
             this cycle.
+        tau_rnea_nm: The RNEA torque before clamping, N m (None: terms.tau).
     """
 
     publish: bool
@@ -81,10 +83,19 @@ class CycleResult:
     q_rad: np.ndarray
     qd_rad_s: np.ndarray
     qdd_rad_s2: np.ndarray
-    terms: TorqueTerms | None
+    breakdown: TorqueTerms | Callable[[], TorqueTerms] | None
     clamped: np.ndarray
     events: list = field(default_factory=list)
     unchecked: bool = False
+    tau_rnea_nm: np.ndarray | None = None
+
+    @property
+    def terms(self) -> TorqueTerms | None:
+        """The eq. 2 breakdown, N m (computed on first use)."""
+        b = self.breakdown
+        if callable(b):
+            b = self.breakdown = b()
+        return b
 
 
 class TorquePipeline:
@@ -311,8 +322,8 @@ class TorquePipeline:
         """
         if result.unchecked:
             result.unchecked = False
-            result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2,
-                                                 result.terms.tau)
+            tau = result.tau_rnea_nm if result.tau_rnea_nm is not None else result.terms.tau
+            result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2, tau)
         return result.events
 
     def command(self, now_s: float) -> CycleResult:
@@ -365,27 +376,36 @@ class TorquePipeline:
         wrench, frame = self._wrench_now(now_s)
         if source == 'gravity_hold':
             wrench = None
+        dyn = self.dynamics
         try:
-            terms = self.dynamics.terms(q, qd, qdd, wrench, frame)
+            tau_rnea = dyn.torque(q, qd, qdd, wrench, frame)
         except InputError:
             # A trajectory sample that overflowed (huge positions over tiny steps).
-            terms, source = None, 'none'
-        tau = terms.tau if terms is not None else None
-        if terms is None or not np.all(np.isfinite(tau)):
+            tau_rnea, source = None, 'none'
+
+        w = None if wrench is None else wrench.copy()  # self.wrench is refilled by the next message
+
+        def breakdown() -> TorqueTerms:  # the same calls as dyn.terms(), RNEA's torque not redone
+            return dyn.terms(q, qd, qdd, w, frame, tau=tau_rnea)
+
+        if tau_rnea is None or not np.all(np.isfinite(tau_rnea)):
             # Never on the wire: a non-finite torque is dropped and reported.
             self.nonfinite_count += 1
             self._fault('output', 'computed torque not finite: command withheld', now_s)
-            result = CycleResult(False, source, self._zero.copy(), q, qd, qdd, terms, self._no_clamp)
+            result = CycleResult(False, source, self._zero.copy(), q, qd, qdd,
+                                 breakdown if tau_rnea is not None else None, self._no_clamp)
             self.last = result
             return result
         self._clear('output', now_s)
         limits = cfg.effort_limits_nm
+        tau = tau_rnea
         clamped = np.abs(tau) > limits
         if clamped.any():
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
-        result = CycleResult(True, source, tau, q, qd, qdd, terms, clamped, unchecked=source != 'gravity_hold')
+        result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped, unchecked=source != 'gravity_hold',
+                             tau_rnea_nm=tau_rnea)
         self.last = result
         return result
 

@@ -41,6 +41,11 @@ def _numeric(spec) -> bool:
         isinstance(spec.default, list) and bool(spec.default) and isinstance(spec.default[0], float))
 
 
+LISTENERS_PER_S = 10.0
+"""How often (1/s) the node looks whether anybody subscribes to ~/feedforward and
+~/torque_terms: a new subscriber gets them at most 1/LISTENERS_PER_S s after it is matched."""
+
+
 WATCHDOG_PERIOD_S = 0.01
 """With cycle_trigger "joint_states", how often (s) the node checks that they still come:
 stale joint_states are noticed at most this long after joint_state_timeout_s."""
@@ -130,6 +135,13 @@ class TorqueNode(Node):
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
         self._name = self.get_name()
         self._clock_handle = self.get_clock().handle
+        # ~/feedforward and ~/torque_terms are for people and recorders; forward_command_controller
+        # takes only the commands. Unheard, they are not filled, and the eq. 2 breakdown (three
+        # Pinocchio calls) is not computed. Who listens is looked up LISTENERS_PER_S times a
+        # second: the lookup costs as much as a publication.
+        self._listen_period = max(1, round(values['control_rate_hz'] / LISTENERS_PER_S))
+        self._listen_countdown = 0
+        self._ff_heard = self._terms_heard = True
 
         period = 1.0 / values['control_rate_hz']
         self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
@@ -260,16 +272,23 @@ class TorqueNode(Node):
             np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
+        self._listen_countdown -= 1
+        if self._listen_countdown <= 0:
+            self._listen_countdown = self._listen_period
+            self._ff_heard = self.feedforward_pub.get_subscription_count() > 0
+            self._terms_heard = self.terms_pub.get_subscription_count() > 0
         if result.publish and self.state_schedule.due(now_s):
-            self._ff_raw.set_stamp_ns(now_ns)
-            np.take(result.q_rad, idx, out=self._position_out)
-            np.take(result.qd_rad_s, idx, out=self._velocity_out)
-            self._ff_effort_out[:] = self._effort_out
-            self.feedforward_pub.publish(self._ff_raw.bytes())
-            terms = result.terms
-            for name, row in self._terms_rows:
-                np.take(getattr(terms, name), idx, out=row)
-            self.terms_pub.publish(self._terms_raw.bytes())
+            if self._ff_heard:
+                self._ff_raw.set_stamp_ns(now_ns)
+                np.take(result.q_rad, idx, out=self._position_out)
+                np.take(result.qd_rad_s, idx, out=self._velocity_out)
+                self._ff_effort_out[:] = self._effort_out
+                self.feedforward_pub.publish(self._ff_raw.bytes())
+            if self._terms_heard:
+                terms = result.terms
+                for name, row in self._terms_rows:
+                    np.take(getattr(terms, name), idx, out=row)
+                self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
         if due is not None:

@@ -84,7 +84,9 @@ class NodeProcess:
 class Peer:
     """Publishes to and records from torque_node in one ROS domain."""
 
-    def __init__(self, domain_id: int, namespace: str = '') -> None:
+    def __init__(self, domain_id: int, namespace: str = '', state_topics: bool = True) -> None:
+        """state_topics False: only the effort commands and /diagnostics are taken (as
+        forward_command_controller and a diagnostics aggregator), until listen_state_topics()."""
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('test_peer', context=self.context)
@@ -100,14 +102,21 @@ class Peer:
         self.diagnostics: list[tuple[float, DiagnosticArray]] = []
         self.on_effort: Callable[[float, list[float]], None] | None = None
         self.node.create_subscription(Float64MultiArray, f'{ns}/effort_controller/commands', self._effort, reliable)
-        self.node.create_subscription(JointState, f'{ns}/torque_node/feedforward', self._ff, reliable)
-        self.node.create_subscription(Float64MultiArray, f'{ns}/torque_node/torque_terms', self._terms, reliable)
+        self._ns, self._reliable = ns, reliable
+        if state_topics:
+            self.listen_state_topics()
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, reliable)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._running = True
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def listen_state_topics(self) -> None:
+        """Subscribe to ~/feedforward and ~/torque_terms."""
+        ns, reliable = self._ns, self._reliable
+        self.node.create_subscription(JointState, f'{ns}/torque_node/feedforward', self._ff, reliable)
+        self.node.create_subscription(Float64MultiArray, f'{ns}/torque_node/torque_terms', self._terms, reliable)
 
     def _spin(self) -> None:
         while self._running and self.context.ok():

@@ -24,9 +24,9 @@ Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
 class Cell:
     """A running node plus the peer, with a joint-state publisher that can be paused."""
 
-    def __init__(self, env, args=(), command=None, namespace=''):
+    def __init__(self, env, args=(), command=None, namespace='', state_topics=True):
         self.node = NodeProcess(env, list(args), command)
-        self.peer = Peer(int(env['ROS_DOMAIN_ID']), namespace)
+        self.peer = Peer(int(env['ROS_DOMAIN_ID']), namespace, state_topics)
         self.q = Q_HOME.copy()
         self.qd = np.zeros(6)
         self.names = list(NAMES)
@@ -87,6 +87,35 @@ def test_measured_state_gets_gravity_and_velocity_torques(cell, dyn):
         np.testing.assert_allclose(data, expected, rtol=1e-9, atol=1e-9)
 
 
+def test_state_topics_reach_a_subscriber_that_comes_later(ros_env, dyn):
+    """Unheard, ~/feedforward and ~/torque_terms are not computed; a subscriber that comes
+    later gets them, with the eq. 2 breakdown of the commanded torque."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0'], state_topics=False)
+    try:
+        c.qd = np.array([0.1, -0.2, 0.15, 0.3, -0.1, 0.2])
+        c.wait_efforts(50)
+        assert not c.peer.terms and not c.peer.feedforward
+        c.peer.listen_state_topics()
+
+        def heard():
+            c.publish_state()
+            return len(c.peer.terms) >= 20 and len(c.peer.feedforward) >= 20
+        assert c.peer.wait_for(heard, 15.0, 0.005), c.node.output()
+        expected = dyn.terms(c.q, c.qd, np.zeros(6))
+        with c.peer.lock:
+            rows = [np.reshape(m.data, (4, 6)) for m in c.peer.terms[-10:]]
+            ff = c.peer.feedforward[-10:]
+        for got in rows:
+            for row, name in zip(got, ('inertial', 'coriolis_centrifugal', 'gravity', 'external')):
+                np.testing.assert_allclose(row, getattr(expected, name), rtol=1e-9, atol=1e-9, err_msg=name)
+            np.testing.assert_allclose(got.sum(axis=0), expected.tau, rtol=1e-9, atol=1e-9)
+        for m in ff:
+            np.testing.assert_allclose(m.position, c.q, atol=1e-12)
+            np.testing.assert_allclose(m.effort, expected.tau, rtol=1e-9, atol=1e-9)
+    finally:
+        c.close()
+
+
 def test_extra_and_shuffled_joints_are_matched_by_name(cell, dyn):
     order = [5, 0, 3, 2, 4, 1]
     cell.names = ['positioner_1'] + [NAMES[i] for i in order]
@@ -107,7 +136,17 @@ def joint_trajectory(robot, q_start, q_end, duration_s=1.0, dt_s=0.01):
     return traj.t_s, traj.q, traj.qd, traj.qdd
 
 
-def test_trajectory_torques_equal_the_core(cell, robot, dyn):
+@pytest.fixture
+def patient_cell(ros_env):
+    """A cell whose node holds gravity only after 2 s without joint_states: on a loaded machine
+    this process can stall for more than the default 0.1 s, and the node rightly holds."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
+    yield c
+    c.close()
+
+
+def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
+    cell = patient_cell
     cell.wait_efforts(5)
     t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]))
     start = cell.peer.now_s() + 0.5
@@ -126,7 +165,8 @@ def test_trajectory_torques_equal_the_core(cell, robot, dyn):
         ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
         s = sampler.sample(ts)
         expected = dyn.torque(s.q_rad, s.qd_rad_s, s.qdd_rad_s2)
-        np.testing.assert_allclose(m.position, s.q_rad, atol=1e-6)
+        np.testing.assert_allclose(m.position, s.q_rad, atol=1e-6, err_msg=f'at {ts:.6f} s (trajectory '
+                                   f'{start:.6f}-{start + t[-1]:.6f} s); the node said:\n{cell.node.output()}')
         worst = max(worst, float(np.max(np.abs(np.array(m.effort) - expected))))
     # Stamps carry ns; the node sampled at the same ns as float seconds: the only difference
     # is the float rounding of a ~1.8e9 s time (0.24 us), times torque rates of ~1e3 N m/s.
@@ -553,3 +593,40 @@ def test_cpu_affinity_refused_is_a_reason_not_a_crash():
     reason = configure_cpu_affinity(4096)  # no such core
     assert reason is not None and 'runs unbound' in reason
     assert os.sched_getaffinity(0) == before
+
+
+def test_unheard_state_topics_are_not_computed(ros_env):
+    """In the node's own process (real rclpy, no DDS peer): with nobody on ~/torque_terms the
+    cycle leaves the eq. 2 breakdown uncomputed; once somebody subscribes it is computed."""
+    import rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import Float64MultiArray
+
+    from rv12l_dynamics.dynamics import TorqueTerms
+    from rv12l_dynamics.torque_node import TorqueNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        node = TorqueNode(context=ctx)
+        p = node.pipeline
+
+        def cycles(n):
+            for _ in range(n):
+                now = node.now_s()
+                p.joint_state(NAMES, Q_HOME, np.full(6, 0.1), now, now)
+                node._on_cycle()
+            return p.last
+
+        last = cycles(3 * node._listen_period)
+        assert last.publish and callable(last.breakdown)
+        listener = node.create_subscription(Float64MultiArray, '~/torque_terms', lambda m: None, 10)
+        assert node.terms_pub.get_subscription_count() == 1
+        last = cycles(node._listen_period + 1)
+        assert isinstance(last.breakdown, TorqueTerms)
+        node.destroy_subscription(listener)
+        last = cycles(node._listen_period + 1)
+        assert callable(last.breakdown)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
