@@ -729,7 +729,8 @@ def _install_fast_close_chunk(storage) -> bool:
 KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-        'have_state', 'last', 'nonfinite_count', 'q_meas', 'qd_meas', 'rejected', 'robot', 'sampler', 'stale',
+        'have_state', 'last', 'nonfinite_count', 'pending_trajectory', 'q_meas', 'qd_meas', 'rejected', 'robot',
+        'sampler', 'stale',
         'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
         'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
     'JumpDetector': {
@@ -1104,6 +1105,8 @@ class ColumnarRunner:
         prev[0] = p.state_stamp_s if p.have_state else -math.inf
         prev[1:] = st_state[:-1]
         rejected = (stamp > now_m + FUTURE_STAMP_S) | (stamp < prev)
+        if p.pending_trajectory is not None:
+            rejected[0] = True  # the first state makes a trajectory active: the general path
         if rejected.any():
             r = int(np.argmax(rejected))
             if r == 0:

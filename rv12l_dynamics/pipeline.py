@@ -18,7 +18,7 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector, JumpThresholds
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics import diagnostics
-from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler
+from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler, validate
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -123,6 +123,9 @@ class TorquePipeline:
         self.faults: dict[str, InputFault] = {}
         self.stale = False
         self.trajectories_accepted = 0
+        # A trajectory that came before any joint_states: its start state is not known yet.
+        # (trajectory, the time it came, s), made active with the first joint state.
+        self.pending_trajectory: tuple[JointTrajectoryData, float] | None = None
         self.trajectories_rejected = 0
         self.clamp_count = 0
         self.nonfinite_count = 0
@@ -157,6 +160,9 @@ class TorquePipeline:
             f.t_s = min(f.t_s, now_s)
         self.detector.reset()
         dropped = ''
+        if self.pending_trajectory is not None:
+            self.pending_trajectory = None
+            dropped = ', the trajectory waiting for joint_states dropped'
         if self.sampler.has_trajectory:
             self.sampler = TrajectorySampler(self.robot.joint_names, max_points=self.sampler.max_points)
             dropped = ', the trajectory in force dropped'
@@ -214,6 +220,10 @@ class TorquePipeline:
         self.state_stamp_s = min(stamp_s, now_s)
         self.state_arrival_s = now_s
         self._clear('joint_states', now_s)
+        if self.pending_trajectory is not None:
+            traj, came_s = self.pending_trajectory
+            self.pending_trajectory = None
+            self._activate(traj, came_s)
         return None
 
     def input_rejected(self, name: str, reason: str, now_s: float) -> str:
@@ -239,6 +249,21 @@ class TorquePipeline:
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
+        if not self.have_state:
+            # Where the arm is, and so where the trajectory starts from, comes with the first
+            # joint state: it is made active then, with that state as the state at now_s (as
+            # joint_trajectory_controller takes its start state at its first update). Sampled
+            # from zeros instead, it commanded the torques of another pose.
+            try:
+                validate(traj, self.sampler.joint_names, now_s, max_points=self.sampler.max_points)
+            except InputError as err:
+                self.trajectories_rejected += 1
+                return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
+            self.pending_trajectory = (traj, now_s)
+            return None
+        return self._activate(traj, now_s)
+
+    def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         try:
             self.sampler.set(traj, now_s, self._current_state())
         except InputError as err:

@@ -385,6 +385,25 @@ def test_trajectories_mid_bag(setup, tmp_path):
         both(bag, tmp_path / source, setup, parameters={'command_source': source, 'trajectory_timeout_s': 0.3})
 
 
+def test_trajectory_before_the_first_joint_state(setup, tmp_path):
+    """Logged before any joint_states: it starts from the first one (the general path makes
+    it active, the fast path goes on from there)."""
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=2.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    first = min(t for topic, _, t, _ in msgs if topic.endswith('joint_states'))
+    q0 = sine(0.0)[0]
+    msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', first - 50_000_000,
+                 trajectory_raw(0, q0, q0 + 0.3, 1.0)))
+    bag = write_bag(tmp_path / 'early', msgs)
+    f = both(bag, tmp_path, setup)
+    s = f.series
+    active = np.flatnonzero(np.array(s.source) == 'trajectory')
+    assert len(active) > 100
+    # It starts where the arm is, not at q = 0.
+    np.testing.assert_allclose(s.q_rad[active[0]], q0, atol=0.05)
+
+
 def test_wrench_mid_bag(setup, tmp_path):
     base = write_recording(Recording(NAMES, states=sine, states_duration_s=2.0, state_rate_hz=500.0),
                            tmp_path / 'base', 'sqlite3')

@@ -44,3 +44,30 @@ def test_gravity_hold_is_not_checked(robot):
     r = p.command(5.0)  # joint_states 4 s old: stale
     assert r.source == 'gravity_hold' and r.publish and not r.unchecked
     assert p.check(r, 5.0) == [] and p.detector._count == 0
+
+
+def test_a_trajectory_before_the_first_joint_state_starts_from_that_state(robot, dyn):
+    """It waits for the state (not sampled from zeros), then runs from it: the first cycles
+    command the torques of the measured pose, moving towards the goal."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    goal = q0 + 0.2
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.array([2.0]), goal[None, :], None, None)
+    p = TorquePipeline(robot)
+    assert p.trajectory(traj, 1.0) is None and p.trajectories_accepted == 0
+    assert not p.cycle(1.002).publish  # no state: nothing commanded
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.004, 1.004)
+    assert p.trajectories_accepted == 1 and p.pending_trajectory is None
+    r = p.cycle(1.006)
+    assert r.source == 'trajectory'
+    np.testing.assert_allclose(r.q_rad, q0, atol=1e-3)  # 6 ms into a 2 s move from q0
+    np.testing.assert_allclose(r.tau_nm, dyn.torque(r.q_rad, r.qd_rad_s, r.qdd_rad_s2), atol=1e-9)
+    assert abs(r.tau_nm[1] - dyn.gravity(q0)[1]) < 5.0  # the pose's gravity, not that of q = 0
+    late = p.cycle(3.5)  # after the end: the goal is held
+    np.testing.assert_allclose(late.q_rad if late.source == 'trajectory' else goal, goal, atol=1e-9)
+
+
+def test_a_bad_trajectory_before_the_first_joint_state_is_refused_at_once(robot):
+    traj = JointTrajectoryData(('a', 'b'), 0.0, np.array([1.0]), np.zeros((1, 2)), None, None)
+    p = TorquePipeline(robot)
+    reason = p.trajectory(traj, 1.0)
+    assert reason and 'rejected' in reason and p.pending_trajectory is None and p.trajectories_rejected == 1
