@@ -730,7 +730,7 @@ KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
         'have_state', 'last', 'nonfinite_count', 'pending_trajectory', 'q_meas', 'qd_meas', 'rejected', 'robot',
-        'sampler', 'stale',
+        'sampler', 'stale', 'stale_cause',
         'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
         'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
     'JumpDetector': {
@@ -1386,6 +1386,7 @@ class ColumnarRunner:
         if hasattr(p, '_clock_s'):
             p._clock_s = float(nowc[L])
         p.stale = False
+        p.stale_cause = None
         n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
         p.clamp_count += n_cl
         src = 'trajectory' if cy['use'][L] else 'measured'

@@ -122,6 +122,7 @@ class TorquePipeline:
         self.wrench_arrival_s = -math.inf
         self.faults: dict[str, InputFault] = {}
         self.stale = False
+        self.stale_cause: str | None = None  # why, while stale: 'no_state', 'stamps', 'arrival', 'no_trajectory'
         self.trajectories_accepted = 0
         # A trajectory that came before any joint_states: its start state is not known yet.
         # (trajectory, the time it came, s), made active with the first joint state.
@@ -321,6 +322,28 @@ class TorquePipeline:
         timeout = self.config.joint_state_timeout_s
         return not self.have_state or (timeout > 0 and self.joint_state_age_s(now_s) > timeout)
 
+    def _stale_cause(self, now_s: float, stale_state: bool) -> str:
+        if not self.have_state:
+            return 'no_state'
+        if not stale_state:
+            return 'no_trajectory'
+        if now_s - self.state_arrival_s <= self.config.joint_state_timeout_s:
+            return 'stamps'  # they come, but stamped too long ago
+        return 'arrival'
+
+    def _stale_reason(self, cause: str, now_s: float) -> str:
+        timeout = self.config.joint_state_timeout_s
+        if cause == 'no_state':
+            return 'no joint_states received yet'
+        if cause == 'no_trajectory':
+            return 'no trajectory in force (command_source "trajectory")'
+        if cause == 'stamps':
+            return (f'joint_states stale by their stamps: they come (the last {now_s - self.state_arrival_s:.3f} s '
+                    f'ago) but are stamped {now_s - self.state_stamp_s:.3f} s before the node clock (> {timeout:g} s): '
+                    'not stamped (zero), or the robot driver\'s clock is not synchronised with this one '
+                    '(or raise joint_state_timeout_s)')
+        return f'joint_states stale: the last one came {now_s - self.state_arrival_s:.3f} s ago (> {timeout:g} s)'
+
     def _wrench_now(self, now_s: float) -> tuple[np.ndarray | None, str]:
         timeout = self.config.wrench_timeout_s
         if self.wrench_arrival_s == -math.inf:
@@ -376,15 +399,10 @@ class TorquePipeline:
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
         if self.stale:
-            if 'freshness' not in self.faults:
-                if not self.have_state:
-                    reason = 'no joint_states received yet'
-                elif stale_state:
-                    reason = (f'joint_states stale: {self.joint_state_age_s(now_s):.3f} s old '
-                              f'> {cfg.joint_state_timeout_s:g} s')
-                else:
-                    reason = 'no trajectory in force (command_source "trajectory")'
-                self._fault('freshness', reason, now_s)
+            cause = self._stale_cause(now_s, stale_state)
+            if cause != self.stale_cause or 'freshness' not in self.faults:
+                self.stale_cause = cause
+                self._fault('freshness', self._stale_reason(cause, now_s), now_s)
             if cfg.stale_behavior == 'stop' or not self.have_state:
                 result = CycleResult(False, 'none', self._zero.copy(), self.q_meas.copy(), self._zero.copy(),
                                      self._zero.copy(), None, self._no_clamp)
@@ -393,6 +411,7 @@ class TorquePipeline:
             q, qd, qdd, source = self.q_meas.copy(), self._zero.copy(), self._zero.copy(), 'gravity_hold'
         else:
             self.faults.pop('freshness', None)
+            self.stale_cause = None
             if use_traj:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'

@@ -299,6 +299,8 @@ class ReplaySummary:
         wall_s: Wall time of the replay, s.
         events: Every jump-detector event; peak_torque_nm |tau| (N m) per joint and
             peak_time_s when, s after t0_s (the first input's log time, s).
+        stale_cycles: Cycles with joint_states stale after the first one came (gravity hold
+            or nothing commanded, and no jump detection), with the reason in warnings.
         damaged: Why reading stopped early (the output holds what was read), else None.
         warnings: Anything else the user should know.
         series: The per-cycle series when ReplayOptions.record.
@@ -320,6 +322,7 @@ class ReplaySummary:
     peak_torque_nm: dict[str, float] = field(default_factory=dict)
     peak_time_s: dict[str, float] = field(default_factory=dict)
     clamped_cycles: int = 0
+    stale_cycles: int = 0
     t0_s: float = 0.0
     damaged: str | None = None
     warnings: list[str] = field(default_factory=list)
@@ -347,7 +350,9 @@ class ReplaySummary:
             '; rejected: ' + ', '.join(f'{k} {v}' for k, v in sorted(self.rejected.items()))
             if self.rejected else ''))
         lines.append(f'  samples: {self.cycles} cycles, {self.commands} effort commands, '
-                     f'{self.diagnostics} diagnostic arrays; {self.clamped_cycles} cycles beyond effort limits')
+                     f'{self.diagnostics} diagnostic arrays; {self.clamped_cycles} cycles beyond effort limits'
+                     + (f'; {self.stale_cycles} with joint_states stale (not checked for jumps)'
+                        if self.stale_cycles else ''))
         lines.append(f'  duration: {self.duration_s:.3f} s of bag time in {self.wall_s:.2f} s '
                      f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} cycles/s)')
         kinds = self.jumps_by_kind
@@ -728,9 +733,17 @@ class Replayer:
 
     def cycle(self, t_ns: int) -> None:
         now = t_ns * 1e-9
-        result = self.pipeline.cycle(now)
+        p = self.pipeline
+        cause = p.stale_cause
+        result = p.cycle(now)
         s = self.summary
         s.cycles += 1
+        if p.stale and p.have_state and p.config.joint_state_timeout_s > 0 and p.stale_cause in ('stamps', 'arrival'):
+            s.stale_cycles += 1
+            # Said when it starts (the first five times): the cycles of a seam replayed on
+            # gravity hold are not what the node would command on the robot.
+            if p.stale_cause != cause and sum(1 for w in s.warnings if ': joint_states stale' in w) < 5:
+                s.warnings.append(f'from t={now:.6f} s: {p.faults["freshness"].reason}')
         self.last_cycle_ns = t_ns
         if result.publish:
             s.commands += 1

@@ -69,7 +69,7 @@ def both(bag: Path, tmp: Path, setup: NodeSetup, with_inputs: bool = True, expec
         assert (og / name).read_bytes() == (of / name).read_bytes(), name
     assert _summary_lines(g) == _summary_lines(f)
     assert g.events == f.events
-    for attr in ('cycles', 'commands', 'diagnostics', 'clamped_cycles', 'inputs', 'rejected', 'duration_s',
+    for attr in ('cycles', 'commands', 'diagnostics', 'clamped_cycles', 'stale_cycles', 'inputs', 'rejected', 'duration_s',
                  'peak_torque_nm', 'peak_time_s', 't0_s', 'damaged', 'warnings'):
         assert getattr(g, attr) == getattr(f, attr), attr
     sg, sf = g.series, f.series
@@ -402,6 +402,25 @@ def test_trajectory_before_the_first_joint_state(setup, tmp_path):
     assert len(active) > 100
     # It starts where the arm is, not at q = 0.
     np.testing.assert_allclose(s.q_rad[active[0]], q0, atol=0.05)
+
+
+def test_joint_states_stamped_behind_their_arrival(setup, tmp_path):
+    """A driver whose clock lags by 150 ms: every cycle is stale by the stamps; the replay says
+    so, and why, instead of reporting a clean seam."""
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=1.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = []
+    for topic, typ, t, raw in bag_messages(base):
+        if topic.endswith('joint_states'):
+            q, qd = sine((t - EPOCH_NS) * 1e-9)
+            raw = joint_state_raw(t, q, qd, stamp_ns=t - 150_000_000)
+        msgs.append((topic, typ, t, raw))
+    bag = write_bag(tmp_path / 'lag', msgs)
+    f = both(bag, tmp_path, setup, expect_fast=False)
+    assert f.stale_cycles >= f.cycles - 2 and f.cycles > 400
+    said = [w for w in f.warnings if 'stale by their stamps' in w]
+    assert len(said) == 1 and 'synchronised' in said[0], f.warnings
+    assert 'with joint_states stale' in f.format()
 
 
 def test_wrench_mid_bag(setup, tmp_path):

@@ -71,3 +71,23 @@ def test_a_bad_trajectory_before_the_first_joint_state_is_refused_at_once(robot)
     p = TorquePipeline(robot)
     reason = p.trajectory(traj, 1.0)
     assert reason and 'rejected' in reason and p.pending_trajectory is None and p.trajectories_rejected == 1
+
+
+def test_the_freshness_reason_follows_the_cause(robot):
+    """Stale first for want of any state, then by stamps that lag, then by a stall: the
+    freshness fault says which, each time the cause changes."""
+    p = TorquePipeline(robot)
+    q = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    p.cycle(1.0)
+    assert p.faults['freshness'].reason == 'no joint_states received yet'
+    for k in range(10):  # they come every 2 ms, stamped 0.15 s behind
+        now = 1.002 + 0.002 * k
+        p.joint_state(robot.joint_names, q, np.zeros(6), now - 0.15, now)
+        r = p.cycle(now + 0.001)
+    assert r.source == 'gravity_hold' and p.stale_cause == 'stamps'
+    assert 'stale by their stamps' in p.faults['freshness'].reason
+    assert 'stale by their stamps' in [s for s in p.statuses('n', now) if 'freshness' in s.name][0].message
+    p.joint_state(robot.joint_names, q, np.zeros(6), 1.03, 1.03)  # a good one: fresh again
+    assert p.cycle(1.031).source == 'measured' and 'freshness' not in p.faults and p.stale_cause is None
+    p.cycle(1.5)  # then nothing for 0.47 s
+    assert p.stale_cause == 'arrival' and 'the last one came 0.470 s ago' in p.faults['freshness'].reason
