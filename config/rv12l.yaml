@@ -71,7 +71,7 @@ torque_node:
     # publish them unclamped, still reported.
     clamp_efforts: true
     # Factor on the URDF effort limits used for clamping and the torque checks (0 <
-    # scale <= 1 tightens them).
+    # scale <= 1 tightens them; it cannot raise them beyond what the drives give).
     effort_limit_scale: 1.0
     payload:
       # Torch mass, kg (0: no torch). Can change at run time.
@@ -94,23 +94,23 @@ torque_node:
       # best_effort matches sensor-data publishers. (read-only)
       reliability: "reliable"
     effort_limits_nm:
-      # Effort limit of joint_1, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_1, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_1: 600.0
-      # Effort limit of joint_2, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_2, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_2: 1200.0
-      # Effort limit of joint_3, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_3, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_3: 450.0
-      # Effort limit of joint_4, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_4, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_4: 70.0
-      # Effort limit of joint_5, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_5, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_5: 70.0
-      # Effort limit of joint_6, N m, for clamping and the torque checks. Default: the
-      # URDF <limit effort>.
+      # Effort limit of joint_6, N m, for clamping and the torque checks. Default, and
+      # the most it can be: the URDF <limit effort> (what the drive gives).
       joint_6: 35.0
     jumps:
       # Absolute position jump between two samples (MoveIt-style absolute jump

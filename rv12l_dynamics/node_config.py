@@ -10,13 +10,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpThresholds
 from rv12l_dynamics.params import NODE_PARAMETERS, ParamSpec, positive
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics.pipeline import PipelineConfig
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Iterable, Mapping
 
     from rv12l_dynamics.model import RobotModel
 
@@ -28,11 +29,22 @@ def robot_parameters(robot: RobotModel) -> list[ParamSpec]:
     """The parameters whose names or defaults depend on the robot: per-joint maps."""
     specs = [ParamSpec(f'{EFFORT_PREFIX}{joint}', float(limit),
                        f'Effort limit of {joint}, N m, for clamping and the torque checks. '
-                       'Default: the URDF <limit effort>.', check=positive)
+                       'Default, and the most it can be: the URDF <limit effort> (what the drive gives).',
+                       check=_at_most_urdf(float(limit)))
              for joint, limit in zip(robot.joint_names, robot.limits.effort_nm)]
     for name, value in JumpThresholds.for_robot(robot).as_parameters().items():
         specs.append(ParamSpec(f'{JUMPS_PREFIX}{name}', float(value), JumpThresholds.describe(name)))
     return specs
+
+
+def _at_most_urdf(urdf_nm: float):
+    def check(value: float) -> str | None:
+        reason = positive(value)
+        if reason is None and value > urdf_nm:
+            reason = (f'must be at most the URDF <limit effort> of {urdf_nm:g} N m: a larger feedforward '
+                      'is more than the drive gives (raise it in the URDF if the drive can)')
+        return reason
+    return check
 
 
 def full_parameter_table(robot: RobotModel | None = None) -> dict[str, ParamSpec]:
@@ -54,6 +66,24 @@ def payload_from_params(values: Mapping[str, Any]) -> Payload:
 def thresholds_from_params(values: Mapping[str, Any], robot: RobotModel) -> JumpThresholds:
     return JumpThresholds.from_mapping(robot, {k[len(JUMPS_PREFIX):]: v for k, v in values.items()
                                                if k.startswith(JUMPS_PREFIX)})
+
+
+ROS_OWN_PARAMETERS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
+"""Parameters rclpy itself declares or reads (not torque_node's, not to be reported)."""
+
+
+def undeclared_parameters(names: Iterable[str], table: Mapping[str, ParamSpec], robot: RobotModel) -> list[str]:
+    """The names given (params file, -p) that torque_node does not declare, sorted: rclpy
+    ignores them, and so do the node and replay, saying so. A per-joint name that matches no
+    joint of the chain (`effort_limits_nm.joint1` for joint_1) is a typo that would silently
+    leave the default limit in force: InputError."""
+    unknown = sorted(n for n in names if n not in table and not n.startswith(ROS_OWN_PARAMETERS))
+    for name in unknown:
+        if name.startswith((EFFORT_PREFIX, JUMPS_PREFIX)):
+            raise InputError(f'parameter {name} names no joint of the chain ({", ".join(robot.joint_names)})'
+                             if name.startswith(EFFORT_PREFIX) or '.' in name[len(JUMPS_PREFIX):] else
+                             f'parameter {name} is not a jump threshold (`rv12l params` lists them)')
+    return unknown
 
 
 def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> PipelineConfig:

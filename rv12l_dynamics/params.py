@@ -174,7 +174,8 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'publish them unclamped, still reported.'),
     ParamSpec('effort_limit_scale', 1.0,
               'Factor on the URDF effort limits used for clamping and the torque checks '
-              '(0 < scale <= 1 tightens them).', check=positive),
+              '(0 < scale <= 1 tightens them; it cannot raise them beyond what the drives give).',
+              check=lambda v: None if math.isfinite(v) and 0 < v <= 1 else 'must be > 0 and at most 1'),
     ParamSpec('diagnostics.period_s', 1.0,
               'Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater '
               'default). Jump warnings go out the cycle they are detected.', check=positive),

@@ -507,6 +507,12 @@ class DiagnosticsSchedule:
         self.next_s: float | None = None
         self._was_clamped = False
 
+    def set_period(self, period_s: float, now_s: float) -> None:
+        """A new period (s), in force from now: the next full set within period_s."""
+        self.period_s = period_s
+        if self.next_s is not None:
+            self.next_s = min(self.next_s, now_s + period_s)
+
     def due(self, pipeline: TorquePipeline, result: CycleResult, now_s: float, node_name: str,
             hardware_id: str = '') -> tuple[list[diagnostics.Status], bool] | None:
         """(statuses, periodic) to publish after this cycle, or None."""

@@ -181,9 +181,9 @@ class NodeSetup:
     @classmethod
     def from_values(cls, given: Mapping[str, Any]) -> NodeSetup:
         """Validate `given` against the parameter table (defaults for the rest), build the robot."""
+        from rv12l_dynamics.errors import InputError
         from rv12l_dynamics.node_config import (
-            EFFORT_PREFIX, JUMPS_PREFIX, command_joints, default_values, full_parameter_table,
-            robot_from_params)
+            command_joints, default_values, full_parameter_table, robot_from_params, undeclared_parameters)
         from rv12l_dynamics.params import NODE_PARAMETERS
 
         base = {p.name: p for p in NODE_PARAMETERS}
@@ -196,12 +196,10 @@ class NodeSetup:
             if name in table:
                 values[name] = table[name].validate(value)
         # As rclpy, a params file may set parameters the node never declares: they are ignored.
-        ignored = sorted(n for n in given if n not in table
-                         and not n.startswith(('use_sim_time', 'qos_overrides.')))
-        for name in ignored:
-            if name.startswith((EFFORT_PREFIX, JUMPS_PREFIX)):
-                raise ReplayError(f'parameter {name} names no joint of the chain '
-                                  f'({", ".join(robot.joint_names)})')
+        try:
+            ignored = undeclared_parameters(given, table, robot)
+        except InputError as err:
+            raise ReplayError(str(err)) from None
         return cls(values, robot, command_joints(values, robot), ignored)
 
     def pipeline(self) -> TorquePipeline:

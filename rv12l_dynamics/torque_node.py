@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import array
 import gc
+import math
 import os
 import sys
 import time
@@ -31,7 +32,7 @@ from rv12l_dynamics.messages import (
     TORQUE_TERMS, JointStateDecoder, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.node_config import (
     command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
-    robot_parameters, thresholds_from_params)
+    robot_parameters, thresholds_from_params, undeclared_parameters)
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
 
@@ -72,6 +73,11 @@ class TorqueNode(Node):
             self._declare(spec)
         values = {name: spec.validate(self.get_parameter(name).value) for name, spec in self.table.items()}
         self.values = values
+        # rclpy drops overrides the node never declares. A typo in a per-joint name stops the
+        # node (it would leave the default limit in force unseen); anything else is said once.
+        ignored = undeclared_parameters(self._parameter_overrides, self.table, self.robot)
+        if ignored:
+            self.get_logger().warn(f'parameters not declared by torque_node (ignored): {", ".join(ignored)}')
         self.joints = command_joints(values, self.robot)
         self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
                                        thresholds_from_params(values, self.robot))
@@ -138,9 +144,8 @@ class TorqueNode(Node):
         # ~/feedforward and ~/torque_terms are for people and recorders; forward_command_controller
         # takes only the commands. Unheard, they are not filled, and the eq. 2 breakdown (three
         # Pinocchio calls) is not computed. Who listens is looked up LISTENERS_PER_S times a
-        # second: the lookup costs as much as a publication.
-        self._listen_period = max(1, round(values['control_rate_hz'] / LISTENERS_PER_S))
-        self._listen_countdown = 0
+        # second of wall time (also under sim time): the lookup costs as much as a publication.
+        self._listen_next = -math.inf  # perf_counter time of the next look, s
         self._ff_heard = self._terms_heard = True
 
         period = 1.0 / values['control_rate_hz']
@@ -206,6 +211,9 @@ class TorqueNode(Node):
         except Rv12lError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.values = merged
+        schedule = getattr(self, 'schedule', None)  # (not yet made while __init__ retypes integers)
+        if schedule is not None and merged['diagnostics.period_s'] != schedule.period_s:
+            schedule.set_period(merged['diagnostics.period_s'], self.now_s())
         self.pipeline.detector.set_thresholds(thresholds)
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
@@ -272,9 +280,8 @@ class TorqueNode(Node):
             np.take(result.tau_nm, idx, out=self._effort_out)
             self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
-        self._listen_countdown -= 1
-        if self._listen_countdown <= 0:
-            self._listen_countdown = self._listen_period
+        if start >= self._listen_next:
+            self._listen_next = start + 1.0 / LISTENERS_PER_S
             self._ff_heard = self.feedforward_pub.get_subscription_count() > 0
             self._terms_heard = self.terms_pub.get_subscription_count() > 0
         if result.publish and self.state_schedule.due(now_s):

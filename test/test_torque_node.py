@@ -394,15 +394,23 @@ def test_runtime_parameters_are_validated(cell, dyn, robot):
     assert not ro[0].successful
     bad = set_parameters(cell.peer, payload__mass_kg='heavy')
     assert not bad[0].successful and 'payload.mass_kg' in bad[0].reason
+    # Limits can be tightened, not raised beyond what the drives give (the URDF's).
+    bad = set_parameters(cell.peer, effort_limit_scale=5.0)
+    assert not bad[0].successful and 'at most 1' in bad[0].reason
+    bad = set_parameters(cell.peer, effort_limits_nm__joint_1=1e308)
+    assert not bad[0].successful and 'URDF' in bad[0].reason
     ok = set_parameters(cell.peer, payload__mass_kg=4)  # an integer for a double: taken as 4.0
     assert ok[0].successful, ok[0].reason
     from rcl_interfaces.msg import ParameterType
     assert get_parameter_types(cell.peer, 'payload.mass_kg') == [ParameterType.PARAMETER_DOUBLE]
-    cell.stream(0.3)
-    with cell.peer.lock:
-        last = cell.peer.efforts[-1][1]
-    lighter = InverseDynamics(robot.with_payload(Payload(mass_kg=4.0)))
-    np.testing.assert_allclose(last, lighter.gravity(cell.q), rtol=1e-9, atol=1e-9)
+    lighter = InverseDynamics(robot.with_payload(Payload(mass_kg=4.0))).gravity(cell.q)
+
+    def applied():  # the next commands are those of the lighter torch (whenever they come)
+        cell.publish_state()
+        with cell.peer.lock:
+            last = cell.peer.efforts[-1][1]
+        return np.allclose(last, lighter, rtol=1e-9, atol=1e-9)
+    assert cell.peer.wait_for(applied, 10.0, 0.005), (cell.peer.efforts[-1][1], lighter)
 
 
 def test_params_file_and_sim_time(ros_env, dyn):
@@ -416,7 +424,7 @@ def test_params_file_and_sim_time(ros_env, dyn):
         clock_pub = c.peer.node.create_publisher(Clock, '/clock', 10)
         sim_t = 1000.0
         end = time.monotonic() + 15.0
-        while time.monotonic() < end and len(c.peer.efforts) < 20:
+        while time.monotonic() < end and (len(c.peer.efforts) < 20 or len(c.peer.feedforward) < 5):
             sim_t += 0.01
             clock_pub.publish(Clock(clock=to_time(sim_t)))
             c.publish_state(stamp_s=sim_t)
@@ -511,6 +519,17 @@ def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot)
         np.testing.assert_allclose(last, lighter.gravity(c.q), rtol=1e-9, atol=1e-9)
     finally:
         c.close()
+
+
+def test_a_mistyped_joint_parameter_stops_the_node_with_the_reason(ros_env, tmp_path):
+    """`joint1` for `joint_1`: rclpy would drop it and the URDF limit would stay in force unseen."""
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text('torque_node:\n  ros__parameters:\n    effort_limits_nm:\n      joint1: 100.0\n'
+                    '    control_rate: 100.0\n')
+    node = NodeProcess(ros_env, ['--params-file', str(typo)])
+    assert node.proc.wait(30) == 2
+    out = node.output()
+    assert 'effort_limits_nm.joint1 names no joint of the chain' in out and 'Traceback' not in out, out
 
 
 def test_a_parameter_of_the_wrong_type_stops_the_node_with_the_reason(ros_env):
@@ -618,15 +637,53 @@ def test_unheard_state_topics_are_not_computed(ros_env):
                 node._on_cycle()
             return p.last
 
-        last = cycles(3 * node._listen_period)
+        def look_again():  # as if 1/LISTENERS_PER_S had passed
+            node._listen_next = -math.inf
+
+        last = cycles(3)
         assert last.publish and callable(last.breakdown)
         listener = node.create_subscription(Float64MultiArray, '~/torque_terms', lambda m: None, 10)
         assert node.terms_pub.get_subscription_count() == 1
-        last = cycles(node._listen_period + 1)
-        assert isinstance(last.breakdown, TorqueTerms)
+        look_again()
+        assert isinstance(cycles(1).breakdown, TorqueTerms)
         node.destroy_subscription(listener)
-        last = cycles(node._listen_period + 1)
-        assert callable(last.breakdown)
+        look_again()
+        assert callable(cycles(2).breakdown)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_diagnostics_period_changes_at_run_time(ros_env):
+    """In the node's process (real rclpy): a new diagnostics.period_s is in force at once."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from rv12l_dynamics.torque_node import TorqueNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        node = TorqueNode(context=ctx)
+        p, sent = node.pipeline, []
+        node._send = lambda statuses: sent.append((node.now_s(), len(statuses)))
+
+        def run(seconds):
+            end = node.now_s() + seconds
+            while node.now_s() < end:
+                now = node.now_s()
+                p.joint_state(NAMES, Q_HOME, np.zeros(6), now, now)
+                node._on_cycle()
+                time.sleep(0.002)
+
+        run(0.3)
+        assert node.set_parameters([Parameter('diagnostics.period_s', value=0.05)])[0].successful
+        sent.clear()
+        run(0.5)
+        full = [t for t, n in sent if n >= 5]  # the periodic full set
+        assert len(full) >= 4, sent  # every 0.05 s of wall time, however slow the loop (1 s before)
+        assert node.schedule.period_s == 0.05
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
