@@ -6,6 +6,7 @@ import array
 import gc
 import math
 import os
+import signal
 import sys
 import time
 
@@ -18,6 +19,7 @@ from rclpy.task import Future
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
@@ -330,8 +332,30 @@ class TorqueNode(Node):
                                                        self.get_clock().now().to_msg()))
 
 
-def spin(node: Node, executor_name: str) -> None:
-    """Spin until shutdown, returning to Python every 0.1 s so that SIGINT/SIGTERM are seen.
+class StopOnSignal:
+    """SIGINT and SIGTERM end the spin loop (and the node) between two callbacks.
+
+    rclpy's own handlers shut the context down from the signal, under a callback that may be
+    publishing at that instant: the executor then logged a FATAL "Exception in 'timers'
+    callback" on about one stop in three under load. A second signal interrupts at once.
+    """
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+
+def spin(node: Node, executor_name: str, stop=lambda: False) -> None:
+    """Spin until stop() or shutdown, returning to Python every 0.1 s so that signals are seen.
 
     rclpy 7.1.6's EventsExecutor busy-waits at 100 % CPU and ignores signals in spin() and in
     spin_until_future_complete() without a timeout. With a timeout the latter works, and it
@@ -353,7 +377,7 @@ def spin(node: Node, executor_name: str) -> None:
             executor.spin_once(timeout_sec=0.1)
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop():
             try:
                 step()
             except ExternalShutdownException:
@@ -415,7 +439,12 @@ def configure_cpu_affinity(core: int) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     """`ros2 run rv12l_dynamics torque_node [--ros-args ...]`."""
-    rclpy.init(args=argv)
+    stop = StopOnSignal()
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as err:  # noqa: BLE001 - rcl refusing the command line (RCLError)
+        print(f'torque_node: error: ROS 2 refused the arguments: {err}', file=sys.stderr)
+        return 2
     node = None
     try:
         node = TorqueNode()
@@ -429,7 +458,7 @@ def main(argv: list[str] | None = None) -> int:
                         configure_cpu_affinity(node.values['cpu_affinity'])):
             if problem:
                 node.get_logger().warn(problem)
-        spin(node, node.values['executor'])
+        spin(node, node.values['executor'], stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Rv12lError as err:

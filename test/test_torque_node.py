@@ -323,13 +323,31 @@ def test_efforts_beyond_limits_are_clamped_and_reported(ros_env, dyn, robot):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_shutdown_is_clean_and_quick(ros_env, sig):
-    c = Cell(ros_env)
-    c.wait_efforts(5)
-    c.peer.close()
-    code, seconds = c.node.stop(sig)
-    assert code == 0, c.node.output()
-    assert seconds < 3.0
-    assert 'Traceback' not in c.node.output()
+    """Stopped in the middle of 1 kHz cycles that publish to a subscriber: no FATAL from a
+    callback racing the shutdown (seen in about one stop in three with rclpy's own handlers)."""
+    import threading
+
+    for _ in range(3):
+        c = Cell(ros_env, ['-p', 'control_rate_hz:=1000.0'])
+        c.wait_efforts(5)
+        streaming = threading.Event()
+        streaming.set()
+
+        def stream():
+            while streaming.is_set():
+                c.publish_state()
+                time.sleep(0.002)
+        t = threading.Thread(target=stream, daemon=True)
+        t.start()
+        time.sleep(0.3)
+        code, seconds = c.node.stop(sig)
+        streaming.clear()
+        t.join()
+        c.peer.close()
+        out = c.node.output()
+        assert code == 0, out
+        assert seconds < 3.0
+        assert 'Traceback' not in out and 'FATAL' not in out and 'Exception' not in out, out
 
 
 def test_namespace_per_cell(ros_env, dyn):
@@ -519,6 +537,15 @@ def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot)
         np.testing.assert_allclose(last, lighter.gravity(c.q), rtol=1e-9, atol=1e-9)
     finally:
         c.close()
+
+
+def test_arguments_rcl_refuses_stop_the_node_with_the_reason(ros_env):
+    """rcl's own parser refuses `[0,0,-9.81]` (integers and doubles in one array)."""
+    node = NodeProcess(ros_env, ['-p', 'gravity_m_s2:=[0,0,-9.81]'])
+    assert node.proc.wait(30) == 2
+    out = node.output()
+    assert 'ROS 2 refused the arguments' in out and 'Sequence should be of same type' in out, out
+    assert 'Traceback' not in out, out
 
 
 def test_a_mistyped_joint_parameter_stops_the_node_with_the_reason(ros_env, tmp_path):
