@@ -153,6 +153,10 @@ def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
+MAX_SAMPLES = 1_000_000
+"""The most samples a plan may have: 1000 s at 1 ms (minutes of IK and dynamics solves)."""
+
+
 def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
     """0, dt, 2 dt, ..., duration (s); the last step is shorter if dt does not divide it."""
     duration_s, dt_s = float(duration_s), float(dt_s)
@@ -163,6 +167,10 @@ def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
     if dt_s > duration_s:
         raise PlanningError(f'time step dt ({dt_s} s) is longer than the duration ({duration_s} s)')
     n = math.ceil(duration_s / dt_s - 1e-9)
+    if n + 1 > MAX_SAMPLES:
+        raise PlanningError(f'{duration_s:g} s at a step of {dt_s:g} s is {n + 1} samples, more than the '
+                            f'{MAX_SAMPLES} a plan may have (each is an IK and a dynamics solve): '
+                            'take a larger dt')
     t = np.arange(n + 1) * dt_s
     t[-1] = duration_s
     return t
