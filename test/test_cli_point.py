@@ -54,3 +54,13 @@ def test_point_json_matches_newton_euler_and_lagrange(urdf, extra, payload):
     np.testing.assert_allclose(terms['coriolis_centrifugal'], lag.velocity, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(terms['external'], lag.external, rtol=0, atol=1e-9 * scale)
     assert d['wrench_frame'] == frame
+
+
+def test_a_q_outside_the_limits_is_said_on_stderr():
+    """900 deg for joint_2 (a typo, or radians read as degrees): computed, and said."""
+    run = [sys.executable, '-m', 'rv12l_dynamics.cli', 'point', '--json']
+    bad = subprocess.run([*run, '--q', '0', '900', '0', '0', '0', '0'], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 0 and json.loads(bad.stdout)['tau']
+    assert 'joint_2 = 900 deg is outside its limits' in bad.stderr
+    good = subprocess.run([*run, '--q', *map(str, Q_DEG)], capture_output=True, text=True, timeout=60)
+    assert good.returncode == 0 and 'outside its limits' not in good.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 
 import numpy as np
 
@@ -85,12 +86,24 @@ def run_joints(args: argparse.Namespace) -> int:
     qd = robot.joint_vector('--qd', to_radians(args.qd, degrees) if args.qd else [0.0] * n)
     qdd = robot.joint_vector('--qdd', to_radians(args.qdd, degrees) if args.qdd else [0.0] * n)
     terms = InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame)
+    _warn_outside_limits(robot, q, degrees)
     if args.json:
         print(json.dumps(_record(robot, q, qd, qdd, terms, args)))
         return 0
     print_table(robot.joint_names, q, qd, qdd, terms)
     _print_wrench(args, robot)
     return 0
+
+
+def _warn_outside_limits(robot, q: np.ndarray, degrees: bool) -> None:
+    """Torques are computed anywhere, but a q beyond the joint limits is usually a typo (or
+    radians typed as degrees): said on stderr, the output unchanged."""
+    lo, hi = robot.limits.lower_rad, robot.limits.upper_rad
+    for j, v, a, b in zip(robot.joint_names, q, lo, hi):
+        if not a - 1e-9 <= v <= b + 1e-9:
+            unit, f = ('deg', math.degrees) if degrees else ('rad', float)
+            print(f'warning: {j} = {f(v):g} {unit} is outside its limits [{f(a):g}, {f(b):g}] {unit}',
+                  file=sys.stderr)
 
 
 def _record(robot, q, qd, qdd, terms, args) -> dict:
