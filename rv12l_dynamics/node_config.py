@@ -42,7 +42,8 @@ def _at_most_urdf(urdf_nm: float):
         reason = positive(value)
         if reason is None and value > urdf_nm:
             reason = (f'must be at most the URDF <limit effort> of {urdf_nm:g} N m: a larger feedforward '
-                      'is more than the drive gives (raise it in the URDF if the drive can)')
+                      'is more than the drive gives (raise it in the URDF if the drive can; or was the params '
+                      'file made for another robot? leave its effort_limits_nm out, the URDF\'s then apply)')
         return reason
     return check
 
@@ -78,11 +79,12 @@ def undeclared_parameters(names: Iterable[str], table: Mapping[str, ParamSpec], 
     joint of the chain (`effort_limits_nm.joint1` for joint_1) is a typo that would silently
     leave the default limit in force: InputError."""
     unknown = sorted(n for n in names if n not in table and not n.startswith(ROS_OWN_PARAMETERS))
+    kinds = {n[len(JUMPS_PREFIX):].split('.')[0] for n in table if n.startswith(JUMPS_PREFIX)}
     for name in unknown:
+        if name.startswith(JUMPS_PREFIX) and name[len(JUMPS_PREFIX):].split('.')[0] not in kinds:
+            raise InputError(f'parameter {name} is not a jump threshold (`rv12l params` lists them)')
         if name.startswith((EFFORT_PREFIX, JUMPS_PREFIX)):
-            raise InputError(f'parameter {name} names no joint of the chain ({", ".join(robot.joint_names)})'
-                             if name.startswith(EFFORT_PREFIX) or '.' in name[len(JUMPS_PREFIX):] else
-                             f'parameter {name} is not a jump threshold (`rv12l params` lists them)')
+            raise InputError(f'parameter {name} names no joint of the chain ({", ".join(robot.joint_names)})')
     return unknown
 
 

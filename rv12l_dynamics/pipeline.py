@@ -127,6 +127,9 @@ class TorquePipeline:
         # A trajectory that came before any joint_states: its start state is not known yet.
         # (trajectory, the time it came, s), made active with the first joint state.
         self.pending_trajectory: tuple[JointTrajectoryData, float] | None = None
+        # Why it was refused when the first state came (validate() cannot see the start
+        # state), for the caller to report as a trajectory rejection; None otherwise.
+        self.refused_on_activation: str | None = None
         self.trajectories_rejected = 0
         self.clamp_count = 0
         self.nonfinite_count = 0
@@ -224,7 +227,7 @@ class TorquePipeline:
         if self.pending_trajectory is not None:
             traj, came_s = self.pending_trajectory
             self.pending_trajectory = None
-            self._activate(traj, came_s)
+            self.refused_on_activation = self._activate(traj, came_s)
         return None
 
     def input_rejected(self, name: str, reason: str, now_s: float) -> str:
@@ -327,7 +330,9 @@ class TorquePipeline:
             return 'no_state'
         if not stale_state:
             return 'no_trajectory'
-        if now_s - self.state_arrival_s <= self.config.joint_state_timeout_s:
+        # By the lag the last one had when it came, not by the two ages: those cross the
+        # timeout a transport latency apart when the messages merely stop.
+        if self.state_arrival_s - self.state_stamp_s > self.config.joint_state_timeout_s:
             return 'stamps'  # they come, but stamped too long ago
         return 'arrival'
 

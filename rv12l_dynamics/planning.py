@@ -153,8 +153,8 @@ def quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
-MAX_SAMPLES = 1_000_000
-"""The most samples a plan may have: 1000 s at 1 ms (minutes of IK and dynamics solves)."""
+MAX_STEPS = 1_000_000
+"""The most time steps a plan may have: 1000 s at 1 ms (minutes of IK and dynamics solves)."""
 
 
 def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
@@ -166,11 +166,12 @@ def sample_times(duration_s: float, dt_s: float) -> np.ndarray:
         raise PlanningError(f'time step dt must be a positive number of seconds, got {dt_s!r}')
     if dt_s > duration_s:
         raise PlanningError(f'time step dt ({dt_s} s) is longer than the duration ({duration_s} s)')
-    n = math.ceil(duration_s / dt_s - 1e-9)
-    if n + 1 > MAX_SAMPLES:
-        raise PlanningError(f'{duration_s:g} s at a step of {dt_s:g} s is {n + 1} samples, more than the '
-                            f'{MAX_SAMPLES} a plan may have (each is an IK and a dynamics solve): '
+    steps = duration_s / dt_s
+    if not steps <= MAX_STEPS + 1e-9:  # (also an infinite ratio)
+        raise PlanningError(f'{duration_s:g} s at a step of {dt_s:g} s is {steps:.4g} steps, more than the '
+                            f'{MAX_STEPS} a plan may have (each sample is an IK and a dynamics solve): '
                             'take a larger dt')
+    n = math.ceil(steps - 1e-9)
     t = np.arange(n + 1) * dt_s
     t[-1] = duration_s
     return t

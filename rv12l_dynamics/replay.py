@@ -709,6 +709,10 @@ class Replayer:
         s.inputs[name] += 1
         if name == 'joint_states':
             reason = self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), now)
+            refused = self.pipeline.refused_on_activation
+            if refused:  # the trajectory that waited for this first state
+                self.pipeline.refused_on_activation = None
+                self._trajectory_refused(refused, t_ns)
             if self.triggered:
                 self.cycle(t_ns)
         elif name == 'joint_trajectory':
@@ -716,9 +720,7 @@ class Replayer:
             data = msg if isinstance(msg, JointTrajectoryData) else trajectory_data(msg)
             reason = self.pipeline.trajectory(data, now)
             if reason:
-                # torque_node publishes a rejected trajectory's statuses at once.
-                statuses = self.pipeline.statuses(NODE_NAME, now, self.hardware_id)
-                self._send([st for st in statuses if st.level != diagnostics.OK], t_ns)
+                self._trajectory_refused(reason, t_ns, count=False)
         else:
             frame_id, force, torque, stamp = wrench_parts(msg)
             reason = self.pipeline.tool_wrench(frame_id, force, torque, stamp, now)
@@ -726,6 +728,17 @@ class Replayer:
             s.rejected[name] += 1
             if s.rejected[name] == 1:
                 s.warnings.append(f'first rejected {name} at t={now:.6f} s: {reason}')
+
+    def _trajectory_refused(self, reason: str, t_ns: int, count: bool = True) -> None:
+        """torque_node publishes a rejected trajectory's statuses at once."""
+        now = t_ns * 1e-9
+        statuses = self.pipeline.statuses(NODE_NAME, now, self.hardware_id)
+        self._send([st for st in statuses if st.level != diagnostics.OK], t_ns)
+        if count:
+            s = self.summary
+            s.rejected['joint_trajectory'] += 1
+            if s.rejected['joint_trajectory'] == 1:
+                s.warnings.append(f'first rejected joint_trajectory at t={now:.6f} s: {reason}')
 
     # -- the cycle, as torque_node._on_cycle --
 

@@ -49,6 +49,13 @@ LISTENERS_PER_S = 10.0
 ~/torque_terms: a new subscriber gets them at most 1/LISTENERS_PER_S s after it is matched."""
 
 
+STOP_CHECK_PERIOD_S = 0.1
+"""How often (s) the spin loop looks whether SIGINT/SIGTERM came: the node stops within it."""
+
+EVENTS_SPIN_TIMEOUT_S = 60.0
+"""The EventsExecutor's spin_until_future_complete timeout, s: each call leaves an object behind."""
+
+
 WATCHDOG_PERIOD_S = 0.01
 """With cycle_trigger "joint_states", how often (s) the node checks that they still come:
 stale joint_states are noticed at most this long after joint_state_timeout_s."""
@@ -245,6 +252,11 @@ class TorqueNode(Node):
                 return
             decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
         self.pipeline.joint_state(*decoded, self.now_s())
+        refused = self.pipeline.refused_on_activation
+        if refused:  # the trajectory that waited for this first state
+            self.pipeline.refused_on_activation = None
+            self.get_logger().warn(refused)
+            self._publish_diagnostics()
         if self._triggered:
             self._on_cycle()
 
@@ -337,7 +349,7 @@ class StopOnSignal:
 
     rclpy's own handlers shut the context down from the signal, under a callback that may be
     publishing at that instant: the executor then logged a FATAL "Exception in 'timers'
-    callback" on about one stop in three under load. A second signal interrupts at once.
+    callback" on about one stop in three under load. A second signal ends the process at once.
     """
 
     def __init__(self) -> None:
@@ -346,35 +358,49 @@ class StopOnSignal:
             signal.signal(sig, self._handle)
 
     def _handle(self, signum: int, frame) -> None:
-        if self.signal is not None:
-            raise KeyboardInterrupt
         self.signal = signum
+        # A second signal takes the default action at once (ends the process), not a
+        # KeyboardInterrupt inside whatever callback runs.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_DFL)
 
     def __call__(self) -> bool:
         return self.signal is not None
 
 
 def spin(node: Node, executor_name: str, stop=lambda: False) -> None:
-    """Spin until stop() or shutdown, returning to Python every 0.1 s so that signals are seen.
+    """Spin until stop() or shutdown.
 
     rclpy 7.1.6's EventsExecutor busy-waits at 100 % CPU and ignores signals in spin() and in
     spin_until_future_complete() without a timeout. With a timeout the latter works, and it
-    dispatches every event of its 0.1 s inside the executor: a 1 kHz timer node costs 13.6 %
-    of a core this way against 17.2 % looping on spin_once(timeout) (measured here).
+    dispatches every event inside the executor: a 1 kHz timer node costs 13.6 % of a core this
+    way against 17.2 % looping on spin_once(timeout) (measured here). But each call leaves about
+    one Python object behind (measured: ~660 blocks/min, 22-26 kB/min of RSS, for a call every
+    0.1 s, with or without traffic; ~135 blocks/min for one every 1 s). So it is called with a
+    long timeout, and a STOP_CHECK_PERIOD_S timer ends it when stop() says so (a signal
+    handler may not complete the future itself: it could interrupt the future's own locked
+    code). The classic executor, looping on spin_once(0.1), showed no such growth.
     """
     if executor_name == 'events':
         from rclpy.experimental import EventsExecutor
 
         executor = EventsExecutor()
-        never = Future()
+        stopped = Future()
+
+        def check_stop() -> None:
+            if stop() and not stopped.done():
+                stopped.set_result(True)
+
+        stop_timer = node.create_timer(STOP_CHECK_PERIOD_S, check_stop)
 
         def step() -> None:
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+            executor.spin_until_future_complete(stopped, timeout_sec=EVENTS_SPIN_TIMEOUT_S)
     else:
         executor = SingleThreadedExecutor()
+        stop_timer = None
 
         def step() -> None:
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=STOP_CHECK_PERIOD_S)
     executor.add_node(node)
     try:
         while rclpy.ok() and not stop():
@@ -387,6 +413,8 @@ def spin(node: Node, executor_name: str, stop=lambda: False) -> None:
                     break  # a callback raced SIGINT/SIGTERM: its publish found the context gone
                 raise
     finally:
+        if stop_timer is not None:
+            node.destroy_timer(stop_timer)
         executor.remove_node(node)
         executor.shutdown()
 

@@ -37,6 +37,7 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
     ([*PLAN, '--duration', '5', '--dt', 'nan'], 'dt must be a positive number'),
     ([*PLAN, '--duration', '1e9', '--dt', '1e-6'], 'take a larger dt'),
     ([*PLAN, '--duration', '600', '--dt', '0.0001'], 'take a larger dt'),
+    ([*PLAN, '--duration', '1', '--dt', '1e-320'], 'take a larger dt'),
     ([*PLAN, '--duration', '5', '--branch', 'front/sideways/flip'], "branch 'front/sideways/flip' has no solution"),
     ([*PLAN, '--duration', '5', '-o', '/no/such/dir/bag'], 'directory /no/such/dir does not exist'),
 ])

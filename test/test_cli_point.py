@@ -62,5 +62,6 @@ def test_a_q_outside_the_limits_is_said_on_stderr():
     bad = subprocess.run([*run, '--q', '0', '900', '0', '0', '0', '0'], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 0 and json.loads(bad.stdout)['tau']
     assert 'joint_2 = 900 deg is outside its limits' in bad.stderr
-    good = subprocess.run([*run, '--q', *map(str, Q_DEG)], capture_output=True, text=True, timeout=60)
-    assert good.returncode == 0 and 'outside its limits' not in good.stderr
+    for q in (Q_DEG, [179.5, -70, -150, 0, 0, -360], [0, 145, 0, 0, 0, 360]):  # the limits themselves
+        good = subprocess.run([*run, '--q', *map(str, q)], capture_output=True, text=True, timeout=60)
+        assert good.returncode == 0 and 'outside its limits' not in good.stderr, (q, good.stderr)

@@ -119,11 +119,13 @@ def joint_state_raw(t_ns: int, q, qd, names=NAMES, stamp_ns: int | None = None) 
     return bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
 
 
-def trajectory_raw(start_ns: int, q_from, q_to, duration_s: float, names=NAMES) -> bytes:
+def trajectory_raw(start_ns: int, q_from, q_to, duration_s: float, names=NAMES, first_k: int = 0) -> bytes:
+    """11 points from q_from to q_to over duration_s (first_k 1: without the one at time 0, so
+    that the motion starts from the state at its start)."""
     ts = _ts()
     t = ts.types
     pts = []
-    for k in range(11):
+    for k in range(first_k, 11):
         f = k / 10
         d = round(f * duration_s * 1e9)
         pts.append(t['trajectory_msgs/msg/JointTrajectoryPoint'](
@@ -402,6 +404,25 @@ def test_trajectory_before_the_first_joint_state(setup, tmp_path):
     assert len(active) > 100
     # It starts where the arm is, not at q = 0.
     np.testing.assert_allclose(s.q_rad[active[0]], q0, atol=0.05)
+
+
+def test_trajectory_refused_when_the_first_state_comes(setup, tmp_path):
+    """Its start state (an absurd position) makes its splines overflow: a rejected trajectory,
+    counted and said, on both paths."""
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=1.0, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    first = min(t for topic, _, t, _ in msgs if topic.endswith('joint_states'))
+    q0 = sine(0.0)[0]
+    msgs = [m if m[2] != first or not m[0].endswith('joint_states')
+            else (m[0], m[1], m[2], joint_state_raw(first, np.full(6, -1.7e308), np.zeros(6))) for m in msgs]
+    msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', first - 50_000_000,
+                 trajectory_raw(0, q0, q0 + 0.3, 1.0, first_k=1)))
+    bag = write_bag(tmp_path / 'refused', msgs)
+    f = both(bag, tmp_path, setup)
+    assert f.rejected['joint_trajectory'] == 1
+    assert any('first rejected joint_trajectory' in w for w in f.warnings), f.warnings
+    assert 'trajectory' not in f.series.source
 
 
 def test_joint_states_stamped_behind_their_arrival(setup, tmp_path):

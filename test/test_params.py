@@ -77,3 +77,22 @@ def test_invalid_updates_are_refused_with_a_reason(table, updates, reason):
 def test_valid_updates_are_converted(table):
     assert validate_updates(table, {'payload.mass_kg': 5, 'wrench_timeout_s': 0}) == {
         'payload.mass_kg': 5.0, 'wrench_timeout_s': 0.0}
+
+
+def test_undeclared_parameters_typos_in_per_joint_names_are_refused():
+    import pytest
+
+    from rv12l_dynamics.errors import InputError
+    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.node_config import full_parameter_table, undeclared_parameters
+
+    robot = RobotModel.default()
+    table = full_parameter_table(robot)
+    assert undeclared_parameters(['use_sim_time', 'qos_overrides./x.publisher.depth', 'control_rate_hz',
+                                  'start_type_description_service', 'foo'], table, robot) == ['foo']
+    with pytest.raises(InputError, match='names no joint of the chain'):
+        undeclared_parameters(['effort_limits_nm.joint1'], table, robot)
+    with pytest.raises(InputError, match='names no joint of the chain'):
+        undeclared_parameters(['jumps.velocity_rad_s.joint1'], table, robot)
+    with pytest.raises(InputError, match='is not a jump threshold'):
+        undeclared_parameters(['jumps.velocty_rad_s.joint_1'], table, robot)

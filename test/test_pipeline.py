@@ -91,3 +91,32 @@ def test_the_freshness_reason_follows_the_cause(robot):
     assert p.cycle(1.031).source == 'measured' and 'freshness' not in p.faults and p.stale_cause is None
     p.cycle(1.5)  # then nothing for 0.47 s
     assert p.stale_cause == 'arrival' and 'the last one came 0.470 s ago' in p.faults['freshness'].reason
+
+
+def test_joint_states_that_stop_are_not_blamed_on_the_clocks(robot):
+    """Stamped 0.3 ms before they come, then none: the stamp age crosses the timeout a moment
+    before the arrival age; the cause is still that they stopped."""
+    p = TorquePipeline(robot)
+    q = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    for k in range(250):
+        now = 1.0 + 0.002 * k
+        p.joint_state(robot.joint_names, q, np.zeros(6), now - 0.0003, now)
+        p.cycle(now + 0.001)
+    last = 1.0 + 0.002 * 249
+    for k in range(1, 200):  # cycles every 1 ms after the last message
+        p.cycle(last + 0.001 * k)
+        if p.stale:
+            assert p.stale_cause == 'arrival', (k, p.faults['freshness'].reason)
+    assert 'the last one came' in p.faults['freshness'].reason
+
+
+def test_a_trajectory_refused_when_the_first_state_comes_is_reported(robot):
+    """validate() cannot see the start state: a spline from an absurd measured velocity
+    overflows only then. The refusal is counted and left for the caller to report."""
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.array([0.5, 1.0]),
+                               np.zeros((2, 6)) + 0.1, np.zeros((2, 6)), None)
+    p = TorquePipeline(robot)
+    assert p.trajectory(traj, 1.0) is None
+    p.joint_state(robot.joint_names, np.zeros(6), np.full(6, 1.7e308), 1.001, 1.001)
+    assert p.refused_on_activation and 'rejected' in p.refused_on_activation
+    assert p.trajectories_rejected == 1 and p.trajectories_accepted == 0 and 'joint_trajectory' in p.faults

@@ -350,6 +350,23 @@ def test_shutdown_is_clean_and_quick(ros_env, sig):
         assert 'Traceback' not in out and 'FATAL' not in out and 'Exception' not in out, out
 
 
+def test_a_second_signal_ends_the_node_at_once(ros_env):
+    """Ctrl-C pressed twice: the second one ends the process by its default action, with no
+    KeyboardInterrupt raised inside a callback (which the executor logged as FATAL)."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=1000.0'])
+    try:
+        c.wait_efforts(5)
+        c.node.proc.send_signal(signal.SIGINT)
+        time.sleep(0.02)
+        c.node.proc.send_signal(signal.SIGINT)
+        code = c.node.proc.wait(10)
+        out = c.node.output()
+        assert code in (0, -signal.SIGINT), (code, out)
+        assert 'FATAL' not in out and 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
+    finally:
+        c.close()
+
+
 def test_namespace_per_cell(ros_env, dyn):
     c = Cell(ros_env, ['-r', '__ns:=/cell_7'], namespace='/cell_7')
     try:

@@ -100,7 +100,7 @@ def _warn_outside_limits(robot, q: np.ndarray, degrees: bool) -> None:
     radians typed as degrees): said on stderr, the output unchanged."""
     lo, hi = robot.limits.lower_rad, robot.limits.upper_rad
     for j, v, a, b in zip(robot.joint_names, q, lo, hi):
-        if not a - 1e-9 <= v <= b + 1e-9:
+        if not a - 1e-6 <= v <= b + 1e-6:  # URDFs give limits to 6 decimals of a radian
             unit, f = ('deg', math.degrees) if degrees else ('rad', float)
             print(f'warning: {j} = {f(v):g} {unit} is outside its limits [{f(a):g}, {f(b):g}] {unit}',
                   file=sys.stderr)
