@@ -13,6 +13,7 @@ import time
 import numpy as np
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -391,7 +392,8 @@ def spin(node: Node, executor_name: str, stop=lambda: False) -> None:
             if stop() and not stopped.done():
                 stopped.set_result(True)
 
-        stop_timer = node.create_timer(STOP_CHECK_PERIOD_S, check_stop)
+        # On the steady clock: under use_sim_time a paused /clock must not keep the node up.
+        stop_timer = node.create_timer(STOP_CHECK_PERIOD_S, check_stop, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         def step() -> None:
             executor.spin_until_future_complete(stopped, timeout_sec=EVENTS_SPIN_TIMEOUT_S)

@@ -350,6 +350,18 @@ def test_shutdown_is_clean_and_quick(ros_env, sig):
         assert 'Traceback' not in out and 'FATAL' not in out and 'Exception' not in out, out
 
 
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_shutdown_under_sim_time_with_the_clock_paused(ros_env, executor):
+    """No /clock (a paused bag): SIGINT still ends the node (its stop check is on the steady clock)."""
+    node = NodeProcess(ros_env, ['-p', 'use_sim_time:=true', '-p', f'executor:={executor}'])
+    deadline = time.monotonic() + 20
+    while 'commanding' not in node.output() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    code, seconds = node.stop(signal.SIGINT)
+    assert code == 0 and seconds < 3.0, (code, seconds, node.output())
+
+
 def test_a_second_signal_ends_the_node_at_once(ros_env):
     """Ctrl-C pressed twice: the second one ends the process by its default action, with no
     KeyboardInterrupt raised inside a callback (which the executor logged as FATAL)."""
