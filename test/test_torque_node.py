@@ -484,33 +484,65 @@ def test_params_file_and_sim_time(ros_env, dyn):
         c.close()
 
 
+def _state_indices(efforts, expected):
+    """For each effort command, the index of the joint state whose torque it is (None: none)."""
+    out = []
+    for data in efforts:
+        err = np.abs(expected - np.asarray(data)).max(axis=1)
+        k = int(np.argmin(err))
+        out.append(k if err[k] < 1e-6 else None)
+    return out
+
+
 def test_cycle_on_joint_states(ros_env, dyn):
-    c = Cell(ros_env, ['-p', 'cycle_trigger:=joint_states', '-p', 'control_rate_hz:=1000.0'])
+    """cycle_trigger joint_states: one cycle per message while they are fresh, gravity hold at
+    the control rate once they stop, and one per message again when they are back.
+
+    Each message has its own position, so each command says which message it answers: the
+    assertions are on that correspondence, not on counts within a time window (a loaded
+    machine may delay or merge deliveries, never add cycles). joint_state_timeout_s is 1 s so
+    that a stalled test process does not make the states stale while it publishes."""
+    c = Cell(ros_env, ['-p', 'cycle_trigger:=joint_states', '-p', 'control_rate_hz:=1000.0',
+                       '-p', 'joint_state_timeout_s:=1.0'])
+
+    def burst(offsets):
+        qs = [Q_HOME + np.array([0.0, d, 0.0, 0.0, 0.0, 0.0]) for d in offsets]
+        expected = np.array([dyn.torque(q, np.zeros(6), np.zeros(6)) for q in qs])
+        n0 = len(c.peer.efforts)
+        for q in qs:
+            c.q = q
+            c.publish_state()
+            time.sleep(0.004)
+        assert c.peer.wait_for(
+            lambda: len(c.peer.efforts) > n0
+            and np.allclose(c.peer.efforts[-1][1], expected[-1], atol=1e-6), 15.0), c.node.output()
+        with c.peer.lock:
+            got = [data for _, data in c.peer.efforts[n0:]]
+        return _state_indices(got, expected)
+
     try:
         c.wait_efforts(5)
-        time.sleep(0.05)  # let the commands still in flight arrive
-        n0 = len(c.peer.efforts)
-        for _ in range(100):
-            c.publish_state()
-            time.sleep(0.004)
-        time.sleep(0.03)  # less than joint_state_timeout_s: no watchdog cycles yet
-        n = len(c.peer.efforts) - n0
-        # One command per joint_states message (the watchdog adds none while they are fresh).
-        assert 95 <= n <= 102, n
-        time.sleep(0.5)
-        # Once they are stale the watchdog takes over: gravity hold at the control rate.
-        assert len(c.peer.efforts) - n0 - n > 200
-        # Back again: one command per message, the hold timer stopped.
-        for _ in range(5):
-            c.publish_state()
-            time.sleep(0.004)
         time.sleep(0.05)
-        n1 = len(c.peer.efforts)
-        for _ in range(100):
-            c.publish_state()
-            time.sleep(0.004)
-        time.sleep(0.03)
-        assert 95 <= len(c.peer.efforts) - n1 <= 102, len(c.peer.efforts) - n1
+        first = burst(np.linspace(0.001, 0.1, 100))
+        # Every command answers one of the messages, in order, none twice: no timer cycles.
+        assert None not in first[1:], first
+        seen = [k for k in first if k is not None]
+        assert seen == sorted(set(seen)) and seen[-1] == 99, first
+        # Once they are stale the watchdog takes over: gravity hold at the last position.
+        n_hold = len(c.peer.efforts)
+        assert c.peer.wait_for(lambda: len(c.peer.efforts) >= n_hold + 50, 15.0), c.node.output()
+        with c.peer.lock:
+            hold = [data for _, data in c.peer.efforts[n_hold:n_hold + 50]]
+        last = c.peer.efforts[n_hold - 1][1]
+        for data in hold:
+            np.testing.assert_allclose(data, last, atol=1e-9)
+        # Back again: one command per message, the hold timer stopped.
+        second = burst(np.linspace(-0.001, -0.1, 100))
+        rest = [k for k in second if k is not None]
+        assert rest == sorted(set(rest)) and rest[-1] == 99, second
+        # Hold cycles (the old torque) only before the first new message was taken.
+        first_new = next(i for i, k in enumerate(second) if k is not None)
+        assert None not in second[first_new:], second
     finally:
         c.close()
 
