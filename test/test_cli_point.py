@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 import subprocess
 import sys
@@ -65,3 +66,40 @@ def test_a_q_outside_the_limits_is_said_on_stderr():
     for q in (Q_DEG, [179.5, -70, -150, 0, 0, -360], [0, 145, 0, 0, 0, 360]):  # the limits themselves
         good = subprocess.run([*run, '--q', *map(str, q)], capture_output=True, text=True, timeout=60)
         assert good.returncode == 0 and 'outside its limits' not in good.stderr, (q, good.stderr)
+
+
+def rv12l(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', *args], capture_output=True, text=True,
+                          check=True, timeout=60)
+
+
+def test_point_prints_the_tool_pose_of_its_joint_values():
+    """Forward kinematics beside the torques: the pose --q puts the torch at, which `rv12l ik`
+    solves back to the same joint values."""
+    from rv12l_dynamics.kinematics import Kinematics
+    from rv12l_dynamics.model import RobotModel
+
+    rec = point_json()
+    pose = rec['tool_pose']
+    expected = Kinematics(RobotModel.default()).fk(np.radians(Q_DEG))
+    np.testing.assert_allclose(pose['position_m'], expected[:3, 3], atol=1e-12)
+    aot_deg = np.degrees(pose['aot_rad'])
+    text = rv12l('point', '--q', *map(str, Q_DEG)).stdout
+    assert 'tool pose (tool0 in base_link) p = (' in text, text
+    solved = json.loads(rv12l('ik', *map(str, pose['position_m']), *map(str, aot_deg), '--json').stdout)
+    assert solved['note'] is None
+    best = min(np.abs(np.asarray(s['q_rad']) - np.radians(Q_DEG)).max() for s in solved['solutions'])
+    assert best < 1e-6, best
+
+
+def test_ik_says_when_it_reexpresses_the_typed_angles():
+    out = rv12l('ik', '1', '0.2', '0.8', '0', '150', '0').stdout
+    assert 'note: A O T (0, 150, 0) deg is the same orientation as (-180, 30, -180) deg' in out, out
+    assert 'note:' not in rv12l('ik', '1', '0.2', '0.8', '10', '20', '30').stdout
+
+
+@pytest.mark.parametrize('command', ['point', 'ik', 'plan', 'replay', 'report'])
+def test_help_gives_each_default_once_and_no_none(command):
+    text = ' '.join(rv12l(command, '--help').stdout.split())
+    assert '(default: None)' not in text and '(default: False)' not in text, text
+    assert not re.search(r'\(default:[^)]*\) \(default:', text), text

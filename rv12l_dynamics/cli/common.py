@@ -8,6 +8,17 @@ import math
 from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's defaults in the help, but only where they say something: not "(default:
+    None)" or "(default: False)", and not after a help text that gives its own default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ''
+        if '%(default)' in text or 'default:' in text or action.default in (None, False, [], argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group('robot')
     group.add_argument('--urdf', metavar='PATH',

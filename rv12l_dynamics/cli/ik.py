@@ -6,8 +6,8 @@ import argparse
 import json
 import math
 
-from rv12l_dynamics.cli.common import add_robot_options, robot_from_args
-from rv12l_dynamics.cli.poses import AOT_METAVAR, describe_pose, xyz_aot_pose
+from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, robot_from_args
+from rv12l_dynamics.cli.poses import AOT_METAVAR, describe_pose, reexpressed_note, xyz_aot_pose
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +19,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     '(front|back / up|down / noflip|flip); they are what `rv12l point --branch` '
                     'and `rv12l plan --branch` take. The table is in degrees, JSON in radians '
                     '(q_rad; q_deg as well).',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     for name, what in zip(AOT_METAVAR, ('position x, m', 'position y, m', 'position z, m',
                                         'orientation A (deg): R = Rz(A) Ry(O) Rx(T)', 'orientation O, deg',
                                         'orientation T, deg')):
@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     solver = IKSolver(robot)
     sols = solver.solve(pose, within_limits=not args.ignore_limits)
     lower, upper = robot.limits.lower_rad, robot.limits.upper_rad
+    note = reexpressed_note([args.a, args.o, args.t], pose)
     if args.json:
         out = []
         for s in sols:
@@ -48,10 +49,12 @@ def run(args: argparse.Namespace) -> int:
             d['within_limits'] = bool(((s.q >= lower - 1e-9) & (s.q <= upper + 1e-9)).all())
             out.append(d)
         print(json.dumps({'joint_names': list(robot.joint_names), 'solver': solver.solver,
-                          'pose': pose.tolist(), 'solutions': out}))
+                          'pose': pose.tolist(), 'solutions': out, 'note': note}))
         return 0
     print(f'hand pose {describe_pose(pose)}: {len(sols)} solutions '
           f'{"(limits ignored)" if args.ignore_limits else "within the joint limits"}, solver {solver.solver}')
+    if note:
+        print(note)
     print(f'{"#":>3}  {"branch":<18}' + ''.join(f'{n + " deg":>13}' for n in robot.joint_names) + '  turns')
     for i, s in enumerate(sols):
         flag = '' if ((s.q >= lower - 1e-9) & (s.q <= upper + 1e-9)).all() else '  (outside limits)'

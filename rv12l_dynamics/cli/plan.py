@@ -11,7 +11,7 @@ import shutil
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import add_robot_options, robot_from_args
+from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, robot_from_args
 from rv12l_dynamics.cli.poses import AOT_METAVAR, xyz_aot_pose
 from rv12l_dynamics.errors import InputError, Rv12lError
 
@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'Poses: X Y Z in m and the paper\'s A O T in deg, R = Rz(A) Ry(O) Rx(T). '
                     'Tables in degrees where a person reads joint positions, JSON in SI (rad, '
                     'rad/s, N m). Exit status 2 on bad input; no bag is left behind on failure.',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     seam = p.add_argument_group('seam')
     seam.add_argument('--start', type=float, nargs=6, metavar=AOT_METAVAR, required=True,
                       help='start pose of the tool: X Y Z (m), A O T (deg)')

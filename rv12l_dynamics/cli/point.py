@@ -9,8 +9,8 @@ import sys
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import add_robot_options, robot_from_args, to_radians
-from rv12l_dynamics.cli.poses import add_pose_options, describe_pose, pose_of_args
+from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, robot_from_args, to_radians
+from rv12l_dynamics.cli.poses import add_pose_options, describe_pose, pose_of_args, pose_record, reexpressed_note
 from rv12l_dynamics.errors import InputError, Rv12lError
 
 
@@ -30,7 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'deg/s^2) unless --radians is given; JSON is SI (rad). With --pose/--quat and '
                     'no --branch, one row per IK branch (JSON: a list of objects, one per branch, '
                     'each with its branch label and solver).',
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsHelpFormatter)
     joints = p.add_argument_group('joint state (one route)')
     joints.add_argument('--q', type=float, nargs='+', metavar='Q', help='joint positions, deg')
     joints.add_argument('--qd', type=float, nargs='+', metavar='QD',
@@ -85,12 +85,18 @@ def run_joints(args: argparse.Namespace) -> int:
     q = robot.joint_vector('--q', to_radians(args.q, degrees))
     qd = robot.joint_vector('--qd', to_radians(args.qd, degrees) if args.qd else [0.0] * n)
     qdd = robot.joint_vector('--qdd', to_radians(args.qdd, degrees) if args.qdd else [0.0] * n)
+    from rv12l_dynamics.kinematics import Kinematics
+
     terms = InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame)
+    tool_pose = Kinematics(robot).fk(q)
     _warn_outside_limits(robot, q, degrees)
     if args.json:
-        print(json.dumps(_record(robot, q, qd, qdd, terms, args)))
+        rec = _record(robot, q, qd, qdd, terms, args)
+        rec['tool_pose'] = dict(frame=robot.tool_link, relative_to=robot.base_link, **pose_record(tool_pose))
+        print(json.dumps(rec))
         return 0
     print_table(robot.joint_names, q, qd, qdd, terms)
+    print(f'tool pose ({robot.tool_link} in {robot.base_link}) {describe_pose(tool_pose)}')
     _print_wrench(args, robot)
     return 0
 
@@ -188,6 +194,9 @@ def run_pose(args: argparse.Namespace) -> int:
         print(json.dumps(out[0] if args.branch is not None else out))
         return 0
     print(f'hand pose {describe_pose(pose)}')
+    note = reexpressed_note(args.pose[3:], pose, args.radians) if args.pose is not None else None
+    if note:
+        print(note)
     print(f'hand twist v = ({_fmt(twist[:3])}) m/s, w = ({_fmt(np.degrees(twist[3:]))}) deg/s; '
           f'acceleration ({_fmt(accel[:3])}) m/s^2, ({_fmt(np.degrees(accel[3:]))}) deg/s^2')
     if args.branch is not None:

@@ -60,6 +60,28 @@ def describe_pose(pose: np.ndarray) -> str:
             f'({aot[0]:.6g}, {aot[1]:.6g}, {aot[2]:.6g}) deg')
 
 
+def pose_record(pose: np.ndarray) -> dict:
+    """A 4x4 pose as JSON: position (m), A O T (rad) and the ROS quaternion (x, y, z, w)."""
+    from rv12l_dynamics.rotations import matrix_to_aot, matrix_to_quat
+
+    return {'position_m': pose[:3, 3].tolist(), 'aot_rad': matrix_to_aot(pose[:3, :3]).tolist(),
+            'quat_xyzw': matrix_to_quat(pose[:3, :3]).tolist()}
+
+
+def reexpressed_note(typed_aot: Sequence[float], pose: np.ndarray, radians: bool = False) -> str | None:
+    """Why the A O T printed differ from the typed ones, when they do: the same rotation has two
+    A O T triples, and the one printed is the one with O in [-90, 90] deg."""
+    from rv12l_dynamics.rotations import matrix_to_aot_deg
+
+    typed = np.asarray(typed_aot, dtype=float)
+    typed = typed if not radians else np.degrees(typed)
+    shown = matrix_to_aot_deg(pose[:3, :3])
+    if np.all(np.abs((typed - shown + 180.0) % 360.0 - 180.0) < 1e-6):
+        return None
+    return (f'note: A O T ({", ".join(f"{v:g}" for v in typed)}) deg is the same orientation as '
+            f'({", ".join(f"{v:.6g}" for v in shown)}) deg, printed with O within [-90, 90] deg')
+
+
 def _finite(name: str, values: Sequence[float]) -> None:
     if not all(math.isfinite(v) for v in values):
         raise InputError(f'{name} values must be finite numbers, got {" ".join(f"{v:g}" for v in values)}')
