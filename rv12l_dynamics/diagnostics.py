@@ -156,33 +156,57 @@ def input_freshness_status(node_name: str, ages_s: Mapping[str, float | None], m
     return Status(level, f'{node_name}: input freshness', worst_msg or 'inputs fresh', hardware_id, values)
 
 
+MISSED_WARN_FRACTION = 0.01
+"""Loop timing WARNs when more than this share of the cycles due in a window were missed: an
+odd late cycle on a shared machine is normal, a per cent of them is a loop that cannot keep up."""
+
+STALL_WARN_PERIODS = 20
+"""... or when one gap between two cycles exceeds this many periods (40 ms at 500 Hz): a hole
+in the command stream that the controller downstream sees."""
+
+
 def loop_timing_status(node_name: str, rate_hz: float, target_rate_hz: float, compute_mean_us: float,
                        compute_max_us: float, missed_cycles: int, rate_tolerance: float = 0.1,
-                       hardware_id: str = '') -> Status:
+                       hardware_id: str = '', cycles: int | None = None, longest_gap_s: float = 0.0,
+                       paced: bool = True) -> Status:
     """Loop timing: measured rate (Hz) against the target, compute time (us) against the period.
 
-    WARN: rate outside target x (1 +- rate_tolerance) (as diagnostic_updater's
-    FrequencyStatus), a cycle whose compute time exceeded the period, or missed cycles.
+    WARN, for what the operator should act on rather than the odd late cycle of a shared
+    machine: the rate outside target x (1 +- rate_tolerance) (as diagnostic_updater's
+    FrequencyStatus), more than MISSED_WARN_FRACTION of the cycles due missed (of `cycles`
+    run plus those missed; all missed ones count when `cycles` is not given), one gap between
+    cycles longer than STALL_WARN_PERIODS periods, or a mean compute time above the period. A
+    single cycle longer than the period is in the values, not warned about.
     ERROR: rate below half the target (or no cycles at all).
+    With `paced` False (cycles triggered by joint_states) the rate and the gaps are those of
+    joint_states (input freshness judges them): reported, not judged.
     """
     period_us = 1e6 / target_rate_hz
     problems: list[str] = []
     level = OK
-    if rate_hz < 0.5 * target_rate_hz:
-        level = ERROR
-        problems.append(f'rate {rate_hz:.1f} Hz is below half the target {target_rate_hz:g} Hz')
-    elif abs(rate_hz - target_rate_hz) > rate_tolerance * target_rate_hz:
-        level = WARN
-        problems.append(f'rate {rate_hz:.1f} Hz is outside {target_rate_hz:g} Hz +- {100 * rate_tolerance:g} %')
-    if compute_max_us > period_us:
+    if paced:
+        if rate_hz < 0.5 * target_rate_hz:
+            level = ERROR
+            problems.append(f'rate {rate_hz:.1f} Hz is below half the target {target_rate_hz:g} Hz: the '
+                            'node is starved of CPU (see thread_priority) or control_rate_hz is too high')
+        elif abs(rate_hz - target_rate_hz) > rate_tolerance * target_rate_hz:
+            level = WARN
+            problems.append(f'rate {rate_hz:.1f} Hz is outside {target_rate_hz:g} Hz +- {100 * rate_tolerance:g} %')
+        due = missed_cycles + (cycles if cycles is not None else 0)
+        if missed_cycles > 0 and missed_cycles > MISSED_WARN_FRACTION * due:
+            level = max(level, WARN)
+            problems.append(f'{missed_cycles} cycle(s) missed ({100 * missed_cycles / due:.1f} % of those due)')
+        if longest_gap_s * 1e6 > STALL_WARN_PERIODS * period_us:
+            level = max(level, WARN)
+            problems.append(f'no command for {1e3 * longest_gap_s:.1f} ms (more than {STALL_WARN_PERIODS} periods)')
+    if compute_mean_us > period_us:
         level = max(level, WARN)
-        problems.append(f'compute time up to {compute_max_us:.0f} us exceeds the {period_us:.0f} us period')
-    if missed_cycles > 0:
-        level = max(level, WARN)
-        problems.append(f'{missed_cycles} cycle(s) missed')
+        problems.append(f'compute time {compute_mean_us:.0f} us on average exceeds the {period_us:.0f} us '
+                        'period: lower control_rate_hz')
     values = [('rate_hz', _fmt(float(rate_hz))), ('target_rate_hz', _fmt(float(target_rate_hz))),
               ('compute_mean_us', _fmt(float(compute_mean_us))), ('compute_max_us', _fmt(float(compute_max_us))),
-              ('period_us', _fmt(period_us)), ('missed_cycles', str(int(missed_cycles)))]
+              ('period_us', _fmt(period_us)), ('missed_cycles', str(int(missed_cycles))),
+              ('longest_gap_ms', _fmt(1e3 * float(longest_gap_s)))]
     message = '; '.join(problems) if problems else (
         f'{rate_hz:.1f} Hz, compute {compute_mean_us:.0f} us mean, {compute_max_us:.0f} us max')
     return Status(level, f'{node_name}: loop timing', message, hardware_id, values)
@@ -193,13 +217,15 @@ class LoopTimer:
 
     Call `cycle(start_s, end_s)` once per control cycle (monotonic clock, s); a gap between
     cycle starts above 1.5 periods counts the cycles it skipped as missed. `status()`
-    builds the loop-timing status of the window and starts a new one.
+    builds the loop-timing status of the window and starts a new one. `paced` False: the
+    cycles follow joint_states, not a timer (see loop_timing_status).
     """
 
-    def __init__(self, target_rate_hz: float) -> None:
+    def __init__(self, target_rate_hz: float, paced: bool = True) -> None:
         if not (math.isfinite(target_rate_hz) and target_rate_hz > 0.0):
             raise InputError(f'target loop rate must be positive and finite (Hz), got {target_rate_hz!r}')
         self.target_rate_hz = float(target_rate_hz)
+        self.paced = paced
         self._period_s = 1.0 / self.target_rate_hz
         self._last_start: float | None = None
         self._window_start: float | None = None
@@ -210,6 +236,7 @@ class LoopTimer:
         self._compute_sum_s = 0.0
         self._compute_max_s = 0.0
         self._missed = 0
+        self._longest_gap_s = 0.0
 
     def cycle(self, start_s: float, end_s: float) -> None:
         """Record one cycle that began at start_s and finished its work at end_s (s)."""
@@ -217,6 +244,8 @@ class LoopTimer:
             gap = start_s - self._last_start
             if gap > 1.5 * self._period_s:
                 self._missed += round(gap / self._period_s) - 1
+            if gap > self._longest_gap_s:
+                self._longest_gap_s = gap
         if self._window_start is None:
             self._window_start = start_s
         self._last_start = start_s
@@ -232,7 +261,8 @@ class LoopTimer:
         rate = self._cycles / span if span > 0.0 else 0.0
         mean_us = 1e6 * self._compute_sum_s / self._cycles if self._cycles else 0.0
         st = loop_timing_status(node_name, rate, self.target_rate_hz, mean_us, 1e6 * self._compute_max_s,
-                                self._missed, hardware_id=hardware_id)
+                                self._missed, hardware_id=hardware_id, cycles=self._cycles,
+                                longest_gap_s=self._longest_gap_s, paced=self.paced)
         self._reset_window()
         self._window_start = now_s
         return st

@@ -159,10 +159,10 @@ class TorqueNode(Node):
         self._ff_heard = self._terms_heard = True
 
         period = 1.0 / values['control_rate_hz']
-        self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'])
+        self._triggered = values['cycle_trigger'] == 'joint_states'
+        self.timer_stats = diagnostics.LoopTimer(values['control_rate_hz'], paced=not self._triggered)
         self.schedule = DiagnosticsSchedule(values['diagnostics.period_s'])
         self.state_schedule = StateSchedule(values['state_publish_rate_hz'])
-        self._triggered = values['cycle_trigger'] == 'joint_states'
         if self._triggered:
             # The cycles come with joint_states. A slow check notices when they stop; only
             # then does a timer at the control rate hold gravity compensation and keep the

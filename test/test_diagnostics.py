@@ -72,7 +72,7 @@ def test_loop_timing_levels_and_timer():
     assert loop_timing_status('n', 1000.0, 1000.0, 40.0, 90.0, 0).level == diag.OK
     slow = loop_timing_status('n', 850.0, 1000.0, 40.0, 1200.0, 3)
     assert slow.level == diag.WARN and 'outside 1000 Hz +- 10 %' in slow.message
-    assert 'exceeds the 1000 us period' in slow.message and '3 cycle(s) missed' in slow.message
+    assert '3 cycle(s) missed' in slow.message
     assert loop_timing_status('n', 100.0, 1000.0, 40.0, 90.0, 0).level == diag.ERROR
     timer = LoopTimer(1000.0)
     for k in range(1000):
@@ -82,9 +82,41 @@ def test_loop_timing_levels_and_timer():
     st = timer.status('n', now_s=1.0)
     values = dict(st.values)
     assert values['missed_cycles'] == '2' and float(values['compute_max_us']) == pytest.approx(50.0)
-    assert st.level == diag.WARN
+    assert float(values['longest_gap_ms']) == pytest.approx(3.0)
+    # Two late cycles in a thousand, on a shared machine: said in the values, not a WARN that
+    # an operator learns to ignore (it came every second on an idle node).
+    assert st.level == diag.OK, st.message
     with pytest.raises(InputError, match='target loop rate'):
         LoopTimer(0.0)
+
+
+def _window(timer, starts_s, busy_s=50e-6):
+    for t in starts_s:
+        timer.cycle(t, t + busy_s)
+    return timer.status('n', now_s=starts_s[-1] + 0.001)
+
+
+def test_loop_timing_warns_on_what_an_operator_should_act_on():
+    t = np.arange(1000) * 0.001
+    # One cycle over the period: in the values only.
+    long_one = LoopTimer(1000.0)
+    for k, start in enumerate(t):
+        long_one.cycle(start, start + (1.5e-3 if k == 10 else 50e-6))
+    st = long_one.status('n', now_s=1.0)
+    assert st.level == diag.OK and float(dict(st.values)['compute_max_us']) == pytest.approx(1500.0)
+    # 3 % of the cycles missed, spread out: WARN, with the share.
+    lossy = _window(LoopTimer(1000.0), np.delete(t, np.arange(5, 1000, 33)))
+    assert lossy.level == diag.WARN and '% of those due' in lossy.message, lossy.message
+    # One 50 ms hole in the commands: WARN, however few cycles that is in the window.
+    t5 = np.arange(5000) * 0.001
+    holed = _window(LoopTimer(1000.0), np.concatenate([t5[:400], t5[430:]]))
+    assert holed.level == diag.WARN and holed.message.startswith('no command for 31.0 ms'), holed.message
+    # Mean compute time beyond the period: the loop cannot keep up.
+    busy = _window(LoopTimer(1000.0), t, busy_s=1.2e-3)
+    assert busy.level == diag.WARN and 'lower control_rate_hz' in busy.message
+    # Cycles triggered by joint_states at 200 Hz: their rate is not the control rate's.
+    triggered = _window(LoopTimer(1000.0, paced=False), np.arange(200) * 0.005)
+    assert triggered.level == diag.OK, triggered.message
 
 
 def test_conversion_to_diagnostic_msgs(robot):
