@@ -1,7 +1,8 @@
 # Parameters of rv12l_dynamics torque_node, with their defaults.
 # Generated from rv12l_dynamics/params.py by `rv12l params --yaml`; do not edit by hand.
 # Use: ros2 run rv12l_dynamics torque_node --ros-args --params-file config/rv12l.yaml
-torque_node:
+# The key below applies in any namespace (-r __ns:=/cell_1 included).
+/**/torque_node:
   ros__parameters:
     # URDF XML of the robot (the ROS robot_description convention). Empty: use
     # urdf_path. (read-only)

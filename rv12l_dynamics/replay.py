@@ -121,51 +121,19 @@ def parse_remap(rule: str) -> tuple[str, str]:
 
 # -- parameters ---------------------------------------------------------------------------
 
-def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
-    for key, value in tree.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            _flatten(name + '.', value, out)
-        else:
-            out[name] = value
-
-
-def _node_key_matches(key: str, fqn: str) -> bool:
-    """rcl's params-file node matching: '/**' any namespaces, '*' one name part."""
-    key = '/' + key.lstrip('/')
-    pattern = re.escape(key).replace(r'/\*\*', '(/[^/]+)*').replace(r'\*', '[^/]+')
-    return re.fullmatch(pattern, fqn) is not None or key == fqn
-
-
 def load_params_file(path: str | Path, namespace: str = '', node: str = NODE_NAME) -> dict[str, Any]:
-    """The parameter values a ROS 2 params YAML gives the node `<namespace>/<node>`:
-    every matching section (`torque_node:`, `/**:`, `/cell1/torque_node:`) in file order,
-    its `ros__parameters` flattened to dotted names."""
-    import yaml
+    """The parameter values a ROS 2 params YAML gives the node `<namespace>/<node>`, by rcl's
+    rules (rv12l_dynamics.params_file); a file with no section for it is refused with the
+    sections it has."""
+    from rv12l_dynamics import params_file
 
-    path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except FileNotFoundError as err:
-        raise ReplayError(f'parameters file not found: {path}') from err
-    except OSError as err:
-        raise ReplayError(f'parameters file cannot be read: {path}: {err.strerror}') from err
-    except yaml.YAMLError as err:
-        raise ReplayError(f'parameters file {path} is not valid YAML: {err}') from err
-    if not isinstance(doc, dict):
-        raise ReplayError(f'parameters file {path} must map node names to ros__parameters')
     fqn = f'{_normalize_namespace(namespace)}/{node}'
-    values: dict[str, Any] = {}
-    matched = False
-    for key, section in doc.items():
-        if not _node_key_matches(str(key), fqn):
-            continue
-        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
-            raise ReplayError(f'parameters file {path}: section {key!r} has no ros__parameters mapping')
-        matched = True
-        _flatten('', section['ros__parameters'], values)
-    if not matched:
-        raise ReplayError(f'parameters file {path} has no section for {fqn} (expected "{node}:" or "/**:")')
+    try:
+        values, reason = params_file.values_for(path, fqn)
+    except params_file.ParamsFileError as err:
+        raise ReplayError(str(err)) from None
+    if reason:
+        raise ReplayError(reason)
     return values
 
 

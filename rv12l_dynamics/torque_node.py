@@ -467,6 +467,20 @@ def configure_cpu_affinity(core: int) -> str | None:
     return None
 
 
+def _say_params_files_that_do_not_apply(node: Node, argv: list[str]) -> None:
+    """rcl ignores a params file none of whose sections names this node (`torque_node:` under
+    `-r __ns:=/cell_1`): the node would run on its defaults without a word."""
+    from rv12l_dynamics import params_file
+
+    for path in params_file.params_files_of(argv):
+        try:
+            _, reason = params_file.values_for(path, node.get_fully_qualified_name())
+        except params_file.ParamsFileError as err:
+            reason = str(err)
+        if reason:
+            node.get_logger().warn(f'{reason} Its parameters are NOT applied: the defaults are in force.')
+
+
 def main(argv: list[str] | None = None) -> int:
     """`ros2 run rv12l_dynamics torque_node [--ros-args ...]`."""
     stop = StopOnSignal()
@@ -478,6 +492,7 @@ def main(argv: list[str] | None = None) -> int:
     node = None
     try:
         node = TorqueNode()
+        _say_params_files_that_do_not_apply(node, sys.argv if argv is None else argv)
         # Everything made so far (rclpy, Pinocchio, numpy: ~40 000 objects) lives as long as
         # the process. Frozen, the collector's full passes no longer walk it: such a pass took
         # 39 ms here (dozens of 1 kHz cycles); gaps of 105-123 ms were seen in the live loop.

@@ -35,7 +35,7 @@ def test_params_file_parses_as_ros_params(table):
                 walk(f'{prefix}{key}.', value)
             else:
                 flat[f'{prefix}{key}'] = value
-    walk('', doc['torque_node']['ros__parameters'])
+    walk('', doc['/**/torque_node']['ros__parameters'])
     assert set(flat) == set(table)
     for name, value in flat.items():
         assert table[name].validate(value) == table[name].default

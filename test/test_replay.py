@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 import shutil
+import subprocess
 import sys
 
 import numpy as np
@@ -360,3 +361,26 @@ def test_corrupt_message_is_skipped_and_reported(tmp_path, setup):
     summary = replay_bag(bag, None, setup=setup)
     assert summary.exit_status == 1 and any('skipped' in w for w in summary.warnings)
     assert summary.inputs['joint_states'] == 1061
+
+
+def test_params_file_under_a_namespace_in_replay(tmp_path):
+    """As the node: `/**/torque_node:` applies in /cell_1; `torque_node:` (root only) and a
+    misspelled section are refused with the sections found and the node's full name."""
+    body = '  ros__parameters:\n    payload:\n      mass_kg: 8.0\n'
+    (tmp_path / 'any.yaml').write_text(f'/**/torque_node:\n{body}')
+    assert load_params_file(tmp_path / 'any.yaml', '/cell_1') == {'payload.mass_kg': 8.0}
+    (tmp_path / 'root.yaml').write_text(f'torque_node:\n{body}')
+    assert load_params_file(tmp_path / 'root.yaml') == {'payload.mass_kg': 8.0}
+    with pytest.raises(ReplayError) as err:
+        load_params_file(tmp_path / 'root.yaml', '/cell_1')
+    assert ('no section for the node /cell_1/torque_node: its sections are "torque_node:" '
+            '(applies to the node /torque_node only)') in str(err.value)
+    assert '"/**/torque_node:"' in str(err.value)
+    (tmp_path / 'typo.yaml').write_text(f'torque_nod:\n{body}')
+    with pytest.raises(ReplayError, match='"torque_nod" looks like a misspelling of "torque_node"'):
+        load_params_file(tmp_path / 'typo.yaml', '/cell_1')
+    out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(BAGS / 'gravity_only'),
+                          '--namespace', '/cell_1', '--params-file', str(tmp_path / 'root.yaml')],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and 'no section for the node /cell_1/torque_node' in out.stderr, out.stderr
+    assert 'Traceback' not in out.stderr

@@ -775,3 +775,51 @@ def test_diagnostics_period_changes_at_run_time(ros_env):
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def _started_output(node, text='commanding', timeout_s=30.0) -> str:
+    """The node's output once `text` (and the start-up line) is in it, or the time is up."""
+    deadline = time.monotonic() + timeout_s
+    while not ('commanding' in node.output() and text in node.output()) and node.alive() \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return node.output()
+
+
+def test_params_file_under_a_namespace(ros_env, tmp_path):
+    """The README's `--params-file ... -r __ns:=/cell_1`: a `/**/torque_node:` section (the
+    shipped file's form) applies there; a `torque_node:` one does not (rcl's rule: the root
+    namespace only), and neither does a misspelled one: the node says so, naming the sections
+    and its own full name, instead of running on its defaults unseen."""
+    body = '  ros__parameters:\n    payload:\n      mass_kg: 8.0\n'
+    cases = {'/**/torque_node': 'payload 8 kg', 'torque_node': 'the node /torque_node only',
+             'torque_nod': 'looks like a misspelling of "torque_node"'}
+    for key, expected in cases.items():
+        params = tmp_path / f'{key.strip("/*").replace("/", "_")}.yaml'
+        params.write_text(f'{key}:\n{body}')
+        node = NodeProcess(ros_env, ['--params-file', str(params), '-r', '__ns:=/cell_1'])
+        try:
+            out = _started_output(node, expected)
+            assert expected in out, out
+            if key != '/**/torque_node':
+                assert 'has no section for the node /cell_1/torque_node' in out and 'payload 12 kg' in out, out
+                assert 'NOT applied' in out, out
+            else:
+                assert 'has no section' not in out, out
+        finally:
+            node.stop()
+
+
+def test_the_shipped_params_file_applies_in_a_namespace(ros_env, tmp_path):
+    from ros_peer import REPO
+
+    text = (REPO / 'config' / 'rv12l.yaml').read_text().replace('mass_kg: 12.0', 'mass_kg: 7.5')
+    assert 'mass_kg: 7.5' in text
+    params = tmp_path / 'cell.yaml'
+    params.write_text(text)
+    node = NodeProcess(ros_env, ['--params-file', str(params), '-r', '__ns:=/cell_1'])
+    try:
+        out = _started_output(node)
+        assert 'payload 7.5 kg' in out and 'has no section' not in out, out
+    finally:
+        node.stop()

@@ -13,7 +13,8 @@ def add_replay_options(p: argparse.ArgumentParser) -> None:
     """Options shared with `rv12l report`: which parameters, which topics."""
     node = p.add_argument_group('node (as torque_node would run)')
     node.add_argument('--params-file', metavar='YAML', type=Path,
-                      help='the node\'s ROS 2 parameters file ("torque_node: ros__parameters:" or "/**:"), '
+                      help='the node\'s ROS 2 parameters file, its sections matched as rcl does ("/**/torque_node:" '
+                           'in any namespace, "torque_node:" in the root one only, "/cell_1/torque_node:"), '
                            'e.g. config/rv12l.yaml (default: the parameter table defaults, which are '
                            'config/rv12l.yaml\'s values: 500 Hz control rate, 12 kg torch)')
     node.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
