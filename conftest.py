@@ -32,20 +32,43 @@ def dyn(robot):
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 # ROS domain ids 0..101 are the ones whose ports are safe on Linux. Start at a point that
-# depends on the pid, so that two test sessions on one machine rarely share a domain.
+# depends on the pid, and hold a lock on the domain while the test runs: two test sessions on
+# one machine (a developer's beside CI's, or parallel work trees) never share a domain, so one's
+# node never answers the other's peer.
 _FIRST_DOMAIN, _LAST_DOMAIN = 1, 101
 _next_domain = [_FIRST_DOMAIN + os.getpid() % (_LAST_DOMAIN - _FIRST_DOMAIN + 1)]
+_LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp'))
+
+
+def _claim_domain():
+    """(domain id, its open lock file) of the next domain no other process holds."""
+    import fcntl
+
+    span = _LAST_DOMAIN - _FIRST_DOMAIN + 1
+    for _ in range(span):
+        domain = _next_domain[0]
+        _next_domain[0] = _FIRST_DOMAIN + (domain - _FIRST_DOMAIN + 1) % span
+        lock = open(_LOCK_DIR / f'rv12l_dynamics_test_domain_{domain}.lock', 'w')  # noqa: SIM115
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        return domain, lock
+    raise RuntimeError(f'every ROS domain {_FIRST_DOMAIN}..{_LAST_DOMAIN} is held by another test process')
 
 
 @pytest.fixture
-def ros_env() -> dict[str, str]:
+def ros_env():
     """Environment for a process that starts rclpy: loopback only, a domain of its own."""
-    domain = _next_domain[0]
-    _next_domain[0] = _FIRST_DOMAIN + (domain - _FIRST_DOMAIN + 1) % (_LAST_DOMAIN - _FIRST_DOMAIN + 1)
+    domain, lock = _claim_domain()
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain)
-    return env
+    try:
+        yield env
+    finally:
+        lock.close()
 
 
 @pytest.fixture(scope='session')
