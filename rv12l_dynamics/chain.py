@@ -10,7 +10,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from rv12l_dynamics.errors import ModelError
-from rv12l_dynamics.urdf import read_urdf
+from rv12l_dynamics.urdf import inertial_numbers, numbers, origin_numbers, read_urdf, unit_axis
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -142,45 +142,27 @@ def lump(bodies: Sequence[tuple[float, np.ndarray, np.ndarray]]) -> tuple[float,
     return mass, com, inertia
 
 
-def _floats(element: ET.Element | None, attr: str, default: str, count: int, where: str) -> np.ndarray:
-    text = default if element is None else element.get(attr, default)
-    try:
-        values = np.array([float(v) for v in text.split()])
-    except ValueError as err:
-        raise ModelError(f'{where}: {attr}="{text}" is not {count} numbers') from err
-    if values.shape != (count,) or not np.all(np.isfinite(values)):
-        raise ModelError(f'{where}: {attr}="{text}" is not {count} finite numbers')
-    return values
-
-
 def _limit(limit: ET.Element | None, attr: str, default: float, where: str) -> float:
     """One <limit> attribute (URDF: lower/upper default 0), or `default` when absent."""
     if limit is None or attr not in limit.attrib:
         return default
-    return float(_floats(limit, attr, '', 1, where)[0])
+    return float(numbers(limit, attr, None, 1, where)[0])
 
 
 def _origin(element: ET.Element, where: str) -> np.ndarray:
-    origin = element.find('origin')
-    return homogeneous(rpy_matrix(_floats(origin, 'rpy', '0 0 0', 3, where)),
-                       _floats(origin, 'xyz', '0 0 0', 3, where))
+    xyz, rpy = origin_numbers(element, where)
+    return homogeneous(rpy_matrix(rpy), xyz)
 
 
 def _inertial(link: ET.Element) -> tuple[float, np.ndarray, np.ndarray]:
     """A link's inertial in its own frame: mass kg, COM m, inertia about the COM kg m^2."""
-    where = f'link {link.get("name")!r}'
     inertial = link.find('inertial')
     if inertial is None:
         return 0.0, np.zeros(3), np.zeros((3, 3))
-    placement = _origin(inertial, where)
-    mass = _floats(inertial.find('mass'), 'value', '0', 1, where)[0]
-    element = inertial.find('inertia')
-    keys = ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
-    ixx, ixy, ixz, iyy, iyz, izz = (_floats(element, k, '0', 1, where)[0] for k in keys)
-    local = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    rot = placement[:3, :3]
+    mass, com, rpy, local = inertial_numbers(inertial, f'link {link.get("name")!r}')
+    rot = rpy_matrix(rpy)
     # The inertial origin's rpy gives the axes the tensor is written in.
-    return mass, placement[:3, 3], rot @ local @ rot.T
+    return mass, com, rot @ local @ rot.T
 
 
 def load_chain(urdf: str | Path, base_link: str = 'base_link', tool_link: str = 'tool0',
@@ -201,17 +183,8 @@ def load_chain(urdf: str | Path, base_link: str = 'base_link', tool_link: str = 
     joints = root.findall('joint')
     parent_joint: dict[str, ET.Element] = {}
     children: dict[str, list[ET.Element]] = {}
-    for joint in joints:
-        name = joint.get('name')
-        parent, child = joint.find('parent'), joint.find('child')
-        if parent is None or child is None:
-            raise ModelError(f'joint {name!r} needs a <parent link=...> and a <child link=...>')
-        parent_name, child_name = parent.get('link'), child.get('link')
-        for link in (parent_name, child_name):
-            if link not in links:
-                raise ModelError(f'joint {name!r} refers to link {link!r}, which is not in the URDF')
-        if child_name in parent_joint:
-            raise ModelError(f'link {child_name!r} has two parent joints; a URDF must be a tree')
+    for joint in joints:  # read_urdf checked that they make a tree of the URDF's links
+        parent_name, child_name = joint.find('parent').get('link'), joint.find('child').get('link')
         parent_joint[child_name] = joint
         children.setdefault(parent_name, []).append(joint)
     for link, role in ((base_link, 'base'), (tool_link, 'tool')):
@@ -236,13 +209,11 @@ def load_chain(urdf: str | Path, base_link: str = 'base_link', tool_link: str = 
         if kind == 'fixed':
             placement = origin
         elif kind in _MOVING:
-            axis = _floats(joint.find('axis'), 'xyz', '1 0 0', 3, f'joint {name!r}')
-            if np.linalg.norm(axis) < 1e-12:
-                raise ModelError(f'joint {name!r} has a zero axis')
+            joint_axis = unit_axis(joint, f'joint {name!r}')
             limit, where = joint.find('limit'), f'joint {name!r} limit'
             unbounded = kind == 'continuous'
             chain_joints.append(dict(
-                name=name, kind=_MOVING[kind], origin=origin, axis=axis / np.linalg.norm(axis),
+                name=name, kind=_MOVING[kind], origin=origin, axis=joint_axis,
                 lower=-np.inf if unbounded else _limit(limit, 'lower', 0.0, where),
                 upper=np.inf if unbounded else _limit(limit, 'upper', 0.0, where),
                 velocity=_limit(limit, 'velocity', np.inf, where),

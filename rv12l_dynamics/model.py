@@ -12,7 +12,7 @@ import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError, ModelError
 from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
-from rv12l_dynamics.urdf import read_urdf
+from rv12l_dynamics.urdf import read_urdf, urdf_label
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -70,13 +70,15 @@ class RobotModel:
     def __init__(self, urdf: str | Path, base_link: str = 'base_link', tool_link: str = 'tool0',
                  payload: Payload = DEFAULT_TORCH,
                  gravity_m_s2: Sequence[float] = STANDARD_GRAVITY_M_S2) -> None:
-        self.urdf_xml, _ = read_urdf(urdf)
+        self.urdf_xml, root = read_urdf(urdf)
+        label = urdf_label(urdf, root)
         self.base_link = base_link
         self.tool_link = tool_link
         try:
             full = pin.buildModelFromXML(self.urdf_xml)
         except (RuntimeError, ValueError) as err:
-            raise ModelError(f'URDF cannot be loaded: {err}') from err
+            raise ModelError(f'URDF {label} cannot be loaded: {err}') from err
+        _check_mass_kept(full, root, label)
         self._bare = self._reduce_to_chain(full, base_link, tool_link)
         for jid in range(1, self._bare.njoints):
             joint = self._bare.joints[jid]
@@ -193,6 +195,16 @@ class RobotModel:
         if not self.pin_model.existFrame(name):
             raise ModelError(f'frame {name!r} is not in the model')
         return self.pin_model.getFrameId(name)
+
+
+def _check_mass_kept(full: pin.Model, root, label: str) -> None:
+    """Refuse a model into which urdfdom did not take every link's mass: it drops an
+    <inertial> it cannot read (saying so on stderr only), whatever urdf.check_urdf let pass."""
+    written = sum(float(m) for m in (e.get('value') for e in root.iterfind('link/inertial/mass')) if m)
+    kept = sum(inertia.mass for inertia in full.inertias)
+    if not np.isclose(kept, written, rtol=1e-9, atol=1e-12):
+        raise ModelError(f'URDF {label}: its links weigh {written:g} kg, the model built from it '
+                         f'{kept:g} kg (an <inertial> that urdfdom could not read)')
 
 
 def _finite_vector(name: str, values: Sequence[float] | np.ndarray, n: int) -> np.ndarray:

@@ -1,21 +1,37 @@
 """Reading a URDF from a file path or from the XML itself (the ROS robot_description way).
 
 Plain xml.etree, no Pinocchio: shared by model.py and by the Pinocchio-free oracles (chain.py).
+Every number the robot's dynamics rest on is checked here, before urdfdom sees the text:
+urdfdom drops an <inertial> it cannot read (printing to stderr) and loads the robot without
+that link's mass, and takes a negative mass or a non-physical inertia as given.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+import re
 import xml.etree.ElementTree as ET
 
+import numpy as np
+
 from rv12l_dynamics.errors import ModelError
+
+_NUMBER = re.compile(r'[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?')
+"""A decimal number as urdfdom reads one: no units, no `nan`/`inf`, no `1_000` (float() takes those)."""
+
+INERTIA_TOLERANCE = 1e-3
+"""How far, as a fraction of the trace, principal moments (kg m^2) may break positivity or the
+triangle inequality: rounding of a thin plate's moments, not a body that cannot exist."""
+
+INERTIA_KEYS = ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
 
 
 def read_urdf(source: str | Path) -> tuple[str, ET.Element]:
     """The URDF's XML text and its parsed <robot> root, from a path or the XML itself.
 
     Raises:
-        ModelError: the file is missing or unreadable, or the text is not a URDF.
+        ModelError: the file is missing or unreadable, the text is not a URDF, or a number
+            in it is unreadable or not physical (see check_urdf).
     """
     if isinstance(source, str) and source.lstrip().startswith('<'):
         xml = source
@@ -33,4 +49,143 @@ def read_urdf(source: str | Path) -> tuple[str, ET.Element]:
         raise ModelError(f'URDF does not parse as XML: {err}') from err
     if root.tag != 'robot':
         raise ModelError(f'URDF root element must be <robot>, got <{root.tag}>')
+    check_urdf(root, urdf_label(source, root))
     return xml, root
+
+
+def urdf_label(source: str | Path, root: ET.Element) -> str:
+    """How messages name a URDF: its path, or its robot name when it was given as XML text."""
+    if isinstance(source, str) and source.lstrip().startswith('<'):
+        return f'of robot {root.get("name")!r} (given as XML)'
+    return str(source)
+
+
+def numbers(element: ET.Element | None, attr: str, default: str | None, count: int, where: str) -> np.ndarray:
+    """`count` finite numbers of an attribute (`default` when it or the element is absent).
+
+    Raises:
+        ModelError: the attribute is required (default None) and absent, or it does not hold
+            exactly `count` finite decimal numbers; the message starts with `where`.
+    """
+    text = None if element is None else element.get(attr)
+    if text is None:
+        if default is None:
+            tag = 'an element' if element is None else f'<{element.tag}>'
+            raise ModelError(f'{where}: {tag} has no {attr}')
+        text = default
+    tokens = text.split()
+    shown = f'<{element.tag} {attr}="{text}">' if element is not None else f'{attr}="{text}"'
+    what = 'a number' if count == 1 else f'{count} numbers'
+    if len(tokens) != count or not all(_NUMBER.fullmatch(t) for t in tokens):
+        raise ModelError(f'{where}: {shown} is not {what}')
+    values = np.array([float(t) for t in tokens])
+    if not np.all(np.isfinite(values)):
+        raise ModelError(f'{where}: {shown} is not finite')
+    return values
+
+
+def check_urdf(root: ET.Element, label: str) -> None:
+    """Refuse a URDF whose links or joints would load with a wrong or missing number.
+
+    Links: an <inertial> (none is fine: a massless frame) has a finite mass > 0 kg, a finite
+    origin and an inertia tensor that a body can have (principal moments >= 0 and each at most
+    the sum of the other two, within INERTIA_TOLERANCE). Joints: a parent and a child link of
+    the URDF (one parent per link), a finite origin, a non-zero axis (Pinocchio, KDL and MoveIt
+    normalise it, so its length does not matter), and for revolute and prismatic joints a
+    <limit> with lower < upper (both default to 0), effort > 0 (N m or N) and velocity > 0
+    (rad/s or m/s). Joints off the chain are checked too: a broken number is a mistake
+    wherever it is, and urdfdom refuses or drops it the same.
+
+    Raises:
+        ModelError: `URDF <label>: link|joint '<name>': <the problem>`, one line.
+    """
+    links = {link.get('name') for link in root.findall('link')}
+    for link in root.findall('link'):
+        inertial = link.find('inertial')
+        if inertial is not None:
+            inertial_numbers(inertial, f'URDF {label}: link {link.get("name")!r}')
+    parents: set[str] = set()
+    for joint in root.findall('joint'):
+        where = f'URDF {label}: joint {joint.get("name")!r}'
+        kind = joint.get('type')
+        if kind not in JOINT_TYPES:
+            raise ModelError(f'{where}: type="{kind}" is none of {", ".join(JOINT_TYPES)}')
+        for role in ('parent', 'child'):
+            element = joint.find(role)
+            link = None if element is None else element.get('link')
+            if link not in links:
+                raise ModelError(f'{where}: <{role} link="{link}"> is no link of the URDF' if link
+                                 else f'{where}: has no <{role} link=...>')
+        child = joint.find('child').get('link')
+        if child in parents:
+            raise ModelError(f'{where}: link {child!r} has a second parent joint (a URDF is a tree)')
+        parents.add(child)
+        origin_numbers(joint, where)
+        if kind in ('revolute', 'continuous', 'prismatic'):
+            unit_axis(joint, where)
+        _check_limit(joint, kind, where)
+
+
+JOINT_TYPES = ('revolute', 'continuous', 'prismatic', 'fixed', 'floating', 'planar')
+
+
+def _check_limit(joint: ET.Element, kind: str, where: str) -> None:
+    limit = joint.find('limit')
+    if limit is None:
+        if kind in ('revolute', 'prismatic'):
+            raise ModelError(f'{where}: a {kind} joint needs a <limit lower upper effort velocity>')
+        return
+    lower, upper = (float(numbers(limit, attr, '0', 1, where)[0]) for attr in ('lower', 'upper'))
+    for attr in ('effort', 'velocity'):
+        value = float(numbers(limit, attr, None, 1, where)[0])
+        if kind != 'fixed' and not value > 0.0:
+            raise ModelError(f'{where}: <limit {attr}="{limit.get(attr)}"> must be > 0')
+    # urdfdom ignores a continuous joint's lower and upper.
+    if kind in ('revolute', 'prismatic') and not lower < upper:
+        raise ModelError(f'{where}: <limit lower="{limit.get("lower", "0")}" upper="{limit.get("upper", "0")}"> '
+                         'must have lower < upper (both default to 0)')
+
+
+def origin_numbers(element: ET.Element, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """The <origin> of a joint or an inertial: xyz (m) and rpy (rad), zeros when absent."""
+    element = element.find('origin')
+    return numbers(element, 'xyz', '0 0 0', 3, where), numbers(element, 'rpy', '0 0 0', 3, where)
+
+
+def unit_axis(joint: ET.Element, where: str) -> np.ndarray:
+    """A moving joint's unit axis (URDF default x); a zero axis is a ModelError."""
+    element = joint.find('axis')
+    xyz = numbers(element, 'xyz', '1 0 0', 3, where)
+    norm = float(np.linalg.norm(xyz))
+    if norm < 1e-12:
+        raise ModelError(f'{where}: <axis xyz="{element.get("xyz")}"> is zero: a joint turns about a direction')
+    return xyz / norm
+
+
+def inertial_numbers(inertial: ET.Element, where: str) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """An <inertial>: mass (kg), origin xyz (m) and rpy (rad), and the 3x3 inertia (kg m^2)
+    about the centre of mass in the origin's axes, each checked (see check_urdf)."""
+    xyz, rpy = origin_numbers(inertial, where)
+    mass_element = inertial.find('mass')
+    if mass_element is None:
+        raise ModelError(f'{where}: <inertial> has no <mass> (a massless frame has no <inertial>)')
+    mass = float(numbers(mass_element, 'value', None, 1, where)[0])
+    if mass <= 0.0:
+        raise ModelError(f'{where}: <mass value="{mass_element.get("value")}"> must be > 0 kg '
+                         '(a massless frame has no <inertial>)')
+    element = inertial.find('inertia')
+    if element is None:
+        raise ModelError(f'{where}: <inertial> has no <inertia>')
+    ixx, ixy, ixz, iyy, iyz, izz = (float(numbers(element, k, None, 1, where)[0]) for k in INERTIA_KEYS)
+    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    moments = np.linalg.eigvalsh(tensor)
+    tol = INERTIA_TOLERANCE * max(float(np.sum(np.abs(moments))), 1e-300)
+    shown = ', '.join(f'{m:.6g}' for m in moments)
+    if moments[0] < -tol:
+        raise ModelError(f'{where}: <inertia> is not positive definite: a principal moment is negative '
+                         f'({shown} kg m^2)')
+    # Sorted ascending: the largest against the sum of the other two is the only binding case.
+    if moments[2] > moments[0] + moments[1] + tol:
+        raise ModelError(f'{where}: <inertia> breaks the triangle inequality: principal moments {shown} '
+                         'kg m^2, the largest above the sum of the other two (no body has such)')
+    return mass, xyz, rpy, tensor
