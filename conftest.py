@@ -28,6 +28,21 @@ def dyn(robot):
 
     return InverseDynamics(robot)
 
+
+@pytest.fixture
+def mutated_urdf(tmp_path):
+    """mutated_urdf(old, new): the bundled URDF with its first `old` replaced by `new`, as a file."""
+    from rv12l_dynamics.model import default_urdf_path
+
+    def write(old: str, new: str) -> Path:
+        text = default_urdf_path().read_text()
+        assert old in text, old
+        path = tmp_path / 'mistake.urdf'
+        path.write_text(text.replace(old, new, 1))
+        return path
+    return write
+
+
 # Set before any rclpy process starts, so that Fast DDS discovery never leaves loopback.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

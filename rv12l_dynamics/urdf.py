@@ -78,6 +78,9 @@ def numbers(element: ET.Element | None, attr: str, default: str | None, count: i
     what = 'a number' if count == 1 else f'{count} numbers'
     if len(tokens) != count or not all(_NUMBER.fullmatch(t) for t in tokens):
         raise ModelError(f'{where}: {shown} is not {what}')
+    if count == 1 and text != tokens[0]:
+        # urdfdom reads a vector's numbers between spaces, but a lone number only bare.
+        raise ModelError(f'{where}: {shown} has spaces around the number, which urdfdom does not read')
     values = np.array([float(t) for t in tokens])
     if not np.all(np.isfinite(values)):
         raise ModelError(f'{where}: {shown} is not finite')
@@ -90,7 +93,7 @@ def check_urdf(root: ET.Element, label: str) -> None:
     Links: an <inertial> (none is fine: a massless frame) has a finite mass > 0 kg, a finite
     origin and an inertia tensor that a body can have (principal moments >= 0 and each at most
     the sum of the other two, within INERTIA_TOLERANCE). Joints: a parent and a child link of
-    the URDF (one parent per link), a finite origin, a non-zero axis (Pinocchio, KDL and MoveIt
+    the URDF (one parent per link, one root link), a finite origin, a non-zero axis (Pinocchio, KDL and MoveIt
     normalise it, so its length does not matter), and for revolute and prismatic joints a
     <limit> with lower < upper (both default to 0), effort > 0 (N m or N) and velocity > 0
     (rad/s or m/s). Joints off the chain are checked too: a broken number is a mistake
@@ -124,6 +127,10 @@ def check_urdf(root: ET.Element, label: str) -> None:
         if kind in ('revolute', 'continuous', 'prismatic'):
             unit_axis(joint, where)
         _check_limit(joint, kind, where)
+    roots = [link.get('name') for link in root.findall('link') if link.get('name') not in parents]
+    if len(roots) > 1:
+        raise ModelError(f'URDF {label}: links {", ".join(map(repr, roots))} have no parent joint: '
+                         'a URDF is one tree, with one root link')
 
 
 JOINT_TYPES = ('revolute', 'continuous', 'prismatic', 'fixed', 'floating', 'planar')

@@ -103,3 +103,103 @@ def test_base_must_be_an_ancestor_of_the_tool_in_the_link_tree():
     assert len(RobotModel(urdf).joint_names) == 6
     with pytest.raises(ModelError, match="not below base link 'positioner_base'"):
         RobotModel(urdf, base_link='positioner_base')
+
+
+MASS_2 = '<mass value="45"/>'
+INERTIA_2 = '<inertia ixx="2.9" ixy="0" ixz="0" iyy="2.9" iyz="0" izz="0.38"/>'
+COM_2 = '<origin xyz="0 0 0.343" rpy="0 0 0"/>'
+AXIS_2 = '<axis xyz="0 1 0"/>'
+LIMIT_2 = '<limit lower="-1.221730" upper="2.530727" velocity="2.4" effort="1200"/>'
+ORIGIN_3 = '<origin xyz="0 0 0.703" rpy="0 0 0"/>'
+
+
+@pytest.mark.parametrize('old, new, who, problem', [
+    # urdfdom dropped link_2's inertial (stderr only): joint_2 at 90 deg got -674.6, not -825.9 N m.
+    (MASS_2, '<mass value="45kg"/>', "link 'link_2'", '<mass value="45kg"> is not a number'),
+    (MASS_2, '<mass value="nan"/>', "link 'link_2'", '<mass value="nan"> is not a number'),
+    (MASS_2, '<mass value="1e400"/>', "link 'link_2'", '<mass value="1e400"> is not finite'),
+    (MASS_2, '<mass value=" 45 "/>', "link 'link_2'", 'has spaces around the number'),
+    (MASS_2, '<mass/>', "link 'link_2'", '<mass> has no value'),
+    (MASS_2, '', "link 'link_2'", '<inertial> has no <mass>'),
+    # Taken as given: 6.2e36 N m.
+    (MASS_2, '<mass value="-45"/>', "link 'link_2'", '<mass value="-45"> must be > 0 kg'),
+    (MASS_2, '<mass value="0"/>', "link 'link_2'", '<mass value="0"> must be > 0 kg'),
+    (INERTIA_2, '', "link 'link_2'", '<inertial> has no <inertia>'),
+    (INERTIA_2, INERTIA_2.replace(' izz="0.38"', ''), "link 'link_2'", '<inertia> has no izz'),
+    (INERTIA_2, INERTIA_2.replace('0.38', '0.38e'), "link 'link_2'", '<inertia izz="0.38e"> is not a number'),
+    (INERTIA_2, INERTIA_2.replace('0.38', '-0.38'), "link 'link_2'", 'not positive definite'),
+    (INERTIA_2, INERTIA_2.replace('0.38', '8'), "link 'link_2'", 'breaks the triangle inequality'),
+    (INERTIA_2, INERTIA_2.replace('ixy="0"', 'ixy="3"'), "link 'link_2'", 'not positive definite'),
+    (COM_2, '<origin xyz="0 0 nan" rpy="0 0 0"/>', "link 'link_2'", '<origin xyz="0 0 nan"> is not 3 numbers'),
+    (COM_2, '<origin xyz="0 0.343" rpy="0 0 0"/>', "link 'link_2'", 'is not 3 numbers'),
+    # Gave 0 N m on joint_2.
+    (AXIS_2, '<axis xyz="0 0 0"/>', "joint 'joint_2'", '<axis xyz="0 0 0"> is zero'),
+    (AXIS_2, '<axis xyz="0 1 inf"/>', "joint 'joint_2'", 'is not 3 numbers'),
+    (ORIGIN_3, '<origin xyz="0 0 0.703m" rpy="0 0 0"/>', "joint 'joint_3'", 'is not 3 numbers'),
+    (ORIGIN_3, '<origin xyz="0 0 0.703" rpy="0 0 1e999"/>', "joint 'joint_3'", 'rpy="0 0 1e999"> is not finite'),
+    # Blamed on a jump threshold ("torque_step_nm.joint_2 must be positive").
+    (LIMIT_2, LIMIT_2.replace('"1200"', '"0"'), "joint 'joint_2'", '<limit effort="0"> must be > 0'),
+    (LIMIT_2, LIMIT_2.replace('"1200"', '"-1200"'), "joint 'joint_2'", '<limit effort="-1200"> must be > 0'),
+    (LIMIT_2, LIMIT_2.replace('"2.4"', '"0"'), "joint 'joint_2'", '<limit velocity="0"> must be > 0'),
+    (LIMIT_2, LIMIT_2.replace('lower="-1.221730"', 'lower="3"'), "joint 'joint_2'", 'must have lower < upper'),
+    (LIMIT_2, '<limit velocity="2.4" effort="1200"/>', "joint 'joint_2'", 'must have lower < upper'),
+    (LIMIT_2, LIMIT_2.replace(' effort="1200"', ''), "joint 'joint_2'", '<limit> has no effort'),
+    (LIMIT_2, LIMIT_2.replace('"1200"', '"1.2kNm"'), "joint 'joint_2'", 'is not a number'),
+    (LIMIT_2, '', "joint 'joint_2'", 'a revolute joint needs a <limit'),
+    ('<child link="link_3"/>', '<child link="link3"/>', "joint 'joint_3'", '<child link="link3"> is no link'),
+    ('<joint name="joint_2" type="revolute">', '<joint name="joint_2" type="revolut">', "joint 'joint_2'",
+     'type="revolut" is none of'),
+    ('<link name="tool0"/>', '<link name="tool0"/><link name="spare"/>', "links 'base_link', 'spare'",
+     'no parent joint'),
+])
+def test_urdf_mistakes_are_refused_naming_the_file_and_the_part(mutated_urdf, old, new, who, problem):
+    """Each once loaded with a wrong torque, or failed with urdfdom's lines and a message not
+    naming the URDF: now one line naming the file, the link or joint and the problem."""
+    from rv12l_dynamics.chain import load_chain
+
+    path = mutated_urdf(old, new)
+    for load in (RobotModel, load_chain):  # the oracles read through the same checks
+        with pytest.raises(ModelError) as err:
+            load(path)
+        message = str(err.value)
+        assert message.startswith(f'URDF {path}: {who}') and problem in message, message
+        assert '\n' not in message
+
+
+def test_urdf_given_as_xml_is_named_by_its_robot(mutated_urdf):
+    xml = mutated_urdf(MASS_2, '<mass value="45kg"/>').read_text()
+    with pytest.raises(ModelError, match=r"^URDF of robot 'rv12l' \(given as XML\): link 'link_2': "):
+        RobotModel(xml)
+
+
+def test_what_urdf_allows_still_loads(mutated_urdf, dyn):
+    """A massless frame (no <inertial>), a point mass (inertia zero), a non-unit axis (Pinocchio,
+    KDL and MoveIt normalise it), numbers as `+45` or `.45e2`: loaded, with the torques they mean."""
+    q = np.radians([0, 90, 0, 0, 0, 0])
+    frame = ('<link name="tool0"/>', '<link name="tool0"/><link name="weld_frame"/><joint name="weld" type="fixed">'
+             '<parent link="tool0"/><child link="weld_frame"/><origin xyz="0 0 0.1"/></joint>')
+    massless = RobotModel(mutated_urdf(*frame), tool_link='weld_frame')
+    assert massless.nq == 6
+    long_axis = RobotModel(mutated_urdf(AXIS_2, '<axis xyz="0 2.5 0"/>'))
+    np.testing.assert_allclose(InverseDynamics(long_axis).gravity(q), dyn.gravity(q), rtol=1e-12, atol=1e-9)
+    for mass in ('+45', '.45e2', '45.'):
+        same = RobotModel(mutated_urdf(MASS_2, f'<mass value="{mass}"/>'))
+        np.testing.assert_allclose(InverseDynamics(same).gravity(q), dyn.gravity(q), rtol=1e-12, atol=1e-9)
+    point = RobotModel(mutated_urdf(INERTIA_2, '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>'))
+    assert point.pin_model.inertias[2].mass == 45.0
+    # A thin disc rounded to three digits breaks the triangle inequality by 0.08 % of its trace.
+    RobotModel(mutated_urdf(INERTIA_2, '<inertia ixx="0.123" ixy="0" ixz="0" iyy="0.123" iyz="0" izz="0.2464"/>'))
+
+
+def test_a_model_missing_a_link_mass_is_refused():
+    """The check behind the XML's: a mass urdfdom dropped for a reason the XML check missed."""
+    import xml.etree.ElementTree as ET
+
+    import pinocchio as pin
+
+    from rv12l_dynamics.model import _check_mass_kept
+
+    text = default_urdf_path().read_text()
+    light = pin.buildModelFromXML(text.replace(MASS_2, '<mass value="4.5"/>'))
+    with pytest.raises(ModelError, match=r"^URDF x: its links weigh 246 kg, the model built from it 205.5 kg"):
+        _check_mass_kept(light, ET.fromstring(text), 'x')
