@@ -91,3 +91,21 @@ def test_replay_no_columnar_gives_the_same_bag(tmp_path):
     assert rv12l('replay', str(bag), '-o', str(tmp_path / 'fast')).returncode == 0
     assert rv12l('replay', str(bag), '-o', str(tmp_path / 'slow'), '--no-columnar').returncode == 0
     assert read_messages(tmp_path / 'fast') == read_messages(tmp_path / 'slow')
+
+
+@pytest.mark.parametrize('old, new, message', [
+    # Ran with link_2's mass gone (urdfdom said so on stderr only), exit 0.
+    ('<mass value="45"/>', '<mass value="45kg"/>', "link 'link_2': <mass value=\"45kg\"> is not a number"),
+    # Was blamed on a jump threshold: "torque_step_nm.joint_2 must be positive".
+    ('velocity="2.4" effort="1200"', 'velocity="2.4" effort="0"', "joint 'joint_2': <limit effort=\"0\"> must be > 0"),
+])
+def test_urdf_mistake_is_one_line_naming_the_urdf(mutated_urdf, tmp_path, old, new, message):
+    bad = mutated_urdf(old, new)
+    runs = {'point': rv12l('point', '--q', '0', '90', '0', '0', '0', '0', '--urdf', str(bad)),
+            'replay': rv12l('replay', str(Path(__file__).parent.parent / 'bags' / 'gravity_only'),
+                            '-o', str(tmp_path / 'out'), '-p', f'urdf_path:={bad}')}
+    for name, out in runs.items():
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1, (name, out.returncode, out.stderr)
+        assert f'URDF {bad}: {message}' in lines[0], (name, out.stderr)
+    assert not (tmp_path / 'out').exists()
