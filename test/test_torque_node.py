@@ -545,6 +545,24 @@ def test_bad_params_file_stops_the_node_with_the_reason(ros_env, tmp_path):
     assert 'control_rate_hz' in node.output() and 'Traceback' not in node.output()
 
 
+@pytest.mark.parametrize('old, new, message', [
+    # Ran, with urdfdom's "Could not parse inertial element" on stderr: -674.6 N m on joint_2 for -825.9.
+    ('<mass value="45"/>', '<mass value="45kg"/>', "link 'link_2': <mass value=\"45kg\"> is not a number"),
+    # Stopped, blamed on a jump threshold: "torque_step_nm.joint_2 must be positive".
+    ('velocity="2.4" effort="1200"', 'velocity="2.4" effort="0"', "joint 'joint_2': <limit effort=\"0\"> must be > 0"),
+])
+def test_a_urdf_mistake_stops_the_node_with_one_line(ros_env, mutated_urdf, old, new, message):
+    bad = mutated_urdf(old, new)
+    node = NodeProcess(ros_env, ['-p', f'urdf_path:={bad}'])
+    try:
+        node.proc.wait(30)
+    finally:
+        node.stop()
+    assert node.proc.returncode == 2, node.output()
+    lines = node.output().strip().splitlines()
+    assert lines == [f'torque_node: error: URDF {bad}: {message}'], node.output()
+
+
 def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot):
     """`control_rate_hz:=1000` or `mass_kg: 4` in a params file: what people type for a double."""
     from rv12l_dynamics.payload import Payload
