@@ -90,7 +90,7 @@ def numbers(element: ET.Element | None, attr: str, default: str | None, count: i
 def check_urdf(root: ET.Element, label: str) -> None:
     """Refuse a URDF whose links or joints would load with a wrong or missing number.
 
-    Links: an <inertial> (none is fine: a massless frame) has a finite mass > 0 kg, a finite
+    Names: each link and joint has its own. Links: an <inertial> (none is fine: a massless frame) has a finite mass > 0 kg, a finite
     origin and an inertia tensor that a body can have (principal moments >= 0 and each at most
     the sum of the other two, within INERTIA_TOLERANCE). Joints: a parent and a child link of
     the URDF (one parent per link, one root link), a finite origin, a non-zero axis (Pinocchio, KDL and MoveIt
@@ -102,12 +102,20 @@ def check_urdf(root: ET.Element, label: str) -> None:
     Raises:
         ModelError: `URDF <label>: link|joint '<name>': <the problem>`, one line.
     """
+    for tag in ('link', 'joint'):
+        names = [element.get('name') for element in root.findall(tag)]
+        twice = sorted({n for n in names if names.count(n) > 1}, key=str)
+        if twice or None in names:
+            problem = f'two {tag}s are named {twice[0]!r}' if twice else f'a <{tag}> has no name'
+            raise ModelError(f'URDF {label}: {problem}')
     links = {link.get('name') for link in root.findall('link')}
+    if not links:
+        raise ModelError(f'URDF {label}: has no <link>')
     for link in root.findall('link'):
         inertial = link.find('inertial')
         if inertial is not None:
             inertial_numbers(inertial, f'URDF {label}: link {link.get("name")!r}')
-    parents: set[str] = set()
+    parent_of: dict[str, str] = {}  # child link -> parent link
     for joint in root.findall('joint'):
         where = f'URDF {label}: joint {joint.get("name")!r}'
         kind = joint.get('type')
@@ -120,17 +128,24 @@ def check_urdf(root: ET.Element, label: str) -> None:
                 raise ModelError(f'{where}: <{role} link="{link}"> is no link of the URDF' if link
                                  else f'{where}: has no <{role} link=...>')
         child = joint.find('child').get('link')
-        if child in parents:
+        if child in parent_of:
             raise ModelError(f'{where}: link {child!r} has a second parent joint (a URDF is a tree)')
-        parents.add(child)
+        parent_of[child] = joint.find('parent').get('link')
         origin_numbers(joint, where)
         if kind in ('revolute', 'continuous', 'prismatic'):
             unit_axis(joint, where)
         _check_limit(joint, kind, where)
-    roots = [link.get('name') for link in root.findall('link') if link.get('name') not in parents]
+    roots = [link.get('name') for link in root.findall('link') if link.get('name') not in parent_of]
     if len(roots) > 1:
         raise ModelError(f'URDF {label}: links {", ".join(map(repr, roots))} have no parent joint: '
                          'a URDF is one tree, with one root link')
+    for link in parent_of:
+        seen = {link}
+        while link in parent_of:
+            link = parent_of[link]
+            if link in seen:  # urdfdom would load the tree below the root and drop the loop
+                raise ModelError(f'URDF {label}: link {link!r} is its own ancestor: the joints make a loop')
+            seen.add(link)
 
 
 JOINT_TYPES = ('revolute', 'continuous', 'prismatic', 'fixed', 'floating', 'planar')

@@ -151,6 +151,10 @@ ORIGIN_3 = '<origin xyz="0 0 0.703" rpy="0 0 0"/>'
      'type="revolut" is none of'),
     ('<link name="tool0"/>', '<link name="tool0"/><link name="spare"/>', "links 'base_link', 'spare'",
      'no parent joint'),
+    ('<link name="tool0"/>', '<link name="link_3"/>', 'two links', "named 'link_3'"),
+    ('<joint name="joint_5"', '<joint name="joint_4"', 'two joints', "named 'joint_4'"),
+    ('<child link="link_2"/>', '<child link="link_3"/>', "joint 'joint_3'", "link 'link_3' has a second parent"),
+    ('<child link="link_1"/>', '<child link="base_link"/>', "link 'base_link'", 'is its own ancestor'),
 ])
 def test_urdf_mistakes_are_refused_naming_the_file_and_the_part(mutated_urdf, old, new, who, problem):
     """Each once loaded with a wrong torque, or failed with urdfdom's lines and a message not
