@@ -90,14 +90,16 @@ def numbers(element: ET.Element | None, attr: str, default: str | None, count: i
 def check_urdf(root: ET.Element, label: str) -> None:
     """Refuse a URDF whose links or joints would load with a wrong or missing number.
 
-    Names: each link and joint has its own. Links: an <inertial> (none is fine: a massless frame) has a finite mass > 0 kg, a finite
-    origin and an inertia tensor that a body can have (principal moments >= 0 and each at most
-    the sum of the other two, within INERTIA_TOLERANCE). Joints: a parent and a child link of
-    the URDF (one parent per link, one root link), a finite origin, a non-zero axis (Pinocchio, KDL and MoveIt
-    normalise it, so its length does not matter), and for revolute and prismatic joints a
-    <limit> with lower < upper (both default to 0), effort > 0 (N m or N) and velocity > 0
-    (rad/s or m/s). Joints off the chain are checked too: a broken number is a mistake
-    wherever it is, and urdfdom refuses or drops it the same.
+    Names: each link and joint has its own. Links: an <inertial> (none is fine: a massless
+    frame) has a finite mass > 0 kg, a finite origin and an inertia tensor that a body can have
+    (principal moments >= 0 and each at most the sum of the other two, within
+    INERTIA_TOLERANCE; zero moments, a point mass, are allowed). Joints: a parent and a child
+    link of the URDF, making one tree (one parent per link, one root, no loop); a finite
+    origin; a non-zero axis (Pinocchio, KDL and MoveIt normalise it, so its length does not
+    matter); and for revolute and prismatic joints a <limit> with lower < upper (both default
+    to 0), effort > 0 (N m or N) and velocity > 0 (rad/s or m/s). Joints off the chain are
+    checked too: a broken number is a mistake wherever it is, and urdfdom refuses or drops it
+    the same.
 
     Raises:
         ModelError: `URDF <label>: link|joint '<name>': <the problem>`, one line.

@@ -95,9 +95,11 @@ def test_replay_no_columnar_gives_the_same_bag(tmp_path):
 
 @pytest.mark.parametrize('old, new, message', [
     # Ran with link_2's mass gone (urdfdom said so on stderr only), exit 0.
-    ('<mass value="45"/>', '<mass value="45kg"/>', "link 'link_2': <mass value=\"45kg\"> is not a number"),
+    ('<mass value="45"/>', '<mass value="45kg"/>',
+     "link 'link_2': <mass value=\"45kg\"> is not a number"),
     # Was blamed on a jump threshold: "torque_step_nm.joint_2 must be positive".
-    ('velocity="2.4" effort="1200"', 'velocity="2.4" effort="0"', "joint 'joint_2': <limit effort=\"0\"> must be > 0"),
+    ('velocity="2.4" effort="1200"', 'velocity="2.4" effort="0"',
+     "joint 'joint_2': <limit effort=\"0\"> must be > 0"),
 ])
 def test_urdf_mistake_is_one_line_naming_the_urdf(mutated_urdf, tmp_path, old, new, message):
     bad = mutated_urdf(old, new)
