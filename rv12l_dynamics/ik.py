@@ -416,23 +416,29 @@ class IKSolver:
         return None
 
     def geometric_branch(self, q: np.ndarray) -> Branch:
-        """Branch label of a joint vector from the arm's shape (used by the numeric solver).
+        """Branch label of a joint vector from the arm's shape (see `geometric_branch`)."""
+        return geometric_branch(self.kin.model, self.kin.data, q)
 
-        Shoulder: the wrist (joint 5 origin) ahead of or behind joint 1 along the arm's
-        facing; elbow: joint 3 above or below the joint 2 to wrist line; wrist: sign of q5.
-        """
-        model, data = self.kin.model, self.kin.data
-        pin.forwardKinematics(model, data, q)
-        o = [data.oMi[j].translation for j in (1, 2, 3, 5)]
-        r1 = data.oMi[1].rotation
-        w1 = r1.T @ (o[3] - o[0])
-        shoulder = 'front' if w1[0] >= 0.0 else 'back'
-        s, e, w = (r1.T @ (x - o[0]) for x in o[1:])
-        h = 1.0 if shoulder == 'front' else -1.0
-        cross = h * (w[0] - s[0]) * (e[2] - s[2]) - (w[2] - s[2]) * h * (e[0] - s[0])
-        elbow = 'up' if cross > 0.0 else 'down'
-        wrist = 'noflip' if q[4] >= 0.0 else 'flip'
-        return shoulder, elbow, wrist
+
+def geometric_branch(model: pin.Model, data: pin.Data, q: np.ndarray) -> Branch:
+    """Branch label of a joint vector from the arm's shape: the one naming of branches that
+    the numeric solver, the planner and the jump detector (node, replay) share.
+
+    Shoulder: the wrist (joint 5 origin) ahead of or behind joint 1 along the arm's
+    facing; elbow: joint 3 above or below the joint 2 to wrist line; wrist: sign of q5.
+    Runs forward kinematics into `data` (its joint placements are overwritten).
+    """
+    pin.forwardKinematics(model, data, q)
+    o = [data.oMi[j].translation for j in (1, 2, 3, 5)]
+    r1 = data.oMi[1].rotation
+    w1 = r1.T @ (o[3] - o[0])
+    shoulder = 'front' if w1[0] >= 0.0 else 'back'
+    s, e, w = (r1.T @ (x - o[0]) for x in o[1:])
+    h = 1.0 if shoulder == 'front' else -1.0
+    cross = h * (w[0] - s[0]) * (e[2] - s[2]) - (w[2] - s[2]) * h * (e[0] - s[0])
+    elbow = 'up' if cross > 0.0 else 'down'
+    wrist = 'noflip' if q[4] >= 0.0 else 'flip'
+    return shoulder, elbow, wrist
 
 
 def _pose(pose) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace as _replace
 from enum import Enum, IntEnum
 import math
 import re
@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.ik import geometric_branch
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
@@ -78,6 +79,12 @@ class JumpEvent:
         unit: Unit of magnitude and threshold ('rad', 'rad/s', 'rad/s^2', 'N m', 'N m/s',
             'm', '1' for a ratio or '' for invalid input).
         severity: WARN or ERROR.
+        joints: Every joint the event concerns (a flip moves several), most moved first.
+        point: For a step the trajectory itself makes (see JumpDetector.classify_trajectory):
+            the index of the trajectory point it goes to (0: from the start state to the
+            first point); None when it was found from sampled differences.
+        t_from_start_s: Sample time from the start of the trajectory in force (its header
+            stamp), or from the first cycle when none is, s; None when the caller gave no origin.
     """
 
     t_s: float
@@ -89,6 +96,43 @@ class JumpEvent:
     threshold: float
     unit: str
     severity: Severity
+    joints: tuple[str, ...] = ()
+    point: int | None = None
+    t_from_start_s: float | None = None
+
+
+@dataclass(frozen=True)
+class StepClass:
+    """What one step of a motion is, read from its two ends (two trajectory points, or two
+    samples of the planner), so that its name does not depend on where samples fall.
+
+    Attributes:
+        kind: BRANCH_FLIP (shoulder or elbow changed; or the wrist label without the flip's
+            swing), WRIST_FLIP (q5 changes sign while q4 and q6 swing opposite ways by about
+            pi), WRAP (a joint changes by whole turns) or POSITION_JUMP.
+        severity: ERROR when a joint cannot cover the step in its time at full speed, else WARN.
+        joints: Joints that jump (or, for a continuous flip, that take part), most moved first.
+        cause: One sentence for a person.
+        magnitude, threshold, unit: The largest joint step and its threshold, rad.
+        branch_before, branch_after: IK branch labels ('front/up/noflip') either side, or ''.
+        point: Trajectory point the step goes to (None between planner samples).
+        t_from_start_s: Time of the point the step leaves, s from the trajectory start.
+        begin_s, end_s: The step's time span on the caller's clock, s (the spline segment).
+    """
+
+    kind: JumpKind
+    severity: Severity
+    joints: tuple[str, ...]
+    cause: str
+    magnitude: float
+    threshold: float
+    unit: str = 'rad'
+    branch_before: str = ''
+    branch_after: str = ''
+    point: int | None = None
+    t_from_start_s: float | None = None
+    begin_s: float = -math.inf
+    end_s: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -503,6 +547,11 @@ class JumpDetector:
         self._sing_active = dict.fromkeys(_SING_NAMES, False)
         self._bad_input: dict[str, bool] = {}
         self._anchor: tuple[int, float, float, float] | None = None  # index, sign q5, q4, q6
+        # The classified trajectory step already reported, and the step of the previous
+        # sample: the samples of a classified step (and the one after it, whose difference
+        # still spans part of it) are named by the step, not by their differences.
+        self._seg_done: StepClass | None = None
+        self._seg_prev: StepClass | None = None
         self._counts = dict.fromkeys(JumpKind, 0)
         self._last: dict[JumpKind, JumpEvent] = {}
         self.measures: dict[str, float] = {}
@@ -533,7 +582,8 @@ class JumpDetector:
 
     def update(self, t_s: float, q: Sequence[float] | np.ndarray, qd: Sequence[float] | np.ndarray | None = None,
                qdd: Sequence[float] | np.ndarray | None = None, tau: Sequence[float] | np.ndarray | None = None,
-               branch: Any = None) -> list[JumpEvent]:
+               branch: Any = None, segment: StepClass | None = None,
+               origin_s: float | None = None) -> list[JumpEvent]:
         """Check one sample and return the events it raises (usually none).
 
         Args:
@@ -544,6 +594,12 @@ class JumpDetector:
             branch: The IK branch label of q (a (shoulder, elbow, wrist) tuple, an object or
                 map with those keys, a 'left/up/noflip'-style string, or any comparable
                 label), or None if unknown.
+            segment: The classified trajectory step this sample lies in (from
+                classify_trajectory), or None: its first sample reports it as one event
+                named by the trajectory's own points; the sampled position jumps, wraps and
+                wrist flips of its samples are part of it.
+            origin_s: The trajectory's start (or the stream's), s on the clock of t_s: the
+                events' t_from_start_s; None leaves it None.
 
         A non-finite value, or a time that does not increase, is an INVALID_INPUT event
         (ERROR): the bad field is skipped and the state keeps the last good values. A vector
@@ -563,7 +619,7 @@ class JumpDetector:
 
         q = self._checked('q', q, t, index, events)
         if q is not None:
-            self._check_positions(t, index, q, branch, events)
+            self._check_positions(t, index, q, branch, events, segment)
             self._check_limits(t, index, q, events)
             self._check_singularity(t, index, q, events)
             self._q_prev[:] = q
@@ -590,6 +646,8 @@ class JumpDetector:
                 self._check_torques(t, index, tau, events)
                 self._tau_prev[:] = tau
                 self._t_tau = t
+        if events and origin_s is not None:
+            events[:] = [_replace(e, t_from_start_s=t - origin_s) for e in events]
         for e in events:
             self._counts[e.kind] += 1
             self._last[e.kind] = e
@@ -619,9 +677,11 @@ class JumpDetector:
         events.append(JumpEvent(t, index, joint, JumpKind.INVALID_INPUT, cause, math.nan, math.nan, '',
                                 Severity.ERROR))
 
-    def _check_positions(self, t: float, index: int, q: np.ndarray, branch: Any, events: list[JumpEvent]) -> None:
+    def _check_positions(self, t: float, index: int, q: np.ndarray, branch: Any, events: list[JumpEvent],
+                         segment: StepClass | None = None) -> None:
         """Position jumps and wraps against the last good q; branch flips; wrist flips from q."""
         jumps: list[tuple[int, float, float]] = []  # joint index, step rad, threshold rad
+        wraps: list[JumpEvent] = []
         dt = 0.0
         if self._t_q is not None:
             dt = t - self._t_q
@@ -639,41 +699,40 @@ class JumpDetector:
                     step, th = float(dq[i]), float(thr[i])
                     turns = round(step / TWO_PI)
                     if turns != 0 and abs(step - turns * TWO_PI) <= th:
-                        events.append(JumpEvent(
+                        wraps.append(JumpEvent(
                             t, index, self.joint_names[i], JumpKind.WRAP,
                             f'{self.joint_names[i]} changed by {step:+.4f} rad = {turns:+d} x 2 pi in {dt:.4f} s: '
                             'the same angle written another way (wrap-around), not a motion; unwrap it '
-                            'before commanding it', abs(step), th, 'rad', Severity.WARN))
+                            'before commanding it', abs(step), th, 'rad', Severity.WARN,
+                            joints=(self.joint_names[i],)))
                     else:
                         jumps.append((i, step, th))
 
-        absorbed: set[int] = set()
-        flipped_branch = False
-        if branch is not None and self._branch is not None and branch != self._branch:
-            flipped_branch = True
-            parts_old, parts_new = _branch_parts(self._branch), _branch_parts(branch)
-            if parts_old is not None and parts_new is not None:
-                which = [p for p, a, b in zip(('shoulder', 'elbow', 'wrist'), parts_old, parts_new) if a != b]
-                what = ' and '.join(which) + ' flipped' if which else 'label changed'
-            else:
-                what = 'label changed'
-            biggest = max((abs(s) for _, s, _ in jumps), default=0.0)
-            if jumps:
-                moved = ', '.join(f'{self.joint_names[i]} {s:+.3f} rad' for i, s, _ in jumps)
-                tail = f'; joints jumped in {dt:.4f} s: {moved}'
-                th = min(th for _, _, th in jumps)
-            else:
-                tail = '; the joint motion stayed continuous (a pass through a singularity)'
-                th = 0.0
-            events.append(JumpEvent(
-                t, index, None, JumpKind.BRANCH_FLIP,
-                f'inverse-kinematics branch changed from {self._branch!r} to {branch!r} ({what}){tail}',
-                biggest, th, 'rad', Severity.ERROR if jumps else Severity.WARN))
-            absorbed.update(i for i, _, _ in jumps)
+        # A step the trajectory itself makes, classified from its points when it was accepted.
+        in_step = segment is not None or self._seg_prev is not None
+        self._seg_prev = segment
+        if segment is not None and segment is not self._seg_done:
+            self._seg_done = segment
+            events.append(self._step_event(t, index, segment))
+        if in_step:
+            if self._geometry is not None:
+                self._wrist_flip(index, q)  # keeps its anchor; the step named the flip
+            return
 
+        if branch is not None and self._branch is not None and branch != self._branch:
+            # Labels given (the planner): the step between the two samples, classified as the
+            # node and replay classify a trajectory's points.
+            step_class = self.classify_step(self._q_prev, q, dt, self._branch, branch)
+            events.append(self._step_event(t, index, step_class))
+            if self._geometry is not None:
+                self._wrist_flip(index, q)
+            return
+
+        events.extend(wraps)
+        absorbed: set[int] = set()
         if self._geometry is not None:
             flip = self._wrist_flip(index, q)
-            if flip is not None and not flipped_branch:
+            if flip is not None:
                 since, d4, d6, q5_old = flip
                 names = self.joint_names
                 one_step = since == index - 1
@@ -683,7 +742,7 @@ class JumpDetector:
                     f'wrist flip: {names[4]} crossed zero ({q5_old:+.3f} -> {float(q[4]):+.3f} rad) while '
                     f'{names[3]} swung {d4:+.3f} rad and {names[5]} {d6:+.3f} rad {how}',
                     min(abs(d4), abs(d6)), self.thresholds.wrist_flip_swing_rad, 'rad',
-                    Severity.ERROR if one_step else Severity.WARN))
+                    Severity.ERROR if one_step else Severity.WARN, joints=(names[3], names[4], names[5])))
                 if one_step:
                     absorbed.update((3, 4, 5))
 
@@ -695,7 +754,135 @@ class JumpDetector:
                 t, index, name, JumpKind.POSITION_JUMP,
                 f'{name} moved {step:+.4f} rad in {dt:.4f} s ({abs(step) / dt:.1f} rad/s); threshold {th:.4f} rad '
                 f'= min(absolute {self._pos_abs[i]:.4f} rad, {self.thresholds.position_jump_factor:g} x '
-                f'{self._vlim[i]:.2f} rad/s x {dt:.4f} s)', abs(step), th, 'rad', Severity.ERROR))
+                f'{self._vlim[i]:.2f} rad/s x {dt:.4f} s)', abs(step), th, 'rad', Severity.ERROR, joints=(name,)))
+
+    def _step_event(self, t: float, index: int, c: StepClass) -> JumpEvent:
+        joint = None if c.kind is JumpKind.BRANCH_FLIP else (
+            self.joint_names[4] if c.kind is JumpKind.WRIST_FLIP else (c.joints[0] if c.joints else None))
+        return JumpEvent(t, index, joint, c.kind, c.cause, c.magnitude, c.threshold, c.unit, c.severity,
+                         joints=c.joints, point=c.point)
+
+    def branch_label(self, q: np.ndarray) -> str:
+        """The IK branch label of q ('front/up/noflip', ik.geometric_branch), or '' for an arm
+        without a spherical wrist."""
+        if self._geometry is None:
+            return ''
+        return '/'.join(geometric_branch(self._model, self._data, q))
+
+    def classify_step(self, q_a: np.ndarray, q_b: np.ndarray, dt_s: float, label_a: Any = None,
+                      label_b: Any = None, where: str = '') -> StepClass | None:
+        """What the step from q_a to q_b (rad) in dt_s (s) is, or None for an ordinary motion.
+
+        One rule for the planner's samples (labels given) and a trajectory's points (labels
+        from ik.geometric_branch): a branch flip when the shoulder or elbow label changes, a
+        wrist flip when q5 changes sign while q4 and q6 swing opposite ways by at least
+        wrist_flip_swing_rad, a wrap when the only jumps are whole turns, else a position jump
+        when a joint cannot cover its step at position_jump_factor x its speed limit.
+        `where` ('between points 3 and 4') goes into the cause.
+        """
+        names = self.joint_names
+        q_a = np.asarray(q_a, dtype=float)
+        q_b = np.asarray(q_b, dtype=float)
+        dq = q_b - q_a
+        thr = np.minimum(self._pos_rel * dt_s, self._pos_abs)
+        fast = np.abs(dq) > thr
+        turns = np.round(dq / TWO_PI)
+        wrap = fast & (turns != 0) & (np.abs(dq - turns * TWO_PI) <= thr)
+        jump = fast & ~wrap
+        geo = self._geometry is not None
+        sign_change = geo and (q_a[4] > 0.0) != (q_b[4] > 0.0)
+        if label_a is None and label_b is None:
+            if not (fast.any() or sign_change):
+                return None
+            label_a, label_b = self.branch_label(q_a), self.branch_label(q_b)
+        parts_a, parts_b = _branch_parts(label_a), _branch_parts(label_b)
+        if parts_a is not None and parts_b is not None:
+            which = [p for p, a, b in zip(('shoulder', 'elbow', 'wrist'), parts_a, parts_b) if a != b]
+            text_a, text_b = '/'.join(map(str, parts_a)), '/'.join(map(str, parts_b))
+        else:
+            which = ['label'] if label_a != label_b else []
+            text_a, text_b = str(label_a), str(label_b)
+        th = self.thresholds
+        d4, d6 = (float(dq[3]), float(dq[5])) if geo else (0.0, 0.0)
+        swing = geo and sign_change and abs(d4) >= th.wrist_flip_swing_rad and abs(d6) >= th.wrist_flip_swing_rad \
+            and d4 * d6 < 0.0
+        order = [int(i) for i in np.argsort(-np.abs(dq))]
+        moved = [i for i in order if jump[i]]
+        severity = Severity.ERROR if moved else Severity.WARN
+        at = f' {where}' if where else ''
+        biggest = max(moved, key=lambda i: abs(dq[i]), default=None)
+        mag, lim = (float(abs(dq[biggest])), float(thr[biggest])) if biggest is not None else (0.0, 0.0)
+
+        def listing(idx: Sequence[int]) -> str:
+            return ', '.join(f'{names[i]} {dq[i]:+.3f} rad ({math.degrees(dq[i]):+.1f} deg)' for i in idx)
+
+        tail = (f'; joints jumped in {dt_s:.4f} s: {listing(moved)}' if moved
+                else '; the joint motion stayed continuous (a pass through a singularity)')
+        if any(p in which for p in ('shoulder', 'elbow')) or (which and not swing):
+            what = ' and '.join(which) + ' flipped' if which != ['label'] else 'label changed'
+            return StepClass(JumpKind.BRANCH_FLIP, severity, tuple(names[i] for i in (moved or order[:3])),
+                             f'branch flip: inverse-kinematics branch changed from {text_a!r} to {text_b!r} '
+                             f'({what}){at}{tail}', mag, lim, branch_before=text_a, branch_after=text_b)
+        if swing:
+            wrist = (names[3], names[4], names[5])
+            return StepClass(JumpKind.WRIST_FLIP, severity, tuple(dict.fromkeys([*(names[i] for i in moved), *wrist])),
+                             f'wrist flip: {names[4]} crossed zero ({q_a[4]:+.3f} -> {q_b[4]:+.3f} rad) while '
+                             f'{names[3]} swung {d4:+.3f} rad and {names[5]} {d6:+.3f} rad in {dt_s:.4f} s{at}',
+                             min(abs(d4), abs(d6)), th.wrist_flip_swing_rad, branch_before=text_a, branch_after=text_b)
+        if moved:
+            return StepClass(JumpKind.POSITION_JUMP, Severity.ERROR, tuple(names[i] for i in moved),
+                             f'position jump{at}: {listing(moved)} in {dt_s:.4f} s, beyond the joint speed limits',
+                             mag, lim, branch_before=text_a, branch_after=text_b)
+        if wrap.any():
+            idx = [i for i in order if wrap[i]]
+            return StepClass(JumpKind.WRAP, Severity.WARN, tuple(names[i] for i in idx),
+                             f'wrap-around{at}: ' + ', '.join(f'{names[i]} changed by {dq[i]:+.4f} rad = '
+                                                             f'{int(turns[i]):+d} x 2 pi' for i in idx)
+                             + f' in {dt_s:.4f} s: the same angle written another way, not a motion; unwrap it',
+                             float(abs(dq[idx[0]])), float(thr[idx[0]]), branch_before=text_a, branch_after=text_b)
+        return None
+
+    def classify_trajectory(self, times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray | None,
+                            activation_s: float, origin_s: float) -> dict[int, StepClass]:
+        """The steps of a trajectory that are flips, wraps or jumps, by sampler segment index.
+
+        Args:
+            times_s: (P,) point times on the caller's clock, s (stamp + time_from_start).
+            positions: (P, n) rad, model joint order.
+            start_q: Where the approach to the first point starts (rad), or None to skip it.
+            activation_s: When the trajectory takes effect, s (the approach starts then).
+            origin_s: The trajectory's start (header stamp), s: for t_from_start_s.
+
+        Segment k is the sampler's (TrajectorySample.segment): 0 from the start state to
+        point 0, k from point k - 1 to point k. Only steps where a joint moves faster than
+        its jump threshold or q5 changes sign are looked at (most trajectories: none).
+        """
+        times = np.asarray(times_s, dtype=float)
+        pts = np.asarray(positions, dtype=float)
+        approach = start_q is not None and bool(times[0] > activation_s)
+        if approach:
+            pts = np.vstack([np.asarray(start_q, dtype=float)[None, :], pts])
+            times = np.concatenate([[activation_s], times])
+        if len(times) < 2:
+            return {}
+        dq = np.abs(np.diff(pts, axis=0))
+        dt = np.diff(times)
+        thr = np.minimum(self._pos_rel[None, :] * dt[:, None], self._pos_abs[None, :])
+        flag = (dq > thr).any(axis=1)
+        if self._geometry is not None:
+            flag |= (pts[1:, 4] > 0.0) != (pts[:-1, 4] > 0.0)
+        out: dict[int, StepClass] = {}
+        for k in np.flatnonzero(flag).tolist():
+            seg = k if approach else k + 1
+            a, b = seg - 1, seg
+            where = (f'between the start state and point 0 ({times[k + 1] - origin_s:.3f} s)' if a < 0 else
+                     f'between trajectory points {a} ({times[k] - origin_s:.3f} s) and {b} '
+                     f'({times[k + 1] - origin_s:.3f} s)')
+            c = self.classify_step(pts[k], pts[k + 1], float(dt[k]), where=where)
+            if c is not None:
+                out[seg] = _replace(c, point=b, t_from_start_s=float(times[k] - origin_s),
+                                    begin_s=float(times[k]), end_s=float(times[k + 1]))
+        return out
 
     def _wrist_flip(self, index: int, q: np.ndarray) -> tuple[int, float, float, float] | None:
         """Joint 5 changed sign while 4 and 6 swung opposite ways: (anchor index, d4, d6, old q5)."""
