@@ -729,15 +729,15 @@ def _install_fast_close_chunk(storage) -> bool:
 KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-        'have_state', 'last', 'nonfinite_count', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
-        'sampler', 'stale', 'stale_cause',
+        'have_state', 'incident_torques', 'last', 'nonfinite_count', 'origin_s', 'pending_trajectory', 'q_meas',
+        'qd_meas', 'refused_on_activation', 'rejected', 'robot', 'sampler', 'stale', 'stale_cause', 'steps',
         'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
         'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
     'JumpDetector': {
         '_acc', '_acc_clear', '_active', '_anchor', '_arm_length_m', '_bad_input', '_branch', '_buf_a', '_buf_b',
         '_buf_c', '_count', '_counts', '_data', '_fin', '_geometry', '_half_range', '_last', '_lower', '_margin',
         '_margin_clear', '_mask', '_mask2', '_mid', '_model', '_n', '_pos_abs', '_pos_rel', '_q_prev', '_rate',
-        '_rate_clear', '_sing_active', '_step', '_t_last', '_t_q', '_t_tau', '_tau_prev', '_tool', '_upper', '_vel',
+        '_rate_clear', '_seg_done', '_seg_prev', '_sing_active', '_step', '_t_last', '_t_q', '_t_tau', '_tau_prev', '_tool', '_upper', '_vel',
         '_vel_clear', '_viol_clear', '_vlim', 'history', 'joint_names', 'measures', 'robot', 'thresholds'},
 }
 """The attributes of the pipeline and the detector whose per-cycle evolution the fast path
@@ -1187,6 +1187,13 @@ class ColumnarRunner:
             tau_out = tau.copy()
             tau_out[any_cl] = np.clip(tau[any_cl], -lim, lim)
         special[0] = True
+        # A classified trajectory step (a flip the trajectory's points make) and the cycle
+        # after it go through the detector, which names them by the step.
+        for _, steps in p.steps.values():
+            for step in steps.values():
+                inside = (nowc >= step.begin_s) & (nowc < step.end_s)
+                special |= inside
+                special[1:] |= inside[:-1]
         # -- the detector's checks, element-wise as it makes them, assuming each cycle's
         # previous detector sample is the previous cycle (else that cycle is special) --
         dt = np.empty(N)
@@ -1401,6 +1408,7 @@ class ColumnarRunner:
         det._t_q = t_last
         det._tau_prev[:] = tau[L]
         det._t_tau = t_last
+        det._seg_prev = None
         for key, bad in det._bad_input.items():
             if bad:
                 det._bad_input[key] = False

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 import math
 from typing import TYPE_CHECKING, Any
@@ -10,10 +11,12 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpKind
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Mapping
+    from collections.abc import Iterable, Mapping, Sequence
     from types import ModuleType
 
     from rv12l_dynamics.jumps import JumpDetector, JumpEvent
+
+    import numpy as np
 
 # Levels as in diagnostic_msgs/msg/DiagnosticStatus (a byte there; plain ints here).
 OK = 0
@@ -34,6 +37,22 @@ CHECK_KINDS: dict[str, tuple[JumpKind, ...]] = {
     'joint limits': (JumpKind.JOINT_LIMIT, JumpKind.LIMIT_PROXIMITY),
 }
 """Which detector event kinds feed which status (one status per check)."""
+
+GROUPS: dict[str, tuple[str, ...]] = {
+    'motion': ('trajectory continuity', 'torque continuity'),
+    'singularity': ('singularity',),
+    'joint limits': ('joint limits',),
+}
+"""Checks whose findings belong to one incident when they come together: a jump of the
+trajectory brings its torque steps, speed and acceleration spikes with it."""
+
+_PRIORITY = (JumpKind.BRANCH_FLIP, JumpKind.WRIST_FLIP, JumpKind.WRAP, JumpKind.POSITION_JUMP, JumpKind.VELOCITY,
+             JumpKind.TORQUE_STEP, JumpKind.ACCELERATION, JumpKind.TORQUE_RATE, JumpKind.INVALID_INPUT,
+             JumpKind.SINGULARITY, JumpKind.JOINT_LIMIT, JumpKind.LIMIT_PROXIMITY)
+"""Which finding names an incident: the cause (a flip) before its consequences (speed, torque)."""
+
+CHECK_OF: dict[JumpKind, str] = {k: check for check, kinds in CHECK_KINDS.items() for k in kinds}
+GROUP_OF: dict[JumpKind, str] = {k: g for g, checks in GROUPS.items() for c in checks for k in CHECK_KINDS[c]}
 
 _OK_MESSAGES = {
     'trajectory continuity': 'joint motion continuous',
@@ -87,22 +106,215 @@ def event_values(event: JumpEvent, prefix: str = 'event.') -> list[tuple[str, st
     ]
 
 
+@dataclass
+class Incident:
+    """One event as an operator sees it: the findings of one group (see GROUPS) that follow
+    each other within the hold time, named by the most telling one (`primary`).
+
+    Attributes:
+        primary: The finding that names it (a branch flip before the torque steps it causes).
+        events: Its findings, in time order.
+        count: How many times the primary happened (its kind and joint) in the incident:
+            1 for one flip, whatever the sampling phase or how many cycles it spans.
+        cycles: Control cycles (detector samples) with findings.
+    """
+
+    group: str
+    primary: JumpEvent
+    events: list[JumpEvent]
+
+    @property
+    def first(self) -> JumpEvent:
+        return self.events[0]
+
+    @property
+    def last(self) -> JumpEvent:
+        return self.events[-1]
+
+    @property
+    def count(self) -> int:
+        p = self.primary
+        return sum(1 for e in self.events if e.kind is p.kind and e.joint == p.joint)
+
+    @property
+    def cycles(self) -> int:
+        return len({e.index for e in self.events})
+
+    @property
+    def severity(self) -> int:
+        return max(int(e.severity) for e in self.events)
+
+    @property
+    def check(self) -> str:
+        """The check whose status carries it."""
+        return CHECK_OF[self.primary.kind]
+
+    def findings(self) -> str:
+        """'branch_flip 1, torque_step 30, ...' in priority order."""
+        c = Counter(e.kind for e in self.events)
+        return ', '.join(f'{k.value} {c[k]}' for k in _PRIORITY if c[k])
+
+
+def _rank(e: JumpEvent) -> tuple:
+    return (_PRIORITY.index(e.kind), -int(e.severity))
+
+
+def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> list[Incident]:
+    """The events (in time order) grouped into incidents: per group, findings less than
+    `hold_s` apart belong to one. In the order they started."""
+    out: list[Incident] = []
+    open_: dict[str, Incident] = {}
+    for e in events:
+        g = GROUP_OF[e.kind]
+        inc = open_.get(g)
+        if inc is None or e.t_s - inc.last.t_s >= hold_s or e.t_s < inc.last.t_s:
+            inc = open_[g] = Incident(g, e, [e])
+            out.append(inc)
+        else:
+            inc.events.append(e)
+            if _rank(e) < _rank(inc.primary):
+                inc.primary = e
+    return out
+
+
+def recent_incidents(detector: JumpDetector, now_s: float, hold_s: float = DEFAULT_HOLD_S) -> dict[str, Incident]:
+    """Per group, the incident whose last finding is less than hold_s before now_s."""
+    since = now_s - hold_s
+    picked: dict[str, list[JumpEvent]] = {}
+    closed: set[str] = set()
+    # Back from the newest finding while the gaps stay below hold_s, per group (history is
+    # in time order).
+    for e in reversed(detector.history):
+        g = GROUP_OF[e.kind]
+        if g in closed:
+            if len(closed) == len(GROUPS):
+                break
+            continue
+        chain = picked.get(g)
+        if (chain is None and e.t_s < since) or (chain is not None and chain[-1].t_s - e.t_s >= hold_s):
+            closed.add(g)
+            continue
+        picked.setdefault(g, []).append(e)
+    out = {}
+    for g, chain in picked.items():
+        chain.reverse()
+        inc = incidents(chain, hold_s)[-1]
+        out[g] = inc
+    return out
+
+
+def started_incidents(detector: JumpDetector, events: Sequence[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> list[Incident]:
+    """Of one cycle's events (the newest of detector.history), the incidents they start:
+    no finding of their group in the hold_s before. One per group, named by its primary."""
+    if not events:
+        return []
+    index = events[0].index
+    groups = {GROUP_OF[e.kind] for e in events}
+    for e in reversed(detector.history):
+        if not groups:
+            break
+        if e.index >= index:
+            continue
+        if events[0].t_s - e.t_s >= hold_s:
+            break
+        groups.discard(GROUP_OF[e.kind])
+    return [inc for inc in incidents(events, hold_s) if inc.group in groups]
+
+
+def _joints(e: JumpEvent) -> str:
+    names = e.joints or ((e.joint,) if e.joint else ())
+    return ', '.join(names) if names else 'the arm'
+
+
+def remedy(event: JumpEvent) -> str:
+    """What to do about an event, in the welding engineer's terms."""
+    k = event.kind
+    joints = _joints(event)
+    plan = '`rv12l plan --advise` plans the seam from every start configuration and recommends one that avoids it'
+    if k is JumpKind.BRANCH_FLIP:
+        return (f'the trajectory changes arm configuration (inverse-kinematics branch): {joints} must jump, '
+                f'which the arm cannot follow. Re-plan the seam from a start configuration that stays on one '
+                f'branch: {plan}')
+    if k is JumpKind.WRIST_FLIP:
+        return (f'the wrist flips: {joints} turn about half a turn while the middle wrist joint passes zero. Start '
+                f'the seam with the other wrist configuration, or tilt the torch so that the wrist stays away '
+                f'from straight: {plan}')
+    if k is JumpKind.WRAP:
+        return (f'{joints}: the same angle written with another turn (2 pi), not a motion. Unwrap the '
+                'trajectory\'s positions (numpy.unwrap) before sending them')
+    if k is JumpKind.POSITION_JUMP:
+        return (f'{joints} cannot move that far in that time: check the trajectory\'s points here, give it more '
+                f'time, or re-plan it ({plan})')
+    if k in (JumpKind.VELOCITY, JumpKind.ACCELERATION):
+        return f'{joints} beyond its speed or acceleration limit: slow the seam down (a longer duration) or re-time it'
+    if k in (JumpKind.TORQUE_STEP, JumpKind.TORQUE_RATE):
+        return (f'the drive torque of {joints} changes faster than the drives follow: send trajectories with '
+                'velocities and accelerations (a smooth spline), slow the seam down, or re-plan it to avoid a jump')
+    if k is JumpKind.SINGULARITY:
+        if event.cause.startswith('wrist'):
+            return ('near a wrist singularity (the wrist stretched straight) small torch motions turn the outer '
+                    'wrist joints fast and the wrist may flip: tilt the torch (change A or O) so that the wrist '
+                    f'stays bent, or start from another configuration ({plan})')
+        if event.cause.startswith('elbow'):
+            return ('near an elbow singularity (the arm fully stretched or folded) the arm loses a direction of '
+                    'motion: move the seam closer to or farther from the robot')
+        if event.cause.startswith('shoulder'):
+            return ('near a shoulder singularity (the wrist above the axis of the first joint) the first joint '
+                    'turns fast for small motions: move the seam away from the base axis')
+        return 'near a singular configuration the joints turn fast for small torch motions: move or re-plan the seam'
+    if k in (JumpKind.JOINT_LIMIT, JumpKind.LIMIT_PROXIMITY):
+        return (f'{joints} at or near its limit: start the seam from another configuration ({plan}) or move '
+                'the seam within reach')
+    return 'fix the publisher: positions, velocities and efforts must be finite, stamps increasing'
+
+
+def _t_rel(e: JumpEvent) -> str:
+    if e.t_from_start_s is None:
+        return ''
+    where = f' (trajectory point {e.point})' if e.point is not None else ''
+    return f' at {e.t_from_start_s:.3f} s from the start{where}'
+
+
+def incident_message(inc: Incident, torques: str = '') -> str:
+    """One line: what happened, when, how often, the torques, and what to do."""
+    p = inc.primary
+    n = inc.count
+    times = f'{n} times' if n > 1 else 'once'
+    span = inc.last.t_s - inc.first.t_s
+    over = f' over {span:.3f} s' if span > 0 else ''
+    return (f'{p.cause}{_t_rel(p)}; {times}, {inc.cycles} cycle(s) with findings{over}'
+            f'{torques}. What to do: {remedy(p)}')
+
+
+def incident_values(inc: Incident, prefix: str = 'event.') -> list[tuple[str, str]]:
+    p = inc.primary
+    out = event_values(p, prefix)
+    out += [(f'{prefix}count', str(inc.count)), (f'{prefix}cycles', str(inc.cycles)),
+            (f'{prefix}findings', inc.findings()), (f'{prefix}joints', ', '.join(p.joints)),
+            (f'{prefix}remedy', remedy(p))]
+    if p.t_from_start_s is not None:
+        out.append((f'{prefix}t_from_start_s', f'{p.t_from_start_s:.6f}'))
+    if p.point is not None:
+        out.append((f'{prefix}point', str(p.point)))
+    return out
+
+
 def detector_statuses(detector: JumpDetector, node_name: str, now_s: float, hold_s: float = DEFAULT_HOLD_S,
-                      hardware_id: str = '') -> list[Status]:
+                      hardware_id: str = '', torques: str = '',
+                      torque_values: Sequence[tuple[str, str]] = ()) -> list[Status]:
     """The four detector statuses: trajectory continuity, torque continuity, singularity, joint limits.
 
     A check is at the worst severity of its conditions active now (a speed over its limit,
-    a joint in its limit margin, a singularity zone) and of its events within the last
-    `hold_s` seconds. `now_s` is on the clock of the t_s fed to the detector (ROS time in
-    the node, bag time in replay).
+    a joint in its limit margin, a singularity zone) and of the incident of its group within
+    the last `hold_s` seconds (see `incidents`): one incident, one status whose count grows,
+    however many cycles it spans. The incident's status says what happened, when (from the
+    trajectory's start), how often, and what to do; `torques` (text) and `torque_values`
+    (KeyValues), the demanded and commanded torques of a motion incident, are added to it.
+    `now_s` is on the clock of the t_s fed to the detector (ROS time in the node, bag time
+    in replay).
     """
     states = detector.states()
-    since = now_s - hold_s
-    recent: dict[JumpKind, list[JumpEvent]] = {}
-    for e in reversed(detector.history):
-        if e.t_s < since:
-            break  # history is in time order
-        recent.setdefault(e.kind, []).append(e)
+    current = recent_incidents(detector, now_s, hold_s)
     out = []
     for check, kinds in CHECK_KINDS.items():
         level, worst = OK, None
@@ -114,21 +326,32 @@ def detector_statuses(detector: JumpDetector, node_name: str, now_s: float, hold
                 values.append((f'{kind.value}.active', ', '.join(st.active)))
                 if st.last is not None and int(st.last.severity) > level:
                     level, worst = int(st.last.severity), st.last
-            for e in recent.get(kind, ()):
-                if int(e.severity) > level or (int(e.severity) == level and worst is not None
-                                               and e.t_s > worst.t_s):
-                    level, worst = int(e.severity), e
         if check == 'singularity':
             for key, value in detector.measures.items():
                 values.append((key, _fmt(value)))
-        n_recent = sum(len(recent.get(k, ())) for k in kinds)
-        if worst is None:
-            message = _OK_MESSAGES[check]
-        else:
-            message = worst.cause
-            if n_recent > 1:
-                message += f' (+{n_recent - 1} more in the last {hold_s:g} s)'
+        group = next(g for g, checks in GROUPS.items() if check in checks)
+        inc = current.get(group)
+        mine = [e for e in inc.events if e.kind in kinds] if inc is not None else []
+        if inc is not None and inc.check == check:
+            level = max(level, inc.severity)
+            motion = group == 'motion'
+            message = incident_message(inc, torques if motion else '')
+            values.extend(incident_values(inc))
+            if motion:
+                values.extend(torque_values)
+        elif mine:
+            # Findings of this check that are the consequence of another check's incident.
+            level = max(level, max(int(e.severity) for e in mine))
+            top = min(mine, key=_rank)
+            message = (f'{top.cause} ({len(mine)} finding(s)); part of the {inc.primary.kind.value}'
+                       f'{_t_rel(inc.primary)}: see {node_name}: {inc.check}')
+            values.extend(event_values(top))
+        elif worst is not None:
+            message = worst.cause + _t_rel(worst) + f'. What to do: {remedy(worst)}'
             values.extend(event_values(worst))
+            values.append(('event.remedy', remedy(worst)))
+        else:
+            message = _OK_MESSAGES[check]
         out.append(Status(level, f'{node_name}: {check}', message, hardware_id, values))
     return out
 

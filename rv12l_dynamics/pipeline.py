@@ -15,7 +15,7 @@ import numpy as np
 
 from rv12l_dynamics.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpDetector, JumpThresholds
+from rv12l_dynamics.jumps import JumpDetector, JumpThresholds, StepClass
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler, validate
@@ -75,6 +75,10 @@ class CycleResult:
         unchecked: True between command() and check(): the jump detector has yet to see
             this cycle.
         tau_rnea_nm: The RNEA torque before clamping, N m (None: terms.tau).
+        step: The classified trajectory step (a flip, wrap or jump the trajectory's own
+            points make) the sample lies in, or None.
+        origin_s: Start of the trajectory sampled (else of the latest one, else the first
+            cycle), s: the events' time from the start.
     """
 
     publish: bool
@@ -88,6 +92,8 @@ class CycleResult:
     events: list = field(default_factory=list)
     unchecked: bool = False
     tau_rnea_nm: np.ndarray | None = None
+    step: StepClass | None = None
+    origin_s: float | None = None
 
     @property
     def terms(self) -> TorqueTerms | None:
@@ -139,6 +145,15 @@ class TorquePipeline:
         self._zero = np.zeros(n)
         self._no_clamp = np.zeros(n, dtype=bool)
         self._clock_s = -math.inf  # the latest now_s seen
+        # Per trajectory generation (TrajectorySample.generation): its start (s) and its
+        # classified steps by segment (JumpDetector.classify_trajectory). Two kept: a
+        # deferred trajectory runs after the one still in force.
+        self.steps: dict[int, tuple[float, dict[int, StepClass]]] = {}
+        self.origin_s: float | None = None  # see CycleResult.origin_s
+        # The motion incident's torques (diagnostics.GROUPS): per joint the demanded (RNEA)
+        # torque of largest magnitude over its cycles with findings, and the commanded one
+        # of that cycle, N m; None before the first.
+        self.incident_torques: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -170,6 +185,7 @@ class TorquePipeline:
         if self.sampler.has_trajectory:
             self.sampler = TrajectorySampler(self.robot.joint_names, max_points=self.sampler.max_points)
             dropped = ', the trajectory in force dropped'
+        self.steps = {}
         self.last = None
         self._fault('clock', f'clock jumped back {back:.3f} s: a new time line, jump detector '
                     f'restarted{dropped}', now_s)
@@ -268,12 +284,27 @@ class TorquePipeline:
         return self._activate(traj, now_s)
 
     def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
+        deferred_over = self.sampler.has_trajectory
+        state = self._current_state()
         try:
-            self.sampler.set(traj, now_s, self._current_state())
+            checked = self.sampler.set(traj, now_s, state)
         except InputError as err:
             self.trajectories_rejected += 1
             return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
         self.trajectories_accepted += 1
+        # Name its flips and jumps from its own points, once: the cycles that sample a step
+        # then name it alike whatever their phase.
+        start = checked.start_time_s
+        activation = max(float(now_s), start)
+        # A deferred start over a running trajectory approaches from that one's state then,
+        # not from now's: its approach is left to the sampled checks.
+        start_q = None if (activation > now_s and deferred_over) else state[0]
+        steps = self.detector.classify_trajectory(start + checked.time_from_start_s, checked.positions, start_q,
+                                                  activation, start)
+        generation = self.sampler._generation
+        self.steps = {g: v for g, v in self.steps.items() if g == generation - 1}
+        self.steps[generation] = (start, steps)
+        self.origin_s = start
         self.faults.pop('joint_trajectory', None)
         return None
 
@@ -376,8 +407,22 @@ class TorquePipeline:
         if result.unchecked:
             result.unchecked = False
             tau = result.tau_rnea_nm if result.tau_rnea_nm is not None else result.terms.tau
-            result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2, tau)
+            result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2, tau,
+                                                 segment=result.step, origin_s=result.origin_s)
+            if result.events and any(diagnostics.GROUP_OF[e.kind] == 'motion' for e in result.events):
+                self._incident_torques(result, tau)
         return result.events
+
+    def _incident_torques(self, result: CycleResult, demanded: np.ndarray) -> None:
+        """Keep the demanded and commanded torques of the motion incident's worst cycles."""
+        started = diagnostics.started_incidents(self.detector, result.events)
+        if self.incident_torques is None or any(inc.group == 'motion' for inc in started):
+            self.incident_torques = (demanded.copy(), result.tau_nm.copy())
+            return
+        peak, cmd = self.incident_torques
+        worse = np.abs(demanded) > np.abs(peak)
+        peak[worse] = demanded[worse]
+        cmd[worse] = result.tau_nm[worse]
 
     def command(self, now_s: float) -> CycleResult:
         """The torques of the control cycle at time now_s (s): choose the source, compute,
@@ -387,6 +432,8 @@ class TorquePipeline:
             self._clock_went_back(now_s)
         self._clock_s = now_s
         self._clear('clock', now_s)
+        if self.origin_s is None:
+            self.origin_s = now_s
         stale_state = self.joint_state_stale(now_s)
         sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
         traj_stale = False
@@ -403,6 +450,7 @@ class TorquePipeline:
         # Stale joint_states mean the robot's driver is not reporting: the safe behaviour,
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
+        step, origin_s = None, self.origin_s
         if self.stale:
             cause = self._stale_cause(now_s, stale_state)
             if cause != self.stale_cause or 'freshness' not in self.faults:
@@ -420,6 +468,11 @@ class TorquePipeline:
             if use_traj:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'
+                origin, steps = self.steps.get(sample.generation, (None, None))
+                if steps:
+                    step = steps.get(sample.segment)
+                if origin is not None:
+                    origin_s = origin
             else:
                 q, qd, qdd, source = self.q_meas.copy(), self.qd_meas.copy(), self._zero.copy(), 'measured'
         wrench, frame = self._wrench_now(now_s)
@@ -454,7 +507,7 @@ class TorquePipeline:
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
         result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped, unchecked=source != 'gravity_hold',
-                             tau_rnea_nm=tau_rnea)
+                             tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s)
         self.last = result
         return result
 
@@ -462,7 +515,9 @@ class TorquePipeline:
 
     def statuses(self, node_name: str, now_s: float, hardware_id: str = '') -> list[diagnostics.Status]:
         """The full status set but loop timing (which the node measures on the wall clock)."""
-        out = diagnostics.detector_statuses(self.detector, node_name, now_s, hardware_id=hardware_id)
+        text, kv = self._torque_report()
+        out = diagnostics.detector_statuses(self.detector, node_name, now_s, hardware_id=hardware_id,
+                                            torques=text, torque_values=kv)
         ages = {'joint_states': self.joint_state_age_s(now_s) if self.have_state else None,
                 'tool_wrench': (now_s - self.wrench_arrival_s) if self.wrench_arrival_s > -math.inf else None}
         fresh = diagnostics.input_freshness_status(
@@ -490,13 +545,41 @@ class TorquePipeline:
              *[(f'{k}_rejected', str(v)) for k, v in self.rejected.items()],
              *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
         clamped = self.last is not None and bool(self.last.clamped.any())
+        message = 'within effort limits'
+        if clamped:
+            last = self.last
+            demanded = last.tau_rnea_nm if last.tau_rnea_nm is not None else last.tau_nm
+            message = (('clamped' if self.config.clamp_efforts else 'beyond limits, not clamped') + ': ' + '; '.join(
+                self._over_limit(i, float(demanded[i]), float(last.tau_nm[i]))
+                for i in np.flatnonzero(last.clamped).tolist()))
         out.append(diagnostics.Status(
-            diagnostics.WARN if clamped else diagnostics.OK, f'{node_name}: effort limits',
-            (('clamped' if self.config.clamp_efforts else 'beyond limits, not clamped') + ': ' + ', '.join(
-                j for j, c in zip(self.robot.joint_names, self.last.clamped) if c)) if clamped else 'within effort limits',
+            diagnostics.WARN if clamped else diagnostics.OK, f'{node_name}: effort limits', message,
             hardware_id, [('cycles_beyond_limits', str(self.clamp_count)),
                           *[(f'limit_nm.{j}', f'{v:g}') for j, v in zip(self.robot.joint_names, self.config.effort_limits_nm)]]))
         return out
+
+    def _over_limit(self, i: int, demanded_nm: float, commanded_nm: float) -> str:
+        """'joint_6 demanded -4194.6 N m, 4159.6 N m over its 35 N m limit, commanded -35.0 N m'."""
+        limit = float(self.config.effort_limits_nm[i])
+        over = abs(demanded_nm) - limit
+        how = f'{over:.1f} N m over its {limit:g} N m limit' if over > 0 else f'within its {limit:g} N m limit'
+        return f'{self.robot.joint_names[i]} demanded {demanded_nm:+.1f} N m, {how}, commanded {commanded_nm:+.1f} N m'
+
+    def _torque_report(self) -> tuple[str, list[tuple[str, str]]]:
+        """The motion incident's torques as text and KeyValues: the joints most over their
+        effort limits (demanded before the clamp, commanded after it)."""
+        if self.incident_torques is None:
+            return '', []
+        demanded, commanded = self.incident_torques
+        limits = self.config.effort_limits_nm
+        ratio = np.abs(demanded) / limits
+        worst = [int(i) for i in np.argsort(-ratio)]
+        shown = [i for i in worst if ratio[i] > 1.0][:3] or worst[:1]
+        text = '; torques: ' + '; '.join(self._over_limit(i, float(demanded[i]), float(commanded[i])) for i in shown)
+        names = self.robot.joint_names
+        kv = [(f'torque.demanded_nm.{names[i]}', f'{demanded[i]:.6g}') for i in range(len(names))]
+        kv += [(f'torque.commanded_nm.{names[i]}', f'{commanded[i]:.6g}') for i in range(len(names))]
+        return text, kv
 
 
 class DiagnosticsSchedule:
@@ -511,6 +594,7 @@ class DiagnosticsSchedule:
         self.period_s = period_s
         self.next_s: float | None = None
         self._was_clamped = False
+        self.new_incidents: list[diagnostics.Status] = []
 
     def set_period(self, period_s: float, now_s: float) -> None:
         """A new period (s), in force from now: the next full set within period_s."""
@@ -520,18 +604,35 @@ class DiagnosticsSchedule:
 
     def due(self, pipeline: TorquePipeline, result: CycleResult, now_s: float, node_name: str,
             hardware_id: str = '') -> tuple[list[diagnostics.Status], bool] | None:
-        """(statuses, periodic) to publish after this cycle, or None."""
+        """(statuses, periodic) to publish after this cycle, or None.
+
+        Besides the periodic set, an incident (see diagnostics.incidents) is published once,
+        in the cycle it starts: its one status; further findings of it only raise its count
+        in the next periodic set. A clamp that starts outside a motion incident publishes
+        the effort-limits status. `new_incidents` holds the statuses of the incidents that
+        started this cycle (the node logs them).
+        """
         clamped = bool(result.clamped.any())
         clamp_started = clamped and not self._was_clamped
         self._was_clamped = clamped
+        self.new_incidents = []
+        started = diagnostics.started_incidents(pipeline.detector, result.events) if result.events else []
+        statuses = None
+        if started:
+            statuses = pipeline.statuses(node_name, now_s, hardware_id)
+            checks = {f'{node_name}: {inc.check}' for inc in started}
+            self.new_incidents = [s for s in statuses if s.name in checks]
         if self.next_s is None or now_s < self.next_s - self.period_s:
             self.next_s = now_s + self.period_s  # first cycle, or the clock jumped back (bag loop)
         if now_s >= self.next_s:
             self.next_s += self.period_s * max(1, math.floor((now_s - self.next_s) / self.period_s) + 1)
-            return pipeline.statuses(node_name, now_s, hardware_id), True
-        if result.events or clamp_started:
-            statuses = pipeline.statuses(node_name, now_s, hardware_id)
-            return [s for s in statuses if s.level != diagnostics.OK], False
+            return statuses or pipeline.statuses(node_name, now_s, hardware_id), True
+        # A clamp in the cycles of a motion incident is quoted by that incident's status.
+        if clamp_started and not any(diagnostics.GROUP_OF[e.kind] == 'motion' for e in result.events):
+            statuses = statuses or pipeline.statuses(node_name, now_s, hardware_id)
+            return self.new_incidents + [s for s in statuses if s.name == f'{node_name}: effort limits'], False
+        if self.new_incidents:
+            return list(self.new_incidents), False
         return None
 
 
