@@ -355,6 +355,12 @@ class ReplaySummary:
                      f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} cycles/s)')
         kinds = self.jumps_by_kind
         lines.append('  jumps: ' + (', '.join(f'{k} {v}' for k, v in sorted(kinds.items())) if kinds else 'none'))
+        # As the node's /diagnostics and log show them: one line per incident, with the remedy.
+        for inc in diagnostics.incidents(self.events):
+            p = inc.primary
+            lines.append(f'  {diagnostics.LEVEL_NAMES[inc.severity]} {inc.check}: {p.kind.value}'
+                         + (f' ({", ".join(p.joints)})' if p.joints else '') + f' [{inc.findings()}]: '
+                         + diagnostics.incident_message(inc))
         if self.peak_torque_nm:
             lines.append('  peak |torque|, N m: ' + ', '.join(
                 f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)' for j in self.joint_names))

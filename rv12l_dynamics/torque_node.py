@@ -319,6 +319,8 @@ class TorqueNode(Node):
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
             self._send(statuses)
+        for status in self.schedule.new_incidents:
+            self._log_incident(status)
         self.timer_stats.cycle(start, time.perf_counter())
 
     def _on_watchdog(self) -> None:
@@ -334,6 +336,14 @@ class TorqueNode(Node):
             self._on_cycle()
         else:
             self._hold_timer.cancel()
+
+    def _log_incident(self, status) -> None:
+        """An incident into the log, once when it starts and at most once a second (a jump
+        seen by the log reader as well as by a diagnostics monitor)."""
+        if status.level >= diagnostics.ERROR:
+            self.get_logger().error(f'{status.name}: {status.message}', throttle_duration_sec=1.0)
+        elif status.level == diagnostics.WARN:
+            self.get_logger().warn(f'{status.name}: {status.message}', throttle_duration_sec=1.0)
 
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""

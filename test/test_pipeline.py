@@ -120,3 +120,98 @@ def test_a_trajectory_refused_when_the_first_state_comes_is_reported(robot):
     p.joint_state(robot.joint_names, np.zeros(6), np.full(6, 1.7e308), 1.001, 1.001)
     assert p.refused_on_activation and 'rejected' in p.refused_on_activation
     assert p.trajectories_rejected == 1 and p.trajectories_accepted == 0 and 'joint_trajectory' in p.faults
+
+
+# -- issue 14.7: a jump is named by the trajectory's own points, whatever the sampling phase --
+
+PHASES = 7
+"""Sampling phases swept: the control cycles fall at k x period + phase x period / PHASES."""
+
+
+def _named_over_phases(robot, times_s, positions, period_s=0.002, span_s=None):
+    """Each phase's (kind, joint, point, t_from_start_s) of the continuity events of the
+    trajectory sampled by the pipeline's control cycles, and the statuses of the last cycle."""
+    out = []
+    # Up to the last point: after it the pipeline compensates the measured state again.
+    span_s = span_s or times_s[-1] - 0.005
+    for phase in range(PHASES):
+        p = TorquePipeline(robot)
+        t_start = 100.0
+        p.joint_state(robot.joint_names, positions[0], np.zeros(6), t_start - 0.01, t_start - 0.01)
+        assert p.trajectory(JointTrajectoryData(robot.joint_names, t_start, np.asarray(times_s), positions),
+                            t_start - 0.01) is None
+        events = []
+        for k in range(int(span_s / period_s)):
+            now = t_start + (k + phase / PHASES) * period_s
+            p.joint_state(robot.joint_names, positions[0], np.zeros(6), now, now)
+            events += p.cycle(now).events
+        # (the time: the first cycle inside the step, within one period of its first point)
+        out.append([(e.kind.value, e.joint, e.point, int(np.floor(e.t_from_start_s / period_s + 1e-6))) for e in events
+                    if e.kind.value in ('position_jump', 'wrist_flip', 'branch_flip', 'wrap')])
+    return out
+
+
+def test_a_wrist_flip_between_two_points_is_a_wrist_flip_at_every_phase(robot):
+    """q4 and q6 by about +-pi with q5 changing sign between two points 10 ms apart: before,
+    the sampled differences named it wrist_flip at 2 of 5 phases, position_jump otherwise."""
+    import math
+
+    q_a = np.array([0.4, 0.6, 0.5, -1.0, 0.3, 0.5])
+    q_b = q_a + [0, 0, 0, math.pi, 0, -math.pi]
+    q_b[4] = -q_a[4]
+    times = np.array([0.0, 0.1, 0.11, 0.2])
+    positions = np.array([q_a, q_a, q_b, q_b])
+    named = _named_over_phases(robot, times, positions)
+    assert all(n == [('wrist_flip', 'joint_5', 2, 50)] for n in named), named
+
+
+def test_a_branch_flip_is_a_branch_flip_at_every_phase_and_plan_says_so_too(robot):
+    """The paper's jumping seam: the node's, replay's and plan's name is the branch flip."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG)
+    k = seam.jumps[0].index
+    window = slice(k - 5, k + 5)
+    times = seam.t_s[window] - seam.t_s[window][0]
+    named = _named_over_phases(robot, times, seam.q[window])
+    assert all(n == [('branch_flip', None, 5, int(np.floor(times[4] / 0.002 + 1e-6)))] for n in named), named
+    assert [e.kind.value for e in seam.detections if e.kind.value in ('branch_flip', 'position_jump')] \
+        == ['branch_flip']
+
+
+def test_one_flip_is_one_status_with_count_torques_time_and_remedy(robot):
+    """The jump's cycles make one incident: one status, published once when it starts, with
+    its count, demanded and commanded torques, time from the start and what to do."""
+    from rv12l_dynamics import diagnostics
+    from rv12l_dynamics.pipeline import DiagnosticsSchedule
+
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    k = seam.jumps[0].index
+    window = slice(k - 50, k + 50)
+    times = seam.t_s[window] - seam.t_s[window][0]
+    p = TorquePipeline(robot)
+    schedule = DiagnosticsSchedule(1.0)
+    p.joint_state(robot.joint_names, seam.q[window][0], np.zeros(6), 99.0, 99.0)
+    assert p.trajectory(JointTrajectoryData(robot.joint_names, 100.0, times, seam.q[window], seam.qd[window],
+                                            seam.qdd[window]), 99.0) is None
+    published = []
+    for j in range(1500):
+        now = 100.0 + j * 0.002
+        p.joint_state(robot.joint_names, seam.q[window][0], np.zeros(6), now, now)
+        due = schedule.due(p, p.cycle(now), now, 'n')
+        if due is not None:
+            published.append((now, due))
+    # (joint_1 nears its limit before the flip: another incident, its own status)
+    immediate = [(t, s) for t, (sts, periodic) in published if not periodic for s in sts
+                 if not s.name.endswith('joint limits')]
+    assert [s.name for _, s in immediate] == ['n: trajectory continuity'], [s.message for _, s in immediate]
+    last = [s for t, (sts, periodic) in published if periodic and 100.0 + times[50] < t for s in sts
+            if s.name == 'n: trajectory continuity'][0]
+    v = dict(last.values)
+    assert last.level == diagnostics.ERROR and v['event.kind'] == 'branch_flip' and v['event.count'] == '1'
+    assert int(v['event.cycles']) >= 4 and v['event.point'] == '50'
+    assert times[49] <= float(v['event.t_from_start_s']) < times[49] + 0.002
+    assert float(v['event.t_s']) > 100.0  # the absolute stamp, for the logs
+    assert abs(float(v['torque.commanded_nm.joint_6'])) <= 35.0 < abs(float(v['torque.demanded_nm.joint_6']))
+    assert 'demanded' in last.message and 'commanded' in last.message and 'N m over its' in last.message
+    assert 'rv12l plan --advise' in last.message and 'joint_1' in v['event.joints']

@@ -130,7 +130,10 @@ def test_paper_seams_jump_at_2_35_s_or_not_at_all():
     smooth = json.loads((BAGS / 'expected' / 'paper_seam_smooth.json').read_text())
     assert smooth['events'] == []
     kinds = {e['kind'] for e in jump['events']}
-    assert {'position_jump', 'torque_step', 'velocity'} <= kinds
+    # The jump is the trajectory's own branch flip (joint_1 turns 179 deg between two points),
+    # named by its points: one event, not a position jump per joint and cycle (issue 14.7).
+    assert {'branch_flip', 'torque_step', 'velocity'} <= kinds and 'position_jump' not in kinds
+    assert [e['kind'] for e in jump['events']].count('branch_flip') == 1
     # The goal takes effect 0.2 s after the bag starts; the branch change is between the
     # planner's samples at 2.34 and 2.35 s of the seam.
     motion = [e['t_rel_s'] - 0.2 for e in jump['events'] if e['kind'] != 'limit_proximity']
@@ -360,3 +363,13 @@ def test_corrupt_message_is_skipped_and_reported(tmp_path, setup):
     summary = replay_bag(bag, None, setup=setup)
     assert summary.exit_status == 1 and any('skipped' in w for w in summary.warnings)
     assert summary.inputs['joint_states'] == 1061
+
+
+def test_replay_names_the_jump_seam_as_the_node_does_with_its_remedy(setup):
+    """One bag of the jump seam: branch_flip at trajectory point 235, once, with the remedy."""
+    summary = replay_bag(BAGS / 'paper_seam_jump', None, ReplayOptions(), setup=setup)
+    flips = [e for e in summary.events if e.kind.value == 'branch_flip']
+    assert len(flips) == 1 and flips[0].point == 235 and 'joint_1 +3.130 rad (+179.4 deg)' in flips[0].cause
+    assert abs(flips[0].t_from_start_s - 2.34) < 0.002
+    text = summary.format()
+    assert 'ERROR trajectory continuity: branch_flip' in text and 'rv12l plan --advise' in text
