@@ -471,6 +471,11 @@ class TorquePipeline:
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
                     step = steps.get(sample.segment)
+                    prev_s = self.detector._t_q
+                    if step is None and prev_s is not None:
+                        # A late cycle (a loaded machine) may skip a whole short step: the
+                        # difference to the previous sample spans it, and it names it.
+                        step = next((c for c in steps.values() if prev_s < c.end_s and c.begin_s < now_s), None)
                 if origin is not None:
                     origin_s = origin
             else:

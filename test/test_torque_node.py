@@ -195,7 +195,46 @@ def test_jump_in_trajectory_raises_warning_within_one_cycle(cell, robot):
     # The spline between the two samples either side of the flip carries it; the detector
     # must see it at the first control cycle (2 ms) inside that interval.
     assert t[19] + start - 1e-6 <= event_t <= jump_t + 0.002 + 1e-6, (event_t - start, t[19], t[20])
-    assert values(first)['event.kind'] in ('velocity', 'position_jump', 'acceleration', 'branch_flip')
+    assert values(first)['event.kind'] == 'branch_flip'
+
+
+def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_the_log(cell, robot):
+    """Issue 14.6 over DDS: the flip's cycles make one incident. It goes out once by itself
+    when it starts (not a burst of statuses), and the periodic sets carry the same status:
+    count, demanded and commanded torques, time from the trajectory start, the remedy; the
+    node's log has one ERROR line for it."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    k = seam.jumps[0].index
+    window = slice(k - 20, k + 20)
+    t = seam.t_s[window] - seam.t_s[window][0]
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + 0.5
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    # Until a periodic set (1 Hz) after the flip has come.
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 15, 0.005)
+    with cell.peer.lock:
+        arrays = [arr for tm, arr in cell.peer.diagnostics if tm >= since]
+    flip = [(arr, s) for arr in arrays for s in arr.status
+            if s.name == 'torque_node: trajectory continuity' and level(s) >= 1]
+    assert flip, f'no trajectory-continuity status; the node said:\n{cell.node.output()}'
+    # The immediate array is the one without the OK statuses: one, with one status in it.
+    immediate = [arr for arr, _ in flip if all(level(x) >= 1 for x in arr.status)]
+    assert len(immediate) == 1 and len(immediate[0].status) == 1, [[x.name for x in a.status] for a in immediate]
+    keys = {(values(s)['event.kind'], values(s)['event.t_s']) for _, s in flip}
+    assert len(keys) == 1, keys  # every copy is the same incident
+    last = flip[-1][1]
+    v = values(last)
+    assert v['event.kind'] == 'branch_flip' and v['event.count'] == '1' and int(v['event.cycles']) >= 1
+    assert v['event.point'] == '20' and t[19] - 1e-6 <= float(v['event.t_from_start_s']) <= t[20] + 0.003
+    assert abs(float(v['torque.commanded_nm.joint_1'])) <= 600.0
+    assert 'demanded' in last.message and 'commanded' in last.message
+    assert 'rv12l plan --advise' in last.message and 'rv12l plan --advise' in v['event.remedy']
+    log = cell.node.output()
+    errors = [line for line in log.splitlines() if '[ERROR]' in line and 'trajectory continuity' in line]
+    assert len(errors) == 1 and 'branch flip' in errors[0] and 'rv12l plan --advise' in errors[0], log
 
 
 def test_stale_joint_states_hold_gravity_then_recover(cell, dyn):
