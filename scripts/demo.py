@@ -145,9 +145,9 @@ def jump_warnings(recorded: Path) -> list[str]:
                     key = (values['event.kind'], values['event.joint'], values['event.t_s'])
                     if key not in seen:
                         seen.add(key)
+                        # The status says when (from the trajectory's start) and what to do.
                         lines.append(f'{"WARN" if status.level == 1 else "ERROR"} {status.name}: '
-                                     f'{values["event.kind"]} {values["event.joint"]} at bag time '
-                                     f'{values["event.t_s"]} s: {status.message}')
+                                     f'{status.message}')
     return lines
 
 
