@@ -27,7 +27,8 @@ def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_pa
     # machine loses some cycles: no rate is asserted here (bench/ measures it).
     assert jump.cycles > 0.3 * 5.5 * 500 and smooth.cycles > 0.3 * 5.5 * 500
     kinds = {e.kind.value for e in jump.events}
-    assert {'torque_step', 'position_jump'} <= kinds, kinds
+    # The trajectory's own branch flip, named by its points (issue 14.7; it was 'position_jump').
+    assert {'torque_step', 'branch_flip'} <= kinds and 'position_jump' not in kinds, kinds
     # The flip is at 2.35 s into the seam, which starts 0.2 s after the bag does.
     assert all(2.3 < e.t_s - jump.t0_s < 2.6 for e in jump.events if e.kind.value == 'torque_step')
     assert smooth.events == []
