@@ -10,13 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib
-import os
 from pathlib import Path
-import shutil
 import time
 from typing import TYPE_CHECKING
 
 from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.outputs import BAG, claim, staged_bag
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -155,24 +154,18 @@ class Recorder:
         return sum(1 for t, _, _ in self.messages if t == name)
 
     def write(self, path: str | Path, storage: str = 'sqlite3') -> Path:
-        """Write what was recorded to a new bag at `path` (temporary name, then renamed)."""
+        """Write what was recorded to a new bag at `path` (outputs.claim'ed; temporary name,
+        then renamed; storage file NAME_0.<ext> as `ros2 bag record` names it)."""
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
 
-        path = Path(path)
-        if path.exists():
-            raise PlaybackError(f'output bag already exists: {path}')
+        target = claim(path, BAG)
         plugin = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}[storage]
         typestore = get_typestore(Stores.ROS2_JAZZY)
-        tmp = path.with_name(f'.{path.name}.partial-{os.getpid()}')
-        try:
-            with Writer(tmp, version=9, storage_plugin=plugin) as writer:
-                conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
-                         for topic, msgtype in self.topics.items()}
-                for topic, t_ns, raw in sorted(self.messages, key=lambda m: m[1]):
-                    writer.write(conns[topic], t_ns, raw)
-            os.rename(tmp, path)
-        except Exception as err:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise PlaybackError(f'cannot write bag {path}: {err}') from err
+        with staged_bag(target) as tmp, Writer(tmp, version=9, storage_plugin=plugin) as writer:
+            conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
+                     for topic, msgtype in self.topics.items()}
+            for topic, t_ns, raw in sorted(self.messages, key=lambda m: m[1]):
+                writer.write(conns[topic], t_ns, raw)
+        path = target.path
         return path

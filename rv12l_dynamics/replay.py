@@ -15,7 +15,6 @@ import math
 import os
 from pathlib import Path
 import re
-import shutil
 import sys
 import time
 from types import SimpleNamespace
@@ -26,6 +25,8 @@ import numpy as np
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
+from rv12l_dynamics.outputs import (BAG, Staging, Target, WriteFailed, bag_inner, claim, failure_text,
+                                    is_write_failure, staged, table_kind)
 from rv12l_dynamics.trajectory import JointTrajectoryData
 
 if TYPE_CHECKING:
@@ -507,33 +508,26 @@ def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
 # -- writing ------------------------------------------------------------------------------
 
 class _Output:
-    """The output bag, written under a temporary name beside `path` and renamed on close."""
+    """The output bag, staged beside its claimed path by outputs.Staging and renamed on commit."""
 
-    def __init__(self, path: Path, storage: str, force: bool, ts) -> None:
+    def __init__(self, target: Target, storage: str, ts) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         if storage not in STORAGES:
             raise ReplayError(f'output storage must be one of {", ".join(STORAGES)}, got {storage!r}')
-        if path.exists() and not force:
-            raise ReplayError(f'output {path} exists; pass --force to replace it')
-        if not path.parent.is_dir():
-            raise ReplayError(f'output folder {path.parent} does not exist')
-        self.path = path
-        # rosbags names the storage file after the bag folder, so the bag is written under its
-        # own name inside a temporary folder, then moved out of it.
-        self.tmpdir = path.with_name(f'.{path.name}.partial-{os.getpid()}')
-        shutil.rmtree(self.tmpdir, ignore_errors=True)
-        self.tmpdir.mkdir()
-        self.tmp = self.tmpdir / path.name
+        self.target = target
+        self.stage = Staging(target, inner=bag_inner(target))
         plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
         self.ts = ts
-        self.writer = Writer(self.tmp, version=9, storage_plugin=plugin)
+        self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
         self.conns: dict[str, Any] = {}
         try:
             self.writer.open()
         except Exception as err:  # noqa: BLE001
-            shutil.rmtree(self.tmpdir, ignore_errors=True)
-            raise ReplayError(f'cannot create output bag {path}: {err}') from err
+            self.stage.abort()
+            if is_write_failure(err):
+                raise WriteFailed(f'cannot write output bag {target.path}: {failure_text(err)}') from err
+            raise ReplayError(f'cannot create output bag {target.path}: {err}') from err
 
     def connection(self, topic: str, msgtype: str) -> Any:
         conn = self.conns.get(topic)
@@ -549,21 +543,14 @@ class _Output:
         for key, value in custom.items():
             self.writer.set_custom_data(key, value)
         self.writer.close()
-        old = None
-        if self.path.exists():
-            old = self.path.with_name(f'.{self.path.name}.old-{os.getpid()}')
-            os.rename(self.path, old)
-        os.rename(self.tmp, self.path)
-        self.tmpdir.rmdir()
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink()
+        self.stage.commit()
 
     def abort(self) -> None:
         try:
             self.writer.close()
         except Exception:  # noqa: BLE001 - the temporary bag goes anyway
             pass
-        shutil.rmtree(self.tmpdir, ignore_errors=True)
+        self.stage.abort()
 
 
 class _Messages:
@@ -896,7 +883,10 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
 
     Args:
         bag: A ROS 2 bag folder (sqlite3 or MCAP storage).
-        output: The output bag folder; None writes none (summary and series only).
+        output: The output bag folder, or an outputs.Target claimed for it; None writes none
+            (summary and series only). Its storage file is named as `ros2 bag record` does
+            (NAME/NAME_0.mcap); leftovers of killed replays beside it are removed and said in
+            the summary's warnings.
         options: See ReplayOptions.
         setup: A prebuilt NodeSetup (else built from options' parameters).
 
@@ -905,7 +895,9 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         every cycle up to the last message read, and exit_status is 1).
 
     Raises:
-        ReplayError: the bag or parameters cannot be used at all, or output exists without force.
+        ReplayError: the bag or parameters cannot be used at all.
+        outputs.OutputError: the output path is refused (outputs.claim: taken without force,
+            not a bag, the input or around it). outputs.WriteFailed: the disk refused the bag.
     """
     options = options or ReplayOptions()
     bag = Path(bag)
@@ -916,20 +908,18 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     if setup.ignored:
         summary.warnings.append('parameters not declared by torque_node (ignored, as the node does): '
                                 + ', '.join(setup.ignored))
+    target = None
     if output is not None:
-        out_path = Path(output)
-        if out_path.resolve() == bag.resolve():
-            raise ReplayError(f'output {out_path} is the input bag itself')
-        if out_path.exists() and not options.force:
-            raise ReplayError(f'output {out_path} exists; pass --force to replace it')
+        target = claim(output, BAG, options.force, inputs=[bag])
+        summary.warnings.extend(target.notes)
     ts = _typestore()
     reader_box: list = []
     out = None
     try:
         stream = _open_bag(bag, topics, reader_box, ts, bulk=options.columnar)
         summary.damaged = stream.damaged
-        if output is not None:
-            out = _Output(Path(output), options.storage or DEFAULT_STORAGE, options.force, ts)
+        if target is not None:
+            out = _Output(target, options.storage or DEFAULT_STORAGE, ts)
         rep = Replayer(setup, topics, ts, out, summary, options.record)
         show = options.progress if options.progress is not None else sys.stderr.isatty()
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
@@ -983,6 +973,10 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
                 custom['rv12l_dynamics.damaged'] = summary.damaged
             out.commit(custom)
             out = None
+    except BaseException as err:
+        if out is not None and is_write_failure(err):
+            raise WriteFailed(f'cannot write output bag {target.path}: {failure_text(err)}') from err
+        raise
     finally:
         if out is not None:
             out.abort()
@@ -1011,21 +1005,46 @@ def find_bags(folder: str | Path) -> list[Path]:
     return bags
 
 
-def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | str:
+@dataclass
+class BagFailure:
+    """A bag of a folder that could not be replayed (or whose output could not be written)."""
+
+    bag: Path
+    output: Path | None
+    message: str
+    exit_status: int = 2
+
+    def __str__(self) -> str:
+        return f'{self.bag.name}: {self.message}'
+
+    def row(self) -> dict[str, Any]:
+        return {'bag': self.bag.name, 'output': str(self.output or ''), 'error': self.message}
+
+
+TABLE_HEADER = 'bag,output,cycles,duration_s,jumps'
+TABLE = table_kind(TABLE_HEADER)
+"""A folder replay's summary table: rewritten by every run, another file never."""
+
+
+def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | BagFailure:
     bag, output, options = args
     try:
         return replay_bag(bag, output, options)
     except Rv12lError as err:
-        return f'{bag.name}: {err}'
+        return BagFailure(bag, output, str(err), getattr(err, 'exit_status', 2))
 
 
 def replay_folder(folder: str | Path, options: ReplayOptions | None = None, workers: int | None = None,
-                  table: str | Path | None = None) -> tuple[list[ReplaySummary], list[str], Path]:
+                  table: str | Path | None = None) -> tuple[list[ReplaySummary], list[BagFailure], Path | None]:
     """Replay every bag of `folder` in parallel (one process per core), each to <bag>_replay
     beside it; write the summary table (CSV) to `table` (default <folder>/replay_summary.csv).
 
-    Returns (summaries, errors, table path); a bag that cannot be replayed is an error line,
-    not a stop for the others.
+    Returns (summaries, failures, table path or None when it could not be written). A bag
+    that cannot be replayed, or whose output the disk refuses, is a failure (a row of the
+    table with its error), not a stop for the others; so is a table the disk refuses.
+
+    Raises:
+        ReplayError: no folder or no bags in it. outputs.OutputError: `table` is refused.
     """
     from concurrent.futures import ProcessPoolExecutor
     import csv
@@ -1044,6 +1063,9 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
     if options.params_file is not None:
         setup_from_options(options)  # a bad params file is one error, not one per bag
     jobs = [(b, default_output(b), options) for b in bags]
+    # Checked before the run: a --table naming a file of the user's is refused at once.
+    table_target = claim(table if table is not None else folder / 'replay_summary.csv', TABLE,
+                              inputs=bags, others=[('bag output', j[1]) for j in jobs])
     workers = workers or min(len(bags), os.cpu_count() or 1)
     if workers == 1:
         results = [_replay_one(j) for j in jobs]
@@ -1051,20 +1073,22 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
         with ProcessPoolExecutor(max_workers=workers) as pool:
             results = list(pool.map(_replay_one, jobs))
     summaries = [r for r in results if isinstance(r, ReplaySummary)]
-    errors = [r for r in results if isinstance(r, str)]
-    table = Path(table) if table is not None else folder / 'replay_summary.csv'
-    rows = [s.row() for s in summaries]
+    errors = [r for r in results if isinstance(r, BagFailure)]
+    rows = [r.row() for r in results]
     keys = {k for r in rows for k in r}
-    first = ['bag', 'output', 'cycles', 'duration_s', 'jumps']
+    first = TABLE_HEADER.split(',')
+    peaks = [k for r in rows for k in r if k.startswith('peak_nm.')]
     columns = first + sorted(k for k in keys if k.startswith('jumps.')) \
-        + [k for k in (rows[0] if rows else {}) if k.startswith('peak_nm.')] + ['speed_x', 'damaged']
-    tmp = table.with_name(f'.{table.name}.partial-{os.getpid()}')
-    with tmp.open('w', newline='', encoding='utf-8') as f:
-        w = csv.DictWriter(f, fieldnames=columns, restval=0)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, table)
-    return summaries, errors, table
+        + list(dict.fromkeys(peaks)) + ['speed_x', 'damaged'] + (['error'] if errors else [])
+    try:
+        with staged(table_target) as tmp, tmp.open('w', newline='', encoding='utf-8') as f:
+            w = csv.DictWriter(f, fieldnames=columns, restval='')
+            w.writeheader()
+            w.writerows(rows)
+    except WriteFailed as err:
+        errors.append(BagFailure(table_target.path, None, str(err), err.exit_status))
+        return summaries, errors, None
+    return summaries, errors, table_target.path
 
 
 def format_table(summaries: Sequence[ReplaySummary]) -> str:
@@ -1093,6 +1117,6 @@ def read_messages(bag: str | Path, topics: Sequence[str] | None = None) -> list[
     return sorted(out, key=lambda m: (m[1], m[0]))
 
 
-__all__ = ['ReplayError', 'ReplayOptions', 'ReplaySummary', 'ReplaySeries', 'NodeSetup', 'TopicMap',
+__all__ = ['ReplayError', 'BagFailure', 'ReplayOptions', 'ReplaySummary', 'ReplaySeries', 'NodeSetup', 'TopicMap',
            'Replayer', 'replay_bag', 'replay_folder', 'find_bags', 'format_table', 'load_params_file',
            'parse_param', 'parse_remap', 'resolve_name', 'default_output', 'read_messages']

@@ -13,15 +13,14 @@ from __future__ import annotations
 import base64
 import csv
 import html
-import os
 from pathlib import Path
-import shutil
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.messages import TORQUE_TERMS
+from rv12l_dynamics.outputs import REPORT_MARKER, Target, claim, report_kind, staged
 
 if TYPE_CHECKING:
     from rv12l_dynamics.replay import ReplaySeries, ReplaySummary
@@ -34,14 +33,17 @@ FILES = ('positions.png', 'torques.png', 'torque_terms.png', 'report.html', 'ser
 
 
 class ReportError(Rv12lError):
-    """A report that cannot be written: the folder is taken, or there is nothing to plot."""
+    """A report that cannot be drawn: there is nothing to plot."""
 
 
-def check_report_dir(path: str | Path, force: bool = False) -> None:
-    """Refuse a report folder that holds files, unless force (checked before a long replay)."""
-    path = Path(path)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())) and not force:
-        raise ReportError(f'report folder {path} exists and is not empty; pass --force to replace it')
+REPORT = report_kind(FILES)
+"""A report folder: FILES and the marker; --force replaces nothing else (outputs.claim)."""
+
+
+def check_report_dir(path: str | Path, force: bool = False, inputs=(), others=()) -> Target:
+    """Claim a report folder (outputs.claim; checked before a long replay): a folder holding
+    files is taken only with force and only if it is a report this package wrote."""
+    return claim(path, REPORT, force, inputs=inputs, others=others)
 
 
 def event_groups(events, t0_s: float, cluster_s: float = CLUSTER_S) -> list[dict]:
@@ -228,25 +230,29 @@ Times are seconds since the first input message.</p>
 '''
 
 
-def write_report(summary: ReplaySummary, out_dir: str | Path, title: str | None = None,
+def write_report(summary: ReplaySummary, out_dir: str | Path | Target, title: str | None = None,
                  force: bool = False) -> dict[str, Path]:
-    """Write the report of a replay made with ReplayOptions(record=True) into out_dir.
+    """Write the report of a replay made with ReplayOptions(record=True) into out_dir (a path,
+    or a Target from check_report_dir).
 
-    Written into a temporary folder beside out_dir and renamed when complete. Returns
-    file name -> path ('html' is the page).
+    Written into a temporary folder beside out_dir and renamed when complete, marked with
+    outputs.REPORT_MARKER. Returns file name -> path ('html' is the page).
+
+    Raises:
+        ReportError: nothing to plot. outputs.OutputError: out_dir refused.
+        outputs.WriteFailed: the disk refused the report.
     """
     series = summary.series
     if series is None:
         raise ReportError('the replay kept no series: replay with ReplayOptions(record=True)')
     if len(series.t_s) == 0:
         raise ReportError(f'bag {summary.bag} produced no torque commands: nothing to plot')
-    out_dir = Path(out_dir)
-    check_report_dir(out_dir, force)
+    target = check_report_dir(out_dir, force)
+    out_dir = target.path
     title = title or f'Seam {summary.bag.name}'
-    tmp = out_dir.with_name(f'.{out_dir.name}.partial-{os.getpid()}')
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    try:
+    with staged(target, directory=True) as tmp:
+        (tmp / REPORT_MARKER).write_text('written by rv12l_dynamics (rv12l report); --force may replace this '
+                                         'folder while it holds only the report\'s files\n', encoding='utf-8')
         images = figures(series, title, tmp)
         write_series_csv(series, tmp / 'series.csv')
         events = event_rows(series)
@@ -256,12 +262,6 @@ def write_report(summary: ReplaySummary, out_dir: str | Path, title: str | None 
             w.writeheader()
             w.writerows(events)
         (tmp / 'report.html').write_text(_html(summary, title, images, events), encoding='utf-8')
-        if out_dir.exists():
-            shutil.rmtree(out_dir) if out_dir.is_dir() else out_dir.unlink()
-        os.rename(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     files = {name: out_dir / name for name in FILES}
     files['html'] = out_dir / 'report.html'
     return files

@@ -11,14 +11,13 @@ Used by scripts/make_bags.py (the shipped bags), the tests and the replay benchm
 from __future__ import annotations
 
 from dataclasses import dataclass
-import os
 from pathlib import Path
-import shutil
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.outputs import BAG, claim, staged_bag
 from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
 
 if TYPE_CHECKING:
@@ -75,14 +74,13 @@ def _ns(t_s: float) -> int:
 
 def write_recording(rec: Recording, path: str | Path, storage: str = 'sqlite3', start_ns: int = EPOCH_NS,
                     topics: dict[str, str] | None = None) -> Path:
-    """Write `rec` as a bag at `path` (a new folder; written under a temporary name and
-    renamed when complete). `topics` renames 'joint_states', 'joint_trajectory', 'tool_wrench'."""
+    """Write `rec` as a bag at `path` (a new folder, outputs.claim'ed; written under a temporary
+    name and renamed when complete, storage file NAME_0.db3 or .mcap). `topics` renames 'joint_states', 'joint_trajectory', 'tool_wrench'."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    path = Path(path)
-    if path.exists():
-        raise SynthBagError(f'bag path already exists: {path}')
+    target = claim(path, BAG)
+    path = target.path
     plugins = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
     if storage not in plugins:
         raise SynthBagError(f'bag storage must be one of {sorted(plugins)}, got {storage!r}')
@@ -159,24 +157,13 @@ def write_recording(rec: Recording, path: str | Path, storage: str = 'sqlite3', 
                                                      torque=V(x=float(m[0]), y=float(m[1]), z=float(m[2]))))
             out.append((log_ns, 'tool_wrench', 'geometry_msgs/msg/WrenchStamped', msg))
     out.sort(key=lambda m: m[0])  # stable: equal times keep their order
-    # rosbags names the storage file after the folder: write <tmpdir>/<name>, then move it out.
-    tmpdir = path.with_name(f'.{path.name}.partial-{os.getpid()}')
-    shutil.rmtree(tmpdir, ignore_errors=True)
-    tmpdir.mkdir(parents=True)
-    tmp = tmpdir / path.name
-    try:
-        with Writer(tmp, version=9, storage_plugin=plugins[storage]) as writer:
-            conns = {}
-            for key, typ in (('joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
-                             ('joint_states', 'sensor_msgs/msg/JointState'),
-                             ('tool_wrench', 'geometry_msgs/msg/WrenchStamped')):
-                if any(m[1] == key for m in out):
-                    conns[key] = writer.add_connection(names[key], typ, typestore=ts)
-            for log_ns, key, typ, msg in out:
-                writer.write(conns[key], log_ns, ts.serialize_cdr(msg, typ))
-        os.rename(tmp, path)
-        tmpdir.rmdir()
-    except Exception as err:
-        shutil.rmtree(tmpdir, ignore_errors=True)
-        raise SynthBagError(f'cannot write bag {path}: {err}') from err
+    with staged_bag(target) as tmp, Writer(tmp, version=9, storage_plugin=plugins[storage]) as writer:
+        conns = {}
+        for key, typ in (('joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
+                         ('joint_states', 'sensor_msgs/msg/JointState'),
+                         ('tool_wrench', 'geometry_msgs/msg/WrenchStamped')):
+            if any(m[1] == key for m in out):
+                conns[key] = writer.add_connection(names[key], typ, typestore=ts)
+        for log_ns, key, typ, msg in out:
+            writer.write(conns[key], log_ns, ts.serialize_cdr(msg, typ))
     return path

@@ -151,23 +151,23 @@ def test_bag_round_trip(tmp_path, seam_smooth):
 
 
 def test_bag_failure_leaves_nothing(tmp_path, seam_smooth, monkeypatch):
-    from rv12l_dynamics import bagio
+    from rv12l_dynamics.outputs import WriteFailed
 
     def boom(*a, **k):
         raise OSError('disk full')
 
     import rosbags.rosbag2
     monkeypatch.setattr(rosbags.rosbag2.Writer, 'write', boom)
-    with pytest.raises(bagio.BagError, match='disk full'):
+    with pytest.raises(WriteFailed, match='disk full'):
         write_bag(seam_smooth, tmp_path / 'seam')
     assert list(tmp_path.iterdir()) == []
 
 
 def test_bag_refuses_existing_path(tmp_path, seam_smooth):
-    from rv12l_dynamics.bagio import BagError
+    from rv12l_dynamics.outputs import OutputError
 
     (tmp_path / 'seam').mkdir()
-    with pytest.raises(BagError, match='already exists'):
+    with pytest.raises(OutputError, match='already exists'):
         write_bag(seam_smooth, tmp_path / 'seam')
 
 

@@ -12,6 +12,7 @@ import pytest
 
 from rv12l_dynamics.cli import main as cli_main
 from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.outputs import OutputError
 from rv12l_dynamics.replay import (
     NodeSetup, ReplayError, ReplayOptions, TopicMap, find_bags, format_table, load_params_file, read_messages,
     replay_bag, replay_folder)
@@ -201,7 +202,7 @@ def test_output_storage_is_mcap_unless_asked(tmp_path, setup):
     c = tmp_path / 'cli'
     assert cli_main(['replay', str(BAGS / 'paper_seam_smooth'), '-o', str(c), '--storage', 'sqlite3',
                      '--params-file', str(PARAMS)]) == 0
-    assert (c / 'cli.db3').is_file()
+    assert (c / 'cli_0.db3').is_file()  # as `ros2 bag record` names it
 
 
 def test_bad_bags_are_typed_errors(tmp_path, setup):
@@ -240,13 +241,13 @@ def test_existing_output_is_kept_without_force(tmp_path, setup):
     out = tmp_path / 'out'
     replay_bag(bag, out, setup=setup)
     before = read_messages(out)
-    with pytest.raises(ReplayError, match='--force'):
+    with pytest.raises(OutputError, match='--force'):
         replay_bag(bag, out, ReplayOptions(with_inputs=True), setup=setup)
     assert read_messages(out) == before
     assert cli_main(['replay', str(bag), '-o', str(out)]) == 2
     replay_bag(bag, out, ReplayOptions(with_inputs=True, force=True), setup=setup)
     assert len(read_messages(out)) > len(before)
-    with pytest.raises(ReplayError, match='input bag itself'):
+    with pytest.raises(OutputError, match='is the input .* itself'):
         replay_bag(bag, bag, ReplayOptions(force=True), setup=setup)
 
 

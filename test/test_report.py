@@ -9,6 +9,7 @@ import pytest
 
 from rv12l_dynamics.cli import main as cli_main
 from rv12l_dynamics.replay import ReplayOptions, replay_bag
+from rv12l_dynamics.outputs import REPORT_MARKER, OutputError
 from rv12l_dynamics.report import FILES, ReportError, event_groups, write_report
 
 REPO = Path(__file__).resolve().parent.parent
@@ -23,7 +24,7 @@ def jump_summary():
 
 def test_report_of_the_jumping_seam(jump_summary, tmp_path):
     files = write_report(jump_summary, tmp_path / 'rep')
-    assert sorted(p.name for p in (tmp_path / 'rep').iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in (tmp_path / 'rep').iterdir()) == sorted([*FILES, REPORT_MARKER])
     for name in ('positions.png', 'torques.png', 'torque_terms.png'):
         assert files[name].read_bytes().startswith(PNG)
         assert files[name].stat().st_size > 20_000
@@ -53,8 +54,10 @@ def test_events_are_grouped_for_marking(jump_summary):
 def test_report_refuses_a_used_folder_and_needs_a_series(jump_summary, tmp_path):
     (tmp_path / 'rep').mkdir()
     (tmp_path / 'rep' / 'mine.txt').write_text('keep me')
-    with pytest.raises(ReportError, match='--force'):
-        write_report(jump_summary, tmp_path / 'rep')
+    # Not a report of this package's: refused, and --force does not change that.
+    for force in (False, True):
+        with pytest.raises(OutputError, match='not a report folder'):
+            write_report(jump_summary, tmp_path / 'rep', force=force)
     assert (tmp_path / 'rep' / 'mine.txt').read_text() == 'keep me'
     bare = replay_bag(BAGS / 'gravity_only', None)
     with pytest.raises(ReportError, match='record=True'):

@@ -30,14 +30,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (2 for a user's mistake, with a one-line message)."""
+    """Entry point; returns the exit status (2 for a user's mistake, 3 for an output the disk
+    refused, with a one-line message)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
     except Rv12lError as err:
         print(f'rv12l {args.command}: error: {err}', file=sys.stderr)
-        return 2
+        return getattr(err, 'exit_status', 2)
     except BrokenPipeError:
         return 0
 

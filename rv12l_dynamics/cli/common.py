@@ -43,3 +43,16 @@ def robot_from_args(args: argparse.Namespace):
 
 def to_radians(values, degrees: bool) -> list[float]:
     return [math.radians(v) for v in values] if degrees else list(values)
+
+
+def exit_status_epilog(damaged: bool = True) -> str:
+    """The exit statuses of a command that writes files (the --help epilog)."""
+    return ('exit status: 0 done; '
+            + ('1 the bag was damaged or messages were skipped (what could be read was replayed and '
+               'written); ' if damaged else '')
+            + '2 nothing done: bad input, or an output path refused (taken without --force, or not '
+              'something --force may replace: --force replaces only a bag directory or a report '
+              'folder this package wrote, never the input, a folder holding it, or another output); '
+              '3 an output could not be written (disk full, read-only, no permission; nothing '
+              'half-written is left). Leftovers of killed runs (.NAME.partial-PID) are removed by '
+              'the next run into the same place.')

@@ -5,19 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 from pathlib import Path
-import shutil
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import add_robot_options, robot_from_args
+from rv12l_dynamics.cli.common import add_robot_options, exit_status_epilog, robot_from_args
 from rv12l_dynamics.cli.poses import AOT_METAVAR, xyz_aot_pose
 from rv12l_dynamics.errors import InputError, Rv12lError
-
-
-class BagPathError(Rv12lError):
-    """The -o path cannot take the bag (it exists without --force, or is not a bag to replace)."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'through the jump detector that torque_node and replay use (jumps.detect_all). '
                     'Poses: X Y Z in m and the paper\'s A O T in deg, R = Rz(A) Ry(O) Rx(T). '
                     'Tables in degrees where a person reads joint positions, JSON in SI (rad, '
-                    'rad/s, N m). Exit status 2 on bad input; no bag is left behind on failure.',
+                    'rad/s, N m). No bag is left behind on failure.',
+        epilog=exit_status_epilog(damaged=False),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     seam = p.add_argument_group('seam')
     seam.add_argument('--start', type=float, nargs=6, metavar=AOT_METAVAR, required=True,
@@ -70,7 +65,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                      help='write the joint trajectory as one trajectory_msgs/JointTrajectory message '
                           'to a new ROS 2 bag directory (topic /joint_trajectory)')
     out.add_argument('--force', action='store_true',
-                     help='replace an existing bag at -o (only once the new one is complete)')
+                     help='replace an existing bag at -o (only a ROS 2 bag directory, and only once '
+                          'the new one is complete)')
     out.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3',
                      help='bag storage plugin')
     out.add_argument('--json', action='store_true', help='print JSON (SI units, radians)')
@@ -92,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError('--initial values must be finite numbers (deg)')
     bag = Path(args.output) if args.output else None
     if bag is not None:
-        _check_bag_path(bag, args.force)
+        bag = _claim_bag(bag, args.force)
     robot = robot_from_args(args)
     start = xyz_aot_pose('--start', args.start)
     end = xyz_aot_pose('--end', args.end)
@@ -290,38 +286,19 @@ def _deg(q, sep: str = ', ', digits: int = 2) -> str:
     return sep.join(f'{v:.{digits}f}' for v in np.degrees(q))
 
 
-def _check_bag_path(path: Path, force: bool) -> None:
-    if not path.parent.is_dir():
-        raise BagPathError(f'cannot write bag {path}: directory {path.parent} does not exist')
-    if path.exists() or path.is_symlink():
-        if not force:
-            raise BagPathError(f'bag path already exists: {path} (--force replaces it)')
-        if not _is_replaceable(path):
-            raise BagPathError(f'refusing to replace {path}: not a ROS 2 bag directory (no metadata.yaml)')
+def _claim_bag(path: Path, force: bool):
+    """The -o path checked before any planning (outputs.claim), what it cleaned up said."""
+    import sys
+
+    from rv12l_dynamics.outputs import BAG, claim
+
+    target = claim(path, BAG, force)
+    for note in target.notes:
+        print(f'rv12l plan: {note}', file=sys.stderr)
+    return target
 
 
-def _is_replaceable(path: Path) -> bool:
-    return path.is_dir() and not path.is_symlink() and ((path / 'metadata.yaml').is_file() or not any(path.iterdir()))
-
-
-def _write(traj, path: Path, args) -> Path:
-    """Write the bag; with --force the old one is removed only once the new one is complete."""
+def _write(traj, target, args) -> Path:
     from rv12l_dynamics.planning import write_bag
 
-    if not path.exists():
-        return write_bag(traj, path, storage=args.storage)
-    new = path.with_name(f'.{path.name}.new-{os.getpid()}')
-    old = path.with_name(f'.{path.name}.old-{os.getpid()}')
-    write_bag(traj, new, storage=args.storage)
-    try:
-        os.rename(path, old)
-        try:
-            os.rename(new, path)
-        except OSError:
-            os.rename(old, path)
-            raise
-    except OSError as err:
-        shutil.rmtree(new, ignore_errors=True)
-        raise BagPathError(f'cannot replace bag {path}: {err}') from err
-    shutil.rmtree(old, ignore_errors=True)
-    return path
+    return write_bag(traj, target, storage=args.storage)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 import sys
 
+from rv12l_dynamics.cli.common import exit_status_epilog
 from rv12l_dynamics.errors import InputError
 
 
@@ -51,14 +52,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'output, byte for byte. Prints a summary: samples, duration (s), jumps by kind, '
                     'peak |torque| per joint (N m), speed (x real time). Given a folder of bags, '
                     'replays them in parallel and writes one summary table (CSV) beside them. '
-                    'Exit status: 0 done, 1 the bag was damaged (what could be read was replayed and '
-                    'written), 2 nothing could be done (message says why).')
+                    'A bag that cannot be replayed or written is a row of that table with its error; '
+                    'the others go on.',
+        epilog=exit_status_epilog())
     p.add_argument('bag', type=Path, metavar='BAG',
                    help='a bag folder (with metadata.yaml), or a folder of bag folders')
     p.add_argument('-o', '--output', type=Path, metavar='OUT',
                    help='output bag folder (default: BAG_replay beside BAG; for a folder of bags, '
                         'each goes to <bag>_replay beside it)')
-    p.add_argument('--force', action='store_true', help='replace an existing output bag (default: refuse)')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing output bag, and the --report folder if this package wrote it '
+                        '(only a bag directory: metadata.yaml and its storage files; default: refuse)')
     p.add_argument('--with-inputs', action='store_true',
                    help='copy the input topics into the output bag too (default: outputs only)')
     p.add_argument('--storage', choices=('sqlite3', 'mcap'),
@@ -77,7 +81,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
+def say(command: str, notes) -> None:
+    """What the output guard cleaned up, on stderr."""
+    for note in notes:
+        print(f'rv12l {command}: {note}', file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
+    from rv12l_dynamics.outputs import BAG, EXIT_WRITE_FAILED, claim
     from rv12l_dynamics.replay import default_output, find_bags, format_table, replay_bag, replay_folder
 
     bag: Path = args.bag
@@ -91,23 +102,30 @@ def run(args: argparse.Namespace) -> int:
         opts = options_from_args(args, with_inputs=args.with_inputs, force=args.force, storage=args.storage)
         summaries, errors, table = replay_folder(bag, opts, workers=args.jobs, table=args.table)
         print(format_table(summaries))
-        print(f'summary table: {table}')
+        print(f'summary table: {table}' if table is not None else 'summary table: not written')
         for err in errors:
             print(f'rv12l replay: error: {err}', file=sys.stderr)
+        if any(e.exit_status == EXIT_WRITE_FAILED for e in errors):
+            return EXIT_WRITE_FAILED
         if errors and not summaries:
             return 2
         return 1 if errors or any(s.exit_status for s in summaries) else 0
     opts = options_from_args(args, with_inputs=args.with_inputs, force=args.force, storage=args.storage,
                              progress=args.progress, record=args.report is not None)
+    output = args.output or default_output(bag)
+    # Both outputs claimed before the replay: neither may be the input, around it, or the other.
+    target = claim(output, BAG, args.force, inputs=[bag], others=[('--report', args.report)])
+    report = None
     if args.report is not None:
         from rv12l_dynamics.report import check_report_dir
 
-        check_report_dir(args.report, args.force)
-    summary = replay_bag(bag, args.output or default_output(bag), opts)
+        report = check_report_dir(args.report, args.force, inputs=[bag], others=[('-o', output)])
+        say('replay', report.notes)
+    summary = replay_bag(bag, target, opts)
     print(summary.format())
-    if args.report is not None:
+    if report is not None:
         from rv12l_dynamics.report import write_report
 
-        files = write_report(summary, args.report, force=args.force)
+        files = write_report(summary, report)
         print(f'report: {files["html"]}')
     return summary.exit_status

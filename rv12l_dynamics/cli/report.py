@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from rv12l_dynamics.cli.replay import add_replay_options, options_from_args
+from rv12l_dynamics.cli.common import exit_status_epilog
+from rv12l_dynamics.cli.replay import add_replay_options, options_from_args, say
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -18,11 +19,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'eq. 2 breakdown: inertial, Coriolis + centrifugal, gravity, external), with the '
                     'jump detector\'s events marked and labelled; report.html (one self-contained '
                     'page, images embedded, events table); series.csv and events.csv. Times are s '
-                    'since the bag\'s first input message. Exit status as `rv12l replay`.')
+                    'since the bag\'s first input message.',
+        epilog=exit_status_epilog())
     p.add_argument('bag', type=Path, metavar='BAG', help='a bag folder (sqlite3 or MCAP, with metadata.yaml)')
     p.add_argument('-o', '--output', type=Path, required=True, metavar='DIR', help='report folder (created)')
     p.add_argument('--title', help='title of the figures and page (default: "Seam <bag name>")')
-    p.add_argument('--force', action='store_true', help='replace DIR if it holds files (default: refuse)')
+    p.add_argument('--force', action='store_true',
+                   help='replace DIR if it holds a report this package wrote (never other files; '
+                        'default: refuse)')
     p.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                    help='progress bar on stderr (default: only when stderr is a terminal)')
     add_replay_options(p)
@@ -35,13 +39,14 @@ def run(args: argparse.Namespace) -> int:
 
     from rv12l_dynamics.recording import is_recording, summary_from_recording
 
-    check_report_dir(args.output, args.force)
+    target = check_report_dir(args.output, args.force, inputs=[args.bag])
+    say('report', target.notes)
     if is_recording(args.bag, args.namespace or ''):
         # A recording of a live torque_node: draw what it published, do not replay.
         summary = summary_from_recording(args.bag, args.namespace or '')
     else:
         summary = replay_bag(args.bag, None, options_from_args(args, record=True, progress=args.progress))
     print(summary.format())
-    files = write_report(summary, args.output, title=args.title, force=args.force)
+    files = write_report(summary, target, title=args.title)
     print(f'report: {files["html"]} (+ {", ".join(n for n in files if n not in ("html", "report.html"))})')
     return summary.exit_status
