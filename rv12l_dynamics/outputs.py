@@ -158,12 +158,14 @@ def _size_mb(path: Path) -> float:
 
 
 def _remove(path: Path) -> None:
+    """Remove a file or folder if there, as rmtree(ignore_errors=True) does: a cleanup that
+    fails (a read-only disk) must not hide the error that called for it."""
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path, ignore_errors=True)
-    else:
+    elif path.exists() or path.is_symlink():
         try:
             path.unlink()
-        except FileNotFoundError:
+        except OSError:
             pass
 
 

@@ -546,8 +546,10 @@ class _Output:
         self.stage.commit()
 
     def abort(self) -> None:
+        # abort, not close: close would write the index again onto a full disk, fail, and
+        # leave the storage file open (its space not given back until garbage collection).
         try:
-            self.writer.close()
+            self.writer.abort()
         except Exception:  # noqa: BLE001 - the temporary bag goes anyway
             pass
         self.stage.abort()
