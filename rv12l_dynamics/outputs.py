@@ -217,24 +217,16 @@ def claim(path: str | Path, kind: Kind, force: bool = False, inputs: Sequence[st
     if path == path.parent:
         raise OutputError(f'{what}: the filesystem root cannot be an output')
     real = _real(path)
-    for given in inputs:
-        inp = _real(Path(given))
-        if real == inp:
-            raise OutputError(f'{what} is the input {given} itself')
-        if _inside(inp, real):
-            raise OutputError(f'{what} holds the input {given}: not written there, force or not')
-        if _inside(real, inp):
-            raise OutputError(f'{what} is inside the input {given}: not written there')
-    for option, other in others:
-        if other is None:
-            continue
-        o = _real(Path(other))
-        if real == o:
-            raise OutputError(f'{what} is also the {option} output')
-        if _inside(o, real):
-            raise OutputError(f'{what} holds the {option} output {other}')
-        if _inside(real, o):
-            raise OutputError(f'{what} is inside the {option} output {other}')
+    places = [(f'the input {given}', given) for given in inputs]
+    places += [(f'the {option} output {other}', other) for option, other in others if other is not None]
+    for name, given in places:
+        other = _real(Path(given))
+        if real == other:
+            raise OutputError(f'{what} is {name} itself')
+        if _inside(other, real):
+            raise OutputError(f'{what} holds {name}: not written there, force or not')
+        if _inside(real, other):
+            raise OutputError(f'{what} is inside {name}: not written there')
     if not path.parent.is_dir():
         raise OutputError(f'{what}: directory {path.parent} does not exist')
     notes = clean_leftovers(path)

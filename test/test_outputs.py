@@ -79,7 +79,7 @@ def test_the_input_and_what_holds_it_are_never_written(user, command, out, reaso
 def test_two_outputs_of_one_command_do_not_overlap(user):
     before = tree(user)
     (user / 'out').mkdir()
-    refused(rv12l('replay', 'seam', '-o', 'out/same', '--report', 'out/same', cwd=user), 'is also the --report')
+    refused(rv12l('replay', 'seam', '-o', 'out/same', '--report', 'out/same', cwd=user), 'is the --report output out/same itself')
     # The report folder around the bag just written.
     refused(rv12l('replay', 'seam', '-o', 'out/bag', '--report', 'out', '--force', cwd=user), 'inside the --report')
     assert {k: v for k, v in tree(user).items() if not k.endswith('out')} == before
