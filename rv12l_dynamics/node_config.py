@@ -99,6 +99,8 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
         stale_behavior=values['stale_behavior'],
         clamp_efforts=values['clamp_efforts'],
         effort_limits_nm=limits * values['effort_limit_scale'],
+        joint_state_limit_margin_rad=values['joint_state_limit_margin_rad'],
+        trajectory_velocity_margin=values['trajectory_velocity_margin'],
     )
 
 

@@ -158,6 +158,23 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('joint_state_timeout_s', 0.1,
               'joint_states older than this (by header stamp, and by arrival) are stale, s. '
               '0 disables the check.', check=non_negative),
+    ParamSpec('joint_state_limit_margin_rad', 0.2,
+              'How far beyond a URDF position limit a measured joint_states position may be, rad. '
+              'Further out it is a driver fault (a wrong unit, an encoder or scaling fault: 1e10 rad '
+              'is no pose): the message is rejected, reported in input validation, and the last good '
+              'state held. 0.2 rad (11 deg) is more than the overtravel from a software limit to the '
+              'hard stop of an arm of this size (a few degrees) and less than any limit read as '
+              'degrees. Inside the margin, a position past the limit is taken and reported as a '
+              'joint-limit violation.', read_only=True,
+              check=lambda v: None if math.isfinite(v) and v >= 0 else 'must be a finite number >= 0'),
+    ParamSpec('trajectory_velocity_margin', 0.1,
+              'How far (a fraction: 0.1 is 10 %) a trajectory\'s spline speed may exceed the URDF '
+              'velocity limits; a trajectory over it, or whose points or splines leave the URDF '
+              'position limits, is refused when it comes, naming the joint, the time and the value, '
+              'and the one in force goes on. 10 % lets through the overshoot of re-interpolating a '
+              'time-parameterised plan with cubic splines, not a plan made for another robot.',
+              read_only=True,
+              check=lambda v: None if math.isfinite(v) and v >= 0 else 'must be a finite number >= 0'),
     ParamSpec('trajectory_timeout_s', 0.0,
               'With command_source "trajectory": how long after the end of the last trajectory '
               'it is still held before the input is treated as stale, s. 0: hold forever.',

@@ -18,7 +18,8 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector, JumpThresholds
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics import diagnostics
-from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler, validate
+from rv12l_dynamics.trajectory import (
+    JointTrajectoryData, Phase, TrajectoryLimits, TrajectorySampler, check_limits, degrees_hint, validate)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -47,6 +48,15 @@ class PipelineConfig:
     stale_behavior: str = 'gravity_hold'
     clamp_efforts: bool = True
     effort_limits_nm: np.ndarray | None = None
+    joint_state_limit_margin_rad: float = 0.2
+    trajectory_velocity_margin: float = 0.1
+
+
+def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float) -> np.ndarray:
+    """Where measured positions q_rad (..., n) lie more than margin_rad beyond their limits:
+    no pose of the arm, a driver fault (True there). Shared by the pipeline and replay's
+    columnar path, which must reject the same messages."""
+    return (q_rad < lower_rad - margin_rad) | (q_rad > upper_rad + margin_rad)
 
 
 @dataclass
@@ -134,6 +144,10 @@ class TorquePipeline:
         self.clamp_count = 0
         self.nonfinite_count = 0
         self.rejected = {'joint_states': 0, 'tool_wrench': 0}
+        # joint_states naming none of the arm's joints (a positioner's, another arm's): not
+        # the arm's, ignored and counted; their names, so that each is recognised at once.
+        self.joint_states_not_the_arm = 0
+        self._not_the_arm: tuple[str, ...] | None = None
         self.last: CycleResult | None = None
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
         self._zero = np.zeros(n)
@@ -185,15 +199,26 @@ class TorquePipeline:
                     stamp_s: float, now_s: float) -> str | None:
         """Take a measured joint state; returns the reason it was rejected, or None.
 
-        Joints are matched by name; extra joints (a positioner) are ignored. An empty
-        velocity array means zero velocity, as joint_state_broadcaster allows.
+        Joints are matched by name; extra joints (a positioner) are ignored. A message that
+        names none of the arm's joints (a positioner's own) is not the arm's: ignored, counted
+        in joint_states_not_the_arm (None is returned). An empty velocity array means zero
+        velocity, as joint_state_broadcaster allows. A position more than
+        joint_state_limit_margin_rad beyond its limit is a driver fault: rejected, the last
+        good state held.
         """
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
         key = tuple(names)
+        if key == self._not_the_arm:
+            self.joint_states_not_the_arm += 1
+            return None
         try:
             if self._names_cache is None or self._names_cache[0] != key:
+                if not set(self.robot.joint_names).intersection(key):
+                    self._not_the_arm = key
+                    self.joint_states_not_the_arm += 1
+                    return None
                 self._names_cache = (key, self.robot.index_of(key))
             idx = self._names_cache[1]
             if len(position) != len(key):
@@ -207,6 +232,18 @@ class TorquePipeline:
                 raise InputError(f'non-finite position or velocity for {", ".join(bad)}')
             if not math.isfinite(stamp_s):
                 raise InputError('header stamp is not finite')
+            lim = self.robot.limits
+            margin = self.config.joint_state_limit_margin_rad
+            far = beyond_limits(q, lim.lower_rad, lim.upper_rad, margin)
+            if far.any():
+                i = int(np.argmax(far))
+                v = float(q[i])
+                side, limit = ('upper', lim.upper_rad[i]) if v > lim.upper_rad[i] else ('lower', lim.lower_rad[i])
+                raise InputError(
+                    f'{self.robot.joint_names[i]} at {v:.6g} rad is more than {margin:g} rad '
+                    f'(joint_state_limit_margin_rad) past its {side} limit {limit:+.6f} rad: a driver fault'
+                    + (', the last good state held' if self.have_state else '')
+                    + degrees_hint(v, lim.lower_rad[i], lim.upper_rad[i]))
         except InputError as err:
             self._names_cache = None
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
@@ -259,7 +296,8 @@ class TorquePipeline:
             # joint_trajectory_controller takes its start state at its first update). Sampled
             # from zeros instead, it commanded the torques of another pose.
             try:
-                validate(traj, self.sampler.joint_names, now_s, max_points=self.sampler.max_points)
+                check_limits(validate(traj, self.sampler.joint_names, now_s, max_points=self.sampler.max_points),
+                             self.trajectory_limits())
             except InputError as err:
                 self.trajectories_rejected += 1
                 return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
@@ -267,9 +305,15 @@ class TorquePipeline:
             return None
         return self._activate(traj, now_s)
 
+    def trajectory_limits(self) -> TrajectoryLimits:
+        """The URDF position and speed limits every trajectory must keep, with the margin."""
+        lim = self.robot.limits
+        return TrajectoryLimits(lim.lower_rad, lim.upper_rad, lim.velocity_rad_s,
+                                self.config.trajectory_velocity_margin)
+
     def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         try:
-            self.sampler.set(traj, now_s, self._current_state())
+            self.sampler.set(traj, now_s, self._current_state(), self.trajectory_limits())
         except InputError as err:
             self.trajectories_rejected += 1
             return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
@@ -488,6 +532,7 @@ class TorquePipeline:
              ('trajectories_rejected', str(self.trajectories_rejected)),
              ('nonfinite_torques_withheld', str(self.nonfinite_count)),
              *[(f'{k}_rejected', str(v)) for k, v in self.rejected.items()],
+             ('joint_states_not_the_arm', str(self.joint_states_not_the_arm)),
              *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
         clamped = self.last is not None and bool(self.last.clamped.any())
         out.append(diagnostics.Status(

@@ -221,6 +221,171 @@ def validate(traj: JointTrajectoryData, joint_names: Sequence[str], now_s: float
     )
 
 
+@dataclass(frozen=True)
+class TrajectoryLimits:
+    """What a trajectory must keep to, in model joint order (see check_limits()).
+
+    Attributes:
+        lower_rad, upper_rad: Position limits, rad (the URDF's).
+        velocity_rad_s: Speed limits, rad/s (the URDF's).
+        velocity_margin: How far (a fraction: 0.1 is 10 %) the splines' speed may exceed
+            velocity_rad_s before the trajectory is refused.
+        position_tolerance_rad: Rounding allowed past a position limit (URDFs give limits
+            to 6 decimals of a radian).
+    """
+
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    velocity_margin: float = 0.1
+    position_tolerance_rad: float = 1e-6
+
+
+CHECK_SPACING_S = 0.005
+"""check_limits() evaluates each cubic or quintic segment at instants at most this far apart
+(s), ends included, at least CHECK_MIN_SAMPLES and at most CHECK_MAX_SAMPLES of them: an
+extremum between two samples h apart is underestimated by at most h^2 / 8 times the
+largest |derivative| there (3 urad at 1 rad/s^2 for h = 5 ms). Linear segments are exact
+at their ends."""
+CHECK_MIN_SAMPLES = 8
+CHECK_MAX_SAMPLES = 256
+CHECK_CHUNK_SAMPLES = 65536
+"""Samples (of every joint) evaluated at once: arrays of 65536 x 6 floats (3 MB)."""
+
+
+APPROACH = 'on the way from the start state to point 0'
+
+
+def degrees_hint(value_rad: float, lower_rad: float, upper_rad: float) -> str:
+    """' (...degrees...)' when value_rad, read as degrees, lies within the limits (a value in
+    degrees given for radians); '' otherwise."""
+    as_rad = math.radians(value_rad)
+    if abs(value_rad) > 2.0 * math.pi and lower_rad <= as_rad <= upper_rad:  # over a turn: not radians
+        return f' (in degrees? {value_rad:g} deg is {as_rad:.4f} rad, within the limits)'
+    return ''
+
+
+def _limit_violation(names: Sequence[str], j: int, value: float, limits: TrajectoryLimits) -> str:
+    lo, hi = float(limits.lower_rad[j]), float(limits.upper_rad[j])
+    side, limit = ('upper', hi) if value > 0.5 * (lo + hi) else ('lower', lo)
+    return f'{names[j]} at {value:.6g} rad is past its {side} limit {limit:+.6f} rad' + degrees_hint(value, lo, hi)
+
+
+def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
+                 start_state: np.ndarray | None = None, activation_s: float | None = None) -> None:
+    """Refuse a trajectory (validated, model order) that leaves the position limits or whose
+    splines move faster than the speed limits allow, at its points or between them.
+
+    The splines are those sample() follows (linear, cubic or quintic, so the overshoot of a
+    cubic or quintic between two points within the limits counts), evaluated at
+    instants CHECK_SPACING_S apart or closer, vectorised over chunks of segments (a 100 000
+    point trajectory takes a Python loop of 13 steps, not one per sample).
+
+    Args:
+        traj: The output of validate().
+        limits: The limits and the speed margin.
+        start_state: (3, n) q, qd, qdd the approach to the first point starts from, and
+            activation_s (s) when it starts; None: the approach is not checked (not known
+            yet). The approach may start outside the limits (a measured state past one): it
+            is allowed as far out as it starts.
+
+    Raises:
+        TrajectoryError: naming the joint, the time from the trajectory's start (s), the
+            value and the limit of the earliest problem; positions are checked before speeds.
+    """
+    names = traj.joint_names
+    lo = limits.lower_rad - limits.position_tolerance_rad
+    hi = limits.upper_rad + limits.position_tolerance_rad
+    vmax = limits.velocity_rad_s * (1.0 + limits.velocity_margin)
+    q, v, a = traj.positions, traj.velocities, traj.accelerations
+    tfs = traj.time_from_start_s
+    bad = (q < lo) | (q > hi)
+    if bad.any():
+        i, j = (int(x) for x in np.argwhere(bad)[0])
+        raise TrajectoryError(f'point {i} ({tfs[i]:.6g} s from the start): '
+                              + _limit_violation(names, j, float(q[i, j]), limits))
+    exps = np.arange(6)
+    grids: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def grid(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """u (m,) in [0, 1], and d^r/du^r of u^j (m, 6) for r = 0, 1."""
+        if m not in grids:
+            u = np.linspace(0.0, 1.0, m)
+            u_pow = u[:, None] ** exps
+            du_pow = np.zeros_like(u_pow)
+            du_pow[:, 1:] = u_pow[:, :-1] * exps[1:]
+            grids[m] = u, u_pow, du_pow
+        return grids[m]
+
+    def parts():
+        """(where, coefficients (K, 6, n), durations (K,) s, starts from the start (K,) s,
+        lower, upper, speed limits) of the approach, then of chunks of segments, in time order."""
+        n = q.shape[1]
+        if start_state is not None and activation_s is not None and traj.start_time_s + tfs[0] > activation_s:
+            coef = np.zeros((1, 6, n))
+            dur = np.array([traj.start_time_s + tfs[0] - activation_s])
+            _spline_coefficients(np.vstack([start_state[0], q[0]]),
+                                 None if v is None else np.vstack([start_state[1], v[0]]),
+                                 None if a is None else np.vstack([start_state[2], a[0]]), dur, coef)
+            yield (APPROACH, coef, dur,
+                   np.array([activation_s - traj.start_time_s]),
+                   np.minimum(lo, start_state[0]), np.maximum(hi, start_state[0]),
+                   np.maximum(vmax, np.abs(start_state[1])), samples(float(dur[0])))
+        step = CHECK_CHUNK_SAMPLES // CHECK_MIN_SAMPLES
+        for start in range(0, len(tfs) - 1, step):
+            stop = min(start + step, len(tfs) - 1)
+            m = samples(np.diff(tfs[start:stop + 1]).max())
+            for first in range(start, stop, CHECK_CHUNK_SAMPLES // m):  # fewer segments when longer
+                last = min(first + CHECK_CHUNK_SAMPLES // m, stop)
+                sl = slice(first, last + 1)
+                dur = np.diff(tfs[sl])
+                coef = np.zeros((last - first, 6, n))
+                _spline_coefficients(q[sl], None if v is None else v[sl], None if a is None else a[sl], dur, coef)
+                yield first, coef, dur, tfs[first:last], lo, hi, vmax, m
+
+    def samples(longest_s: float) -> int:
+        if v is None:
+            return 2  # linear: extreme at the ends
+        return int(min(CHECK_MAX_SAMPLES, max(CHECK_MIN_SAMPLES, math.ceil(longest_s / CHECK_SPACING_S) + 1)))
+
+    speed_problem = None
+    for what, coef, dur, t0, plo, phi, pv, m in parts():
+        u, u_pow, du_pow = grid(m)
+        # q(T u) = sum_j u^j (T^j c_j) and dq/dtau = sum_j j u^(j-1) (T^j c_j) / T: one matrix
+        # product (einsum: BLAS threads took 3x longer on a busy machine) over a whole chunk.
+        n_seg = dur.shape[0]
+        scaled = (coef * dur[:, None, None] ** exps[None, :, None]).transpose(1, 0, 2).reshape(6, -1)
+        pos = np.einsum('ij,jk->ik', u_pow, scaled)  # (m, K n) rad, contiguous: reduced over the samples first
+        if (pos.min(axis=0) < np.tile(plo, n_seg)).any() or (pos.max(axis=0) > np.tile(phi, n_seg)).any():
+            pos = pos.reshape(len(u), n_seg, -1).transpose(1, 0, 2)  # (K, m, n): time order
+            k, s, j = (int(x) for x in np.argwhere((pos < plo) | (pos > phi))[0])
+            where = what if isinstance(what, str) else f'between points {what + k} and {what + k + 1}'
+            out = pos[k, :, j] - 0.5 * (plo[j] + phi[j])
+            peak = int(np.argmax(np.abs(out) * (np.sign(out) == np.sign(out[s]))))  # the same side
+            value = float(pos[k, peak, j])
+            lo_j, hi_j = float(limits.lower_rad[j]), float(limits.upper_rad[j])
+            side, limit = ('upper', hi_j) if out[s] > 0 else ('lower', lo_j)
+            raise TrajectoryError(
+                f'{where}, the spline of {names[j]} goes past its {side} limit {limit:+.6f} rad '
+                f'{t0[k] + dur[k] * u[s]:.6g} s from the start, to {value:.6g} rad at '
+                f'{t0[k] + dur[k] * u[peak]:.6g} s' + degrees_hint(value, lo_j, hi_j)
+                + ('' if what == APPROACH else ' (a cubic or quintic spline overshoots between points within the limits)'))
+        if speed_problem is None:
+            speed = np.abs(np.einsum('ij,jk->ik', du_pow, scaled))  # (m, K n) rad, times the segment's duration
+            if (speed.max(axis=0) > np.outer(dur, pv).reshape(-1)).any():
+                speed = speed.reshape(len(u), n_seg, -1).transpose(1, 0, 2) / dur[:, None, None]  # rad/s
+                k, s, j = (int(x) for x in np.argwhere(speed > pv)[0])
+                s = int(np.argmax(speed[k, :, j]))  # the fastest of that segment
+                where = what if isinstance(what, str) else f'between points {what + k} and {what + k + 1}'
+                speed_problem = (
+                    f'{t0[k] + dur[k] * u[s]:.6g} s from the start, {where}: {names[j]} moves at '
+                    f'{speed[k, s, j]:.6g} rad/s, over its URDF velocity limit '
+                    f'{limits.velocity_rad_s[j]:g} rad/s by more than the margin of '
+                    f'{100 * limits.velocity_margin:g} % ({speed[k, s, j] / limits.velocity_rad_s[j]:.3g} times the limit)')
+    if speed_problem is not None:
+        raise TrajectoryError(speed_problem)
+
+
 def _spline_coefficients(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
                          durations: np.ndarray, out: np.ndarray) -> None:
     """Write into out (K, 6, n) every segment's polynomial, as JTC's interpolate_between_points.
@@ -373,7 +538,8 @@ class TrajectorySampler:
         return out
 
     def set(self, traj: JointTrajectoryData, now_s: float,
-            current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None]) -> JointTrajectoryData:
+            current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None],
+            limits: TrajectoryLimits | None = None) -> JointTrajectoryData:
         """Validate a trajectory and make it the active one.
 
         Args:
@@ -383,6 +549,8 @@ class TrajectorySampler:
                 qdd may be None (zero). The start state when the trajectory starts now; when
                 it starts later and nothing runs, its position is held until then; when it
                 starts later and another trajectory runs, it is not used.
+            limits: Position and speed limits its points and splines (the approach from
+                the start state included) must keep (see check_limits()); None: not checked.
 
         Returns:
             The validated trajectory in model joint order (see validate()).
@@ -404,14 +572,16 @@ class TrajectorySampler:
             first = max(0, bisect_right(old.bounds, now) - 1)
             last = bisect_left(old.bounds, activation, lo=first)
             start_state = _evaluate(old, activation, self._set_powers, self._set_out).copy()
-            new = self._new_plan(checked, activation, start_state, generation,
-                                 old.before, old.before_generation, kept=(old, first, last))
+            before, before_generation, kept = old.before, old.before_generation, (old, first, last)
         elif activation > now:
             # Nothing runs: hold the current position until the start time.
-            held = _held(state[0])
-            new = self._new_plan(checked, activation, held, generation, held, generation)
+            start_state = before = _held(state[0])
+            before_generation, kept = generation, None
         else:
-            new = self._new_plan(checked, activation, state, generation, _held(state[0]), generation)
+            start_state, before, before_generation, kept = state, _held(state[0]), generation, None
+        if limits is not None:
+            check_limits(checked, limits, start_state=start_state, activation_s=activation)
+        new = self._new_plan(checked, activation, start_state, generation, before, before_generation, kept=kept)
         if not np.all(np.isfinite(new.coef)):
             raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
                                   'are too large for its time steps')
