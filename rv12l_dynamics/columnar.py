@@ -1055,6 +1055,8 @@ class ColumnarRunner:
                 i += 1
 
     def _decode(self, js: list[int], ok: np.ndarray, loop) -> None:
+        from rv12l_dynamics.pipeline import beyond_limits
+
         msgs = self.msgs
         first = msgs[js[0]][2]
         layout = _layout(first)
@@ -1082,6 +1084,10 @@ class ColumnarRunner:
         self.qd = np.zeros((n, self.p.robot.nq))
         self.stamp = np.zeros(n)
         self.q[rows] = cols.position[:, idx]
+        # Positions far beyond the limits are rejected by the pipeline: the general path.
+        lim = self.p.robot.limits
+        ok[rows] &= ~beyond_limits(self.q[rows], lim.lower_rad, lim.upper_rad,
+                                   self.p.config.joint_state_limit_margin_rad).any(axis=1)
         if nvel:
             self.qd[rows] = cols.velocity[:, idx]
         # messages.stamp_s: sec + nanosec * 1e-9 (int + float, as floats)

@@ -348,9 +348,18 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
             return 2  # linear: extreme at the ends
         return int(min(CHECK_MAX_SAMPLES, max(CHECK_MIN_SAMPLES, math.ceil(longest_s / CHECK_SPACING_S) + 1)))
 
+    with np.errstate(over='ignore', invalid='ignore'):
+        _check_parts(parts(), grid, names, limits)
+
+
+def _check_parts(parts, grid, names: Sequence[str], limits: TrajectoryLimits) -> None:
+    exps = np.arange(6)
     speed_problem = None
-    for what, coef, dur, t0, plo, phi, pv, m in parts():
+    for what, coef, dur, t0, plo, phi, pv, m in parts:
         u, u_pow, du_pow = grid(m)
+        if not np.all(np.isfinite(coef)):
+            raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
+                                  'are too large for its time steps')
         # q(T u) = sum_j u^j (T^j c_j) and dq/dtau = sum_j j u^(j-1) (T^j c_j) / T: one matrix
         # product (einsum: BLAS threads took 3x longer on a busy machine) over a whole chunk.
         n_seg = dur.shape[0]

@@ -316,7 +316,7 @@ def _messy_states(t_s: float):
     if 2.4 <= t_s < 2.6:
         q[2] = np.radians(-90.0)  # elbow stretched
     if 2.8 <= t_s < 2.803:
-        q[3] += 2 * np.pi  # wrap
+        q[5] += 2 * np.pi  # wrap (of joint_6, whose range holds it: of another joint, a driver fault)
     return q, qd
 
 
@@ -407,15 +407,17 @@ def test_trajectory_before_the_first_joint_state(setup, tmp_path):
 
 
 def test_trajectory_refused_when_the_first_state_comes(setup, tmp_path):
-    """Its start state (an absurd position) makes its splines overflow: a rejected trajectory,
-    counted and said, on both paths."""
+    """Its start state (1 rad from its first point, 0.1 s before it) makes the approach
+    faster than the speed limit: a rejected trajectory, counted and said, on both paths.
+    (An absurd position, which made the splines overflow, is now refused itself.)"""
     base = write_recording(Recording(NAMES, states=sine, states_duration_s=1.0, state_rate_hz=500.0),
                            tmp_path / 'base', 'sqlite3')
     msgs = bag_messages(base)
     first = min(t for topic, _, t, _ in msgs if topic.endswith('joint_states'))
     q0 = sine(0.0)[0]
     msgs = [m if m[2] != first or not m[0].endswith('joint_states')
-            else (m[0], m[1], m[2], joint_state_raw(first, np.full(6, -1.7e308), np.zeros(6))) for m in msgs]
+            else (m[0], m[1], m[2], joint_state_raw(first, q0 - [0.0, 1.0, 0.0, 0.0, 0.0, 0.0], np.zeros(6)))
+            for m in msgs]
     msgs.append(('/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory', first - 50_000_000,
                  trajectory_raw(0, q0, q0 + 0.3, 1.0, first_k=1)))
     bag = write_bag(tmp_path / 'refused', msgs)
@@ -423,6 +425,7 @@ def test_trajectory_refused_when_the_first_state_comes(setup, tmp_path):
     assert f.rejected['joint_trajectory'] == 1
     assert any('first rejected joint_trajectory' in w for w in f.warnings), f.warnings
     assert 'trajectory' not in f.series.source
+    assert any('on the way from the start state to point 0: joint_2 moves at' in w for w in f.warnings), f.warnings
 
 
 def test_joint_states_stamped_behind_their_arrival(setup, tmp_path):

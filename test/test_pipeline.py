@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rv12l_dynamics import paper
-from rv12l_dynamics.pipeline import TorquePipeline
+from rv12l_dynamics.pipeline import PipelineConfig, TorquePipeline
 from rv12l_dynamics.planning import plan_seam
 from rv12l_dynamics.trajectory import JointTrajectoryData
 
@@ -16,7 +16,9 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
-    whole, split = TorquePipeline(robot), TorquePipeline(robot)
+    # The branch change is 235 times the speed limit: refused by default; let through here,
+    # so that the detector sees it.
+    whole, split = (TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3)) for _ in range(2))
     for p in (whole, split):
         p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 9.9, 9.9)
         assert p.trajectory(traj, 9.9) is None
