@@ -122,3 +122,115 @@ def test_a_trajectory_refused_when_the_first_state_comes_is_reported(robot):
     p.joint_state(robot.joint_names, np.zeros(6), np.full(6, 1.7e308), 1.001, 1.001)
     assert p.refused_on_activation and 'rejected' in p.refused_on_activation
     assert p.trajectories_rejected == 1 and p.trajectories_accepted == 0 and 'joint_trajectory' in p.faults
+
+
+# -- measured positions, other devices' joint_states, trajectories past the limits -------------
+
+def _validation(p, now_s):
+    return next(s for s in p.statuses('torque_node', now_s) if s.name.endswith('input validation'))
+
+
+def test_positions_far_beyond_the_limits_are_a_driver_fault(robot, dyn):
+    """q2 = 1e10, 1e154, 1e300 rad (and 90, degrees typed for radians) are no pose: rejected
+    with the joint, value and limit; the last good state is held (gravity hold at it once the
+    good ones stop), never the torques at those angles. Inside the margin a position past
+    the limit is taken (the detector reports it)."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    p = TorquePipeline(robot)
+    assert p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0) is None
+    t = 1.0
+    for value in (1e10, 1e154, 1e300, 90.0, -1.5):
+        t += 0.002
+        q = q0.copy()
+        q[1] = value
+        reason = p.joint_state(robot.joint_names, q, np.zeros(6), t, t)
+        assert reason and 'joint_2' in reason and f'{value:.6g} rad' in reason and 'driver fault' in reason, reason
+        assert 'limit +2.530727 rad' in reason or 'limit -1.221730 rad' in reason, reason
+        np.testing.assert_array_equal(p.q_meas, q0)
+        assert 'driver fault' in _validation(p, t).message
+    q = q0.copy()
+    q[1] = 90.0
+    assert 'in degrees? 90 deg is 1.5708 rad' in p.joint_state(robot.joint_names, q, np.zeros(6), t, t)
+    r = p.cycle(t + 0.5)  # no good state since 1.0 s: the hold, at the last good one
+    assert r.publish and r.source == 'gravity_hold'
+    np.testing.assert_allclose(r.tau_nm, dyn.gravity(q0), rtol=1e-12, atol=1e-12)
+    assert p.rejected['joint_states'] == 6
+    q[1] = robot.limits.upper_rad[1] + 0.1  # within joint_state_limit_margin_rad
+    assert p.joint_state(robot.joint_names, q, np.zeros(6), t + 0.6, t + 0.6) is None
+    p.config.joint_state_limit_margin_rad = 0.05
+    assert 'more than 0.05 rad' in p.joint_state(robot.joint_names, q, np.zeros(6), t + 0.7, t + 0.7)
+
+
+def test_joint_states_naming_none_of_the_arm_joints_are_not_the_arms(robot):
+    """A positioner's own joint_states, between the arm's: ignored, counted in the input
+    validation values, never "joints missing"; some but not all of the arm's joints is."""
+    p = TorquePipeline(robot)
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    for k in range(10):
+        t = 1.0 + 0.004 * k
+        assert p.joint_state(robot.joint_names, q0, np.zeros(6), t, t) is None
+        assert p.joint_state(('positioner_1', 'positioner_2'), [1e10, 3.0], [], t, t) is None
+    assert p.joint_state((), [], [], t, t) is None
+    st = _validation(p, t)
+    assert st.level == 0 and st.message == 'inputs valid', st
+    assert dict(st.values)['joint_states_not_the_arm'] == '11'
+    assert p.rejected['joint_states'] == 0
+    reason = p.joint_state(robot.joint_names[:3] + ('positioner_1',), [0.0] * 4, [], t, t)
+    assert reason and 'joints missing: joint_4, joint_5, joint_6' in reason
+
+
+def _two_points(q0, q1, t1_s=1.0):
+    return JointTrajectoryData(('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6'), 0.0,
+                               np.array([0.5, 0.5 + t1_s]), np.vstack([q0, q1]), None, None)
+
+
+def test_a_trajectory_past_the_limits_or_too_fast_is_refused_at_receipt(robot):
+    """60 times the speed limit, a point past joint_3's upper limit, a cubic spline over it
+    between two points within it, an approach from the arm's state too fast: each refused when
+    it comes, the reason naming the joint, the time from the start, the value and the limit;
+    the trajectory in force goes on."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
+    good = _two_points(q0, q0 + 0.2, 5.0)
+    assert p.trajectory(good, 1.0) is None
+    plan = p.sampler._plan
+    fast = q0.copy()
+    fast[0] += 60 * 2.4 * 0.01  # joint_1, 2.4 rad/s: 60 times that over 10 ms
+    past = q0.copy()
+    past[2] = 2.2  # joint_3's upper limit is 2.094395 rad
+    over = q0.copy()
+    over[2] = 2.0
+    v = np.zeros((2, 6))
+    v[0, 2] = 2.0  # leaves joint_3 at 2.0 rad rising at 2 rad/s, back at 2.0 rad 1 s later
+    cases = [
+        (JointTrajectoryData(good.joint_names, 0.0, np.array([0.5, 0.51]), np.vstack([q0, fast]), None, None),
+         ['joint_1 moves at 144 rad/s', 'over its URDF velocity limit 2.4 rad/s', '0.5 s from the start',
+          'between points 0 and 1', '60 times']),
+        (_two_points(q0, past), ['point 1 (1.5 s from the start): joint_3 at 2.2 rad is past its upper limit +2.094395 rad']),
+        (JointTrajectoryData(good.joint_names, 0.0, np.array([0.5, 1.5]), np.vstack([over, over]), v, None),
+         ['between points 0 and 1, the spline of joint_3 goes past its upper limit +2.094395 rad', 'overshoots']),
+        (JointTrajectoryData(good.joint_names, 0.0, np.array([0.05]), (q0 + [0, 0.5, 0, 0, 0, 0])[None], None, None),
+         ['on the way from the start state to point 0: joint_2 moves at 10 rad/s']),
+    ]
+    for k, (traj, words) in enumerate(cases):
+        reason = p.trajectory(traj, 1.1)
+        assert reason and reason.startswith('trajectory rejected: '), reason
+        for w in words:
+            assert w in reason, (w, reason)
+        assert p.sampler._plan is plan and p.trajectories_accepted == 1 and p.trajectories_rejected == k + 1
+        st = _validation(p, 1.1)
+        assert st.level == 2 and reason in st.message
+    # Before any joint_states (no start state yet): refused at receipt all the same.
+    early = TorquePipeline(robot)
+    assert 'joint_3 at 2.2 rad is past its upper limit' in early.trajectory(_two_points(q0, past), 1.0)
+    assert 'joint_1 moves at 144 rad/s' in early.trajectory(cases[0][0], 1.0)
+    assert early.pending_trajectory is None
+    # Within the margin: 5 % over the speed limit is let through (10 % by default).
+    ok = q0.copy()
+    ok[0] += 1.05 * 2.4 * 0.5
+    assert p.trajectory(JointTrajectoryData(good.joint_names, 0.0, np.array([0.5, 1.0]), np.vstack([q0, ok]),
+                                            None, None), 1.1) is None
+    p.config.trajectory_velocity_margin = 0.01
+    assert 'margin of 1 %' in p.trajectory(JointTrajectoryData(good.joint_names, 0.0, np.array([0.5, 1.0]),
+                                                               np.vstack([q0, ok]), None, None), 1.2)

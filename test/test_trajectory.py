@@ -11,7 +11,9 @@ from rv12l_dynamics.trajectory import (
     JointTrajectoryData,
     Phase,
     TrajectoryError,
+    TrajectoryLimits,
     TrajectorySampler,
+    check_limits,
     validate,
 )
 
@@ -360,3 +362,79 @@ def test_an_end_exactly_now_is_accepted_and_held():
     s = active(traj, now_s=end).sample(end)
     assert s.phase is Phase.FINISHED
     np.testing.assert_array_equal(s.q_rad, traj.positions[-1])
+
+
+# -- limits -------------------------------------------------------------------------------
+
+LIMITS = TrajectoryLimits(RobotModel.default().limits.lower_rad, RobotModel.default().limits.upper_rad,
+                          RobotModel.default().limits.velocity_rad_s)
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_limits_agree_with_the_sampled_splines(kind):
+    """check_limits() accepts exactly what a dense sampling of sample() keeps within the
+    limits: the same splines (the approach included), not a look at the points only."""
+    rng = np.random.default_rng(3)
+    verdicts = []
+    for seed in range(16):
+        traj = make_traj(kind, points=4, dt_s=rng.uniform(0.3, 1.5), seed=seed)
+        state = (rng.uniform(-0.5, 0.5, N), rng.uniform(-0.5, 0.5, N), ZERO)
+        sampler = TrajectorySampler(NAMES)
+        checked = sampler.set(traj, 100.0, state)
+        t = np.linspace(100.0, checked.start_time_s + checked.time_from_start_s[-1], 5001)
+        q, qd, _ = sampler.sample_many(t)
+        inside = bool(np.all((q >= LIMITS.lower_rad - 1e-6) & (q <= LIMITS.upper_rad + 1e-6))
+                      and np.all(np.abs(qd) <= 1.1 * LIMITS.velocity_rad_s))
+        try:
+            check_limits(checked, LIMITS, start_state=np.array(state), activation_s=100.0)
+            accepted = True
+        except TrajectoryError:
+            accepted = False
+        verdicts.append(accepted)
+        if accepted != inside:  # only a sliver at the edge may differ (sampling of either side)
+            margin = max(np.max(q - LIMITS.upper_rad), np.max(LIMITS.lower_rad - q),
+                         np.max(np.abs(qd) / LIMITS.velocity_rad_s - 1.1))
+            assert abs(margin) < 1e-3, (seed, accepted, inside, margin)
+    assert any(verdicts) and not all(verdicts), verdicts  # both kinds of trajectory were tried
+
+
+def test_quintic_overshoot_between_points_within_the_limits():
+    """Points on joint_3's upper limit, velocities and accelerations that carry the quintic
+    over it in between: refused, with where and how far."""
+    q = np.zeros((3, N))
+    q[:, 2] = LIMITS.upper_rad[2]
+    v = np.zeros((3, N))
+    v[0, 2] = 1.0
+    a = np.zeros((3, N))
+    traj = validate(JointTrajectoryData(NAMES, 0.0, np.array([0.0, 1.0, 2.0]), q, v, a), NAMES, 5.0)
+    with pytest.raises(TrajectoryError, match=r'between points 0 and 1, the spline of joint_3 goes past its '
+                                              r'upper limit \+2.094395 rad .* s from the start, to 2.2'):
+        check_limits(traj, LIMITS)
+
+
+def test_limits_of_a_100000_point_trajectory_in_one_vectorised_pass():
+    """The whole of a 100 000-point quintic trajectory is checked (chunks of segments, no loop
+    per sample): one speed excess in its last segment is found, with its time."""
+    n = 100_000
+    t = np.arange(1, n + 1) * 0.01
+    q = 0.3 * np.sin(0.5 * t)[:, None] * np.ones(N)
+    v = 0.15 * np.cos(0.5 * t)[:, None] * np.ones(N)
+    a = -0.075 * np.sin(0.5 * t)[:, None] * np.ones(N)
+    traj = validate(JointTrajectoryData(NAMES, 0.0, t, q, v, a), NAMES, 1.0)
+    check_limits(traj, LIMITS)
+    q = q.copy()
+    q[-1, 1] += 0.1  # 10 rad/s over the last 10 ms
+    traj = validate(JointTrajectoryData(NAMES, 0.0, t, q, v, a), NAMES, 1.0)
+    with pytest.raises(TrajectoryError, match=r'^999.99\d* s from the start, between points 99998 and 99999: '
+                                              r'joint_2 moves at'):
+        check_limits(traj, LIMITS)
+
+
+def test_no_limits_no_check():
+    """The sampler alone (limits None) follows any trajectory, as before: the pipeline passes them."""
+    traj = make_traj('linear')
+    fast = JointTrajectoryData(traj.joint_names, traj.start_time_s, traj.time_from_start_s * 1e-3 + 0.001,
+                               np.asarray(traj.positions) * 3.0)
+    TrajectorySampler(NAMES).set(fast, 100.0, (ZERO, None, None))
+    with pytest.raises(TrajectoryError):
+        TrajectorySampler(NAMES).set(fast, 100.0, (ZERO, None, None), LIMITS)
