@@ -58,13 +58,14 @@ class Driver:
     a thread at rate_hz; pause() stalls it, close() kills it (a new Driver is a restart)."""
 
     def __init__(self, domain_id: int, q, qd, rate_hz: float = 250.0, name: str = 'fake_driver',
-                 stamp_fn=None):
+                 stamp_fn=None, names=NAMES):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, context=self.context)
         self.pub = self.node.create_publisher(
             JointState, 'joint_states', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.q, self.qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+        self.names = list(names)
         self.period = 1.0 / rate_hz
         self.stamp_fn = stamp_fn or (lambda: self.node.get_clock().now().nanoseconds * 1e-9)
         self.sent = 0
@@ -75,7 +76,7 @@ class Driver:
 
     def _run(self):
         msg = JointState()
-        msg.name = list(NAMES)
+        msg.name = self.names
         while not self._stop.is_set():
             if not self.paused.is_set():
                 msg.header.stamp = clock_time(self.stamp_fn())
@@ -194,7 +195,106 @@ def test_joint_states_publisher_restart(rig, dyn):
     assert rig.node.alive()
 
 
+@pytest.mark.parametrize('q2', [1e10, 1e154, 1e300])
+def test_absurd_measured_positions_are_rejected_and_the_last_good_held(rig, dyn, q2):
+    """The driver starts reporting joint_2 at 1e10, 1e154 or 1e300 rad (a scaling or encoder
+    fault) and goes on doing so.
+
+    Behaviour: each such message is rejected: input validation WARN "joint_states rejected:
+    joint_2 at ... rad is more than 0.2 rad (joint_state_limit_margin_rad) past its upper
+    limit ...: a driver fault", the rejections counted; the node never computes at those
+    angles: 0.1 s on, it holds gravity compensation at the last good state (finite torques),
+    with input freshness ERROR.
+    """
+    d = rig.driver()
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)), what='the measured-state torque')
+    t_bad = time.monotonic()
+    bad = Q_A.copy()
+    bad[1] = q2
+    d.q = bad
+    rig.wait_output(dyn.gravity(Q_A), what='the gravity hold at the last good state')
+    t_held = time.monotonic()
+    s = rig.wait_status('input validation', lambda s: 'driver fault' in s.message, t_bad)
+    assert level(s) == 1 and f'joint_2 at {q2:.6g} rad' in s.message and 'upper limit +2.530727 rad' in s.message, s
+    assert int(kv(s)['joint_states_rejected']) > 0, kv(s)
+    time.sleep(0.5)
+    for _, e in rig.efforts_since(t_bad):
+        assert np.all(np.isfinite(e))
+    for _, e in rig.efforts_since(t_held):  # only bad messages come: the hold goes on
+        np.testing.assert_allclose(e, dyn.gravity(Q_A), rtol=1e-9, atol=1e-9)
+    assert rig.node.alive()
+
+
+def test_a_positioners_own_joint_states_are_not_the_arms(rig, dyn):
+    """Next to the arm's driver, a positioner publishes joint_states of its own two joints
+    on the same topic, at 100 Hz.
+
+    Behaviour: those messages are not the arm's: ignored and counted (input validation value
+    joint_states_not_the_arm), no "joints missing" warning; input validation stays OK with
+    "inputs valid" and the torques are the arm's measured-state ones.
+    """
+    rig.driver()
+    rig.driver(q=[0.3, -1.2], qd=[0.0, 0.0], rate_hz=100.0, name='positioner_driver',
+               names=('positioner_rotate', 'positioner_tilt'))
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)), what='the measured-state torque')
+    t0 = time.monotonic()
+    assert rig.peer.wait_for(lambda: sum(1 for _, st in rig.peer.statuses(t0)
+                                         if st.name == 'torque_node: input validation') >= 2, 15)
+    for _, st in rig.peer.statuses(t0):
+        if st.name == 'torque_node: input validation':
+            assert level(st) == 0 and st.message == 'inputs valid', st.message
+    values = kv(latest(rig.peer, 'input validation'))
+    assert values['joint_states_rejected'] == '0' and int(values['joint_states_not_the_arm']) > 0, values
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)), what='the measured-state torque')
+    assert rig.node.alive()
+
+
 # -- the trajectory publisher ----------------------------------------------------------------
+
+def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(rig, robot, dyn):
+    """While a 10 s trajectory runs, one arrives that moves joint_1 at 60 times its URDF
+    speed limit, and another that puts joint_3 past its position limit.
+
+    Behaviour: each is refused when it comes, input validation ERROR "trajectory rejected:
+    ... joint_1 moves at 144 rad/s, over its URDF velocity limit 2.4 rad/s ..." (then "...
+    joint_3 at 2.3 rad is past its upper limit +2.094395 rad"), trajectories_rejected
+    counting them; the trajectory in force goes on (trajectories_accepted stays 1, the node
+    commands along it), no effort clamped.
+    """
+    rig.driver()
+    rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)))
+    traj = plan_joint(robot, Q_A, Q_B, 10.0, 0.05)
+    start = rig.peer.now_s() + 0.2
+    rig.peer.publish_trajectory(NAMES, traj.t_s, traj.q, traj.qd, traj.qdd, start_s=start)
+    rig.wait_status('input validation', lambda s: kv(s)['trajectories_accepted'] == '1', 0.0)
+    q_fast = traj.q[0].copy()
+    q_fast[0] += 60 * 2.4 * 0.01
+    t_fast = time.monotonic()
+    rig.peer.publish_trajectory(NAMES, [0.5, 0.51], [traj.q[0], q_fast])
+    s = rig.wait_status('input validation', lambda s: 'joint_1 moves at' in s.message, t_fast)
+    assert level(s) == 2 and 'over its URDF velocity limit 2.4 rad/s' in s.message, s.message
+    assert (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected']) == ('1', '1'), kv(s)
+    q_past = Q_B.copy()
+    q_past[2] = 2.3
+    t_past = time.monotonic()
+    rig.peer.publish_trajectory(NAMES, [2.0], [q_past])
+    s = rig.wait_status('input validation', lambda s: 'joint_3 at 2.3 rad is past its upper limit +2.094395 rad'
+                        in s.message, t_past)
+    assert (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected']) == ('1', '2'), kv(s)
+    # Still the first trajectory: the desired positions on ~/feedforward are its samples.
+    sampler = TrajectorySampler(robot.joint_names)
+    sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.2, (Q_A, None, None))
+    t_check = rig.peer.now_s() + 0.3
+    assert rig.peer.wait_for(lambda: rig.peer.now_s() > t_check + 0.2, 5)
+    with rig.peer.lock:
+        after = [m for m in rig.peer.feedforward if t_check < stamp(m) < start + traj.t_s[-1]]
+    assert after
+    for m in after:
+        np.testing.assert_allclose(np.array(m.position), sampler.sample(stamp(m)).q_rad, atol=1e-6)
+    assert kv(latest(rig.peer, 'effort limits'))['cycles_beyond_limits'] == '0'
+    assert rig.node.alive()
+
+
 
 def publish_trajectory_from_own_node(domain, t, q, qd, qdd, lead_s) -> float:
     """A planner that publishes one trajectory and dies right after (mid-seam for the node).
