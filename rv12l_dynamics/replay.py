@@ -708,7 +708,11 @@ class Replayer:
         s = self.summary
         s.inputs[name] += 1
         if name == 'joint_states':
+            others = self.pipeline.joint_states_not_the_arm
             reason = self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), now)
+            if others == 0 and self.pipeline.joint_states_not_the_arm == 1:
+                s.warnings.append(f'joint_states at t={now:.6f} s name none of the arm\'s joints ({", ".join(msg.name)}): '
+                                  'another device\'s, ignored (as the node does; counted in input validation)')
             refused = self.pipeline.refused_on_activation
             if refused:  # the trajectory that waited for this first state
                 self.pipeline.refused_on_activation = None

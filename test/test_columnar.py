@@ -624,3 +624,34 @@ def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeyp
     monkeypatch.setattr(columnar, 'KNOWN_STATE', known)
     s = replay_bag(BAGS / 'gravity_only', None, ReplayOptions(), setup=setup)
     assert s.columnar is None and s.cycles > 0
+
+
+def test_far_out_positions_and_a_positioners_joint_states_agree(setup, tmp_path):
+    """A driver fault (joint_2 at 1e10 rad, and at 90: degrees) in a few messages, and a
+    positioner's own joint_states on the same topic at 100 Hz: both paths reject the same
+    messages and ignore the positioner's, byte for byte, and say so; the fast path still
+    runs the regular blocks."""
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=1.5, state_rate_hz=500.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    js = [m for m in msgs if m[0].endswith('joint_states')]
+    bad = {js[k][2]: v for k, v in ((200, 1e10), (201, 1e10), (400, 90.0))}
+    out = []
+    for m in msgs:
+        if m[2] in bad and m[0].endswith('joint_states'):
+            q, qd = sine((m[2] - js[0][2]) * 1e-9)
+            q = q.copy()
+            q[1] = bad[m[2]]
+            m = (m[0], m[1], m[2], joint_state_raw(m[2], q, qd))
+        out.append(m)
+    first = js[0][2]
+    for k in range(150):
+        t = first + 1_000_000 + k * 10_000_000
+        out.append(('/joint_states', 'sensor_msgs/msg/JointState', t,
+                    joint_state_raw(t, np.array([0.3, -1.2]), np.zeros(2), names=('positioner_1', 'positioner_2'))))
+    bag = write_bag(tmp_path / 'faults', sorted(out, key=lambda m: m[2]))
+    f = both(bag, tmp_path, setup)
+    assert f.rejected['joint_states'] == 3, f.rejected
+    assert any('joint_2 at 1e+10 rad is more than 0.2 rad' in w for w in f.warnings), f.warnings
+    assert any('name none of the arm\'s joints (positioner_1, positioner_2)' in w for w in f.warnings), f.warnings
+    assert not any('joints missing' in w for w in f.warnings), f.warnings
