@@ -1060,6 +1060,12 @@ class ColumnarRunner:
         msgs = self.msgs
         first = msgs[js[0]][2]
         layout = _layout(first)
+        arm = set(self.p.robot.joint_names)
+        for i in js[1:16]:  # another device's joint_states first (a positioner's): the arm's layout
+            if arm.intersection(layout.names):
+                break
+            first = msgs[i][2]
+            layout = _layout(first)
         names = layout.names
         npos, nvel, _ = layout.counts
         if npos != len(names) or nvel not in (0, len(names)):

@@ -645,8 +645,8 @@ def test_far_out_positions_and_a_positioners_joint_states_agree(setup, tmp_path)
             m = (m[0], m[1], m[2], joint_state_raw(m[2], q, qd))
         out.append(m)
     first = js[0][2]
-    for k in range(150):
-        t = first + 1_000_000 + k * 10_000_000
+    for k in range(150):  # the first one before the arm's first
+        t = first - 1_000_000 + k * 10_000_000
         out.append(('/joint_states', 'sensor_msgs/msg/JointState', t,
                     joint_state_raw(t, np.array([0.3, -1.2]), np.zeros(2), names=('positioner_1', 'positioner_2'))))
     bag = write_bag(tmp_path / 'faults', sorted(out, key=lambda m: m[2]))
