@@ -91,6 +91,19 @@ class Rig:
     def good_state(self):
         self.peer.publish_joint_state(NAMES, self.q, self.qd)
 
+    def good_trajectory(self):
+        """A trajectory holding where the arm is, waited for until accepted (before recover()
+        moves the arm: from there, its 0.1 s approach would be over the speed limit, refused)."""
+        s = latest(self.peer, 'input validation')
+        accepted = int(kv(s)['trajectories_accepted']) if s is not None else 0
+        self.peer.publish_trajectory(NAMES, [0.1, 0.2], [self.q, self.q])
+
+        def done():
+            self.good_state()
+            s = latest(self.peer, 'input validation')
+            return s is not None and int(kv(s)['trajectories_accepted']) > accepted
+        assert self.peer.wait_for(done, 15, 0.005), latest(self.peer, 'input validation')
+
     def wait_started(self):
         assert self.peer.wait_for(lambda: (self.good_state(), len(self.peer.efforts) > 20)[1], 20, 0.005), \
             self.node.output()
@@ -401,7 +414,7 @@ def test_bad_trajectories_are_all_rejected(rig, dyn):
     assert kv(status)['trajectories_accepted'] == '0'
     assert level(status) == 2 and 'trajectory rejected' in status.message
     # A good trajectory is accepted after all that; once it is over, the measured state rules.
-    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    rig.good_trajectory()
     rig.recover(dyn)
     rig.wait_valid()
     s = latest(rig.peer, 'input validation')
@@ -439,7 +452,7 @@ def test_absurd_trajectories_never_reach_the_wire(rig, dyn):
         assert rig.node.alive(), rig.node.output()
     one()
     assert_reported(rig, since, 'trajectory')
-    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    rig.good_trajectory()
     finish(rig, dyn)
 
 
@@ -477,7 +490,7 @@ def test_huge_trajectory_is_capped_without_stalling(rig, dyn):
     MEASURED['huge_trajectory_max_gap_ms'] = round(gap * 1e3, 1)
     s = latest(rig.peer, 'input validation', t0)
     assert '200000 points' in s.message and kv(s)['trajectories_accepted'] == '0'
-    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    rig.good_trajectory()
     finish(rig, dyn)
 
 
