@@ -729,8 +729,9 @@ def _install_fast_close_chunk(storage) -> bool:
 KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-        'have_state', 'incident_torques', 'last', 'nonfinite_count', 'origin_s', 'pending_trajectory', 'q_meas',
-        'qd_meas', 'refused_on_activation', 'rejected', 'robot', 'sampler', 'stale', 'stale_cause', 'steps',
+        '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
+        'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
+        'sampler', 'stale', 'stale_cause', 'steps',
         'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
         'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
     'JumpDetector': {
@@ -1055,9 +1056,17 @@ class ColumnarRunner:
                 i += 1
 
     def _decode(self, js: list[int], ok: np.ndarray, loop) -> None:
+        from rv12l_dynamics.pipeline import beyond_limits
+
         msgs = self.msgs
         first = msgs[js[0]][2]
         layout = _layout(first)
+        arm = set(self.p.robot.joint_names)
+        for i in js[1:16]:  # another device's joint_states first (a positioner's): the arm's layout
+            if arm.intersection(layout.names):
+                break
+            first = msgs[i][2]
+            layout = _layout(first)
         names = layout.names
         npos, nvel, _ = layout.counts
         if npos != len(names) or nvel not in (0, len(names)):
@@ -1082,6 +1091,10 @@ class ColumnarRunner:
         self.qd = np.zeros((n, self.p.robot.nq))
         self.stamp = np.zeros(n)
         self.q[rows] = cols.position[:, idx]
+        # Positions far beyond the limits are rejected by the pipeline: the general path.
+        lim = self.p.robot.limits
+        ok[rows] &= ~beyond_limits(self.q[rows], lim.lower_rad, lim.upper_rad,
+                                   self.p.config.joint_state_limit_margin_rad).any(axis=1)
         if nvel:
             self.qd[rows] = cols.velocity[:, idx]
         # messages.stamp_s: sec + nanosec * 1e-9 (int + float, as floats)
