@@ -20,6 +20,9 @@ test_bagread.py compares this reader with rosbags' directly.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import heapq
+from pathlib import Path
 import struct
 from typing import TYPE_CHECKING, Any
 
@@ -31,10 +34,50 @@ if TYPE_CHECKING:
 _HEAD = struct.Struct('<BQ')  # a record's opcode and length
 
 
-def bulk_messages(reader: Any, connections: Collection[Any]) -> Iterator[tuple[str, int, bytes]] | None:
-    """(topic, log ns, raw) of AnyReader `reader`'s messages on `connections`, as
-    `reader.messages(connections=connections)` yields them; None where that is not known to
-    hold (the caller then reads through rosbags)."""
+@dataclass
+class ChunkGap:
+    """A damaged MCAP chunk (CRC mismatch, bad compression, broken records) that was skipped:
+    MCAP chunks are independent, so the chunks after it are read; what it held is lost.
+
+    Attributes:
+        file: The storage file's name.
+        chunk: Its number in the file, 1-based, in file order; chunks: how many the file has
+            (None when unknown: a salvaged file without its index).
+        start_ns, end_ns: The log times the chunk covers (its header's), ns.
+        lost: Messages lost per topic (of the topics read; from the index), or None when unknown.
+        reason: Why it could not be read.
+    """
+
+    file: str
+    chunk: int
+    chunks: int | None
+    start_ns: int
+    end_ns: int
+    lost: dict[str, int] | None
+    reason: str
+
+    @property
+    def lost_total(self) -> int | None:
+        return None if self.lost is None else sum(self.lost.values())
+
+    def describe(self, t0_ns: int | None = None) -> str:
+        """One line: which chunk, the time range lost (log time, and from t0_ns, s), how many messages."""
+        of = f' of {self.chunks}' if self.chunks else ''
+        rel = (f' (t0+{(self.start_ns - t0_ns) * 1e-9:.3f} to t0+{(self.end_ns - t0_ns) * 1e-9:.3f} s)'
+               if t0_ns is not None else '')
+        if self.lost is None:
+            lost = 'messages lost: unknown'
+        else:
+            lost = f'{self.lost_total} messages lost' + (
+                ' (' + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items())) + ')' if self.lost else '')
+        return (f'{self.file} chunk {self.chunk}{of} skipped ({self.reason}): log time '
+                f'{self.start_ns * 1e-9:.6f} to {self.end_ns * 1e-9:.6f} s{rel}, {lost}')
+
+
+def _plan(reader: Any, connections: Collection[Any]) -> list[tuple[Any, list[Any], dict[int, str]]] | None:
+    """Per storage file of AnyReader `reader`: (storage, its connections among `connections`,
+    connection id -> topic), as rosbags' Reader.messages matches them; None where the storage
+    is not one this module reads."""
     try:
         from rosbags.rosbag2 import Reader as Reader2
         from rosbags.rosbag2.reader import DirectoryReader
@@ -60,26 +103,103 @@ def bulk_messages(reader: Any, connections: Collection[Any]) -> Iterator[tuple[s
                 return None
         else:
             return None
+    plan = []
+    for storage in storages:
+        # rosbags' Reader.messages: the storage's connections matching the wanted ones
+        topic_of: dict[int, str] = {}
+        for x in storage.connections:
+            conn = next((y for y in connections
+                         if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
+                         and (not x.digest or not y.digest or y.digest == x.digest)), None)
+            if conn is not None:
+                topic_of[x.id] = conn.topic
+        storage_conns = [x for x in storage.connections if x.id in topic_of]
+        if storage_conns:
+            plan.append((storage, storage_conns, topic_of))
+    return plan
+
+
+def _is_mcap(storage: Any) -> bool:
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    return type(storage) is McapReader
+
+
+def bulk_messages(reader: Any, connections: Collection[Any],
+                  gaps: list[ChunkGap] | None = None) -> Iterator[tuple[str, int, bytes]] | None:
+    """(topic, log ns, raw) of AnyReader `reader`'s messages on `connections`, as
+    `reader.messages(connections=connections)` yields them; None where that is not known to
+    hold (the caller then reads through rosbags). With a `gaps` list, a damaged MCAP chunk
+    is skipped and described there (as skipping_messages does) instead of raising."""
+    plan = _plan(reader, connections)
+    if plan is None:
+        return None
 
     def gen() -> Iterator[tuple[str, int, bytes]]:
-        for storage in storages:
-            # rosbags' Reader.messages: the storage's connections matching the wanted ones
-            topic_of: dict[int, str] = {}
-            for x in storage.connections:
-                conn = next((y for y in connections
-                             if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
-                             and (not x.digest or not y.digest or y.digest == x.digest)), None)
-                if conn is not None:
-                    topic_of[x.id] = conn.topic
-            storage_conns = [x for x in storage.connections if x.id in topic_of]
-            if not storage_conns:
-                continue
-            if type(storage) is McapReader:
-                yield from _mcap(storage, storage_conns, topic_of)
+        for storage, storage_conns, topic_of in plan:
+            if _is_mcap(storage):
+                yield from _mcap(storage, storage_conns, topic_of, gaps)
             else:
                 yield from _sqlite3(storage, storage_conns, topic_of)
 
     return gen()
+
+
+def skipping_messages(reader: Any, connections: Collection[Any],
+                      gaps: list[ChunkGap]) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log ns, raw) as `reader.messages(connections=connections)` yields them, read by
+    rosbags' own per-chunk reader (storage_mcap.msgsrc) merged as McapReader.messages merges
+    the chunks, except that a chunk that cannot be read (a chunk is read whole before any of
+    its messages is given) is skipped and described in `gaps`. Where bulk_messages does not
+    read the storage: rosbags' reader.messages, which stops at the damage."""
+    plan = _plan(reader, connections)
+    if plan is None:
+        return ((c.topic, t, raw) for c, t, raw in reader.messages(connections=connections))
+
+    def gen() -> Iterator[tuple[str, int, bytes]]:
+        from rosbags.rosbag2.storage_mcap import msgsrc
+
+        for storage, storage_conns, topic_of in plan:
+            if not _is_mcap(storage):
+                for x, t, raw in storage.messages(storage_conns):
+                    yield topic_of[x.id], t, raw
+                continue
+            channel_map = {conn.id: conn for conn in storage_conns}
+            number = _chunk_numbers(storage)
+
+            def chunk_source(chunk: Any) -> Iterator[Any]:
+                source = msgsrc(chunk, channel_map, chunk.message_start_time, chunk.message_end_time + 1, storage.bio)
+                yield next(source)  # the merge's key, read before the chunk is
+                try:
+                    got = list(source)
+                except Exception as err:  # noqa: BLE001 - whatever the chunk's damage raises
+                    gaps.append(_gap(storage, chunk, number, channel_map, topic_of, err))
+                    return
+                yield from got
+
+            sources = [chunk_source(x) for x in storage.chunks
+                       if any(x.channel_count.get(cid, 0) for cid in channel_map)]
+            for m in heapq.merge(*sources):
+                if m.offset:
+                    yield topic_of[m.connection.id], m.timestamp, m.data
+
+    return gen()
+
+
+def _chunk_numbers(storage: Any) -> dict[int, int]:
+    """chunk start offset -> its 1-based number in file order."""
+    return {off: k + 1 for k, off in enumerate(sorted(c.chunk_start_offset for c in storage.chunks))}
+
+
+def _gap(storage: Any, chunk: Any, number: dict[int, int], channel_map: dict[int, Any],
+         topic_of: dict[int, str], err: Exception) -> ChunkGap:
+    lost: dict[str, int] = {}
+    for cid in channel_map:
+        if chunk.channel_count.get(cid, 0):
+            lost[topic_of[cid]] = lost.get(topic_of[cid], 0) + chunk.channel_count[cid]
+    return ChunkGap(Path(str(storage.path)).name, number[chunk.chunk_start_offset], len(storage.chunks),
+                    chunk.message_start_time, chunk.message_end_time, lost,
+                    f'{type(err).__name__}: {err}' if str(err) else type(err).__name__)
 
 
 def _sqlite3(storage: Any, storage_conns: list[Any], topic_of: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
@@ -91,18 +211,27 @@ def _sqlite3(storage: Any, storage_conns: list[Any], topic_of: dict[int, str]) -
         yield topic_of[cid], t, data
 
 
-def _mcap(storage: Any, storage_conns: list[Any], topic_of: dict[int, str]) -> Iterator[tuple[str, int, bytes]]:
-    """McapReader.messages(storage_conns) over its chunk index, chunk by chunk."""
+def _mcap(storage: Any, storage_conns: list[Any], topic_of: dict[int, str],
+          gaps: list[ChunkGap] | None) -> Iterator[tuple[str, int, bytes]]:
+    """McapReader.messages(storage_conns) over its chunk index, chunk by chunk (a damaged
+    chunk skipped into `gaps` when given, else its error raised)."""
     channel_map = {conn.id: conn for conn in storage_conns}
     chunks = [x for x in storage.chunks if any(x.channel_count.get(cid, 0) for cid in channel_map)]
     # heapq.merge pops each chunk's first item, (message_start_time, 0, None, None), in key
     # order, ties by chunk position, and only then reads the chunk.
     opening = sorted(range(len(chunks)), key=lambda i: chunks[i].message_start_time)
+    number = _chunk_numbers(storage)
     pending: list[tuple[np.ndarray, int, list]] = []  # (log times, chunk offset, [(topic, t, raw)])
     for i in opening:
         chunk = chunks[i]
         yield from _emit(pending, chunk.message_start_time)
-        times, items = _read_chunk(storage, chunk, channel_map, topic_of)
+        try:
+            times, items = _read_chunk(storage, chunk, channel_map, topic_of)
+        except Exception as err:  # noqa: BLE001 - whatever the chunk's damage raises
+            if gaps is None:
+                raise
+            gaps.append(_gap(storage, chunk, number, channel_map, topic_of, err))
+            continue
         if items:
             pending.append((times, chunk.chunk_start_offset, items))
     yield from _emit(pending, None)

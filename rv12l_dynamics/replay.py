@@ -299,7 +299,10 @@ class ReplaySummary:
             peak_time_s when, s after t0_s (the first input's log time, s).
         stale_cycles: Cycles with joint_states stale after the first one came (gravity hold
             or nothing commanded, and no jump detection), with the reason in warnings.
-        damaged: Why reading stopped early (the output holds what was read), else None.
+        damaged: Why reading stopped early (the output holds what was read), or that damaged
+            chunks were skipped (see gaps), else None.
+        gaps: bagread.ChunkGap of every damaged MCAP chunk skipped (the chunks after it were
+            read): its log time range and the input messages lost.
         warnings: Anything else the user should know.
         series: The per-cycle series when ReplayOptions.record.
         columnar: What the columnar fast path did (cycles and messages it and the general
@@ -323,6 +326,7 @@ class ReplaySummary:
     stale_cycles: int = 0
     t0_s: float = 0.0
     damaged: str | None = None
+    gaps: list = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
@@ -360,9 +364,24 @@ class ReplaySummary:
                 f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)' for j in self.joint_names))
         for w in self.warnings:
             lines.append(f'  warning: {w}')
+        t0_ns = round(self.t0_s * 1e9) if self.cycles else None
+        for gap in self.gaps:
+            lines.append(f'  GAP: {gap.describe(t0_ns)}')
         if self.damaged:
-            lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds what was read before')
+            lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds '
+                         + ('everything else' if self.damaged == self.gaps_text() else 'what was read before'))
         return '\n'.join(lines)
+
+    def gaps_text(self) -> str | None:
+        """The damaged chunks skipped, in one phrase (None: none)."""
+        if not self.gaps:
+            return None
+        n = len(self.gaps)
+        lost = sum(g.lost_total or 0 for g in self.gaps)
+        unknown = sum(g.lost is None for g in self.gaps)
+        return (f'{n} damaged chunk{"s" if n > 1 else ""} skipped, {lost} input messages lost'
+                + (f' (and what {unknown} chunks without an index held)' if unknown else '')
+                + ': log time ' + ', '.join(f'{g.start_ns * 1e-9:.3f}-{g.end_ns * 1e-9:.3f} s' for g in self.gaps))
 
     def row(self) -> dict[str, Any]:
         """One line of the folder summary table."""
@@ -426,6 +445,7 @@ class _Stream:
     messages: Iterator[tuple[str, int, bytes]]
     deserialize: Callable[[bytes, str], Any]
     damaged: str | None = None
+    gaps: list = field(default_factory=list)  # bagread.ChunkGap: damaged chunks skipped, filled as read
 
 
 def _select(bag: Path, topics: TopicMap, available: Sequence[tuple[str, str]]) -> dict[str, str]:
@@ -468,18 +488,13 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
     chosen = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
     conns = [c for c in reader.connections if c.topic in chosen]
 
-    def gen() -> Iterator[tuple[str, int, bytes]]:
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, raw
+    from rv12l_dynamics.bagread import bulk_messages, skipping_messages
 
-    messages = None
-    if bulk:
-        from rv12l_dynamics.bagread import bulk_messages
-
-        messages = bulk_messages(reader, conns)
+    gaps: list = []
+    messages = bulk_messages(reader, conns, gaps) if bulk else None
     return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns),
-                   gen() if messages is None else messages,
-                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ))
+                   skipping_messages(reader, conns, gaps) if messages is None else messages,
+                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ), gaps=gaps)
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
@@ -961,7 +976,12 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         read, skipped, last_ns = loop.read, loop.skipped, loop.last_ns
         if skipped > 1:
             summary.warnings.append(f'{skipped} undecodable messages skipped in all')
-        if not summary.damaged and read + skipped < stream.expected:
+        summary.gaps = list(stream.gaps)
+        lost = sum(g.lost_total or 0 for g in stream.gaps)
+        if stream.gaps:
+            gaps = summary.gaps_text()
+            summary.damaged = f'{gaps}; {summary.damaged}' if summary.damaged else gaps
+        if not summary.damaged and read + skipped + lost < stream.expected:
             summary.damaged = (f'the bag index lists {stream.expected} input messages but only '
                                f'{read + skipped} could be read (truncated storage file?)')
         if last_ns is not None:
