@@ -199,3 +199,61 @@ def test_what_it_does_not_read_is_left_to_rosbags(tmp_path):
     shutil.copytree(BAGS / 'gravity_only', two)
     with AnyReader([BAGS / 'gravity_only', two], default_typestore=ts) as reader:
         assert bulk_messages(reader, reader.connections) is None
+
+
+def skipping_both_ways(bag: Path):
+    """(messages, gaps) of bagread.skipping_messages and of bulk_messages with gaps."""
+    from rosbags.highlevel import AnyReader
+
+    from rv12l_dynamics.bagread import skipping_messages
+
+    out = []
+    for bulk in (False, True):
+        gaps: list = []
+        with AnyReader([bag], default_typestore=_ts()) as reader:
+            it = (bulk_messages if bulk else skipping_messages)(reader, reader.connections, gaps)
+            out.append(([(topic, t, bytes(raw)) for topic, t, raw in it], gaps))
+    return out
+
+
+def test_a_damaged_chunk_is_skipped_and_the_rest_read(tmp_path):
+    """A chunk whose CRC fails (as rosbag2's MCAP writer stamps them): rosbags stops there;
+    skipping_messages and bulk_messages with gaps give every other chunk's messages, in
+    rosbags' order, and one gap naming the chunk, its time range and its messages."""
+    from mcap_chunks import chunks, corrupt_chunk, small_chunks, stamp_crcs
+
+    rows = _rows(6000, 6)
+    with small_chunks(50_000):
+        bag = _write(tmp_path / 'crc', rows)
+    stamp_crcs(bag)
+    whole = both_ways(bag)[0][0]
+    index = chunks(bag)
+    assert len(index) >= 20
+    k = len(index) // 2
+    bad = corrupt_chunk(bag, k)
+    (ref, ref_err), _ = both_ways(bag)
+    assert ref_err is not None and 'checksum' in ref_err[1] and len(ref) < len(whole)
+    (plain, plain_gaps), (bulk, bulk_gaps) = skipping_both_ways(bag)
+    assert plain == bulk and plain_gaps == bulk_gaps
+    assert len(plain_gaps) == 1
+    gap = plain_gaps[0]
+    assert (gap.chunk, gap.chunks) == (k + 1, len(index))
+    assert (gap.start_ns, gap.end_ns) == (bad.message_start_time, bad.message_end_time)
+    assert gap.lost_total == sum(bad.channel_count.values()) == len(whole) - len(plain)
+    assert 'checksum mismatch' in gap.reason
+    # what is read is the undamaged bag's messages, less those of the damaged chunk, in order
+    data_at = {(t, raw) for _, t, raw in plain}
+    assert [m for m in whole if (m[1], m[2]) in data_at] == plain
+    assert plain[-1] == whole[-1]
+
+
+def test_a_corrupt_compressed_chunk_is_skipped(tmp_path):
+    bag = _write(tmp_path / 'z', _rows(6000, 5), compress=True)
+    f = next(bag.glob('*.mcap'))
+    data = bytearray(f.read_bytes())
+    start, _ = _chunk_data_offsets(f)[1]
+    data[start:start + 4] = b'\xff' * 4  # not a zstd frame
+    f.write_bytes(bytes(data))
+    (plain, plain_gaps), (bulk, bulk_gaps) = skipping_both_ways(bag)
+    assert plain == bulk and plain_gaps == bulk_gaps
+    assert [g.chunk for g in plain_gaps] == [2] and plain_gaps[0].lost_total + len(plain) == 6000

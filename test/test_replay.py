@@ -15,7 +15,7 @@ from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.replay import (
     NodeSetup, ReplayError, ReplayOptions, TopicMap, find_bags, format_table, load_params_file, read_messages,
     replay_bag, replay_folder)
-from rv12l_dynamics.synthbags import Recording, write_recording
+from rv12l_dynamics.synthbags import EPOCH_NS, Recording, write_recording
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
@@ -360,3 +360,47 @@ def test_corrupt_message_is_skipped_and_reported(tmp_path, setup):
     summary = replay_bag(bag, None, setup=setup)
     assert summary.exit_status == 1 and any('skipped' in w for w in summary.warnings)
     assert summary.inputs['joint_states'] == 1061
+
+
+def rv12l_cli(*args: str):
+    """The installed `rv12l` console script, running this tree (PYTHONPATH)."""
+    import os
+    import subprocess
+
+    exe = Path(sys.executable).with_name('rv12l')
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'rv12l_dynamics.cli']
+    env = {**os.environ, 'PYTHONPATH': str(REPO)}
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=300, env=env)
+
+
+@pytest.mark.parametrize('columnar', [True, False])
+def test_a_damaged_mcap_chunk_loses_only_its_messages(tmp_path, columnar):
+    """One chunk of 30 fails its CRC: the chunks after it are replayed, to the bag's end, and
+    the summary names the gap (chunk, log time range, messages lost); exit status 1."""
+    from mcap_chunks import chunks, corrupt_chunk, small_chunks, stamp_crcs
+
+    def sway(t_s: float):
+        return Q_HOME + 0.2 * np.sin(t_s), np.full(6, 0.2 * np.cos(t_s))
+
+    with small_chunks(20_000):
+        bag = write_recording(Recording(NAMES, states=sway, states_duration_s=6.0, state_rate_hz=500.0),
+                              tmp_path / 'seam', 'mcap')
+    stamp_crcs(bag)
+    index = chunks(bag)
+    assert len(index) >= 30
+    k = len(index) // 2
+    bad = corrupt_chunk(bag, k)
+    lost = sum(bad.channel_count.values())
+    out = tmp_path / 'out'
+    got = rv12l_cli('replay', str(bag), '-o', str(out), *([] if columnar else ['--no-columnar']))
+    assert got.returncode == 1, got.stderr
+    gap = [line for line in got.stdout.splitlines() if line.strip().startswith('GAP:')]
+    assert len(gap) == 1, got.stdout
+    assert (f'seam.mcap chunk {k + 1} of {len(index)} skipped (ReaderError: Chunk checksum mismatch.)'
+            in gap[0]), gap
+    assert (f'log time {bad.message_start_time * 1e-9:.6f} to {bad.message_end_time * 1e-9:.6f} s' in gap[0]
+            and f'{lost} messages lost (/joint_states {lost})' in gap[0]), gap
+    assert f'inputs: joint_states {3000 - lost}' in got.stdout and 'the output holds everything else' in got.stdout
+    commands = [t for topic, t, _ in read_messages(out) if topic == '/effort_controller/commands']
+    last_state_ns = EPOCH_NS + 1_000_000 + 2999 * 2_000_000
+    assert max(commands) >= last_state_ns - 2_000_000  # replayed to the end, not to the damage
