@@ -65,12 +65,43 @@ def event_from_values(values: dict[str, str]) -> JumpEvent | None:
         return None
 
 
+def _terms_joints(msg: Any) -> tuple[str, ...] | None:
+    """The joint order a ~/torque_terms message declares in its layout ('joint:a,b,...'), if any."""
+    for dim in msg.layout.dim:
+        if dim.label.startswith('joint:'):
+            return tuple(dim.label[len('joint:'):].split(','))
+    return None
+
+
+class _Skipped:
+    """Messages left out of the series, counted per reason; the first of each reason described."""
+
+    def __init__(self) -> None:
+        self.count: Counter = Counter()
+        self.first: dict[str, str] = {}
+
+    def add(self, reason: str, where: str) -> None:
+        self.count[reason] += 1
+        self.first.setdefault(reason, where)
+
+    def warnings(self, topic: str) -> list[str]:
+        return [f'{n} {topic} message{"s" if n > 1 else ""} {reason}: skipped (first at {self.first[reason]})'
+                for reason, n in self.count.items()]
+
+
 def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummary:
-    """Read torque_node's recorded outputs; the series is in the feedforward's joint order.
+    """Read torque_node's recorded outputs; the series is in the first feedforward message's
+    joint order, every message matched to it by joint name (not by position).
 
     Times are the feedforward header stamps (the node's clock at each cycle); the torque
     terms are paired with the feedforward message of the same cycle by order, as the node
-    publishes both every cycle. Events are the distinct ones the node put on /diagnostics.
+    publishes both every cycle (so the terms after a skipped feedforward message are
+    skipped with it). Events are the distinct ones the node put on /diagnostics.
+    A feedforward message whose joints are not those of the first, or whose position,
+    velocity or effort does not have one value per joint, is skipped and counted (one
+    warning line per reason), with its torque terms. Non-finite commanded torques are kept
+    in the series as they are, counted per joint in `nonfinite_torques` (with a warning
+    line), and left out of the peaks.
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -84,6 +115,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     inputs: Counter = Counter()
     names: tuple[str, ...] | None = None
     diagnostics = 0
+    ff_skipped, terms_skipped = _Skipped(), _Skipped()
     try:
         reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
@@ -93,17 +125,41 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
         conns = [c for c in reader.connections if c.topic in topics]
         if not any(topics[c.topic] == FEEDFORWARD for c in conns):
             raise RecordingError(f'bag {bag} holds no torque_node/{FEEDFORWARD}: not a recording of the node')
-        for conn, _, raw in reader.messages(connections=conns):
+        drop_terms = 0
+        for conn, log_ns, raw in reader.messages(connections=conns):
             kind = topics[conn.topic]
             msg: Any = reader.deserialize(raw, conn.msgtype)
+            where = f'log time {log_ns * 1e-9:.6f} s'
             if kind == FEEDFORWARD:
                 names = names or tuple(msg.name)
+                order = _order(tuple(msg.name), names)
+                if order is None:
+                    ff_skipped.add(f'naming other joints than the first ({", ".join(names)})', where)
+                    drop_terms += 1
+                    continue
+                bad = [f'{field} has {len(getattr(msg, field))}' for field in ('position', 'velocity', 'effort')
+                       if len(getattr(msg, field)) != len(names)]
+                if bad:
+                    ff_skipped.add(f'without one value per joint ({len(names)})', f'{where}: {", ".join(bad)}')
+                    drop_terms += 1
+                    continue
                 t.append(stamp_s(msg.header.stamp))
-                q.append(msg.position)
-                qd.append(msg.velocity)
-                tau.append(msg.effort)
+                q.append(np.asarray(msg.position, dtype=float)[order])
+                qd.append(np.asarray(msg.velocity, dtype=float)[order])
+                tau.append(np.asarray(msg.effort, dtype=float)[order])
             elif kind == TERMS:
-                terms.append(np.asarray(msg.data, dtype=float))
+                if names is None:
+                    continue  # the terms of a cycle come after its feedforward
+                if drop_terms:  # the terms of a skipped feedforward's cycle
+                    drop_terms -= 1
+                    continue
+                data = np.asarray(msg.data, dtype=float)
+                order = _order(_terms_joints(msg) or names, names)
+                if order is None or len(data) != len(TORQUE_TERMS) * len(names):
+                    terms_skipped.add(f'not matching the feedforward joints ({len(TORQUE_TERMS)} terms x '
+                                      f'{", ".join(names)})', where)
+                    continue
+                terms.append(data.reshape(len(TORQUE_TERMS), len(names))[:, order])
             elif kind == 'diagnostics':
                 diagnostics += 1
                 for status in msg.status:
@@ -116,6 +172,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     finally:
         reader.close()
     n = len(names or ())
+    warnings = ff_skipped.warnings(f'~/{FEEDFORWARD}') + terms_skipped.warnings(f'~/{TERMS}')
     tau_a = np.asarray(tau, dtype=float).reshape(len(t), n)
     cycles = min(len(t), len(terms)) if terms else len(t)
     terms_a = (np.asarray(terms[:cycles]).reshape(cycles, len(TORQUE_TERMS), n) if terms
@@ -128,12 +185,28 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
         qd_rad_s=np.asarray(qd[:cycles], dtype=float).reshape(cycles, n), qdd_rad_s2=np.zeros((cycles, n)),
         tau_nm=tau_a[:cycles], terms_nm={k: terms_a[:, i, :] for i, k in enumerate(TORQUE_TERMS)},
         source=['recorded'] * cycles, events=events)
-    peak = np.abs(tau_a[:cycles]).max(axis=0) if cycles else np.zeros(n)
-    at = np.abs(tau_a[:cycles]).argmax(axis=0) if cycles else np.zeros(n, dtype=int)
+    finite = np.isfinite(tau_a[:cycles])
+    nonfinite = {j: int((~finite[:, i]).sum()) for i, j in enumerate(names or ()) if not finite[:, i].all()}
+    if nonfinite:
+        first = int(np.flatnonzero(~finite.all(axis=1))[0])
+        warnings.append('NON-FINITE commanded torques (inf or nan) in ~/feedforward: '
+                        + ', '.join(f'{j} x{k}' for j, k in nonfinite.items())
+                        + f', first at t0+{t_a[first] - t0:.3f} s; peaks are of the finite values')
+    mag = np.where(finite, np.abs(tau_a[:cycles]), -1.0)
+    peak = np.maximum(mag.max(axis=0), 0.0) if cycles else np.zeros(n)
+    at = mag.argmax(axis=0) if cycles else np.zeros(n, dtype=int)
     return ReplaySummary(
         bag=bag, output=None, joint_names=names or (), cycles=cycles, commands=cycles, inputs=inputs,
         diagnostics=diagnostics, duration_s=float(t_a[-1] - t0) if cycles else 0.0,
         wall_s=time.monotonic() - started, events=events,
         peak_torque_nm={j: float(peak[i]) for i, j in enumerate(names or ())},
         peak_time_s={j: float(t_a[at[i]] - t0) for i, j in enumerate(names or ())},
-        t0_s=t0, series=series)
+        t0_s=t0, warnings=warnings, nonfinite_torques=nonfinite, series=series)
+
+
+def _order(given: tuple[str, ...], names: tuple[str, ...]) -> list[int] | None:
+    """Indices that put values in `given` joint order into `names` order; None if the joints differ."""
+    if len(given) != len(names) or set(given) != set(names) or len(set(given)) != len(given):
+        return None
+    at = {j: i for i, j in enumerate(given)}
+    return [at[j] for j in names]

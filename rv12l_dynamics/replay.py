@@ -304,6 +304,8 @@ class ReplaySummary:
         gaps: bagread.ChunkGap of every damaged MCAP chunk skipped (the chunks after it were
             read): its log time range and the input messages lost.
         warnings: Anything else the user should know.
+        nonfinite_torques: joint -> commanded torques that were inf or nan (a recording of
+            the node; left out of the peaks).
         series: The per-cycle series when ReplayOptions.record.
         columnar: What the columnar fast path did (cycles and messages it and the general
             code took, blocks, 'seconds' per part), or None when it was not used.
@@ -328,6 +330,7 @@ class ReplaySummary:
     damaged: str | None = None
     gaps: list = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    nonfinite_torques: dict[str, int] = field(default_factory=dict)
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
 
@@ -342,8 +345,9 @@ class ReplaySummary:
 
     @property
     def exit_status(self) -> int:
-        """0: clean; 1: the bag was damaged or messages were skipped (output written anyway)."""
-        return 1 if self.damaged or any('skipped' in w for w in self.warnings) else 0
+        """0: clean; 1: the bag was damaged, messages were skipped, or commanded torques were
+        not finite (output written anyway)."""
+        return 1 if self.damaged or self.nonfinite_torques or any('skipped' in w for w in self.warnings) else 0
 
     def format(self) -> str:
         lines = [f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
@@ -361,7 +365,9 @@ class ReplaySummary:
         lines.append('  jumps: ' + (', '.join(f'{k} {v}' for k, v in sorted(kinds.items())) if kinds else 'none'))
         if self.peak_torque_nm:
             lines.append('  peak |torque|, N m: ' + ', '.join(
-                f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)' for j in self.joint_names))
+                f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)'
+                + (f' NON-FINITE x{self.nonfinite_torques[j]}' if j in self.nonfinite_torques else '')
+                for j in self.joint_names))
         for w in self.warnings:
             lines.append(f'  warning: {w}')
         t0_ns = round(self.t0_s * 1e9) if self.cycles else None

@@ -80,6 +80,17 @@ def _mark(ax, groups, label: bool) -> None:
                         fontweight='bold')
 
 
+def _mark_nonfinite(ax, t, values) -> None:
+    """Non-finite samples (which a line plot leaves out unseen) as red crosses along the top."""
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return
+    ax.plot(t[bad], np.ones(int(bad.sum())), 'x', color='#c0392b', ms=9, mew=2, clip_on=False,
+            transform=ax.get_xaxis_transform(), zorder=5)
+    ax.text(0.99, 0.97, f'NON-FINITE x{int(bad.sum())}', transform=ax.transAxes, ha='right', va='top',
+            color='#c0392b', fontsize=9, fontweight='bold')
+
+
 def _legend_events(fig, groups) -> None:
     if not groups:
         fig.text(0.01, 0.005, 'jump detector: no events', fontsize=9, color='#27ae60')
@@ -128,6 +139,7 @@ def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
         ax = axes[j // 2][j % 2]
         ax.plot(t, series.tau_nm[:, j], lw=1.2, color=f'C{j}')
         _mark(ax, groups, label=(j < 2))
+        _mark_nonfinite(ax, t, series.tau_nm[:, j])
         ax.set_ylabel(f'{name}, N m')
         ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
@@ -197,12 +209,17 @@ def _html(summary: ReplaySummary, title: str, images: dict[str, Path], events: l
         '<tr>' + ''.join(f'<td>{html.escape(str(e[k]))}</td>' for k in
                          ('t_s', 'kind', 'joint', 'severity', 'magnitude', 'threshold', 'unit', 'cause')) + '</tr>'
         for e in events)
-    peaks = ''.join(f'<tr><td>{html.escape(j)}</td><td>{summary.peak_torque_nm.get(j, 0.0):.2f}</td>'
-                    f'<td>{summary.peak_time_s.get(j, 0.0):.3f}</td></tr>' for j in summary.joint_names)
+    nonfinite = summary.nonfinite_torques
+    peaks = ''.join(f'<tr><td>{html.escape(j)}</td><td>{summary.peak_torque_nm.get(j, 0.0):.2f}'
+                    + (f' <span class="bad">NON-FINITE x{nonfinite[j]}</span>' if j in nonfinite else '')
+                    + f'</td><td>{summary.peak_time_s.get(j, 0.0):.3f}</td></tr>' for j in summary.joint_names)
     verdict = (f'<p class="bad">{len(summary.events)} jump-detector events: '
                + html.escape(', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))) + '</p>') if kinds \
         else '<p class="good">No jumps: joint motion and torques are continuous.</p>'
     damaged = f'<p class="bad">Damaged bag: {html.escape(summary.damaged)}</p>' if summary.damaged else ''
+    t0_ns = round(summary.t0_s * 1e9) if summary.cycles else None
+    damaged += ''.join(f'<p class="bad">Gap: {html.escape(g.describe(t0_ns))}</p>' for g in summary.gaps)
+    damaged += ''.join(f'<p class="bad">Warning: {html.escape(w)}</p>' for w in summary.warnings)
     return f'''<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>
@@ -221,7 +238,7 @@ Times are seconds since the first input message.</p>
 <h2>Drive torques (figs. 5 and 7)</h2>{img('torques.png', 'Commanded drive torques over time, N m, with the jump events marked')}
 <h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m')}
 <h2>Peak torques</h2>
-<table><tr><th>joint</th><th>peak |torque|, N m</th><th>at t, s</th></tr>{peaks}</table>
+<table><tr><th>joint</th><th>peak |torque| (of the finite values), N m</th><th>at t, s</th></tr>{peaks}</table>
 <h2>Events ({len(events)})</h2>
 <table><tr><th>t, s</th><th>kind</th><th>joint</th><th>severity</th><th>magnitude</th><th>threshold</th><th>unit</th><th>cause</th></tr>{rows}</table>
 </body></html>

@@ -70,3 +70,110 @@ def test_cli_report_and_replay_report(tmp_path, capsys):
     assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(tmp_path / 'g'),
                      '--report', str(tmp_path / 'g_report')]) == 0
     assert (tmp_path / 'g_report' / 'torques.png').is_file() and (tmp_path / 'g' / 'metadata.yaml').is_file()
+
+
+def rv12l_cli(*args: str):
+    """The installed `rv12l` console script, running this tree (PYTHONPATH)."""
+    import os
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name('rv12l')
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'rv12l_dynamics.cli']
+    env = {**os.environ, 'PYTHONPATH': str(REPO)}
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=300, env=env)
+
+
+def recording(tmp_path: Path, name: str, change=None) -> Path:
+    """A recording of the node: a replay's output bag of gravity_only (~/feedforward,
+    ~/torque_terms, /diagnostics), rewritten with rosbags' Writer; change(k, msg) may alter
+    the k-th feedforward message (a sensor_msgs/JointState) and return it."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    src = tmp_path / f'{name}_src'
+    replay_bag(BAGS / 'gravity_only', src)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    out = tmp_path / name
+    with AnyReader([src], default_typestore=ts) as reader, \
+            Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns, k = {}, 0
+        for conn, t, raw in reader.messages():
+            if conn.topic not in conns:
+                conns[conn.topic] = writer.add_connection(conn.topic, conn.msgtype, typestore=ts)
+            if conn.topic.endswith('/feedforward') and change is not None:
+                raw = ts.serialize_cdr(change(k, reader.deserialize(raw, conn.msgtype)), conn.msgtype)
+                k += 1
+            writer.write(conns[conn.topic], t, raw)
+    return out
+
+
+def _series(report: Path) -> list[dict]:
+    with (report / 'series.csv').open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_report_of_a_recording_with_an_inf_torque(tmp_path):
+    """An inf effort in ~/feedforward: a warning line naming it, NON-FINITE in the summary and
+    the page, a red mark in torques.png, a finite peak, and exit status 1 (a CI check fails)."""
+    import numpy as np
+
+    def inf(k, msg):
+        if k == 300:
+            msg.effort = msg.effort.copy()
+            msg.effort[1] = np.inf
+        return msg
+
+    bag = recording(tmp_path, 'inf', inf)
+    got = rv12l_cli('report', str(bag), '-o', str(tmp_path / 'rep'))
+    assert got.returncode == 1, got.stdout + got.stderr
+    warn = [line for line in got.stdout.splitlines() if 'warning:' in line and 'NON-FINITE' in line]
+    assert len(warn) == 1 and 'joint_2 x1' in warn[0], got.stdout
+    peaks = next(line for line in got.stdout.splitlines() if 'peak |torque|' in line)
+    assert 'inf' not in peaks and 'joint_2 465.9 (t0+4.000 s) NON-FINITE x1' in peaks, peaks
+    page = (tmp_path / 'rep' / 'report.html').read_text()
+    assert 'NON-FINITE x1' in page and 'Warning: NON-FINITE' in page
+    assert sum(row['tau_nm.joint_2'] == 'inf' for row in _series(tmp_path / 'rep')) == 1
+    clean = recording(tmp_path, 'clean')
+    assert rv12l_cli('report', str(clean), '-o', str(tmp_path / 'clean_rep')).returncode == 0
+
+
+def test_report_skips_a_feedforward_message_with_a_wrong_length(tmp_path):
+    def short(k, msg):
+        if k in (300, 301):
+            msg.position = msg.position[:5]
+        return msg
+
+    bag = recording(tmp_path, 'short', short)
+    got = rv12l_cli('report', str(bag), '-o', str(tmp_path / 'rep'))
+    assert got.returncode == 1 and 'Traceback' not in got.stderr, got.stderr
+    warn = [line for line in got.stdout.splitlines() if 'warning:' in line]
+    assert len(warn) == 1 and '2 ~/feedforward messages without one value per joint (6): skipped' in warn[0]
+    assert 'position has 5' in warn[0]
+    full = rv12l_cli('report', str(recording(tmp_path, 'full')), '-o', str(tmp_path / 'full_rep'))
+    assert full.returncode == 0
+    rows, ref = _series(tmp_path / 'rep'), _series(tmp_path / 'full_rep')
+    assert len(rows) == len(ref) - 2
+    # the torque terms of the skipped cycles go with them: the rest stay paired
+    assert rows[300:] == ref[302:]
+
+
+def test_report_matches_joints_by_name(tmp_path):
+    """Feedforward messages with their joints in reverse order (every other one, and all of
+    them): the series are the same joint by joint as the recording in order, terms too."""
+    def reverse(msg):
+        msg.name = list(msg.name)[::-1]
+        for field in ('position', 'velocity', 'effort'):
+            setattr(msg, field, getattr(msg, field)[::-1].copy())
+        return msg
+
+    rv12l_cli('report', str(recording(tmp_path, 'plain')), '-o', str(tmp_path / 'plain_rep'))
+    ref = _series(tmp_path / 'plain_rep')
+    for name, change in (('some', lambda k, m: reverse(m) if k % 2 else m), ('all', lambda k, m: reverse(m))):
+        got = rv12l_cli('report', str(recording(tmp_path, name, change)), '-o', str(tmp_path / f'{name}_rep'))
+        assert got.returncode == 0, got.stdout + got.stderr
+        rows = _series(tmp_path / f'{name}_rep')
+        assert len(rows) == len(ref)
+        for key in ref[0]:
+            assert [r[key] for r in rows] == [r[key] for r in ref], key

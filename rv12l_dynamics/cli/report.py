@@ -18,7 +18,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'eq. 2 breakdown: inertial, Coriolis + centrifugal, gravity, external), with the '
                     'jump detector\'s events marked and labelled; report.html (one self-contained '
                     'page, images embedded, events table); series.csv and events.csv. Times are s '
-                    'since the bag\'s first input message. Exit status as `rv12l replay`.')
+                    'since the bag\'s first input message. A recording\'s messages are matched to its '
+                    'first feedforward message\'s joints by name; one without a value per joint is '
+                    'skipped and counted. Exit status: 0 done; 1 the bag was damaged, messages were '
+                    'skipped, or commanded torques in the recording are not finite (inf or nan: a '
+                    'warning line, NON-FINITE in the summary, red crosses in torques.png): the report '
+                    'is written, but a CI check should fail; 2 nothing could be done (message says why).')
     p.add_argument('bag', type=Path, metavar='BAG', help='a bag folder (sqlite3 or MCAP, with metadata.yaml)')
     p.add_argument('-o', '--output', type=Path, required=True, metavar='DIR', help='report folder (created)')
     p.add_argument('--title', help='title of the figures and page (default: "Seam <bag name>")')
