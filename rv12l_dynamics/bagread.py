@@ -46,6 +46,9 @@ class ChunkGap:
         start_ns, end_ns: The log times the chunk covers (its header's), ns.
         lost: Messages lost per topic (of the topics read; from the index), or None when unknown.
         reason: Why it could not be read.
+        rows: For an sqlite3 file (chunk 0): the message ids (first, last) of the damaged
+            page(s), whose topics are unknown; start_ns, end_ns are then the log times of the
+            good messages on either side.
     """
 
     file: str
@@ -55,6 +58,7 @@ class ChunkGap:
     end_ns: int
     lost: dict[str, int] | None
     reason: str
+    rows: tuple[int, int] | None = None
 
     @property
     def lost_total(self) -> int | None:
@@ -63,14 +67,17 @@ class ChunkGap:
     def describe(self, t0_ns: int | None = None) -> str:
         """One line: which chunk, the time range lost (log time, and from t0_ns, s), how many messages."""
         of = f' of {self.chunks}' if self.chunks else ''
+        part = f'message ids {self.rows[0]} to {self.rows[1]}' if self.rows else f'chunk {self.chunk}{of}'
         rel = (f' (t0+{(self.start_ns - t0_ns) * 1e-9:.3f} to t0+{(self.end_ns - t0_ns) * 1e-9:.3f} s)'
                if t0_ns is not None else '')
-        if self.lost is None:
+        if self.rows:
+            lost = f'{self.rows[1] - self.rows[0] + 1} messages of unknown topics lost'
+        elif self.lost is None:
             lost = 'messages lost: unknown'
         else:
             lost = f'{self.lost_total} messages lost' + (
                 ' (' + ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items())) + ')' if self.lost else '')
-        return (f'{self.file} chunk {self.chunk}{of} skipped ({self.reason}): log time '
+        return (f'{self.file} {part} skipped ({self.reason}): log time '
                 f'{self.start_ns * 1e-9:.6f} to {self.end_ns * 1e-9:.6f} s{rel}, {lost}')
 
 

@@ -375,19 +375,26 @@ class ReplaySummary:
             lines.append(f'  GAP: {gap.describe(t0_ns)}')
         if self.damaged:
             lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds '
-                         + ('everything else' if self.damaged == self.gaps_text() else 'what was read before'))
+                         + ('everything else' if self.damaged == self.gaps_text()
+                            else 'what could be read' if self.gaps else 'what was read before'))
         return '\n'.join(lines)
 
     def gaps_text(self) -> str | None:
-        """The damaged chunks skipped, in one phrase (None: none)."""
+        """The damaged chunks (MCAP) or pages (sqlite3) skipped, in one phrase (None: none)."""
         if not self.gaps:
             return None
         n = len(self.gaps)
-        lost = sum(g.lost_total or 0 for g in self.gaps)
-        unknown = sum(g.lost is None for g in self.gaps)
-        return (f'{n} damaged chunk{"s" if n > 1 else ""} skipped, {lost} input messages lost'
-                + (f' (and what {unknown} chunks without an index held)' if unknown else '')
-                + ': log time ' + ', '.join(f'{g.start_ns * 1e-9:.3f}-{g.end_ns * 1e-9:.3f} s' for g in self.gaps))
+        pages = sum(g.rows is not None for g in self.gaps)
+        rows = sum(g.rows[1] - g.rows[0] + 1 for g in self.gaps if g.rows)
+        unindexed = sum(g.lost is None and g.rows is None for g in self.gaps)
+        lost = [f'{sum(g.lost_total or 0 for g in self.gaps)} input messages lost'] if pages < n else []
+        if rows:
+            lost.append(f'{rows} rows of unknown topics lost')
+        if unindexed:
+            lost.append(f'what {unindexed} chunk{"s" if unindexed > 1 else ""} without an index held lost')
+        what = ('page' if pages == n else 'chunk' if not pages else 'chunk or page') + ('s' if n > 1 else '')
+        return (f'{n} damaged {what} skipped ({", ".join(lost)}): log time '
+                + ', '.join(f'{g.start_ns * 1e-9:.3f}-{g.end_ns * 1e-9:.3f} s' for g in self.gaps))
 
     def row(self) -> dict[str, Any]:
         """One line of the folder summary table."""
@@ -452,26 +459,39 @@ class _Stream:
     deserialize: Callable[[bytes, str], Any]
     damaged: str | None = None
     gaps: list = field(default_factory=list)  # bagread.ChunkGap: damaged chunks skipped, filled as read
+    notes: list[str] = field(default_factory=list)  # what the summary should say about the selection
 
 
-def _select(bag: Path, topics: TopicMap, available: Sequence[tuple[str, str]]) -> dict[str, str]:
-    """bag topic -> input name for the node's inputs among `available` (topic, type) pairs."""
+def _select(bag: Path, topics: TopicMap,
+            available: Sequence[tuple[str, str]]) -> tuple[dict[str, str], list[str]]:
+    """bag topic -> input name for the node's inputs among `available` (topic, type) pairs,
+    and a note for each input topic that also carries other types (their connections are
+    not read: only those of the input's type). A topic with none of the input's type is an
+    error: the bag was recorded with other names (--topic)."""
     wanted = {topics[name]: name for name in INPUTS}
-    chosen = {}
+    chosen: dict[str, str] = {}
+    others: dict[str, list[str]] = {}
     for topic, msgtype in available:
         name = wanted.get(topic)
         if name is None:
             continue
-        if msgtype != INPUTS[name]:
-            raise ReplayError(f'bag {bag}: topic {topic} carries {msgtype}, but torque_node\'s '
+        if msgtype == INPUTS[name]:
+            chosen[topic] = name
+        elif msgtype not in others.setdefault(topic, []):
+            others[topic].append(msgtype)
+    for topic, types in others.items():
+        name = wanted[topic]
+        if topic not in chosen:
+            raise ReplayError(f'bag {bag}: topic {topic} carries {", ".join(types)}, but torque_node\'s '
                               f'{name} input is {INPUTS[name]}')
-        chosen[topic] = name
+    notes = [f'topic {topic} also carries {", ".join(types)}: not read, only its {INPUTS[wanted[topic]]} '
+             'messages are' for topic, types in others.items() if types]
     if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
                           f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
                           'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names')
-    return chosen
+    return chosen, notes
 
 
 def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:
@@ -491,8 +511,8 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
     except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a broken bag
         return _salvaged(bag, topics, ts, err)
     reader_box.append(reader)
-    chosen = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
-    conns = [c for c in reader.connections if c.topic in chosen]
+    chosen, notes = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
+    conns = [c for c in reader.connections if c.topic in chosen and c.msgtype == INPUTS[chosen[c.topic]]]
 
     from rv12l_dynamics.bagread import bulk_messages, skipping_messages
 
@@ -500,25 +520,26 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
     messages = bulk_messages(reader, conns, gaps) if bulk else None
     return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns),
                    skipping_messages(reader, conns, gaps) if messages is None else messages,
-                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ), gaps=gaps)
+                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ), gaps=gaps, notes=notes)
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
     from rv12l_dynamics.bagsalvage import SalvageError, salvage
 
     try:
-        got = salvage(bag, wanted=[topics[name] for name in INPUTS])
+        got = salvage(bag, wanted={topics[name]: INPUTS[name] for name in INPUTS})
     except SalvageError as err:
         raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) nor salvaged '
                           f'({err})') from cause
     if not got.messages:
         raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) and no input '
                           f'message could be salvaged from it ({got.error or "no messages"})') from cause
-    chosen = _select(bag, topics, sorted(got.topics.items()))
+    chosen, notes = _select(bag, topics, sorted(got.topics))
     msgs = [m for m in got.messages if m[0] in chosen]
     start = msgs[0][1] if msgs else 0
     end = msgs[-1][1] if msgs else 0
-    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: deserialize_cdr(ts, raw, typ))
+    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: deserialize_cdr(ts, raw, typ),
+                     notes=notes, gaps=list(got.gaps))
     stream.damaged = (f'the storage file is damaged ({cause}); salvaged {len(msgs)} input messages '
                       f'up to log time {end * 1e-9:.6f} s by reading it front to back'
                       + (f' ({got.error})' if got.error else ''))
@@ -949,6 +970,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     try:
         stream = _open_bag(bag, topics, reader_box, ts, bulk=options.columnar)
         summary.damaged = stream.damaged
+        summary.warnings.extend(stream.notes)
         if output is not None:
             out = _Output(Path(output), options.storage or DEFAULT_STORAGE, options.force, ts)
         rep = Replayer(setup, topics, ts, out, summary, options.record)

@@ -60,11 +60,12 @@ def stamp_crcs(bag: Path) -> None:
     f.write_bytes(bytes(data))
 
 
-def corrupt_chunk(bag: Path, k: int) -> object:
-    """Flip one byte in the middle of chunk k's records (0-based, file order); its ChunkInfo."""
+def corrupt_chunk(bag: Path, k: int, at: int | None = None) -> object:
+    """Flip one byte of chunk k's records (0-based, file order), `at` bytes into them (default:
+    the middle; 8 is the top byte of the first record's length); its ChunkInfo."""
     f = next(bag.glob('*.mcap'))
     data = bytearray(f.read_bytes())
     c = chunks(bag)[k]
-    data[_records_at(c) + c.compressed_size // 2] ^= 0xFF
+    data[_records_at(c) + (c.compressed_size // 2 if at is None else at)] ^= 0xFF
     f.write_bytes(bytes(data))
     return c

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 import shutil
 import sys
@@ -404,3 +405,98 @@ def test_a_damaged_mcap_chunk_loses_only_its_messages(tmp_path, columnar):
     commands = [t for topic, t, _ in read_messages(out) if topic == '/effort_controller/commands']
     last_state_ns = EPOCH_NS + 1_000_000 + 2999 * 2_000_000
     assert max(commands) >= last_state_ns - 2_000_000  # replayed to the end, not to the damage
+
+
+def _with_a_second_type(src: Path, out: Path, storage: str) -> Path:
+    """`src`'s messages, and std_msgs/String messages on /joint_states too (another publisher)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    with AnyReader([src], default_typestore=ts) as reader, Writer(out, version=9, storage_plugin=plugin) as w:
+        text = w.add_connection('/joint_states', 'std_msgs/msg/String', typestore=ts)
+        conns = {}
+        for k, (conn, t, raw) in enumerate(reader.messages()):
+            if conn.topic not in conns:
+                conns[conn.topic] = w.add_connection(conn.topic, conn.msgtype, typestore=ts)
+            w.write(conns[conn.topic], t, raw)
+            if k % 10 == 0:
+                w.write(text, t, ts.serialize_cdr(ts.types['std_msgs/msg/String'](data=f'hello {k}'),
+                                                  'std_msgs/msg/String'))
+    return out
+
+
+@pytest.mark.parametrize('storage, cut', [('sqlite3', False), ('mcap', False), ('mcap', True)])
+def test_an_input_topic_carrying_a_second_type(tmp_path, storage, cut):
+    """/joint_states carries sensor_msgs/JointState and std_msgs/String: the JointState
+    connection is replayed and one line says the other is not read (also when salvaged)."""
+    src = still_bag(tmp_path / 'still', seconds=1.0, storage=storage)
+    bag = _with_a_second_type(src, tmp_path / 'two', storage)
+    if cut:
+        f = next(bag.glob('*.mcap'))
+        f.write_bytes(f.read_bytes()[:-300])  # no footer: rosbags cannot open it
+    ref = rv12l_cli('replay', str(src), '-o', str(tmp_path / 'ref'))
+    got = rv12l_cli('replay', str(bag), '-o', str(tmp_path / 'out'))
+    assert got.returncode == (1 if cut else 0), got.stdout + got.stderr
+    note = [line for line in got.stdout.splitlines() if 'std_msgs/msg/String' in line]
+    assert note == ['  warning: topic /joint_states also carries std_msgs/msg/String: not read, only its '
+                    'sensor_msgs/msg/JointState messages are'], got.stdout
+    assert 'inputs: joint_states 250' in got.stdout and 'inputs: joint_states 250' in ref.stdout
+    assert read_messages(tmp_path / 'out') == read_messages(tmp_path / 'ref')
+
+
+def test_a_salvaged_mcap_bag_goes_on_after_a_damaged_chunk(tmp_path):
+    """A file cut short (no index: rosbags cannot open it) whose 10th chunk is damaged (a
+    record length inside it broken, the CRC then fails): the salvage skips that chunk, reads
+    the chunks after it up to the cut, and names the gap with the messages lost (from the
+    message index records that follow the chunk)."""
+    from mcap_chunks import chunks, corrupt_chunk, small_chunks, stamp_crcs
+
+    with small_chunks(20_000):
+        bag = still_bag(tmp_path / 'cut', seconds=4.0, rate_hz=500.0, storage='mcap')
+    stamp_crcs(bag)
+    index = chunks(bag)
+    bad = corrupt_chunk(bag, 9, at=8)
+    f = next(bag.glob('*.mcap'))
+    last = index[-3]
+    f.write_bytes(f.read_bytes()[:last.chunk_start_offset + 50])
+    summary = replay_bag(bag, None)
+    assert summary.damaged and 'salvaged' in summary.damaged and summary.exit_status == 1
+    [gap] = summary.gaps
+    assert (gap.chunk, gap.start_ns, gap.end_ns) == (10, bad.message_start_time, bad.message_end_time)
+    assert gap.lost == {'/joint_states': sum(bad.channel_count.values())}
+    read = sum(sum(c.channel_count.values()) for c in index[:-3]) - gap.lost_total
+    assert summary.inputs['joint_states'] == read
+    assert 'GAP: cut.mcap chunk 10 skipped (ReaderError: Chunk checksum mismatch.)' in summary.format()
+
+
+def test_a_damaged_sqlite_page_loses_only_its_rows(tmp_path):
+    """A leaf page of the messages table overwritten in the middle of the bag: rosbags cannot
+    open it; the salvage skips that page's rows (found again through the table's interior
+    pages) and reads the rest to the end, and the summary names the message ids and times lost."""
+    import sqlite3
+
+    bag = still_bag(tmp_path / 'page', seconds=2.0, rate_hz=500.0)
+    f = next(bag.glob('*.db3'))
+    db = sqlite3.connect(f)
+    size = db.execute('PRAGMA page_size').fetchone()[0]
+    leaves = [p for p, kind in db.execute("SELECT pageno, pagetype FROM dbstat WHERE name = 'messages' "
+                                          'ORDER BY pageno') if kind == 'leaf']
+    total = db.execute('SELECT count(*) FROM messages').fetchone()[0]
+    db.close()
+    assert len(leaves) > 20
+    page = leaves[len(leaves) // 2]
+    data = bytearray(f.read_bytes())
+    data[(page - 1) * size:page * size] = b'\xa5' * size
+    f.write_bytes(bytes(data))
+    got = rv12l_cli('replay', str(bag), '-o', str(tmp_path / 'out'))
+    assert got.returncode == 1, got.stdout + got.stderr
+    [gap] = [line for line in got.stdout.splitlines() if 'GAP:' in line]
+    first, last = (int(x) for x in re.search(r'message ids (\d+) to (\d+) skipped', gap).groups())
+    lost = last - first + 1
+    assert 0 < lost < 100 and f'{lost} messages of unknown topics lost' in gap, gap
+    assert f'inputs: joint_states {total - lost}' in got.stdout
+    commands = [t for topic, t, _ in read_messages(tmp_path / 'out') if topic == '/effort_controller/commands']
+    assert max(commands) >= EPOCH_NS + 1_000_000 + (total - 1) * 2_000_000 - 2_000_000
