@@ -20,7 +20,8 @@ import numpy as np
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.jumps import JumpEvent, JumpKind, Severity
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s
-from rv12l_dynamics.replay import INPUTS, ReplaySeries, ReplaySummary, resolve_name
+from rv12l_dynamics.replay import (
+    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, ReplaySeries, ReplaySummary, resolve_name, split_by_type)
 
 FEEDFORWARD = 'feedforward'
 TERMS = 'torque_terms'
@@ -38,7 +39,7 @@ def is_recording(bag: str | Path, namespace: str = '') -> bool:
     want = resolve_name(f'~/{FEEDFORWARD}', namespace)
     try:
         with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            return any(c.topic == want for c in reader.connections)
+            return any(c.topic == want and c.msgtype == JOINT_STATE for c in reader.connections)
     except Exception:  # noqa: BLE001 - not readable as a bag: let the replay path say why
         return False
 
@@ -111,6 +112,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     topics = {resolve_name(f'~/{FEEDFORWARD}', namespace): FEEDFORWARD,
               resolve_name(f'~/{TERMS}', namespace): TERMS, '/diagnostics': 'diagnostics'}
     topics.update({resolve_name(name, namespace): name for name in INPUTS})
+    kinds = {FEEDFORWARD: JOINT_STATE, TERMS: FLOAT_ARRAY, 'diagnostics': DIAGNOSTICS, **INPUTS}
     t, q, qd, tau, terms, events, seen = [], [], [], [], [], [], set()
     inputs: Counter = Counter()
     names: tuple[str, ...] | None = None
@@ -122,9 +124,12 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a bad bag
         raise RecordingError(f'cannot open bag {bag}: {err}') from err
     try:
-        conns = [c for c in reader.connections if c.topic in topics]
+        expected = {topic: kinds[kind] for topic, kind in topics.items()}
+        right, _, notes = split_by_type([(c.topic, c.msgtype) for c in reader.connections], expected)
+        conns = [c for c in reader.connections if c.topic in right and c.msgtype == expected[c.topic]]
         if not any(topics[c.topic] == FEEDFORWARD for c in conns):
-            raise RecordingError(f'bag {bag} holds no torque_node/{FEEDFORWARD}: not a recording of the node')
+            raise RecordingError(f'bag {bag} holds no torque_node/{FEEDFORWARD} of type {JOINT_STATE}: '
+                                 'not a recording of the node')
         drop_terms = 0
         for conn, log_ns, raw in reader.messages(connections=conns):
             kind = topics[conn.topic]
@@ -172,7 +177,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     finally:
         reader.close()
     n = len(names or ())
-    warnings = ff_skipped.warnings(f'~/{FEEDFORWARD}') + terms_skipped.warnings(f'~/{TERMS}')
+    warnings = notes + ff_skipped.warnings(f'~/{FEEDFORWARD}') + terms_skipped.warnings(f'~/{TERMS}')
     tau_a = np.asarray(tau, dtype=float).reshape(len(t), n)
     cycles = min(len(t), len(terms)) if terms else len(t)
     terms_a = (np.asarray(terms[:cycles]).reshape(cycles, len(TORQUE_TERMS), n) if terms

@@ -462,30 +462,39 @@ class _Stream:
     notes: list[str] = field(default_factory=list)  # what the summary should say about the selection
 
 
+def split_by_type(available: Sequence[tuple[str, str]],
+                  expected: Mapping[str, str]) -> tuple[set[str], dict[str, list[str]], list[str]]:
+    """Of the (topic, type) pairs `available`, on the topics of `expected` (topic -> type):
+    the topics that carry their expected type, topic -> the other types each carries, and a
+    note for each topic that carries both (only its connections of the expected type are to
+    be read: another publisher's messages on the same name are not these)."""
+    right: set[str] = set()
+    others: dict[str, list[str]] = {}
+    for topic, msgtype in available:
+        if topic not in expected:
+            continue
+        if msgtype == expected[topic]:
+            right.add(topic)
+        elif msgtype not in others.setdefault(topic, []):
+            others[topic].append(msgtype)
+    notes = [f'topic {topic} also carries {", ".join(types)}: not read, only its {expected[topic]} messages are'
+             for topic, types in others.items() if topic in right]
+    return right, others, notes
+
+
 def _select(bag: Path, topics: TopicMap,
             available: Sequence[tuple[str, str]]) -> tuple[dict[str, str], list[str]]:
     """bag topic -> input name for the node's inputs among `available` (topic, type) pairs,
-    and a note for each input topic that also carries other types (their connections are
-    not read: only those of the input's type). A topic with none of the input's type is an
-    error: the bag was recorded with other names (--topic)."""
+    and a note for each input topic that also carries other types (split_by_type). A topic
+    with none of the input's type is an error: the bag was recorded with other names (--topic)."""
     wanted = {topics[name]: name for name in INPUTS}
-    chosen: dict[str, str] = {}
-    others: dict[str, list[str]] = {}
-    for topic, msgtype in available:
-        name = wanted.get(topic)
-        if name is None:
-            continue
-        if msgtype == INPUTS[name]:
-            chosen[topic] = name
-        elif msgtype not in others.setdefault(topic, []):
-            others[topic].append(msgtype)
+    right, others, notes = split_by_type(available, {topic: INPUTS[name] for topic, name in wanted.items()})
     for topic, types in others.items():
         name = wanted[topic]
-        if topic not in chosen:
+        if topic not in right:
             raise ReplayError(f'bag {bag}: topic {topic} carries {", ".join(types)}, but torque_node\'s '
                               f'{name} input is {INPUTS[name]}')
-    notes = [f'topic {topic} also carries {", ".join(types)}: not read, only its {INPUTS[wanted[topic]]} '
-             'messages are' for topic, types in others.items() if types]
+    chosen = {topic: wanted[topic] for topic in right}
     if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('

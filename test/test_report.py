@@ -84,10 +84,11 @@ def rv12l_cli(*args: str):
     return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=300, env=env)
 
 
-def recording(tmp_path: Path, name: str, change=None) -> Path:
+def recording(tmp_path: Path, name: str, change=None, other_type: bool = False) -> Path:
     """A recording of the node: a replay's output bag of gravity_only (~/feedforward,
     ~/torque_terms, /diagnostics), rewritten with rosbags' Writer; change(k, msg) may alter
-    the k-th feedforward message (a sensor_msgs/JointState) and return it."""
+    the k-th feedforward message (a sensor_msgs/JointState) and return it; other_type: a
+    std_msgs/String message on ~/feedforward too after every 10th."""
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -102,9 +103,15 @@ def recording(tmp_path: Path, name: str, change=None) -> Path:
         for conn, t, raw in reader.messages():
             if conn.topic not in conns:
                 conns[conn.topic] = writer.add_connection(conn.topic, conn.msgtype, typestore=ts)
-            if conn.topic.endswith('/feedforward') and change is not None:
-                raw = ts.serialize_cdr(change(k, reader.deserialize(raw, conn.msgtype)), conn.msgtype)
+            if conn.topic.endswith('/feedforward'):
+                if change is not None:
+                    raw = ts.serialize_cdr(change(k, reader.deserialize(raw, conn.msgtype)), conn.msgtype)
                 k += 1
+                if other_type and k % 10 == 0:
+                    if 'text' not in conns:
+                        conns['text'] = writer.add_connection(conn.topic, 'std_msgs/msg/String', typestore=ts)
+                    writer.write(conns['text'], t, ts.serialize_cdr(
+                        ts.types['std_msgs/msg/String'](data='hello'), 'std_msgs/msg/String'))
             writer.write(conns[conn.topic], t, raw)
     return out
 
@@ -177,3 +184,14 @@ def test_report_matches_joints_by_name(tmp_path):
         assert len(rows) == len(ref)
         for key in ref[0]:
             assert [r[key] for r in rows] == [r[key] for r in ref], key
+
+
+def test_report_of_a_recording_whose_feedforward_topic_carries_a_second_type(tmp_path):
+    bag = recording(tmp_path, 'two', other_type=True)
+    got = rv12l_cli('report', str(bag), '-o', str(tmp_path / 'rep'))
+    assert got.returncode == 0, got.stdout + got.stderr
+    warn = [line for line in got.stdout.splitlines() if 'warning:' in line]
+    assert warn == ['  warning: topic /torque_node/feedforward also carries std_msgs/msg/String: not read, only '
+                    'its sensor_msgs/msg/JointState messages are'], got.stdout
+    rv12l_cli('report', str(recording(tmp_path, 'one')), '-o', str(tmp_path / 'ref'))
+    assert _series(tmp_path / 'rep') == _series(tmp_path / 'ref')
