@@ -10,6 +10,7 @@ import pytest
 from rv12l_dynamics.cli import main as cli_main
 from rv12l_dynamics.replay import ReplayOptions, replay_bag
 from rv12l_dynamics.report import FILES, ReportError, event_groups, write_report
+from test_replay import rv12l_cli
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
@@ -70,18 +71,6 @@ def test_cli_report_and_replay_report(tmp_path, capsys):
     assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(tmp_path / 'g'),
                      '--report', str(tmp_path / 'g_report')]) == 0
     assert (tmp_path / 'g_report' / 'torques.png').is_file() and (tmp_path / 'g' / 'metadata.yaml').is_file()
-
-
-def rv12l_cli(*args: str):
-    """The installed `rv12l` console script, running this tree (PYTHONPATH)."""
-    import os
-    import subprocess
-    import sys
-
-    exe = Path(sys.executable).with_name('rv12l')
-    cmd = [str(exe)] if exe.is_file() else [sys.executable, '-m', 'rv12l_dynamics.cli']
-    env = {**os.environ, 'PYTHONPATH': str(REPO)}
-    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=300, env=env)
 
 
 def recording(tmp_path: Path, name: str, change=None, other_type: bool = False) -> Path:
