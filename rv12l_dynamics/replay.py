@@ -268,8 +268,13 @@ class ReplaySummary:
             peak_time_s when, s after t0_s (the first input's log time, s).
         stale_cycles: Cycles with joint_states stale after the first one came (gravity hold
             or nothing commanded, and no jump detection), with the reason in warnings.
-        damaged: Why reading stopped early (the output holds what was read), else None.
+        damaged: Why reading stopped early (the output holds what was read), or that damaged
+            chunks were skipped (see gaps), else None.
+        gaps: bagread.ChunkGap of every damaged MCAP chunk skipped (the chunks after it were
+            read): its log time range and the input messages lost.
         warnings: Anything else the user should know.
+        nonfinite_torques: joint -> commanded torques that were inf or nan (a recording of
+            the node; left out of the peaks).
         series: The per-cycle series when ReplayOptions.record.
         columnar: What the columnar fast path did (cycles and messages it and the general
             code took, blocks, 'seconds' per part), or None when it was not used.
@@ -292,7 +297,9 @@ class ReplaySummary:
     stale_cycles: int = 0
     t0_s: float = 0.0
     damaged: str | None = None
+    gaps: list = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    nonfinite_torques: dict[str, int] = field(default_factory=dict)
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
 
@@ -307,8 +314,9 @@ class ReplaySummary:
 
     @property
     def exit_status(self) -> int:
-        """0: clean; 1: the bag was damaged or messages were skipped (output written anyway)."""
-        return 1 if self.damaged or any('skipped' in w for w in self.warnings) else 0
+        """0: clean; 1: the bag was damaged, messages were skipped, or commanded torques were
+        not finite (output written anyway)."""
+        return 1 if self.damaged or self.nonfinite_torques or any('skipped' in w for w in self.warnings) else 0
 
     def format(self) -> str:
         lines = [f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
@@ -332,12 +340,36 @@ class ReplaySummary:
                          + diagnostics.incident_message(inc))
         if self.peak_torque_nm:
             lines.append('  peak |torque|, N m: ' + ', '.join(
-                f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)' for j in self.joint_names))
+                f'{j} {self.peak_torque_nm[j]:.1f} (t0+{self.peak_time_s[j]:.3f} s)'
+                + (f' NON-FINITE x{self.nonfinite_torques[j]}' if j in self.nonfinite_torques else '')
+                for j in self.joint_names))
         for w in self.warnings:
             lines.append(f'  warning: {w}')
+        t0_ns = round(self.t0_s * 1e9) if self.cycles else None
+        for gap in self.gaps:
+            lines.append(f'  GAP: {gap.describe(t0_ns)}')
         if self.damaged:
-            lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds what was read before')
+            lines.append(f'  DAMAGED BAG: {self.damaged}; the output holds '
+                         + ('everything else' if self.damaged == self.gaps_text()
+                            else 'what could be read' if self.gaps else 'what was read before'))
         return '\n'.join(lines)
+
+    def gaps_text(self) -> str | None:
+        """The damaged chunks (MCAP) or pages (sqlite3) skipped, in one phrase (None: none)."""
+        if not self.gaps:
+            return None
+        n = len(self.gaps)
+        pages = sum(g.rows is not None for g in self.gaps)
+        rows = sum(g.rows[1] - g.rows[0] + 1 for g in self.gaps if g.rows)
+        unindexed = sum(g.lost is None and g.rows is None for g in self.gaps)
+        lost = [f'{sum(g.lost_total or 0 for g in self.gaps)} input messages lost'] if pages < n else []
+        if rows:
+            lost.append(f'{rows} rows of unknown topics lost')
+        if unindexed:
+            lost.append(f'what {unindexed} chunk{"s" if unindexed > 1 else ""} without an index held lost')
+        what = ('page' if pages == n else 'chunk' if not pages else 'chunk or page') + ('s' if n > 1 else '')
+        return (f'{n} damaged {what} skipped ({", ".join(lost)}): log time '
+                + ', '.join(f'{g.start_ns * 1e-9:.3f}-{g.end_ns * 1e-9:.3f} s' for g in self.gaps))
 
     def row(self) -> dict[str, Any]:
         """One line of the folder summary table."""
@@ -401,26 +433,49 @@ class _Stream:
     messages: Iterator[tuple[str, int, bytes]]
     deserialize: Callable[[bytes, str], Any]
     damaged: str | None = None
+    gaps: list = field(default_factory=list)  # bagread.ChunkGap: damaged chunks skipped, filled as read
+    notes: list[str] = field(default_factory=list)  # what the summary should say about the selection
 
 
-def _select(bag: Path, topics: TopicMap, available: Sequence[tuple[str, str]]) -> dict[str, str]:
-    """bag topic -> input name for the node's inputs among `available` (topic, type) pairs."""
-    wanted = {topics[name]: name for name in INPUTS}
-    chosen = {}
+def split_by_type(available: Sequence[tuple[str, str]],
+                  expected: Mapping[str, str]) -> tuple[set[str], dict[str, list[str]], list[str]]:
+    """Of the (topic, type) pairs `available`, on the topics of `expected` (topic -> type):
+    the topics that carry their expected type, topic -> the other types each carries, and a
+    note for each topic that carries both (only its connections of the expected type are to
+    be read: another publisher's messages on the same name are not these)."""
+    right: set[str] = set()
+    others: dict[str, list[str]] = {}
     for topic, msgtype in available:
-        name = wanted.get(topic)
-        if name is None:
+        if topic not in expected:
             continue
-        if msgtype != INPUTS[name]:
-            raise ReplayError(f'bag {bag}: topic {topic} carries {msgtype}, but torque_node\'s '
+        if msgtype == expected[topic]:
+            right.add(topic)
+        elif msgtype not in others.setdefault(topic, []):
+            others[topic].append(msgtype)
+    notes = [f'topic {topic} also carries {", ".join(types)}: not read, only its {expected[topic]} messages are'
+             for topic, types in others.items() if topic in right]
+    return right, others, notes
+
+
+def _select(bag: Path, topics: TopicMap,
+            available: Sequence[tuple[str, str]]) -> tuple[dict[str, str], list[str]]:
+    """bag topic -> input name for the node's inputs among `available` (topic, type) pairs,
+    and a note for each input topic that also carries other types (split_by_type). A topic
+    with none of the input's type is an error: the bag was recorded with other names (--topic)."""
+    wanted = {topics[name]: name for name in INPUTS}
+    right, others, notes = split_by_type(available, {topic: INPUTS[name] for topic, name in wanted.items()})
+    for topic, types in others.items():
+        name = wanted[topic]
+        if topic not in right:
+            raise ReplayError(f'bag {bag}: topic {topic} carries {", ".join(types)}, but torque_node\'s '
                               f'{name} input is {INPUTS[name]}')
-        chosen[topic] = name
+    chosen = {topic: wanted[topic] for topic in right}
     if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
                           f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
                           'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names')
-    return chosen
+    return chosen, notes
 
 
 def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:
@@ -440,39 +495,35 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
     except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a broken bag
         return _salvaged(bag, topics, ts, err)
     reader_box.append(reader)
-    chosen = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
-    conns = [c for c in reader.connections if c.topic in chosen]
+    chosen, notes = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
+    conns = [c for c in reader.connections if c.topic in chosen and c.msgtype == INPUTS[chosen[c.topic]]]
 
-    def gen() -> Iterator[tuple[str, int, bytes]]:
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, raw
+    from rv12l_dynamics.bagread import bulk_messages, skipping_messages
 
-    messages = None
-    if bulk:
-        from rv12l_dynamics.bagread import bulk_messages
-
-        messages = bulk_messages(reader, conns)
+    gaps: list = []
+    messages = bulk_messages(reader, conns, gaps) if bulk else None
     return _Stream(chosen, reader.start_time, reader.end_time, sum(c.msgcount for c in conns),
-                   gen() if messages is None else messages,
-                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ))
+                   skipping_messages(reader, conns, gaps) if messages is None else messages,
+                   lambda raw, typ: deserialize_cdr(reader.typestore, raw, typ), gaps=gaps, notes=notes)
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
     from rv12l_dynamics.bagsalvage import SalvageError, salvage
 
     try:
-        got = salvage(bag, wanted=[topics[name] for name in INPUTS])
+        got = salvage(bag, wanted={topics[name]: INPUTS[name] for name in INPUTS})
     except SalvageError as err:
         raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) nor salvaged '
                           f'({err})') from cause
     if not got.messages:
         raise ReplayError(f'bag {bag} cannot be opened ({cause or type(cause).__name__}) and no input '
                           f'message could be salvaged from it ({got.error or "no messages"})') from cause
-    chosen = _select(bag, topics, sorted(got.topics.items()))
+    chosen, notes = _select(bag, topics, sorted(got.topics))
     msgs = [m for m in got.messages if m[0] in chosen]
     start = msgs[0][1] if msgs else 0
     end = msgs[-1][1] if msgs else 0
-    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: deserialize_cdr(ts, raw, typ))
+    stream = _Stream(chosen, start, end, len(msgs), iter(msgs), lambda raw, typ: deserialize_cdr(ts, raw, typ),
+                     notes=notes, gaps=list(got.gaps))
     stream.damaged = (f'the storage file is damaged ({cause}); salvaged {len(msgs)} input messages '
                       f'up to log time {end * 1e-9:.6f} s by reading it front to back'
                       + (f' ({got.error})' if got.error else ''))
@@ -898,6 +949,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     try:
         stream = _open_bag(bag, topics, reader_box, ts, bulk=options.columnar)
         summary.damaged = stream.damaged
+        summary.warnings.extend(stream.notes)
         if target is not None:
             out = _Output(target, options.storage or DEFAULT_STORAGE, ts)
         rep = Replayer(setup, topics, ts, out, summary, options.record)
@@ -931,7 +983,12 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         read, skipped, last_ns = loop.read, loop.skipped, loop.last_ns
         if skipped > 1:
             summary.warnings.append(f'{skipped} undecodable messages skipped in all')
-        if not summary.damaged and read + skipped < stream.expected:
+        summary.gaps = list(stream.gaps)
+        lost = sum(g.lost_total or 0 for g in stream.gaps)
+        if stream.gaps:
+            gaps = summary.gaps_text()
+            summary.damaged = f'{gaps}; {summary.damaged}' if summary.damaged else gaps
+        if not summary.damaged and read + skipped + lost < stream.expected:
             summary.damaged = (f'the bag index lists {stream.expected} input messages but only '
                                f'{read + skipped} could be read (truncated storage file?)')
         if last_ns is not None:

@@ -19,7 +19,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'eq. 2 breakdown: inertial, Coriolis + centrifugal, gravity, external), with the '
                     'jump detector\'s events marked and labelled; report.html (one self-contained '
                     'page, images embedded, events table); series.csv and events.csv. Times are s '
-                    'since the bag\'s first input message.',
+                    'since the bag\'s first input message. A recording\'s messages are matched to its '
+                    'first feedforward message\'s joints by name; one without a value per joint is '
+                    'skipped and counted. Commanded torques in a recording that are not finite (inf or '
+                    'nan) give a warning line, NON-FINITE in the summary, red crosses in torques.png '
+                    'and exit status 1: the report is written, but a CI check should fail.',
         epilog=exit_status_epilog())
     p.add_argument('bag', type=Path, metavar='BAG', help='a bag folder (sqlite3 or MCAP, with metadata.yaml)')
     p.add_argument('-o', '--output', type=Path, required=True, metavar='DIR', help='report folder (created)')
