@@ -4,257 +4,317 @@
 torque_node:
   ros__parameters:
     # URDF XML of the robot (the ROS robot_description convention). Empty: use
-    # urdf_path. (read-only)
+    # urdf_path. (read-only: fixed at start-up)
     robot_description: ""
     # Path of a URDF file, used when robot_description is empty. Empty: the bundled
-    # RV12L (share/rv12l_dynamics/config/rv12l.urdf). (read-only)
+    # RV12L (share/rv12l_dynamics/config/rv12l.urdf). (read-only: fixed at start-up)
     urdf_path: ""
     # First link of the chain; gravity and base-frame wrenches are expressed in its
-    # axes. (read-only)
+    # axes. (read-only: fixed at start-up)
     base_link: "base_link"
     # Last link of the chain: where the torch payload and the process wrench act. (read-
-    # only)
+    # only: fixed at start-up)
     tool_link: "tool0"
     # Joint names, in the order of the effort command array (the joints parameter of the
     # forward_command_controller). [""] or []: every joint of the chain, base to tool.
-    # (read-only)
+    # (read-only: fixed at start-up)
     joints: [""]
     # Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling
-    # mount. (read-only)
+    # mount. (read-only: fixed at start-up)
     gravity_m_s2: [0.0, 0.0, -9.80665]
-    # Rate of the control loop that samples the trajectory and publishes efforts, Hz.
-    # Holds 1 kHz and 2 kHz on the events executor. (read-only)
+    # Rate of the control loop that samples the trajectory and publishes efforts, Hz (1
+    # to 10000). Holds 1 kHz and 2 kHz on the events executor. (read-only: fixed at
+    # start-up)
     control_rate_hz: 500.0
     # "timer": a control cycle every 1/control_rate_hz on the node clock;
     # "joint_states": a cycle on every joint_states message, right after it (the lowest
     # latency from the measured state to the command, at the rate of the robot's state
     # publisher). When they go stale (noticed within 10 ms of joint_state_timeout_s) the
-    # cycles go on at control_rate_hz on the timer. (read-only)
+    # cycles go on at control_rate_hz on the timer. (read-only: fixed at start-up)
     cycle_trigger: "timer"
     # Rate of ~/feedforward and ~/torque_terms, Hz (joint_trajectory_controller's
     # state_publish_rate). 0: every control cycle. The effort command always goes out
     # every cycle; at 1 kHz each extra publication costs about as much CPU as the whole
     # cycle's dynamics, so lower this when CPU matters more than a per-cycle record.
-    # (read-only)
+    # (read-only: fixed at start-up)
     state_publish_rate_hz: 0.0
     # "events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz);
-    # "single_threaded": the classic executor. (read-only)
+    # "single_threaded": the classic executor. (read-only: fixed at start-up)
     executor: "events"
     # SCHED_FIFO priority (1-99) of the node's threads (the control cycles, their timer,
     # DDS), as ros2_control's controller_manager thread_priority; 0: normal scheduling.
     # On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a
     # group with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the
-    # node says so once and runs at normal priority. (read-only)
+    # node says so once and runs at normal priority. (read-only: fixed at start-up)
     thread_priority: 0
     # The CPU core (0, 1, ...) to bind every thread of the node to, as
     # ros2_control_node's cpu_affinity; -1: not bound. The cycle, its timer and the DDS
     # threads that hand them their messages then share one core and its caches; best an
-    # isolated one (isolcpus). (read-only)
+    # isolated one (isolcpus). (read-only: fixed at start-up)
     cpu_affinity: -1
     # What the torques are computed for. "trajectory": the active joint_trajectory only;
     # "measured": gravity and velocity terms at the measured joint_states; "auto": the
-    # trajectory while one is active, else the measured state.
+    # trajectory while one is active, else the measured state. Fixed at start-up: a
+    # switch in motion would step the torques. (read-only: fixed at start-up)
     command_source: "auto"
-    # joint_states older than this (by header stamp, and by arrival) are stale, s. 0
-    # disables the check.
+    # joint_states older than this (by header stamp, and by arrival) are stale, s (at
+    # most 60). 0 disables the check. (at run time it may only be made stricter (lower)
+    # than at start-up)
     joint_state_timeout_s: 0.1
     # With command_source "trajectory": how long after the end of the last trajectory it
-    # is still held before the input is treated as stale, s. 0: hold forever.
+    # is still held before the input is treated as stale, s (at most 3600). 0: hold
+    # forever. (at run time it may only be made stricter (lower) than at start-up)
     trajectory_timeout_s: 0.0
-    # A tool_wrench older than this is dropped (treated as zero, with a warning), s. 0:
-    # a wrench never expires.
+    # A tool_wrench older than this is dropped (treated as zero, with a warning), s (at
+    # most 60). 0: a wrench never expires. (at run time it may only be made stricter
+    # (lower) than at start-up)
     wrench_timeout_s: 0.1
     # What the node commands when its input is stale. "gravity_hold": gravity
-    # compensation at the last measured joint positions; "stop": publish nothing.
+    # compensation at the last measured joint positions; "stop": publish nothing. (read-
+    # only: fixed at start-up)
     stale_behavior: "gravity_hold"
     # Clamp commanded torques to the effort limits (each clamp is reported). false:
-    # publish them unclamped, still reported.
+    # publish them unclamped, still reported. (read-only: fixed at start-up)
     clamp_efforts: true
     # Factor on the URDF effort limits used for clamping and the torque checks (0 <
-    # scale <= 1 tightens them; it cannot raise them beyond what the drives give).
+    # scale <= 1 tightens them; it cannot raise them beyond what the drives give). (at
+    # run time it may only be made stricter (lower) than at start-up)
     effort_limit_scale: 1.0
     payload:
-      # Torch mass, kg (0: no torch). Can change at run time.
+      # Torch mass, kg (0: no torch; at most 1000). Can change at run time.
       mass_kg: 12.0
-      # Torch centre of mass in the tool_link frame, m. Can change at run time.
+      # Torch centre of mass in the tool_link frame, m (each within +-10). Can change at
+      # run time.
       com_m: [0.0, 0.0, 0.1]
       # Torch principal moments of inertia about its centre of mass, in tool_link axes,
-      # kg m^2. Can change at run time.
+      # kg m^2 (0 to 1000). Can change at run time.
       inertia_kgm2: [0.06, 0.06, 0.03]
     diagnostics:
       # Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater
-      # default). Jump warnings go out the cycle they are detected.
+      # default; 0.05 to 60). Jump warnings go out the cycle they are detected.
       period_s: 1.0
-      # hardware_id of every diagnostic status (the cell or robot serial).
+      # hardware_id of every diagnostic status (the cell or robot serial; at most 256
+      # characters).
       hardware_id: "rv12l"
     qos:
-      # History depth of every subscription and publisher. (read-only)
+      # History depth of every subscription and publisher (1 to 10000). (read-only:
+      # fixed at start-up)
       depth: 10
       # "reliable" or "best_effort" for joint_states and the effort commands;
-      # best_effort matches sensor-data publishers. (read-only)
+      # best_effort matches sensor-data publishers. (read-only: fixed at start-up)
       reliability: "reliable"
     effort_limits_nm:
       # Effort limit of joint_1, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_1: 600.0
       # Effort limit of joint_2, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_2: 1200.0
       # Effort limit of joint_3, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_3: 450.0
       # Effort limit of joint_4, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_4: 70.0
       # Effort limit of joint_5, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_5: 70.0
       # Effort limit of joint_6, N m, for clamping and the torque checks. Default, and
-      # the most it can be: the URDF <limit effort> (what the drive gives).
+      # the most it can be: the URDF <limit effort> (what the drive gives). (at run time
+      # it may only be made stricter (lower) than at start-up)
       joint_6: 35.0
     jumps:
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_1: 0.24
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_2: 0.24
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_3: 0.24
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_4: 0.46
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_5: 0.46
       # Absolute position jump between two samples (MoveIt-style absolute jump
-      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad.
+      # threshold). Default: URDF velocity limit x 0.1 s. Unit: rad. (at run time it may
+      # only be made stricter (lower) than at start-up)
       position_jump_rad.joint_6: 0.68
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_1: 2.4
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_2: 2.4
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_3: 2.4
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_4: 4.6
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_5: 4.6
       # Speed above which a velocity spike is reported (ERROR). Default: URDF velocity
-      # limit. Unit: rad/s.
+      # limit. Unit: rad/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       velocity_rad_s.joint_6: 6.8
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_1: 12.0
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_2: 12.0
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_3: 12.0
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_4: 23.0
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_5: 23.0
       # Acceleration above which a spike is reported (WARN). Default: URDF velocity
-      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2.
+      # limit / 0.2 s (URDFs have no acceleration limits). Unit: rad/s^2. (at run time
+      # it may only be made stricter (lower) than at start-up)
       acceleration_rad_s2.joint_6: 34.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_1: 120.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_2: 240.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_3: 90.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_4: 14.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_5: 14.0
       # Torque change between two samples reported as a torque step (ERROR). Default:
-      # 0.2 x URDF effort limit. Unit: N m.
+      # 0.2 x URDF effort limit. Unit: N m. (at run time it may only be made stricter
+      # (lower) than at start-up)
       torque_step_nm.joint_6: 7.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_1: 12000.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_2: 24000.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_3: 9000.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_4: 1400.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_5: 1400.0
       # Torque rate |dtau/dt| reported as too fast (WARN). Default: URDF effort limit /
-      # 0.05 s. Unit: N m/s.
+      # 0.05 s. Unit: N m/s. (at run time it may only be made stricter (lower) than at
+      # start-up)
       torque_rate_nm_s.joint_6: 700.0
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_1: 0.12531464
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_2: 0.07504914
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_3: 0.09424778
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_4: 0.13962636
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_5: 0.0858702
       # Distance to a position limit reported as limit proximity (WARN). Default: 0.02 x
-      # the joint range. Unit: rad.
+      # the joint range. Unit: rad. (at run time it may only be made stricter (higher)
+      # than at start-up)
       limit_margin_rad.joint_6: 0.2513274
       # Relative position jump threshold: a step above factor x velocity limit x dt is a
       # jump (the joint cannot get there at full speed). Below 1 flags legal motions.
-      # Unit: 1.
+      # Unit: 1. (at run time it may only be made stricter (lower) than at start-up)
       position_jump_factor: 1.5
       # A velocity, acceleration, torque-rate or limit condition clears only once the
       # value is this fraction back inside its threshold, so noise does not chatter.
-      # Unit: 1.
+      # Unit: 1. (at run time it may only be made stricter (higher) than at start-up)
       hysteresis_fraction: 0.1
       # A wrist flip is joint 5 changing sign while joints 4 and 6 swing opposite ways
-      # by at least this much each (a full flip is about pi). Unit: rad.
+      # by at least this much each (a full flip is about pi). Unit: rad. (at run time it
+      # may only be made stricter (lower) than at start-up)
       wrist_flip_swing_rad: 1.5707963267948966
       # Half-width of the band around q5 = 0 that a flip may take to cross; joint 4 and
-      # 6 swings are measured from the last sample outside it. Unit: rad.
+      # 6 swings are measured from the last sample outside it. Unit: rad. (at run time
+      # it may only be made stricter (higher) than at start-up)
       wrist_flip_zone_rad: 0.2
       # Wrist singularity entered: axes 4 and 6 closer than this to parallel. Unit: rad.
+      # (at run time it may only be made stricter (higher) than at start-up)
       wrist_enter_rad: 0.08726646259971647
       # Wrist singularity left: axes 4 and 6 farther than this from parallel. Unit: rad.
+      # (at run time it may only be made stricter (higher) than at start-up)
       wrist_leave_rad: 0.1308996938995747
       # Elbow singularity entered: the forearm (joint 3 to wrist centre) closer than
-      # this angle to the line of joints 2-3 (stretched or folded). Unit: rad.
+      # this angle to the line of joints 2-3 (stretched or folded). Unit: rad. (at run
+      # time it may only be made stricter (higher) than at start-up)
       elbow_enter_rad: 0.08726646259971647
       # Elbow singularity left: forearm farther than this from the line of joints 2-3.
-      # Unit: rad.
+      # Unit: rad. (at run time it may only be made stricter (higher) than at start-up)
       elbow_leave_rad: 0.1308996938995747
       # Shoulder singularity entered: wrist centre closer than this to axis 1. Default:
-      # 0.05 x the arm length (joint 2 to wrist centre). Unit: m.
+      # 0.05 x the arm length (joint 2 to wrist centre). Unit: m. (at run time it may
+      # only be made stricter (higher) than at start-up)
       shoulder_enter_m: 0.06555
       # Shoulder singularity left: wrist centre farther than this from axis 1 (default
-      # 1.5 x the enter value). Unit: m.
+      # 1.5 x the enter value). Unit: m. (at run time it may only be made stricter
+      # (higher) than at start-up)
       shoulder_leave_m: 0.098325
       # Singularity entered: inverse condition number of the tool Jacobian (linear rows
       # divided by the arm length) below this. Reported as its own event only for arms
       # without a spherical wrist; otherwise shown with the geometric checks. Unit: 1.
+      # (at run time it may only be made stricter (higher) than at start-up)
       jacobian_enter: 0.005
       # Singularity left: inverse condition number of the scaled Jacobian above this.
-      # Unit: 1.
+      # Unit: 1. (at run time it may only be made stricter (higher) than at start-up)
       jacobian_leave: 0.0075

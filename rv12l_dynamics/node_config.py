@@ -6,6 +6,7 @@ builds its pipeline from the same parameters file as the live node.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,16 +26,39 @@ JUMPS_PREFIX = 'jumps.'
 EFFORT_PREFIX = 'effort_limits_nm.'
 
 
+JUMP_THRESHOLD_SCALE = 1000.0
+"""A jump threshold is at most this many times its default (derived from the URDF limits)."""
+
+_STRICTER_HIGHER = frozenset({
+    'limit_margin_rad', 'hysteresis_fraction', 'wrist_flip_zone_rad', 'wrist_enter_rad', 'wrist_leave_rad',
+    'elbow_enter_rad', 'elbow_leave_rad', 'shoulder_enter_m', 'shoulder_leave_m', 'jacobian_enter',
+    'jacobian_leave'})
+"""Jump thresholds that warn sooner when raised (a wider margin or zone, an earlier singularity
+entry, a later all-clear); the others (speeds, steps, rates, swing) warn sooner when lowered."""
+
+
 def robot_parameters(robot: RobotModel) -> list[ParamSpec]:
-    """The parameters whose names or defaults depend on the robot: per-joint maps."""
+    """The parameters whose names or defaults depend on the robot: per-joint maps. At run
+    time an effort limit may only be lowered, and a jump threshold only made to warn sooner."""
     specs = [ParamSpec(f'{EFFORT_PREFIX}{joint}', float(limit),
                        f'Effort limit of {joint}, N m, for clamping and the torque checks. '
                        'Default, and the most it can be: the URDF <limit effort> (what the drive gives).',
-                       check=_at_most_urdf(float(limit)))
+                       check=_at_most_urdf(float(limit)), tighter='lower')
              for joint, limit in zip(robot.joint_names, robot.limits.effort_nm)]
     for name, value in JumpThresholds.for_robot(robot).as_parameters().items():
-        specs.append(ParamSpec(f'{JUMPS_PREFIX}{name}', float(value), JumpThresholds.describe(name)))
+        base = name.partition('.')[0]
+        specs.append(ParamSpec(f'{JUMPS_PREFIX}{name}', float(value), JumpThresholds.describe(name),
+                               check=_positive_up_to(JUMP_THRESHOLD_SCALE * float(value)),
+                               tighter='higher' if base in _STRICTER_HIGHER else 'lower'))
     return specs
+
+
+def _positive_up_to(most: float):
+    def check(value: float) -> str | None:
+        if math.isfinite(value) and 0 < value <= most:
+            return None
+        return f'must be positive and at most {JUMP_THRESHOLD_SCALE:g} x its default ({most:g})'
+    return check
 
 
 def _at_most_urdf(urdf_nm: float):
@@ -71,6 +95,22 @@ def thresholds_from_params(values: Mapping[str, Any], robot: RobotModel) -> Jump
 
 ROS_OWN_PARAMETERS = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
 """Parameters rclpy itself declares or reads (not torque_node's, not to be reported)."""
+
+ROS_FIXED_AT_START_UP = {
+    'use_sim_time': 'switched at run time, the node clock would wait for /clock: no control cycles, no commands',
+}
+"""Parameters rclpy declares changeable that torque_node refuses to change at run time, and why
+(rclpy's qos_overrides and start_type_description_service are read-only already)."""
+
+
+def refuse_fixed_ros_parameters(updates: Mapping[str, Any], start_up: Mapping[str, Any]) -> None:
+    """InputError if a run-time change sets one of ROS_FIXED_AT_START_UP to another value."""
+    for name, why in ROS_FIXED_AT_START_UP.items():
+        if name in updates and updates[name] != start_up.get(name):
+            was = start_up.get(name)
+            was = str(was).lower() if isinstance(was, bool) else repr(was)
+            raise InputError(f'parameter {name} is fixed at start-up (started with {was}; '
+                             f'{why}): restart the node to change it')
 
 
 def undeclared_parameters(names: Iterable[str], table: Mapping[str, ParamSpec], robot: RobotModel) -> list[str]:

@@ -7,6 +7,7 @@ come from, so they cannot drift apart. Plain Python: importable and testable wit
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 import math
 from typing import TYPE_CHECKING, Any
@@ -17,6 +18,10 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Mapping
 
 
+TIGHTER = ('lower', 'higher')
+"""The run-time directions of ParamSpec.tighter."""
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One ROS parameter.
@@ -25,8 +30,15 @@ class ParamSpec:
         name: Full parameter name (dots for groups, as in a params file).
         default: Default value; its Python type is the parameter's type.
         description: What it does, when to change it, and what zero or empty means.
-        read_only: Fixed at start-up (a change would need a restart).
+        read_only: Fixed at start-up (a change would need a restart): every parameter whose
+            change could make the output less safe, and those a change would not reach.
         check: Returns None if a value is acceptable, else the reason it is not.
+        max_len: For a string, the most characters; for a list, the most items. Checked
+            before anything looks at the items, so a huge value costs no more than a small one.
+        tighter: For a limit or threshold that may change at run time: 'lower' or 'higher',
+            the direction that makes it stricter. A run-time change the other way, past the
+            start-up value, is refused (it would loosen what the node was started with).
+        zero_is_off: 0 disables the limit (a timeout): for `tighter`, 0 is the loosest value.
     """
 
     name: str
@@ -34,15 +46,47 @@ class ParamSpec:
     description: str
     read_only: bool = False
     check: Callable[[Any], str | None] | None = None
+    max_len: int | None = None
+    tighter: str | None = None
+    zero_is_off: bool = False
+
+    def __post_init__(self) -> None:
+        if self.tighter not in (None, *TIGHTER):
+            raise ValueError(f'{self.name}: tighter must be one of {TIGHTER}, not {self.tighter!r}')
 
     def validate(self, value: Any) -> Any:
         """The value, converted to the parameter's type, or InputError with the reason."""
+        if self.max_len is not None and isinstance(value, (str, list, tuple, array.array)) and len(value) > self.max_len:
+            what = 'characters' if isinstance(value, str) else 'items'
+            raise InputError(f'parameter {self.name}: at most {self.max_len} {what} (got {len(value)})')
         value = _coerce(self.name, self.default, value)
         if self.check is not None:
             reason = self.check(value)
             if reason:
-                raise InputError(f'parameter {self.name}: {reason} (got {value!r})')
+                raise InputError(f'parameter {self.name}: {reason} (got {_short(value)})')
         return value
+
+    def loosens(self, value: Any, start_up: Any) -> bool:
+        """Whether `value` is a looser limit than the start-up one (see `tighter`)."""
+        if self.tighter is None:
+            return False
+        new, old = (math.inf if self.zero_is_off and v == 0 else v for v in (value, start_up))
+        return new > old if self.tighter == 'lower' else new < old
+
+    @property
+    def runtime_rule(self) -> str:
+        """How the parameter may change at run time, for listings ('' when freely)."""
+        if self.read_only:
+            return 'read-only: fixed at start-up'
+        if self.tighter is not None:
+            return f'at run time it may only be made stricter ({self.tighter}) than at start-up'
+        return ''
+
+
+def _short(value: Any) -> str:
+    """repr of a value for a reason line, cut (a refused value may be huge)."""
+    text = repr(value)
+    return text if len(text) <= 80 else f'{text[:60]}... ({len(text)} characters)'
 
 
 def _coerce(name: str, default: Any, value: Any) -> Any:
@@ -51,15 +95,16 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
         return float(value)
     if kind is list:
         if not isinstance(value, (list, tuple)):
-            raise InputError(f'parameter {name}: must be a list, got {value!r}')
+            raise InputError(f'parameter {name}: must be a list, got {_short(value)}')
         if default and isinstance(default[0], float):
             if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-                raise InputError(f'parameter {name}: must be a list of numbers, got {value!r}')
+                raise InputError(f'parameter {name}: must be a list of numbers, got {_short(value)}')
             return [float(v) for v in value]
         return list(value)
     if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        raise InputError(f'parameter {name}: must be a {kind.__name__}, got {value!r}')
+        raise InputError(f'parameter {name}: must be a {kind.__name__}, got {_short(value)}')
     return value
+
 
 
 def positive(value: float) -> str | None:
@@ -70,18 +115,31 @@ def non_negative(value: float) -> str | None:
     return None if math.isfinite(value) and value >= 0 else 'must be a finite number >= 0 (0 disables)'
 
 
+def between(low: float, high: float, unit: str, *, zero_off: bool = False) -> Callable[[float], str | None]:
+    """A number from low to high (both included; 0 too when zero_off: 0 disables)."""
+    def check(value: float) -> str | None:
+        if math.isfinite(value) and (low <= value <= high or (zero_off and value == 0)):
+            return None
+        return f'must be {"0 (off) or " if zero_off else ""}from {low:g} to {high:g} {unit}'.rstrip()
+    return check
+
+
 def one_of(*choices: str) -> Callable[[str], str | None]:
     def check(value: str) -> str | None:
         return None if value in choices else f'must be one of {", ".join(choices)}'
     return check
 
 
-def finite_list(n: int, minimum: float | None = None) -> Callable[[list], str | None]:
+def finite_list(n: int, minimum: float | None = None, maximum: float | None = None) -> Callable[[list], str | None]:
+    """n finite numbers, each within [minimum, maximum] (-maximum when minimum is None)."""
     def check(value: list) -> str | None:
         if len(value) != n or not all(math.isfinite(v) for v in value):
             return f'must be {n} finite numbers'
-        if minimum is not None and any(v < minimum for v in value):
-            return f'every value must be >= {minimum}'
+        low = -maximum if minimum is None and maximum is not None else minimum
+        if low is not None and any(v < low for v in value):
+            return f'every value must be >= {low:g}'
+        if maximum is not None and any(v > maximum for v in value):
+            return f'every value must be <= {maximum:g}'
         return None
     return check
 
@@ -92,35 +150,55 @@ def unique_names(value: list) -> str | None:
     return None
 
 
+MAX_NAME_CHARS = 256
+"""The longest link, joint or hardware name (characters): every status carries hardware_id."""
+MAX_PATH_CHARS = 4096
+"""The longest urdf_path (Linux PATH_MAX)."""
+MAX_URDF_CHARS = 16_000_000
+"""The longest robot_description, characters (a URDF with its meshes referenced, not inlined)."""
+MAX_JOINTS = 64
+MAX_RATE_HZ = 10_000.0
+"""The fastest control or state rate, Hz (a cycle every 100 us)."""
+MIN_DIAGNOSTICS_PERIOD_S = 0.05
+"""The shortest diagnostics.period_s: a full status set at most 20 times a second."""
+MAX_PERIOD_S = 60.0
+"""The longest diagnostics period and state or wrench timeout, s."""
+MAX_TRAJECTORY_HOLD_S = 3600.0
+
+
 NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('robot_description', '',
               'URDF XML of the robot (the ROS robot_description convention). Empty: use urdf_path.',
-              read_only=True),
+              read_only=True, max_len=MAX_URDF_CHARS),
     ParamSpec('urdf_path', '',
               'Path of a URDF file, used when robot_description is empty. Empty: the bundled '
-              'RV12L (share/rv12l_dynamics/config/rv12l.urdf).', read_only=True),
+              'RV12L (share/rv12l_dynamics/config/rv12l.urdf).', read_only=True, max_len=MAX_PATH_CHARS),
     ParamSpec('base_link', 'base_link', 'First link of the chain; gravity and base-frame wrenches '
-              'are expressed in its axes.', read_only=True),
+              'are expressed in its axes.', read_only=True, max_len=MAX_NAME_CHARS),
     ParamSpec('tool_link', 'tool0', 'Last link of the chain: where the torch payload and the '
-              'process wrench act.', read_only=True),
+              'process wrench act.', read_only=True, max_len=MAX_NAME_CHARS),
     ParamSpec('joints', [''],
               'Joint names, in the order of the effort command array (the joints parameter of '
               'the forward_command_controller). [""] or []: every joint of the chain, base to tool.',
-              read_only=True),
+              read_only=True, max_len=MAX_JOINTS,
+              check=lambda v: None if all(isinstance(j, str) and len(j) <= MAX_NAME_CHARS for j in v)
+              else f'every joint name must be at most {MAX_NAME_CHARS} characters'),
     ParamSpec('gravity_m_s2', [0.0, 0.0, -9.80665],
               'Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling mount.',
-              read_only=True, check=finite_list(3)),
-    ParamSpec('payload.mass_kg', 12.0, 'Torch mass, kg (0: no torch). Can change at run time.',
-              check=non_negative),
+              read_only=True, check=finite_list(3, maximum=100.0), max_len=3),
+    ParamSpec('payload.mass_kg', 12.0, 'Torch mass, kg (0: no torch; at most 1000). Can change at run time.',
+              check=between(0.0, 1000.0, 'kg')),
     ParamSpec('payload.com_m', [0.0, 0.0, 0.10],
-              'Torch centre of mass in the tool_link frame, m. Can change at run time.',
-              check=finite_list(3)),
+              'Torch centre of mass in the tool_link frame, m (each within +-10). Can change at run time.',
+              check=finite_list(3, maximum=10.0), max_len=3),
     ParamSpec('payload.inertia_kgm2', [0.06, 0.06, 0.03],
               'Torch principal moments of inertia about its centre of mass, in tool_link axes, '
-              'kg m^2. Can change at run time.', check=finite_list(3, minimum=0.0)),
+              'kg m^2 (0 to 1000). Can change at run time.', check=finite_list(3, minimum=0.0, maximum=1000.0),
+              max_len=3),
     ParamSpec('control_rate_hz', 500.0,
-              'Rate of the control loop that samples the trajectory and publishes efforts, Hz. '
-              'Holds 1 kHz and 2 kHz on the events executor.', read_only=True, check=positive),
+              'Rate of the control loop that samples the trajectory and publishes efforts, Hz '
+              f'(1 to {MAX_RATE_HZ:g}). Holds 1 kHz and 2 kHz on the events executor.', read_only=True,
+              check=between(1.0, MAX_RATE_HZ, 'Hz')),
     ParamSpec('cycle_trigger', 'timer',
               '"timer": a control cycle every 1/control_rate_hz on the node clock; '
               '"joint_states": a cycle on every joint_states message, right after it (the lowest '
@@ -133,7 +211,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'state_publish_rate). 0: every control cycle. The effort command always goes out every '
               'cycle; at 1 kHz each extra publication costs about as much CPU as the whole cycle\'s '
               'dynamics, so lower this when CPU matters more than a per-cycle record.',
-              read_only=True, check=non_negative),
+              read_only=True, check=between(0.0, MAX_RATE_HZ, 'Hz')),
     ParamSpec('executor', 'events',
               '"events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz); '
               '"single_threaded": the classic executor.', read_only=True,
@@ -149,40 +227,48 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'The CPU core (0, 1, ...) to bind every thread of the node to, as ros2_control_node\'s '
               'cpu_affinity; -1: not bound. The cycle, its timer and the DDS threads that hand them '
               'their messages then share one core and its caches; best an isolated one (isolcpus).',
-              read_only=True, check=lambda v: None if v >= -1 else 'must be -1 (not bound) or a core number'),
+              read_only=True,
+              check=lambda v: None if -1 <= v <= 4095 else 'must be -1 (not bound) or a core number 0-4095'),
     ParamSpec('command_source', 'auto',
               'What the torques are computed for. "trajectory": the active joint_trajectory '
               'only; "measured": gravity and velocity terms at the measured joint_states; '
-              '"auto": the trajectory while one is active, else the measured state.',
-              check=one_of('auto', 'trajectory', 'measured')),
+              '"auto": the trajectory while one is active, else the measured state. Fixed at '
+              'start-up: a switch in motion would step the torques.',
+              read_only=True, check=one_of('auto', 'trajectory', 'measured')),
     ParamSpec('joint_state_timeout_s', 0.1,
-              'joint_states older than this (by header stamp, and by arrival) are stale, s. '
-              '0 disables the check.', check=non_negative),
+              'joint_states older than this (by header stamp, and by arrival) are stale, s '
+              f'(at most {MAX_PERIOD_S:g}). 0 disables the check.',
+              check=between(1e-3, MAX_PERIOD_S, 's', zero_off=True), tighter='lower', zero_is_off=True),
     ParamSpec('trajectory_timeout_s', 0.0,
               'With command_source "trajectory": how long after the end of the last trajectory '
-              'it is still held before the input is treated as stale, s. 0: hold forever.',
-              check=non_negative),
+              f'it is still held before the input is treated as stale, s (at most {MAX_TRAJECTORY_HOLD_S:g}). '
+              '0: hold forever.',
+              check=between(1e-3, MAX_TRAJECTORY_HOLD_S, 's', zero_off=True), tighter='lower', zero_is_off=True),
     ParamSpec('wrench_timeout_s', 0.1,
-              'A tool_wrench older than this is dropped (treated as zero, with a warning), s. '
-              '0: a wrench never expires.', check=non_negative),
+              'A tool_wrench older than this is dropped (treated as zero, with a warning), s '
+              f'(at most {MAX_PERIOD_S:g}). 0: a wrench never expires.',
+              check=between(1e-3, MAX_PERIOD_S, 's', zero_off=True), tighter='lower', zero_is_off=True),
     ParamSpec('stale_behavior', 'gravity_hold',
               'What the node commands when its input is stale. "gravity_hold": gravity '
               'compensation at the last measured joint positions; "stop": publish nothing.',
-              check=one_of('gravity_hold', 'stop')),
+              read_only=True, check=one_of('gravity_hold', 'stop')),
     ParamSpec('clamp_efforts', True,
               'Clamp commanded torques to the effort limits (each clamp is reported). false: '
-              'publish them unclamped, still reported.'),
+              'publish them unclamped, still reported.', read_only=True),
     ParamSpec('effort_limit_scale', 1.0,
               'Factor on the URDF effort limits used for clamping and the torque checks '
               '(0 < scale <= 1 tightens them; it cannot raise them beyond what the drives give).',
-              check=lambda v: None if math.isfinite(v) and 0 < v <= 1 else 'must be > 0 and at most 1'),
+              check=lambda v: None if math.isfinite(v) and 0 < v <= 1 else 'must be > 0 and at most 1',
+              tighter='lower'),
     ParamSpec('diagnostics.period_s', 1.0,
               'Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater '
-              'default). Jump warnings go out the cycle they are detected.', check=positive),
+              f'default; {MIN_DIAGNOSTICS_PERIOD_S:g} to {MAX_PERIOD_S:g}). Jump warnings go out the '
+              'cycle they are detected.', check=between(MIN_DIAGNOSTICS_PERIOD_S, MAX_PERIOD_S, 's')),
     ParamSpec('diagnostics.hardware_id', 'rv12l',
-              'hardware_id of every diagnostic status (the cell or robot serial).'),
-    ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher.',
-              read_only=True, check=lambda v: None if v >= 1 else 'must be >= 1'),
+              f'hardware_id of every diagnostic status (the cell or robot serial; at most {MAX_NAME_CHARS} '
+              'characters).', max_len=MAX_NAME_CHARS),
+    ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000).',
+              read_only=True, check=lambda v: None if 1 <= v <= 10_000 else 'must be from 1 to 10000'),
     ParamSpec('qos.reliability', 'reliable',
               '"reliable" or "best_effort" for joint_states and the effort commands; '
               'best_effort matches sensor-data publishers.', read_only=True,
@@ -198,16 +284,27 @@ def parameter_table(extra: Iterable[ParamSpec] = ()) -> dict[str, ParamSpec]:
     return table
 
 
-def validate_updates(table: Mapping[str, ParamSpec], updates: Mapping[str, Any]) -> dict[str, Any]:
-    """Check a batch of run-time parameter changes; all of them, or InputError with a reason."""
+def validate_updates(table: Mapping[str, ParamSpec], updates: Mapping[str, Any],
+                     start_up: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Check a batch of run-time parameter changes; all of them, or InputError with a reason.
+
+    With the values the node started with (`start_up`), a limit may only be made stricter
+    than it was then: a peer on the network cannot loosen what the operator started with.
+    """
     checked = {}
     for name, value in updates.items():
         spec = table.get(name)
         if spec is None:
             raise InputError(f'unknown parameter {name}')
         if spec.read_only:
-            raise InputError(f'parameter {name} is read-only; restart the node to change it')
+            raise InputError(f'parameter {name} is fixed at start-up (read-only); restart the node to change it')
         checked[name] = spec.validate(value)
+        if start_up is not None and name in start_up and spec.loosens(checked[name], start_up[name]):
+            was = start_up[name]
+            raise InputError(
+                f'parameter {name}: {checked[name]:g} would loosen the start-up value {was:g}'
+                f'{" (0: off)" if spec.zero_is_off else ""}; at run time it may only be made stricter '
+                f'({spec.tighter}): restart the node with the new value to loosen it')
     return checked
 
 
@@ -232,8 +329,8 @@ def params_yaml(table: Mapping[str, ParamSpec], node_name: str = 'torque_node') 
             indent += '  '
         for spec in specs:
             key = spec.name.split('.', 1)[1] if group else spec.name
-            ro = ' (read-only)' if spec.read_only else ''
-            for chunk in _wrap(spec.description + ro, 88 - len(indent) - 2):
+            rule = f' ({spec.runtime_rule})' if spec.runtime_rule else ''
+            for chunk in _wrap(spec.description + rule, 88 - len(indent) - 2):
                 lines.append(f'{indent}# {chunk}')
             lines.append(f'{indent}{key}: {json.dumps(spec.default)}')
     return '\n'.join(lines) + '\n'

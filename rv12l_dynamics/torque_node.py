@@ -34,10 +34,11 @@ from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.messages import (
     TORQUE_TERMS, JointStateDecoder, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
 from rv12l_dynamics.node_config import (
-    command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
-    robot_parameters, thresholds_from_params, undeclared_parameters)
+    JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
+    refuse_fixed_ros_parameters, robot_from_params, robot_parameters, thresholds_from_params, undeclared_parameters)
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
+from rv12l_dynamics.supervision import ClockWatch, ReportLimiter, command_publishers_status
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -55,6 +56,15 @@ STOP_CHECK_PERIOD_S = 0.1
 
 EVENTS_SPIN_TIMEOUT_S = 60.0
 """The EventsExecutor's spin_until_future_complete timeout, s: each call leaves an object behind."""
+
+
+SUPERVISE_PERIOD_S = 0.5
+"""How often (s, steady clock) the node looks whether its ROS clock advances; while it does
+not, the diagnostics go out on this timer (the cycles that send them have stopped)."""
+
+GRAPH_CHECK_PERIOD_S = 1.0
+"""How often (s, steady clock) the node looks for another publisher of its effort commands
+and another node of its name: two graph queries, off the control cycle."""
 
 
 WATCHDOG_PERIOD_S = 0.01
@@ -83,6 +93,9 @@ class TorqueNode(Node):
             self._declare(spec)
         values = {name: spec.validate(self.get_parameter(name).value) for name, spec in self.table.items()}
         self.values = values
+        # What the node started with: at run time limits may only be made stricter than this,
+        # and use_sim_time not changed at all.
+        self._start_up = dict(values, use_sim_time=self.get_parameter('use_sim_time').value)
         # rclpy drops overrides the node never declares. A typo in a per-joint name stops the
         # node (it would leave the default limit in force unseen); anything else is said once.
         ignored = undeclared_parameters(self._parameter_overrides, self.table, self.robot)
@@ -172,6 +185,15 @@ class TorqueNode(Node):
             self.create_timer(max(period, WATCHDOG_PERIOD_S), self._on_watchdog)
         else:
             self.create_timer(period, self._on_cycle)
+        # The steady clock runs whatever the ROS clock does: it sees the ROS clock stand still
+        # (use_sim_time with no or a paused /clock), and looks at the graph off the cycle.
+        self._reports = ReportLimiter()
+        self._clock_watch = ClockWatch(self.now_ns(), time.monotonic(), self._start_up['use_sim_time'])
+        self._graph_next = -math.inf  # monotonic time of the next graph check, s
+        self._wall_diag_next = -math.inf  # monotonic time of the next set sent by _supervise, s
+        self._clock_status = self._clock_watch.status(self._name, values['diagnostics.hardware_id'])
+        self._check_graph(time.monotonic())
+        self.create_timer(SUPERVISE_PERIOD_S, self._supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
@@ -209,13 +231,19 @@ class TorqueNode(Node):
             raise InputError(f'parameter {spec.name}: wrong type ({err.args[0]})') from None
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate and apply run-time changes. Runs first of the node's callbacks (rclpy calls
+        the last added first), so a refused use_sim_time never reaches rclpy's TimeSource.
+        Only what a change touches is rebuilt: a storm of requests costs the loop little."""
         # Arrays set over the parameter service arrive as array.array, not list.
-        updates = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value
-                   for p in params if p.name in self.table}
+        updates = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value for p in params}
         try:
-            checked = validate_updates(self.table, updates)
+            refuse_fixed_ros_parameters(updates, self._start_up)
+            checked = validate_updates(self.table, {k: v for k, v in updates.items() if k in self.table},
+                                       self._start_up)
             merged = dict(self.values, **checked)
-            thresholds = thresholds_from_params(merged, self.robot)
+            # The jump thresholds take 0.6 ms to build: only when one of them changes.
+            thresholds = (thresholds_from_params(merged, self.robot)
+                          if any(k.startswith(JUMPS_PREFIX) for k in checked) else None)
             config = config_from_params(merged, self.robot)
             payload = payload_from_params(merged)
         except Rv12lError as err:
@@ -224,7 +252,8 @@ class TorqueNode(Node):
         schedule = getattr(self, 'schedule', None)  # (not yet made while __init__ retypes integers)
         if schedule is not None and merged['diagnostics.period_s'] != schedule.period_s:
             schedule.set_period(merged['diagnostics.period_s'], self.now_s())
-        self.pipeline.detector.set_thresholds(thresholds)
+        if thresholds is not None:
+            self.pipeline.detector.set_thresholds(thresholds)
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
             self.pipeline.set_payload(payload)
@@ -318,6 +347,7 @@ class TorqueNode(Node):
             if periodic:
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
+                statuses += (self._clock_status, self._publishers_status)
             self._send(statuses)
         self.timer_stats.cycle(start, time.perf_counter())
 
@@ -335,6 +365,44 @@ class TorqueNode(Node):
         else:
             self._hold_timer.cancel()
 
+    def _supervise(self) -> None:
+        """On the steady clock: is the ROS clock advancing, is the effort topic ours alone?
+        A new finding goes out at once. While the clock stands the cycles, and the status
+        sets they send, have stopped: the full set goes out from here, on the wall clock."""
+        now = time.monotonic()
+        watch = self._clock_watch
+        line = watch.update(self.now_ns(), now)
+        if line:
+            (self.get_logger().error if watch.stopped else self.get_logger().info)(line)
+            self._reports.due('clock', 'stopped' if watch.stopped else None, now)
+        elif watch.stopped and self._reports.due('clock', 'stopped', now):
+            self.get_logger().error(watch.message())
+        hardware_id = self.values['diagnostics.hardware_id']
+        self._clock_status = watch.status(self._name, hardware_id)
+        before = self._publishers_status.message
+        if now >= self._graph_next:
+            self._check_graph(now)
+        if line or self._publishers_status.message != before or (watch.stopped and now >= self._wall_diag_next):
+            self._wall_diag_next = now + self.values['diagnostics.period_s']
+            self._send([*self.pipeline.statuses(self._name, self.now_s(), hardware_id),
+                        self._clock_status, self._publishers_status])
+
+    def _check_graph(self, now: float) -> None:
+        """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
+        self._graph_next = now + GRAPH_CHECK_PERIOD_S
+        topic = self.effort_pub.topic_name
+        publishers = [_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
+        nodes = [_qualified(ns, name) for name, ns in self.get_node_names_and_namespaces()]
+        status = command_publishers_status(self._name, self.get_fully_qualified_name(), topic, publishers, nodes,
+                                           self.values['diagnostics.hardware_id'])
+        problem = status.message if status.level != diagnostics.OK else None
+        if self._reports.due('publishers', problem, now):
+            if problem:
+                self.get_logger().error(problem)
+            else:
+                self.get_logger().info(status.message + ' again')
+        self._publishers_status = status
+
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""
         statuses = self.pipeline.statuses(self.get_name(), self.now_s(), self.values['diagnostics.hardware_id'])
@@ -343,6 +411,12 @@ class TorqueNode(Node):
     def _send(self, statuses) -> None:
         self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,
                                                        self.get_clock().now().to_msg()))
+
+
+def _qualified(namespace: str, name: str) -> str:
+    if name == '_NODE_NAME_UNKNOWN_':  # rmw's placeholder while discovery is under way (or a non-ROS writer)
+        return '(a node not yet identified)'
+    return f'{namespace.rstrip("/")}/{name}'
 
 
 class StopOnSignal:

@@ -56,20 +56,14 @@ def test_defaults_build_the_pipeline_config(table):
 
 
 @pytest.mark.parametrize('updates, reason', [
-    ({'payload.mass_kg': -2.0}, 'payload.mass_kg: must be a finite number >= 0'),
+    ({'payload.mass_kg': -2.0}, 'payload.mass_kg: must be from 0 to 1000 kg'),
     ({'payload.com_m': [0.0, 0.1]}, 'payload.com_m: must be 3 finite numbers'),
-    ({'control_rate_hz': 100.0}, 'control_rate_hz is read-only'),
-    ({'command_source': 'magic'}, 'must be one of auto, trajectory, measured'),
+    ({'control_rate_hz': 100.0}, 'control_rate_hz is fixed at start-up'),
     ({'joint_state_timeout_s': 'soon'}, 'must be a float'),
-    ({'jumps.torque_step_nm.joint_2': -1.0}, None),
+    ({'jumps.torque_step_nm.joint_2': -1.0}, 'jumps.torque_step_nm.joint_2: must be positive'),
     ({'no_such_param': 1}, 'unknown parameter no_such_param'),
 ])
 def test_invalid_updates_are_refused_with_a_reason(table, updates, reason):
-    if reason is None:
-        checked = validate_updates(table, updates)  # the table only checks the type ...
-        with pytest.raises(InputError, match='torque_step_nm.joint_2 must be positive'):
-            thresholds_from_params({**default_values(table), **checked}, RobotModel.default())  # ... the detector the value
-        return
     with pytest.raises(InputError, match=reason):
         validate_updates(table, updates)
 
@@ -96,3 +90,88 @@ def test_undeclared_parameters_typos_in_per_joint_names_are_refused():
         undeclared_parameters(['jumps.velocity_rad_s.joint1'], table, robot)
     with pytest.raises(InputError, match='is not a jump threshold'):
         undeclared_parameters(['jumps.velocty_rad_s.joint_1'], table, robot)
+
+
+# -- bounds and the run-time rules (issue 13, items 2 and 9) ---------------------------------
+
+HUGE = 100_000
+
+
+def test_every_parameter_is_bounded(table):
+    """No parameter takes an unbounded value: strings and lists have a length cap (checked
+    before the items), numbers a range. A 100 000-character hardware_id is refused."""
+    for spec in table.values():
+        default = spec.default
+        if isinstance(default, bool):
+            continue
+        if isinstance(default, str):  # (robot_description: a URDF may be long, not unbounded)
+            with pytest.raises(InputError, match=spec.name):
+                spec.validate('x' * max(HUGE, (spec.max_len or 0) + 1))
+        elif isinstance(default, list):
+            with pytest.raises(InputError, match=f'{spec.name}: at most'):
+                spec.validate([default[0]] * HUGE)
+        else:
+            for value in (type(default)(10**12), type(default)(-10**12)):
+                with pytest.raises(InputError, match=spec.name):
+                    spec.validate(value)
+    with pytest.raises(InputError, match='diagnostics.hardware_id: at most 256 characters'):
+        validate_updates(table, {'diagnostics.hardware_id': 'x' * HUGE})
+    with pytest.raises(InputError, match='diagnostics.period_s: must be from 0.05'):
+        validate_updates(table, {'diagnostics.period_s': 1e-9})
+
+
+def test_a_refused_huge_value_gives_a_short_reason(table):
+    with pytest.raises(InputError) as err:
+        validate_updates(table, {'payload.mass_kg': 'x' * HUGE})
+    assert len(str(err.value)) < 200
+
+
+SAFETY_FIXED = ('clamp_efforts', 'stale_behavior', 'command_source', 'control_rate_hz', 'cycle_trigger',
+                'robot_description', 'urdf_path', 'gravity_m_s2', 'joints')
+FREE_AT_RUN_TIME = ('payload.mass_kg', 'payload.com_m', 'payload.inertia_kgm2', 'diagnostics.period_s',
+                    'diagnostics.hardware_id')
+"""What may change at run time in either direction: the torch (a tool change), and how the
+node reports. Every other parameter is fixed at start-up or may only be made stricter."""
+
+
+def test_what_can_make_the_output_less_safe_is_fixed_at_start_up(table):
+    for name in SAFETY_FIXED:
+        assert table[name].read_only, name
+        with pytest.raises(InputError, match=f'{name} is fixed at start-up'):
+            validate_updates(table, {name: table[name].default})
+    for name, spec in table.items():
+        assert spec.read_only or spec.tighter or name in FREE_AT_RUN_TIME, name
+
+
+@pytest.mark.parametrize('name, start_up, stricter, looser', [
+    ('effort_limits_nm.joint_2', 1000.0, 900.0, 1100.0),
+    ('effort_limit_scale', 0.8, 0.5, 0.9),
+    ('joint_state_timeout_s', 0.1, 0.05, 0.0),  # 0 disables: the loosest
+    ('wrench_timeout_s', 0.0, 0.5, None),  # started off: anything is stricter
+    ('jumps.torque_step_nm.joint_2', 240.0, 100.0, 300.0),
+    ('jumps.limit_margin_rad.joint_3', 0.1, 0.2, 0.05),  # a wider margin warns sooner
+])
+def test_run_time_changes_may_only_tighten_the_start_up_value(table, name, start_up, stricter, looser):
+    values = {**default_values(table), name: start_up}
+    assert validate_updates(table, {name: stricter}, values) == {name: stricter}
+    assert validate_updates(table, {name: start_up}, values) == {name: start_up}
+    if looser is not None:
+        with pytest.raises(InputError, match=f'{name}: .* would loosen the start-up value'):
+            validate_updates(table, {name: looser}, values)
+
+
+def test_jump_threshold_directions_name_real_thresholds():
+    from dataclasses import fields
+
+    from rv12l_dynamics.jumps import JumpThresholds
+    from rv12l_dynamics.node_config import _STRICTER_HIGHER
+
+    assert _STRICTER_HIGHER <= {f.name for f in fields(JumpThresholds)}
+
+
+def test_use_sim_time_is_fixed_at_start_up():
+    from rv12l_dynamics.node_config import refuse_fixed_ros_parameters
+
+    refuse_fixed_ros_parameters({'use_sim_time': False, 'payload.mass_kg': 3.0}, {'use_sim_time': False})
+    with pytest.raises(InputError, match='use_sim_time is fixed at start-up \\(started with false'):
+        refuse_fixed_ros_parameters({'use_sim_time': True}, {'use_sim_time': False})

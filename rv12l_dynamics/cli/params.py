@@ -25,6 +25,6 @@ def run(args: argparse.Namespace) -> int:
         print(params_yaml(table), end='')
         return 0
     for spec in table.values():
-        ro = '  [read-only]' if spec.read_only else ''
-        print(f'{spec.name} = {json.dumps(spec.default)}{ro}\n    {spec.description}')
+        rule = f'  [{spec.runtime_rule}]' if spec.runtime_rule else ''
+        print(f'{spec.name} = {json.dumps(spec.default)}{rule}\n    {spec.description}')
     return 0
