@@ -372,11 +372,12 @@ class TorqueNode(Node):
         now = time.monotonic()
         watch = self._clock_watch
         line = watch.update(self.now_ns(), now)
-        if line:
-            (self.get_logger().error if watch.stopped else self.get_logger().info)(line)
-            self._reports.due('clock', 'stopped' if watch.stopped else None, now)
-        elif watch.stopped and self._reports.due('clock', 'stopped', now):
-            self.get_logger().error(watch.message())
+        # (One call site per severity: rclpy refuses a log call whose severity changes.)
+        if watch.stopped and self._reports.due('clock', 'stopped', now):
+            self.get_logger().error(line or watch.message())
+        elif line and not watch.stopped:
+            self._reports.due('clock', None, now)
+            self.get_logger().info(line)
         hardware_id = self.values['diagnostics.hardware_id']
         self._clock_status = watch.status(self._name, hardware_id)
         before = self._publishers_status.message
