@@ -531,7 +531,7 @@ def test_another_robot_from_its_urdf(ros_env):
         from rv12l_dynamics.payload import Payload
         expected = InverseDynamics(ur.with_payload(Payload(mass_kg=2.0))).gravity(c.q)
         np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
-        ok = set_parameters(c.peer, **{f'jumps__torque_step_nm__{ur.joint_names[1]}': 50.0})
+        ok = set_parameters(c.peer, **{f'jumps__torque_step_nm__{ur.joint_names[1]}': 20.0})  # stricter than its 30
         assert ok[0].successful, ok[0].reason
     finally:
         c.close()
