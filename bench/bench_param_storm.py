@@ -77,7 +77,13 @@ def record(out: str) -> int:
                signal_handler_options=SignalHandlerOptions.NO)
     node = Node('storm_recorder', context=context)
     times: list[float] = []
-    node.create_subscription(Float64MultiArray, 'effort_controller/commands', lambda _m: times.append(time.monotonic()),
+
+    def on_effort(_msg):
+        if not times:
+            open(out + '.up', 'w').close()  # matched: the orchestrator may start its baseline
+        times.append(time.monotonic())
+
+    node.create_subscription(Float64MultiArray, 'effort_controller/commands', on_effort,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -107,7 +113,7 @@ def main() -> int:
 
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -134,32 +140,28 @@ def main() -> int:
         commands[0] += 1
 
     peer.create_subscription(Float64MultiArray, 'effort_controller/commands', on_effort, qos)
+    state = JointState(name=list(NAMES), position=Q_HOME.tolist(), velocity=[0.0] * 6)
+
+    def publish_state():
+        state.header.stamp.sec, state.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
+        js_pub.publish(state)
+
+    peer.create_timer(0.004, publish_state)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(peer)
-    running = [True]
-
     def spin():
-        while running[0] and context.ok():
-            executor.spin_once(timeout_sec=0.01)
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass  # the end: the context shut down
 
-    def stream():
-        msg = JointState()
-        msg.name = list(NAMES)
-        msg.position = Q_HOME.tolist()
-        msg.velocity = [0.0] * 6
-        while running[0]:
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 1_000_000_000)
-            js_pub.publish(msg)
-            time.sleep(0.004)
-
-    threads = [threading.Thread(target=f, daemon=True) for f in (spin, stream)]
-    for t in threads:
-        t.start()
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     client = AsyncParameterClient(peer, 'torque_node')
     print(f'# bench_param_storm: {args.rate_hz:g} requests/s for {args.seconds:g} s, control_rate_hz '
           f'{args.control_rate:g}, pythonpath {args.pythonpath or "(installed)"}, load {load()}', flush=True)
     try:
-        if not client.wait_for_services(timeout_sec=30.0) or not wait(lambda: commands[0] > 100, 30):
+        if not client.wait_for_services(timeout_sec=30.0) or not wait(lambda: commands[0] > 100 and os.path.exists(rec_file + '.up'), 30):
             print('the node did not come up')
             return 1
         time.sleep(args.baseline)
@@ -181,6 +183,7 @@ def main() -> int:
         with open(rec_file) as f:
             times = sorted(float(x) for x in f.read().split())
         os.unlink(rec_file)
+        os.unlink(rec_file + '.up')
         before = per_second(times, t_storm - args.baseline, t_storm)
         during = per_second(times, t_storm, t_end)
         print(f'requests answered: {len(answered)} of {n} ({ok} successful, {len(answered) - ok} refused) '
@@ -192,14 +195,12 @@ def main() -> int:
         print(f'node CPU during the storm: {100 * (cpu1 - cpu0) / (t_end - t_storm):.0f} % of a core; '
               f'alive {proc.poll() is None}; load {load()}')
     finally:
-        running[0] = False
-        for t in threads:
-            t.join(timeout=2)
         stop(proc)
         stop(rec)
+        rclpy.try_shutdown(context=context)
+        spinner.join(timeout=2)
         executor.shutdown()
         peer.destroy_node()
-        rclpy.try_shutdown(context=context)
     return 0
 
 

@@ -93,8 +93,8 @@ def _coerce(name: str, default: Any, value: Any) -> Any:
     kind = type(default)
     if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    if kind is list:
-        if not isinstance(value, (list, tuple)):
+    if kind is list:  # (a list set over the parameter service arrives as an array.array)
+        if not isinstance(value, (list, tuple, array.array)):
             raise InputError(f'parameter {name}: must be a list, got {_short(value)}')
         if default and isinstance(default[0], float):
             if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):

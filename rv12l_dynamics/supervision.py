@@ -20,8 +20,9 @@ class ClockWatch:
     """Whether the ROS clock (the node's clock, /clock under use_sim_time) advances.
 
     Under use_sim_time with no /clock, or a paused one, the timers on the ROS clock never
-    fire: no control cycle, no command, no diagnostics from the cycle. This is judged on
-    the steady clock, which always runs.
+    fire: no timed control cycle, no command, no diagnostics from the cycle (with
+    cycle_trigger "joint_states" the messages still trigger cycles, at a standing time).
+    This is judged on the steady clock, which always runs.
     """
 
     def __init__(self, ros_ns: int, steady_s: float, sim_time: bool, stall_s: float = CLOCK_STALL_S) -> None:
@@ -57,7 +58,7 @@ class ClockWatch:
         else:
             cause = 'the system clock does not advance'
         return (f'ROS clock stopped at {self._ros_ns * 1e-9:.3f} s for {self._stopped_for_s:.1f} s ({cause}): '
-                'no control cycles, no effort commands')
+                'the control timer does not fire: no effort commands from it')
 
     def status(self, node_name: str, hardware_id: str = '') -> Status:
         return Status(diagnostics.ERROR if self.stopped else diagnostics.OK, f'{node_name}: clock', self.message(),

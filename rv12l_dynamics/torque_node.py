@@ -212,7 +212,9 @@ class TorqueNode(Node):
         out = []
         for p in params:
             spec = self.table.get(p.name)
-            if spec is not None and _numeric(spec) and self._is_int(p.value):
+            # (An array longer than the table allows is refused there: no look at each item here.)
+            if (spec is not None and _numeric(spec) and not _too_long(spec, p.value)
+                    and self._is_int(p.value)):
                 value = p.value
                 value = [float(v) for v in value] if isinstance(value, (list, tuple, array.array)) else float(value)
                 p = Parameter(p.name, value=value)
@@ -234,8 +236,9 @@ class TorqueNode(Node):
         """Validate and apply run-time changes. Runs first of the node's callbacks (rclpy calls
         the last added first), so a refused use_sim_time never reaches rclpy's TimeSource.
         Only what a change touches is rebuilt: a storm of requests costs the loop little."""
-        # Arrays set over the parameter service arrive as array.array, not list.
-        updates = {p.name: list(p.value) if isinstance(p.value, array.array) else p.value for p in params}
+        # (Arrays set over the parameter service arrive as array.array: the table takes them,
+        # their length checked before their items.)
+        updates = {p.name: p.value for p in params}
         try:
             refuse_fixed_ros_parameters(updates, self._start_up)
             checked = validate_updates(self.table, {k: v for k, v in updates.items() if k in self.table},
@@ -412,6 +415,11 @@ class TorqueNode(Node):
     def _send(self, statuses) -> None:
         self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,
                                                        self.get_clock().now().to_msg()))
+
+
+def _too_long(spec, value) -> bool:
+    return (spec.max_len is not None and isinstance(value, (list, tuple, array.array))
+            and len(value) > spec.max_len)
 
 
 def _qualified(namespace: str, name: str) -> str:

@@ -10,7 +10,7 @@ def test_a_sim_clock_that_never_comes_is_reported_stopped():
     w = ClockWatch(0, 100.0, sim_time=True, stall_s=1.0)
     assert w.update(0, 100.5) is None and not w.stopped
     line = w.update(0, 101.0)
-    assert w.stopped and 'no /clock has come' in line and 'no effort commands' in line
+    assert w.stopped and 'no /clock has come' in line and 'no effort commands from it' in line
     assert w.update(0, 101.5) is None  # said once; the status keeps saying it
     st = w.status('torque_node', 'rv12l')
     assert st.level == diagnostics.ERROR and st.name == 'torque_node: clock'
