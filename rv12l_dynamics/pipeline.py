@@ -424,6 +424,21 @@ class TorquePipeline:
                     '(or raise joint_state_timeout_s)')
         return f'joint_states stale: the last one came {now_s - self.state_arrival_s:.3f} s ago (> {timeout:g} s)'
 
+    def _refused_since_last_good(self) -> str:
+        """While stale: joint_states that do arrive but are refused, and why (a driver naming its
+        joints otherwise is not a driver that stopped)."""
+        out = ''
+        fault = self.faults.get('joint_states')
+        if fault is not None and fault.t_s >= (self.state_arrival_s if self.have_state else -math.inf):
+            out = (f'; joint_states do arrive ({self.rejected["joint_states"]} rejected so far), but are refused: '
+                   f'{fault.reason}')
+        if self._not_the_arm is not None and not self.have_state:
+            names = ', '.join(self._not_the_arm[:6]) + (', ...' if len(self._not_the_arm) > 6 else '')
+            out += (f'; {self.joint_states_not_the_arm} joint_states naming none of the arm\'s joints '
+                    f'({", ".join(self.robot.joint_names)}) were ignored as another device\'s: they name {names} '
+                    '(the URDF\'s joint names and the driver\'s must agree)')
+        return out
+
     def _wrench_now(self, now_s: float) -> tuple[np.ndarray | None, str]:
         timeout = self.config.wrench_timeout_s
         if self.wrench_arrival_s == -math.inf:
@@ -576,7 +591,7 @@ class TorquePipeline:
             fresh.values.append(('tool_wrench.age_s', f'{ages["tool_wrench"]:.6g}'))
         if self.stale:
             fresh.level = diagnostics.ERROR
-            fresh.message = self.faults['freshness'].reason + (
+            fresh.message = self.faults['freshness'].reason + self._refused_since_last_good() + (
                 '; holding gravity compensation at the last measured position'
                 if self.config.stale_behavior == 'gravity_hold' and self.have_state else '; not commanding')
         out.append(fresh)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rv12l_dynamics import paper
+from rv12l_dynamics import diagnostics, paper
 from rv12l_dynamics.pipeline import PipelineConfig, TorquePipeline
 from rv12l_dynamics.planning import plan_seam
 from rv12l_dynamics.trajectory import JointTrajectoryData
@@ -329,3 +329,22 @@ def test_a_trajectory_past_the_limits_or_too_fast_is_refused_at_receipt(robot):
     p.config.trajectory_velocity_margin = 0.01
     assert 'margin of 1 %' in p.trajectory(JointTrajectoryData(good.joint_names, 0.0, np.array([0.5, 1.0]),
                                                                np.vstack([q0, ok]), None, None), 1.2)
+
+
+def test_freshness_says_what_arrives_and_why_it_is_refused(robot):
+    """Issue 14.8: with wrong joint names (or refused states) the freshness status says what
+    arrives and why, not "no joint_states received yet"."""
+    p = TorquePipeline(robot)
+    others = [f'joint{i}' for i in range(1, 7)]  # the driver's names, not the URDF's
+    for k in range(3):
+        p.joint_state(others, np.zeros(6), np.zeros(6), 1.0 + 0.01 * k, 1.0 + 0.01 * k)
+    p.cycle(1.05)
+    fresh = next(s for s in p.statuses('torque_node', 1.05) if s.name.endswith('input freshness'))
+    assert fresh.level == diagnostics.ERROR
+    assert 'no joint_states received yet' in fresh.message
+    assert '3 joint_states naming none of the arm\'s joints' in fresh.message and 'joint1, joint2' in fresh.message
+    names = list(robot.joint_names)
+    p.joint_state(names, np.zeros(5), np.zeros(6), 1.06, 1.06)  # refused: a position missing
+    p.cycle(1.07)
+    fresh = next(s for s in p.statuses('torque_node', 1.07) if s.name.endswith('input freshness'))
+    assert 'joint_states do arrive (1 rejected so far), but are refused: joint_states rejected' in fresh.message
