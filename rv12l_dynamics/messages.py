@@ -8,11 +8,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import struct
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rv12l_dynamics.trajectory import JointTrajectoryData
+from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectoryError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 
 def stamp_s(stamp: Any) -> float:
@@ -31,30 +34,207 @@ def trajectory_data(msg: Any) -> JointTrajectoryData:
         accelerations=[p.accelerations for p in pts])
 
 
-def cdr_trajectory_point_count(raw: bytes) -> int | None:
-    """The number of points of a serialized trajectory_msgs/JointTrajectory, read without
-    deserializing it (rclpy takes 2 s to convert 200 000 points); None if the bytes are not
-    plain CDR (the encapsulation rmw sends) or end too soon."""
-    if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
-        return None
-    fmt = '<I' if raw[1] == 1 else '>I'
-    body = memoryview(raw)[4:]
+class CdrError(ValueError):
+    """Bytes that are not the CDR serialization of the message they came as: the reason and where."""
 
-    def u32(pos: int) -> tuple[int, int]:
+
+class _CdrReader:
+    """Reads plain CDR (XCDR1, either byte order) field by field, checking every length
+    against the bytes there are. Offsets are into the raw message; CDR aligns from the end
+    of the 4-byte encapsulation header."""
+
+    def __init__(self, raw: bytes) -> None:
+        if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
+            raise CdrError(f'not plain CDR (encapsulation {raw[:4].hex(" ") or "missing"})')
+        self.raw = raw
+        self.order = '<' if raw[1] == 1 else '>'
+        self.pos = 4
+        self._u32 = struct.Struct(self.order + 'I')
+        self._time = struct.Struct(self.order + 'iI')
+
+    def align(self, size: int) -> None:
+        self.pos = 4 + ((self.pos - 4 + size - 1) & ~(size - 1))
+
+    def need(self, n: int, what: str) -> None:
+        if self.pos + n > len(self.raw):
+            raise CdrError(f'{what} at byte {self.pos} needs {n} bytes, the message ends at {len(self.raw)}')
+
+    def u32(self, what: str) -> int:
+        self.align(4)
+        self.need(4, what)
+        value = self._u32.unpack_from(self.raw, self.pos)[0]
+        self.pos += 4
+        return value
+
+    def time(self, what: str) -> float:
+        """builtin_interfaces Time or Duration, s (as stamp_s())."""
+        self.align(4)
+        self.need(8, what)
+        sec, nanosec = self._time.unpack_from(self.raw, self.pos)
+        self.pos += 8
+        return sec + nanosec * 1e-9
+
+    def string(self, what: str) -> str:
+        n = self.u32(f'the length of {what}')
+        self.need(n, f'{what} ({n} bytes)')
+        chunk = self.raw[self.pos:self.pos + n]
+        self.pos += n
+        if n and chunk[-1] != 0:
+            raise CdrError(f'{what} is not NUL-terminated')
+        try:
+            return chunk[:-1].decode('utf-8') if n else ''
+        except UnicodeDecodeError as err:
+            raise CdrError(f'{what} is not UTF-8 ({err.reason})') from None
+
+    def count(self, what: str, min_size: int) -> int:
+        """A sequence length, refused when its elements (at least min_size bytes each) cannot fit."""
+        n = self.u32(f'the length of {what}')
+        if n * min_size > len(self.raw) - self.pos:
+            raise CdrError(f'{what} claims {n} elements at byte {self.pos}, more than the '
+                           f'{len(self.raw) - self.pos} bytes left can hold')
+        return n
+
+    def float64s(self, what: str, check: Callable[[int], None] = lambda n: None) -> np.ndarray:
+        """A float64[] (check(length) may refuse it before it is read)."""
+        n = self.count(what, 8)
+        check(n)
+        if n:
+            self.align(8)
+            self.need(8 * n, what)
+        out = np.frombuffer(self.raw, self.order + 'f8', n, self.pos).astype(float)
+        self.pos += 8 * n
+        return out
+
+
+POINT_FIELDS = ('positions', 'velocities', 'accelerations', 'effort')
+"""The float64[] fields of trajectory_msgs/JointTrajectoryPoint, in their CDR order."""
+
+_MIN_POINT_BYTES = 4 * len(POINT_FIELDS) + 8
+"""The smallest serialized JointTrajectoryPoint: four empty arrays and time_from_start."""
+
+DECODE_CHUNK_POINTS = 8192
+"""Points gathered per numpy call: each call holds the GIL, and the control loop waits for
+it, so big trajectories are read in slices of well under a millisecond."""
+
+
+@dataclass(frozen=True)
+class _PointLayout:
+    """Where the fields of one JointTrajectoryPoint lie, for given array lengths and the
+    point's start offset modulo 8 (CDR aligns float64 to 8): offsets from the point start."""
+
+    size: int
+    count_at: tuple[int, ...]
+    data_at: tuple[int, ...]
+    time_at: int
+
+    @classmethod
+    def of(cls, counts: tuple[int, ...], phase: int) -> _PointLayout:
+        pos, count_at, data_at = phase, [], []
+        for n in counts:
+            pos = (pos + 3) & ~3
+            count_at.append(pos - phase)
+            pos += 4
+            if n:
+                pos = (pos + 7) & ~7
+            data_at.append(pos - phase)
+            pos += 8 * n
         pos = (pos + 3) & ~3
-        if pos + 4 > len(body):
-            raise ValueError('truncated')
-        return struct.unpack_from(fmt, body, pos)[0], pos + 4
+        return cls(pos + 8 - phase, tuple(count_at), tuple(data_at), pos - phase)
 
-    try:
-        n, pos = u32(8)  # after header.stamp: header.frame_id
-        names, pos = u32(pos + n)
-        for _ in range(names):
-            n, pos = u32(pos)
-            pos += n
-        return u32(pos)[0]
-    except ValueError:
+
+def decode_joint_trajectory(raw: bytes, *, max_names: int, max_points: int) -> JointTrajectoryData:
+    """trajectory_msgs/JointTrajectory from its CDR bytes, as trajectory_data(deserialize_message())
+    gives it, without rclpy's conversion (1.4 s for 100 000 points, the GIL held throughout).
+
+    A trajectory whose points all have the same array lengths (every valid one) is read with
+    numpy at computed offsets, in slices of DECODE_CHUNK_POINTS; others point by point.
+
+    Raises:
+        CdrError: the bytes are not a JointTrajectory (truncated, a length past the end, ...).
+        TrajectoryError: more than max_names joint names or max_points points: refused
+            before the rest is read.
+    """
+    r = _CdrReader(raw)
+    start_s = r.time('header.stamp')
+    r.string('header.frame_id')
+    n_names = r.count('joint_names', 4)
+    if n_names > max_names:
+        raise TrajectoryError(f'the trajectory names {n_names} joints, more than the {max_names} the model has')
+    names = tuple(r.string(f'joint_names[{i}]') for i in range(n_names))
+    n_points = r.count('points', _MIN_POINT_BYTES)
+    if n_points > max_points:
+        raise TrajectoryError(f'the trajectory has {n_points} points, more than the limit of {max_points}')
+    if n_points == 0:
+        return JointTrajectoryData(names, start_s, np.zeros(0), [], [], [])
+    fields = _regular_points(r, n_points, max_names) or _points_one_by_one(r, n_points, max_names)
+    tfs, positions, velocities, accelerations = fields
+    return JointTrajectoryData(names, start_s, tfs, positions, velocities, accelerations)
+
+
+def _too_many_values(n: int, point: int, k: int, max_names: int) -> None:
+    if n > max_names:
+        raise TrajectoryError(f'points[{point}].{POINT_FIELDS[k]} has {n} values, more than the '
+                              f'{max_names} joints the model has')
+
+
+def _regular_points(r: _CdrReader, n_points: int, max_names: int) -> tuple | None:
+    """(time_from_start s, positions, velocities, accelerations) of points that all have the
+    first point's array lengths, as (P, m) arrays (None where the length is 0); None if
+    they do not all have them (or the bytes end too soon: the slow path says where)."""
+    first = r.pos
+    counts = []
+    for k, name in enumerate(POINT_FIELDS):
+        n = r.count(f'points[0].{name}', 8)
+        _too_many_values(n, 0, k, max_names)
+        counts.append(n)
+        if n:
+            r.align(8)
+        r.pos += 8 * n
+    r.pos = first
+    layouts = {ph: _PointLayout.of(tuple(counts), ph) for ph in (0, 4)}
+    body = first - 4
+    a = layouts[body % 8]
+    b = layouts[(body + a.size) % 8]
+    i = np.arange(n_points, dtype=np.int64)
+    # A point's alignment depends on where it starts: after the first point, the points
+    # either alternate between the two layouts or all keep the second one.
+    odd = (i % 2 == 1) if (body + a.size + b.size) % 8 == body % 8 else (i >= 1)
+    sizes = np.where(odd, b.size, a.size)
+    starts = body + np.cumsum(sizes) - sizes
+    end = 4 + int(starts[-1] + sizes[-1])
+    if end > len(r.raw):
         return None
+    u32 = np.frombuffer(r.raw, r.order + 'u4', (len(r.raw) - 4) // 4, 4)
+    f64 = np.frombuffer(r.raw, r.order + 'f8', (len(r.raw) - 4) // 8, 4)
+    i32 = u32.view(r.order + 'i4')
+    tfs = np.empty(n_points)
+    arrays = [np.empty((n_points, n)) if n else None for n in counts]
+    for lo in range(0, n_points, DECODE_CHUNK_POINTS):
+        sl = slice(lo, lo + DECODE_CHUNK_POINTS)
+        s, o = starts[sl], odd[sl]
+        for k, n in enumerate(counts):
+            if not np.all(u32[(s + np.where(o, b.count_at[k], a.count_at[k])) // 4] == n):
+                return None
+        for k, n in enumerate(counts[:3]):
+            if n:
+                at = (s + np.where(o, b.data_at[k], a.data_at[k])) // 8
+                arrays[k][sl] = f64[at[:, None] + np.arange(n)]
+        t = (s + np.where(o, b.time_at, a.time_at)) // 4
+        tfs[sl] = i32[t] + u32[t + 1] * 1e-9
+    r.pos = end
+    return tfs, arrays[0], arrays[1], arrays[2]
+
+
+def _points_one_by_one(r: _CdrReader, n_points: int, max_names: int) -> tuple:
+    tfs = np.empty(n_points)
+    per_field: list[list[np.ndarray]] = [[], [], []]
+    for p in range(n_points):
+        for k, name in enumerate(POINT_FIELDS):
+            values = r.float64s(f'points[{p}].{name}', lambda n: _too_many_values(n, p, k, max_names))
+            if k < 3:
+                per_field[k].append(values)
+        tfs[p] = r.time(f'points[{p}].time_from_start')
+    return tfs, per_field[0], per_field[1], per_field[2]
 
 
 def wrench_parts(msg: Any) -> tuple[str, tuple[float, float, float], tuple[float, float, float], float]:

@@ -103,3 +103,118 @@ def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
     ts_raw = bytes(TS.serialize_cdr(joint_state((5, 6), np.arange(6.0), np.ones(6), []), 'sensor_msgs/msg/JointState'))
     got = dec.decode(ts_raw)
     assert got[1].tolist() == list(np.arange(6.0)) and got[3] == 5 + 6e-9
+
+
+# -- trajectory_msgs/JointTrajectory from its CDR bytes ------------------------------------
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from rv12l_dynamics.messages import CdrError, decode_joint_trajectory, trajectory_data  # noqa: E402
+from rv12l_dynamics.trajectory import TrajectoryError  # noqa: E402
+
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@st.composite
+def trajectory_messages(draw):
+    """rclpy JointTrajectory messages: regular (every point with the same array lengths) or not."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    m = JointTrajectory()
+    m.header.stamp.sec = draw(st.integers(-2**31, 2**31 - 1))
+    m.header.stamp.nanosec = draw(st.integers(0, 2**32 - 1))
+    m.header.frame_id = draw(st.text(max_size=5))
+    m.joint_names = draw(st.lists(st.text(max_size=6), max_size=4))
+    regular = draw(st.booleans())
+    lengths = [draw(st.integers(0, 4)) for _ in range(4)]
+    for _ in range(draw(st.integers(0, 7))):
+        if not regular:
+            lengths = [draw(st.integers(0, 4)) for _ in range(4)]
+        p = JointTrajectoryPoint()
+        p.positions, p.velocities, p.accelerations, p.effort = (
+            [draw(any_float) for _ in range(n)] for n in lengths)
+        p.time_from_start.sec = draw(st.integers(-2**31, 2**31 - 1))
+        p.time_from_start.nanosec = draw(st.integers(0, 2**32 - 1))
+        m.points.append(p)
+    return m
+
+
+def assert_same_trajectory(got, want):
+    assert got.joint_names == want.joint_names
+    assert got.start_time_s == want.start_time_s
+    assert np.array_equal(got.time_from_start_s, want.time_from_start_s)
+    for field in ('positions', 'velocities', 'accelerations'):
+        mine, theirs = getattr(got, field), getattr(want, field)
+        rows = [] if mine is None else list(mine)
+        if mine is None:  # the regular path's "no point has any"
+            assert all(len(p) == 0 for p in theirs), field
+            continue
+        assert len(rows) == len(theirs), field
+        for a, b in zip(rows, theirs):
+            assert np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float), equal_nan=True), field
+
+
+def rclpy_trajectory(raw):
+    from rclpy.serialization import deserialize_message
+    from trajectory_msgs.msg import JointTrajectory
+
+    return trajectory_data(deserialize_message(raw, JointTrajectory))
+
+
+@settings(max_examples=300, deadline=None)
+@given(msg=trajectory_messages())
+def test_trajectory_decoder_reads_what_rclpy_deserializes(msg):
+    from rclpy.serialization import serialize_message
+
+    raw = serialize_message(msg)
+    assert_same_trajectory(decode_joint_trajectory(raw, max_names=10, max_points=10), rclpy_trajectory(raw))
+
+
+@settings(max_examples=300, deadline=None)
+@given(msg=trajectory_messages(), data=st.data())
+def test_a_cut_trajectory_is_refused_where_rclpy_refuses_it(msg, data):
+    """A message cut anywhere: refused where rclpy refuses it; where the decoder reads it
+    (a cut in trailing padding), rclpy gives the same. The decoder is the stricter one:
+    rclpy's typesupport prints "sequence size exceeds remaining buffer" for an array cut
+    off at the end and returns the message without it."""
+    from rclpy.serialization import serialize_message
+
+    raw = serialize_message(msg)
+    cut = raw[:data.draw(st.integers(0, len(raw) - 1))]
+    try:
+        got = decode_joint_trajectory(cut, max_names=10, max_points=10)
+    except CdrError:
+        return
+    assert_same_trajectory(got, rclpy_trajectory(cut))
+
+
+def test_malformed_trajectory_bytes_are_refused_with_the_reason():
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    m = JointTrajectory(joint_names=['joint_1'], points=[JointTrajectoryPoint(positions=[0.5])])
+    raw = bytearray(serialize_message(m))
+    raw[12:16] = (0x7fffffff).to_bytes(4, 'little')  # header.frame_id's length
+    with pytest.raises(CdrError, match=r'header.frame_id \(2147483647 bytes\) at byte 16'):
+        decode_joint_trajectory(bytes(raw), max_names=6, max_points=10)
+    with pytest.raises(CdrError, match='not plain CDR'):
+        decode_joint_trajectory(b'garbage bytes', max_names=6, max_points=10)
+    with pytest.raises(CdrError, match='points claims 4294967295 elements'):
+        decode_joint_trajectory(b'\x00\x01\x00\x00' + bytes(8) + b'\x01\x00\x00\x00\x00\x00\x00\x00'
+                                + bytes(4) + b'\xff' * 4, max_names=6, max_points=2**32)
+
+
+def test_too_many_names_points_or_values_are_refused_before_the_rest_is_read():
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    def raw(names, points, values):
+        return serialize_message(JointTrajectory(
+            joint_names=[f'j{i}' for i in range(names)],
+            points=[JointTrajectoryPoint(positions=[0.0] * values) for _ in range(points)]))
+    with pytest.raises(TrajectoryError, match='names 7 joints, more than the 6'):
+        decode_joint_trajectory(raw(7, 1, 6), max_names=6, max_points=10)
+    with pytest.raises(TrajectoryError, match='has 11 points, more than the limit of 10'):
+        decode_joint_trajectory(raw(6, 11, 6), max_names=6, max_points=10)
+    with pytest.raises(TrajectoryError, match=r'points\[0\].positions has 7 values'):
+        decode_joint_trajectory(raw(6, 2, 7), max_names=6, max_points=10)
