@@ -87,6 +87,17 @@ torque_node:
       period_s: 1.0
       # hardware_id of every diagnostic status (the cell or robot serial).
       hardware_id: "rv12l"
+    inputs:
+      # Largest serialized joint_trajectory message taken, bytes; a larger one is
+      # refused unread, with a diagnostic. 64 MiB admits every trajectory the 100
+      # 000-point cap admits, with positions, velocities, accelerations and efforts, for
+      # up to 19 joints (a 6-joint one takes at most 23 MB); a message beyond it is not
+      # a trajectory to run. (read-only)
+      max_trajectory_bytes: 67108864
+      # Largest serialized joint_states or tool_wrench message taken, bytes; a larger
+      # one is refused unread, with a diagnostic. 64 KiB holds the joint_states of about
+      # 1000 joints (the arm's 6 take about 300 bytes). (read-only)
+      max_message_bytes: 65536
     qos:
       # History depth of every subscription and publisher. (read-only)
       depth: 10

@@ -730,6 +730,7 @@ KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
         'have_state', 'last', 'nonfinite_count', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
+        'undecoded',
         'sampler', 'stale', 'stale_cause',
         'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
         'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},

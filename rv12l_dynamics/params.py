@@ -181,6 +181,17 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'default). Jump warnings go out the cycle they are detected.', check=positive),
     ParamSpec('diagnostics.hardware_id', 'rv12l',
               'hardware_id of every diagnostic status (the cell or robot serial).'),
+    ParamSpec('inputs.max_trajectory_bytes', 64 * 1024 * 1024,
+              'Largest serialized joint_trajectory message taken, bytes; a larger one is refused '
+              'unread, with a diagnostic. 64 MiB admits every trajectory the 100 000-point cap '
+              'admits, with positions, velocities, accelerations and efforts, for up to 19 joints '
+              '(a 6-joint one takes at most 23 MB); a message beyond it is not a trajectory to run.',
+              read_only=True, check=lambda v: None if v >= 1024 else 'must be >= 1024 bytes'),
+    ParamSpec('inputs.max_message_bytes', 64 * 1024,
+              'Largest serialized joint_states or tool_wrench message taken, bytes; a larger one is '
+              'refused unread, with a diagnostic. 64 KiB holds the joint_states of about 1000 joints '
+              '(the arm\'s 6 take about 300 bytes).',
+              read_only=True, check=lambda v: None if v >= 1024 else 'must be >= 1024 bytes'),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher.',
               read_only=True, check=lambda v: None if v >= 1 else 'must be >= 1'),
     ParamSpec('qos.reliability', 'reliable',

@@ -18,7 +18,7 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.jumps import JumpDetector, JumpThresholds
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics import diagnostics
-from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, TrajectorySampler, validate
+from rv12l_dynamics.trajectory import JointTrajectoryData, Phase, PreparedPlan, TrajectorySampler, validate
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -56,6 +56,26 @@ class InputFault:
     input: str
     reason: str
     t_s: float
+
+
+@dataclass(frozen=True)
+class TrajectoryRequest:
+    """The pipeline's state a trajectory received at now_s is prepared from (see
+    TorquePipeline.trajectory_request): copies, not views of arrays the loop refills."""
+
+    now_s: float
+    state: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # q, qd, qdd; None: no joint state yet
+
+
+@dataclass(frozen=True)
+class PreparedTrajectory:
+    """A trajectory checked against a TrajectoryRequest, for install_trajectory(): its
+    plan (None while no joint state has come: validated only), or why it is refused."""
+
+    request: TrajectoryRequest
+    traj: JointTrajectoryData
+    plan: PreparedPlan | None
+    reason: str | None
 
 
 @dataclass
@@ -134,6 +154,8 @@ class TorquePipeline:
         self.clamp_count = 0
         self.nonfinite_count = 0
         self.rejected = {'joint_states': 0, 'tool_wrench': 0}
+        # Messages refused before being decoded (malformed CDR, over the byte cap), by input.
+        self.undecoded = {'joint_states': 0, 'joint_trajectory': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
         self._zero = np.zeros(n)
@@ -231,41 +253,71 @@ class TorquePipeline:
         return None
 
     def input_rejected(self, name: str, reason: str, now_s: float) -> str:
-        """A message on input `name` ('joint_states', 'tool_wrench', ...) the node could not
-        even decode: recorded as rejected, for the input validation diagnostic."""
+        """A message on input `name` ('joint_states', 'joint_trajectory', 'tool_wrench') refused
+        before it was decoded (malformed, or over the byte cap): counted and recorded as
+        rejected, for the input validation diagnostic."""
+        self.undecoded[name] = self.undecoded.get(name, 0) + 1
+        if name == 'joint_trajectory':
+            self.trajectories_rejected += 1
+            return self._fault(name, f'trajectory rejected: {reason}', now_s)
         return self._fault(name, f'{name} rejected: {reason}', now_s)
-
-    def trajectory_too_long(self, n_points: int | None, now_s: float) -> str | None:
-        """Refuse, by its point count alone, a trajectory over the sampler's cap (the node
-        counts the points of the serialized message before converting it); None if it is not."""
-        cap = self.sampler.max_points
-        if n_points is None or n_points <= cap:
-            return None
-        self.trajectories_rejected += 1
-        return self._fault('joint_trajectory', f'trajectory rejected: the trajectory has {n_points} '
-                           f'points, more than the limit of {cap}', now_s)
 
     def trajectory(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         """Take a new trajectory (it replaces the rest of the old one); the reason if rejected.
 
-        A rejected trajectory leaves the one in force untouched.
+        A rejected trajectory leaves the one in force untouched. The three steps of
+        trajectory_request(), prepare_trajectory() and install_trajectory() at once.
+        """
+        return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
+
+    def trajectory_request(self, now_s: float) -> TrajectoryRequest:
+        """What preparing a trajectory received at now_s (s) needs of the pipeline's state.
+
+        The node takes it when the message comes and prepares the trajectory in another
+        thread (prepare_trajectory(), which reads nothing else that changes), so that a big
+        one does not stall the control loop; install_trajectory() then makes it active.
         """
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
-        if not self.have_state:
-            # Where the arm is, and so where the trajectory starts from, comes with the first
-            # joint state: it is made active then, with that state as the state at now_s (as
-            # joint_trajectory_controller takes its start state at its first update). Sampled
-            # from zeros instead, it commanded the torques of another pose.
+        return TrajectoryRequest(now_s, self._current_state() if self.have_state else None)
+
+    def prepare_trajectory(self, request: TrajectoryRequest, traj: JointTrajectoryData) -> PreparedTrajectory:
+        """Validate the trajectory and compute its splines; changes nothing (any thread)."""
+        try:
+            if request.state is None:
+                # Where the arm is, and so where the trajectory starts from, comes with the
+                # first joint state: it is made active then, with that state as the state at
+                # now_s (as joint_trajectory_controller takes its start state at its first
+                # update). Sampled from zeros instead, it commanded the torques of another pose.
+                validate(traj, self.sampler.joint_names, request.now_s, max_points=self.sampler.max_points)
+                return PreparedTrajectory(request, traj, None, None)
+            return PreparedTrajectory(request, traj, self.sampler.prepare(traj, request.now_s, request.state), None)
+        except InputError as err:
+            return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}')
+
+    def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
+        """Make a prepared trajectory active (or pending: no joint state when it came); the
+        reason if it is rejected. Cheap: the control loop calls it between two cycles."""
+        reason = prepared.reason
+        if reason is None and prepared.plan is None:
+            self.pending_trajectory = (prepared.traj, prepared.request.now_s)
+            if not self.have_state:
+                return None
+            # The first joint state came while it was prepared: it starts from that one.
+            self.pending_trajectory = None
+            return self._activate(prepared.traj, prepared.request.now_s)
+        if reason is None:
             try:
-                validate(traj, self.sampler.joint_names, now_s, max_points=self.sampler.max_points)
-            except InputError as err:
-                self.trajectories_rejected += 1
-                return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
-            self.pending_trajectory = (traj, now_s)
-            return None
-        return self._activate(traj, now_s)
+                self.sampler.install(prepared.plan)
+            except InputError as err:  # the clock went back, or the pending one became active
+                reason = f'trajectory rejected: {err}'
+        if reason:
+            self.trajectories_rejected += 1
+            return self._fault('joint_trajectory', reason, now_s)
+        self.trajectories_accepted += 1
+        self.faults.pop('joint_trajectory', None)
+        return None
 
     def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         try:
@@ -488,6 +540,7 @@ class TorquePipeline:
              ('trajectories_rejected', str(self.trajectories_rejected)),
              ('nonfinite_torques_withheld', str(self.nonfinite_count)),
              *[(f'{k}_rejected', str(v)) for k, v in self.rejected.items()],
+             *[(f'{k}_undecoded', str(v)) for k, v in self.undecoded.items()],
              *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
         clamped = self.last is not None and bool(self.last.clamped.any())
         out.append(diagnostics.Status(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import array
+from collections import deque
 import gc
 import math
 import os
 import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -32,12 +34,13 @@ from trajectory_msgs.msg import JointTrajectory
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.messages import (
-    TORQUE_TERMS, JointStateDecoder, SerializedTemplate, cdr_trajectory_point_count, stamp_s, torque_terms_layout, trajectory_data, wrench_parts)
+    TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
+    wrench_parts)
 from rv12l_dynamics.node_config import (
     command_joints, config_from_params, full_parameter_table, payload_from_params, robot_from_params,
     robot_parameters, thresholds_from_params, undeclared_parameters)
 from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
-from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule, TorquePipeline
+from rv12l_dynamics.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -60,6 +63,52 @@ EVENTS_SPIN_TIMEOUT_S = 60.0
 WATCHDOG_PERIOD_S = 0.01
 """With cycle_trigger "joint_states", how often (s) the node checks that they still come:
 stale joint_states are noticed at most this long after joint_state_timeout_s."""
+
+
+PREPARE_SWITCH_INTERVAL_S = 0.0005
+"""The interpreter's GIL switch interval (s) while a trajectory is prepared in its thread.
+The control loop, woken for a cycle, waits up to this long for the GIL the preparing thread
+holds (the default 5 ms, two or three times a cycle, made gaps of 10-15 ms at 500 Hz)."""
+
+
+class TrajectoryWorker:
+    """One thread that decodes, validates and turns into splines the trajectories the node
+    receives, so that the control loop goes on meanwhile (a 100 000-point trajectory takes
+    ~0.2 s). Jobs go in with submit(); results come out of `done`, which the control loop
+    empties between cycles: all the pipeline's state changes stay in the loop's thread.
+    """
+
+    def __init__(self, prepare) -> None:
+        self._prepare = prepare
+        self._jobs: deque = deque()
+        self._wake = threading.Condition()
+        self.done: deque = deque()
+        self.busy = False  # a job submitted whose result is not yet taken (loop thread only)
+        self._thread = threading.Thread(target=self._run, name='trajectory_worker', daemon=True)
+        self._thread.start()
+
+    def submit(self, *job) -> None:
+        self.busy = True
+        with self._wake:
+            self._jobs.append(job)
+            self._wake.notify()
+
+    def _run(self) -> None:
+        try:  # under SCHED_FIFO (thread_priority) the loop must preempt this thread, not share with it
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except (OSError, AttributeError):
+            pass
+        while True:
+            with self._wake:
+                while not self._jobs:
+                    self._wake.wait()
+                job = self._jobs.popleft()
+            interval = sys.getswitchinterval()
+            sys.setswitchinterval(PREPARE_SWITCH_INTERVAL_S)
+            try:
+                self.done.append(self._prepare(*job))
+            finally:
+                sys.setswitchinterval(interval)
 
 
 class TorqueNode(Node):
@@ -109,7 +158,10 @@ class TorqueNode(Node):
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw, reliable, raw=True)
-        self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench, qos)
+        self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
+        # Trajectories wait here (at most qos.depth) while the one before is being prepared.
+        self._trajectories_waiting: deque[bytes] = deque()
+        self._worker = TrajectoryWorker(self._prepare_trajectory)
         self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
         self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
@@ -242,14 +294,31 @@ class TorqueNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------
 
+    def _too_big(self, topic: str, raw: bytes, parameter: str) -> bool:
+        """Refuse, unread, a message over its byte cap (reported at once)."""
+        cap = self.values[parameter]
+        if len(raw) <= cap:
+            return False
+        self._rejected(topic, f'{len(raw)} bytes, more than {parameter} ({cap})')
+        return True
+
+    def _rejected(self, topic: str, reason: str) -> None:
+        """A message refused unread: counted, logged; a trajectory's refusal is published at
+        once (as any trajectory's), the others' with the next periodic diagnostics."""
+        reason = self.pipeline.input_rejected(topic, reason, self.now_s())
+        self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        if topic == 'joint_trajectory':
+            self._publish_diagnostics()
+
     def _on_joint_state_raw(self, raw: bytes) -> None:
+        if self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
+            return
         decoded = self._js_decoder.decode(raw)
         if decoded is None:  # not little-endian plain CDR: rclpy's conversion
             try:
                 msg = deserialize_message(raw, JointState)
             except Exception as err:  # noqa: BLE001 - reported, the loop goes on
-                reason = self.pipeline.input_rejected('joint_states', f'cannot decode ({err})', self.now_s())
-                self.get_logger().warn(reason, throttle_duration_sec=1.0)
+                self._rejected('joint_states', f'cannot decode ({err})')
                 return
             decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
         self.pipeline.joint_state(*decoded, self.now_s())
@@ -262,22 +331,57 @@ class TorqueNode(Node):
             self._on_cycle()
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
-        """Count the points before deserializing: rclpy takes 2 s to convert 200 000 of them,
-        a stall of the control loop only for the point cap to refuse them."""
-        reason = self.pipeline.trajectory_too_long(cdr_trajectory_point_count(raw), self.now_s())
-        if reason:
-            self.get_logger().warn(reason)
-            self._publish_diagnostics()
+        """Queue the trajectory for the worker thread: rclpy's conversion of 100 000 points
+        takes 1.4 s with the GIL held, a stall of the control loop."""
+        if self._too_big('joint_trajectory', raw, 'inputs.max_trajectory_bytes'):
             return
-        self._on_trajectory(deserialize_message(raw, JointTrajectory))
+        if len(self._trajectories_waiting) >= self.values['qos.depth']:
+            self._rejected('joint_trajectory', f'{len(self._trajectories_waiting)} trajectories already wait '
+                           'to be prepared (qos.depth)')
+            return
+        self._trajectories_waiting.append(raw)
+        self._next_trajectory()
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        reason = self.pipeline.trajectory(trajectory_data(msg), self.now_s())
-        if reason:
-            self.get_logger().warn(reason)
-            self._publish_diagnostics()
+    def _next_trajectory(self) -> None:
+        if self._trajectories_waiting and not self._worker.busy:
+            self._worker.submit(self.pipeline.trajectory_request(self.now_s()), self._trajectories_waiting.popleft())
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _prepare_trajectory(self, request: TrajectoryRequest, raw: bytes) -> PreparedTrajectory | str:
+        """In the worker thread: the prepared trajectory, or why the bytes cannot be read."""
+        pipeline = self.pipeline
+        try:
+            traj = decode_joint_trajectory(raw, max_names=len(pipeline.sampler.joint_names),
+                                           max_points=pipeline.sampler.max_points)
+        except CdrError as err:
+            return f'cannot decode ({err})'
+        except InputError as err:
+            return PreparedTrajectory(request, None, None, f'trajectory rejected: {err}')
+        return pipeline.prepare_trajectory(request, traj)
+
+    def _install_trajectories(self) -> None:
+        """Between two cycles: make what the worker prepared active, report a refusal."""
+        done = self._worker.done
+        while done:
+            prepared = done.popleft()
+            self._worker.busy = False
+            now_s = self.now_s()
+            if isinstance(prepared, str):
+                self._rejected('joint_trajectory', prepared)
+                continue
+            reason = self.pipeline.install_trajectory(prepared, now_s)
+            if reason:
+                self.get_logger().warn(reason)
+                self._publish_diagnostics()
+        self._next_trajectory()
+
+    def _on_wrench_raw(self, raw: bytes) -> None:
+        if self._too_big('tool_wrench', raw, 'inputs.max_message_bytes'):
+            return
+        try:
+            msg = deserialize_message(raw, WrenchStamped)
+        except Exception as err:  # noqa: BLE001 - reported, the loop goes on
+            self._rejected('tool_wrench', f'cannot decode ({err})')
+            return
         frame_id, force, torque, stamp = wrench_parts(msg)
         reason = self.pipeline.tool_wrench(frame_id, force, torque, stamp, self.now_s())
         if reason:
@@ -319,6 +423,8 @@ class TorqueNode(Node):
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
             self._send(statuses)
+        if self._worker.done:  # after the command is out: a trajectory prepared meanwhile
+            self._install_trajectories()
         self.timer_stats.cycle(start, time.perf_counter())
 
     def _on_watchdog(self) -> None:

@@ -302,6 +302,16 @@ class _Plan:
     hint: int = 0
 
 
+@dataclass(frozen=True)
+class PreparedPlan:
+    """A trajectory prepare() validated and turned into splines, for install()."""
+
+    checked: JointTrajectoryData
+    plan: _Plan
+    base: _Plan | None  # the plan active when it was prepared, which it continues
+    generation: int
+
+
 class TrajectorySampler:
     """The active trajectory of a feedforward node, sampled at the control rate.
 
@@ -337,10 +347,6 @@ class TrajectorySampler:
         self._powers = _new_powers()
         self._out = np.zeros((3, n))  # rows q, qd, qdd
         self._q, self._qd, self._qdd = self._out
-        # set() evaluates the old plan with its own buffers, so that a sample the control
-        # thread still holds is not overwritten from the subscription thread.
-        self._set_powers = _new_powers()
-        self._set_out = np.zeros((3, n))
 
     @property
     def has_trajectory(self) -> bool:
@@ -374,7 +380,7 @@ class TrajectorySampler:
 
     def set(self, traj: JointTrajectoryData, now_s: float,
             current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None]) -> JointTrajectoryData:
-        """Validate a trajectory and make it the active one.
+        """Validate a trajectory and make it the active one: install(prepare(...)).
 
         Args:
             traj: The received trajectory (any joint order).
@@ -391,6 +397,15 @@ class TrajectorySampler:
             TrajectoryError: the trajectory or the current state is not acceptable; the
                 active trajectory is then left unchanged, as JTC rejects a goal.
         """
+        prepared = self.prepare(traj, now_s, current_state)
+        self.install(prepared)
+        return prepared.checked
+
+    def prepare(self, traj: JointTrajectoryData, now_s: float,
+                current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None]) -> PreparedPlan:
+        """What set() computes (validation and splines, the costly part: ~1.3 ms per 1000
+        points), without making it active: safe in another thread than sample()'s, which it
+        does not disturb. install() makes it active. Arguments and errors as set()'s."""
         checked = validate(traj, self.joint_names, now_s, max_points=self.max_points)
         state = self._state(current_state)
         now = float(now_s)
@@ -403,7 +418,7 @@ class TrajectorySampler:
             # a segment of it starting exactly at the new start is replaced, not kept.
             first = max(0, bisect_right(old.bounds, now) - 1)
             last = bisect_left(old.bounds, activation, lo=first)
-            start_state = _evaluate(old, activation, self._set_powers, self._set_out).copy()
+            start_state = _evaluate(old, activation, _new_powers(), np.zeros((3, self._n)))
             new = self._new_plan(checked, activation, start_state, generation,
                                  old.before, old.before_generation, kept=(old, first, last))
         elif activation > now:
@@ -415,9 +430,19 @@ class TrajectorySampler:
         if not np.all(np.isfinite(new.coef)):
             raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
                                   'are too large for its time steps')
-        self._plan = new  # one assignment: sample() in another thread sees the old or the new plan
-        self._generation = generation
-        return checked
+        return PreparedPlan(checked, new, old, generation)
+
+    def install(self, prepared: PreparedPlan) -> None:
+        """Make a prepared trajectory the active one.
+
+        Raises:
+            TrajectoryError: another trajectory was made active since prepare() (the
+                prepared one was built on what that replaced).
+        """
+        if prepared.base is not self._plan or prepared.generation != self._generation + 1:
+            raise TrajectoryError('another trajectory was made active while this one was prepared')
+        self._plan = prepared.plan  # one assignment: sample() in another thread sees the old or the new plan
+        self._generation = prepared.generation
 
     def _new_plan(self, checked: JointTrajectoryData, activation: float, start_state: np.ndarray,
                   generation: int, before: np.ndarray, before_generation: int,
