@@ -71,6 +71,11 @@ The control loop, woken for a cycle, waits up to this long for the GIL the prepa
 holds (the default 5 ms, two or three times a cycle, made gaps of 10-15 ms at 500 Hz)."""
 
 
+LOG_PREPARED_POINTS = 10_000
+"""A trajectory of at least this many points is logged when made active, with the time its
+preparation took and the control cycles that ran meanwhile."""
+
+
 class TrajectoryWorker:
     """One thread that decodes, validates and turns into splines the trajectories the node
     receives, so that the control loop goes on meanwhile (a 100 000-point trajectory takes
@@ -84,11 +89,15 @@ class TrajectoryWorker:
         self._wake = threading.Condition()
         self.done: deque = deque()
         self.busy = False  # a job submitted whose result is not yet taken (loop thread only)
+        self.submitted_s = 0.0  # when (perf_counter, s)
+        self.cycles_while_busy = 0  # control cycles run since (counted by the loop)
         self._thread = threading.Thread(target=self._run, name='trajectory_worker', daemon=True)
         self._thread.start()
 
     def submit(self, *job) -> None:
         self.busy = True
+        self.submitted_s = time.perf_counter()
+        self.cycles_while_busy = 0
         with self._wake:
             self._jobs.append(job)
             self._wake.notify()
@@ -372,6 +381,11 @@ class TorqueNode(Node):
             if reason:
                 self.get_logger().warn(reason)
                 self._publish_diagnostics()
+            elif prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
+                self.get_logger().info(
+                    f'trajectory of {prepared.traj.time_from_start_s.shape[0]} points prepared in '
+                    f'{time.perf_counter() - self._worker.submitted_s:.3f} s, '
+                    f'{self._worker.cycles_while_busy} control cycles meanwhile')
         self._next_trajectory()
 
     def _on_wrench_raw(self, raw: bytes) -> None:
@@ -423,8 +437,11 @@ class TorqueNode(Node):
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
             self._send(statuses)
-        if self._worker.done:  # after the command is out: a trajectory prepared meanwhile
-            self._install_trajectories()
+        worker = self._worker
+        if worker.busy:
+            worker.cycles_while_busy += 1
+            if worker.done:  # after the command is out: a trajectory prepared meanwhile
+                self._install_trajectories()
         self.timer_stats.cycle(start, time.perf_counter())
 
     def _on_watchdog(self) -> None:

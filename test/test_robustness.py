@@ -537,3 +537,111 @@ def test_bad_wrenches(rig, dyn, limits):
     assert_reported(rig, since, 'clamped', check='effort limits')
     # A wrench that stops is itself a warning (treated as zero): the sensor keeps publishing.
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
+
+
+# -- messages that are not CDR of their type, and big ones -----------------------------------
+
+def malformed(good: bytes) -> dict[str, bytes]:
+    """Three ways a message fails to deserialize: cut in the middle, the first string's
+    length set to 0x7fffffff (header.frame_id, after the 8-byte stamp), garbage."""
+    huge_string = bytearray(good)
+    huge_string[12:16] = (0x7fffffff).to_bytes(4, 'little')
+    return {'truncated': good[:len(good) // 2], 'string_0x7fffffff': bytes(huge_string),
+            'garbage': b'\x00\x01\x00\x00' + b'\xff' * 24}
+
+
+def test_malformed_cdr_on_every_topic_is_refused_counted_and_reported(rig, dyn):
+    """Raw bytes that fail to deserialize, on each subscribed topic: the node stays up, goes on
+    commanding after each, and reports the topic, the reason and the count in input validation."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+
+    traj = JointTrajectory(joint_names=list(NAMES),
+                           points=[JointTrajectoryPoint(positions=[float(x) for x in rig.q], time_from_start=to_duration(0.1))])
+    goods = {'joint_states': (rig.peer.joint_state_pub, joint_state_msg(NAMES, rig.q, rig.qd)),
+             'joint_trajectory': (rig.peer.trajectory_pub, traj),
+             'tool_wrench': (rig.peer.wrench_pub, WrenchStamped())}
+    for topic, (pub, msg) in goods.items():
+        for n, (kind, raw) in enumerate(malformed(serialize_message(msg)).items(), start=1):
+            since = time.monotonic()
+            pub.publish(raw)
+            COUNTS[f'{topic}.malformed_cdr'] = COUNTS.get(f'{topic}.malformed_cdr', 0) + 1
+
+            def reported():
+                rig.good_state()
+                s = latest(rig.peer, 'input validation', since)
+                return s is not None and kv(s)[f'{topic}_undecoded'] == str(n)
+            assert rig.peer.wait_for(reported, 15, 0.005), (kind, latest(rig.peer, 'input validation', since),
+                                                            rig.node.output()[-3000:])
+            s = latest(rig.peer, 'input validation', since)
+            assert level(s) >= 1 and f'{topic if topic != "joint_trajectory" else "trajectory"} rejected: cannot decode' \
+                in s.message, (kind, s.message)
+            assert rig.node.alive(), rig.node.output()
+            after = len(rig.peer.efforts)
+            assert rig.peer.wait_for(lambda: (rig.good_state(), len(rig.peer.efforts) > after + 5)[1], 15, 0.005), \
+                f'no effort commands after the {kind} {topic} message'
+            rig.check_wire()
+    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
+
+
+def big_trajectory_bytes(q, n_points: int) -> bytes:
+    """A trajectory holding q (rad) for n_points points 1 ms apart, serialized."""
+    import array
+
+    from rclpy.serialization import serialize_message
+
+    msg = JointTrajectory()
+    msg.joint_names = list(NAMES)
+    point = array.array('d', [float(x) for x in q])
+    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(0.001 * (i + 1)))
+                  for i in range(n_points)]
+    return serialize_message(msg)
+
+
+def test_a_big_trajectory_is_prepared_while_the_node_commands_then_executed(rig, dyn):
+    """99 999 points (8.8 MB) are decoded and prepared off the control loop: cycles run while
+    it is prepared (the node says how many), then its torques are commanded."""
+    q_b = np.radians([-30.0, 50.0, -10.0, 20.0, 30.0, -40.0])
+    raw = big_trajectory_bytes(q_b, 99_999)
+    t0 = time.monotonic()
+    rig.peer.trajectory_pub.publish(raw)
+    COUNTS['joint_trajectory.big_99999_points'] = 1
+    expected = dyn.torque(q_b, np.zeros(6), np.zeros(6))
+
+    def executing():
+        rig.good_state()
+        with rig.peer.lock:
+            last = rig.peer.efforts[-1][1] if rig.peer.efforts else None
+        return last is not None and np.allclose(last, expected, rtol=1e-9, atol=1e-9)
+    assert rig.peer.wait_for(executing, 30, 0.004), rig.node.output()[-3000:]
+    s = latest(rig.peer, 'input validation', t0)
+    assert s is None or kv(s)['trajectories_rejected'] == '0', s
+    log = rig.node.output()
+    import re
+    m = re.search(r'trajectory of 99999 points prepared in [0-9.]+ s, (\d+) control cycles meanwhile', log)
+    assert m and int(m.group(1)) > 0, log[-3000:]
+    with rig.peer.lock:
+        times = [t for t, _ in rig.peer.efforts if t > t0]
+    print(f'\n99 999-point trajectory: {m.group(0)}; longest gap between effort commands '
+          f'{np.max(np.diff(times)) * 1e3:.1f} ms')
+    rig.check_wire()
+    assert rig.node.alive()
+
+
+def test_a_trajectory_over_the_byte_cap_is_refused_unread(ros_env, limits, dyn):
+    rig = Rig(ros_env, limits, ['-p', 'inputs.max_trajectory_bytes:=100000'])
+    try:
+        rig.wait_started()
+        raw = big_trajectory_bytes(rig.q, 2000)  # 176 kB
+        since = time.monotonic()
+        rig.peer.trajectory_pub.publish(raw)
+        COUNTS['joint_trajectory.over_byte_cap'] = 1
+        assert_reported(rig, since, f'trajectory rejected: {len(raw)} bytes, more than '
+                        'inputs.max_trajectory_bytes (100000)')
+        s = latest(rig.peer, 'input validation', since)
+        assert kv(s)['joint_trajectory_undecoded'] == '1' and kv(s)['trajectories_rejected'] == '1'
+        rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+        finish(rig, dyn)
+    finally:
+        rig.close()
