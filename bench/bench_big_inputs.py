@@ -1,0 +1,215 @@
+"""The longest gap between torque_node's effort commands while big inputs arrive (issue 13, item 3).
+
+    .venv/bin/python bench/bench_big_inputs.py [--pythonpath TREE]... [--rate 500] [--domain 61]
+
+For each tree (each --pythonpath, the folder rv12l_dynamics is imported from; default: this
+one), three processes on this machine, loopback DDS: torque_node at --rate Hz; a peer
+(`bench_big_inputs.py peer`) that publishes joint_states at 250 Hz and stamps the arrival of
+every effort command (CLOCK_MONOTONIC); and this process, which publishes, one phase after
+another, pre-serialized (so that its own work does not pace them):
+
+* baseline: nothing;
+* traj_99999: one trajectory of 99 999 points (1 ms apart, positions only: 8.8 MB);
+* traj_99999_x5: five of them, 1 s apart;
+* names_1e6: a one-point trajectory naming 10^6 joints;
+* positions_2e7: a one-point trajectory with 2x10^7 positions (160 MB, over the default
+  inputs.max_trajectory_bytes of 64 MiB);
+* joint_states_names_1e6: a joint_states message with 10^6 names (over inputs.max_message_bytes).
+
+Printed per phase: the longest gap between two effort commands arriving at the peer, from
+the phase's first publication to the next phase, ms (at 500 Hz a command is due every 2 ms),
+and the node's largest RSS over the phase, MiB. The figures depend on the machine and its
+load, printed with them. Run two trees in one call to compare them, e.g. before and after:
+
+    bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
+"""
+
+from __future__ import annotations
+
+import os
+
+# Before rclpy is imported anywhere: DDS discovery stays on loopback.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import argparse
+import array
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = Path(__file__).resolve()
+sys.path.insert(0, str(HERE.parent))
+from bench_loop import NAMES, Q_HOME, load, node_command, ros_env, rss_kib, stop  # noqa: E402
+
+PHASE_S = 3.0
+"""Seconds each phase lasts after its (last) publication."""
+
+
+def run_peer(args: argparse.Namespace) -> int:
+    """joint_states at 250 Hz out, effort command arrival times in; written on SIGINT."""
+    import signal
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    rclpy.init()
+    node = rclpy.create_node('bench_big_inputs_peer')
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    arrivals = array.array('d')
+    node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                             lambda _msg: arrivals.append(time.monotonic()), qos)
+    pub = node.create_publisher(JointState, 'joint_states', qos)
+    done = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+
+    def states() -> None:
+        msg = JointState(name=list(NAMES), position=Q_HOME.tolist(), velocity=[0.0] * 6)
+        nxt = time.monotonic()
+        while not done.is_set():
+            msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            nxt += 0.004
+            time.sleep(max(0.0, nxt - time.monotonic()))
+    threading.Thread(target=states, daemon=True).start()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while not done.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    Path(args.out).write_bytes(arrivals.tobytes())
+    return 0
+
+
+def inputs() -> list[tuple[str, str, list[bytes], float]]:
+    """(phase, topic, serialized messages, seconds between them)."""
+    from builtin_interfaces.msg import Duration
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    def trajectory(names, points) -> bytes:
+        return serialize_message(JointTrajectory(joint_names=list(names), points=points))
+
+    q = array.array('d', Q_HOME.tolist())
+    long = trajectory(NAMES, [JointTrajectoryPoint(positions=q, time_from_start=Duration(
+        sec=(i + 1) // 1000, nanosec=(i + 1) % 1000 * 1_000_000)) for i in range(99_999)])
+    one = [JointTrajectoryPoint(positions=q, time_from_start=Duration(sec=1))]
+    names = [f'joint_{i}' for i in range(1_000_000)]
+    return [
+        ('traj_99999', 'joint_trajectory', [long], 0.0),
+        ('traj_99999_x5', 'joint_trajectory', [long] * 5, 1.0),
+        ('names_1e6', 'joint_trajectory', [trajectory(names, one)], 0.0),
+        ('positions_2e7', 'joint_trajectory', [trajectory(NAMES, [JointTrajectoryPoint(
+            positions=array.array('d', bytes(8 * 20_000_000)), time_from_start=Duration(sec=1))])], 0.0),
+        ('joint_states_names_1e6', 'joint_states', [serialize_message(JointState(
+            name=names, position=array.array('d', bytes(8 * len(names)))))], 0.0),
+    ]
+
+
+def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> dict:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    env = ros_env(domain)
+    if tree:
+        env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(Path(tree).resolve()), env.get('PYTHONPATH'))))
+    log = open(tmp / f'node_{domain}.log', 'w')
+    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}'], env=env,
+                            stdout=log, stderr=subprocess.STDOUT)
+    out = tmp / f'arrivals_{domain}.bin'
+    peer = subprocess.Popen([sys.executable, str(HERE), 'peer', '--out', str(out)], env=env)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    me = rclpy.create_node('bench_big_inputs', context=context)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = {'joint_trajectory': me.create_publisher(JointTrajectory, 'joint_trajectory', qos),
+            'joint_states': me.create_publisher(JointState, 'joint_states', qos)}
+    marks: list[tuple[str, float]] = []
+    rss: dict[str, int] = {}
+
+    def wait(seconds: float, phase: str) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if node.poll() is None:
+                rss[phase] = max(rss.get(phase, 0), rss_kib(node.pid))
+            time.sleep(0.05)
+    try:
+        deadline = time.monotonic() + 30
+        while pubs['joint_trajectory'].get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        wait(2.0, 'start')  # the peer's commands start flowing
+        marks.append(('baseline', time.monotonic()))
+        wait(2.0, 'baseline')
+        for phase, topic, messages, every_s in phases:
+            marks.append((phase, time.monotonic()))
+            for i, raw in enumerate(messages):
+                if i:
+                    wait(every_s, phase)
+                pubs[topic].publish(raw)
+            wait(PHASE_S, phase)
+        marks.append(('end', time.monotonic()))
+    finally:
+        alive = node.poll() is None
+        stop(peer)
+        stop(node)
+        log.close()
+        me.destroy_node()
+        rclpy.try_shutdown(context=context)
+    arrivals = np.frombuffer(out.read_bytes(), dtype=float) if out.exists() else np.zeros(0)
+    rows = {}
+    gaps = np.diff(arrivals)
+    for (phase, start), (_, end) in zip(marks, marks[1:]):
+        # The gaps that end in the phase (the first one runs from the command before it).
+        inside = (arrivals[1:] >= start) & (arrivals[1:] < end)
+        gap = float(np.max(gaps[inside])) if inside.any() else end - start
+        rows[phase] = (gap * 1e3, int(inside.sum()), rss.get(phase, 0) / 1024)
+    return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    sub = parser.add_subparsers(dest='cmd')
+    p = sub.add_parser('peer')
+    p.add_argument('--out', required=True)
+    parser.add_argument('--pythonpath', action='append',
+                        help='import rv12l_dynamics for torque_node from this folder first (repeat to compare trees)')
+    parser.add_argument('--rate', type=float, default=500.0, help='control_rate_hz, Hz')
+    parser.add_argument('--domain', type=int, default=61, help='first ROS domain id (one per tree)')
+    parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
+    parser.add_argument('--log', help='keep the node logs in this folder')
+    args = parser.parse_args()
+    if args.cmd == 'peer':
+        return run_peer(args)
+    trees = args.pythonpath or [str(HERE.parent.parent)]
+    print(f'serializing the inputs... (load average {load()})', flush=True)
+    phases = [p for p in inputs() if not args.phases or p[0] in args.phases.split(',')]
+    for phase, _, messages, _ in phases:
+        print(f'  {phase}: {len(messages)} x {len(messages[0]) / 1e6:.1f} MB')
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, tree in enumerate(trees):
+            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp))
+            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz, load average {load()}, '
+                  f'node {"alive" if res["alive"] else "DEAD"} at the end')
+            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s}')
+            for phase, (gap, n, rss) in res['rows'].items():
+                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f}')
+            interesting = [line for line in res['log'].splitlines()
+                           if 'prepared in' in line or 'rejected' in line or 'rror' in line]
+            for line in interesting[:12]:
+                print(f'  | {line[:200]}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
