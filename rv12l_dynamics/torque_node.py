@@ -115,9 +115,12 @@ class TrajectoryWorker:
             interval = sys.getswitchinterval()
             sys.setswitchinterval(PREPARE_SWITCH_INTERVAL_S)
             try:
-                self.done.append(self._prepare(*job))
+                result = self._prepare(*job)
+            except Exception as err:  # noqa: BLE001 - a MemoryError, a bug: refused, the worker goes on
+                result = f'cannot be prepared ({type(err).__name__}: {err})'
             finally:
                 sys.setswitchinterval(interval)
+            self.done.append(result)
 
 
 class TorqueNode(Node):

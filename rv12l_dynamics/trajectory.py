@@ -440,7 +440,8 @@ class TrajectorySampler:
                 prepared one was built on what that replaced).
         """
         if prepared.base is not self._plan or prepared.generation != self._generation + 1:
-            raise TrajectoryError('another trajectory was made active while this one was prepared')
+            raise TrajectoryError('the trajectory in force changed while this one was prepared (another '
+                                  'was made active, or the clock jumped back and dropped it)')
         self._plan = prepared.plan  # one assignment: sample() in another thread sees the old or the new plan
         self._generation = prepared.generation
 

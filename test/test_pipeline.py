@@ -120,3 +120,48 @@ def test_a_trajectory_refused_when_the_first_state_comes_is_reported(robot):
     p.joint_state(robot.joint_names, np.zeros(6), np.full(6, 1.7e308), 1.001, 1.001)
     assert p.refused_on_activation and 'rejected' in p.refused_on_activation
     assert p.trajectories_rejected == 1 and p.trajectories_accepted == 0 and 'joint_trajectory' in p.faults
+
+
+def test_a_trajectory_prepared_apart_changes_nothing_until_installed(robot):
+    """The node prepares a trajectory in another thread: prepare_trajectory() leaves the
+    pipeline as it was (the cycles go on with the old trajectory), install_trajectory() makes
+    it active, and the result is what trajectory() gives at the request time."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    old = JointTrajectoryData(robot.joint_names, 0.0, np.array([5.0]), (q0 + 0.3)[None, :], None, None)
+    new = JointTrajectoryData(robot.joint_names, 0.0, np.array([1.0, 2.0]), np.vstack([q0 - 0.2, q0 - 0.1]), None, None)
+    apart, direct = TorquePipeline(robot), TorquePipeline(robot)
+    for p in (apart, direct):
+        p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
+        assert p.trajectory(old, 1.0) is None
+        p.cycle(1.5)
+    request = apart.trajectory_request(1.5)
+    prepared = apart.prepare_trajectory(request, new)
+    assert prepared.reason is None and apart.trajectories_accepted == 1
+    before = direct.cycle(1.502)
+    np.testing.assert_array_equal(apart.cycle(1.502).tau_nm, before.tau_nm)  # still the old one
+    assert apart.install_trajectory(prepared, 1.504) is None and apart.trajectories_accepted == 2
+    assert direct.trajectory(new, 1.5) is None
+    for t in (1.506, 2.0, 3.0, 4.0):
+        np.testing.assert_array_equal(apart.cycle(t).tau_nm, direct.cycle(t).tau_nm)
+
+
+def test_a_prepared_trajectory_whose_base_was_dropped_is_refused_with_the_reason(robot):
+    q0 = np.zeros(6)
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.array([1.0]), (q0 + 0.1)[None, :], None, None)
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 10.0, 10.0)
+    assert p.trajectory(traj, 10.0) is None
+    prepared = p.prepare_trajectory(p.trajectory_request(10.1), traj)
+    p.cycle(5.0)  # the clock jumped back: the trajectory in force is dropped
+    reason = p.install_trajectory(prepared, 5.002)
+    assert reason and 'changed while this one was prepared' in reason and p.trajectories_rejected == 1
+
+
+def test_undecodable_inputs_are_counted_per_topic(robot):
+    p = TorquePipeline(robot)
+    for topic in ('joint_states', 'joint_trajectory', 'tool_wrench', 'tool_wrench'):
+        assert p.input_rejected(topic, 'cannot decode (truncated)', 1.0).endswith('rejected: cannot decode (truncated)')
+    assert p.undecoded == {'joint_states': 1, 'joint_trajectory': 1, 'tool_wrench': 2}
+    assert p.trajectories_rejected == 1 and p.rejected['joint_states'] == 1
+    status = next(s for s in p.statuses('n', 1.0) if s.name == 'n: input validation')
+    assert ('tool_wrench_undecoded', '2') in status.values and 'cannot decode (truncated)' in status.message
