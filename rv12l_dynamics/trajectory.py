@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from enum import IntEnum
 import math
@@ -284,22 +283,35 @@ def _new_powers() -> np.ndarray:
 
 @dataclass
 class _Plan:
-    """What sample() reads: immutable once built (set() swaps in a new one), except `hint`.
+    """What sample() reads: immutable once built (set() swaps in a new one), except the
+    cached segment (`hint` and `cached`).
 
     Segment k covers [bounds[k], bounds[k + 1]) (the last one to +inf) and is a polynomial
-    in tau = t - origins[k]; hold segments ignore tau.
+    in tau = t - origins[k]; hold segments ignore tau. Numpy arrays, not lists: a plan of
+    100 000 points is built in the worker thread and dropped in the control loop's, where
+    freeing 600 000 Python numbers took tens of milliseconds.
     """
 
     before: np.ndarray  # (3, n) q, 0, 0 returned before bounds[0]
     before_generation: int
-    bounds: list[float]
-    origins: list[float]
-    hold: list[bool]
+    bounds: np.ndarray  # (K + 1,) s, +inf last
+    origins: np.ndarray  # (K,) s
+    hold: np.ndarray  # (K,) bool
     coef: np.ndarray  # (K, 6, n), see _spline_coefficients
-    phases: list[Phase]
-    segments: list[int]
-    generations: list[int]
-    hint: int = 0
+    phases: np.ndarray  # (K,) Phase values
+    segments: np.ndarray  # (K,) int
+    generations: np.ndarray  # (K,) int
+    hint: int = -1
+    # Segment `hint` as Python numbers: lower bound, upper bound, hold, origin, phase,
+    # segment, generation (numpy scalars cost several times more in the per-cycle sample).
+    cached: tuple = (math.inf, -math.inf, True, 0.0, Phase.FINISHED, 0, 0)
+
+    def segment(self, k: int) -> tuple:
+        """Segment k's cached tuple (see `cached`), made the hint."""
+        self.hint = k
+        self.cached = (float(self.bounds[k]), float(self.bounds[k + 1]), bool(self.hold[k]), float(self.origins[k]),
+                       Phase(int(self.phases[k])), int(self.segments[k]), int(self.generations[k]))
+        return self.cached
 
 
 @dataclass(frozen=True)
@@ -359,7 +371,7 @@ class TrajectorySampler:
         plan = self._plan
         if plan is None:
             return None
-        return plan.origins[-1]
+        return float(plan.origins[-1])
 
     def _state(self, current_state) -> np.ndarray:
         n = self._n
@@ -416,8 +428,8 @@ class TrajectorySampler:
         if activation > now and old is not None:
             # Deferred: the old plan runs until the new start, from its segment holding now;
             # a segment of it starting exactly at the new start is replaced, not kept.
-            first = max(0, bisect_right(old.bounds, now) - 1)
-            last = bisect_left(old.bounds, activation, lo=first)
+            first = max(0, int(np.searchsorted(old.bounds, now, side='right')) - 1)
+            last = max(first, int(np.searchsorted(old.bounds, activation, side='left')))
             start_state = _evaluate(old, activation, _new_powers(), np.zeros((3, self._n)))
             new = self._new_plan(checked, activation, start_state, generation,
                                  old.before, old.before_generation, kept=(old, first, last))
@@ -453,11 +465,11 @@ class TrajectorySampler:
         q, v, a = checked.positions, checked.velocities, checked.accelerations
         n_points = times.shape[0]
         approach = bool(times[0] > activation)
-        origins = ([activation] if approach else []) + times.tolist()
-        segments = ([0] if approach else []) + list(range(1, n_points + 1))
+        origins = np.concatenate([[activation], times]) if approach else times.copy()
+        segments = np.arange(0 if approach else 1, n_points + 1)
         # A start in the past (JTC samples such a trajectory where it is now): drop the
         # segments over before activation, keep the one holding it.
-        drop = max(0, bisect_right(origins, activation) - 1)
+        drop = max(0, int(np.searchsorted(origins, activation, side='right')) - 1)
         n_old = 0 if kept is None else kept[2] - kept[1]
         n_new = len(origins) - drop
         coef = np.zeros((n_old + n_new + drop, 6, self._n))  # dropped rows are computed, then cut
@@ -476,21 +488,22 @@ class TrajectorySampler:
         mine[-1, 0] = q[-1]  # the hold after the last point
         if drop:
             coef = np.concatenate([coef[:n_old], mine[drop:]])
-        hold = [False] * (len(origins) - 1) + [True]
-        phases = [Phase.ACTIVE] * (len(origins) - 1) + [Phase.FINISHED]
-        bounds = [max(o, activation) for o in origins[drop:]]
+        hold = np.zeros(len(origins), dtype=bool)
+        hold[-1] = True
+        phases = np.full(len(origins), int(Phase.ACTIVE), dtype=np.int8)
+        phases[-1] = int(Phase.FINISHED)
+        generations = np.full(n_new, generation, dtype=np.int64)
+        bounds = np.maximum(origins[drop:], activation)
+        origins, hold, phases, segments = origins[drop:], hold[drop:], phases[drop:], segments[drop:]
         if kept is not None:
             sl = slice(first, last)
-            bounds = old.bounds[sl] + bounds
-            origins = old.origins[sl] + origins[drop:]
-            hold = old.hold[sl] + hold[drop:]
-            phases = old.phases[sl] + phases[drop:]
-            segments = old.segments[sl] + segments[drop:]
-            generations = old.generations[sl] + [generation] * n_new
-        else:
-            origins, hold, phases, segments = origins[drop:], hold[drop:], phases[drop:], segments[drop:]
-            generations = [generation] * n_new
-        bounds.append(math.inf)  # sentinel: the last segment never ends
+            bounds = np.concatenate([old.bounds[sl], bounds])
+            origins = np.concatenate([old.origins[sl], origins])
+            hold = np.concatenate([old.hold[sl], hold])
+            phases = np.concatenate([old.phases[sl], phases])
+            segments = np.concatenate([old.segments[sl], segments])
+            generations = np.concatenate([old.generations[sl], generations])
+        bounds = np.append(bounds, math.inf)  # sentinel: the last segment never ends
         return _Plan(before=before, before_generation=before_generation, bounds=bounds,
                      origins=origins, hold=hold, coef=coef, phases=phases, segments=segments,
                      generations=generations)
@@ -510,23 +523,21 @@ class TrajectorySampler:
             raise TrajectoryError('no trajectory has been set')
         if not math.isfinite(t_s):
             raise TrajectoryError(f'sample time must be finite, got {t_s!r}')
-        bounds = plan.bounds
-        k = plan.hint
+        lo, hi, hold, origin, phase, segment, generation = plan.cached
         # Control loops sample forward: try the cached segment and its successor first.
-        if not (bounds[k] <= t_s < bounds[k + 1]):
-            if k + 2 < len(bounds) and bounds[k + 1] <= t_s < bounds[k + 2]:
-                k += 1
-            else:
-                k = bisect_right(bounds, t_s) - 1
+        if not (lo <= t_s < hi):
+            bounds = plan.bounds
+            k = plan.hint + 1
+            if not (0 < k < len(bounds) - 1 and bounds[k] <= t_s < bounds[k + 1]):
+                k = int(np.searchsorted(bounds, t_s, side='right')) - 1
                 if k < 0:
                     self._out[:] = plan.before
                     return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
                                             0, plan.before_generation)
-            plan.hint = k
-        _fill_powers(self._powers, 0.0 if plan.hold[k] else t_s - plan.origins[k])
-        np.dot(self._powers, plan.coef[k], out=self._out)
-        return TrajectorySample(self._q, self._qd, self._qdd, plan.phases[k], plan.segments[k],
-                                plan.generations[k])
+            lo, hi, hold, origin, phase, segment, generation = plan.segment(k)
+        _fill_powers(self._powers, 0.0 if hold else t_s - origin)
+        np.dot(self._powers, plan.coef[plan.hint], out=self._out)
+        return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample at each of times_s (s), for offline replay: (T, n) arrays of q, qd, qdd.
@@ -542,12 +553,12 @@ class TrajectorySampler:
 
 
 def _evaluate(plan: _Plan, t: float, powers: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """sample() without the cached index, into the given buffers."""
-    k = bisect_right(plan.bounds, t) - 1
+    """sample() without the cached segment, into the given buffers."""
+    k = int(np.searchsorted(plan.bounds, t, side='right')) - 1
     if k < 0:
         out[:] = plan.before
         return out
-    _fill_powers(powers, 0.0 if plan.hold[k] else t - plan.origins[k])
+    _fill_powers(powers, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
     np.dot(powers, plan.coef[k], out=out)
     return out
 
