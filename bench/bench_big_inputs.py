@@ -16,9 +16,9 @@ another, pre-serialized (so that its own work does not pace them):
   inputs.max_trajectory_bytes of 64 MiB);
 * joint_states_names_1e6: a joint_states message with 10^6 names (over inputs.max_message_bytes).
 
-Printed per phase: the longest gap between two effort commands arriving at the peer, from
-the phase's first publication to the next phase, ms (at 500 Hz a command is due every 2 ms),
-and the node's largest RSS over the phase, MiB. The figures depend on the machine and its
+Printed per phase (from its first publication to the next phase's): the longest gap between
+two effort commands arriving at the peer that overlaps the phase, ms (at 500 Hz a command is
+due every 2 ms), the commands that arrived, and the node's largest RSS, MiB. The figures depend on the machine and its
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
@@ -170,10 +170,11 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
     rows = {}
     gaps = np.diff(arrivals)
     for (phase, start), (_, end) in zip(marks, marks[1:]):
-        # The gaps that end in the phase (the first one runs from the command before it).
-        inside = (arrivals[1:] >= start) & (arrivals[1:] < end)
-        gap = float(np.max(gaps[inside])) if inside.any() else end - start
-        rows[phase] = (gap * 1e3, int(inside.sum()), rss.get(phase, 0) / 1024)
+        # Every gap that overlaps the phase (one that spans two phases counts in both).
+        over = (arrivals[:-1] < end) & (arrivals[1:] > start)
+        gap = float(np.max(gaps[over])) if over.any() else end - start
+        n = int(((arrivals >= start) & (arrivals < end)).sum())
+        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024)
     return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
 
 
