@@ -127,7 +127,10 @@ class TorqueNode(Node):
     """Feedforward joint torques for ros2_control's forward_command_controller.
 
     Subscribes joint_states, joint_trajectory, tool_wrench; publishes
-    effort_controller/commands, ~/feedforward, ~/torque_terms and /diagnostics.
+    effort_controller/commands, ~/feedforward, ~/torque_terms and /diagnostics. Every input
+    arrives as CDR bytes: one over its byte cap (inputs.*) or that cannot be decoded is
+    refused, counted and reported; trajectories are decoded and prepared in a worker thread
+    (TrajectoryWorker) and made active between two cycles.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -344,7 +347,13 @@ class TorqueNode(Node):
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
         """Queue the trajectory for the worker thread: rclpy's conversion of 100 000 points
-        takes 1.4 s with the GIL held, a stall of the control loop."""
+        takes 1.4 s with the GIL held, a stall of the control loop. It is prepared from the
+        pipeline's state when it is handed to the worker (at once, unless another one is
+        being prepared): its time_from_start counts from then, the old trajectory or the
+        gravity hold going on until it is made active.
+
+        (rclpy's take of the bytes, before this callback, still holds the GIL for the time
+        of a copy of the message: a few ms for 8.8 MB, ~0.1 s for 30 MB on a loaded machine.)"""
         if self._too_big('joint_trajectory', raw, 'inputs.max_trajectory_bytes'):
             return
         if len(self._trajectories_waiting) >= self.values['qos.depth']:
