@@ -352,8 +352,9 @@ class TorqueNode(Node):
         being prepared): its time_from_start counts from then, the old trajectory or the
         gravity hold going on until it is made active.
 
-        (rclpy's take of the bytes, before this callback, still holds the GIL for the time
-        of a copy of the message: a few ms for 8.8 MB, ~0.1 s for 30 MB on a loaded machine.)"""
+        (rclpy's take of the bytes, before this callback, holds the GIL while it copies the
+        message, whatever its size: measured on a loaded 2-core machine, 7-55 ms for 8.8 MB,
+        0.1-0.3 s for 27.6 MB, 0.6-1.6 s for 160 MB, in a bare rclpy node as well.)"""
         if self._too_big('joint_trajectory', raw, 'inputs.max_trajectory_bytes'):
             return
         if len(self._trajectories_waiting) >= self.values['qos.depth']:
