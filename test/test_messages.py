@@ -218,3 +218,22 @@ def test_too_many_names_points_or_values_are_refused_before_the_rest_is_read():
         decode_joint_trajectory(raw(6, 11, 6), max_names=6, max_points=10)
     with pytest.raises(TrajectoryError, match=r'points\[0\].positions has 7 values'):
         decode_joint_trajectory(raw(6, 2, 7), max_names=6, max_points=10)
+
+
+@settings(max_examples=100, deadline=None)
+@given(msg=trajectory_messages(), little_endian=st.booleans())
+def test_trajectory_decoder_reads_both_byte_orders_as_rosbags_writes_them(msg, little_endian):
+    """rosbags' serializer (a bag's bytes), little- and big-endian CDR."""
+    def duration(d):
+        return T['builtin_interfaces/msg/Duration'](sec=d.sec, nanosec=d.nanosec)
+
+    ros = T['trajectory_msgs/msg/JointTrajectory'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            sec=msg.header.stamp.sec, nanosec=msg.header.stamp.nanosec), frame_id=msg.header.frame_id),
+        joint_names=list(msg.joint_names),
+        points=[T['trajectory_msgs/msg/JointTrajectoryPoint'](
+            positions=np.array(p.positions, float), velocities=np.array(p.velocities, float),
+            accelerations=np.array(p.accelerations, float), effort=np.array(p.effort, float),
+            time_from_start=duration(p.time_from_start)) for p in msg.points])
+    raw = bytes(TS.serialize_cdr(ros, 'trajectory_msgs/msg/JointTrajectory', little_endian=little_endian))
+    assert_same_trajectory(decode_joint_trajectory(raw, max_names=10, max_points=10), trajectory_data(ros))
