@@ -168,12 +168,14 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
         rclpy.try_shutdown(context=context)
     arrivals = np.frombuffer(out.read_bytes(), dtype=float) if out.exists() else np.zeros(0)
     rows = {}
+    # A stall that lasts to the end of the run is a gap too.
+    arrivals = np.concatenate([arrivals, [marks[-1][1]]])
     gaps = np.diff(arrivals)
     for (phase, start), (_, end) in zip(marks, marks[1:]):
         # Every gap that overlaps the phase (one that spans two phases counts in both).
         over = (arrivals[:-1] < end) & (arrivals[1:] > start)
         gap = float(np.max(gaps[over])) if over.any() else end - start
-        n = int(((arrivals >= start) & (arrivals < end)).sum())
+        n = int(((arrivals[:-1] >= start) & (arrivals[:-1] < end)).sum())
         rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024)
     return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
 
