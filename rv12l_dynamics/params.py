@@ -282,6 +282,17 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('diagnostics.hardware_id', 'rv12l',
               f'hardware_id of every diagnostic status (the cell or robot serial; at most {MAX_NAME_CHARS} '
               'characters).', max_len=MAX_NAME_CHARS),
+    ParamSpec('inputs.max_trajectory_bytes', 64 * 1024 * 1024,
+              'Largest serialized joint_trajectory message taken, bytes; a larger one is refused '
+              'unread, with a diagnostic. 64 MiB admits every trajectory the 100 000-point cap '
+              'admits, with positions, velocities, accelerations and efforts, for up to 19 joints '
+              '(a 6-joint one takes at most 23 MB); a message beyond it is not a trajectory to run.',
+              read_only=True, check=between(1024, 1 << 30, 'bytes')),
+    ParamSpec('inputs.max_message_bytes', 64 * 1024,
+              'Largest serialized joint_states or tool_wrench message taken, bytes; a larger one is '
+              'refused unread, with a diagnostic. 64 KiB holds the joint_states of about 1000 joints '
+              '(the arm\'s 6 take about 300 bytes).',
+              read_only=True, check=between(1024, 1 << 30, 'bytes')),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000).',
               read_only=True, check=lambda v: None if 1 <= v <= 10_000 else 'must be from 1 to 10000'),
     ParamSpec('qos.reliability', 'reliable',

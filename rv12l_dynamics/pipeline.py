@@ -15,11 +15,12 @@ import numpy as np
 
 from rv12l_dynamics.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpDetector, JumpThresholds, StepClass
+from rv12l_dynamics.jumps import JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
 from rv12l_dynamics.payload import Payload
 from rv12l_dynamics import diagnostics
 from rv12l_dynamics.trajectory import (
-    JointTrajectoryData, Phase, TrajectoryLimits, TrajectorySampler, check_limits, degrees_hint, validate)
+    JointTrajectoryData, LimitsError, Phase, PreparedPlan, TrajectoryLimits, TrajectorySampler, check_limits,
+    degrees_hint, validate)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -66,6 +67,27 @@ class InputFault:
     input: str
     reason: str
     t_s: float
+
+
+@dataclass(frozen=True)
+class TrajectoryRequest:
+    """The pipeline's state a trajectory received at now_s is prepared from (see
+    TorquePipeline.trajectory_request): copies, not views of arrays the loop refills."""
+
+    now_s: float
+    state: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # q, qd, qdd; None: no joint state yet
+
+
+@dataclass(frozen=True)
+class PreparedTrajectory:
+    """A trajectory checked against a TrajectoryRequest, for install_trajectory(): its
+    plan (None while no joint state has come: validated only), or why it is refused."""
+
+    request: TrajectoryRequest
+    traj: JointTrajectoryData
+    plan: PreparedPlan | None
+    reason: str | None
+    refused: JointTrajectoryData | None = None  # validated, when refused at its limits
 
 
 @dataclass
@@ -154,6 +176,8 @@ class TorquePipeline:
         # the arm's, ignored and counted; their names, so that each is recognised at once.
         self.joint_states_not_the_arm = 0
         self._not_the_arm: tuple[str, ...] | None = None
+        # Messages refused before being decoded (malformed CDR, over the byte cap), by input.
+        self.undecoded = {'joint_states': 0, 'joint_trajectory': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
         self._zero = np.zeros(n)
@@ -284,42 +308,76 @@ class TorquePipeline:
         return None
 
     def input_rejected(self, name: str, reason: str, now_s: float) -> str:
-        """A message on input `name` ('joint_states', 'tool_wrench', ...) the node could not
-        even decode: recorded as rejected, for the input validation diagnostic."""
+        """A message on input `name` ('joint_states', 'joint_trajectory', 'tool_wrench') refused
+        before it was decoded (malformed, or over the byte cap): counted and recorded as
+        rejected, for the input validation diagnostic."""
+        self.undecoded[name] = self.undecoded.get(name, 0) + 1
+        if name == 'joint_trajectory':
+            self.trajectories_rejected += 1
+            return self._fault(name, f'trajectory rejected: {reason}', now_s)
         return self._fault(name, f'{name} rejected: {reason}', now_s)
-
-    def trajectory_too_long(self, n_points: int | None, now_s: float) -> str | None:
-        """Refuse, by its point count alone, a trajectory over the sampler's cap (the node
-        counts the points of the serialized message before converting it); None if it is not."""
-        cap = self.sampler.max_points
-        if n_points is None or n_points <= cap:
-            return None
-        self.trajectories_rejected += 1
-        return self._fault('joint_trajectory', f'trajectory rejected: the trajectory has {n_points} '
-                           f'points, more than the limit of {cap}', now_s)
 
     def trajectory(self, traj: JointTrajectoryData, now_s: float) -> str | None:
         """Take a new trajectory (it replaces the rest of the old one); the reason if rejected.
 
-        A rejected trajectory leaves the one in force untouched.
+        A rejected trajectory leaves the one in force untouched. The three steps of
+        trajectory_request(), prepare_trajectory() and install_trajectory() at once.
+        """
+        return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
+
+    def trajectory_request(self, now_s: float) -> TrajectoryRequest:
+        """What preparing a trajectory received at now_s (s) needs of the pipeline's state.
+
+        The node takes it when the message comes and prepares the trajectory in another
+        thread (prepare_trajectory(), which reads nothing else that changes), so that a big
+        one does not stall the control loop; install_trajectory() then makes it active.
         """
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
-        if not self.have_state:
-            # Where the arm is, and so where the trajectory starts from, comes with the first
-            # joint state: it is made active then, with that state as the state at now_s (as
-            # joint_trajectory_controller takes its start state at its first update). Sampled
-            # from zeros instead, it commanded the torques of another pose.
+        return TrajectoryRequest(now_s, self._current_state() if self.have_state else None)
+
+    def prepare_trajectory(self, request: TrajectoryRequest, traj: JointTrajectoryData) -> PreparedTrajectory:
+        """Validate the trajectory and compute its splines; changes nothing (any thread)."""
+        try:
+            if request.state is None:
+                # Where the arm is, and so where the trajectory starts from, comes with the
+                # first joint state: it is made active then, with that state as the state at
+                # now_s (as joint_trajectory_controller takes its start state at its first
+                # update). Sampled from zeros instead, it commanded the torques of another pose.
+                # Its points and splines are checked now; the approach from that state then.
+                check_limits(validate(traj, self.sampler.joint_names, request.now_s,
+                                      max_points=self.sampler.max_points), self.trajectory_limits())
+                return PreparedTrajectory(request, traj, None, None)
+            plan = self.sampler.prepare(traj, request.now_s, request.state, self.trajectory_limits())
+            return PreparedTrajectory(request, traj, plan, None)
+        except LimitsError as err:
+            return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}', refused=err.traj)
+        except InputError as err:
+            return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}')
+
+    def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
+        """Make a prepared trajectory active (or pending: no joint state when it came); the
+        reason if it is rejected. Cheap: the control loop calls it between two cycles."""
+        reason = prepared.reason
+        if reason is None and prepared.plan is None:
+            self.pending_trajectory = (prepared.traj, prepared.request.now_s)
+            if not self.have_state:
+                return None
+            # The first joint state came while it was prepared: it starts from that one.
+            self.pending_trajectory = None
+            return self._activate(prepared.traj, prepared.request.now_s)
+        if reason is None:
             try:
-                check_limits(validate(traj, self.sampler.joint_names, now_s, max_points=self.sampler.max_points),
-                             self.trajectory_limits())
-            except InputError as err:
-                self.trajectories_rejected += 1
-                return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
-            self.pending_trajectory = (traj, now_s)
-            return None
-        return self._activate(traj, now_s)
+                self.sampler.install(prepared.plan)
+            except InputError as err:  # the clock went back, or the pending one became active
+                reason = f'trajectory rejected: {err}'
+        if reason:
+            self.trajectories_rejected += 1
+            return self._fault('joint_trajectory', self._named_steps(reason, prepared), now_s)
+        self._installed(prepared.plan.checked, prepared.request.now_s, prepared.request.state[0],
+                        prepared.plan.base is not None)
+        return None
 
     def trajectory_limits(self) -> TrajectoryLimits:
         """The URDF position and speed limits every trajectory must keep, with the margin."""
@@ -328,29 +386,46 @@ class TorquePipeline:
                                 self.config.trajectory_velocity_margin)
 
     def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
-        deferred_over = self.sampler.has_trajectory
-        state = self._current_state()
-        try:
-            checked = self.sampler.set(traj, now_s, state, self.trajectory_limits())
-        except InputError as err:
-            self.trajectories_rejected += 1
-            return self._fault('joint_trajectory', f'trajectory rejected: {err}', now_s)
+        """Prepare and install at once (a trajectory that waited for the first joint state)."""
+        return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
+
+    def _installed(self, checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
+                   deferred_over: bool) -> None:
+        """A trajectory just made active: counted, and its flips and jumps named from its own
+        points, once (the cycles that sample a step then name it alike whatever their phase)."""
         self.trajectories_accepted += 1
-        # Name its flips and jumps from its own points, once: the cycles that sample a step
-        # then name it alike whatever their phase.
         start = checked.start_time_s
         activation = max(float(now_s), start)
         # A deferred start over a running trajectory approaches from that one's state then,
         # not from now's: its approach is left to the sampled checks.
-        start_q = None if (activation > now_s and deferred_over) else state[0]
-        steps = self.detector.classify_trajectory(start + checked.time_from_start_s, checked.positions, start_q,
-                                                  activation, start)
-        generation = self.sampler._generation
+        steps = self.detector.classify_trajectory(
+            start + checked.time_from_start_s, checked.positions,
+            None if (activation > now_s and deferred_over) else start_q, activation, start)
+        generation = self.sampler.generation
         self.steps = {g: v for g, v in self.steps.items() if g == generation - 1}
         self.steps[generation] = (start, steps)
         self.origin_s = start
         self.faults.pop('joint_trajectory', None)
-        return None
+
+    def _named_steps(self, reason: str, prepared: PreparedTrajectory) -> str:
+        """A trajectory refused at its limits, with what its points show: a branch or wrist flip
+        asks for the speeds that it cannot have, and the remedy is another start, not a
+        slower seam. (Here, in the loop's thread: the classification uses the detector's model.)"""
+        traj = prepared.refused
+        if traj is None:
+            return reason
+        start = traj.start_time_s
+        state = prepared.request.state
+        activation = max(float(prepared.request.now_s), start)
+        steps = self.detector.classify_trajectory(start + traj.time_from_start_s, traj.positions,
+                                                  None if state is None else state[0], activation, start)
+        named = [c for c in steps.values() if c.kind is not JumpKind.POSITION_JUMP]
+        if not named:
+            return reason
+        first = min(named, key=lambda c: c.t_from_start_s)
+        event = JumpEvent(start + first.t_from_start_s, 0, None, first.kind, first.cause, first.magnitude,
+                          first.threshold, first.unit, first.severity, joints=first.joints, point=first.point)
+        return f'{reason}. It is a {first.kind.value}: {first.cause}. What to do: {diagnostics.remedy(event)}'
 
     def tool_wrench(self, frame_id: str, force_n: Sequence[float], torque_nm: Sequence[float],
                     stamp_s: float, now_s: float) -> str | None:
@@ -608,6 +683,7 @@ class TorquePipeline:
              ('nonfinite_torques_withheld', str(self.nonfinite_count)),
              *[(f'{k}_rejected', str(v)) for k, v in self.rejected.items()],
              ('joint_states_not_the_arm', str(self.joint_states_not_the_arm)),
+             *[(f'{k}_undecoded', str(v)) for k, v in self.undecoded.items()],
              *[(f'{f.input}.last_problem_t_s', f'{f.t_s:.6f}') for f in rejected]]))
         clamped = self.last is not None and bool(self.last.clamped.any())
         message = 'within effort limits'

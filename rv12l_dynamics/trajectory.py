@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
 from enum import IntEnum
 import math
@@ -22,6 +21,15 @@ and takes about 1.5 ms per 1000 points, so a huge one would stall the thread cal
 
 class TrajectoryError(InputError):
     """A joint trajectory that cannot be executed, or a sample time that is not a number."""
+
+
+class LimitsError(TrajectoryError):
+    """A valid trajectory that leaves the position limits or moves faster than allowed
+    (check_limits()); `traj` is the validated trajectory, for naming what its points do."""
+
+    def __init__(self, message: str, traj: JointTrajectoryData | None) -> None:
+        super().__init__(message)
+        self.traj = traj
 
 
 @dataclass(frozen=True)
@@ -302,8 +310,8 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
     bad = (q < lo) | (q > hi)
     if bad.any():
         i, j = (int(x) for x in np.argwhere(bad)[0])
-        raise TrajectoryError(f'point {i} ({tfs[i]:.6g} s from the start): '
-                              + _limit_violation(names, j, float(q[i, j]), limits))
+        raise LimitsError(f'point {i} ({tfs[i]:.6g} s from the start): '
+                          + _limit_violation(names, j, float(q[i, j]), limits), traj)
     exps = np.arange(6)
     grids: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -349,7 +357,10 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
         return int(min(CHECK_MAX_SAMPLES, max(CHECK_MIN_SAMPLES, math.ceil(longest_s / CHECK_SPACING_S) + 1)))
 
     with np.errstate(over='ignore', invalid='ignore'):
-        _check_parts(parts(), grid, names, limits)
+        try:
+            _check_parts(parts(), grid, names, limits)
+        except LimitsError as err:
+            raise LimitsError(str(err), traj) from None
 
 
 def _check_parts(parts, grid, names: Sequence[str], limits: TrajectoryLimits) -> None:
@@ -374,11 +385,12 @@ def _check_parts(parts, grid, names: Sequence[str], limits: TrajectoryLimits) ->
             value = float(pos[k, peak, j])
             lo_j, hi_j = float(limits.lower_rad[j]), float(limits.upper_rad[j])
             side, limit = ('upper', hi_j) if out[s] > 0 else ('lower', lo_j)
-            raise TrajectoryError(
+            raise LimitsError(
                 f'{where}, the spline of {names[j]} goes past its {side} limit {limit:+.6f} rad '
                 f'{t0[k] + dur[k] * u[s]:.6g} s from the start, to {value:.6g} rad at '
                 f'{t0[k] + dur[k] * u[peak]:.6g} s' + degrees_hint(value, lo_j, hi_j)
-                + ('' if what == APPROACH else ' (a cubic or quintic spline overshoots between points within the limits)'))
+                + ('' if what == APPROACH else ' (a cubic or quintic spline overshoots between points within the limits)'),
+                None)
         if speed_problem is None:
             speed = np.abs(np.einsum('ij,jk->ik', du_pow, scaled))  # (m, K n) rad, times the segment's duration
             if (speed.max(axis=0) > np.outer(dur, pv).reshape(-1)).any():
@@ -392,7 +404,7 @@ def _check_parts(parts, grid, names: Sequence[str], limits: TrajectoryLimits) ->
                     f'{limits.velocity_rad_s[j]:g} rad/s by more than the margin of '
                     f'{100 * limits.velocity_margin:g} % ({speed[k, s, j] / limits.velocity_rad_s[j]:.3g} times the limit)')
     if speed_problem is not None:
-        raise TrajectoryError(speed_problem)
+        raise LimitsError(speed_problem, None)
 
 
 def _spline_coefficients(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
@@ -458,22 +470,45 @@ def _new_powers() -> np.ndarray:
 
 @dataclass
 class _Plan:
-    """What sample() reads: immutable once built (set() swaps in a new one), except `hint`.
+    """What sample() reads: immutable once built (set() swaps in a new one), except the
+    cached segment (`hint` and `cached`).
 
     Segment k covers [bounds[k], bounds[k + 1]) (the last one to +inf) and is a polynomial
-    in tau = t - origins[k]; hold segments ignore tau.
+    in tau = t - origins[k]; hold segments ignore tau. Numpy arrays, not lists: a plan of
+    100 000 points is built in the worker thread and dropped in the control loop's, where
+    freeing 600 000 Python numbers took tens of milliseconds.
     """
 
     before: np.ndarray  # (3, n) q, 0, 0 returned before bounds[0]
     before_generation: int
-    bounds: list[float]
-    origins: list[float]
-    hold: list[bool]
+    bounds: np.ndarray  # (K + 1,) s, +inf last
+    origins: np.ndarray  # (K,) s
+    hold: np.ndarray  # (K,) bool
     coef: np.ndarray  # (K, 6, n), see _spline_coefficients
-    phases: list[Phase]
-    segments: list[int]
-    generations: list[int]
-    hint: int = 0
+    phases: np.ndarray  # (K,) Phase values
+    segments: np.ndarray  # (K,) int
+    generations: np.ndarray  # (K,) int
+    hint: int = -1
+    # Segment `hint` as Python numbers: lower bound, upper bound, hold, origin, phase,
+    # segment, generation (numpy scalars cost several times more in the per-cycle sample).
+    cached: tuple = (math.inf, -math.inf, True, 0.0, Phase.FINISHED, 0, 0)
+
+    def segment(self, k: int) -> tuple:
+        """Segment k's cached tuple (see `cached`), made the hint."""
+        self.hint = k
+        self.cached = (float(self.bounds[k]), float(self.bounds[k + 1]), bool(self.hold[k]), float(self.origins[k]),
+                       Phase(int(self.phases[k])), int(self.segments[k]), int(self.generations[k]))
+        return self.cached
+
+
+@dataclass(frozen=True)
+class PreparedPlan:
+    """A trajectory prepare() validated and turned into splines, for install()."""
+
+    checked: JointTrajectoryData
+    plan: _Plan
+    base: _Plan | None  # the plan active when it was prepared, which it continues
+    generation: int
 
 
 class TrajectorySampler:
@@ -511,10 +546,6 @@ class TrajectorySampler:
         self._powers = _new_powers()
         self._out = np.zeros((3, n))  # rows q, qd, qdd
         self._q, self._qd, self._qdd = self._out
-        # set() evaluates the old plan with its own buffers, so that a sample the control
-        # thread still holds is not overwritten from the subscription thread.
-        self._set_powers = _new_powers()
-        self._set_out = np.zeros((3, n))
 
     @property
     def has_trajectory(self) -> bool:
@@ -522,12 +553,17 @@ class TrajectorySampler:
         return self._plan is not None
 
     @property
+    def generation(self) -> int:
+        """How many trajectories have been made active (TrajectorySample.generation of the last)."""
+        return self._generation
+
+    @property
     def end_time_s(self) -> float | None:
         """Time of the last point of the newest trajectory, s (None before any set())."""
         plan = self._plan
         if plan is None:
             return None
-        return plan.origins[-1]
+        return float(plan.origins[-1])
 
     def _state(self, current_state) -> np.ndarray:
         n = self._n
@@ -549,7 +585,7 @@ class TrajectorySampler:
     def set(self, traj: JointTrajectoryData, now_s: float,
             current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None],
             limits: TrajectoryLimits | None = None) -> JointTrajectoryData:
-        """Validate a trajectory and make it the active one.
+        """Validate a trajectory and make it the active one: install(prepare(...)).
 
         Args:
             traj: The received trajectory (any joint order).
@@ -568,6 +604,16 @@ class TrajectorySampler:
             TrajectoryError: the trajectory or the current state is not acceptable; the
                 active trajectory is then left unchanged, as JTC rejects a goal.
         """
+        prepared = self.prepare(traj, now_s, current_state, limits)
+        self.install(prepared)
+        return prepared.checked
+
+    def prepare(self, traj: JointTrajectoryData, now_s: float,
+                current_state: tuple[np.ndarray, np.ndarray | None, np.ndarray | None],
+                limits: TrajectoryLimits | None = None) -> PreparedPlan:
+        """What set() computes (validation and splines, the costly part: ~1.3 ms per 1000
+        points), without making it active: safe in another thread than sample()'s, which it
+        does not disturb. install() makes it active. Arguments and errors as set()'s."""
         checked = validate(traj, self.joint_names, now_s, max_points=self.max_points)
         state = self._state(current_state)
         now = float(now_s)
@@ -578,9 +624,10 @@ class TrajectorySampler:
         if activation > now and old is not None:
             # Deferred: the old plan runs until the new start, from its segment holding now;
             # a segment of it starting exactly at the new start is replaced, not kept.
-            first = max(0, bisect_right(old.bounds, now) - 1)
-            last = bisect_left(old.bounds, activation, lo=first)
-            start_state = _evaluate(old, activation, self._set_powers, self._set_out).copy()
+            first = max(0, int(np.searchsorted(old.bounds, now, side='right')) - 1)
+            last = max(first, int(np.searchsorted(old.bounds, activation, side='left')))
+            # Fresh scratch arrays: prepare() may run in another thread than sample().
+            start_state = _evaluate(old, activation, _new_powers(), np.zeros((3, self._n)))
             before, before_generation, kept = old.before, old.before_generation, (old, first, last)
         elif activation > now:
             # Nothing runs: hold the current position until the start time.
@@ -594,9 +641,20 @@ class TrajectorySampler:
         if not np.all(np.isfinite(new.coef)):
             raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
                                   'are too large for its time steps')
-        self._plan = new  # one assignment: sample() in another thread sees the old or the new plan
-        self._generation = generation
-        return checked
+        return PreparedPlan(checked, new, old, generation)
+
+    def install(self, prepared: PreparedPlan) -> None:
+        """Make a prepared trajectory the active one.
+
+        Raises:
+            TrajectoryError: another trajectory was made active since prepare() (the
+                prepared one was built on what that replaced).
+        """
+        if prepared.base is not self._plan or prepared.generation != self._generation + 1:
+            raise TrajectoryError('the trajectory in force changed while this one was prepared (another '
+                                  'was made active, or the clock jumped back and dropped it)')
+        self._plan = prepared.plan  # one assignment: sample() in another thread sees the old or the new plan
+        self._generation = prepared.generation
 
     def _new_plan(self, checked: JointTrajectoryData, activation: float, start_state: np.ndarray,
                   generation: int, before: np.ndarray, before_generation: int,
@@ -606,11 +664,11 @@ class TrajectorySampler:
         q, v, a = checked.positions, checked.velocities, checked.accelerations
         n_points = times.shape[0]
         approach = bool(times[0] > activation)
-        origins = ([activation] if approach else []) + times.tolist()
-        segments = ([0] if approach else []) + list(range(1, n_points + 1))
+        origins = np.concatenate([[activation], times]) if approach else times.copy()
+        segments = np.arange(0 if approach else 1, n_points + 1)
         # A start in the past (JTC samples such a trajectory where it is now): drop the
         # segments over before activation, keep the one holding it.
-        drop = max(0, bisect_right(origins, activation) - 1)
+        drop = max(0, int(np.searchsorted(origins, activation, side='right')) - 1)
         n_old = 0 if kept is None else kept[2] - kept[1]
         n_new = len(origins) - drop
         coef = np.zeros((n_old + n_new + drop, 6, self._n))  # dropped rows are computed, then cut
@@ -629,21 +687,22 @@ class TrajectorySampler:
         mine[-1, 0] = q[-1]  # the hold after the last point
         if drop:
             coef = np.concatenate([coef[:n_old], mine[drop:]])
-        hold = [False] * (len(origins) - 1) + [True]
-        phases = [Phase.ACTIVE] * (len(origins) - 1) + [Phase.FINISHED]
-        bounds = [max(o, activation) for o in origins[drop:]]
+        hold = np.zeros(len(origins), dtype=bool)
+        hold[-1] = True
+        phases = np.full(len(origins), int(Phase.ACTIVE), dtype=np.int8)
+        phases[-1] = int(Phase.FINISHED)
+        generations = np.full(n_new, generation, dtype=np.int64)
+        bounds = np.maximum(origins[drop:], activation)
+        origins, hold, phases, segments = origins[drop:], hold[drop:], phases[drop:], segments[drop:]
         if kept is not None:
             sl = slice(first, last)
-            bounds = old.bounds[sl] + bounds
-            origins = old.origins[sl] + origins[drop:]
-            hold = old.hold[sl] + hold[drop:]
-            phases = old.phases[sl] + phases[drop:]
-            segments = old.segments[sl] + segments[drop:]
-            generations = old.generations[sl] + [generation] * n_new
-        else:
-            origins, hold, phases, segments = origins[drop:], hold[drop:], phases[drop:], segments[drop:]
-            generations = [generation] * n_new
-        bounds.append(math.inf)  # sentinel: the last segment never ends
+            bounds = np.concatenate([old.bounds[sl], bounds])
+            origins = np.concatenate([old.origins[sl], origins])
+            hold = np.concatenate([old.hold[sl], hold])
+            phases = np.concatenate([old.phases[sl], phases])
+            segments = np.concatenate([old.segments[sl], segments])
+            generations = np.concatenate([old.generations[sl], generations])
+        bounds = np.append(bounds, math.inf)  # sentinel: the last segment never ends
         return _Plan(before=before, before_generation=before_generation, bounds=bounds,
                      origins=origins, hold=hold, coef=coef, phases=phases, segments=segments,
                      generations=generations)
@@ -663,23 +722,21 @@ class TrajectorySampler:
             raise TrajectoryError('no trajectory has been set')
         if not math.isfinite(t_s):
             raise TrajectoryError(f'sample time must be finite, got {t_s!r}')
-        bounds = plan.bounds
-        k = plan.hint
+        lo, hi, hold, origin, phase, segment, generation = plan.cached
         # Control loops sample forward: try the cached segment and its successor first.
-        if not (bounds[k] <= t_s < bounds[k + 1]):
-            if k + 2 < len(bounds) and bounds[k + 1] <= t_s < bounds[k + 2]:
-                k += 1
-            else:
-                k = bisect_right(bounds, t_s) - 1
+        if not (lo <= t_s < hi):
+            bounds = plan.bounds
+            k = plan.hint + 1
+            if not (0 < k < len(bounds) - 1 and bounds[k] <= t_s < bounds[k + 1]):
+                k = int(np.searchsorted(bounds, t_s, side='right')) - 1
                 if k < 0:
                     self._out[:] = plan.before
                     return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
                                             0, plan.before_generation)
-            plan.hint = k
-        _fill_powers(self._powers, 0.0 if plan.hold[k] else t_s - plan.origins[k])
-        np.dot(self._powers, plan.coef[k], out=self._out)
-        return TrajectorySample(self._q, self._qd, self._qdd, plan.phases[k], plan.segments[k],
-                                plan.generations[k])
+            lo, hi, hold, origin, phase, segment, generation = plan.segment(k)
+        _fill_powers(self._powers, 0.0 if hold else t_s - origin)
+        np.dot(self._powers, plan.coef[plan.hint], out=self._out)
+        return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample at each of times_s (s), for offline replay: (T, n) arrays of q, qd, qdd.
@@ -695,12 +752,12 @@ class TrajectorySampler:
 
 
 def _evaluate(plan: _Plan, t: float, powers: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """sample() without the cached index, into the given buffers."""
-    k = bisect_right(plan.bounds, t) - 1
+    """sample() without the cached segment, into the given buffers."""
+    k = int(np.searchsorted(plan.bounds, t, side='right')) - 1
     if k < 0:
         out[:] = plan.before
         return out
-    _fill_powers(powers, 0.0 if plan.hold[k] else t - plan.origins[k])
+    _fill_powers(powers, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
     np.dot(powers, plan.coef[k], out=out)
     return out
 

@@ -138,6 +138,9 @@ def _named_over_phases(robot, times_s, positions, period_s=0.002, span_s=None):
     span_s = span_s or times_s[-1] - 0.005
     for phase in range(PHASES):
         p = TorquePipeline(robot)
+        # Such a step is over the speed limit: refused at receipt by default (see below); let
+        # through here, as a loosened trajectory_velocity_margin would, to see it named in cycles.
+        p.config.trajectory_velocity_margin = 1e3
         t_start = 100.0
         p.joint_state(robot.joint_names, positions[0], np.zeros(6), t_start - 0.01, t_start - 0.01)
         assert p.trajectory(JointTrajectoryData(robot.joint_names, t_start, np.asarray(times_s), positions),
@@ -192,6 +195,7 @@ def test_one_flip_is_one_status_with_count_torques_time_and_remedy(robot):
     window = slice(k - 50, k + 50)
     times = seam.t_s[window] - seam.t_s[window][0]
     p = TorquePipeline(robot)
+    p.config.trajectory_velocity_margin = 1e3  # (as above: let through, to be seen in the cycles)
     schedule = DiagnosticsSchedule(1.0)
     p.joint_state(robot.joint_names, seam.q[window][0], np.zeros(6), 99.0, 99.0)
     assert p.trajectory(JointTrajectoryData(robot.joint_names, 100.0, times, seam.q[window], seam.qd[window],
@@ -217,6 +221,31 @@ def test_one_flip_is_one_status_with_count_torques_time_and_remedy(robot):
     assert abs(float(v['torque.commanded_nm.joint_6'])) <= 35.0 < abs(float(v['torque.demanded_nm.joint_6']))
     assert 'demanded' in last.message and 'commanded' in last.message and 'N m over its' in last.message
     assert 'rv12l plan --advise' in last.message and 'joint_1' in v['event.joints']
+
+
+def test_a_flip_refused_at_receipt_is_named_with_its_remedy(robot):
+    """At the default speed margin a flip's step is refused when the trajectory comes; the
+    reason names the flip from the trajectory's points and says what to do."""
+    import math
+
+    q_a = np.array([0.4, 0.6, 0.5, -1.0, 0.3, 0.5])
+    q_b = q_a + [0, 0, 0, math.pi, 0, -math.pi]
+    q_b[4] = -q_a[4]
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q_a, np.zeros(6), 99.99, 99.99)
+    reason = p.trajectory(JointTrajectoryData(robot.joint_names, 100.0, np.array([0.0, 0.1, 0.11, 0.2]),
+                                              np.array([q_a, q_a, q_b, q_b])), 99.99)
+    assert reason.startswith('trajectory rejected: 0.1 s from the start, between points 1 and 2: joint_4 moves at')
+    assert 'It is a wrist_flip: wrist flip: joint_5 crossed zero' in reason and 'rv12l plan --advise' in reason
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 99.99, 99.99)
+    reason = p.trajectory(JointTrajectoryData(robot.joint_names, 100.0, seam.t_s - seam.t_s[0], seam.q, seam.qd,
+                                              seam.qdd), 99.99)
+    assert 'It is a branch_flip: branch flip: inverse-kinematics branch changed' in reason, reason
+    assert 'joint_1 +3.130 rad (+179.4 deg)' in reason and 'rv12l plan --advise' in reason
+    assert p.trajectories_rejected == 1 and not p.sampler.has_trajectory
 
 
 # -- measured positions, other devices' joint_states, trajectories past the limits -------------
@@ -348,3 +377,48 @@ def test_freshness_says_what_arrives_and_why_it_is_refused(robot):
     p.cycle(1.07)
     fresh = next(s for s in p.statuses('torque_node', 1.07) if s.name.endswith('input freshness'))
     assert 'joint_states do arrive (1 rejected so far), but are refused: joint_states rejected' in fresh.message
+
+
+def test_a_trajectory_prepared_apart_changes_nothing_until_installed(robot):
+    """The node prepares a trajectory in another thread: prepare_trajectory() leaves the
+    pipeline as it was (the cycles go on with the old trajectory), install_trajectory() makes
+    it active, and the result is what trajectory() gives at the request time."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    old = JointTrajectoryData(robot.joint_names, 0.0, np.array([5.0]), (q0 + 0.3)[None, :], None, None)
+    new = JointTrajectoryData(robot.joint_names, 0.0, np.array([1.0, 2.0]), np.vstack([q0 - 0.2, q0 - 0.1]), None, None)
+    apart, direct = TorquePipeline(robot), TorquePipeline(robot)
+    for p in (apart, direct):
+        p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
+        assert p.trajectory(old, 1.0) is None
+        p.cycle(1.5)
+    request = apart.trajectory_request(1.5)
+    prepared = apart.prepare_trajectory(request, new)
+    assert prepared.reason is None and apart.trajectories_accepted == 1
+    before = direct.cycle(1.502)
+    np.testing.assert_array_equal(apart.cycle(1.502).tau_nm, before.tau_nm)  # still the old one
+    assert apart.install_trajectory(prepared, 1.504) is None and apart.trajectories_accepted == 2
+    assert direct.trajectory(new, 1.5) is None
+    for t in (1.506, 2.0, 3.0, 4.0):
+        np.testing.assert_array_equal(apart.cycle(t).tau_nm, direct.cycle(t).tau_nm)
+
+
+def test_a_prepared_trajectory_whose_base_was_dropped_is_refused_with_the_reason(robot):
+    q0 = np.zeros(6)
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.array([1.0]), (q0 + 0.1)[None, :], None, None)
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 10.0, 10.0)
+    assert p.trajectory(traj, 10.0) is None
+    prepared = p.prepare_trajectory(p.trajectory_request(10.1), traj)
+    p.cycle(5.0)  # the clock jumped back: the trajectory in force is dropped
+    reason = p.install_trajectory(prepared, 5.002)
+    assert reason and 'changed while this one was prepared' in reason and p.trajectories_rejected == 1
+
+
+def test_undecodable_inputs_are_counted_per_topic(robot):
+    p = TorquePipeline(robot)
+    for topic in ('joint_states', 'joint_trajectory', 'tool_wrench', 'tool_wrench'):
+        assert p.input_rejected(topic, 'cannot decode (truncated)', 1.0).endswith('rejected: cannot decode (truncated)')
+    assert p.undecoded == {'joint_states': 1, 'joint_trajectory': 1, 'tool_wrench': 2}
+    assert p.trajectories_rejected == 1 and p.rejected['joint_states'] == 1
+    status = next(s for s in p.statuses('n', 1.0) if s.name == 'n: input validation')
+    assert ('tool_wrench_undecoded', '2') in status.values and 'cannot decode (truncated)' in status.message
