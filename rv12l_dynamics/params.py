@@ -253,7 +253,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'position limits, is refused when it comes, naming the joint, the time and the value, '
               'and the one in force goes on. 10 % lets through the overshoot of re-interpolating a '
               'time-parameterised plan with cubic splines, not a plan made for another robot.',
-              read_only=True, check=between(0.0, 10.0, '')),
+              read_only=True, check=between(0.0, 1000.0, '')),
     ParamSpec('trajectory_timeout_s', 0.0,
               'With command_source "trajectory": how long after the end of the last trajectory '
               f'it is still held before the input is treated as stale, s (at most {MAX_TRAJECTORY_HOLD_S:g}). '

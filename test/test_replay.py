@@ -133,10 +133,10 @@ def test_paper_seams_jump_at_2_35_s_or_not_at_all():
     smooth = json.loads((BAGS / 'expected' / 'paper_seam_smooth.json').read_text())
     assert smooth['events'] == []
     kinds = {e['kind'] for e in jump['events']}
-    # The jump is the trajectory's own branch flip (joint_1 turns 179 deg between two points),
-    # named by its points: one event, not a position jump per joint and cycle (issue 14.7).
-    assert {'branch_flip', 'torque_step', 'velocity'} <= kinds and 'position_jump' not in kinds
-    assert [e['kind'] for e in jump['events']].count('branch_flip') == 1
+    # Its trajectory asks 235 times joint_1's speed limit at the branch flip: refused when it
+    # comes (see the next test); the recorded joint_states still carry the jump, and the
+    # detector sees it in them.
+    assert {'position_jump', 'torque_step', 'velocity'} <= kinds
     # The goal takes effect 0.2 s after the bag starts; the branch change is between the
     # planner's samples at 2.34 and 2.35 s of the seam.
     motion = [e['t_rel_s'] - 0.2 for e in jump['events'] if e['kind'] != 'limit_proximity']
@@ -392,13 +392,16 @@ def test_params_file_under_a_namespace_in_replay(tmp_path):
 
 
 def test_replay_names_the_jump_seam_as_the_node_does_with_its_remedy(setup):
-    """One bag of the jump seam: branch_flip at trajectory point 235, once, with the remedy."""
+    """One bag of the jump seam: its trajectory refused at receipt, the reason naming the
+    branch flip at trajectory point 235 from the trajectory's points, with the remedy."""
     summary = replay_bag(BAGS / 'paper_seam_jump', None, ReplayOptions(), setup=setup)
-    flips = [e for e in summary.events if e.kind.value == 'branch_flip']
-    assert len(flips) == 1 and flips[0].point == 235 and 'joint_1 +3.130 rad (+179.4 deg)' in flips[0].cause
-    assert abs(flips[0].t_from_start_s - 2.34) < 0.002
+    assert summary.rejected == {'joint_trajectory': 1}, summary.rejected
+    refused = [w for w in summary.warnings if 'rejected joint_trajectory' in w]
+    assert len(refused) == 1, summary.warnings
+    assert 'between points 234 and 235: joint_1 moves at' in refused[0] and 'It is a branch_flip' in refused[0]
+    assert 'joint_1 +3.130 rad (+179.4 deg)' in refused[0] and 'rv12l plan --advise' in refused[0]
     text = summary.format()
-    assert 'ERROR trajectory continuity: branch_flip' in text and 'rv12l plan --advise' in text
+    assert 'ERROR trajectory continuity' in text and 'rv12l plan --advise' in text
 
 
 def rv12l_cli(*args: str):
@@ -435,7 +438,7 @@ def test_a_damaged_mcap_chunk_loses_only_its_messages(tmp_path, columnar):
     assert got.returncode == 1, got.stderr
     gap = [line for line in got.stdout.splitlines() if line.strip().startswith('GAP:')]
     assert len(gap) == 1, got.stdout
-    assert (f'seam.mcap chunk {k + 1} of {len(index)} skipped (ReaderError: Chunk checksum mismatch.)'
+    assert (f'seam_0.mcap chunk {k + 1} of {len(index)} skipped (ReaderError: Chunk checksum mismatch.)'
             in gap[0]), gap
     assert (f'log time {bad.message_start_time * 1e-9:.6f} to {bad.message_end_time * 1e-9:.6f} s' in gap[0]
             and f'{lost} messages lost (/joint_states {lost})' in gap[0]), gap
@@ -507,7 +510,7 @@ def test_a_salvaged_mcap_bag_goes_on_after_a_damaged_chunk(tmp_path):
     assert gap.lost == {'/joint_states': sum(bad.channel_count.values())}
     read = sum(sum(c.channel_count.values()) for c in index[:-3]) - gap.lost_total
     assert summary.inputs['joint_states'] == read
-    assert 'GAP: cut.mcap chunk 10 skipped (ReaderError: Chunk checksum mismatch.)' in summary.format()
+    assert 'GAP: cut_0.mcap chunk 10 skipped (ReaderError: Chunk checksum mismatch.)' in summary.format()
 
 
 def test_a_damaged_sqlite_page_loses_only_its_rows(tmp_path):

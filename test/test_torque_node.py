@@ -173,8 +173,42 @@ def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
     assert worst < 1e-3, f'feedforward torque differs from the core by {worst} N m'
 
 
-def test_jump_in_trajectory_raises_warning_within_one_cycle(cell, robot):
+@pytest.fixture
+def loose_cell(ros_env):
+    """A node that lets through trajectories over the speed limit (a loosened
+    trajectory_velocity_margin): to see a flip detected in the cycles that execute it."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0'])
+    yield c
+    c.close()
+
+
+def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robot):
+    """By default the flip's step (235 times joint_1's speed limit) is refused when the
+    trajectory comes, before it starts: an ERROR input validation naming the branch flip from
+    the trajectory's points and what to do; the node goes on compensating the measured state."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    jump_index = seam.jumps[0].index
+    window = slice(jump_index - 20, jump_index + 20)
+    t = seam.t_s[window] - seam.t_s[window][0]
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + 2.0
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+
+    def refused():
+        s = latest_status(cell.peer, 'input validation', since)
+        return s is not None and 'It is a branch_flip' in s.message
+    assert cell.peer.wait_for(refused, 10), cell.node.output()
+    s = latest_status(cell.peer, 'input validation', since)
+    assert level(s) == 2 and 'rv12l plan --advise' in s.message and values(s)['trajectories_rejected'] == '1'
+    assert cell.peer.now_s() < start, 'refused only after its start time'
+
+
+def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
+    cell = loose_cell
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     jump_index = seam.jumps[0].index
@@ -198,11 +232,12 @@ def test_jump_in_trajectory_raises_warning_within_one_cycle(cell, robot):
     assert values(first)['event.kind'] == 'branch_flip'
 
 
-def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_the_log(cell, robot):
+def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_the_log(loose_cell, robot):
     """Issue 14.6 over DDS: the flip's cycles make one incident. It goes out once by itself
     when it starts (not a burst of statuses), and the periodic sets carry the same status:
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
+    cell = loose_cell
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     k = seam.jumps[0].index
