@@ -53,6 +53,9 @@ OUTPUTS = {
 CONTROL_RATE_HZ = 500.0
 
 
+from rv12l_dynamics.outputs import OutputError  # noqa: E402
+
+
 def advise() -> None:
     from rv12l_dynamics.advisor import advise_seam
     from rv12l_dynamics.model import RobotModel
@@ -141,6 +144,13 @@ def jump_warnings(recorded: Path) -> list[str]:
         for conn, _, raw in reader.messages(connections=conns):
             for status in reader.deserialize(raw, conn.msgtype).status:
                 values = {kv.key: kv.value for kv in status.values}
+                if status.level >= 2 and status.name.endswith('input validation') and \
+                        'trajectory rejected' in status.message:
+                    # Refused when it came, before it moved: what the operator reads first.
+                    key = ('refused', status.message)
+                    if key not in seen:
+                        seen.add(key)
+                        lines.append(f'ERROR {status.name}: {status.message}')
                 if status.level >= 1 and 'event.kind' in values and status.name.endswith('continuity'):
                     key = (values['event.kind'], values['event.joint'], values['event.t_s'])
                     if key not in seen:
@@ -159,13 +169,35 @@ def report(recorded: Path, out_dir: Path, title: str) -> Path:
     return write_report(summary_from_recording(recorded), out_dir, title=title)['html']
 
 
+DEMO_MARKER = '.rv12l_demo'
+"""The file that marks a folder the demo wrote, the only kind of folder it replaces."""
+
+
+def claim_demo_folder(out: Path) -> None:
+    """Make `out` an empty demo folder: replaced only if the demo wrote it (its marker), else
+    refused; a user's folder given by mistake is never deleted."""
+    from rv12l_dynamics.outputs import Kind, claim
+
+    def foreign(path: Path) -> str | None:
+        return None if (path / DEMO_MARKER).is_file() else f'not a folder the demo wrote (no {DEMO_MARKER} in it)'
+
+    claim(out, Kind('demo folder', foreign, without_force=True, empty_without_force=True))
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir()
+    (out / DEMO_MARKER).write_text('written by rv12l_dynamics scripts/demo.py; replaced by its next run\n')
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('-o', '--output', default=str(REPO / 'demo_output'), help='output folder (replaced)')
     args = parser.parse_args()
     out = Path(args.output)
-    shutil.rmtree(out, ignore_errors=True)
-    out.mkdir(parents=True)
+    try:
+        claim_demo_folder(out)
+    except OutputError as err:
+        print(f'demo: error: {err}', file=sys.stderr)
+        return 2
     advise()
     results = {}
     for name, what in SEAMS.items():

@@ -27,9 +27,23 @@ def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_pa
     # machine loses some cycles: no rate is asserted here (bench/ measures it).
     assert jump.cycles > 0.3 * 5.5 * 500 and smooth.cycles > 0.3 * 5.5 * 500
     kinds = {e.kind.value for e in jump.events}
-    # The trajectory's own branch flip, named by its points (issue 14.7; it was 'position_jump').
-    assert {'torque_step', 'branch_flip'} <= kinds and 'position_jump' not in kinds, kinds
+    # The jump seam's trajectory is refused when it comes (235 times joint_1's speed limit at
+    # its branch flip), named from its points, with the remedy; the robot's recorded
+    # joint_states still carry the jump, which the node's checks of the measured state see.
+    assert 'trajectory rejected' in out.stdout and 'It is a branch_flip' in out.stdout, out.stdout
+    assert {'torque_step', 'position_jump'} <= kinds, kinds
     # The flip is at 2.35 s into the seam, which starts 0.2 s after the bag does.
     assert all(2.3 < e.t_s - jump.t0_s < 2.6 for e in jump.events if e.kind.value == 'torque_step')
     assert smooth.events == []
     assert 'paper_seam_jump: 0 jump' not in out.stdout and 'paper_seam_smooth: 0 jump warning(s)' in out.stdout
+
+
+def test_demo_never_deletes_a_folder_it_did_not_write(ros_env, tmp_path):
+    """`demo.py -o DIR` replaced DIR whatever it held: now only a folder the demo wrote."""
+    mine = tmp_path / 'notes'
+    mine.mkdir()
+    (mine / 'seam.txt').write_text('keep me')
+    out = subprocess.run([sys.executable, str(REPO / 'scripts' / 'demo.py'), '-o', str(mine)],
+                         env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and 'not a folder the demo wrote' in out.stderr, out.stdout + out.stderr
+    assert (mine / 'seam.txt').read_text() == 'keep me'
