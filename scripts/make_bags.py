@@ -36,6 +36,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from rv12l_dynamics.model import RobotModel  # noqa: E402
+from rv12l_dynamics.outputs import BAG, claim  # noqa: E402
 from rv12l_dynamics.planning import plan_joint, plan_seam  # noqa: E402
 from rv12l_dynamics.replay import ReplayOptions, replay_bag  # noqa: E402
 from rv12l_dynamics.synthbags import Recording, write_recording  # noqa: E402
@@ -122,6 +123,7 @@ def main(argv=None) -> int:
             if not args.force:
                 print(f'{path} exists (use --force to remake it)')
                 continue
+            claim(path, BAG, force=True)  # only a bag is replaced; anything else there is refused
             shutil.rmtree(path)
         write_recording(rec, path, storage)
         summary = replay_bag(path, None, ReplayOptions(params_file=PARAMS, record=True))
