@@ -21,7 +21,8 @@ from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.jumps import JumpEvent, JumpKind, Severity
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s
 from rv12l_dynamics.replay import (
-    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, ReplaySeries, ReplaySummary, resolve_name, split_by_type)
+    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, SUMMARY_KEY, ReplaySeries, ReplaySummary, resolve_name,
+    split_by_type)
 
 FEEDFORWARD = 'feedforward'
 TERMS = 'torque_terms'
@@ -66,6 +67,22 @@ def event_from_values(values: dict[str, str]) -> JumpEvent | None:
         return None
 
 
+def replay_record(bag: str | Path) -> tuple[dict | None, str | None]:
+    """The account `rv12l replay` wrote into its output bag's metadata (replay.summary_record),
+    or None for a bag without one (a live recording); and a warning if it cannot be read."""
+    import json
+
+    import yaml
+
+    try:
+        meta = yaml.safe_load((Path(bag) / 'metadata.yaml').read_text(encoding='utf-8'))
+        raw = ((meta or {}).get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
+        raw = raw.get(SUMMARY_KEY)
+        return (None if raw is None else json.loads(raw)), None
+    except (OSError, yaml.YAMLError, ValueError, AttributeError) as err:
+        return None, f'the replay summary in {bag}/metadata.yaml cannot be read ({err}): counted from the messages'
+
+
 def _terms_joints(msg: Any) -> tuple[str, ...] | None:
     """The joint order a ~/torque_terms message declares in its layout ('joint:a,b,...'), if any."""
     for dim in msg.layout.dim:
@@ -103,6 +120,12 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     warning line per reason), with its torque terms. Non-finite commanded torques are kept
     in the series as they are, counted per joint in `nonfinite_torques` (with a warning
     line), and left out of the peaks.
+
+    A replay's output bag carries the replay's own account (replay.summary_record): its t0,
+    events, cycle counts, inputs and clamped cycles are taken from it, so that the report says
+    what the replay said. Without it (a live recording) t0 is the first feedforward stamp,
+    the events are those of /diagnostics, and a cycle is beyond the effort limits where the
+    commanded torque differs from the sum of its eq. 2 terms (the node clamped it).
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -184,6 +207,23 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
                else np.zeros((cycles, len(TORQUE_TERMS), n)))
     t_a = np.asarray(t[:cycles])
     t0 = float(t_a[0]) if cycles else 0.0
+    record, trouble = replay_record(bag)
+    if trouble:
+        warnings.append(trouble)
+    total = terms_a.sum(axis=1)
+    clamped = int((np.abs(tau_a[:cycles] - total) > 1e-6 * np.maximum(1.0, np.abs(total))).any(axis=1).sum())
+    rejected: Counter = Counter()
+    stale = 0
+    ran = commanded = cycles
+    if record is not None:
+        t0 = record['t0_ns'] * 1e-9
+        events = [e for e in (event_from_values(v) for v in record['events']) if e is not None]
+        inputs, rejected = Counter(record['inputs']), Counter(record['rejected'])
+        clamped, stale = record['clamped_cycles'], record['stale_cycles']
+        ran, commanded = record['cycles'], record['commands']
+        if commanded != cycles:
+            warnings.append(f'the replay that wrote this bag made {commanded} effort commands; it holds '
+                            f'{cycles} feedforward cycles (bag cut or edited?): the series is what it holds')
     events.sort(key=lambda e: e.t_s)
     series = ReplaySeries(
         joint_names=names or (), t0_s=t0, t_s=t_a, q_rad=np.asarray(q[:cycles], dtype=float).reshape(cycles, n),
@@ -201,7 +241,8 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     peak = np.maximum(mag.max(axis=0), 0.0) if cycles else np.zeros(n)
     at = mag.argmax(axis=0) if cycles else np.zeros(n, dtype=int)
     return ReplaySummary(
-        bag=bag, output=None, joint_names=names or (), cycles=cycles, commands=cycles, inputs=inputs,
+        bag=bag, output=None, joint_names=names or (), cycles=ran, commands=commanded, inputs=inputs,
+        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True,
         diagnostics=diagnostics, duration_s=float(t_a[-1] - t0) if cycles else 0.0,
         wall_s=time.monotonic() - started, events=events,
         peak_torque_nm={j: float(peak[i]) for i, j in enumerate(names or ())},

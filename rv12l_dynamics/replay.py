@@ -57,6 +57,12 @@ DEFAULT_STORAGE = 'mcap'
 Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
 rest of a replayed cycle; see README, Performance)."""
 OUTPUT_SUFFIX = '_replay'
+EXIT_NO_COMMANDS = 4
+"""Exit status of a replay (or report) that produced no effort command: nothing to judge the
+seam by (the reason is one warning line)."""
+SUMMARY_KEY = 'rv12l_dynamics.summary'
+"""The output bag's metadata custom_data key holding the replay's own account (JSON, see
+summary_record): what a report of the output bag draws it with, so both agree."""
 """A bag's replay goes beside it as <bag>_replay unless an output path is given."""
 
 
@@ -276,6 +282,7 @@ class ReplaySummary:
         nonfinite_torques: joint -> commanded torques that were inf or nan (a recording of
             the node; left out of the peaks).
         series: The per-cycle series when ReplayOptions.record.
+        recording: Read from a recording of the node's outputs (recording.py), not replayed.
         columnar: What the columnar fast path did (cycles and messages it and the general
             code took, blocks, 'seconds' per part), or None when it was not used.
     """
@@ -302,6 +309,7 @@ class ReplaySummary:
     nonfinite_torques: dict[str, int] = field(default_factory=dict)
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
+    recording: bool = False
 
     @property
     def jumps_by_kind(self) -> Counter:
@@ -315,11 +323,15 @@ class ReplaySummary:
     @property
     def exit_status(self) -> int:
         """0: clean; 1: the bag was damaged, messages were skipped, or commanded torques were
-        not finite (output written anyway)."""
+        not finite (output written anyway); EXIT_NO_COMMANDS (4): no effort command at all."""
+        if self.commands == 0:
+            return EXIT_NO_COMMANDS
         return 1 if self.damaged or self.nonfinite_torques or any('skipped' in w for w in self.warnings) else 0
 
     def format(self) -> str:
-        lines = [f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
+        lines = [f'read {self.bag}: a recording of torque_node\'s outputs (drawn as recorded, not replayed)'
+                 if self.recording else
+                 f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
         ins = ', '.join(f'{n} {self.inputs[n]}' for n in INPUTS if self.inputs[n]) or 'none'
         lines.append(f'  inputs: {ins}' + (
             '; rejected: ' + ', '.join(f'{k} {v}' for k, v in sorted(self.rejected.items()))
@@ -1004,8 +1016,10 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
             summary.peak_time_s = {j: float(v) for j, v in zip(setup.joints, rep.peak_t)}
         if options.record:
             summary.series = rep.series()
+        if not summary.commands:
+            summary.warnings.append(_no_command_reason(summary, topics))
         if out is not None:
-            custom = {'rv12l_dynamics.replay_of': str(bag.name)}
+            custom = {'rv12l_dynamics.replay_of': str(bag.name), SUMMARY_KEY: summary_record(summary)}
             if summary.damaged:
                 custom['rv12l_dynamics.damaged'] = summary.damaged
             out.commit(custom)
@@ -1024,6 +1038,33 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
                 pass
     summary.wall_s = time.perf_counter() - wall0
     return summary
+
+
+def _no_command_reason(summary: ReplaySummary, topics: TopicMap) -> str:
+    """Why a replay commanded nothing, in one line."""
+    states = summary.inputs['joint_states']
+    if not states:
+        return (f'no effort command in {summary.cycles} cycle(s): the bag has no joint_states on '
+                f'{topics["joint_states"]}, and torque_node commands only once it knows the arm\'s measured '
+                'state (record joint_states with the seam; `rv12l plan -o` writes the ideal tracking)')
+    if summary.rejected['joint_states'] >= states:
+        return (f'no effort command in {summary.cycles} cycle(s): all {states} joint_states were rejected '
+                '(the first rejection is the warning above)')
+    return (f'no effort command in {summary.cycles} cycle(s) from {states} joint_states: see the warnings '
+            'above for why torque_node held its output')
+
+
+def summary_record(summary: ReplaySummary) -> str:
+    """The replay's account as JSON for the output bag's metadata (SUMMARY_KEY): t0 (ns),
+    cycle counts, inputs and rejections per input, and every event as the node's /diagnostics
+    KeyValues carry it (diagnostics.event_values; read back by recording.event_from_values)."""
+    import json
+
+    return json.dumps({
+        't0_ns': round(summary.t0_s * 1e9), 'cycles': summary.cycles, 'commands': summary.commands,
+        'clamped_cycles': summary.clamped_cycles, 'stale_cycles': summary.stale_cycles,
+        'inputs': dict(summary.inputs), 'rejected': dict(summary.rejected),
+        'events': [dict(diagnostics.event_values(e)) for e in summary.events]}, separators=(',', ':'))
 
 
 # -- folders ------------------------------------------------------------------------------

@@ -67,7 +67,8 @@ def test_paper_second_vector_is_smooth_and_its_bag_reads_back(tmp_path):
     assert d['bag'] == str(bag)
     assert max(d['peak_torque_rate_nm_s']) < 100.0
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                if c.topic == '/joint_trajectory']
     assert len(msgs) == 1
     msg = msgs[0]
     assert list(msg.joint_names) == [f'joint_{i}' for i in range(1, 7)]

@@ -138,9 +138,16 @@ def test_bag_round_trip(tmp_path, seam_smooth):
     out = write_bag(seam_smooth, tmp_path / 'seam')
     assert out.is_dir() and not list(tmp_path.glob('.seam.partial-*'))
     with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        (conn, _, raw), = list(reader.messages())
-        msg = reader.deserialize(raw, conn.msgtype)
-    assert conn.topic == 'joint_trajectory' and conn.msgtype == 'trajectory_msgs/msg/JointTrajectory'
+        msgs = [(c, t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages()]
+    # The topic as replay and torque_node expect it under the default namespace (it was
+    # 'joint_trajectory', which replay refused: issue 14.1), and the robot's ideal tracking.
+    (conn, _, msg), = [m for m in msgs if m[0].topic == '/joint_trajectory']
+    assert conn.msgtype == 'trajectory_msgs/msg/JointTrajectory'
+    states = [(t, m) for c, t, m in msgs if c.topic == '/joint_states']
+    assert {c.topic for c, _, _ in msgs} == {'/joint_trajectory', '/joint_states'}
+    period_ns = np.diff([t for t, _ in states])
+    assert np.all(np.abs(period_ns - 2_000_000) <= 1)  # 500 Hz (PLAN_STATE_RATE_HZ)
+    assert (states[-1][0] - states[0][0]) * 1e-9 > 5.0 + 0.2  # the seam, after its 0.2 s start delay
     assert list(msg.joint_names) == list(seam_smooth.joint_names)
     assert len(msg.points) == 501
     last = msg.points[-1]

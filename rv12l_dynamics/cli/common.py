@@ -56,7 +56,7 @@ def to_radians(values, degrees: bool) -> list[float]:
     return [math.radians(v) for v in values] if degrees else list(values)
 
 
-def exit_status_epilog(damaged: bool = True) -> str:
+def exit_status_epilog(damaged: bool = True, commands: bool = False) -> str:
     """The exit statuses of a command that writes files (the --help epilog)."""
     return ('exit status: 0 done; '
             + ('1 the bag was damaged or messages were skipped (what could be read was replayed and '
@@ -66,4 +66,6 @@ def exit_status_epilog(damaged: bool = True) -> str:
               'folder this package wrote, never the input, a folder holding it, or another output); '
               '3 an output could not be written (disk full, read-only, no permission; nothing '
               'half-written is left). Leftovers of killed runs (.NAME.partial-PID) are removed by '
-              'the next run into the same place.')
+              'the next run into the same place.'
+            + (' 4 no effort command at all (e.g. a bag without joint_states: the node commands only '
+               'once it knows the arm\'s measured state); the reason is a warning line.' if commands else ''))

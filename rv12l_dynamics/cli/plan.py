@@ -62,8 +62,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                           'this is a jump, deg')
     out = p.add_argument_group('output')
     out.add_argument('-o', '--output', metavar='BAG',
-                     help='write the joint trajectory as one trajectory_msgs/JointTrajectory message '
-                          'to a new ROS 2 bag directory (topic /joint_trajectory)')
+                     help='write the seam to a new ROS 2 bag directory as `ros2 bag record` would hold it '
+                          'had the robot tracked it perfectly: the joint trajectory as one '
+                          'trajectory_msgs/JointTrajectory on /joint_trajectory (taking effect 0.2 s after '
+                          'the bag start), and the ideal tracking as sensor_msgs/JointState on /joint_states '
+                          'at --state-rate, 0.3 s past the end; `rv12l replay BAG` and `rv12l report BAG` '
+                          'give its torques and jumps')
+    out.add_argument('--state-rate', type=float, default=500.0, metavar='HZ',
+                     help='rate of the joint_states written with -o, Hz (the node\'s default control rate)')
     out.add_argument('--force', action='store_true',
                      help='replace an existing bag at -o (only a ROS 2 bag directory, and only once '
                           'the new one is complete)')
@@ -86,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError('--wrench values must be finite numbers')
     if args.initial is not None and not all(math.isfinite(v) for v in args.initial):
         raise InputError('--initial values must be finite numbers (deg)')
+    if not (math.isfinite(args.state_rate) and args.state_rate > 0.0):
+        raise InputError(f'--state-rate must be a positive number of Hz, got {args.state_rate!r}')
     bag = Path(args.output) if args.output else None
     if bag is not None:
         bag = _claim_bag(bag, args.force)
@@ -155,7 +163,8 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
     verdict = 'smooth' if report.ok else 'JUMPS'
     print(f'verdict: {verdict}' + ('' if report.ok else ' (try --advise for a start that does not)'))
     if written is not None:
-        print(f'bag: {written} ({len(traj.t_s)} points, {args.storage})')
+        print(f'bag: {written} ({len(traj.t_s)} trajectory points, joint_states at {args.state_rate:g} Hz, '
+              f'{args.storage})')
     return 0
 
 
@@ -223,7 +232,8 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         print(f'recommendation: #{advice.recommended} {b.branch}, --initial {_deg(b.q0_rad, sep=" ", digits=3)}')
         print(f'  {advice.reason}')
     if written is not None:
-        print(f'bag: {written} (recommended seam, {len(traj.t_s)} points, {args.storage})')
+        print(f'bag: {written} (recommended seam, {len(traj.t_s)} trajectory points, joint_states at '
+              f'{args.state_rate:g} Hz, {args.storage})')
     return 0
 
 
@@ -301,4 +311,4 @@ def _claim_bag(path: Path, force: bool):
 def _write(traj, target, args) -> Path:
     from rv12l_dynamics.planning import write_bag
 
-    return write_bag(traj, target, storage=args.storage)
+    return write_bag(traj, target, storage=args.storage, state_rate_hz=args.state_rate)

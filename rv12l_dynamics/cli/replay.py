@@ -55,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'replays them in parallel and writes one summary table (CSV) beside them. '
                     'A bag that cannot be replayed or written is a row of that table with its error; '
                     'the others go on.',
-        epilog=exit_status_epilog())
+        epilog=exit_status_epilog(commands=True))
     p.add_argument('bag', type=Path, metavar='BAG',
                    help='a bag folder (with metadata.yaml), or a folder of bag folders')
     p.add_argument('-o', '--output', type=Path, metavar='OUT',

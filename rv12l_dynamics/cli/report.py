@@ -24,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'skipped and counted. Commanded torques in a recording that are not finite (inf or '
                     'nan) give a warning line, NON-FINITE in the summary, red crosses in torques.png '
                     'and exit status 1: the report is written, but a CI check should fail.',
-        epilog=exit_status_epilog())
+        epilog=exit_status_epilog(commands=True))
     p.add_argument('bag', type=Path, metavar='BAG', help='a bag folder (sqlite3 or MCAP, with metadata.yaml)')
     p.add_argument('-o', '--output', type=Path, required=True, metavar='DIR', help='report folder (created)')
     p.add_argument('--title', help='title of the figures and page (default: "Seam <bag name>")')
