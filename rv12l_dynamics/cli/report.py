@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         summary = replay_bag(args.bag, None, options_from_args(args, record=True, progress=args.progress))
     print(summary.format())
+    if not summary.commands:
+        print('report: not written (nothing to draw)')
+        return summary.exit_status
     files = write_report(summary, target, title=args.title)
     print(f'report: {files["html"]} (+ {", ".join(n for n in files if n not in ("html", "report.html"))})')
     return summary.exit_status
