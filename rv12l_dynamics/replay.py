@@ -482,12 +482,31 @@ def _select(bag: Path, topics: TopicMap,
             raise ReplayError(f'bag {bag}: topic {topic} carries {", ".join(types)}, but torque_node\'s '
                               f'{name} input is {INPUTS[name]}')
     chosen = {topic: wanted[topic] for topic in right}
+    unused = _unused_inputs(topics, available, chosen)
     if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
                           f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
-                          'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names')
-    return chosen, notes
+                          + (' '.join(unused) if unused else
+                             'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names'))
+    return chosen, notes + unused
+
+
+def _unused_inputs(topics: TopicMap, available: Sequence[tuple[str, str]], chosen: Mapping[str, str]) -> list[str]:
+    """One line per input the node does not get although the bag has a topic of its type
+    elsewhere (another namespace or name): the topic, and the --topic rule that would use it.
+    The node's own output topics (a replay's output bag) are not offered."""
+    own = {topics[name] for name in OUTPUTS}
+    lines = []
+    for name, msgtype in INPUTS.items():
+        if name in chosen.values():
+            continue
+        others = sorted({t for t, m in available if m == msgtype and t not in chosen and t not in own})
+        if others:
+            lines.append(f'topic{"s" if len(others) > 1 else ""} {", ".join(others)} of type {msgtype} '
+                         f'present but unused: torque_node\'s {name} input is {topics[name]}; to use '
+                         f'{"one" if len(others) > 1 else "it"}: --topic {name}:={others[0]}')
+    return lines
 
 
 def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:

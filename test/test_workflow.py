@@ -133,3 +133,35 @@ def test_a_trajectory_only_bag_replays_into_no_command_and_says_why(tmp_path):
     rep = rv12l_cli('report', str(bag), '-o', str(tmp_path / 'rep'))
     assert rep.returncode == 4 and 'no effort command' in rep.stdout and not (tmp_path / 'rep').exists()
     assert '4 no effort command' in rv12l_cli('replay', '--help').stdout
+
+
+def test_a_trajectory_on_another_name_is_said_with_its_remedy(tmp_path):
+    """replay --namespace /cell1 of a bag whose trajectory is on /arm_controller/joint_trajectory:
+    the measured-state compensation is replayed (exit 0) and one warning line names the unused
+    topic and the --topic rule that uses it; with that rule the trajectory is read."""
+    import sys
+
+    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.planning import plan_seam
+    from rv12l_dynamics.synthbags import Recording, write_recording
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'scripts'))
+    import make_bags
+
+    robot = RobotModel.default()
+    tr = plan_seam(robot, *make_bags.SEAM, make_bags.DURATION_S, make_bags.DT_S,
+                   q_start_deg=make_bags.Q_SMOOTH_DEG, with_torques=False, detect=False)
+    bag = write_recording(Recording(robot.joint_names, tr.t_s, tr.q, tr.qd, tr.qdd), tmp_path / 'cell1',
+                          topics={'joint_states': '/cell1/joint_states',
+                                  'joint_trajectory': '/arm_controller/joint_trajectory'})
+    out = rv12l_cli('replay', str(bag), '--namespace', '/cell1', '-o', str(tmp_path / 'a'))
+    assert out.returncode == 0, out.stdout + out.stderr
+    (line,) = [ln for ln in out.stdout.splitlines() if 'present but unused' in ln]
+    assert '/arm_controller/joint_trajectory' in line and '/cell1/joint_trajectory' in line
+    assert line.endswith('--topic joint_trajectory:=/arm_controller/joint_trajectory')
+    assert 'joint_trajectory' not in _line(out.stdout, 'inputs:')
+    fixed = rv12l_cli('replay', str(bag), '--namespace', '/cell1', '-o', str(tmp_path / 'b'),
+                      '--topic', 'joint_trajectory:=/arm_controller/joint_trajectory')
+    assert fixed.returncode == 0, fixed.stdout + fixed.stderr
+    assert _line(fixed.stdout, 'inputs:') == 'inputs: joint_states 2750, joint_trajectory 1'
+    assert 'present but unused' not in fixed.stdout
