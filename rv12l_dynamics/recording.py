@@ -21,7 +21,7 @@ from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.jumps import JumpEvent, JumpKind, Severity
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s
 from rv12l_dynamics.replay import (
-    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, SUMMARY_KEY, ReplaySeries, ReplaySummary, resolve_name,
+    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, SUMMARY_KEY, ReplaySeries, bag_custom_data, ReplaySummary, resolve_name,
     split_by_type)
 
 FEEDFORWARD = 'feedforward'
@@ -72,14 +72,10 @@ def replay_record(bag: str | Path) -> tuple[dict | None, str | None]:
     or None for a bag without one (a live recording); and a warning if it cannot be read."""
     import json
 
-    import yaml
-
+    raw = bag_custom_data(bag).get(SUMMARY_KEY)
     try:
-        meta = yaml.safe_load((Path(bag) / 'metadata.yaml').read_text(encoding='utf-8'))
-        raw = ((meta or {}).get('rosbag2_bagfile_information') or {}).get('custom_data') or {}
-        raw = raw.get(SUMMARY_KEY)
         return (None if raw is None else json.loads(raw)), None
-    except (OSError, yaml.YAMLError, ValueError, AttributeError) as err:
+    except ValueError as err:
         return None, f'the replay summary in {bag}/metadata.yaml cannot be read ({err}): counted from the messages'
 
 
@@ -215,12 +211,18 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     rejected: Counter = Counter()
     stale = 0
     ran = commanded = cycles
+    series_limits = None
+    start_branch = None
     if record is not None:
         t0 = record['t0_ns'] * 1e-9
         events = [e for e in (event_from_values(v) for v in record['events']) if e is not None]
         inputs, rejected = Counter(record['inputs']), Counter(record['rejected'])
         clamped, stale = record['clamped_cycles'], record['stale_cycles']
+        start_branch = record.get('start_branch')
         ran, commanded = record['cycles'], record['commands']
+        limit = record.get('effort_limit_nm') or {}
+        if names and all(j in limit for j in names):
+            series_limits = np.array([limit[j] for j in names], dtype=float)
         if commanded != cycles:
             warnings.append(f'the replay that wrote this bag made {commanded} effort commands; it holds '
                             f'{cycles} feedforward cycles (bag cut or edited?): the series is what it holds')
@@ -229,7 +231,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
         joint_names=names or (), t0_s=t0, t_s=t_a, q_rad=np.asarray(q[:cycles], dtype=float).reshape(cycles, n),
         qd_rad_s=np.asarray(qd[:cycles], dtype=float).reshape(cycles, n), qdd_rad_s2=np.zeros((cycles, n)),
         tau_nm=tau_a[:cycles], terms_nm={k: terms_a[:, i, :] for i, k in enumerate(TORQUE_TERMS)},
-        source=['recorded'] * cycles, events=events)
+        source=['recorded'] * cycles, events=events, effort_limit_nm=series_limits)
     finite = np.isfinite(tau_a[:cycles])
     nonfinite = {j: int((~finite[:, i]).sum()) for i, j in enumerate(names or ()) if not finite[:, i].all()}
     if nonfinite:
@@ -242,7 +244,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     at = mag.argmax(axis=0) if cycles else np.zeros(n, dtype=int)
     return ReplaySummary(
         bag=bag, output=None, joint_names=names or (), cycles=ran, commands=commanded, inputs=inputs,
-        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True,
+        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True, start_branch=start_branch,
         diagnostics=diagnostics, duration_s=float(t_a[-1] - t0) if cycles else 0.0,
         wall_s=time.monotonic() - started, events=events,
         peak_torque_nm={j: float(peak[i]) for i, j in enumerate(names or ())},

@@ -60,6 +60,9 @@ OUTPUT_SUFFIX = '_replay'
 EXIT_NO_COMMANDS = 4
 """Exit status of a replay (or report) that produced no effort command: nothing to judge the
 seam by (the reason is one warning line)."""
+PLAN_KEY = 'rv12l_dynamics.plan'
+"""A bag's metadata custom_data key holding `rv12l plan -o`'s account of the seam (JSON:
+start configuration, branch, verdict, the advisor's recommendation), carried into its replay."""
 SUMMARY_KEY = 'rv12l_dynamics.summary'
 """The output bag's metadata custom_data key holding the replay's own account (JSON, see
 summary_record): what a report of the output bag draws it with, so both agree."""
@@ -244,6 +247,8 @@ class ReplaySeries:
         terms_nm: Eq. 2 terms, N m, keyed as messages.TORQUE_TERMS (before clamping).
         source: Per cycle: 'trajectory', 'measured' or 'gravity_hold'.
         events: Every jump-detector event, in time order.
+        effort_limit_nm: Per joint, the effort limit (N m) the torques were clamped to, when
+            known (the report's axes are bounded by it).
     """
 
     joint_names: tuple[str, ...]
@@ -256,6 +261,7 @@ class ReplaySeries:
     terms_nm: dict[str, np.ndarray]
     source: list[str]
     events: list[JumpEvent]
+    effort_limit_nm: np.ndarray | None = None
 
 
 @dataclass
@@ -283,6 +289,8 @@ class ReplaySummary:
             the node; left out of the peaks).
         series: The per-cycle series when ReplayOptions.record.
         recording: Read from a recording of the node's outputs (recording.py), not replayed.
+        start_branch: IK branch label of the first published cycle's configuration (when
+            the series is kept and the command joints are the arm's), e.g. 'front/down/noflip'.
         columnar: What the columnar fast path did (cycles and messages it and the general
             code took, blocks, 'seconds' per part), or None when it was not used.
     """
@@ -310,6 +318,7 @@ class ReplaySummary:
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
     recording: bool = False
+    start_branch: str | None = None
 
     @property
     def jumps_by_kind(self) -> Counter:
@@ -1033,12 +1042,22 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         if summary.commands:
             summary.peak_torque_nm = {j: float(v) for j, v in zip(setup.joints, rep.peak)}
             summary.peak_time_s = {j: float(v) for j, v in zip(setup.joints, rep.peak_t)}
+        limits = dict(zip(setup.robot.joint_names, setup.robot.limits.effort_nm.tolist()))
         if options.record:
             summary.series = rep.series()
+            summary.series.effort_limit_nm = np.array([limits[j] for j in setup.joints])
+            if len(summary.series.t_s) and tuple(setup.joints) == tuple(setup.robot.joint_names):
+                from rv12l_dynamics.ik import IKSolver, branch_label
+
+                summary.start_branch = branch_label(IKSolver(setup.robot).geometric_branch(summary.series.q_rad[0]))
         if not summary.commands:
             summary.warnings.append(_no_command_reason(summary, topics))
         if out is not None:
-            custom = {'rv12l_dynamics.replay_of': str(bag.name), SUMMARY_KEY: summary_record(summary)}
+            custom = {'rv12l_dynamics.replay_of': str(bag.name),
+                      SUMMARY_KEY: summary_record(summary, {j: limits[j] for j in setup.joints})}
+            plan = bag_custom_data(bag).get(PLAN_KEY)
+            if plan is not None:  # a planned seam's account goes with its replay, for the report
+                custom[PLAN_KEY] = plan
             if summary.damaged:
                 custom['rv12l_dynamics.damaged'] = summary.damaged
             out.commit(custom)
@@ -1059,6 +1078,17 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     return summary
 
 
+def bag_custom_data(bag: str | Path) -> dict[str, str]:
+    """A bag's metadata custom_data (rosbag2 format 6+), {} when it has none or is unreadable."""
+    import yaml
+
+    try:
+        meta = yaml.safe_load((Path(bag) / 'metadata.yaml').read_text(encoding='utf-8'))
+        return dict(((meta or {}).get('rosbag2_bagfile_information') or {}).get('custom_data') or {})
+    except (OSError, yaml.YAMLError, ValueError, AttributeError, TypeError):
+        return {}
+
+
 def _no_command_reason(summary: ReplaySummary, topics: TopicMap) -> str:
     """Why a replay commanded nothing, in one line."""
     states = summary.inputs['joint_states']
@@ -1073,13 +1103,14 @@ def _no_command_reason(summary: ReplaySummary, topics: TopicMap) -> str:
             'above for why torque_node held its output')
 
 
-def summary_record(summary: ReplaySummary) -> str:
+def summary_record(summary: ReplaySummary, effort_limit_nm: Mapping[str, float]) -> str:
     """The replay's account as JSON for the output bag's metadata (SUMMARY_KEY): t0 (ns),
-    cycle counts, inputs and rejections per input, and every event as the node's /diagnostics
-    KeyValues carry it (diagnostics.event_values; read back by recording.event_from_values)."""
+    cycle counts, inputs and rejections per input, the effort limits (N m per joint), and every
+    event as the node's /diagnostics KeyValues carry it (diagnostics.event_values; read back by
+    recording.event_from_values)."""
     import json
 
-    return json.dumps({
+    return json.dumps({'effort_limit_nm': dict(effort_limit_nm), 'start_branch': summary.start_branch,
         't0_ns': round(summary.t0_s * 1e9), 'cycles': summary.cycles, 'commands': summary.commands,
         'clamped_cycles': summary.clamped_cycles, 'stale_cycles': summary.stale_cycles,
         'inputs': dict(summary.inputs), 'rejected': dict(summary.rejected),

@@ -72,14 +72,74 @@ def event_groups(events, t0_s: float, cluster_s: float = CLUSTER_S) -> list[dict
     return groups
 
 
+LABEL_PT = 7.0
+"""Width of one character of an event label (fontsize 9, bold), points: for laying them out."""
+
+
+def label_rows(x_pt: list[float], widths_pt: list[float], gap_pt: float = 3.0) -> list[int]:
+    """Row (0 = top) for labels at x_pt (points, in time order) of widths_pt: each goes into
+    the first row whose last label ends before it starts, so that no two overprint."""
+    ends: list[float] = []
+    rows = []
+    for x, w in zip(x_pt, widths_pt):
+        row = next((r for r, end in enumerate(ends) if end + gap_pt <= x), len(ends))
+        if row == len(ends):
+            ends.append(x + w)
+        else:
+            ends[row] = x + w
+        rows.append(row)
+    return rows
+
+
 def _mark(ax, groups, label: bool) -> None:
-    for n, g in enumerate(groups):
+    for g in groups:
         color = '#c0392b' if g['level'] >= 2 else '#e67e22'
         ax.axvline(g['t_s'], color=color, lw=1.2, ls='--', alpha=0.8, zorder=0)
-        if label:  # staggered, so that labels of close groups do not overprint
-            ax.annotate(f'E{n + 1}', xy=(g['t_s'], 1.0), xycoords=('data', 'axes fraction'),
-                        xytext=(2, -12 - 11 * (n % 3)), textcoords='offset points', color=color, fontsize=9,
-                        fontweight='bold')
+    if not label or not groups:
+        return
+    ax.figure.canvas.draw()  # the axes' final size, for the label layout in points
+    box = ax.get_window_extent()
+    scale = 72.0 / ax.figure.dpi
+    lo, hi = ax.get_xlim()
+    x_pt = [(g['t_s'] - lo) / (hi - lo) * box.width * scale for g in groups]
+    texts = [f'E{n + 1}' for n in range(len(groups))]
+    rows = label_rows(x_pt, [LABEL_PT * len(t) + 4 for t in texts])
+    for g, text, row in zip(groups, texts, rows):
+        color = '#c0392b' if g['level'] >= 2 else '#e67e22'
+        ax.annotate(text, xy=(g['t_s'], 1.0), xycoords=('data', 'axes fraction'), xytext=(2, -12 - 12 * row),
+                    textcoords='offset points', color=color, fontsize=9, fontweight='bold',
+                    bbox={'boxstyle': 'square,pad=0.1', 'fc': 'white', 'ec': 'none', 'alpha': 0.85})
+
+
+def robust_range(values: np.ndarray, limit: float | None, share: float = 0.005) -> tuple[float, float]:
+    """y range (N m) that shows a seam's torques when a few cycles spike far beyond them:
+    the values between the share and 1 - share quantiles, with 0, padded 10 %; never wider
+    than 1.1 x the effort limit (N m) when known."""
+    v = values[np.isfinite(values)]
+    if not v.size:
+        return -1.0, 1.0
+    lo, hi = (float(x) for x in np.quantile(v, [share, 1.0 - share]))
+    lo, hi = min(lo, 0.0), max(hi, 0.0)
+    pad = max(0.1 * (hi - lo), 0.5)
+    lo, hi = lo - pad, hi + pad
+    if limit is not None and np.isfinite(limit) and limit > 0:
+        lo, hi = max(lo, -1.1 * limit), min(hi, 1.1 * limit)
+    return lo, hi
+
+
+def _mark_beyond(ax, t, lines, lo: float, hi: float) -> None:
+    """Values beyond the y range as triangles at its edge, and how far they went."""
+    worst, n = 0.0, 0
+    for values, color in lines:
+        for side, edge, marker in ((values > hi, hi, '^'), (values < lo, lo, 'v')):
+            if side.any():
+                ax.plot(t[side], np.full(int(side.sum()), edge), marker, color=color, ms=5, clip_on=False,
+                        zorder=4)
+                n += int(side.sum())
+                worst = max(worst, float(np.max(np.abs(values[side]))))
+    if n:
+        ax.set_title(f'{n} values off scale (up to {worst:.3g} N m)', loc='right', fontsize=8, color='#7b241c',
+                     pad=2)
 
 
 def _mark_nonfinite(ax, t, values) -> None:
@@ -156,14 +216,27 @@ def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
     plt.close(fig)
 
     # Eq. 2 breakdown: M = A(q) qdd + [Coriolis + centrifugal] + D(q) (+ the tool wrench).
+    # A jump's terms reach ~1e6 N m for a cycle or two: the axes show the seam (robust_range)
+    # and mark what is off scale.
+    limits = series.effort_limit_nm
     fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows + 1.4), sharex=True, squeeze=False)
     for j, name in enumerate(names):
         ax = axes[j // 2][j % 2]
+        lines = []
         for k, term in enumerate(TORQUE_TERMS):
             ax.plot(t, series.terms_nm[term][:, j], lw=1.0, label=TERM_LABELS[term], color=f'C{k}')
+            lines.append((series.terms_nm[term][:, j], f'C{k}'))
         total = sum(series.terms_nm[term][:, j] for term in TORQUE_TERMS)
         ax.plot(t, total, lw=1.0, color='k', ls=':', label='sum (before clamping)')
-        _mark(ax, groups, label=False)
+        lines.append((total, 'k'))
+        lo, hi = robust_range(np.concatenate([v for v, _ in lines]), None if limits is None else float(limits[j]))
+        ax.set_ylim(lo, hi)
+        _mark_beyond(ax, t, lines, lo, hi)
+        if limits is not None:
+            for y in (-limits[j], limits[j]):
+                if lo < y < hi:
+                    ax.axhline(y, color='#7b241c', lw=0.8, ls='-.', alpha=0.6)
+        _mark(ax, groups, label=(j < 2))
         ax.set_ylabel(f'{name}, N m')
         ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
@@ -218,6 +291,7 @@ def _html(summary: ReplaySummary, title: str, images: dict[str, Path], events: l
     verdict = (f'<p class="bad">{len(summary.events)} jump-detector events: '
                + html.escape(', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))) + '</p>') if kinds \
         else '<p class="good">No jumps: joint motion and torques are continuous.</p>'
+    seam = _seam_html(summary)
     damaged = f'<p class="bad">Damaged bag: {html.escape(summary.damaged)}</p>' if summary.damaged else ''
     t0_ns = round(summary.t0_s * 1e9) if summary.cycles else None
     damaged += ''.join(f'<p class="bad">Gap: {html.escape(g.describe(t0_ns))}</p>' for g in summary.gaps)
@@ -235,16 +309,45 @@ th {{ background: #eee; }} img {{ max-width: 100%; }} figure {{ margin: 1.5em 0;
 <p>Bag <code>{html.escape(str(summary.bag))}</code>: {summary.cycles} control cycles over {summary.duration_s:.3f} s
 of bag time, {summary.commands} effort commands; inputs {html.escape(', '.join(f'{k} {v}' for k, v in summary.inputs.items()))}.
 Times are seconds since the first input message.</p>
-{verdict}{damaged}
+{seam}{verdict}{damaged}
 <h2>Joint positions (figs. 4 and 6)</h2>{img('positions.png', 'Joint positions over time, deg, with the jump events marked')}
 <h2>Drive torques (figs. 5 and 7)</h2>{img('torques.png', 'Commanded drive torques over time, N m, with the jump events marked')}
-<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m')}
+<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m; the axes show the seam, values off scale are triangles at the edge; dash-dot: the effort limits')}
 <h2>Peak torques</h2>
 <table><tr><th>joint</th><th>peak |torque| (of the finite values), N m</th><th>at t, s</th></tr>{peaks}</table>
 <h2>Events ({len(events)})</h2>
 <table><tr><th>t, s</th><th>kind</th><th>joint</th><th>severity</th><th>magnitude</th><th>threshold</th><th>unit</th><th>cause</th></tr>{rows}</table>
 </body></html>
 '''
+
+
+def _seam_html(summary: ReplaySummary) -> str:
+    """The start configuration and branch, and for a bag `rv12l plan -o` wrote (or its replay)
+    the planner's verdict and the advisor's recommendation."""
+    import json
+
+    from rv12l_dynamics.replay import PLAN_KEY, bag_custom_data
+
+    series = summary.series
+    q0 = ', '.join(f'{v:.2f}' for v in np.degrees(series.q_rad[0])) if series is not None and len(series.t_s) else '?'
+    out = [f'<p>Start configuration ({html.escape(", ".join(summary.joint_names))}): ({q0}) deg'
+           + (f', IK branch <b>{html.escape(summary.start_branch)}</b>' if summary.start_branch else '') + '.</p>']
+    try:
+        plan = json.loads(bag_custom_data(summary.bag).get(PLAN_KEY) or 'null')
+    except ValueError:
+        plan = None
+    if isinstance(plan, dict):
+        text = (f'Planned by <code>rv12l plan</code> from branch <b>{html.escape(str(plan.get("start_branch")))}</b>, '
+                f'verdict <b>{html.escape(str(plan.get("verdict")))}</b>.')
+        rec = plan.get('recommendation')
+        if isinstance(rec, dict) and rec.get('branch'):
+            q = ' '.join(f'{v:g}' for v in rec.get('q0_deg') or [])
+            text += (f' Advisor: start on <b>{html.escape(rec["branch"])}</b> '
+                     f'(<code>rv12l plan ... --initial {html.escape(q)}</code>): {html.escape(str(rec.get("reason")))}')
+        elif isinstance(rec, dict):
+            text += f' Advisor: no start recommended ({html.escape(str(rec.get("reason")))}).'
+        out.append(f'<p>{text}</p>')
+    return ''.join(out)
 
 
 def write_report(summary: ReplaySummary, out_dir: str | Path | Target, title: str | None = None,

@@ -73,9 +73,10 @@ def _ns(t_s: float) -> int:
 
 
 def write_recording(rec: Recording, path: str | Path, storage: str = 'sqlite3', start_ns: int = EPOCH_NS,
-                    topics: dict[str, str] | None = None) -> Path:
+                    topics: dict[str, str] | None = None, custom: dict[str, str] | None = None) -> Path:
     """Write `rec` as a bag at `path` (a new folder, outputs.claim'ed; written under a temporary
-    name and renamed when complete, storage file NAME_0.db3 or .mcap). `topics` renames 'joint_states', 'joint_trajectory', 'tool_wrench'."""
+    name and renamed when complete, storage file NAME_0.db3 or .mcap). `topics` renames 'joint_states', 'joint_trajectory', 'tool_wrench';
+    `custom` goes into the metadata's custom_data."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -158,6 +159,8 @@ def write_recording(rec: Recording, path: str | Path, storage: str = 'sqlite3', 
             out.append((log_ns, 'tool_wrench', 'geometry_msgs/msg/WrenchStamped', msg))
     out.sort(key=lambda m: m[0])  # stable: equal times keep their order
     with staged_bag(target) as tmp, Writer(tmp, version=9, storage_plugin=plugins[storage]) as writer:
+        for key, value in (custom or {}).items():
+            writer.set_custom_data(key, value)
         conns = {}
         for key, typ in (('joint_trajectory', 'trajectory_msgs/msg/JointTrajectory'),
                          ('joint_states', 'sensor_msgs/msg/JointState'),

@@ -187,3 +187,17 @@ def test_report_of_a_recording_whose_feedforward_topic_carries_a_second_type(tmp
                     'its sensor_msgs/msg/JointState messages are'], got.stdout
     rv12l_cli('report', str(recording(tmp_path, 'one')), '-o', str(tmp_path / 'ref'))
     assert _series(tmp_path / 'rep') == _series(tmp_path / 'ref')
+
+
+def test_event_labels_never_overprint_and_axes_survive_a_spike():
+    """Issue 14.10: labels of close events go to separate rows; one spike of 1e6 N m does
+    not set the scale of a seam of +-200 N m (bounded by 1.1 x the effort limit)."""
+    import numpy as np
+
+    from rv12l_dynamics.report import label_rows, robust_range
+
+    assert label_rows([0.0, 5.0, 8.0, 40.0], [20.0] * 4) == [0, 1, 2, 0]
+    v = np.concatenate([np.linspace(-200.0, 200.0, 2000), [2e6, -4e6]])
+    lo, hi = robust_range(v, 600.0)
+    assert -260.0 < lo < -200.0 and 200.0 < hi < 260.0
+    assert robust_range(np.full(100, 5e6), 600.0) == (-660.0, 660.0)

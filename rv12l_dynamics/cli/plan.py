@@ -136,7 +136,15 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
                           jump_tol_rad=math.radians(args.jump_tol))
     traj.with_torques(robot, args.wrench, args.wrench_frame)
     report = branch_report(robot, traj, 0, first.turns)
-    written = _write(traj, bag, args) if bag is not None else None
+    advice = None
+    if bag is not None and not report.ok:
+        # What the report of this bag will tell the engineer to do instead (~4 s more).
+        from rv12l_dynamics.advisor import advise
+
+        advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
+                        wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
+    written = (_write(traj, bag, args, _plan_record(first.label, first.q, report.ok, advice))
+               if bag is not None else None)
     if args.json:
         d = report.as_dict()
         d.update(joint_names=list(robot.joint_names), solver=traj.solver, n_samples=len(traj.t_s),
@@ -181,7 +189,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         rec = advice.branches[advice.recommended]
         traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
                               jump_tol_rad=math.radians(args.jump_tol))
-        written = _write(traj, bag, args)
+        written = _write(traj, bag, args, _plan_record(rec.branch, rec.q0_rad, rec.ok, advice))
     if args.json:
         d = advice.as_dict()
         d['bag'] = None if written is None else str(written)
@@ -308,7 +316,22 @@ def _claim_bag(path: Path, force: bool):
     return target
 
 
-def _write(traj, target, args) -> Path:
-    from rv12l_dynamics.planning import write_bag
+def _plan_record(branch: str, q0_rad, ok: bool, advice) -> dict:
+    """The planner's account of the seam it writes (replay.PLAN_KEY): start configuration
+    (deg) and branch, verdict, and the advisor's recommendation when it was asked."""
+    d = {'start_branch': branch, 'q0_deg': [round(v, 4) for v in np.degrees(q0_rad).tolist()],
+         'verdict': 'smooth' if ok else 'JUMPS', 'recommendation': None}
+    if advice is not None:
+        rec = None if advice.recommended is None else advice.branches[advice.recommended]
+        d['recommendation'] = {'branch': rec.branch if rec else None,
+                               'q0_deg': [round(v, 3) for v in np.degrees(rec.q0_rad).tolist()] if rec else None,
+                               'reason': advice.reason}
+    return d
 
-    return write_bag(traj, target, storage=args.storage, state_rate_hz=args.state_rate)
+
+def _write(traj, target, args, record: dict) -> Path:
+    from rv12l_dynamics.planning import write_bag
+    from rv12l_dynamics.replay import PLAN_KEY
+
+    return write_bag(traj, target, storage=args.storage, state_rate_hz=args.state_rate,
+                     custom={PLAN_KEY: json.dumps(record)})
