@@ -496,8 +496,8 @@ def _select(bag: Path, topics: TopicMap,
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
                           f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
-                          + (' '.join(unused) if unused else
-                             'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names'))
+                          'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names'
+                          + ''.join(f'; {u}' for u in unused))
     return chosen, notes + unused
 
 
