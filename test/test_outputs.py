@@ -116,7 +116,8 @@ def test_finished_bags_are_named_as_ros2_bag_record_names_them(tmp_path):
         ext = 'db3' if storage == 'sqlite3' else 'mcap'
         assert sorted(p.name for p in bag.iterdir()) == ['metadata.yaml', f'{bag.name}_0.{ext}']
         with Reader(bag) as r:
-            assert r.message_count == 1
+            # one trajectory and its ideal tracking at 500 Hz (issue 14.2; was the trajectory alone)
+            assert {c.topic: c.msgcount for c in r.connections}['/joint_trajectory'] == 1 and r.message_count > 1
         meta = YAML(typ='safe').load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
         assert meta['relative_file_paths'] == [f'{bag.name}_0.{ext}'] == [f['path'] for f in meta['files']]
     out = tmp_path / 'replayed'
