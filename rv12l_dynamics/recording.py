@@ -21,7 +21,8 @@ from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.jumps import JumpEvent, JumpKind, Severity
 from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s
 from rv12l_dynamics.replay import (
-    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, ReplaySeries, ReplaySummary, resolve_name, split_by_type)
+    DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, SUMMARY_KEY, ReplaySeries, bag_custom_data, ReplaySummary, resolve_name,
+    split_by_type)
 
 FEEDFORWARD = 'feedforward'
 TERMS = 'torque_terms'
@@ -66,6 +67,18 @@ def event_from_values(values: dict[str, str]) -> JumpEvent | None:
         return None
 
 
+def replay_record(bag: str | Path) -> tuple[dict | None, str | None]:
+    """The account `rv12l replay` wrote into its output bag's metadata (replay.summary_record),
+    or None for a bag without one (a live recording); and a warning if it cannot be read."""
+    import json
+
+    raw = bag_custom_data(bag).get(SUMMARY_KEY)
+    try:
+        return (None if raw is None else json.loads(raw)), None
+    except ValueError as err:
+        return None, f'the replay summary in {bag}/metadata.yaml cannot be read ({err}): counted from the messages'
+
+
 def _terms_joints(msg: Any) -> tuple[str, ...] | None:
     """The joint order a ~/torque_terms message declares in its layout ('joint:a,b,...'), if any."""
     for dim in msg.layout.dim:
@@ -103,6 +116,12 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     warning line per reason), with its torque terms. Non-finite commanded torques are kept
     in the series as they are, counted per joint in `nonfinite_torques` (with a warning
     line), and left out of the peaks.
+
+    A replay's output bag carries the replay's own account (replay.summary_record): its t0,
+    events, cycle counts, inputs and clamped cycles are taken from it, so that the report says
+    what the replay said. Without it (a live recording) t0 is the first feedforward stamp,
+    the events are those of /diagnostics, and a cycle is beyond the effort limits where the
+    commanded torque differs from the sum of its eq. 2 terms (the node clamped it).
     """
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
@@ -184,12 +203,35 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
                else np.zeros((cycles, len(TORQUE_TERMS), n)))
     t_a = np.asarray(t[:cycles])
     t0 = float(t_a[0]) if cycles else 0.0
+    record, trouble = replay_record(bag)
+    if trouble:
+        warnings.append(trouble)
+    total = terms_a.sum(axis=1)
+    clamped = int((np.abs(tau_a[:cycles] - total) > 1e-6 * np.maximum(1.0, np.abs(total))).any(axis=1).sum())
+    rejected: Counter = Counter()
+    stale = 0
+    ran = commanded = cycles
+    series_limits = None
+    start_branch = None
+    if record is not None:
+        t0 = record['t0_ns'] * 1e-9
+        events = [e for e in (event_from_values(v) for v in record['events']) if e is not None]
+        inputs, rejected = Counter(record['inputs']), Counter(record['rejected'])
+        clamped, stale = record['clamped_cycles'], record['stale_cycles']
+        start_branch = record.get('start_branch')
+        ran, commanded = record['cycles'], record['commands']
+        limit = record.get('effort_limit_nm') or {}
+        if names and all(j in limit for j in names):
+            series_limits = np.array([limit[j] for j in names], dtype=float)
+        if commanded != cycles:
+            warnings.append(f'the replay that wrote this bag made {commanded} effort commands; it holds '
+                            f'{cycles} feedforward cycles (bag cut or edited?): the series is what it holds')
     events.sort(key=lambda e: e.t_s)
     series = ReplaySeries(
         joint_names=names or (), t0_s=t0, t_s=t_a, q_rad=np.asarray(q[:cycles], dtype=float).reshape(cycles, n),
         qd_rad_s=np.asarray(qd[:cycles], dtype=float).reshape(cycles, n), qdd_rad_s2=np.zeros((cycles, n)),
         tau_nm=tau_a[:cycles], terms_nm={k: terms_a[:, i, :] for i, k in enumerate(TORQUE_TERMS)},
-        source=['recorded'] * cycles, events=events)
+        source=['recorded'] * cycles, events=events, effort_limit_nm=series_limits)
     finite = np.isfinite(tau_a[:cycles])
     nonfinite = {j: int((~finite[:, i]).sum()) for i, j in enumerate(names or ()) if not finite[:, i].all()}
     if nonfinite:
@@ -201,7 +243,8 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     peak = np.maximum(mag.max(axis=0), 0.0) if cycles else np.zeros(n)
     at = mag.argmax(axis=0) if cycles else np.zeros(n, dtype=int)
     return ReplaySummary(
-        bag=bag, output=None, joint_names=names or (), cycles=cycles, commands=cycles, inputs=inputs,
+        bag=bag, output=None, joint_names=names or (), cycles=ran, commands=commanded, inputs=inputs,
+        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True, start_branch=start_branch,
         diagnostics=diagnostics, duration_s=float(t_a[-1] - t0) if cycles else 0.0,
         wall_s=time.monotonic() - started, events=events,
         peak_torque_nm={j: float(peak[i]) for i, j in enumerate(names or ())},

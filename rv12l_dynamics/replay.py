@@ -57,6 +57,15 @@ DEFAULT_STORAGE = 'mcap'
 Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
 rest of a replayed cycle; see README, Performance)."""
 OUTPUT_SUFFIX = '_replay'
+EXIT_NO_COMMANDS = 4
+"""Exit status of a replay (or report) that produced no effort command: nothing to judge the
+seam by (the reason is one warning line)."""
+PLAN_KEY = 'rv12l_dynamics.plan'
+"""A bag's metadata custom_data key holding `rv12l plan -o`'s account of the seam (JSON:
+start configuration, branch, verdict, the advisor's recommendation), carried into its replay."""
+SUMMARY_KEY = 'rv12l_dynamics.summary'
+"""The output bag's metadata custom_data key holding the replay's own account (JSON, see
+summary_record): what a report of the output bag draws it with, so both agree."""
 """A bag's replay goes beside it as <bag>_replay unless an output path is given."""
 
 
@@ -238,6 +247,8 @@ class ReplaySeries:
         terms_nm: Eq. 2 terms, N m, keyed as messages.TORQUE_TERMS (before clamping).
         source: Per cycle: 'trajectory', 'measured' or 'gravity_hold'.
         events: Every jump-detector event, in time order.
+        effort_limit_nm: Per joint, the effort limit (N m) the torques were clamped to, when
+            known (the report's axes are bounded by it).
     """
 
     joint_names: tuple[str, ...]
@@ -250,6 +261,7 @@ class ReplaySeries:
     terms_nm: dict[str, np.ndarray]
     source: list[str]
     events: list[JumpEvent]
+    effort_limit_nm: np.ndarray | None = None
 
 
 @dataclass
@@ -276,6 +288,9 @@ class ReplaySummary:
         nonfinite_torques: joint -> commanded torques that were inf or nan (a recording of
             the node; left out of the peaks).
         series: The per-cycle series when ReplayOptions.record.
+        recording: Read from a recording of the node's outputs (recording.py), not replayed.
+        start_branch: IK branch label of the first published cycle's configuration (when
+            the series is kept and the command joints are the arm's), e.g. 'front/down/noflip'.
         columnar: What the columnar fast path did (cycles and messages it and the general
             code took, blocks, 'seconds' per part), or None when it was not used.
     """
@@ -302,6 +317,8 @@ class ReplaySummary:
     nonfinite_torques: dict[str, int] = field(default_factory=dict)
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
+    recording: bool = False
+    start_branch: str | None = None
 
     @property
     def jumps_by_kind(self) -> Counter:
@@ -315,11 +332,15 @@ class ReplaySummary:
     @property
     def exit_status(self) -> int:
         """0: clean; 1: the bag was damaged, messages were skipped, or commanded torques were
-        not finite (output written anyway)."""
+        not finite (output written anyway); EXIT_NO_COMMANDS (4): no effort command at all."""
+        if self.commands == 0:
+            return EXIT_NO_COMMANDS
         return 1 if self.damaged or self.nonfinite_torques or any('skipped' in w for w in self.warnings) else 0
 
     def format(self) -> str:
-        lines = [f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
+        lines = [f'read {self.bag}: a recording of torque_node\'s outputs (drawn as recorded, not replayed)'
+                 if self.recording else
+                 f'replayed {self.bag}' + (f' -> {self.output}' if self.output else ' (no output bag)')]
         ins = ', '.join(f'{n} {self.inputs[n]}' for n in INPUTS if self.inputs[n]) or 'none'
         lines.append(f'  inputs: {ins}' + (
             '; rejected: ' + ', '.join(f'{k} {v}' for k, v in sorted(self.rejected.items()))
@@ -470,12 +491,31 @@ def _select(bag: Path, topics: TopicMap,
             raise ReplayError(f'bag {bag}: topic {topic} carries {", ".join(types)}, but torque_node\'s '
                               f'{name} input is {INPUTS[name]}')
     chosen = {topic: wanted[topic] for topic in right}
+    unused = _unused_inputs(topics, available, chosen)
     if not set(chosen.values()) & {'joint_states', 'joint_trajectory'}:
         have = ', '.join(f'{t} ({m})' for t, m in available) or 'no topics'
         raise ReplayError(f'bag {bag} has none of the topics torque_node needs ('
                           f'{topics["joint_states"]} or {topics["joint_trajectory"]}); it has {have}. '
-                          'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names')
-    return chosen, notes
+                          'Use --namespace or --topic NAME:=TOPIC if it was recorded under other names'
+                          + ''.join(f'; {u}' for u in unused))
+    return chosen, notes + unused
+
+
+def _unused_inputs(topics: TopicMap, available: Sequence[tuple[str, str]], chosen: Mapping[str, str]) -> list[str]:
+    """One line per input the node does not get although the bag has a topic of its type
+    elsewhere (another namespace or name): the topic, and the --topic rule that would use it.
+    The node's own output topics (a replay's output bag) are not offered."""
+    own = {topics[name] for name in OUTPUTS}
+    lines = []
+    for name, msgtype in INPUTS.items():
+        if name in chosen.values():
+            continue
+        others = sorted({t for t, m in available if m == msgtype and t not in chosen and t not in own})
+        if others:
+            lines.append(f'topic{"s" if len(others) > 1 else ""} {", ".join(others)} of type {msgtype} '
+                         f'present but unused: torque_node\'s {name} input is {topics[name]}; to use '
+                         f'{"one" if len(others) > 1 else "it"}: --topic {name}:={others[0]}')
+    return lines
 
 
 def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:
@@ -1002,10 +1042,22 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         if summary.commands:
             summary.peak_torque_nm = {j: float(v) for j, v in zip(setup.joints, rep.peak)}
             summary.peak_time_s = {j: float(v) for j, v in zip(setup.joints, rep.peak_t)}
+        limits = dict(zip(setup.robot.joint_names, setup.robot.limits.effort_nm.tolist()))
         if options.record:
             summary.series = rep.series()
+            summary.series.effort_limit_nm = np.array([limits[j] for j in setup.joints])
+            if len(summary.series.t_s) and tuple(setup.joints) == tuple(setup.robot.joint_names):
+                from rv12l_dynamics.ik import IKSolver, branch_label
+
+                summary.start_branch = branch_label(IKSolver(setup.robot).geometric_branch(summary.series.q_rad[0]))
+        if not summary.commands:
+            summary.warnings.append(_no_command_reason(summary, topics))
         if out is not None:
-            custom = {'rv12l_dynamics.replay_of': str(bag.name)}
+            custom = {'rv12l_dynamics.replay_of': str(bag.name),
+                      SUMMARY_KEY: summary_record(summary, {j: limits[j] for j in setup.joints})}
+            plan = bag_custom_data(bag).get(PLAN_KEY)
+            if plan is not None:  # a planned seam's account goes with its replay, for the report
+                custom[PLAN_KEY] = plan
             if summary.damaged:
                 custom['rv12l_dynamics.damaged'] = summary.damaged
             out.commit(custom)
@@ -1024,6 +1076,45 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
                 pass
     summary.wall_s = time.perf_counter() - wall0
     return summary
+
+
+def bag_custom_data(bag: str | Path) -> dict[str, str]:
+    """A bag's metadata custom_data (rosbag2 format 6+), {} when it has none or is unreadable."""
+    import yaml
+
+    try:
+        meta = yaml.safe_load((Path(bag) / 'metadata.yaml').read_text(encoding='utf-8'))
+        return dict(((meta or {}).get('rosbag2_bagfile_information') or {}).get('custom_data') or {})
+    except (OSError, yaml.YAMLError, ValueError, AttributeError, TypeError):
+        return {}
+
+
+def _no_command_reason(summary: ReplaySummary, topics: TopicMap) -> str:
+    """Why a replay commanded nothing, in one line."""
+    states = summary.inputs['joint_states']
+    if not states:
+        return (f'no effort command in {summary.cycles} cycle(s): the bag has no joint_states on '
+                f'{topics["joint_states"]}, and torque_node commands only once it knows the arm\'s measured '
+                'state (record joint_states with the seam; `rv12l plan -o` writes the ideal tracking)')
+    if summary.rejected['joint_states'] >= states:
+        return (f'no effort command in {summary.cycles} cycle(s): all {states} joint_states were rejected '
+                '(the first rejection is the warning above)')
+    return (f'no effort command in {summary.cycles} cycle(s) from {states} joint_states: see the warnings '
+            'above for why torque_node held its output')
+
+
+def summary_record(summary: ReplaySummary, effort_limit_nm: Mapping[str, float]) -> str:
+    """The replay's account as JSON for the output bag's metadata (SUMMARY_KEY): t0 (ns),
+    cycle counts, inputs and rejections per input, the effort limits (N m per joint), and every
+    event as the node's /diagnostics KeyValues carry it (diagnostics.event_values; read back by
+    recording.event_from_values)."""
+    import json
+
+    return json.dumps({'effort_limit_nm': dict(effort_limit_nm), 'start_branch': summary.start_branch,
+        't0_ns': round(summary.t0_s * 1e9), 'cycles': summary.cycles, 'commands': summary.commands,
+        'clamped_cycles': summary.clamped_cycles, 'stale_cycles': summary.stale_cycles,
+        'inputs': dict(summary.inputs), 'rejected': dict(summary.rejected),
+        'events': [dict(diagnostics.event_values(e)) for e in summary.events]}, separators=(',', ':'))
 
 
 # -- folders ------------------------------------------------------------------------------
