@@ -462,7 +462,7 @@ def test_huge_trajectory_is_capped_without_stalling(rig, dyn):
     msg = JointTrajectory()
     msg.joint_names = list(NAMES)
     point = [float(x) for x in rig.q]
-    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(0.001 * (i + 1)))
+    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(first_s + 0.001 * i))
                   for i in range(200_000)]
     stop = threading.Event()
 
@@ -547,7 +547,14 @@ def test_bad_wrenches(rig, dyn, limits):
     with rig.peer.lock:
         clamped = [d for _, d in rig.peer.efforts[start:] if np.any(np.isclose(np.abs(d), limits, rtol=1e-12))]
     assert clamped, 'no clamped effort command under a 1e12 N wrench'
-    assert_reported(rig, since, 'clamped', check='effort limits')
+    # The effort-limits status is in the periodic set (diagnostics.period_s): the wrench goes
+    # on until one has come, or it would have expired by then on a slow machine.
+    good = rig.good_state
+    rig.good_state = lambda: (rig.peer.publish_wrench('tool0', [1e12, 0.0, 0.0], [0.0, 0.0, 0.0]), good())
+    try:
+        assert_reported(rig, since, 'clamped', check='effort limits')
+    finally:
+        rig.good_state = good
     # A wrench that stops is itself a warning (treated as zero): the sensor keeps publishing.
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
 
@@ -598,8 +605,9 @@ def test_malformed_cdr_on_every_topic_is_refused_counted_and_reported(rig, dyn):
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
 
 
-def big_trajectory_bytes(q, n_points: int) -> bytes:
-    """A trajectory holding q (rad) for n_points points 1 ms apart, serialized."""
+def big_trajectory_bytes(q, n_points: int, first_s: float = 0.001) -> bytes:
+    """A trajectory holding q (rad) for n_points points 1 ms apart from first_s (s after its
+    start), serialized."""
     import array
 
     from rclpy.serialization import serialize_message
@@ -607,7 +615,7 @@ def big_trajectory_bytes(q, n_points: int) -> bytes:
     msg = JointTrajectory()
     msg.joint_names = list(NAMES)
     point = array.array('d', [float(x) for x in q])
-    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(0.001 * (i + 1)))
+    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(first_s + 0.001 * i))
                   for i in range(n_points)]
     return serialize_message(msg)
 
@@ -616,7 +624,9 @@ def test_a_big_trajectory_is_prepared_while_the_node_commands_then_executed(rig,
     """99 999 points (8.8 MB) are decoded and prepared off the control loop: cycles run while
     it is prepared (the node says how many), then its torques are commanded."""
     q_b = np.radians([-30.0, 50.0, -10.0, 20.0, 30.0, -40.0])
-    raw = big_trajectory_bytes(q_b, 99_999)
+    # Its first point 3 s after the start: the approach from where the arm is keeps the speed
+    # limits (reached in 1 ms, it is refused at receipt).
+    raw = big_trajectory_bytes(q_b, 99_999, first_s=3.0)
     t0 = time.monotonic()
     rig.peer.trajectory_pub.publish(raw)
     COUNTS['joint_trajectory.big_99999_points'] = 1

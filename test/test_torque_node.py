@@ -304,7 +304,17 @@ def test_stop_behaviour_publishes_nothing_when_stale(ros_env):
         c.close()
 
 
-def test_invalid_trajectories_are_rejected_and_the_old_one_stays(cell, robot):
+def test_invalid_trajectories_are_rejected_and_the_old_one_stays(ros_env, robot):
+    # joint_state_timeout_s 2 s: a test process stalled between two of its states (a loaded
+    # machine) must not put the node on gravity hold, whose feedforward is the measured q.
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
+    try:
+        _invalid_trajectories_are_rejected_and_the_old_one_stays(cell, robot)
+    finally:
+        cell.close()
+
+
+def _invalid_trajectories_are_rejected_and_the_old_one_stays(cell, robot):
     cell.wait_efforts(5)
     t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([30, 0, 0, 0, 0, 0]), 3.0, 0.05)
     start = cell.peer.now_s() + 0.2
