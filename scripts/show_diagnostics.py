@@ -43,9 +43,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('bag', type=Path)
     ap.add_argument('--values', action='store_true', help='print each status\'s KeyValues too')
+    ap.add_argument('--skip', action='append', default=[], metavar='CHECK',
+                    help='leave out the statuses of this check, e.g. "loop timing" (repeatable)')
     args = ap.parse_args(argv)
     try:
         for t_s, level, name, message, values in non_ok_statuses(args.bag):
+            if any(name.endswith(f': {check}') for check in args.skip):
+                continue
             print(f'[{level}] t = {t_s:.3f} s  {name}')
             print(textwrap.fill(message, 100, initial_indent='    ', subsequent_indent='    '))
             if args.values:
