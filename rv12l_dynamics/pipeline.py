@@ -412,7 +412,9 @@ class TorquePipeline:
         asks for the speeds that it cannot have, and the remedy is another start, not a
         slower seam. (Here, in the loop's thread: the classification uses the detector's model.)"""
         traj = prepared.refused
-        if traj is None:
+        lim = self.robot.limits
+        # Points outside the limits (a value in degrees, say) make no pose to read a branch from.
+        if traj is None or np.any(traj.positions < lim.lower_rad - 1e-6) or np.any(traj.positions > lim.upper_rad + 1e-6):
             return reason
         start = traj.start_time_s
         state = prepared.request.state

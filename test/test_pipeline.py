@@ -422,3 +422,16 @@ def test_undecodable_inputs_are_counted_per_topic(robot):
     assert p.trajectories_rejected == 1 and p.rejected['joint_states'] == 1
     status = next(s for s in p.statuses('n', 1.0) if s.name == 'n: input validation')
     assert ('tool_wrench_undecoded', '2') in status.values and 'cannot decode (truncated)' in status.message
+
+
+def test_degrees_typed_for_radians_are_said_and_not_read_as_a_flip(robot):
+    """Issue 14.9: a trajectory at 60 "rad" (degrees) is refused with the hint, and its jump
+    is not named a branch flip (a value past the limits is no pose to read a branch from)."""
+    p = TorquePipeline(robot)
+    q0 = np.radians([10, 30, 20, -15, 40, 5])
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
+    q1 = q0.copy()
+    q1[1] = 60.0
+    reason = p.trajectory(JointTrajectoryData(robot.joint_names, 0.0, np.array([0.0, 30.0]), np.vstack([q0, q1])), 1.0)
+    assert 'joint_2 at 60 rad is past its upper limit' in reason and 'in degrees? 60 deg is 1.0472 rad' in reason
+    assert 'branch_flip' not in reason, reason
