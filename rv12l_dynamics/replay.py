@@ -785,7 +785,13 @@ class Replayer:
         if reason:
             s.rejected[name] += 1
             if s.rejected[name] == 1:
-                s.warnings.append(f'first rejected {name} at t={now:.6f} s: {reason}')
+                s.warnings.append(f'first rejected {name} at {self._since_t0(now)}: {reason}')
+
+    def _since_t0(self, now_s: float) -> str:
+        """A bag time as the summary's other times are given: s after the first input."""
+        if self.t0_ns is None:
+            return f't={now_s:.6f} s'
+        return f't0+{now_s - self.t0_ns * 1e-9:.3f} s'
 
     def _trajectory_refused(self, reason: str, t_ns: int, count: bool = True) -> None:
         """torque_node publishes a rejected trajectory's statuses at once."""
@@ -796,7 +802,7 @@ class Replayer:
             s = self.summary
             s.rejected['joint_trajectory'] += 1
             if s.rejected['joint_trajectory'] == 1:
-                s.warnings.append(f'first rejected joint_trajectory at t={now:.6f} s: {reason}')
+                s.warnings.append(f'first rejected joint_trajectory at {self._since_t0(now)}: {reason}')
 
     # -- the cycle, as torque_node._on_cycle --
 
@@ -812,7 +818,7 @@ class Replayer:
             # Said when it starts (the first five times): the cycles of a seam replayed on
             # gravity hold are not what the node would command on the robot.
             if p.stale_cause != cause and sum(1 for w in s.warnings if ': joint_states stale' in w) < 5:
-                s.warnings.append(f'from t={now:.6f} s: {p.faults["freshness"].reason}')
+                s.warnings.append(f'from {self._since_t0(now)}: {p.faults["freshness"].reason}')
         self.last_cycle_ns = t_ns
         if result.publish:
             s.commands += 1
