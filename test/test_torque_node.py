@@ -173,6 +173,16 @@ def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
     assert worst < 1e-3, f'feedforward torque differs from the core by {worst} N m'
 
 
+def _jump_window(robot, half: int = 20):
+    """The paper's seam from its jumping start: (the plan, the slice of `half` samples either
+    side of its branch flip, their times from the slice's start, s)."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    k = seam.jumps[0].index
+    window = slice(k - half, k + half)
+    return seam, window, seam.t_s[window] - seam.t_s[window][0]
+
+
 @pytest.fixture
 def loose_cell(ros_env):
     """A node that lets through trajectories over the speed limit (a loosened
@@ -186,11 +196,7 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     """By default the flip's step (235 times joint_1's speed limit) is refused when the
     trajectory comes, before it starts: an ERROR input validation naming the branch flip from
     the trajectory's points and what to do; the node goes on compensating the measured state."""
-    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
-                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
-    jump_index = seam.jumps[0].index
-    window = slice(jump_index - 20, jump_index + 20)
-    t = seam.t_s[window] - seam.t_s[window][0]
+    seam, window, t = _jump_window(robot)
     cell.q = seam.q[window][0].copy()
     cell.wait_efforts(5)
     start = cell.peer.now_s() + 2.0
@@ -209,11 +215,7 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell
-    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
-                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
-    jump_index = seam.jumps[0].index
-    window = slice(jump_index - 20, jump_index + 20)
-    t = seam.t_s[window] - seam.t_s[window][0]
+    seam, window, t = _jump_window(robot)
     cell.q = seam.q[window][0].copy()
     cell.wait_efforts(5)
     start = cell.peer.now_s() + 0.5
@@ -238,11 +240,7 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
     cell = loose_cell
-    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
-                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
-    k = seam.jumps[0].index
-    window = slice(k - 20, k + 20)
-    t = seam.t_s[window] - seam.t_s[window][0]
+    seam, window, t = _jump_window(robot)
     cell.q = seam.q[window][0].copy()
     cell.wait_efforts(5)
     start = cell.peer.now_s() + 0.5
