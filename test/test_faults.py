@@ -140,6 +140,16 @@ def rig(ros_env):
     r.close()
 
 
+@pytest.fixture
+def patient_rig(ros_env):
+    """A rig whose node waits 2 s before joint_states are stale: for tests that compare the
+    feedforward with a trajectory, which a driver thread stalled on a loaded machine would
+    otherwise interrupt with gravity hold (whose feedforward is the measured q)."""
+    r = Rig(ros_env, ['-p', 'joint_state_timeout_s:=2.0'])
+    yield r
+    r.close()
+
+
 # -- the joint_states publisher --------------------------------------------------------------
 
 def test_joint_states_stall_holds_gravity_then_recovers(rig, dyn):
@@ -253,7 +263,7 @@ def test_a_positioners_own_joint_states_are_not_the_arms(rig, dyn):
 
 # -- the trajectory publisher ----------------------------------------------------------------
 
-def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(rig, robot, dyn):
+def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(patient_rig, robot, dyn):
     """While a 10 s trajectory runs, one arrives that moves joint_1 at 60 times its URDF
     speed limit, and another that puts joint_3 past its position limit.
 
@@ -263,6 +273,7 @@ def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(rig,
     counting them; the trajectory in force goes on (trajectories_accepted stays 1, the node
     commands along it), no effort clamped.
     """
+    rig = patient_rig
     rig.driver()
     rig.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)))
     traj = plan_joint(robot, Q_A, Q_B, 10.0, 0.05)
@@ -336,7 +347,9 @@ def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
     velocity and acceleration: gravity there) for as long as trajectory_timeout_s allows
     (0, the default: forever), with input validation OK throughout.
     """
-    r = Rig(ros_env, ['-p', f'command_source:={source}'])
+    # joint_state_timeout_s 2 s: a driver thread stalled on a loaded machine must not put the
+    # node on gravity hold mid-trajectory (its feedforward is then the measured q).
+    r = Rig(ros_env, ['-p', f'command_source:={source}', '-p', 'joint_state_timeout_s:=2.0'])
     try:
         d = r.driver()
         r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_A))

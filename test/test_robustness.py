@@ -462,7 +462,7 @@ def test_huge_trajectory_is_capped_without_stalling(rig, dyn):
     msg = JointTrajectory()
     msg.joint_names = list(NAMES)
     point = [float(x) for x in rig.q]
-    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(first_s + 0.001 * i))
+    msg.points = [JointTrajectoryPoint(positions=point, time_from_start=to_duration(0.001 * (i + 1)))
                   for i in range(200_000)]
     stop = threading.Event()
 
