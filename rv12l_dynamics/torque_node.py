@@ -368,7 +368,9 @@ class TorqueNode(Node):
                 self._rejected('joint_states', f'cannot decode ({err})')
                 return
             decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
-        self.pipeline.joint_state(*decoded, self.now_s())
+        reason = self.pipeline.joint_state(*decoded, self.now_s())
+        if reason:  # (also on /diagnostics: input validation)
+            self.get_logger().warn(reason, throttle_duration_sec=1.0)
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
@@ -507,12 +509,14 @@ class TorqueNode(Node):
             self._hold_timer.cancel()
 
     def _log_incident(self, status) -> None:
-        """An incident into the log, once when it starts and at most once a second (a jump
-        seen by the log reader as well as by a diagnostics monitor)."""
+        """An incident into the log, once when it starts (a jump seen by the log reader as well
+        as by a diagnostics monitor)."""
+        # Each incident once, when it starts (no throttle: a second incident within a second is
+        # another incident; the grouping of findings into incidents bounds the rate).
         if status.level >= diagnostics.ERROR:
-            self.get_logger().error(f'{status.name}: {status.message}', throttle_duration_sec=1.0)
+            self.get_logger().error(f'{status.name}: {status.message}')
         elif status.level == diagnostics.WARN:
-            self.get_logger().warn(f'{status.name}: {status.message}', throttle_duration_sec=1.0)
+            self.get_logger().warn(f'{status.name}: {status.message}')
 
     def _supervise(self) -> None:
         """On the steady clock: is the ROS clock advancing, is the effort topic ours alone?
