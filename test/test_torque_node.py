@@ -56,7 +56,10 @@ class Cell:
 
 @pytest.fixture
 def cell(ros_env):
-    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0'])
+    """The node at 500 Hz, joint_states stale only after 2 s: a test process stalled on a loaded
+    machine between two of its states must not put the node on gravity hold under a test of
+    something else (the tests of staleness start their own node)."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
     yield c
     c.close()
 
@@ -187,7 +190,10 @@ def _jump_window(robot, half: int = 20):
 def loose_cell(ros_env):
     """A node that lets through trajectories over the speed limit (a loosened
     trajectory_velocity_margin): to see a flip detected in the cycles that execute it."""
-    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0'])
+    # (and a 2 s joint_state_timeout: a test process stalled on a loaded machine must not put
+    # the node on gravity hold, which checks no trajectory, while the flip goes by)
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
+                       '-p', 'joint_state_timeout_s:=2.0'])
     yield c
     c.close()
 
@@ -270,7 +276,15 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     assert len(errors) == 1 and 'branch flip' in errors[0] and 'rv12l plan --advise' in errors[0], log
 
 
-def test_stale_joint_states_hold_gravity_then_recover(cell, dyn):
+def test_stale_joint_states_hold_gravity_then_recover(ros_env, dyn):
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0'])  # joint_state_timeout_s 0.1 s
+    try:
+        _stale_joint_states_hold_gravity_then_recover(cell, dyn)
+    finally:
+        cell.close()
+
+
+def _stale_joint_states_hold_gravity_then_recover(cell, dyn):
     cell.qd = np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
     cell.wait_efforts(20)
     since = time.monotonic()
@@ -282,11 +296,15 @@ def test_stale_joint_states_hold_gravity_then_recover(cell, dyn):
                               and level(s) == 2, 5)
     assert 'stale' in latest_status(cell.peer, 'input freshness', since).message
     since = time.monotonic()
-    cell.stream(1.5)
-    with cell.peer.lock:
-        last = cell.peer.efforts[-1][1]
-    np.testing.assert_allclose(last, dyn.torque(cell.q, cell.qd, np.zeros(6)), rtol=1e-9, atol=1e-9)
-    assert level(latest_status(cell.peer, 'input freshness', since)) == 0
+    expected = dyn.torque(cell.q, cell.qd, np.zeros(6))
+
+    def recovered():  # (waited for while the states stream: a stall may hold gravity again)
+        cell.publish_state()
+        with cell.peer.lock:
+            last = cell.peer.efforts[-1][1]
+        s = latest_status(cell.peer, 'input freshness', since)
+        return np.allclose(last, expected, rtol=1e-9, atol=1e-9) and s is not None and level(s) == 0
+    assert cell.peer.wait_for(recovered, 15, 0.005), cell.node.output()
 
 
 def test_stop_behaviour_publishes_nothing_when_stale(ros_env):
