@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parent
 @pytest.fixture(scope='session')
 def robot():
     """The bundled RV12L with its 12 kg torch (immutable: safe to share)."""
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
     return RobotModel.default()
 
@@ -24,7 +24,7 @@ def robot():
 @pytest.fixture(scope='module')
 def dyn(robot):
     """InverseDynamics of the default robot (holds its own scratch data: one per module)."""
-    from rv12l_dynamics.dynamics import InverseDynamics
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
 
     return InverseDynamics(robot)
 
@@ -32,7 +32,7 @@ def dyn(robot):
 @pytest.fixture
 def mutated_urdf(tmp_path):
     """mutated_urdf(old, new): the bundled URDF with its first `old` replaced by `new`, as a file."""
-    from rv12l_dynamics.model import default_urdf_path
+    from rv12l_dynamics.robot.model import default_urdf_path
 
     def write(old: str, new: str) -> Path:
         text = default_urdf_path().read_text()

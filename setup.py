@@ -36,7 +36,7 @@ setup(
     entry_points={
         'console_scripts': [
             f'rv12l = {PACKAGE}.cli:main',
-            f'torque_node = {PACKAGE}.torque_node:main',
+            f'torque_node = {PACKAGE}.ros.torque_node:main',
         ],
     },
 )

@@ -9,9 +9,9 @@ import tracemalloc
 import numpy as np
 import pinocchio as pin
 
-from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.jumps import JumpDetector
-from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.robot.dynamics import InverseDynamics
+from rv12l_dynamics.engine.jumps import JumpDetector
+from rv12l_dynamics.robot.model import RobotModel
 
 
 def _smooth_motion(robot: RobotModel, n: int, dt_s: float) -> tuple[np.ndarray, ...]:

@@ -341,8 +341,8 @@ def run_cycle(args: argparse.Namespace) -> int:
 
     from rclpy.serialization import serialize_message
 
-    from rv12l_dynamics.messages import trajectory_data
-    from rv12l_dynamics.torque_node import TorqueNode
+    from rv12l_dynamics.engine.messages import trajectory_data
+    from rv12l_dynamics.ros.torque_node import TorqueNode
     from sensor_msgs.msg import JointState
 
     rclpy.init(args=['--ros-args', '-p', 'cycle_trigger:=joint_states', '-p', f'control_rate_hz:={args.rate}'])
@@ -366,7 +366,7 @@ def run_cycle(args: argparse.Namespace) -> int:
         node._on_joint_state_raw(bytes(raw))
 
     q, qd, qdd = np.array(pos[0]), np.array(vel[0]), np.full(6, 0.3)
-    from rv12l_dynamics.jumps import JumpDetector
+    from rv12l_dynamics.engine.jumps import JumpDetector
 
     dyn, det = p.dynamics, JumpDetector(p.robot)  # its own detector: its own sample times
     t_det = [0.0]
@@ -427,9 +427,9 @@ def effort_rows(rate: float) -> dict[bytes, int]:
     joint_states, command_source measured, no wrench), bit for bit: the same code on the same
     numbers. It identifies the message each command was computed from when the subscriber
     takes the commands only."""
-    from rv12l_dynamics.dynamics import InverseDynamics
-    from rv12l_dynamics.node_config import robot_from_params
-    from rv12l_dynamics.params import NODE_PARAMETERS
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+    from rv12l_dynamics.engine.node_config import robot_from_params
+    from rv12l_dynamics.engine.params import NODE_PARAMETERS
 
     robot = robot_from_params({spec.name: spec.default for spec in NODE_PARAMETERS})
     dyn = InverseDynamics(robot)

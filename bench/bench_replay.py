@@ -38,9 +38,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rv12l_dynamics.replay import (  # noqa: E402
+from rv12l_dynamics.bags.replay import (  # noqa: E402
     DEFAULT_STORAGE, NodeSetup, ReplayOptions, read_messages, replay_bag)
-from rv12l_dynamics.synthbags import Recording, write_recording  # noqa: E402
+from rv12l_dynamics.reference.synthbags import Recording, write_recording  # noqa: E402
 
 NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 Q_MID = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])

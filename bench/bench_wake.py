@@ -68,8 +68,8 @@ def main() -> int:
     ap.add_argument('--pause-us', type=float, default=900.0, help='the time between calls, us (1 kHz: ~900)')
     args = ap.parse_args()
 
-    from rv12l_dynamics.jumps import JumpDetector
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.engine.jumps import JumpDetector
+    from rv12l_dynamics.robot.model import RobotModel
 
     det = JumpDetector(RobotModel.default())
     q = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])

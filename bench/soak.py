@@ -46,9 +46,9 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from rv12l_dynamics.model import RobotModel  # noqa: E402
-from rv12l_dynamics.planning import plan_joint  # noqa: E402
-from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler  # noqa: E402
+from rv12l_dynamics.robot.model import RobotModel  # noqa: E402
+from rv12l_dynamics.planning.planner import plan_joint  # noqa: E402
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler  # noqa: E402
 
 Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
 

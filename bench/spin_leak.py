@@ -37,7 +37,7 @@ if mode == 'old':
     while not stop():
         ex.spin_until_future_complete(never, timeout_sec=0.1)
 else:
-    from rv12l_dynamics.torque_node import spin
+    from rv12l_dynamics.ros.torque_node import spin
     spin(node, 'events', stop)
 import numpy as np
 s = np.array([x for x in samples if x[0] > 20])

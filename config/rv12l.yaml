@@ -1,5 +1,5 @@
 # Parameters of rv12l_dynamics torque_node, with their defaults.
-# Generated from rv12l_dynamics/params.py by `rv12l params --yaml`; do not edit by hand.
+# Generated from rv12l_dynamics/engine/params.py by `rv12l params --yaml`; do not edit by hand.
 # Use: ros2 run rv12l_dynamics torque_node --ros-args --params-file config/rv12l.yaml
 # The key below applies in any namespace (-r __ns:=/cell_1 included).
 /**/torque_node:

@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.messages import TORQUE_TERMS
-from rv12l_dynamics.outputs import REPORT_MARKER, Target, claim, report_kind, staged
+from rv12l_dynamics.engine.messages import TORQUE_TERMS
+from rv12l_dynamics.bags.outputs import REPORT_MARKER, Target, claim, report_kind, staged
 
 if TYPE_CHECKING:
-    from rv12l_dynamics.replay import ReplaySeries, ReplaySummary
+    from rv12l_dynamics.bags.replay import ReplaySeries, ReplaySummary
 
 TERM_LABELS = {'inertial': 'inertial A(q) qdd', 'coriolis_centrifugal': 'Coriolis + centrifugal',
                'gravity': 'gravity D(q)', 'external': 'external (tool wrench)'}
@@ -326,7 +326,7 @@ def _seam_html(summary: ReplaySummary) -> str:
     the planner's verdict and the advisor's recommendation."""
     import json
 
-    from rv12l_dynamics.replay import PLAN_KEY, bag_custom_data
+    from rv12l_dynamics.bags.replay import PLAN_KEY, bag_custom_data
 
     series = summary.series
     q0 = ', '.join(f'{v:.2f}' for v in np.degrees(series.q_rad[0])) if series is not None and len(series.t_s) else '?'

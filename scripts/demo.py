@@ -53,12 +53,12 @@ OUTPUTS = {
 CONTROL_RATE_HZ = 500.0
 
 
-from rv12l_dynamics.outputs import OutputError  # noqa: E402
+from rv12l_dynamics.bags.outputs import OutputError  # noqa: E402
 
 
 def advise() -> None:
-    from rv12l_dynamics.advisor import advise_seam
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.planning.advisor import advise_seam
+    from rv12l_dynamics.robot.model import RobotModel
 
     print('== 1. which initial configuration avoids the jump (rv12l plan --advise) ==')
     advice = advise_seam(RobotModel.default(), (0.5, 0.4, 1.7), (30, 50, 60), (0.3, -0.7, 1.9), (20, -30, 50),
@@ -84,7 +84,7 @@ def run_seam(name: str, what: str, out_dir: Path) -> dict:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from rv12l_dynamics.playback import Recorder, play
+    from rv12l_dynamics.ros.playback import Recorder, play
 
     bag = REPO / 'bags' / name
     if not bag.exists():
@@ -163,7 +163,7 @@ def jump_warnings(recorded: Path) -> list[str]:
 
 def report(recorded: Path, out_dir: Path, title: str) -> Path:
     """The seam report of what the live node published (report.py draws it as a replay)."""
-    from rv12l_dynamics.recording import summary_from_recording
+    from rv12l_dynamics.bags.recording import summary_from_recording
     from rv12l_dynamics.report import write_report
 
     return write_report(summary_from_recording(recorded), out_dir, title=title)['html']
@@ -176,7 +176,7 @@ DEMO_MARKER = '.rv12l_demo'
 def claim_demo_folder(out: Path) -> None:
     """Make `out` an empty demo folder: replaced only if the demo wrote it (its marker), else
     refused; a user's folder given by mistake is never deleted."""
-    from rv12l_dynamics.outputs import Kind, claim
+    from rv12l_dynamics.bags.outputs import Kind, claim
 
     def foreign(path: Path) -> str | None:
         return None if (path / DEMO_MARKER).is_file() else f'not a folder the demo wrote (no {DEMO_MARKER} in it)'

@@ -35,11 +35,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from rv12l_dynamics.model import RobotModel  # noqa: E402
-from rv12l_dynamics.outputs import BAG, claim  # noqa: E402
-from rv12l_dynamics.planning import plan_joint, plan_seam  # noqa: E402
-from rv12l_dynamics.replay import ReplayOptions, replay_bag  # noqa: E402
-from rv12l_dynamics.synthbags import Recording, write_recording  # noqa: E402
+from rv12l_dynamics.robot.model import RobotModel  # noqa: E402
+from rv12l_dynamics.bags.outputs import BAG, claim  # noqa: E402
+from rv12l_dynamics.planning.planner import plan_joint, plan_seam  # noqa: E402
+from rv12l_dynamics.bags.replay import ReplayOptions, replay_bag  # noqa: E402
+from rv12l_dynamics.reference.synthbags import Recording, write_recording  # noqa: E402
 
 SEAM = ((0.5, 0.4, 1.7), (30, 50, 60), (0.3, -0.7, 1.9), (20, -30, 50))
 """Example 3.3.2: start P (m), A O T (deg); end P (m), A O T (deg)."""

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from rv12l_dynamics.advisor import advise_seam
-from rv12l_dynamics.planning import PlanningError
+from rv12l_dynamics.planning.advisor import advise_seam
+from rv12l_dynamics.planning.planner import PlanningError
 from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
 
@@ -86,7 +86,7 @@ def test_shared_detector_runs_on_every_start(advice):
 def test_detector_error_alone_makes_a_start_not_ok(robot):
     """No planner jump on a short, smooth seam, but a torque-step threshold no motion can
     meet: every start has detector ERRORs, so none is recommended, and the reason says why."""
-    from rv12l_dynamics.jumps import JumpThresholds
+    from rv12l_dynamics.engine.jumps import JumpThresholds
 
     strict = JumpThresholds.for_robot(robot, torque_step_nm=1e-6)
     a = advise_seam(robot, *START, (0.5, 0.3, 1.7), (30, 50, 60), 0.5, 0.05, thresholds=strict)
@@ -100,7 +100,7 @@ def test_detector_error_alone_makes_a_start_not_ok(robot):
 def test_ranking_puts_detector_errors_after_clean_starts(advice, robot):
     from dataclasses import replace
 
-    from rv12l_dynamics.advisor import _score
+    from rv12l_dynamics.planning.advisor import _score
 
     good = _find(advice, PAPER_Q2_DEG)
     flagged = replace(good, detections=[{'severity': 'ERROR', 'kind': 'torque_step'}])

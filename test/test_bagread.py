@@ -1,4 +1,4 @@
-"""rv12l_dynamics.bagread yields what rosbags' AnyReader yields: the same messages, in the
+"""rv12l_dynamics.bags.bagread yields what rosbags' AnyReader yields: the same messages, in the
 same order, and the same error after the same messages when the storage is damaged."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from rv12l_dynamics.bagread import bulk_messages
-from rv12l_dynamics.synthbags import Recording, write_recording
+from rv12l_dynamics.bags.bagread import bulk_messages
+from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
@@ -205,7 +205,7 @@ def skipping_both_ways(bag: Path):
     """(messages, gaps) of bagread.skipping_messages and of bulk_messages with gaps."""
     from rosbags.highlevel import AnyReader
 
-    from rv12l_dynamics.bagread import skipping_messages
+    from rv12l_dynamics.bags.bagread import skipping_messages
 
     out = []
     for bulk in (False, True):

@@ -85,7 +85,7 @@ def test_failed_plan_leaves_no_bag(tmp_path):
 
 
 def test_replay_no_columnar_gives_the_same_bag(tmp_path):
-    from rv12l_dynamics.replay import read_messages
+    from rv12l_dynamics.bags.replay import read_messages
 
     bag = Path(__file__).resolve().parent.parent / 'bags' / 'gravity_only'
     assert rv12l('replay', str(bag), '-o', str(tmp_path / 'fast')).returncode == 0

@@ -35,7 +35,7 @@ def ok_json(*args: str):
 
 @pytest.fixture(scope='module')
 def robot():
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
     return RobotModel.default()
 
@@ -154,10 +154,10 @@ def test_ik_lists_every_solution():
 def test_point_331_matches_the_library(robot):
     """--pose/--twist/--accel/--wrench: tau equals InverseDynamics.torque at the IK q and
     the J^-1 rates, computed here through the library (FK check, twist by J qd)."""
-    from rv12l_dynamics.dynamics import InverseDynamics
-    from rv12l_dynamics.ik import IKSolver
-    from rv12l_dynamics.kinematics import Kinematics
-    from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+    from rv12l_dynamics.robot.ik import IKSolver
+    from rv12l_dynamics.robot.kinematics import Kinematics
+    from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
     rows = ok_json('point', '--pose', *POSE_331, '--twist', *TWIST_331, '--accel', *ACCEL_331,
                    '--wrench', *WRENCH_331)
@@ -194,7 +194,7 @@ def test_point_one_branch_is_one_object_and_the_q_route_is_unchanged():
 
 
 def test_point_quaternion_equals_aot(robot):
-    from rv12l_dynamics.rotations import aot_deg_to_matrix, matrix_to_quat
+    from rv12l_dynamics.robot.rotations import aot_deg_to_matrix, matrix_to_quat
 
     quat = matrix_to_quat(aot_deg_to_matrix([20, 40, 60]))
     by_quat = ok_json('point', '--quat', '0.3', '-0.6', '1.8', *[repr(float(x)) for x in quat],

@@ -11,10 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from rv12l_dynamics import lagrange, newton_euler
-from rv12l_dynamics.chain import load_chain
-from rv12l_dynamics.model import default_urdf_path
-from rv12l_dynamics.payload import DEFAULT_TORCH
+from rv12l_dynamics.reference import lagrange
+from rv12l_dynamics.reference import newton_euler
+from rv12l_dynamics.reference.chain import load_chain
+from rv12l_dynamics.robot.model import default_urdf_path
+from rv12l_dynamics.robot.payload import DEFAULT_TORCH
 
 UR5E = Path(__file__).resolve().parent / 'data' / 'ur5e_like.urdf'
 Q_DEG = [12.0, -35.0, 48.0, -20.0, 75.0, 160.0]
@@ -76,8 +77,8 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
 def test_point_prints_the_tool_pose_of_its_joint_values():
     """Forward kinematics beside the torques: the pose --q puts the torch at, which `rv12l ik`
     solves back to the same joint values."""
-    from rv12l_dynamics.kinematics import Kinematics
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.kinematics import Kinematics
+    from rv12l_dynamics.robot.model import RobotModel
 
     rec = point_json()
     pose = rec['tool_pose']

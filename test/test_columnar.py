@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rv12l_dynamics.columnar import (
+from rv12l_dynamics.bags.columnar import (
     JointStateLayout, NotColumnar, _SingularityScreen, decode_joint_states, sample_columns)
-from rv12l_dynamics.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
-from rv12l_dynamics.synthbags import EPOCH_NS, Recording, write_recording
+from rv12l_dynamics.bags.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
+from rv12l_dynamics.reference.synthbags import EPOCH_NS, Recording, write_recording
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
@@ -162,7 +162,7 @@ def test_joint_state_decoding_matches_rosbags():
 
 
 def test_sample_columns_is_sample_bit_for_bit():
-    from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+    from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler
 
     rng = np.random.default_rng(2)
     s = TrajectorySampler(NAMES)
@@ -181,7 +181,7 @@ def test_sample_columns_is_sample_bit_for_bit():
 
 
 def test_batched_dynamics_are_the_per_sample_terms(setup):
-    from rv12l_dynamics.columnar import _Dynamics
+    from rv12l_dynamics.bags.columnar import _Dynamics
 
     p = setup.pipeline()
     rng = np.random.default_rng(3)
@@ -278,7 +278,7 @@ def test_trajectories_as_rclpy_serializes_them(setup, tmp_path):
 
 
 def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
-    import rv12l_dynamics.columnar as columnar
+    import rv12l_dynamics.bags.columnar as columnar
 
     monkeypatch.setattr(columnar, 'CHUNK_MESSAGES', 777)
     monkeypatch.setattr(columnar, 'BLOCK_MESSAGES', 313)
@@ -484,9 +484,9 @@ def test_joint_states_trigger_takes_the_general_path(setup, tmp_path):
 
 
 def test_trajectory_decoding_matches_rosbags():
-    from rv12l_dynamics.columnar import decode_trajectory
-    from rv12l_dynamics.messages import trajectory_data
-    from rv12l_dynamics.trajectory import validate
+    from rv12l_dynamics.bags.columnar import decode_trajectory
+    from rv12l_dynamics.engine.messages import trajectory_data
+    from rv12l_dynamics.engine.trajectory import validate
 
     ts = _ts()
     t = ts.types
@@ -544,7 +544,7 @@ def test_truncated_mcap_bag(setup, tmp_path):
 
 
 def test_storage_breaking_mid_stream(setup, tmp_path, monkeypatch):
-    import rv12l_dynamics.replay as replay
+    import rv12l_dynamics.bags.replay as replay
 
     real = replay._open_bag
 
@@ -617,7 +617,7 @@ def test_random_glitches(seed, setup, tmp_path):
 
 
 def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeypatch):
-    from rv12l_dynamics import columnar
+    from rv12l_dynamics.bags import columnar
 
     known = dict(columnar.KNOWN_STATE)
     known['TorquePipeline'] = known['TorquePipeline'] - {'stale'}

@@ -6,7 +6,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from rv12l_dynamics.recording import summary_from_recording
+from rv12l_dynamics.bags.recording import summary_from_recording
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rv12l_dynamics import diagnostics as diag
-from rv12l_dynamics.diagnostics import LoopTimer, Status, detector_statuses, input_freshness_status, \
+from rv12l_dynamics.engine import diagnostics as diag
+from rv12l_dynamics.engine.diagnostics import LoopTimer, Status, detector_statuses, input_freshness_status, \
     loop_timing_status, to_ros, to_ros_array
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpDetector
+from rv12l_dynamics.engine.jumps import JumpDetector
 
 Q0 = np.radians([49.977, 67.675, 70.594, 94.864, 71.475, 32.93])
 
@@ -139,7 +139,7 @@ def test_modules_do_not_import_ros():
     import subprocess
     import sys
 
-    code = ('import sys, rv12l_dynamics.jumps, rv12l_dynamics.diagnostics; '
+    code = ('import sys, rv12l_dynamics.engine.jumps, rv12l_dynamics.engine.diagnostics; '
             'bad = [m for m in sys.modules if m.startswith(("rclpy", "diagnostic_msgs", "std_msgs"))]; '
             'print(bad); sys.exit(1 if bad else 0)')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)

@@ -23,9 +23,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.planning import plan_joint
-from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+from rv12l_dynamics.robot.dynamics import InverseDynamics
+from rv12l_dynamics.planning.planner import plan_joint
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler
 
 from ros_peer import NodeProcess, Peer, to_duration, to_time
 
@@ -559,7 +559,7 @@ def test_invalid_runtime_parameters_are_refused(rig, dyn):
     ok = call(rig.peer, client.set_parameters([Parameter('payload.mass_kg', value=6.0),
                                                Parameter('payload.com_m', value=[0.0, 0.05, 0.2])])).results
     assert all(x.successful for x in ok), ok
-    from rv12l_dynamics.payload import Payload
+    from rv12l_dynamics.robot.payload import Payload
 
     torch = Payload(mass_kg=6.0, com_m=(0.0, 0.05, 0.2), inertia_kgm2=(0.06, 0.06, 0.03))
     rig.wait_output(InverseDynamics(dyn.robot.with_payload(torch)).torque(Q_A, QD_A, np.zeros(6)),

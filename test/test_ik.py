@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.ik import (ALL_BRANCHES, IKSolver, NotOPWError, OutOfLimitsError, UnreachableError,
+from rv12l_dynamics.robot.ik import (ALL_BRANCHES, IKSolver, NotOPWError, OutOfLimitsError, UnreachableError,
                                derive_opw_parameters)
-from rv12l_dynamics.kinematics import Kinematics
-from rv12l_dynamics.model import RobotModel, default_urdf_path
-from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.kinematics import Kinematics
+from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
+from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG
 
 

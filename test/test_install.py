@@ -10,8 +10,8 @@ import sys
 
 import numpy as np
 
-from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.model import RobotModel
+from rv12l_dynamics.robot.dynamics import InverseDynamics
+from rv12l_dynamics.robot.model import RobotModel
 
 REPO = Path(__file__).resolve().parent.parent
 POINT_ARGS = ['point', '--q', '10', '20', '30', '40', '50', '60', '--qd', '5', '-5', '5', '-5', '5', '-5',
@@ -47,7 +47,7 @@ def test_colcon_built_rv12l_runs(colcon_install):
     exe = colcon_install / 'rv12l_dynamics' / 'lib' / 'rv12l_dynamics' / 'rv12l'
     # What `ros2 run rv12l_dynamics rv12l` does after `source install/setup.bash`.
     script = (f'source {colcon_install}/setup.bash && '
-              f'python -c "import rv12l_dynamics.model as m; print(m.__file__); print(m.default_urdf_path())" && '
+              f'python -c "import rv12l_dynamics.robot.model as m; print(m.__file__); print(m.default_urdf_path())" && '
               f'{exe} ' + ' '.join(POINT_ARGS))
     env = dict(os.environ, PATH=f'{sys.prefix}/bin:{os.environ["PATH"]}')
     out = subprocess.run(['bash', '-c', script], capture_output=True, text=True, check=True, env=env,

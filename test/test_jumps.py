@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpDetector, JumpKind, JumpThresholds, Severity, detect_all
+from rv12l_dynamics.engine.jumps import JumpDetector, JumpKind, JumpThresholds, Severity, detect_all
 from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG, SEAM_Q0_SMOOTH_DEG
 
 # The paper's smooth start of example 3.3.2 (deg): far from limits and singularities.
@@ -333,7 +333,7 @@ def test_new_thresholds_take_effect_on_the_next_sample(robot):
 
 def test_paper_seam_smooth_branch_has_no_jumps(robot):
     """Example 3.3.2 planned by planning.py: the smooth start stays on its branch; the other jumps."""
-    planning = pytest.importorskip('rv12l_dynamics.planning')
+    planning = pytest.importorskip('rv12l_dynamics.planning.planner')
     seam = ((0.5, 0.4, 1.7), (30, 50, 60), (0.3, -0.7, 1.9), (20, -30, 50), 5.0, 0.01)
     bad = {JumpKind.POSITION_JUMP, JumpKind.BRANCH_FLIP, JumpKind.TORQUE_STEP}
     smooth = planning.plan_seam(robot, *seam, q_start_deg=np.degrees(Q_SMOOTH))

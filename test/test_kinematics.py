@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.errors import InputError, Rv12lError
-from rv12l_dynamics.kinematics import Kinematics, SingularityError
-from rv12l_dynamics.model import RobotModel
-from rv12l_dynamics.rotations import log_so3, matrix_to_aot_deg
+from rv12l_dynamics.robot.kinematics import Kinematics, SingularityError
+from rv12l_dynamics.robot.model import RobotModel
+from rv12l_dynamics.robot.rotations import log_so3, matrix_to_aot_deg
 from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from rv12l_dynamics.messages import SerializedTemplate
+from rv12l_dynamics.engine.messages import SerializedTemplate
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 T = TS.types
@@ -59,7 +59,7 @@ def test_joint_state_decoder_reads_what_rclpy_serializes():
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    from rv12l_dynamics.messages import JointStateDecoder, stamp_s
+    from rv12l_dynamics.engine.messages import JointStateDecoder, stamp_s
 
     rng = np.random.default_rng(7)
     dec = JointStateDecoder()
@@ -84,7 +84,7 @@ def test_joint_state_decoder_reads_what_rclpy_serializes():
 
 
 def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
-    from rv12l_dynamics.messages import JointStateDecoder
+    from rv12l_dynamics.engine.messages import JointStateDecoder
 
     dec = JointStateDecoder()
     six = [f'joint_{i}' for i in range(1, 7)]
@@ -109,8 +109,8 @@ def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
 
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
-from rv12l_dynamics.messages import CdrError, decode_joint_trajectory, trajectory_data  # noqa: E402
-from rv12l_dynamics.trajectory import TrajectoryError  # noqa: E402
+from rv12l_dynamics.engine.messages import CdrError, decode_joint_trajectory, trajectory_data  # noqa: E402
+from rv12l_dynamics.engine.trajectory import TrajectoryError  # noqa: E402
 
 any_float = st.floats(allow_nan=True, allow_infinity=True)
 

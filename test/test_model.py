@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rv12l_dynamics.dynamics import InverseDynamics
+from rv12l_dynamics.robot.dynamics import InverseDynamics
 from rv12l_dynamics.errors import InputError, ModelError
-from rv12l_dynamics.model import RobotModel, default_urdf_path
-from rv12l_dynamics.payload import Payload
+from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
+from rv12l_dynamics.robot.payload import Payload
 
 G = 9.80665
 
@@ -159,7 +159,7 @@ ORIGIN_3 = '<origin xyz="0 0 0.703" rpy="0 0 0"/>'
 def test_urdf_mistakes_are_refused_naming_the_file_and_the_part(mutated_urdf, old, new, who, problem):
     """Each once loaded with a wrong torque, or failed with urdfdom's lines and a message not
     naming the URDF: now one line naming the file, the link or joint and the problem."""
-    from rv12l_dynamics.chain import load_chain
+    from rv12l_dynamics.reference.chain import load_chain
 
     path = mutated_urdf(old, new)
     for load in (RobotModel, load_chain):  # the oracles read through the same checks
@@ -201,7 +201,7 @@ def test_a_model_missing_a_link_mass_is_refused():
 
     import pinocchio as pin
 
-    from rv12l_dynamics.model import _check_mass_kept
+    from rv12l_dynamics.robot.model import _check_mass_kept
 
     text = default_urdf_path().read_text()
     light = pin.buildModelFromXML(text.replace(MASS_2, '<mass value="4.5"/>'))

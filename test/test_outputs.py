@@ -1,4 +1,4 @@
-"""The output guard (rv12l_dynamics.outputs) as the commands show it: nothing a user has is
+"""The output guard (rv12l_dynamics.bags.outputs) as the commands show it: nothing a user has is
 lost to --force, a disk that refuses a write is one line and exit 3, killed runs' leftovers
 are cleaned by the next run, finished bags are named as `ros2 bag record` names them."""
 
@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from rv12l_dynamics.cli import main as cli_main
-from rv12l_dynamics.outputs import BAG, REPORT_MARKER, OutputError, claim, clean_leftovers
+from rv12l_dynamics.bags.outputs import BAG, REPORT_MARKER, OutputError, claim, clean_leftovers
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / 'bags'
@@ -163,7 +163,7 @@ def test_kill_9_leaves_a_leftover_the_next_run_removes(tmp_path):
 
     import numpy as np
 
-    from rv12l_dynamics.synthbags import Recording, write_recording
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
     rec = Recording(('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6'),
                     states=lambda t: (np.zeros(6), np.zeros(6)), states_duration_s=120.0, state_rate_hz=250.0)

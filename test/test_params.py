@@ -8,10 +8,10 @@ import pytest
 import yaml
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.model import RobotModel
-from rv12l_dynamics.node_config import (
+from rv12l_dynamics.robot.model import RobotModel
+from rv12l_dynamics.engine.node_config import (
     config_from_params, default_values, full_parameter_table, thresholds_from_params)
-from rv12l_dynamics.params import params_yaml, validate_updates
+from rv12l_dynamics.engine.params import params_yaml, validate_updates
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'rv12l.yaml'
 
@@ -77,8 +77,8 @@ def test_undeclared_parameters_typos_in_per_joint_names_are_refused():
     import pytest
 
     from rv12l_dynamics.errors import InputError
-    from rv12l_dynamics.model import RobotModel
-    from rv12l_dynamics.node_config import full_parameter_table, undeclared_parameters
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.engine.node_config import full_parameter_table, undeclared_parameters
 
     robot = RobotModel.default()
     table = full_parameter_table(robot)
@@ -163,14 +163,14 @@ def test_run_time_changes_may_only_tighten_the_start_up_value(table, name, start
 def test_jump_threshold_directions_name_real_thresholds():
     from dataclasses import fields
 
-    from rv12l_dynamics.jumps import JumpThresholds
-    from rv12l_dynamics.node_config import _STRICTER_HIGHER
+    from rv12l_dynamics.engine.jumps import JumpThresholds
+    from rv12l_dynamics.engine.node_config import _STRICTER_HIGHER
 
     assert _STRICTER_HIGHER <= {f.name for f in fields(JumpThresholds)}
 
 
 def test_use_sim_time_is_fixed_at_start_up():
-    from rv12l_dynamics.node_config import refuse_fixed_ros_parameters
+    from rv12l_dynamics.engine.node_config import refuse_fixed_ros_parameters
 
     refuse_fixed_ros_parameters({'use_sim_time': False, 'payload.mass_kg': 3.0}, {'use_sim_time': False})
     with pytest.raises(InputError, match='use_sim_time is fixed at start-up \\(started with false'):

@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rv12l_dynamics.dynamics import InverseDynamics, WrenchFrame
-from rv12l_dynamics.model import RobotModel
-from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
+from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
+from rv12l_dynamics.robot.model import RobotModel
+from rv12l_dynamics.robot.payload import DEFAULT_TORCH, Payload
 
 ROOT = Path(__file__).resolve().parent.parent
 RV12L = ROOT / 'config' / 'rv12l.urdf'

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rv12l_dynamics import diagnostics, paper
-from rv12l_dynamics.pipeline import PipelineConfig, TorquePipeline
-from rv12l_dynamics.planning import plan_seam
-from rv12l_dynamics.trajectory import JointTrajectoryData
+from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics import paper
+from rv12l_dynamics.engine.pipeline import PipelineConfig, TorquePipeline
+from rv12l_dynamics.planning.planner import plan_seam
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 
 
 def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
@@ -186,8 +187,8 @@ def test_a_branch_flip_is_a_branch_flip_at_every_phase_and_plan_says_so_too(robo
 def test_one_flip_is_one_status_with_count_torques_time_and_remedy(robot):
     """The jump's cycles make one incident: one status, published once when it starts, with
     its count, demanded and commanded torques, time from the start and what to do."""
-    from rv12l_dynamics import diagnostics
-    from rv12l_dynamics.pipeline import DiagnosticsSchedule
+    from rv12l_dynamics.engine import diagnostics
+    from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule
 
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.ik import UnreachableError
-from rv12l_dynamics.kinematics import Kinematics
-from rv12l_dynamics.planning import (PlanningError, StartConfigurationError, plan_cartesian, plan_joint,
+from rv12l_dynamics.robot.ik import UnreachableError
+from rv12l_dynamics.robot.kinematics import Kinematics
+from rv12l_dynamics.planning.planner import (PlanningError, StartConfigurationError, plan_cartesian, plan_joint,
                                      plan_seam, write_bag)
-from rv12l_dynamics.rotations import log_so3, pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.rotations import log_so3, pose_from_xyz_aot_deg
 from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
 
@@ -158,7 +158,7 @@ def test_bag_round_trip(tmp_path, seam_smooth):
 
 
 def test_bag_failure_leaves_nothing(tmp_path, seam_smooth, monkeypatch):
-    from rv12l_dynamics.outputs import WriteFailed
+    from rv12l_dynamics.bags.outputs import WriteFailed
 
     def boom(*a, **k):
         raise OSError('disk full')
@@ -171,7 +171,7 @@ def test_bag_failure_leaves_nothing(tmp_path, seam_smooth, monkeypatch):
 
 
 def test_bag_refuses_existing_path(tmp_path, seam_smooth):
-    from rv12l_dynamics.outputs import OutputError
+    from rv12l_dynamics.bags.outputs import OutputError
 
     (tmp_path / 'seam').mkdir()
     with pytest.raises(OutputError, match='already exists'):

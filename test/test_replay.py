@@ -14,11 +14,11 @@ import pytest
 
 from rv12l_dynamics.cli import main as cli_main
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.outputs import OutputError
-from rv12l_dynamics.replay import (
+from rv12l_dynamics.bags.outputs import OutputError
+from rv12l_dynamics.bags.replay import (
     NodeSetup, ReplayError, ReplayOptions, TopicMap, find_bags, format_table, load_params_file, read_messages,
     replay_bag, replay_folder)
-from rv12l_dynamics.synthbags import EPOCH_NS, Recording, write_recording
+from rv12l_dynamics.reference.synthbags import EPOCH_NS, Recording, write_recording
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
@@ -147,7 +147,7 @@ def test_replay_torques_match_the_planner_at_its_samples(setup):
     """At the cycles that fall on the plan's samples the spline passes through them: the
     torques are the planner's own RNEA torques there. Tolerance 1e-3 N m: the cycle time is a
     float of ~1.7e9 s (0.24 us resolution) times torque rates of up to ~1e3 N m/s."""
-    from rv12l_dynamics.planning import plan_seam
+    from rv12l_dynamics.planning.planner import plan_seam
 
     sys.path.insert(0, str(REPO / 'scripts'))
     import make_bags
@@ -348,7 +348,7 @@ def test_cycles_triggered_by_joint_states(tmp_path):
 def test_replay_never_imports_rclpy(tmp_path):
     import subprocess
 
-    code = ('import sys; from rv12l_dynamics.replay import replay_bag; import rv12l_dynamics.report, '
+    code = ('import sys; from rv12l_dynamics.bags.replay import replay_bag; import rv12l_dynamics.report, '
             'rv12l_dynamics.cli.replay; replay_bag(sys.argv[1], None); '
             'assert "rclpy" not in sys.modules, "rclpy imported"')
     subprocess.run([sys.executable, '-c', code, str(BAGS / 'gravity_only')], check=True, timeout=60)

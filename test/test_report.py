@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from rv12l_dynamics.cli import main as cli_main
-from rv12l_dynamics.replay import ReplayOptions, replay_bag
-from rv12l_dynamics.outputs import REPORT_MARKER, OutputError
+from rv12l_dynamics.bags.replay import ReplayOptions, replay_bag
+from rv12l_dynamics.bags.outputs import REPORT_MARKER, OutputError
 from rv12l_dynamics.report import FILES, ReportError, event_groups, write_report
 from test_replay import rv12l_cli
 

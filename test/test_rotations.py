@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics import rotations as rt
+from rv12l_dynamics.robot import rotations as rt
 
 
 def test_aot_is_rz_ry_rx():

@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from rv12l_dynamics.pipeline import StateSchedule
-from rv12l_dynamics.replay import ReplayOptions, read_messages, replay_bag
+from rv12l_dynamics.engine.pipeline import StateSchedule
+from rv12l_dynamics.bags.replay import ReplayOptions, read_messages, replay_bag
 
 from ros_peer import REPO
 from test_torque_node import Cell

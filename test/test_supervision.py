@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from rv12l_dynamics import diagnostics
-from rv12l_dynamics.supervision import ClockWatch, ReportLimiter, command_publishers_status
+from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 
 
 def test_a_sim_clock_that_never_comes_is_reported_stopped():

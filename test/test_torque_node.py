@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics import paper
-from rv12l_dynamics.dynamics import InverseDynamics
-from rv12l_dynamics.model import RobotModel
-from rv12l_dynamics.planning import plan_joint, plan_seam
-from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+from rv12l_dynamics.robot.dynamics import InverseDynamics
+from rv12l_dynamics.robot.model import RobotModel
+from rv12l_dynamics.planning.planner import plan_joint, plan_seam
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler
 
 from ros_peer import NodeProcess, Peer
 
@@ -530,7 +530,7 @@ def get_parameter_types(peer, *names):
 
 
 def test_runtime_parameters_are_validated(cell, dyn, robot):
-    from rv12l_dynamics.payload import Payload
+    from rv12l_dynamics.robot.payload import Payload
 
     cell.wait_efforts(10)
     bad = set_parameters(cell.peer, payload__mass_kg=-3.0)
@@ -660,7 +660,7 @@ def test_another_robot_from_its_urdf(ros_env):
         c.wait_efforts(10)
         with c.peer.lock:
             last = c.peer.efforts[-1][1]
-        from rv12l_dynamics.payload import Payload
+        from rv12l_dynamics.robot.payload import Payload
         expected = InverseDynamics(ur.with_payload(Payload(mass_kg=2.0))).gravity(c.q)
         np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
         ok = set_parameters(c.peer, **{f'jumps__torque_step_nm__{ur.joint_names[1]}': 20.0})  # stricter than its 30
@@ -697,7 +697,7 @@ def test_a_urdf_mistake_stops_the_node_with_one_line(ros_env, mutated_urdf, old,
 
 def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot):
     """`control_rate_hz:=1000` or `mass_kg: 4` in a params file: what people type for a double."""
-    from rv12l_dynamics.payload import Payload
+    from rv12l_dynamics.robot.payload import Payload
 
     params = tmp_path / 'ints.yaml'
     params.write_text('torque_node:\n  ros__parameters:\n    payload:\n      mass_kg: 4\n'
@@ -774,7 +774,7 @@ def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
 
 
 def test_sched_fifo_refused_is_a_reason_not_a_crash():
-    from rv12l_dynamics.torque_node import configure_sched_fifo
+    from rv12l_dynamics.ros.torque_node import configure_sched_fifo
 
     assert configure_sched_fifo(0) is None
     reason = configure_sched_fifo(100)  # beyond SCHED_FIFO's 1-99: refused by the kernel
@@ -811,7 +811,7 @@ def test_cpu_affinity_binds_every_thread_of_the_node(ros_env):
 def test_cpu_affinity_refused_is_a_reason_not_a_crash():
     import os
 
-    from rv12l_dynamics.torque_node import configure_cpu_affinity
+    from rv12l_dynamics.ros.torque_node import configure_cpu_affinity
 
     before = os.sched_getaffinity(0)
     assert configure_cpu_affinity(-1) is None
@@ -827,8 +827,8 @@ def test_unheard_state_topics_are_not_computed(ros_env):
     from rclpy.context import Context
     from std_msgs.msg import Float64MultiArray
 
-    from rv12l_dynamics.dynamics import TorqueTerms
-    from rv12l_dynamics.torque_node import TorqueNode
+    from rv12l_dynamics.robot.dynamics import TorqueTerms
+    from rv12l_dynamics.ros.torque_node import TorqueNode
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))
@@ -866,7 +866,7 @@ def test_diagnostics_period_changes_at_run_time(ros_env):
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from rv12l_dynamics.torque_node import TorqueNode
+    from rv12l_dynamics.ros.torque_node import TorqueNode
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))

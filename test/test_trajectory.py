@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.model import RobotModel
-from rv12l_dynamics.trajectory import (
+from rv12l_dynamics.robot.model import RobotModel
+from rv12l_dynamics.engine.trajectory import (
     JointTrajectoryData,
     Phase,
     TrajectoryError,

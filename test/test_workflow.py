@@ -117,9 +117,9 @@ def test_a_planned_jump_seam_replays_into_its_jump_and_its_reports_agree(tmp_pat
 def test_a_trajectory_only_bag_replays_into_no_command_and_says_why(tmp_path):
     """One JointTrajectory and no joint_states (what plan -o wrote before): exit status 4, one
     line naming the missing joint_states; the report says the same."""
-    from rv12l_dynamics.planning import plan_joint
-    from rv12l_dynamics.model import RobotModel
-    from rv12l_dynamics.synthbags import Recording, write_recording
+    from rv12l_dynamics.planning.planner import plan_joint
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
     robot = RobotModel.default()
     tr = plan_joint(robot, np.zeros(6), np.radians([10, 20, 10, 0, 30, 0]), 1.0, 0.01)
@@ -141,9 +141,9 @@ def test_a_trajectory_on_another_name_is_said_with_its_remedy(tmp_path):
     topic and the --topic rule that uses it; with that rule the trajectory is read."""
     import sys
 
-    from rv12l_dynamics.model import RobotModel
-    from rv12l_dynamics.planning import plan_seam
-    from rv12l_dynamics.synthbags import Recording, write_recording
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.planning.planner import plan_seam
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'scripts'))
     import make_bags

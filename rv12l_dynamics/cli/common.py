@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
+from rv12l_dynamics.robot.payload import DEFAULT_TORCH, Payload
 
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -39,7 +39,7 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
 
 def robot_from_args(args: argparse.Namespace):
     """The RobotModel the options name (imported here: pinocchio loads in ~0.3 s)."""
-    from rv12l_dynamics.model import RobotModel, default_urdf_path
+    from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
     if args.no_payload:
         payload = Payload.none()

@@ -33,7 +33,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.ik import IKSolver
+    from rv12l_dynamics.robot.ik import IKSolver
 
     robot = robot_from_args(args)
     pose = xyz_aot_pose('pose', [args.x, args.y, args.z, args.a, args.o, args.t])

@@ -17,8 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.node_config import full_parameter_table
-    from rv12l_dynamics.params import params_yaml
+    from rv12l_dynamics.engine.node_config import full_parameter_table
+    from rv12l_dynamics.engine.params import params_yaml
 
     table = full_parameter_table()
     if args.yaml:

@@ -83,7 +83,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.planning import sample_times
+    from rv12l_dynamics.planning.planner import sample_times
 
     sample_times(args.duration, args.dt)  # duration and dt checked before anything is loaded
     if not (math.isfinite(args.jump_tol) and args.jump_tol > 0.0):
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _check_reachable(robot, poses) -> None:
     """Every knot pose must have an IK solution within the joint limits, before any planning."""
-    from rv12l_dynamics.ik import IKSolver, OutOfLimitsError, UnreachableError
+    from rv12l_dynamics.robot.ik import IKSolver, OutOfLimitsError, UnreachableError
 
     solver = IKSolver(robot)
     for name, pose in poses:
@@ -125,9 +125,9 @@ def _check_reachable(robot, poses) -> None:
 
 
 def _run_plan(args, robot, start, end, via, bag) -> int:
-    from rv12l_dynamics.advisor import branch_report
-    from rv12l_dynamics.ik import IKSolver
-    from rv12l_dynamics.planning import plan_cartesian, start_solution
+    from rv12l_dynamics.planning.advisor import branch_report
+    from rv12l_dynamics.robot.ik import IKSolver
+    from rv12l_dynamics.planning.planner import plan_cartesian, start_solution
 
     solver = IKSolver(robot)
     q0 = None if args.initial is None else np.radians(args.initial)
@@ -139,7 +139,7 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
     advice = None
     if bag is not None and not report.ok:
         # What the report of this bag will tell the engineer to do instead (~4 s more).
-        from rv12l_dynamics.advisor import advise
+        from rv12l_dynamics.planning.advisor import advise
 
         advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
                         wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
@@ -177,8 +177,8 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
 
 
 def _run_advise(args, robot, start, end, via, bag) -> int:
-    from rv12l_dynamics.advisor import advise
-    from rv12l_dynamics.planning import plan_cartesian
+    from rv12l_dynamics.planning.advisor import advise
+    from rv12l_dynamics.planning.planner import plan_cartesian
 
     advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
                     wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
@@ -308,7 +308,7 @@ def _claim_bag(path: Path, force: bool):
     """The -o path checked before any planning (outputs.claim), what it cleaned up said."""
     import sys
 
-    from rv12l_dynamics.outputs import BAG, claim
+    from rv12l_dynamics.bags.outputs import BAG, claim
 
     target = claim(path, BAG, force)
     for note in target.notes:
@@ -330,8 +330,8 @@ def _plan_record(branch: str, q0_rad, ok: bool, advice) -> dict:
 
 
 def _write(traj, target, args, record: dict) -> Path:
-    from rv12l_dynamics.planning import write_bag
-    from rv12l_dynamics.replay import PLAN_KEY
+    from rv12l_dynamics.planning.planner import write_bag
+    from rv12l_dynamics.bags.replay import PLAN_KEY
 
     return write_bag(traj, target, storage=args.storage, state_rate_hz=args.state_rate,
                      custom={PLAN_KEY: json.dumps(record)})

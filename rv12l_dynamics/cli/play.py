@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.node import Node
 
-    from rv12l_dynamics.playback import play
+    from rv12l_dynamics.ros.playback import play
 
     rclpy.init()
     node = Node('rv12l_play')

@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_joints(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.dynamics import InverseDynamics
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
 
     robot = robot_from_args(args)
     n = robot.nq
@@ -85,7 +85,7 @@ def run_joints(args: argparse.Namespace) -> int:
     q = robot.joint_vector('--q', to_radians(args.q, degrees))
     qd = robot.joint_vector('--qd', to_radians(args.qd, degrees) if args.qd else [0.0] * n)
     qdd = robot.joint_vector('--qdd', to_radians(args.qdd, degrees) if args.qdd else [0.0] * n)
-    from rv12l_dynamics.kinematics import Kinematics
+    from rv12l_dynamics.robot.kinematics import Kinematics
 
     terms = InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame)
     tool_pose = Kinematics(robot).fk(q)
@@ -134,7 +134,7 @@ def _hand_vector(name: str, values, radians: bool) -> np.ndarray:
 
 def select_solutions(solutions, branch: str | None):
     """One solution per branch (fewest whole turns added), or the one of `branch`."""
-    from rv12l_dynamics.ik import ALL_BRANCHES, branch_label
+    from rv12l_dynamics.robot.ik import ALL_BRANCHES, branch_label
 
     labels = [branch_label(b) for b in ALL_BRANCHES]
     if branch is not None and branch not in labels:
@@ -154,9 +154,9 @@ def select_solutions(solutions, branch: str | None):
 
 
 def run_pose(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.dynamics import InverseDynamics
-    from rv12l_dynamics.ik import IKSolver
-    from rv12l_dynamics.kinematics import Kinematics, SingularityError
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+    from rv12l_dynamics.robot.ik import IKSolver
+    from rv12l_dynamics.robot.kinematics import Kinematics, SingularityError
 
     robot = robot_from_args(args)
     pose = pose_of_args(args, args.radians)

@@ -30,7 +30,7 @@ def add_pose_options(group, required: bool = False) -> None:
 
 def pose_of_args(args: argparse.Namespace, radians: bool = False) -> np.ndarray | None:
     """The 4x4 pose of --pose / --quat (None when neither was given)."""
-    from rv12l_dynamics.rotations import pose_matrix, quat_to_matrix
+    from rv12l_dynamics.robot.rotations import pose_matrix, quat_to_matrix
 
     if getattr(args, 'pose', None) is not None:
         return xyz_aot_pose('--pose', args.pose, radians)
@@ -42,7 +42,7 @@ def pose_of_args(args: argparse.Namespace, radians: bool = False) -> np.ndarray 
 
 def xyz_aot_pose(name: str, values: Sequence[float], radians: bool = False) -> np.ndarray:
     """4x4 pose of six typed numbers X Y Z (m) A O T (deg, or rad when `radians`)."""
-    from rv12l_dynamics.rotations import aot_to_matrix, pose_matrix
+    from rv12l_dynamics.robot.rotations import aot_to_matrix, pose_matrix
 
     _finite(name, values)
     if len(values) != 6:
@@ -53,7 +53,7 @@ def xyz_aot_pose(name: str, values: Sequence[float], radians: bool = False) -> n
 
 def describe_pose(pose: np.ndarray) -> str:
     """'p = (x, y, z) m, A O T = (a, o, t) deg' of a 4x4 pose."""
-    from rv12l_dynamics.rotations import matrix_to_aot_deg
+    from rv12l_dynamics.robot.rotations import matrix_to_aot_deg
 
     p, aot = pose[:3, 3], matrix_to_aot_deg(pose[:3, :3])
     return (f'p = ({p[0]:g}, {p[1]:g}, {p[2]:g}) m, A O T = '
@@ -62,7 +62,7 @@ def describe_pose(pose: np.ndarray) -> str:
 
 def pose_record(pose: np.ndarray) -> dict:
     """A 4x4 pose as JSON: position (m), A O T (rad) and the ROS quaternion (x, y, z, w)."""
-    from rv12l_dynamics.rotations import matrix_to_aot, matrix_to_quat
+    from rv12l_dynamics.robot.rotations import matrix_to_aot, matrix_to_quat
 
     return {'position_m': pose[:3, 3].tolist(), 'aot_rad': matrix_to_aot(pose[:3, :3]).tolist(),
             'quat_xyzw': matrix_to_quat(pose[:3, :3]).tolist()}
@@ -71,7 +71,7 @@ def pose_record(pose: np.ndarray) -> dict:
 def reexpressed_note(typed_aot: Sequence[float], pose: np.ndarray, radians: bool = False) -> str | None:
     """Why the A O T printed differ from the typed ones, when they do: the same rotation has two
     A O T triples, and the one printed is the one with O in [-90, 90] deg."""
-    from rv12l_dynamics.rotations import matrix_to_aot_deg
+    from rv12l_dynamics.robot.rotations import matrix_to_aot_deg
 
     typed = np.asarray(typed_aot, dtype=float)
     typed = typed if not radians else np.degrees(typed)

@@ -34,7 +34,7 @@ def add_replay_options(p: argparse.ArgumentParser) -> None:
 
 
 def options_from_args(args: argparse.Namespace, **kw):
-    from rv12l_dynamics.replay import ReplayOptions, parse_param
+    from rv12l_dynamics.bags.replay import ReplayOptions, parse_param
 
     params = dict(parse_param(p) for p in args.param)
     return ReplayOptions(params_file=args.params_file, parameters=params, namespace=args.namespace,
@@ -89,8 +89,8 @@ def say(command: str, notes) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.outputs import BAG, EXIT_WRITE_FAILED, claim
-    from rv12l_dynamics.replay import default_output, find_bags, format_table, replay_bag, replay_folder
+    from rv12l_dynamics.bags.outputs import BAG, EXIT_WRITE_FAILED, claim
+    from rv12l_dynamics.bags.replay import default_output, find_bags, format_table, replay_bag, replay_folder
 
     bag: Path = args.bag
     is_folder = bag.is_dir() and not (bag / 'metadata.yaml').is_file() and find_bags(bag)

@@ -38,10 +38,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.replay import replay_bag
+    from rv12l_dynamics.bags.replay import replay_bag
     from rv12l_dynamics.report import check_report_dir, write_report
 
-    from rv12l_dynamics.recording import is_recording, summary_from_recording
+    from rv12l_dynamics.bags.recording import is_recording, summary_from_recording
 
     target = check_report_dir(args.output, args.force, inputs=[args.bag])
     say('report', target.notes)

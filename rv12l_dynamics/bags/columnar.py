@@ -40,15 +40,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from rv12l_dynamics.dynamics import TorqueTerms
-from rv12l_dynamics.jumps import JumpKind
-from rv12l_dynamics.messages import TORQUE_TERMS, JointStateLayout
-from rv12l_dynamics.trajectory import Phase
+from rv12l_dynamics.robot.dynamics import TorqueTerms
+from rv12l_dynamics.engine.jumps import JumpKind
+from rv12l_dynamics.engine.messages import TORQUE_TERMS, JointStateLayout
+from rv12l_dynamics.engine.trajectory import Phase
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.replay import Replayer
+    from rv12l_dynamics.bags.replay import Replayer
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
@@ -160,7 +160,7 @@ def decode_trajectory(raw: bytes | memoryview):
     """A little-endian CDR trajectory_msgs/JointTrajectory as messages.trajectory_data()
     makes it, when every point has the same array lengths (positions given; velocities,
     accelerations each on all points or none; one per joint name); else None."""
-    from rv12l_dynamics.trajectory import JointTrajectoryData
+    from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 
     raw = bytes(raw)
     if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
@@ -1056,7 +1056,7 @@ class ColumnarRunner:
                 i += 1
 
     def _decode(self, js: list[int], ok: np.ndarray, loop) -> None:
-        from rv12l_dynamics.pipeline import beyond_limits
+        from rv12l_dynamics.engine.pipeline import beyond_limits
 
         msgs = self.msgs
         first = msgs[js[0]][2]
@@ -1106,7 +1106,7 @@ class ColumnarRunner:
     def _block(self, i: int, j: int) -> int:
         """Feed messages [i, j) (regular joint_states) and run the cycles before message j
         (to the end when j is the last); returns the next message index."""
-        from rv12l_dynamics.pipeline import FUTURE_STAMP_S
+        from rv12l_dynamics.engine.pipeline import FUTURE_STAMP_S
 
         rep, p, loop = self.rep, self.p, self.loop
         rep.run_until(int(self.t_ns[i]))
@@ -1313,7 +1313,7 @@ class ColumnarRunner:
         with_inputs, write them (or, write False, return them for the caller to write)."""
         if upto <= self.fed:
             return []
-        from rv12l_dynamics.pipeline import FAULT_HOLD_S
+        from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S
 
         a, b = self.fed + 1, upto
         p, rep, loop = self.p, self.rep, self.loop
@@ -1350,7 +1350,7 @@ class ColumnarRunner:
     def _commit(self, a: int, b: int) -> None:
         """Cycles [a, b) of the current block, none of which can raise an event, a status or
         a state change beyond what is fast-forwarded here."""
-        from rv12l_dynamics.pipeline import FAULT_HOLD_S, CycleResult
+        from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S, CycleResult
 
         rep, p, det, cy = self.rep, self.p, self.det, self.cyc
         inputs = self._sync_inputs(self.block_i + int(self.mi[b - 1]), write=False)

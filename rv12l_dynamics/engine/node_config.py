@@ -12,15 +12,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpThresholds
-from rv12l_dynamics.params import NODE_PARAMETERS, ParamSpec, positive
-from rv12l_dynamics.payload import Payload
-from rv12l_dynamics.pipeline import PipelineConfig
+from rv12l_dynamics.engine.jumps import JumpThresholds
+from rv12l_dynamics.engine.params import NODE_PARAMETERS, ParamSpec, positive
+from rv12l_dynamics.robot.payload import Payload
+from rv12l_dynamics.engine.pipeline import PipelineConfig
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 JUMPS_PREFIX = 'jumps.'
 EFFORT_PREFIX = 'effort_limits_nm.'
@@ -75,7 +75,7 @@ def _at_most_urdf(urdf_nm: float):
 def full_parameter_table(robot: RobotModel | None = None) -> dict[str, ParamSpec]:
     """Every parameter of torque_node; the robot-dependent ones for `robot` (default: the RV12L)."""
     if robot is None:
-        from rv12l_dynamics.model import RobotModel
+        from rv12l_dynamics.robot.model import RobotModel
 
         robot = RobotModel.default()
     table = {p.name: p for p in NODE_PARAMETERS}
@@ -151,7 +151,7 @@ def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
 def robot_from_params(values: Mapping[str, Any]) -> RobotModel:
     """The RobotModel torque_node builds from its parameters: robot_description, else
     urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload."""
-    from rv12l_dynamics.model import RobotModel, default_urdf_path
+    from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
     source = values['robot_description'] or values['urdf_path'] or default_urdf_path()
     return RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),

@@ -10,7 +10,7 @@ import numpy as np
 from rv12l_dynamics.errors import InputError
 
 if TYPE_CHECKING:
-    from rv12l_dynamics.chain import Chain
+    from rv12l_dynamics.reference.chain import Chain
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ def inverse_dynamics(chain: Chain, q, qd, qdd, wrench=None, frame: str = 'tool')
     """Joint torques by recursive Newton-Euler for N samples at once.
 
     Args:
-        chain: the robot (rv12l_dynamics.chain.load_chain).
+        chain: the robot (rv12l_dynamics.reference.chain.load_chain).
         q, qd, qdd: (N, n) or (n,) positions rad, velocities rad/s, accelerations rad/s^2.
         wrench: (N, 6) or (6,) force N and moment N m about the tool origin that the
             ENVIRONMENT exerts on the tool (the paper's F, N); None for none.

@@ -11,13 +11,13 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError, Rv12lError
-from rv12l_dynamics.kinematics import Kinematics
-from rv12l_dynamics.rotations import log_so3, rot_y, rot_z
+from rv12l_dynamics.robot.kinematics import Kinematics
+from rv12l_dynamics.robot.rotations import log_so3, rot_y, rot_z
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 TWO_PI = 2.0 * math.pi
 _GEOM_TOL = 1e-6
@@ -368,7 +368,7 @@ class IKSolver:
 
     def solve_xyz_aot_deg(self, xyz_m: Sequence[float], aot_deg: Sequence[float], **kw) -> list[IKSolution]:
         """solve() for the paper's inputs: position (m) and A, O, T (deg)."""
-        from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
+        from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
         return self.solve(pose_from_xyz_aot_deg(xyz_m, aot_deg), **kw)
 

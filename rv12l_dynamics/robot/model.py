@@ -11,8 +11,8 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError, ModelError
-from rv12l_dynamics.payload import DEFAULT_TORCH, Payload
-from rv12l_dynamics.urdf import read_urdf, urdf_label
+from rv12l_dynamics.robot.payload import DEFAULT_TORCH, Payload
+from rv12l_dynamics.robot.urdf import read_urdf, urdf_label
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -35,7 +35,7 @@ def default_urdf_path() -> Path:
     bundled = Path(sys.prefix) / 'share' / 'rv12l_dynamics' / 'config' / 'rv12l.urdf'
     if bundled.is_file():
         return bundled
-    source_tree = Path(__file__).resolve().parent.parent / 'config' / 'rv12l.urdf'
+    source_tree = Path(__file__).resolve().parents[2] / 'config' / 'rv12l.urdf'
     if source_tree.is_file():
         return source_tree
     raise ModelError('the bundled RV12L URDF was not found; pass a URDF path explicitly')

@@ -31,17 +31,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
-from rv12l_dynamics import diagnostics
+from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
-from rv12l_dynamics.messages import (
+from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
     wrench_parts)
-from rv12l_dynamics.node_config import (
+from rv12l_dynamics.engine.node_config import (
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
     refuse_fixed_ros_parameters, robot_from_params, robot_parameters, thresholds_from_params, undeclared_parameters)
-from rv12l_dynamics.params import NODE_PARAMETERS, validate_updates
-from rv12l_dynamics.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
-from rv12l_dynamics.supervision import ClockWatch, ReportLimiter, command_publishers_status
+from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
+from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
+from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -703,7 +703,7 @@ def configure_cpu_affinity(core: int) -> str | None:
 def _say_params_files_that_do_not_apply(node: Node, argv: list[str]) -> None:
     """rcl ignores a params file none of whose sections names this node (`torque_node:` under
     `-r __ns:=/cell_1`): the node would run on its defaults without a word."""
-    from rv12l_dynamics import params_file
+    from rv12l_dynamics.engine import params_file
 
     for path in params_file.params_files_of(argv):
         try:

@@ -13,7 +13,7 @@ it raises. sqlite3 storage runs rosbags' own query on rosbags' connection, witho
 generator layers. Anything else (rosbag1, several bags, per-message compression, another
 storage class, an unindexed MCAP file) returns None: the caller uses rosbags.
 
-Used by the columnar fast path of replay (rv12l_dynamics.replay, ReplayOptions.columnar);
+Used by the columnar fast path of replay (rv12l_dynamics.bags.replay, ReplayOptions.columnar);
 the general path reads through rosbags, and test/test_columnar.py compares the two; test/
 test_bagread.py compares this reader with rosbags' directly.
 """

@@ -5,8 +5,8 @@ readings and the graph, on a timer of the steady clock, and publishes what it re
 
 from __future__ import annotations
 
-from rv12l_dynamics import diagnostics
-from rv12l_dynamics.diagnostics import Status
+from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.diagnostics import Status
 
 CLOCK_STALL_S = 1.0
 """The ROS clock is reported stopped once it has not advanced for this long (s, steady clock).

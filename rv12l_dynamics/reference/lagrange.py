@@ -10,7 +10,7 @@ import numpy as np
 from rv12l_dynamics.errors import InputError
 
 if TYPE_CHECKING:
-    from rv12l_dynamics.chain import Chain
+    from rv12l_dynamics.reference.chain import Chain
 
 
 @dataclass(frozen=True)

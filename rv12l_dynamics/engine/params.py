@@ -337,12 +337,12 @@ def validate_updates(table: Mapping[str, ParamSpec], updates: Mapping[str, Any],
 def params_yaml(table: Mapping[str, ParamSpec], node_name: str = 'torque_node') -> str:
     """The documented parameters file (`--ros-args --params-file`), from the table. Its one
     section is `/**/<node_name>:`, which rcl applies to that node in any namespace (a plain
-    `torque_node:` would apply only in the root one: rv12l_dynamics.params_file)."""
+    `torque_node:` would apply only in the root one: rv12l_dynamics.engine.params_file)."""
     import json
 
     lines = [
         '# Parameters of rv12l_dynamics torque_node, with their defaults.',
-        '# Generated from rv12l_dynamics/params.py by `rv12l params --yaml`; do not edit by hand.',
+        '# Generated from rv12l_dynamics/engine/params.py by `rv12l params --yaml`; do not edit by hand.',
         '# Use: ros2 run rv12l_dynamics torque_node --ros-args --params-file config/rv12l.yaml',
         '# The key below applies in any namespace (-r __ns:=/cell_1 included).',
         f'/**/{node_name}:',

@@ -9,16 +9,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.ik import IKSolver, UnreachableError, branch_label
-from rv12l_dynamics.jumps import detect_all
-from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
-from rv12l_dynamics.rotations import exp_so3, log_so3, pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.ik import IKSolver, UnreachableError, branch_label
+from rv12l_dynamics.engine.jumps import detect_all
+from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
+from rv12l_dynamics.robot.rotations import exp_so3, log_so3, pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics import jumps
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.engine import jumps
+    from rv12l_dynamics.robot.model import RobotModel
 
 TWO_PI = 2.0 * math.pi
 
@@ -112,7 +112,7 @@ class Trajectory:
     def with_torques(self, robot: RobotModel, wrench=None, frame='tool') -> Trajectory:
         """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch); `wrench`
         (N, N m) on the tool in `frame` axes ('tool' or 'base')."""
-        from rv12l_dynamics.dynamics import InverseDynamics
+        from rv12l_dynamics.robot.dynamics import InverseDynamics
 
         self.tau = InverseDynamics(robot).torque_batch(self.q, self.qd, self.qdd, wrench, frame)
         return self
@@ -452,7 +452,7 @@ def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', state_rate_hz: f
     and jumps; a trajectory the node refuses (e.g. over the URDF speed limit at a jump) still
     leaves the measured states, which carry the jump. `custom`: the metadata's custom_data
     (replay.PLAN_KEY: the planner's account, for the report)."""
-    from rv12l_dynamics.synthbags import Recording, write_recording
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
     rec = Recording(tuple(traj.joint_names), traj.t_s, traj.q, traj.qd, traj.qdd, state_rate_hz=state_rate_hz)
     return write_recording(rec, path, storage, custom=custom)

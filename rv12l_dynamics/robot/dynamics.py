@@ -14,7 +14,7 @@ from rv12l_dynamics.errors import InputError
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 
 class WrenchFrame(str, Enum):

@@ -13,19 +13,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.dynamics import InverseDynamics, TorqueTerms
+from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
-from rv12l_dynamics.payload import Payload
-from rv12l_dynamics import diagnostics
-from rv12l_dynamics.trajectory import (
+from rv12l_dynamics.engine.jumps import JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.robot.payload import Payload
+from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.trajectory import (
     JointTrajectoryData, LimitsError, Phase, PreparedPlan, TrajectoryLimits, TrajectorySampler, check_limits,
     degrees_hint, validate)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 
 FAULT_HOLD_S = diagnostics.DEFAULT_HOLD_S

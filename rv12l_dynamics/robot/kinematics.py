@@ -13,7 +13,7 @@ from rv12l_dynamics.errors import InputError, Rv12lError
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 DEFAULT_MIN_SINGULAR_VALUE = 1e-3
 """Smallest singular value of the tool Jacobian (m/rad or 1) below which the arm counts

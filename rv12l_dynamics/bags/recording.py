@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.jumps import JumpEvent, JumpKind, Severity
-from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s
-from rv12l_dynamics.replay import (
+from rv12l_dynamics.engine.jumps import JumpEvent, JumpKind, Severity
+from rv12l_dynamics.engine.messages import TORQUE_TERMS, stamp_s
+from rv12l_dynamics.bags.replay import (
     DIAGNOSTICS, FLOAT_ARRAY, INPUTS, JOINT_STATE, SUMMARY_KEY, ReplaySeries, bag_custom_data, ReplaySummary, resolve_name,
     split_by_type)
 

@@ -14,12 +14,12 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.ik import geometric_branch
+from rv12l_dynamics.robot.ik import geometric_branch
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
 
-    from rv12l_dynamics.model import RobotModel
+    from rv12l_dynamics.robot.model import RobotModel
 
 TWO_PI = 2.0 * math.pi
 

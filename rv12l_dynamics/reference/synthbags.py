@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.outputs import BAG, claim, staged_bag
-from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectorySampler
+from rv12l_dynamics.bags.outputs import BAG, claim, staged_bag
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

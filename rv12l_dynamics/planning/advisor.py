@@ -9,19 +9,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.dynamics import InverseDynamics, WrenchFrame
-from rv12l_dynamics.ik import IKSolver
-from rv12l_dynamics.jumps import Severity
-from rv12l_dynamics.kinematics import DEFAULT_MIN_SINGULAR_VALUE
-from rv12l_dynamics.planning import DEFAULT_JUMP_TOL_RAD, detector_event_dict, plan_cartesian
-from rv12l_dynamics.rotations import pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
+from rv12l_dynamics.robot.ik import IKSolver
+from rv12l_dynamics.engine.jumps import Severity
+from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE
+from rv12l_dynamics.planning.planner import DEFAULT_JUMP_TOL_RAD, detector_event_dict, plan_cartesian
+from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.jumps import JumpThresholds
-    from rv12l_dynamics.model import RobotModel
-    from rv12l_dynamics.planning import Trajectory
+    from rv12l_dynamics.engine.jumps import JumpThresholds
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.planning.planner import Trajectory
 
 
 @dataclass

@@ -15,7 +15,7 @@ import time
 from typing import TYPE_CHECKING
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.outputs import BAG, claim, staged_bag
+from rv12l_dynamics.bags.outputs import BAG, claim, staged_bag
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rv12l_dynamics.trajectory import JointTrajectoryData, TrajectoryError
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectoryError
 
 if TYPE_CHECKING:
     from collections.abc import Callable

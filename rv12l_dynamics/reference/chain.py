@@ -10,12 +10,12 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from rv12l_dynamics.errors import ModelError
-from rv12l_dynamics.urdf import inertial_numbers, numbers, origin_numbers, read_urdf, unit_axis
+from rv12l_dynamics.robot.urdf import inertial_numbers, numbers, origin_numbers, read_urdf, unit_axis
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from rv12l_dynamics.payload import Payload
+    from rv12l_dynamics.robot.payload import Payload
 
 STANDARD_GRAVITY_M_S2 = (0.0, 0.0, -9.80665)
 """Gravity in the base frame, m/s^2 (the same default as RobotModel)."""

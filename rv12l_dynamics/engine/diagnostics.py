@@ -8,13 +8,13 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.jumps import JumpKind
+from rv12l_dynamics.engine.jumps import JumpKind
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
     from types import ModuleType
 
-    from rv12l_dynamics.jumps import JumpDetector, JumpEvent
+    from rv12l_dynamics.engine.jumps import JumpDetector, JumpEvent
 
     import numpy as np
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 from rv12l_dynamics.errors import Rv12lError
 
-from rv12l_dynamics.bagread import ChunkGap
+from rv12l_dynamics.bags.bagread import ChunkGap
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Mapping

@@ -22,19 +22,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rv12l_dynamics import diagnostics
+from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
-from rv12l_dynamics.outputs import (BAG, Staging, Target, WriteFailed, bag_inner, claim, failure_text,
+from rv12l_dynamics.engine.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
+from rv12l_dynamics.bags.outputs import (BAG, Staging, Target, WriteFailed, bag_inner, claim, failure_text,
                                     is_write_failure, staged, table_kind)
-from rv12l_dynamics.trajectory import JointTrajectoryData
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Mapping, Sequence
 
-    from rv12l_dynamics.jumps import JumpEvent
-    from rv12l_dynamics.model import RobotModel
-    from rv12l_dynamics.pipeline import CycleResult, TorquePipeline
+    from rv12l_dynamics.engine.jumps import JumpEvent
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.engine.pipeline import CycleResult, TorquePipeline
 
 NODE_NAME = 'torque_node'
 
@@ -133,9 +133,9 @@ def parse_remap(rule: str) -> tuple[str, str]:
 
 def load_params_file(path: str | Path, namespace: str = '', node: str = NODE_NAME) -> dict[str, Any]:
     """The parameter values a ROS 2 params YAML gives the node `<namespace>/<node>`, by rcl's
-    rules (rv12l_dynamics.params_file); a file with no section for it is refused with the
+    rules (rv12l_dynamics.engine.params_file); a file with no section for it is refused with the
     sections it has."""
-    from rv12l_dynamics import params_file
+    from rv12l_dynamics.engine import params_file
 
     fqn = f'{_normalize_namespace(namespace)}/{node}'
     try:
@@ -160,9 +160,9 @@ class NodeSetup:
     def from_values(cls, given: Mapping[str, Any]) -> NodeSetup:
         """Validate `given` against the parameter table (defaults for the rest), build the robot."""
         from rv12l_dynamics.errors import InputError
-        from rv12l_dynamics.node_config import (
+        from rv12l_dynamics.engine.node_config import (
             command_joints, default_values, full_parameter_table, robot_from_params, undeclared_parameters)
-        from rv12l_dynamics.params import NODE_PARAMETERS
+        from rv12l_dynamics.engine.params import NODE_PARAMETERS
 
         base = {p.name: p for p in NODE_PARAMETERS}
         values = {name: spec.validate(given[name]) if name in given else spec.default
@@ -181,8 +181,8 @@ class NodeSetup:
         return cls(values, robot, command_joints(values, robot), ignored)
 
     def pipeline(self) -> TorquePipeline:
-        from rv12l_dynamics.node_config import config_from_params, thresholds_from_params
-        from rv12l_dynamics.pipeline import TorquePipeline
+        from rv12l_dynamics.engine.node_config import config_from_params, thresholds_from_params
+        from rv12l_dynamics.engine.pipeline import TorquePipeline
 
         return TorquePipeline(self.robot, config_from_params(self.values, self.robot),
                               thresholds_from_params(self.values, self.robot))
@@ -218,7 +218,7 @@ class ReplayOptions:
             input bag's storage).
         progress: Progress bar on stderr (None: only when stderr is a TTY).
         record: Keep the per-cycle series (for reports) in the summary.
-        columnar: Take the columnar fast path (rv12l_dynamics.columnar) for the regular
+        columnar: Take the columnar fast path (rv12l_dynamics.bags.columnar) for the regular
             stretches of the bag; the output is the same, byte for byte. False: every
             message and cycle one at a time.
     """
@@ -521,7 +521,7 @@ def _unused_inputs(topics: TopicMap, available: Sequence[tuple[str, str]], chose
 def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = False) -> _Stream:
     """Open `bag` and select the node's input topics (typed errors for everything wrong);
     a bag rosbags cannot open is salvaged (bagsalvage) up to its damage. With `bulk`, the
-    messages come from rv12l_dynamics.bagread where it can read the storage (the same
+    messages come from rv12l_dynamics.bags.bagread where it can read the storage (the same
     messages, order and errors as rosbags', with fewer calls per message)."""
     from rosbags.highlevel import AnyReader
 
@@ -538,7 +538,7 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
     chosen, notes = _select(bag, topics, [(c.topic, c.msgtype) for c in reader.connections])
     conns = [c for c in reader.connections if c.topic in chosen and c.msgtype == INPUTS[chosen[c.topic]]]
 
-    from rv12l_dynamics.bagread import bulk_messages, skipping_messages
+    from rv12l_dynamics.bags.bagread import bulk_messages, skipping_messages
 
     gaps: list = []
     messages = bulk_messages(reader, conns, gaps) if bulk else None
@@ -548,7 +548,7 @@ def _open_bag(bag: Path, topics: TopicMap, reader_box: list, ts, bulk: bool = Fa
 
 
 def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
-    from rv12l_dynamics.bagsalvage import SalvageError, salvage
+    from rv12l_dynamics.bags.bagsalvage import SalvageError, salvage
 
     try:
         got = salvage(bag, wanted={topics[name]: INPUTS[name] for name in INPUTS})
@@ -696,7 +696,7 @@ class Replayer:
         self.pipeline = setup.pipeline()
         self.joints = setup.joints
         self.idx = np.array([setup.robot.joint_names.index(j) for j in self.joints])
-        from rv12l_dynamics.pipeline import DiagnosticsSchedule, StateSchedule
+        from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, StateSchedule
 
         self.schedule = DiagnosticsSchedule(self.values['diagnostics.period_s'])
         self.state_rate_hz = float(self.values.get('state_publish_rate_hz', 0.0))
@@ -1004,7 +1004,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         loop = _Loop(bag, stream, rep, out, options.with_inputs, summary, progress)
         runner = None
         if options.columnar and not stream.damaged:
-            from rv12l_dynamics.columnar import ColumnarRunner, NotColumnar
+            from rv12l_dynamics.bags.columnar import ColumnarRunner, NotColumnar
 
             try:
                 runner = ColumnarRunner(rep, out, options.with_inputs)
@@ -1053,7 +1053,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
             summary.series = rep.series()
             summary.series.effort_limit_nm = np.array([limits[j] for j in setup.joints])
             if len(summary.series.t_s) and tuple(setup.joints) == tuple(setup.robot.joint_names):
-                from rv12l_dynamics.ik import IKSolver, branch_label
+                from rv12l_dynamics.robot.ik import IKSolver, branch_label
 
                 summary.start_branch = branch_label(IKSolver(setup.robot).geometric_branch(summary.series.q_rad[0]))
         if not summary.commands:

@@ -1,0 +1,1 @@
+"""Seam planning and the start-configuration advisor."""

@@ -1,0 +1,1 @@
+"""The robot: its URDF model, kinematics, inverse kinematics, rotations, dynamics and payload."""
