@@ -109,3 +109,9 @@ def test_a_seam_no_start_welds_without_a_jump_is_refused_with_its_name(tmp_path,
                        'end': {'xyz_m': [0.579, 0.219, 1.224], 'aot_deg': [-30.5, 132.5, 7.2]}}
     with pytest.raises(ProgramError, match='seam hopeless: no start configuration welds it without a jump'):
         plan_program(robot, program_from_dict(doc, robot))
+
+
+def test_the_shipped_ten_seam_program_loads(robot):
+    program = load_program(Path(__file__).parents[1] / 'config' / 'program_ten_seams.yaml', robot)
+    assert len(program.seams) == 10 and program.home_rad is not None
+    assert all(s.duration_s > 0 for s in program.seams)
