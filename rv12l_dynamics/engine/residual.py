@@ -1,0 +1,235 @@
+"""Torque-residual supervision: a generalized-momentum observer and the contact check on it.
+
+The drives' measured torque against the model, the way industrial controllers supervise
+motion (a torch that hits a fixture shows as torque the model does not explain). From
+M(q) qdd + C(q, qd) qd + g(q) = tau + tau_ext and Mdot = C + C^T, the momentum p = M qd
+obeys pdot = tau + C^T qd - g + tau_ext, so the residual
+
+    r(t) = K (p(t) - p(t0) - integral_t0^t (tau + C^T qd - g + r) ds)
+
+follows tau_ext through a first-order lag of time constant 1/K (rdot = K (tau_ext - r)) and
+needs no acceleration: only the measured positions, velocities and efforts. The external
+wrench at the tool that explains r is the least-squares solution of J^T w = r.
+
+Everything is ROS-free and batched: `observe` takes N measured samples and the carried
+`ObserverState`, and returns the N residuals with the new state; a live node calls it with a
+batch of one per joint_states message, replay with a block. The integral is the rectangle
+rule at the samples' own times, so irregular stamps are integrated as they came.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
+from rv12l_dynamics.robot.model import RobotModel
+
+DEFAULT_GAIN_PER_S = 50.0
+"""Observer gain K (1/s): the residual reaches 1 - 1/e of a torque step in 1/K = 20 ms, and a
+torque three times the threshold crosses it after ln(1.5)/K = 8.1 ms."""
+
+DEFAULT_HOLD_S = 0.005
+"""A residual must stay beyond its threshold this long (s) to be a contact: a one-sample
+spike of effort noise is not one."""
+
+MAX_GAP_S = 0.1
+"""A gap between samples longer than this (s) restarts the observer from the next sample: the
+rectangle rule over a long gap would inject a false residual."""
+
+CLEAR_FRACTION = 0.8
+"""A contact ends once every residual is below this share of its threshold (hysteresis)."""
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """What the observer carries from one batch to the next. Start with `ObserverState()`."""
+
+    t_s: float | None = None
+    """Time of the last sample (s); None before the first."""
+    p_int_nms: np.ndarray | None = None
+    """p(t0) + the integral so far (N m s), so that r = K (p - p_int)."""
+    r_nm: np.ndarray | None = None
+    """Residual at the last sample (N m)."""
+    restarts: int = 0
+    """How often the observer restarted (first sample, a gap longer than MAX_GAP_S, a stamp
+    that went back)."""
+
+
+@dataclass(frozen=True)
+class Observed:
+    """The residuals of one batch, in the samples' order."""
+
+    t_s: np.ndarray
+    r_nm: np.ndarray
+    """(N, nq) residual, N m: an estimate of the external joint torque (J^T of the wrench on
+    the tool), low-passed with time constant 1/K."""
+    state: ObserverState
+
+
+class MomentumObserver:
+    """The observer for one robot model (identified or nominal), one Pinocchio data of its own.
+
+    Args:
+        robot: the model (its payload included).
+        gain_per_s: K, one value or one per joint (1/s).
+        friction_nm: optional friction model, qd (rad/s) -> joint torques (N m) the drives spend
+            on friction; subtracted from the measured effort (an identified model's).
+    """
+
+    def __init__(self, robot: RobotModel, gain_per_s: float | np.ndarray = DEFAULT_GAIN_PER_S,
+                 friction_nm: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        gain = np.broadcast_to(np.asarray(gain_per_s, dtype=float), (robot.nq,)).copy()
+        if not np.all(np.isfinite(gain)) or np.any(gain <= 0):
+            raise InputError(f'observer gain must be positive (1/s), got {gain_per_s!r}')
+        self.robot = robot
+        self.gain_per_s = gain
+        self.friction_nm = friction_nm
+        self._model = robot.pin_model
+        self._data = self._model.createData()
+        # M qd is the RNEA at zero velocity with qd as the acceleration, without gravity.
+        self._weightless = pin.Model(self._model)
+        self._weightless.gravity = pin.Motion.Zero()
+        self._pools = (pin.ModelPool(self._weightless), pin.ModelPool(self._model))
+
+    def _momentum_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """p = M qd (N m s) and C^T qd - g (N m) at N samples ((N, nq) arrays)."""
+        m, d, n = self._model, self._data, len(q)
+        zero = np.zeros((self.robot.nq, n))
+        qt, qdt = np.asfortranarray(q.T), np.asfortranarray(qd.T)
+        nq = self.robot.nq
+        # (nq, N) out; a batch of one comes back as a vector
+        p = np.reshape(pin.rneaInParallel(1, self._pools[0], qt, zero, qdt), (nq, n)).T
+        beta = -np.reshape(pin.rneaInParallel(1, self._pools[1], qt, zero, zero), (nq, n)).T
+        for k in range(n):
+            beta[k] += pin.computeCoriolisMatrix(m, d, q[k], qd[k]).T @ qd[k]
+        return p, beta
+
+    def observe(self, state: ObserverState, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                effort_nm: np.ndarray) -> Observed:
+        """Residuals at N measured samples (times s, positions rad, velocities rad/s, efforts
+        N m; arrays (N,) and (N, nq) in model joint order), continuing from `state`."""
+        t_s = np.asarray(t_s, dtype=float).reshape(-1)
+        n, nq = len(t_s), self.robot.nq
+        q, qd, tau = (np.asarray(a, dtype=float).reshape(n, nq) for a in (q, qd, effort_nm))
+        if self.friction_nm is not None:
+            tau = tau - np.asarray(self.friction_nm(qd), dtype=float).reshape(n, nq)
+        out = np.empty((n, nq))
+        t_last, p_int, r, restarts = state.t_s, state.p_int_nms, state.r_nm, state.restarts
+        p_all, beta_all = self._momentum_terms(q, qd)
+        drive = tau + beta_all
+        for k in range(n):
+            p = p_all[k]
+            dt = math.inf if t_last is None else t_s[k] - t_last
+            if not 0.0 < dt <= MAX_GAP_S:
+                # First sample, gap or stamp back: start again from this sample's momentum.
+                p_int, r, restarts = p.copy(), np.zeros(nq), restarts + 1
+            else:
+                p_int = p_int + dt * (drive[k] + r)
+                r = self.gain_per_s * (p - p_int)
+            out[k] = r
+            t_last = float(t_s[k])
+        return Observed(t_s, out, ObserverState(t_last, p_int, r, restarts))
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact: a residual beyond its threshold for at least the hold time."""
+
+    onset_s: float
+    """When the first residual crossed its threshold (s, the samples' clock)."""
+    detected_s: float
+    """When it had stayed beyond for the hold time: the alarm (s)."""
+    joints: tuple[str, ...]
+    """Joints whose residual was beyond its threshold at detection."""
+    residual_nm: np.ndarray
+    threshold_nm: np.ndarray
+    wrench_base: np.ndarray
+    """Least-squares wrench on the tool (N, N m about the tool origin, base axes) explaining the
+    residual at detection: positive = what the environment exerts on the tool."""
+    tool_position_m: np.ndarray
+    """Tool origin at detection (m, base frame)."""
+    ended_s: float | None = None
+    """When every residual fell back below CLEAR_FRACTION of its threshold; None while it lasts."""
+
+    @property
+    def latency_s(self) -> float:
+        return self.detected_s - self.onset_s
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """What the contact check carries between batches."""
+
+    over_since_s: float | None = None
+    """Start of the current run of samples with a residual beyond its threshold."""
+    active: Contact | None = None
+    count: int = 0
+    """Contacts detected so far."""
+
+
+@dataclass
+class ContactCheck:
+    """Per-joint thresholds (N m) and a hold time (s) over the observer's residuals."""
+
+    robot: RobotModel
+    threshold_nm: np.ndarray
+    hold_s: float = DEFAULT_HOLD_S
+    _dynamics: InverseDynamics = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        thr = np.broadcast_to(np.asarray(self.threshold_nm, dtype=float), (self.robot.nq,)).copy()
+        if not np.all(np.isfinite(thr)) or np.any(thr <= 0):
+            raise InputError(f'contact thresholds must be positive (N m), got {self.threshold_nm!r}')
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise InputError(f'contact hold time must be >= 0 s, got {self.hold_s!r}')
+        self.threshold_nm = thr
+        self._dynamics = InverseDynamics(self.robot)
+
+    def explain(self, q: np.ndarray, r_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tool wrench (base axes) whose J^T w is nearest r, and the tool position (m)."""
+        jac = self._dynamics.tool_jacobian(q, WrenchFrame.BASE)
+        wrench = np.linalg.lstsq(jac.T, r_nm, rcond=None)[0]
+        pin.framesForwardKinematics(self._dynamics.model, self._dynamics.data, np.asarray(q, dtype=float))
+        data = self._dynamics.data
+        base = data.oMf[self.robot.base_frame_id]
+        tool = data.oMf[self.robot.tool_frame_id]
+        return wrench, base.actInv(tool).translation.copy()
+
+    def check(self, state: ContactState, observed: Observed, q: np.ndarray
+              ) -> tuple[list[Contact], list[Contact], ContactState]:
+        """Contacts started and contacts ended in a batch of residuals, and the new state; q
+        (N, nq) rad are the samples' positions, for the wrench and the tool position."""
+        mag = np.abs(observed.r_nm)
+        over_joint = mag > self.threshold_nm
+        over = over_joint.any(axis=1)
+        below = (mag < CLEAR_FRACTION * self.threshold_nm).all(axis=1)
+        since, active, count = state.over_since_s, state.active, state.count
+        started: list[Contact] = []
+        ended: list[Contact] = []
+        if active is None and since is None and not over.any():
+            return started, ended, state  # the quiet batch: nothing can change
+        first = 0 if active is not None or since is not None else int(np.argmax(over))
+        for k in range(first, len(over)):
+            t = float(observed.t_s[k])
+            if active is not None:
+                if below[k]:
+                    ended.append(replace(active, ended_s=t))
+                    active, since = None, None
+            elif not over[k]:
+                since = None
+            else:
+                since = t if since is None else since
+                if t - since >= self.hold_s:
+                    wrench, tool = self.explain(q[k], observed.r_nm[k])
+                    names = tuple(n for n, o in zip(self.robot.joint_names, over_joint[k]) if o)
+                    active = Contact(since, t, names, observed.r_nm[k].copy(), self.threshold_nm.copy(),
+                                     wrench, tool)
+                    started.append(active)
+                    count += 1
+        return started, ended, ContactState(since, active, count)
