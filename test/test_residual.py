@@ -111,7 +111,7 @@ def test_a_contact_is_detected_within_20_ms_with_no_alarm_before_it(robot):
     assert c.detected_s - 1.0 <= 0.020
     assert c.latency_s >= rs.DEFAULT_HOLD_S - 1e-9
     assert set(c.joints) <= set(robot.joint_names) and c.joints
-    assert state.active is c
+    assert state.active.onset_s == c.onset_s and state.active.detected_s == c.detected_s
 
 
 def test_the_estimated_wrench_is_the_applied_one_once_the_residual_settles(robot):
@@ -169,3 +169,30 @@ def test_bad_gains_and_thresholds_are_one_line(robot, bad):
         rs.MomentumObserver(robot, gain_per_s=bad)
     with pytest.raises(InputError, match='threshold'):
         rs.ContactCheck(robot, bad)
+
+
+def test_the_supervisor_says_when_it_cannot_supervise_and_reports_a_contact(robot):
+    sup = rs.ContactSupervisor(robot)
+    np.testing.assert_allclose(sup.threshold_nm, rs.DEFAULT_THRESHOLD_FRACTION * robot.limits.effort_nm)
+    t, q, qd, qdd = motion(0.05)
+    sup.update(t[:1], q[:1], qd[:1], None)
+    level, message, _ = sup.status_fields(0.0)
+    assert level == 0 and 'not supervised' in message and sup.without_effort == 1
+    t, q, qd, qdd = motion(2.0, seed=7)
+    w = np.array([0.0, 0.0, -900.0, 0.0, 0.0, 0.0])
+    tau = efforts(robot, q, qd, qdd, step_wrench(1.0, w), t)
+    started = []
+    for k in range(len(t)):  # one joint_states message at a time, as the node feeds it
+        started += sup.update(t[k:k + 1], q[k:k + 1], qd[k:k + 1], tau[k:k + 1])
+    assert len(started) == 1 and 1.0 <= started[0].onset_s
+    level, message, values = sup.status_fields(float(t[-1]))
+    keys = dict(values)
+    assert level == 2 and message.startswith('contact at t=') and 'at the tool' in message
+    assert keys['contact.count'] == '1' and keys['last.ended_s'] == 'ongoing'
+    force = np.array([float(x) for x in keys['last.force_base_n'].split()])
+    assert force[2] < 0  # pushing down on the tool, as applied
+    # a NaN effort is skipped, counted, and restarts the integral (no false residual from it)
+    bad = tau[-1:].copy()
+    bad[0, 2] = np.nan
+    assert sup.update(t[-1:] + 0.001, q[-1:], qd[-1:], bad) == [] and sup.without_effort == 2
+    np.testing.assert_allclose(force, w[:3], atol=0.05 * 900.0)  # the peak's wrench, not the alarm's

@@ -148,12 +148,13 @@ class Contact:
     joints: tuple[str, ...]
     """Joints whose residual was beyond its threshold at detection."""
     residual_nm: np.ndarray
+    """Residuals (N m) at the contact's peak so far (at detection, in the `started` list)."""
     threshold_nm: np.ndarray
     wrench_base: np.ndarray
-    """Least-squares wrench on the tool (N, N m about the tool origin, base axes) explaining the
-    residual at detection: positive = what the environment exerts on the tool."""
+    """Least-squares wrench on the tool (N, N m about the tool origin, base axes) explaining
+    residual_nm: positive = what the environment exerts on the tool."""
     tool_position_m: np.ndarray
-    """Tool origin at detection (m, base frame)."""
+    """Tool origin at that sample (m, base frame)."""
     ended_s: float | None = None
     """When every residual fell back below CLEAR_FRACTION of its threshold; None while it lasts."""
 
@@ -214,6 +215,8 @@ class ContactCheck:
         ended: list[Contact] = []
         if active is None and since is None and not over.any():
             return started, ended, state  # the quiet batch: nothing can change
+        share = (mag / self.threshold_nm).max(axis=1)
+        active_share = 0.0 if active is None else float(np.max(np.abs(active.residual_nm) / self.threshold_nm))
         first = 0 if active is not None or since is not None else int(np.argmax(over))
         for k in range(first, len(over)):
             t = float(observed.t_s[k])
@@ -221,6 +224,13 @@ class ContactCheck:
                 if below[k]:
                     ended.append(replace(active, ended_s=t))
                     active, since = None, None
+                elif share[k] > active_share:
+                    # The residual still rises towards the external torque (its lag 1/K): the
+                    # wrench at the peak explains the contact better than the one at the alarm.
+                    wrench, tool = self.explain(q[k], observed.r_nm[k])
+                    active = replace(active, residual_nm=observed.r_nm[k].copy(), wrench_base=wrench,
+                                     tool_position_m=tool)
+                    active_share = share[k]
             elif not over[k]:
                 since = None
             else:
@@ -231,5 +241,112 @@ class ContactCheck:
                     active = Contact(since, t, names, observed.r_nm[k].copy(), self.threshold_nm.copy(),
                                      wrench, tool)
                     started.append(active)
+                    active_share = share[k]
                     count += 1
         return started, ended, ContactState(since, active, count)
+
+
+DEFAULT_THRESHOLD_FRACTION = 0.15
+"""Without thresholds of its own, a joint's contact threshold is this share of its effort
+limit: above what friction and a nominal model's errors usually leave in the residual of a
+welding arm at seam speeds, so that the nominal model does not alarm; an identified model's
+residual spread (`rv12l identify --validate`) gives tighter ones."""
+
+ALARM_HOLD_S = 2.0
+"""A contact status stays ERROR this long (s) after the residuals fell back, so that a short
+contact is seen on /diagnostics at its 1 s period."""
+
+
+@dataclass
+class ContactSupervisor:
+    """Observer + contact check over measured joint states that carry efforts, for the node and
+    for replay: feed it each accepted joint state (model joint order), read its status.
+
+    Joint states without efforts (many drivers publish none) leave it idle, and its status says
+    that the residual is not supervised.
+    """
+
+    robot: RobotModel
+    threshold_nm: np.ndarray | None = None
+    """Per joint (N m, model order); None: DEFAULT_THRESHOLD_FRACTION of the effort limits."""
+    hold_s: float = DEFAULT_HOLD_S
+    gain_per_s: float = DEFAULT_GAIN_PER_S
+    observer_state: ObserverState = field(default_factory=ObserverState)
+    contact_state: ContactState = field(default_factory=ContactState)
+    samples: int = 0
+    """Joint states with efforts observed."""
+    without_effort: int = 0
+    """Joint states that came without (or with too few) efforts."""
+    last: Contact | None = None
+    """The latest contact (active or ended)."""
+    peak_share: float = 0.0
+    """Largest |residual| / threshold seen since the last status (the margin to an alarm)."""
+
+    def __post_init__(self) -> None:
+        thr = (DEFAULT_THRESHOLD_FRACTION * self.robot.limits.effort_nm if self.threshold_nm is None
+               else self.threshold_nm)
+        self.check = ContactCheck(self.robot, thr, self.hold_s)
+        self.threshold_nm = self.check.threshold_nm
+        self.observer = MomentumObserver(self.robot, self.gain_per_s)
+
+    def update(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, effort_nm: np.ndarray | None
+               ) -> list[Contact]:
+        """Observe N samples ((N,) s, (N, nq) rad, rad/s, N m); the contacts that started."""
+        if effort_nm is None or np.size(effort_nm) != np.size(q):
+            self.without_effort += len(np.atleast_1d(t_s))
+            return []
+        if not np.all(np.isfinite(effort_nm)):
+            # A driver's NaN effort: skip the sample (its position is good), restart the integral.
+            self.without_effort += len(np.atleast_1d(t_s))
+            self.observer_state = ObserverState(restarts=self.observer_state.restarts)
+            return []
+        q2 = np.atleast_2d(q)
+        observed = self.observer.observe(self.observer_state, t_s, q2, qd, effort_nm)
+        self.observer_state = observed.state
+        self.samples += len(observed.t_s)
+        self.peak_share = max(self.peak_share, float(np.max(np.abs(observed.r_nm) / self.threshold_nm)))
+        started, ended, self.contact_state = self.check.check(self.contact_state, observed, q2)
+        for c in (*started, *ended):
+            self.last = c
+        return started
+
+    @property
+    def residual_nm(self) -> np.ndarray | None:
+        return self.observer_state.r_nm
+
+    def status_fields(self, now_s: float) -> tuple[int, str, list[tuple[str, str]]]:
+        """(level 0/2, message, KeyValues) of the `contact` status at now_s (the samples' clock)."""
+        names = self.robot.joint_names
+        values = [('contact.count', str(self.contact_state.count)), ('samples', str(self.samples)),
+                  ('hold_s', f'{self.hold_s:g}'), ('gain_per_s', f'{self.gain_per_s:g}')]
+        values += [(f'{n}.threshold_nm', f'{t:.6g}') for n, t in zip(names, self.threshold_nm)]
+        if self.residual_nm is not None:
+            values += [(f'{n}.residual_nm', f'{r:.6g}') for n, r in zip(names, self.residual_nm)]
+        values.append(('peak_share_of_threshold', f'{self.peak_share:.3g}'))
+        self.peak_share = 0.0
+        if self.samples == 0:
+            return 0, 'torque residual not supervised: joint_states carry no effort', values
+        c = self.contact_state.active or self.last
+        if c is None:
+            return 0, 'no contact', values
+        values += [('last.onset_s', f'{c.onset_s:.6f}'), ('last.detected_s', f'{c.detected_s:.6f}'),
+                   ('last.latency_s', f'{c.latency_s:.4f}'), ('last.joints', ', '.join(c.joints)),
+                   ('last.ended_s', 'ongoing' if c.ended_s is None else f'{c.ended_s:.6f}')]
+        values += [(f'last.{n}.residual_nm', f'{r:.6g}') for n, r in zip(names, c.residual_nm)]
+        values += [('last.force_base_n', ' '.join(f'{x:.4g}' for x in c.wrench_base[:3])),
+                   ('last.moment_base_nm', ' '.join(f'{x:.4g}' for x in c.wrench_base[3:])),
+                   ('last.tool_position_m', ' '.join(f'{x:.4f}' for x in c.tool_position_m))]
+        active = c.ended_s is None or now_s - c.ended_s < ALARM_HOLD_S
+        line = contact_message(c, names)
+        return (2, line, values) if active else (0, f'no contact (last: {line})', values)
+
+
+def contact_message(c: Contact, joint_names: tuple[str, ...]) -> str:
+    """One line for the operator: where, how much, and what force at the tool explains it."""
+    worst = int(np.argmax(np.abs(c.residual_nm) / c.threshold_nm))
+    f = c.wrench_base[:3]
+    return (f'contact at t={c.detected_s:.3f} s on {", ".join(c.joints)}: residual {c.residual_nm[worst]:+.1f} N m '
+            f'on {joint_names[worst]} (threshold {c.threshold_nm[worst]:.1f}); a force of {np.linalg.norm(f):.0f} N '
+            f'({f[0]:+.0f}, {f[1]:+.0f}, {f[2]:+.0f}) at the tool, at ({c.tool_position_m[0]:.3f}, '
+            f'{c.tool_position_m[1]:.3f}, {c.tool_position_m[2]:.3f}) m, explains it'
+            + ('' if c.ended_s is None else f'; ended at {c.ended_s:.3f} s'))
