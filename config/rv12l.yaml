@@ -105,6 +105,30 @@
       # Torch principal moments of inertia about its centre of mass, in tool_link axes,
       # kg m^2 (0 to 1000). Can change at run time.
       inertia_kgm2: [0.06, 0.06, 0.03]
+    contact:
+      # Supervise the torque residual (a generalized-momentum observer on the efforts
+      # that joint_states carry) and raise `contact` on /diagnostics and ~/contact when
+      # it stays beyond its threshold: a torch crash or a fixture hit. Idle when
+      # joint_states carry no effort. Read-only (switching supervision off is less
+      # safe). (read-only: fixed at start-up)
+      enabled: true
+      # Contact threshold of each joint as a share of its effort limit (0.001 to 10),
+      # when contact.threshold_nm is not given: above what friction and a nominal model
+      # leave in the residual. At run time it may only be lowered. (at run time it may
+      # only be made stricter (lower) than at start-up)
+      threshold_fraction: 0.15
+      # Contact thresholds, N m, one per joint in the chain's order (from the residual
+      # spread of an identified model's validation bag); [0.0]: use
+      # contact.threshold_fraction. Read-only. (read-only: fixed at start-up)
+      threshold_nm: [0.0]
+      # How long a residual must stay beyond its threshold to be a contact, s (0 to 1).
+      # At run time it may only be lowered. (at run time it may only be made stricter
+      # (lower) than at start-up)
+      hold_s: 0.005
+      # Observer gain K, 1/s (1 to 1000): the residual follows an external torque with
+      # time constant 1/K; higher is faster and noisier. Read-only. (read-only: fixed at
+      # start-up)
+      gain_per_s: 50.0
     diagnostics:
       # Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater
       # default; 0.05 to 60). Jump warnings go out the cycle they are detected.

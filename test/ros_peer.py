@@ -145,12 +145,13 @@ class Peer:
     def now_s(self) -> float:
         return self.node.get_clock().now().nanoseconds * 1e-9
 
-    def publish_joint_state(self, names, position, velocity=(), stamp_s: float | None = None) -> None:
+    def publish_joint_state(self, names, position, velocity=(), stamp_s: float | None = None, effort=()) -> None:
         msg = JointState()
         msg.header.stamp = to_time(self.now_s() if stamp_s is None else stamp_s)
         msg.name = list(names)
         msg.position = [float(x) for x in position]
         msg.velocity = [float(x) for x in velocity]
+        msg.effort = [float(x) for x in effort]
         self.joint_state_pub.publish(msg)
 
     def publish_trajectory(self, names, times_s, positions, velocities=None, accelerations=None,

@@ -388,6 +388,7 @@ class JointStateDecoder:
         self._runs: tuple[tuple[int, int, bytes], ...] = ()
         self._names: tuple[str, ...] = ()
         self._arrays: tuple[tuple[int, int], tuple[int, int]] = ((0, 0), (0, 0))
+        self._effort: tuple[int, int] = (0, 0)
 
     def decode(self, raw: bytes) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, float] | None:
         """(names, position rad, velocity rad/s, header stamp s) of the message; None if the
@@ -399,6 +400,11 @@ class JointStateDecoder:
         return (self._names, np.frombuffer(raw, '<f8', n_pos, o_pos), np.frombuffer(raw, '<f8', n_vel, o_vel),
                 sec + nanosec * 1e-9)
 
+    def effort(self, raw: bytes) -> np.ndarray:
+        """The effort array (N m) of the message decode() read last (empty when it has none)."""
+        n, offset = self._effort
+        return np.frombuffer(raw, '<f8', n, offset)
+
     def _learn(self, raw: bytes) -> bool:
         try:
             lay = JointStateLayout.parse(raw)
@@ -406,4 +412,5 @@ class JointStateDecoder:
             return False
         self._size, self._runs, self._names = lay.size, lay.fixed_runs(raw), lay.names
         self._arrays = ((lay.counts[0], lay.offsets[0]), (lay.counts[1], lay.offsets[1]))
+        self._effort = (lay.counts[2], lay.offsets[2])
         return True

@@ -16,6 +16,7 @@ from rv12l_dynamics.engine.jumps import JumpThresholds
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, ParamSpec, positive
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine.pipeline import PipelineConfig
+from rv12l_dynamics.engine.residual import ContactSupervisor
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -173,3 +174,20 @@ def command_joints(values: Mapping[str, Any], robot: RobotModel) -> tuple[str, .
     if sorted(joints) != sorted(robot.joint_names):
         raise InputError('parameter joints must list every joint of the chain once')
     return tuple(joints)
+
+
+def contact_from_params(values: Mapping[str, Any], robot: RobotModel) -> ContactSupervisor | None:
+    """The torque-residual supervisor the contact.* parameters ask for (None: switched off)."""
+    if not values['contact.enabled']:
+        return None
+    given = [float(x) for x in values['contact.threshold_nm']]
+    if given == [0.0]:
+        thresholds = values['contact.threshold_fraction'] * robot.limits.effort_nm
+    elif len(given) != robot.nq or not all(math.isfinite(x) and x > 0 for x in given):
+        raise InputError(f'parameter contact.threshold_nm: {robot.nq} thresholds > 0 N m, one per joint '
+                         f'({", ".join(robot.joint_names)}), or [0.0] for contact.threshold_fraction; '
+                         f'got {given[:12]}')
+    else:
+        thresholds = np.array(given)
+    return ContactSupervisor(robot, thresholds, hold_s=values['contact.hold_s'],
+                             gain_per_s=values['contact.gain_per_s'])

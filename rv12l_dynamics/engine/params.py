@@ -275,6 +275,27 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               '(0 < scale <= 1 tightens them; it cannot raise them beyond what the drives give).',
               check=lambda v: None if math.isfinite(v) and 0 < v <= 1 else 'must be > 0 and at most 1',
               tighter='lower'),
+    ParamSpec('contact.enabled', True,
+              'Supervise the torque residual (a generalized-momentum observer on the efforts that '
+              'joint_states carry) and raise `contact` on /diagnostics and ~/contact when it stays '
+              'beyond its threshold: a torch crash or a fixture hit. Idle when joint_states carry no '
+              'effort. Read-only (switching supervision off is less safe).', read_only=True),
+    ParamSpec('contact.threshold_fraction', 0.15,
+              'Contact threshold of each joint as a share of its effort limit (0.001 to 10), when '
+              'contact.threshold_nm is not given: above what friction and a nominal model leave in '
+              'the residual. At run time it may only be lowered.',
+              check=between(0.001, 10.0, ''), tighter='lower'),
+    ParamSpec('contact.threshold_nm', [0.0],
+              'Contact thresholds, N m, one per joint in the chain\'s order (from the residual spread '
+              'of an identified model\'s validation bag); [0.0]: use contact.threshold_fraction. '
+              'Read-only.', read_only=True, max_len=64),
+    ParamSpec('contact.hold_s', 0.005,
+              'How long a residual must stay beyond its threshold to be a contact, s (0 to 1). At run '
+              'time it may only be lowered.', check=between(0.0, 1.0, 's'), tighter='lower'),
+    ParamSpec('contact.gain_per_s', 50.0,
+              'Observer gain K, 1/s (1 to 1000): the residual follows an external torque with time '
+              'constant 1/K; higher is faster and noisier. Read-only.',
+              check=between(1.0, 1000.0, '1/s'), read_only=True),
     ParamSpec('diagnostics.period_s', 1.0,
               'Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater '
               f'default; {MIN_DIAGNOSTICS_PERIOD_S:g} to {MAX_PERIOD_S:g}). Jump warnings go out the '

@@ -340,6 +340,19 @@ class ContactSupervisor:
         line = contact_message(c, names)
         return (2, line, values) if active else (0, f'no contact (last: {line})', values)
 
+    def configure(self, robot: RobotModel | None = None, threshold_nm: np.ndarray | None = None,
+                  hold_s: float | None = None) -> None:
+        """A run-time change (another payload, tighter thresholds): counts and the last contact
+        kept; a new model restarts the observer's integral."""
+        if robot is not None and robot is not self.robot:
+            self.robot = robot
+            self.observer = MomentumObserver(robot, self.gain_per_s)
+            self.observer_state = ObserverState(restarts=self.observer_state.restarts)
+        self.hold_s = self.hold_s if hold_s is None else float(hold_s)
+        self.check = ContactCheck(self.robot, self.threshold_nm if threshold_nm is None else threshold_nm,
+                                  self.hold_s)
+        self.threshold_nm = self.check.threshold_nm
+
 
 def contact_message(c: Contact, joint_names: tuple[str, ...]) -> str:
     """One line for the operator: where, how much, and what force at the tool explains it."""

@@ -20,7 +20,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -28,7 +28,7 @@ import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
@@ -37,6 +37,7 @@ from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
     wrench_parts)
 from rv12l_dynamics.engine.node_config import (
+    contact_from_params,
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
     refuse_fixed_ros_parameters, robot_from_params, robot_parameters, thresholds_from_params, undeclared_parameters)
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
@@ -194,6 +195,14 @@ class TorqueNode(Node):
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
         self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
+        # The torque-residual supervision (a torch crash, a fixture hit): its state, latched for a
+        # safety bridge that joins late.
+        self.contact = contact_from_params(values, self.robot)
+        self._contact_index: tuple[tuple[str, ...], np.ndarray] | None = None
+        self.contact_pub = self.create_publisher(
+            Bool, '~/contact', QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                          durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.contact_pub.publish(Bool(data=False))
 
         # Messages are made once and refilled each cycle: the loop allocates no message classes.
         # Their float arrays are array.array buffers (what rclpy keeps for float64[] fields)
@@ -327,6 +336,10 @@ class TorqueNode(Node):
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
             self.pipeline.set_payload(payload)
+        if self.contact is not None and (self.contact.robot is not self.pipeline.robot
+                                         or any(k.startswith('contact.') for k in checked)):
+            fresh = contact_from_params(merged, self.pipeline.robot)
+            self.contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
         return SetParametersResult(successful=True)
 
     def now_ns(self) -> int:
@@ -368,9 +381,15 @@ class TorqueNode(Node):
                 self._rejected('joint_states', f'cannot decode ({err})')
                 return
             decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
+            effort = msg.effort
+        else:
+            effort = self._js_decoder.effort(raw)
+        not_the_arm = self.pipeline.joint_states_not_the_arm
         reason = self.pipeline.joint_state(*decoded, self.now_s())
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
+            self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
@@ -378,6 +397,32 @@ class TorqueNode(Node):
             self._publish_diagnostics()
         if self._triggered:
             self._on_cycle()
+
+    def _supervise_contact(self, names, effort) -> None:
+        """Feed the accepted state and its efforts to the residual observer; a new contact is an
+        ERROR at once (log, /diagnostics, ~/contact), its end a False on ~/contact."""
+        contact = self.contact
+        if len(effort) != len(names):
+            contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas, self.pipeline.qd_meas, None)
+            return
+        if self._contact_index is None or self._contact_index[0] != tuple(names):
+            self._contact_index = (tuple(names), self.robot.index_of(names))
+        was_active = contact.contact_state.active is not None
+        started = contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas,
+                                 self.pipeline.qd_meas, np.asarray(effort, dtype=float)[self._contact_index[1]])
+        if started:
+            status = self._contact_status()
+            self.get_logger().error(f'{status.name}: {status.message}')
+            self.contact_pub.publish(Bool(data=True))
+            self._send([status])
+        elif was_active and contact.contact_state.active is None:
+            self.contact_pub.publish(Bool(data=False))
+            self.get_logger().info(f'{self._name}: contact ended')
+
+    def _contact_status(self) -> diagnostics.Status:
+        level, message, values = self.contact.status_fields(self.pipeline.state_stamp_s)
+        return diagnostics.Status(level, f'{self._name}: contact', message,
+                                  self.values['diagnostics.hardware_id'], values)
 
     def _on_trajectory_raw(self, raw: bytes) -> None:
         """Queue the trajectory for the worker thread: rclpy's conversion of 100 000 points
@@ -484,6 +529,8 @@ class TorqueNode(Node):
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
                 statuses += (self._clock_status, self._publishers_status)
+                if self.contact is not None:
+                    statuses.append(self._contact_status())
             self._send(statuses)
         for status in self.schedule.new_incidents:
             self._log_incident(status)
