@@ -438,27 +438,6 @@ def _branch_parts(label: Any) -> tuple | None:
     return None
 
 
-try:
-    from numpy.linalg import _umath_linalg
-
-    _svd_gufunc = _umath_linalg.svd
-except (ImportError, AttributeError):  # another numpy layout: the public function only
-    _svd_gufunc = None
-
-
-def _singular_values(a: np.ndarray) -> np.ndarray:
-    """np.linalg.svd(a, compute_uv=False), bit for bit, without its per-call set-up.
-
-    The gufunc np.linalg.svd calls, on the same float64 matrix; if LAPACK did not converge
-    (NaN out), the public function runs again and raises LinAlgError as before.
-    """
-    if _svd_gufunc is not None:
-        sv = _svd_gufunc(a, signature='d->d')
-        if sv[0] == sv[0] and sv[-1] == sv[-1]:  # not NaN
-            return sv
-    return np.linalg.svd(a, compute_uv=False)
-
-
 _LEVEL_KINDS = (JumpKind.VELOCITY, JumpKind.ACCELERATION, JumpKind.TORQUE_RATE,
                 JumpKind.JOINT_LIMIT, JumpKind.LIMIT_PROXIMITY)
 _SING_NAMES = ('wrist', 'elbow', 'shoulder', 'jacobian')
@@ -993,7 +972,7 @@ class JumpDetector:
         jac = pin.getFrameJacobian(model, data, self._tool, pin.LOCAL)
         # Divide the linear rows by the arm length so m/rad and rad/rad rows compare.
         jac[:3] *= 1.0 / self._arm_length_m
-        sv = _singular_values(jac)
+        sv = np.linalg.svd(jac, compute_uv=False)
         inv_cond = float(sv[-1] / sv[0]) if sv[0] > 0.0 else 0.0
         measures = self.measures
         measures['jacobian_inv_cond'] = inv_cond
