@@ -95,7 +95,7 @@ def test_point_prints_the_tool_pose_of_its_joint_values():
 
 def test_ik_says_when_it_reexpresses_the_typed_angles():
     out = rv12l('ik', '1', '0.2', '0.8', '0', '150', '0').stdout
-    assert 'note: A O T (0, 150, 0) deg is the same orientation as (-180, 30, -180) deg' in out, out
+    assert 'note: A O T (0, 150, 0) deg is the same orientation as (180, 30, 180) deg' in out, out
     assert 'note:' not in rv12l('ik', '1', '0.2', '0.8', '10', '20', '30').stdout
 
 

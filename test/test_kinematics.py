@@ -4,12 +4,13 @@ from __future__ import annotations
 
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.robot.kinematics import Kinematics, SingularityError
 from rv12l_dynamics.robot.model import RobotModel
-from rv12l_dynamics.robot.rotations import log_so3, matrix_to_aot_deg
+from rv12l_dynamics.robot.rotations import matrix_to_aot_deg
 from rv12l_dynamics.paper import SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG
 
 
@@ -47,7 +48,7 @@ def test_jacobian_matches_finite_differences(kin, seed):
         p1, r1 = kin.fk_pr(q + dq)
         assert np.allclose(jac[:3, i], (p1 - p0) / h, atol=1e-5)
         # Angular velocity along base axes: R1 R0^T ~ exp(w h).
-        assert np.allclose(jac[3:, i], log_so3(r1 @ r0.T) / h, atol=1e-5)
+        assert np.allclose(jac[3:, i], pin.log3(r1 @ r0.T) / h, atol=1e-5)
 
 
 @pytest.mark.parametrize('seed', range(5))

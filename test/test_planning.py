@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from rv12l_dynamics.errors import Rv12lError
@@ -12,7 +13,7 @@ from rv12l_dynamics.robot.ik import UnreachableError
 from rv12l_dynamics.robot.kinematics import Kinematics
 from rv12l_dynamics.planning.planner import (PlanningError, StartConfigurationError, plan_cartesian, plan_joint,
                                      plan_seam, write_bag)
-from rv12l_dynamics.robot.rotations import log_so3, pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 from rv12l_dynamics.paper import SEAM_END as END, SEAM_Q0_JUMP_DEG as PAPER_Q1_DEG, SEAM_Q0_SMOOTH_DEG as PAPER_Q2_DEG, SEAM_START as START  # noqa: E501
 
 
@@ -76,12 +77,12 @@ def test_cartesian_path_is_straight_and_slerped(robot, seam_smooth):
     p0, p1 = np.array(START[0]), np.array(END[0])
     r0 = pose_from_xyz_aot_deg(*START)[:3, :3]
     r1 = pose_from_xyz_aot_deg(*END)[:3, :3]
-    w = log_so3(r0.T @ r1)
+    w = pin.log3(r0.T @ r1)
     for k in (0, 100, 250, 400, 500):
         p, r = kin.fk_pr(seam_smooth.q[k])
         s = float(np.dot(p - p0, p1 - p0) / np.dot(p1 - p0, p1 - p0))
         assert np.allclose(p, p0 + s * (p1 - p0), atol=1e-9)
-        assert np.allclose(log_so3(r0.T @ r), s * w, atol=1e-7)
+        assert np.allclose(pin.log3(r0.T @ r), s * w, atol=1e-7)
     assert np.allclose(seam_smooth.qd[[0, -1]], 0, atol=1e-12)
 
 

@@ -7,12 +7,13 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.robot.ik import IKSolver, UnreachableError, branch_label
 from rv12l_dynamics.engine.jumps import detect_all
 from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
-from rv12l_dynamics.robot.rotations import exp_so3, log_so3, pose_from_xyz_aot_deg
+from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -232,7 +233,7 @@ class CartesianPath:
         # Orientation: R(s) = R0 exp(s w), so the angular velocity R0 w sdot has a fixed
         # direction in space along each segment.
         self.dp = [b[:3, 3] - a[:3, 3] for a, b in zip(self.poses, self.poses[1:])]
-        self.w = [log_so3(a[:3, :3].T @ b[:3, :3]) for a, b in zip(self.poses, self.poses[1:])]
+        self.w = [pin.log3(a[:3, :3].T @ b[:3, :3]) for a, b in zip(self.poses, self.poses[1:])]
         self.w_base = [a[:3, :3] @ w for a, w in zip(self.poses, self.w)]
 
     def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,7 +244,7 @@ class CartesianPath:
         sd, sdd = ds / d, dds / (d * d)
         a = self.poses[si]
         pose = np.eye(4)
-        pose[:3, :3] = a[:3, :3] @ exp_so3(s * self.w[si])
+        pose[:3, :3] = a[:3, :3] @ pin.exp3(s * self.w[si])
         pose[:3, 3] = a[:3, 3] + s * self.dp[si]
         twist = np.concatenate([sd * self.dp[si], sd * self.w_base[si]])
         accel = np.concatenate([sdd * self.dp[si], sdd * self.w_base[si]])
@@ -273,7 +274,7 @@ def start_solution(solver: IKSolver, start_pose: np.ndarray, q_start=None, branc
         q0 = robot.joint_vector('q_start (rad)', q_start)
         p, r = solver.kin.fk_pr(q0)
         dp = float(np.linalg.norm(p - start_pose[:3, 3]))
-        dr = float(np.linalg.norm(log_so3(start_pose[:3, :3].T @ r)))
+        dr = float(np.linalg.norm(pin.log3(start_pose[:3, :3].T @ r)))
         if dp > START_TOL_M or dr > START_TOL_RAD:
             raise StartConfigurationError(
                 f'the start joint vector {np.round(np.degrees(q0), 3).tolist()} deg puts the tool '

@@ -12,7 +12,6 @@ import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.robot.kinematics import Kinematics
-from rv12l_dynamics.robot.rotations import log_so3, rot_y, rot_z
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -141,7 +140,7 @@ def derive_opw_parameters(robot: RobotModel) -> OPWParameters:
     phi = math.atan2(-u2[0], u2[1])
     if abs(phi) > math.pi / 2 + 1e-12:
         phi -= math.copysign(math.pi, phi)
-    rz = rot_z(-phi)
+    rz = pin.rpy.rotate('z', -phi)
     pts = [rz @ p for p in pts]
     axes = [rz @ u for u in axes]
     p_tool = rz @ p_tool
@@ -178,7 +177,7 @@ def derive_opw_parameters(robot: RobotModel) -> OPWParameters:
     c4 = float(rel @ fwd)
     need(np.linalg.norm(rel - c4 * fwd) < _GEOM_TOL, 'the tool origin is not on the joint 6 axis')
     b = float(pw[1])
-    flange0 = rot_z(phi) @ rot_y(theta23)
+    flange0 = pin.rpy.rotate('z', phi) @ pin.rpy.rotate('y', theta23)
     params = OPWParameters(
         a1=a1, a2=float(a2), b=b, c1=c1, c2=c2, c3=float(c3), c4=c4,
         offsets=(-phi, -theta2, theta2 - theta23, 0.0, 0.0, 0.0),
@@ -208,9 +207,10 @@ def opw_forward(p: OPWParameters, q: Sequence[float]) -> tuple[np.ndarray, np.nd
     k = math.hypot(p.a2, p.c3)
     cx1 = p.c2 * math.sin(th[1]) + k * math.sin(th[1] + th[2] + psi3) + p.a1
     cz1 = p.c2 * math.cos(th[1]) + k * math.cos(th[1] + th[2] + psi3) + p.c1
-    r1 = rot_z(th[0])
+    r1 = pin.rpy.rotate('z', th[0])
     c = r1 @ np.array([cx1, p.b, cz1])
-    rf = r1 @ rot_y(th[1] + th[2]) @ rot_z(th[3]) @ rot_y(th[4]) @ rot_z(th[5])
+    rot = pin.rpy.rotate
+    rf = r1 @ rot('y', th[1] + th[2]) @ rot('z', th[3]) @ rot('y', th[4]) @ rot('z', th[5])
     return c + p.c4 * rf[:, 2], rf @ p.tool_rotation
 
 
@@ -274,7 +274,7 @@ def opw_inverse(p: OPWParameters, pos: np.ndarray, rot: np.ndarray) -> list[tupl
             arms.append((shoulder, elbow, t1, t2, t3))
     out = []
     for shoulder, elbow, t1, t2, t3 in arms:
-        r_arm = rot_z(t1) @ rot_y(t2 + t3)
+        r_arm = pin.rpy.rotate('z', t1) @ pin.rpy.rotate('y', t2 + t3)
         m = r_arm.T @ rf
         sin5 = math.hypot(m[0, 2], m[1, 2])
         t5 = math.atan2(sin5, m[2, 2])
@@ -408,7 +408,7 @@ class IKSolver:
         lam2 = damping * damping
         for _ in range(iters):
             p, r = self.kin.fk_pr(q)
-            err = np.concatenate([pos - p, log_so3(rot @ r.T)])
+            err = np.concatenate([pos - p, pin.log3(rot @ r.T)])
             if float(err @ err) < tol * tol:
                 return q
             jac = self.kin.jacobian(q)

@@ -1,4 +1,16 @@
-"""Orientation conventions: the paper's A, O, T angles, quaternions (x, y, z, w) and slerp."""
+"""The paper's orientation conventions on top of Pinocchio's rotations.
+
+The paper gives an orientation as three angles A, O, T with R = Rz(A) Ry(O) Rx(T): the one
+Euler convention, of 144 tried, that reproduces the paper's joint vectors
+(shared/docs/rv12l-model.md), intrinsic Z-Y'-X'', yaw A, pitch O, roll T. That is
+Pinocchio's roll-pitch-yaw with roll T, pitch O, yaw A: `pin.rpy.rpyToMatrix(T, O, A)`.
+Quaternions are (x, y, z, w), the ROS order (Pinocchio's `Quaternion.coeffs()` order).
+
+What Pinocchio has is used directly, not wrapped: `pin.rpy.rotate(axis, angle)` for one-axis
+rotations, `pin.exp3` / `pin.log3` for the rotation vector, `pin.Quaternion.slerp`.
+This module keeps what it lacks: the A, O, T order and its degrees, its gimbal-lock
+choice, the ROS quaternion sign, input checks that name the argument, and 4x4 poses.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +18,7 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError
 
@@ -15,52 +28,24 @@ if TYPE_CHECKING:
 _GIMBAL_EPS = 1e-9
 
 
-def rot_x(angle_rad: float) -> np.ndarray:
-    """Rotation about x by angle (rad)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(angle_rad: float) -> np.ndarray:
-    """Rotation about y by angle (rad)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(angle_rad: float) -> np.ndarray:
-    """Rotation about z by angle (rad)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def aot_to_matrix(a_rad: float, o_rad: float, t_rad: float) -> np.ndarray:
-    """The paper's orientation angles (rad) as a rotation: R = Rz(A) Ry(O) Rx(T).
-
-    This is the one Euler convention, of 144 tried, that reproduces the paper's joint
-    vectors (shared/docs/rv12l-model.md): intrinsic Z-Y'-X'', yaw A, pitch O, roll T.
-    """
-    ca, sa = math.cos(a_rad), math.sin(a_rad)
-    co, so = math.cos(o_rad), math.sin(o_rad)
-    ct, st = math.cos(t_rad), math.sin(t_rad)
-    return np.array([
-        [ca * co, ca * so * st - sa * ct, ca * so * ct + sa * st],
-        [sa * co, sa * so * st + ca * ct, sa * so * ct - ca * st],
-        [-so, co * st, co * ct],
-    ])
+    """The paper's orientation angles (rad) as a rotation: R = Rz(A) Ry(O) Rx(T)."""
+    return pin.rpy.rpyToMatrix(float(t_rad), float(o_rad), float(a_rad))
 
 
 def matrix_to_aot(rot: np.ndarray) -> np.ndarray:
-    """A, O, T (rad) of a rotation matrix, with O in [-pi/2, pi/2].
+    """A, O, T (rad) of a rotation matrix, with O in [-pi/2, pi/2], A and T in [-pi, pi].
 
-    At O = +/-90 deg only A - T (or A + T) is defined; T is then set to zero.
+    At O = +/-90 deg only A - T (or A + T) is defined; T is then set to zero, so that a
+    pose prints the same whatever split of A and T produced it.
     """
     r = np.asarray(rot, dtype=float)
-    cos_o = math.hypot(r[0, 0], r[1, 0])
-    o = math.atan2(-r[2, 0], cos_o)
-    if cos_o > _GIMBAL_EPS:
-        return np.array([math.atan2(r[1, 0], r[0, 0]), o, math.atan2(r[2, 1], r[2, 2])])
-    # Gimbal lock: Rz(A) Ry(+-90) Rx(T) depends on A -+ T only.
-    return np.array([math.atan2(-r[0, 1], r[1, 1]), o, 0.0])
+    t, o, a = pin.rpy.matrixToRpy(r)
+    if math.hypot(r[0, 0], r[1, 0]) > _GIMBAL_EPS:  # |cos O|, from the matrix itself
+        return np.array([a, o, t])
+    # Rz(A) Ry(+-90 deg) Rx(T) depends on A -+ T only.
+    a = a - t if o > 0.0 else a + t
+    return np.array([math.atan2(math.sin(a), math.cos(a)), o, 0.0])
 
 
 def aot_deg_to_matrix(aot_deg: Sequence[float]) -> np.ndarray:
@@ -76,22 +61,7 @@ def matrix_to_aot_deg(rot: np.ndarray) -> np.ndarray:
 
 def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w), ROS order, of a rotation matrix; w >= 0."""
-    r = np.asarray(rot, dtype=float)
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    # Shepperd's method: divide by the largest of the four candidates for accuracy.
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        q = np.array([(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s])
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q = np.array([0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s])
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q = np.array([(r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s])
-    else:
-        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q = np.array([(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s, (r[1, 0] - r[0, 1]) / s])
-    q /= np.linalg.norm(q)
+    q = pin.Quaternion(np.asarray(rot, dtype=float)).normalized().coeffs()
     return -q if q[3] < 0.0 else q
 
 
@@ -101,12 +71,7 @@ def quat_to_matrix(quat: Sequence[float]) -> np.ndarray:
     n = np.linalg.norm(q) if q.shape == (4,) else 0.0
     if not np.isfinite(n) or n < 1e-12:
         raise InputError(f'quaternion must be 4 finite numbers (x, y, z, w), not all zero, got {quat!r}')
-    x, y, z, w = q / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return pin.Quaternion(q / n).toRotationMatrix()
 
 
 def aot_to_quat(a_rad: float, o_rad: float, t_rad: float) -> np.ndarray:
@@ -117,50 +82,6 @@ def aot_to_quat(a_rad: float, o_rad: float, t_rad: float) -> np.ndarray:
 def quat_to_aot(quat: Sequence[float]) -> np.ndarray:
     """A, O, T (rad) of a quaternion (x, y, z, w)."""
     return matrix_to_aot(quat_to_matrix(quat))
-
-
-def slerp(q0: Sequence[float], q1: Sequence[float], s: float) -> np.ndarray:
-    """Spherical interpolation of quaternions (x, y, z, w), s in [0, 1], the short way round."""
-    a = np.asarray(q0, dtype=float) / np.linalg.norm(q0)
-    b = np.asarray(q1, dtype=float) / np.linalg.norm(q1)
-    d = float(a @ b)
-    if d < 0.0:
-        b, d = -b, -d
-    if d > 1.0 - 1e-12:
-        out = a + s * (b - a)
-        return out / np.linalg.norm(out)
-    theta = math.acos(min(d, 1.0))
-    sin_t = math.sin(theta)
-    return (math.sin((1.0 - s) * theta) * a + math.sin(s * theta) * b) / sin_t
-
-
-def log_so3(rot: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle, rad) of a rotation matrix, angle in [0, pi]."""
-    r = np.asarray(rot, dtype=float)
-    cos_t = max(-1.0, min(1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
-    theta = math.acos(cos_t)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if theta < 1e-9:
-        return 0.5 * w
-    if math.pi - theta < 1e-6:
-        # Near pi the skew part vanishes: take the axis from the symmetric part.
-        sym = 0.5 * (r + np.eye(3))
-        k = int(np.argmax(np.diag(sym)))
-        axis = sym[:, k] / math.sqrt(max(sym[k, k], 1e-300))
-        if axis @ w < 0.0:
-            axis = -axis
-        return theta * axis / np.linalg.norm(axis)
-    return theta / (2.0 * math.sin(theta)) * w
-
-
-def exp_so3(rotvec: Sequence[float]) -> np.ndarray:
-    """Rotation matrix of a rotation vector (rad), Rodrigues' formula."""
-    w = np.asarray(rotvec, dtype=float)
-    theta = float(np.linalg.norm(w))
-    k = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta < 1e-9:
-        return np.eye(3) + k + 0.5 * k @ k
-    return np.eye(3) + math.sin(theta) / theta * k + (1.0 - math.cos(theta)) / theta**2 * (k @ k)
 
 
 def pose_matrix(position_m: Sequence[float], rot: np.ndarray) -> np.ndarray:
