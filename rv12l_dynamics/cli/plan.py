@@ -37,8 +37,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                       help='end pose of the tool: X Y Z (m), A O T (deg)')
     seam.add_argument('--via', type=float, nargs=6, metavar=AOT_METAVAR, action='append', default=[],
                       help='a pose to pass through, stopping there (repeat for several, in order)')
-    seam.add_argument('--duration', type=float, required=True, metavar='S',
-                      help='total time of the seam, s (split evenly between segments)')
+    seam.add_argument('--duration', type=float, metavar='S',
+                      help='total time of the seam, s (split evenly between segments); required '
+                           'unless --retime')
     seam.add_argument('--dt', type=float, default=0.01, metavar='S', help='sample step, s')
     start = p.add_argument_group('start configuration (one of; default: the first IK solution of '
                                  'the start pose, see `rv12l ik`)')
@@ -51,6 +52,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     ex.add_argument('--advise', action='store_true',
                     help='plan from every IK solution of the start pose, report each, rank them and '
                          'recommend one (with -o, the recommended seam is written)')
+    fast = p.add_argument_group('time-optimal timing (--retime)')
+    fast.add_argument('--retime', action='store_true',
+                      help='instead of --duration, time the seam\'s path as fast as the drives allow '
+                           '(toppra), each segment rest-to-rest: the URDF joint speed limits, the URDF '
+                           'efforts as torque limits against the inverse dynamics (payload and --wrench '
+                           'included), --max-accel and --seam-speed; the result is planned again at '
+                           '--dt and its peak speeds and torques checked against the limits')
+    fast.add_argument('--seam-speed', type=float, metavar='M_S',
+                      help='with --retime: the welding speed, the tool origin\'s top speed along the '
+                           'seam, m/s; an error if the drives cannot hold it somewhere on the seam')
+    fast.add_argument('--max-accel', type=float, nargs='+', metavar='DEG_S2',
+                      help='with --retime: joint acceleration limits, deg/s^2, one for all joints or '
+                           'one per joint (default: the jump detector\'s acceleration thresholds, URDF '
+                           'speed reached in 0.2 s)')
     dyn = p.add_argument_group('torques')
     dyn.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'NX', 'NY', 'NZ'),
                      help='constant force (N) and moment about the tool origin (N m) exerted on the '
@@ -83,9 +98,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rv12l_dynamics.planning.planner import sample_times
-
-    sample_times(args.duration, args.dt)  # duration and dt checked before anything is loaded
+    _check_timing_args(args)
     if not (math.isfinite(args.jump_tol) and args.jump_tol > 0.0):
         raise InputError(f'--jump-tol must be a positive number of degrees, got {args.jump_tol!r}')
     if args.wrench is not None and not all(math.isfinite(w) for w in args.wrench):
@@ -103,9 +116,36 @@ def run(args: argparse.Namespace) -> int:
     via = [xyz_aot_pose(f'--via {i + 1}', v) for i, v in enumerate(args.via)]
     _check_reachable(robot, [('--start', start), *((f'--via {i + 1}', v) for i, v in enumerate(via)),
                              ('--end', end)])
+    if args.retime:
+        return _run_retime(args, robot, start, end, via, bag)
     if args.advise:
         return _run_advise(args, robot, start, end, via, bag)
     return _run_plan(args, robot, start, end, via, bag)
+
+
+def _check_timing_args(args) -> None:
+    """--duration or --retime and their options, checked before anything is loaded."""
+    from rv12l_dynamics.planning.planner import sample_times
+
+    if args.retime:
+        if args.duration is not None:
+            raise InputError('--retime finds the duration: give --duration or --retime, not both')
+        if args.advise:
+            raise InputError('--retime with --advise is not available yet: retime one start (--initial or --branch)')
+        if not (math.isfinite(args.dt) and args.dt > 0.0):
+            raise InputError(f'--dt must be a positive number of seconds, got {args.dt!r}')
+        if args.seam_speed is not None and not (math.isfinite(args.seam_speed) and args.seam_speed > 0.0):
+            raise InputError(f'--seam-speed must be a positive number of m/s, got {args.seam_speed!r}')
+        if args.max_accel is not None and not (len(args.max_accel) in (1, 6) and all(
+                math.isfinite(a) and a > 0.0 for a in args.max_accel)):
+            raise InputError(f'--max-accel takes one or six positive numbers of deg/s^2, got {args.max_accel!r}')
+        return
+    if args.duration is None:
+        raise InputError('--duration is required (or --retime for the fastest timing)')
+    for name, value in (('--seam-speed', args.seam_speed), ('--max-accel', args.max_accel)):
+        if value is not None:
+            raise InputError(f'{name} needs --retime')
+    sample_times(args.duration, args.dt)
 
 
 def _check_reachable(robot, poses) -> None:
@@ -174,6 +214,61 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
         print(f'bag: {written} ({len(traj.t_s)} trajectory points, joint_states at {args.state_rate:g} Hz, '
               f'{args.storage})')
     return 0
+
+
+def _run_retime(args, robot, start, end, via, bag) -> int:
+    from rv12l_dynamics.planning.advisor import branch_report
+    from rv12l_dynamics.planning.planner import start_solution
+    from rv12l_dynamics.planning.retime import retime
+    from rv12l_dynamics.robot.ik import IKSolver
+
+    solver = IKSolver(robot)
+    q0 = None if args.initial is None else np.radians(args.initial)
+    first = start_solution(solver, start, q0, args.branch)
+    accel = None if args.max_accel is None else np.radians(args.max_accel)
+    fast = retime(robot, [start, *via, end], args.dt, q_start=first.q, solver=solver, wrench=args.wrench,
+                  wrench_frame=args.wrench_frame, accel_limit_rad_s2=accel, seam_speed_m_s=args.seam_speed,
+                  jump_tol_rad=math.radians(args.jump_tol))
+    traj = fast.trajectory
+    report = branch_report(robot, traj, 0, first.turns)
+    record = _plan_record(first.label, first.q, report.ok, None)
+    record['retimed'] = {'duration_s': fast.duration_s, 'seam_speed_m_s': args.seam_speed}
+    written = _write(traj, bag, args, record) if bag is not None else None
+    if args.json:
+        d = report.as_dict()
+        d.update(joint_names=list(robot.joint_names), solver=traj.solver, n_samples=len(traj.t_s), dt_s=args.dt,
+                 bag=None if written is None else str(written), wrench=list(args.wrench or [0.0] * 6),
+                 wrench_frame=args.wrench_frame, retimed=fast.as_dict())
+        d['duration_s'] = fast.duration_s
+        if args.samples:
+            d['samples'] = traj.as_dict(samples=True)
+        print(json.dumps(d))
+        return 0
+    names = robot.joint_names
+    cap = '' if args.seam_speed is None else f', seam speed at most {args.seam_speed:g} m/s'
+    print(f'retimed seam: {fast.duration_s:.3f} s, the fastest rest-to-rest timing within the limits{cap} '
+          f'(segments {", ".join(f"{d:.3f}" for d in fast.segment_durations_s)} s); '
+          f'{len(traj.t_s)} samples at dt {args.dt:g} s, IK solver {traj.solver}')
+    print(f'start branch {first.label}, q0 = ({_deg(first.q)}) deg')
+    print(f'peak tool speed {fast.peak_tool_speed_m_s:.3f} m/s')
+    print(f'{"per joint":<22}' + ''.join(f'{n:>11}' for n in names))
+    _row('  accel limit rad/s^2', fast.accel_limit_rad_s2)
+    _share_row('peak speed / limit', fast.speed_share)
+    _share_row('peak |torque| / limit', fast.torque_share)
+    _share_row('peak |accel| / limit', fast.accel_share)
+    print('(shares of the URDF velocity and effort limits and of the acceleration limits, evaluated at every sample '
+          'with the inverse dynamics' + (' and --wrench' if args.wrench else '') + ')')
+    e, w = report.detector_errors, report.detector_warnings
+    print('jump detector (jumps.detect_all): ' + ('none' if not report.detections
+                                                 else f'{e} error(s), {w} warning(s)'))
+    if written is not None:
+        print(f'bag: {written} ({len(traj.t_s)} trajectory points, joint_states at {args.state_rate:g} Hz, '
+              f'{args.storage})')
+    return 0
+
+
+def _share_row(title: str, values) -> None:
+    print(f'{title:<22}' + ''.join(f'{v:>11.1%}' for v in values))
 
 
 def _run_advise(args, robot, start, end, via, bag) -> int:

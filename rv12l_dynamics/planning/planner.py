@@ -16,7 +16,9 @@ from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinemati
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
+
+    TimeLaw = Callable[[float], tuple[float, float, float]]
 
     from rv12l_dynamics.engine import jumps
     from rv12l_dynamics.robot.model import RobotModel
@@ -220,15 +222,21 @@ def plan_joint(robot: RobotModel, q_start, q_end, duration_s: float, dt_s: float
 
 
 class CartesianPath:
-    """Straight-line position, slerp orientation, quintic time scaling, through via poses.
+    """Straight-line position, slerp orientation, through via poses.
 
-    Each segment is rest-to-rest; `at(t)` gives the pose (4x4, m), twist (v m/s, w rad/s)
-    and its derivative (m/s^2, rad/s^2) along the base axes, all analytic.
+    The time scaling is quintic rest-to-rest per segment unless `time_laws` says otherwise:
+    one TimeLaw per segment (e.g. a retimed one), mapping the time from the segment's start
+    (s) to its path position s in [0, 1], ds/dt (1/s) and d2s/dt2 (1/s^2). `at(t)` gives the pose (4x4, m), twist
+    (v m/s, w rad/s) and its derivative (m/s^2, rad/s^2) along the base axes, all analytic.
     """
 
-    def __init__(self, poses: Sequence[np.ndarray], duration_s: float, segment_durations_s=None) -> None:
+    def __init__(self, poses: Sequence[np.ndarray], duration_s: float, segment_durations_s=None,
+                 time_laws: Sequence[TimeLaw] | None = None) -> None:
         self.poses = [np.asarray(p, dtype=float) for p in poses]
         self.seg = _segments(len(self.poses) - 1, float(duration_s), segment_durations_s)
+        if time_laws is not None and len(time_laws) != len(self.seg):
+            raise PlanningError(f'{len(time_laws)} time laws for {len(self.seg)} segments')
+        self.time_laws = time_laws
         self.bounds = np.concatenate([[0.0], np.cumsum(self.seg)])
         # Orientation: R(s) = R0 exp(s w), so the angular velocity R0 w sdot has a fixed
         # direction in space along each segment.
@@ -239,9 +247,12 @@ class CartesianPath:
     def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         si = int(np.clip(np.searchsorted(self.bounds, t_s, side='right') - 1, 0, len(self.seg) - 1))
         d = self.seg[si]
-        tau = min(max((t_s - self.bounds[si]) / d, 0.0), 1.0)
-        s, ds, dds = (float(x) for x in quintic(np.array(tau)))
-        sd, sdd = ds / d, dds / (d * d)
+        if self.time_laws is not None:
+            s, sd, sdd = self.time_laws[si](min(max(t_s - self.bounds[si], 0.0), d))
+        else:
+            tau = min(max((t_s - self.bounds[si]) / d, 0.0), 1.0)
+            s, ds, dds = (float(x) for x in quintic(np.array(tau)))
+            sd, sdd = ds / d, dds / (d * d)
         a = self.poses[si]
         pose = np.eye(4)
         pose[:3, :3] = a[:3, :3] @ pin.exp3(s * self.w[si])
@@ -299,13 +310,17 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
                    q_start=None, branch: str | None = None, via: Sequence = (),
                    segment_durations_s=None, solver: IKSolver | None = None,
                    jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
-                   min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE) -> Trajectory:
+                   min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
+                   time_laws: Sequence[TimeLaw] | None = None) -> Trajectory:
     """Cartesian motion of the tool (4x4 poses, m, relative to the base), sampled every dt_s.
 
     The joints follow the start branch: at each sample, the IK solution of that branch
     nearest the previous q (2 pi multiples considered). Where none continues it smoothly
     (joint limit, branch ceasing to exist, singularity), the path switches to the nearest
     feasible solution and a JumpEvent is recorded; the jump stays in q.
+
+    `time_laws`: one TimeLaw per segment instead of the quintic (then `segment_durations_s`
+    gives each law's duration).
 
     Joint rates are the paper's (section 3.1): qd = J^-1 v, qdd = J^-1 (a - Jdot qd), from
     the path's analytic twist v and its derivative a; damped least squares where J is
@@ -320,7 +335,7 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
     kin = solver.kin
     poses = [_as_pose(start_pose, 'start pose')] + [_as_pose(p, f'via pose {i}') for i, p in enumerate(via)]
     poses.append(_as_pose(end_pose, 'end pose'))
-    path = CartesianPath(poses, float(duration_s), segment_durations_s)
+    path = CartesianPath(poses, float(duration_s), segment_durations_s, time_laws)
     first = start_solution(solver, poses[0], q_start, branch)
     n, count = robot.nq, len(t)
     q, qd, qdd = (np.empty((count, n)) for _ in range(3))

@@ -1,0 +1,347 @@
+"""How fast the seam can go: the time-optimal timing of a planned seam's path (toppra).
+
+The path is the planner's (straight lines, slerp, through the via poses, on the start's IK
+branch); only its timing changes. Each segment is retimed rest-to-rest (a via is a stop,
+as in the planner) by toppra's reachability algorithm under
+
+- the URDF's joint speed limits,
+- joint acceleration limits: stated, or else the ones the jump detector holds a motion to
+  (jumps.JumpThresholds.for_robot: URDF speed reached in jumps.ACCELERATION_RAMP_S), so
+  that the node and replay raise no acceleration warning on the retimed seam,
+- the drives' torque limits (the URDF's effort) against the package's own inverse dynamics,
+  payload and the process wrench included (InverseDynamics.torque),
+- a welding speed cap: the tool origin's speed along the seam, m/s (optional).
+
+toppra enforces its constraints at grid points. The result is therefore not trusted: it is
+planned again at the output step with the planner itself (IK, qd = J^-1 v, qdd = J^-1 (a -
+Jdot qd)) and evaluated with InverseDynamics; while a share of a limit is above 1, the limits
+given to toppra are tightened by that share and the seam retimed again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import logging
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+import toppra
+from toppra import constraint as tc
+from toppra.interpolator import AbstractGeometricPath
+
+from rv12l_dynamics.engine.jumps import JumpThresholds
+from rv12l_dynamics.planning.planner import DEFAULT_JUMP_TOL_RAD, PlanningError, plan_cartesian
+from rv12l_dynamics.robot.dynamics import InverseDynamics
+from rv12l_dynamics.robot.kinematics import Kinematics
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from rv12l_dynamics.planning.planner import Trajectory
+    from rv12l_dynamics.robot.ik import IKSolver
+    from rv12l_dynamics.robot.model import RobotModel
+
+# toppra logs its failures as warnings; they are reported here as one RetimeError instead.
+logging.getLogger('toppra').addHandler(logging.NullHandler())
+
+DEFAULT_GRID_POINTS = 200
+"""Grid points per segment at which toppra enforces the limits."""
+
+MAX_TIGHTENINGS = 6
+"""Retimes with tightened limits before giving up (a share still above 1)."""
+
+SHARE_TOL = 1e-6
+"""A share of a limit up to 1 + this counts as within it (rounding)."""
+
+
+class RetimeError(PlanningError):
+    """The seam cannot be retimed: it jumps, or the drives cannot hold it or the speed cap."""
+
+
+@dataclass
+class Retimed:
+    """A retimed seam, checked by evaluating it with the package's dynamics.
+
+    Attributes:
+        trajectory: the seam at the output step, torques (N m) filled.
+        segment_durations_s: time of each segment (s).
+        speed_share, torque_share: per joint, peak |qd| over the URDF velocity limit and
+            peak |tau| over the URDF effort, at the output samples (at most 1).
+        accel_share: per joint, peak |qdd| over its acceleration limit.
+        peak_tool_speed_m_s: fastest tool origin speed along the path (m/s).
+        seam_speed_m_s: the cap (m/s) or None; tightenings: retimes with tightened limits.
+        accel_limit_rad_s2: the acceleration limits held (rad/s^2).
+    """
+
+    trajectory: Trajectory
+    segment_durations_s: np.ndarray
+    speed_share: np.ndarray
+    torque_share: np.ndarray
+    accel_share: np.ndarray
+    peak_tool_speed_m_s: float
+    seam_speed_m_s: float | None
+    tightenings: int
+    accel_limit_rad_s2: np.ndarray
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+    def as_dict(self) -> dict:
+        return {'duration_s': self.duration_s, 'segment_durations_s': self.segment_durations_s.tolist(),
+                'speed_share': self.speed_share.tolist(), 'torque_share': self.torque_share.tolist(),
+                'accel_share': self.accel_share.tolist(), 'accel_limit_rad_s2': self.accel_limit_rad_s2.tolist(),
+                'peak_tool_speed_m_s': self.peak_tool_speed_m_s, 'seam_speed_m_s': self.seam_speed_m_s,
+                'tightenings': self.tightenings}
+
+
+def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=None, branch: str | None = None,
+           solver: IKSolver | None = None, wrench=None, wrench_frame: str = 'tool',
+           accel_limit_rad_s2=None, seam_speed_m_s: float | None = None,
+           grid_points: int = DEFAULT_GRID_POINTS, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD) -> Retimed:
+    """The fastest rest-to-rest timing of the Cartesian path through `poses` (4x4, m).
+
+    Args:
+        q_start, branch: the start configuration, as plan_cartesian takes them (rad).
+        wrench: process wrench (N, N m) on the tool, in `wrench_frame` axes ('tool' or 'base').
+        accel_limit_rad_s2: one number for every joint or one per joint (rad/s^2); None: the
+            jump detector's acceleration thresholds.
+        seam_speed_m_s: the tool origin's top speed along the path (m/s); None: no cap.
+        dt_s: output sample step (s).
+
+    Raises:
+        RetimeError: the path jumps, a limit cannot be held even at rest, the cap cannot be
+            held, or the result still breaks a limit after MAX_TIGHTENINGS retimes;
+        InputError (from the planner): bad poses or start.
+    """
+    vlim = robot.limits.velocity_rad_s
+    tau_lim = robot.limits.effort_nm
+    alim = _accel_limits(robot, accel_limit_rad_s2)
+    if seam_speed_m_s is not None and not (math.isfinite(seam_speed_m_s) and seam_speed_m_s > 0.0):
+        raise RetimeError(f'the seam speed cap must be a positive number of m/s, got {seam_speed_m_s!r}')
+    if int(grid_points) < 2:
+        raise RetimeError(f'grid_points must be at least 2, got {grid_points!r}')
+    dyn = InverseDynamics(robot)
+    segments = _geometric_segments(robot, poses, int(grid_points), q_start, branch, solver, jump_tol_rad)
+    if seam_speed_m_s is not None:
+        for i, seg in enumerate(segments):
+            _check_cap_held(robot, dyn, seg, i, len(segments), seam_speed_m_s, alim, wrench, wrench_frame)
+    scale = {'speed': 1.0, 'torque': 1.0, 'accel': 1.0, 'tool': 1.0}
+    for tightening in range(MAX_TIGHTENINGS + 1):
+        laws, durations = [], []
+        for i, seg in enumerate(segments):
+            law, duration = _retime_segment(
+                robot, dyn, seg, i, len(segments), vlim * scale['speed'], tau_lim * scale['torque'],
+                alim * scale['accel'],
+                None if seam_speed_m_s is None else seam_speed_m_s * scale['tool'], wrench, wrench_frame)
+            laws.append(law)
+            durations.append(duration)
+        durations = np.array(durations)
+        total = float(durations.sum())
+        traj = plan_cartesian(robot, poses[0], poses[-1], total, min(dt_s, total), q_start=segments[0].q[0],
+                              via=list(poses[1:-1]), segment_durations_s=durations, solver=solver,
+                              jump_tol_rad=jump_tol_rad, time_laws=laws)
+        if traj.jumps:
+            j = traj.jumps[0]
+            raise RetimeError(f'the retimed seam jumps at t = {j.time_s:.3f} s ({j.cause}), the path did not')
+        traj.with_torques(robot, wrench, wrench_frame)
+        shares = _shares(robot, traj, alim, seam_speed_m_s)
+        worst = {k: float(np.max(v)) for k, v in shares.items() if v is not None}
+        if all(v <= 1.0 + SHARE_TOL for v in worst.values()):
+            tool_speed = _tool_speeds(robot, traj)
+            return Retimed(traj, durations, shares['speed'], shares['torque'], shares['accel'],
+                           float(np.max(tool_speed)), seam_speed_m_s, tightening, alim)
+        for k, v in worst.items():
+            if v > 1.0 + SHARE_TOL:
+                scale[k] /= v * (1.0 + 1e-3)
+    over = ', '.join(f'{k} {v:.3f}' for k, v in worst.items() if v > 1.0 + SHARE_TOL)
+    raise RetimeError(f'the retimed seam still exceeds its limits after {MAX_TIGHTENINGS} tightenings '
+                      f'(peak shares: {over}); try more grid points')
+
+
+@dataclass
+class _Segment:
+    """One segment's path on a uniform grid of its path position s in [0, 1]: q (rad),
+    dq/ds and d2q/ds2 per grid point, and the tool's path length dp/ds (m)."""
+
+    s: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    length_m: float
+
+
+def _uniform(t_s: float) -> tuple[float, float, float]:
+    """The time law s = t over 1 s: the planner then gives dq/ds and d2q/ds2 as qd, qdd."""
+    return t_s, 1.0, 0.0
+
+
+def _geometric_segments(robot, poses, n, q_start, branch, solver, jump_tol_rad) -> list[_Segment]:
+    """Each segment's joint path from the planner itself, refusing a path that jumps."""
+    out = []
+    q0 = q_start
+    for i, (a, b) in enumerate(zip(poses, poses[1:])):
+        traj = plan_cartesian(robot, a, b, 1.0, 1.0 / n, q_start=q0, branch=branch if i == 0 else None,
+                              solver=solver, jump_tol_rad=jump_tol_rad, time_laws=[_uniform])
+        if traj.jumps:
+            j = traj.jumps[0]
+            raise RetimeError(
+                f'segment {i + 1} of {len(poses) - 1}: the path jumps at {j.time_s:.0%} of the segment '
+                f'({j.cause}, {j.branch_before} -> {j.branch_after}); a timing needs one smooth branch: '
+                'choose another start (--advise)')
+        out.append(_Segment(traj.t_s, traj.q, traj.qd, traj.qdd,
+                            float(np.linalg.norm(b[:3, 3] - a[:3, 3]))))
+        q0 = traj.q[-1]
+    return out
+
+
+class _GridPath(AbstractGeometricPath):
+    """A segment's joint path as toppra's geometric path: exact at the grid points, where
+    toppra evaluates its constraints; between them a cubic Hermite curve (q, dq/ds) and a
+    linear d2q/ds2."""
+
+    def __init__(self, seg: _Segment) -> None:
+        self.seg = seg
+        self._spline = CubicHermiteSpline(seg.s, seg.q, seg.dq, axis=0)
+
+    @property
+    def dof(self) -> int:
+        return self.seg.q.shape[1]
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.seg.s[0], self.seg.s[-1]])
+
+    @property
+    def waypoints(self):
+        return None
+
+    def __call__(self, ss, order: int = 0) -> np.ndarray:
+        ss = np.asarray(ss, dtype=float)
+        if order in (0, 1):
+            return self._spline(ss, order)
+        if order == 2:
+            cols = [np.interp(ss, self.seg.s, self.seg.ddq[:, j]) for j in range(self.dof)]
+            return np.stack(cols, axis=-1)
+        raise ValueError(f'path derivative of order {order} is not available')
+
+
+def _tool_speed_constraint(dof: int, length_m: float, cap_m_s: float):
+    """toppra constraint: the tool speed |dp/ds| ds/dt at most cap_m_s (m/s), as a bound on
+    x = (ds/dt)^2 (the straight segment's dp/ds is its length)."""
+    class ToolSpeed(tc.LinearConstraint):
+        def __init__(self) -> None:
+            super().__init__()
+            self.dof = dof
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            xbound = np.zeros((len(gridpoints), 2))
+            xbound[:, 1] = (cap_m_s / length_m) ** 2
+            return None, None, None, None, None, None, xbound
+
+    return ToolSpeed()
+
+
+def _retime_segment(robot, dyn, seg: _Segment, i: int, n_seg: int, vlim, tau_lim, alim, cap_m_s,
+                    wrench, wrench_frame):
+    """toppra's time-optimal rest-to-rest (ds/dt, d2s/dt2) on the segment's grid, as a time law."""
+    def inv_dyn(q, qd, qdd):
+        return dyn.torque(q, qd, qdd, wrench, wrench_frame)
+
+    cons = [tc.JointVelocityConstraint(vlim),
+            tc.JointTorqueConstraint(inv_dyn, np.stack([-tau_lim, tau_lim], axis=1), np.zeros(robot.nq),
+                                     discretization_scheme=tc.DiscretizationType.Interpolation)]
+    cons.append(tc.JointAccelerationConstraint(alim, discretization_scheme=tc.DiscretizationType.Interpolation))
+    if cap_m_s is not None and seg.length_m > 0.0:
+        cons.append(_tool_speed_constraint(robot.nq, seg.length_m, cap_m_s))
+    algo = toppra.algorithm.TOPPRA(cons, _GridPath(seg), gridpoints=seg.s, solver_wrapper='seidel')
+    sdd, sd, _ = algo.compute_parameterization(0.0, 0.0)
+    if sd is None or sdd is None or not (np.all(np.isfinite(sd)) and np.all(np.isfinite(sdd))):
+        raise RetimeError(_infeasible_reason(robot, dyn, seg, i, n_seg, tau_lim, wrench, wrench_frame))
+    return _const_accel_law(seg.s, np.maximum(sd, 0.0))
+
+
+def _const_accel_law(s: np.ndarray, sd: np.ndarray):
+    """The time law of ds/dt at grid points with constant d2s/dt2 between them (toppra's own
+    discretisation: x = (ds/dt)^2 changes linearly in s), and its duration (s)."""
+    ds = np.diff(s)
+    x = sd * sd
+    u = (x[1:] - x[:-1]) / (2.0 * ds)
+    mean = sd[:-1] + sd[1:]
+    if np.any(mean <= 0.0):
+        raise RetimeError('the retimed segment stops inside (zero speed between two grid points)')
+    dt = 2.0 * ds / mean
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+
+    def law(t_s: float) -> tuple[float, float, float]:
+        k = int(min(max(np.searchsorted(t, t_s, side='right') - 1, 0), len(dt) - 1))
+        tau = t_s - t[k]
+        return (float(s[k] + sd[k] * tau + 0.5 * u[k] * tau * tau), float(sd[k] + u[k] * tau), float(u[k]))
+
+    return law, float(t[-1])
+
+
+def _infeasible_reason(robot, dyn, seg, i, n_seg, tau_lim, wrench, wrench_frame) -> str:
+    """Why toppra found no timing: a drive that cannot hold the path even at rest, if one."""
+    names = robot.joint_names
+    zero = np.zeros(robot.nq)
+    for k in range(len(seg.s)):
+        tau = dyn.torque(seg.q[k], zero, zero, wrench, wrench_frame)
+        share = np.abs(tau) / tau_lim
+        j = int(np.argmax(share))
+        if share[j] > 1.0:
+            return (f'segment {i + 1} of {n_seg}: at {seg.s[k]:.0%} of it {names[j]} needs {abs(tau[j]):.1f} N m '
+                    f'at rest (gravity, payload, wrench) against its {tau_lim[j]:.1f} N m limit: no timing holds it')
+    return f'segment {i + 1} of {n_seg}: toppra found no timing within the limits'
+
+
+def _check_cap_held(robot, dyn, seg, i, n_seg, cap_m_s, alim, wrench, wrench_frame) -> None:
+    """The welding speed must be holdable along the segment: at the cap's constant ds/dt
+    (d2s/dt2 = 0), every joint's speed, acceleration and torque within its limit."""
+    if seg.length_m <= 0.0:
+        return
+    sd = cap_m_s / seg.length_m
+    lim = robot.limits
+    names = robot.joint_names
+    for k in range(len(seg.s)):
+        qd, qdd = seg.dq[k] * sd, seg.ddq[k] * sd * sd
+        checks = [('speed', np.abs(qd) / lim.velocity_rad_s),
+                  ('torque', np.abs(dyn.torque(seg.q[k], qd, qdd, wrench, wrench_frame)) / lim.effort_nm)]
+        checks.append(('acceleration', np.abs(qdd) / alim))
+        for what, share in checks:
+            j = int(np.argmax(share))
+            if share[j] > 1.0:
+                raise RetimeError(
+                    f'--seam-speed {cap_m_s:g} m/s cannot be held: at {seg.s[k]:.0%} of segment {i + 1} of {n_seg} '
+                    f'it needs {share[j]:.2f} times the {what} limit of {names[j]} (at most '
+                    f'{cap_m_s / share[j] if what == "speed" else cap_m_s / math.sqrt(share[j]):.3g} m/s there)')
+
+
+def _accel_limits(robot, accel_limit_rad_s2) -> np.ndarray:
+    if accel_limit_rad_s2 is None:
+        th = JumpThresholds.for_robot(robot).acceleration_rad_s2
+        return np.array([th[n] for n in robot.joint_names])
+    a = np.atleast_1d(np.asarray(accel_limit_rad_s2, dtype=float))
+    if a.shape == (1,):
+        a = np.full(robot.nq, a[0])
+    if a.shape != (robot.nq,) or not np.all(np.isfinite(a)) or not np.all(a > 0.0):
+        raise RetimeError(f'acceleration limits must be one or {robot.nq} positive numbers (rad/s^2), '
+                          f'got {accel_limit_rad_s2!r}')
+    return a
+
+
+def _tool_speeds(robot, traj) -> np.ndarray:
+    """Tool origin speed (m/s) at every sample, |J_v qd|."""
+    kin = Kinematics(robot)
+    return np.array([float(np.linalg.norm(kin.jacobian(q)[:3] @ qd)) for q, qd in zip(traj.q, traj.qd)])
+
+
+def _shares(robot, traj, alim, cap_m_s) -> dict[str, np.ndarray | None]:
+    """Peak share of each limit per joint (the tool: one number), evaluated on the samples."""
+    lim = robot.limits
+    return {'speed': np.max(np.abs(traj.qd), axis=0) / lim.velocity_rad_s,
+            'torque': np.max(np.abs(traj.tau), axis=0) / lim.effort_nm,
+            'accel': np.max(np.abs(traj.qdd), axis=0) / alim,
+            'tool': None if cap_m_s is None else np.array([float(np.max(_tool_speeds(robot, traj))) / cap_m_s])}
