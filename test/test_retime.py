@@ -163,6 +163,7 @@ def test_cli_retime_writes_the_bag_and_reports_shares(tmp_path, welded):
     (('--retime', '--duration', '5'), 'give --duration or --retime, not both'),
     (('--seam-speed', '0.5', '--duration', '5'), '--seam-speed needs --retime'),
     ((), '--duration is required'),
+    (('--retime', '--advise'), '--advise --retime needs --duration'),
 ])
 def test_cli_bad_input_gets_one_line(args, message):
     out = _cli(*args)
@@ -175,3 +176,20 @@ def test_cli_unreachable_pose_gets_one_line():
                           *SEAM_POSES[8:], '--retime'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and 'out of reach' in out.stderr, out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_cli_advise_retime_times_every_smooth_start(welded):
+    out = _cli('--duration', '5', '--advise', '--retime', '--seam-speed', '0.5', '--dt', '0.005',
+               '--wrench', *map(str, WRENCH_N_NM), '--json')
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    for b in d['branches']:
+        timing = b['retimed']
+        if b['jumps']:
+            assert timing['reason'] and 'jumps' in timing['reason'] and timing['torque_margin'] is None
+        else:
+            assert timing['reason'] is None and 0.0 <= timing['torque_margin'] < 1.0
+            assert max(timing['torque_share']) <= 1.0 + 1e-6 and timing['peak_tool_speed_m_s'] <= 0.5 + 1e-6
+    paper = next(b for b in d['branches']
+                 if np.max(np.abs(np.array(b['q0_deg']) - SEAM_Q0_SMOOTH_DEG)) < 0.01)
+    assert math.isclose(paper['retimed']['duration_s'], welded.duration_s, rel_tol=1e-9)

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     via = [xyz_aot_pose(f'--via {i + 1}', v) for i, v in enumerate(args.via)]
     _check_reachable(robot, [('--start', start), *((f'--via {i + 1}', v) for i, v in enumerate(via)),
                              ('--end', end)])
-    if args.retime:
+    if args.retime and not args.advise:
         return _run_retime(args, robot, start, end, via, bag)
     if args.advise:
         return _run_advise(args, robot, start, end, via, bag)
@@ -128,10 +128,14 @@ def _check_timing_args(args) -> None:
     from rv12l_dynamics.planning.planner import sample_times
 
     if args.retime:
-        if args.duration is not None:
-            raise InputError('--retime finds the duration: give --duration or --retime, not both')
         if args.advise:
-            raise InputError('--retime with --advise is not available yet: retime one start (--initial or --branch)')
+            if args.duration is None:
+                raise InputError('--advise --retime needs --duration: the advice at that duration, beside '
+                                 'each start\'s fastest timing')
+            sample_times(args.duration, args.dt)
+        elif args.duration is not None:
+            raise InputError('--retime finds the duration: give --duration or --retime, not both '
+                             '(or --advise --retime for both)')
         if not (math.isfinite(args.dt) and args.dt > 0.0):
             raise InputError(f'--dt must be a positive number of seconds, got {args.dt!r}')
         if args.seam_speed is not None and not (math.isfinite(args.seam_speed) and args.seam_speed > 0.0):
@@ -277,6 +281,14 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
 
     advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
                     wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
+    timings = None
+    if args.retime:
+        from rv12l_dynamics.planning.retime import retime_branches
+
+        timings = retime_branches(robot, [start, *via, end], [b.q0_rad for b in advice.branches], args.dt,
+                                  wrench=args.wrench, wrench_frame=args.wrench_frame,
+                                  accel_limit_rad_s2=None if args.max_accel is None else np.radians(args.max_accel),
+                                  seam_speed_m_s=args.seam_speed, jump_tol_rad=math.radians(args.jump_tol))
     written = None
     if bag is not None:
         if advice.recommended is None:
@@ -288,6 +300,9 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
     if args.json:
         d = advice.as_dict()
         d['bag'] = None if written is None else str(written)
+        if timings is not None:
+            for b, timing in zip(d['branches'], timings):
+                b['retimed'] = timing.as_dict()
         print(json.dumps(d))
         return 0
     names = robot.joint_names
@@ -295,7 +310,8 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
     print(f'{len(advice.branches)} start configurations (IK solutions of the start pose, solver '
           f'{advice.solver}), each planned over {args.duration:g} s at dt {args.dt:g} s; best first')
     print(f'{"rank":>4} {"#":>3}  {"branch":<18}{"q0 (deg)":<50}{"jumps":>6}{"det E/W":>9}'
-          f'{"limit":>7}{"min sigma":>11}{"speed":>7}{"torque":>8}  verdict')
+          f'{"limit":>7}{"min sigma":>11}{"speed":>7}{"torque":>8}'
+          + ('' if timings is None else f'{"fastest":>9}{"margin":>8}') + '  verdict')
     for rank, i in enumerate(advice.ranking, 1):
         b = advice.branches[i]
         speed = float(np.max(b.peak_speed_rad_s / lim.velocity_rad_s))
@@ -304,10 +320,19 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         q0 = ' '.join(f'{v:8.2f}' for v in np.degrees(b.q0_rad))
         print(f'{rank:>4} {i:>3}  {b.branch:<18}{q0:<50}{len(b.jumps):>6}'
               f'{f"{b.detector_errors}/{b.detector_warnings}":>9}{len(b.limit_hits):>7}'
-              f'{b.min_sigma:>11.4f}{speed:>6.0%}{torque:>8.0%}  {verdict}')
+              f'{b.min_sigma:>11.4f}{speed:>6.0%}{torque:>8.0%}' + _timing_cells(timings, i) + f'  {verdict}')
     print('(jumps: the planner\'s branch switches; det E/W: jump-detector errors/warnings; limit: joint-limit '
           'hits and approaches within 1 deg; min sigma: smallest singular value of the tool Jacobian; '
-          'speed, torque: peak as a share of the URDF limit, worst joint)')
+          'speed, torque: peak as a share of the URDF limit, worst joint'
+          + ('' if timings is None else '; fastest: the shortest seam time within the limits (--retime), '
+             'margin: 1 - its worst joint\'s peak torque share'
+             + ('' if args.seam_speed is None else f', at most {args.seam_speed:g} m/s')) + ')')
+    if timings is not None:
+        untimed = [(i, t.reason) for i, t in enumerate(timings) if t.retimed is None]
+        if untimed:
+            print('starts that cannot be retimed:')
+            for i, reason in untimed:
+                print(f'  #{i} {advice.branches[i].branch}: {reason}')
     print()
     print('events per start (planner jumps; jump detector events, grouped; joint-limit approaches):')
     for i in advice.ranking:
@@ -338,6 +363,15 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         print(f'bag: {written} (recommended seam, {len(traj.t_s)} trajectory points, joint_states at '
               f'{args.state_rate:g} Hz, {args.storage})')
     return 0
+
+
+def _timing_cells(timings, i: int) -> str:
+    if timings is None:
+        return ''
+    t = timings[i]
+    if t.retimed is None:
+        return f'{"-":>9}{"-":>8}'
+    return f'{t.retimed.duration_s:>8.3f}s{t.torque_margin:>8.0%}'
 
 
 def _print_jumps(report, names, indent: str = '', header: bool = True) -> None:

@@ -345,3 +345,34 @@ def _shares(robot, traj, alim, cap_m_s) -> dict[str, np.ndarray | None]:
             'torque': np.max(np.abs(traj.tau), axis=0) / lim.effort_nm,
             'accel': np.max(np.abs(traj.qdd), axis=0) / alim,
             'tool': None if cap_m_s is None else np.array([float(np.max(_tool_speeds(robot, traj))) / cap_m_s])}
+
+
+@dataclass
+class BranchTiming:
+    """retime() from one start of the advisor: `retimed` when it can be timed, else `reason`."""
+
+    index: int
+    retimed: Retimed | None
+    reason: str | None
+
+    @property
+    def torque_margin(self) -> float | None:
+        """1 - the worst joint's peak torque share (the drives' headroom), None if not timed."""
+        return None if self.retimed is None else 1.0 - float(np.max(self.retimed.torque_share))
+
+    def as_dict(self) -> dict:
+        return {'index': self.index, 'reason': self.reason, 'torque_margin': self.torque_margin,
+                **({} if self.retimed is None else self.retimed.as_dict())}
+
+
+def retime_branches(robot: RobotModel, poses: Sequence[np.ndarray], starts: Sequence[np.ndarray], dt_s: float,
+                    **kw) -> list[BranchTiming]:
+    """retime() from every start joint vector (rad; e.g. each advised branch's q0), keeping
+    why a start cannot be timed (its path jumps, the cap is not held) instead of raising."""
+    out = []
+    for i, q0 in enumerate(starts):
+        try:
+            out.append(BranchTiming(i, retime(robot, poses, dt_s, q_start=q0, **kw), None))
+        except RetimeError as err:
+            out.append(BranchTiming(i, None, str(err)))
+    return out
