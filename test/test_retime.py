@@ -193,3 +193,14 @@ def test_cli_advise_retime_times_every_smooth_start(welded):
     paper = next(b for b in d['branches']
                  if np.max(np.abs(np.array(b['q0_deg']) - SEAM_Q0_SMOOTH_DEG)) < 0.01)
     assert math.isclose(paper['retimed']['duration_s'], welded.duration_s, rel_tol=1e-9)
+
+
+def test_smoothed_timing_leaves_the_jump_detector_quiet(robot, poses, fastest):
+    from rv12l_dynamics.engine.jumps import JumpKind
+
+    torque_kinds = {JumpKind.TORQUE_STEP, JumpKind.TORQUE_RATE, JumpKind.ACCELERATION}
+    assert not [e for e in fastest.trajectory.detect(robot) if e.kind in torque_kinds]
+    # toppra's bang-bang timing itself steps the torques where the acceleration switches.
+    bang = retime(robot, poses, 0.01, q_start=np.radians(SEAM_Q0_SMOOTH_DEG), smooth_s=0.0)
+    assert [e for e in bang.trajectory.detect(robot) if e.kind is JumpKind.TORQUE_STEP]
+    assert bang.duration_s < fastest.duration_s <= bang.duration_s + fastest.smooth_s + 0.05

@@ -66,6 +66,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                       help='with --retime: joint acceleration limits, deg/s^2, one for all joints or '
                            'one per joint (default: the jump detector\'s acceleration thresholds, URDF '
                            'speed reached in 0.2 s)')
+    fast.add_argument('--smooth', type=float, metavar='S',
+                      help='with --retime: average the time-optimal timing over this window, s, so that '
+                           'the torques ramp instead of stepping where the acceleration switches (the jump '
+                           'detector\'s torque_step and torque_rate); each segment takes this much longer; '
+                           '0 for the bang-bang timing itself (default: retime.DEFAULT_SMOOTH_S, 0.1 s, '
+                           'over which a torque swing from one effort limit to the other keeps to the jump '
+                           'detector\'s torque rate)')
     dyn = p.add_argument_group('torques')
     dyn.add_argument('--wrench', type=float, nargs=6, metavar=('FX', 'FY', 'FZ', 'NX', 'NY', 'NZ'),
                      help='constant force (N) and moment about the tool origin (N m) exerted on the '
@@ -138,6 +145,8 @@ def _check_timing_args(args) -> None:
                              '(or --advise --retime for both)')
         if not (math.isfinite(args.dt) and args.dt > 0.0):
             raise InputError(f'--dt must be a positive number of seconds, got {args.dt!r}')
+        if args.smooth is not None and not (math.isfinite(args.smooth) and args.smooth >= 0.0):
+            raise InputError(f'--smooth must be zero or a positive number of seconds, got {args.smooth!r}')
         if args.seam_speed is not None and not (math.isfinite(args.seam_speed) and args.seam_speed > 0.0):
             raise InputError(f'--seam-speed must be a positive number of m/s, got {args.seam_speed!r}')
         if args.max_accel is not None and not (len(args.max_accel) in (1, 6) and all(
@@ -146,7 +155,7 @@ def _check_timing_args(args) -> None:
         return
     if args.duration is None:
         raise InputError('--duration is required (or --retime for the fastest timing)')
-    for name, value in (('--seam-speed', args.seam_speed), ('--max-accel', args.max_accel)):
+    for name, value in (('--seam-speed', args.seam_speed), ('--max-accel', args.max_accel), ('--smooth', args.smooth)):
         if value is not None:
             raise InputError(f'{name} needs --retime')
     sample_times(args.duration, args.dt)
@@ -232,7 +241,7 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
     accel = None if args.max_accel is None else np.radians(args.max_accel)
     fast = retime(robot, [start, *via, end], args.dt, q_start=first.q, solver=solver, wrench=args.wrench,
                   wrench_frame=args.wrench_frame, accel_limit_rad_s2=accel, seam_speed_m_s=args.seam_speed,
-                  jump_tol_rad=math.radians(args.jump_tol))
+                  jump_tol_rad=math.radians(args.jump_tol), **_smooth(args))
     traj = fast.trajectory
     report = branch_report(robot, traj, 0, first.turns)
     record = _plan_record(first.label, first.q, report.ok, None)
@@ -250,7 +259,8 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
         return 0
     names = robot.joint_names
     cap = '' if args.seam_speed is None else f', seam speed at most {args.seam_speed:g} m/s'
-    print(f'retimed seam: {fast.duration_s:.3f} s, the fastest rest-to-rest timing within the limits{cap} '
+    smooth = f', smoothed over {fast.smooth_s:g} s' if fast.smooth_s > 0.0 else ''
+    print(f'retimed seam: {fast.duration_s:.3f} s, the fastest rest-to-rest timing within the limits{cap}{smooth} '
           f'(segments {", ".join(f"{d:.3f}" for d in fast.segment_durations_s)} s); '
           f'{len(traj.t_s)} samples at dt {args.dt:g} s, IK solver {traj.solver}')
     print(f'start branch {first.label}, q0 = ({_deg(first.q)}) deg')
@@ -271,6 +281,11 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
     return 0
 
 
+def _smooth(args) -> dict:
+    """retime's smooth_s when --smooth was given (else its default)."""
+    return {} if args.smooth is None else {'smooth_s': args.smooth}
+
+
 def _share_row(title: str, values) -> None:
     print(f'{title:<22}' + ''.join(f'{v:>11.1%}' for v in values))
 
@@ -288,7 +303,8 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         timings = retime_branches(robot, [start, *via, end], [b.q0_rad for b in advice.branches], args.dt,
                                   wrench=args.wrench, wrench_frame=args.wrench_frame,
                                   accel_limit_rad_s2=None if args.max_accel is None else np.radians(args.max_accel),
-                                  seam_speed_m_s=args.seam_speed, jump_tol_rad=math.radians(args.jump_tol))
+                                  seam_speed_m_s=args.seam_speed, jump_tol_rad=math.radians(args.jump_tol),
+                                  **_smooth(args))
     written = None
     if bag is not None:
         if advice.recommended is None:

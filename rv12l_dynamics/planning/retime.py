@@ -12,6 +12,9 @@ as in the planner) by toppra's reachability algorithm under
   payload and the process wrench included (InverseDynamics.torque),
 - a welding speed cap: the tool origin's speed along the seam, m/s (optional).
 
+toppra's timing is bang-bang in acceleration, so its torques step where the acceleration
+switches; it is averaged over a short window (DEFAULT_SMOOTH_S) so that they ramp instead.
+
 toppra enforces its constraints at grid points. The result is therefore not trusted: it is
 planned again at the output step with the planner itself (IK, qd = J^-1 v, qdd = J^-1 (a -
 Jdot qd)) and evaluated with InverseDynamics; while a share of a limit is above 1, the limits
@@ -31,7 +34,7 @@ import toppra
 from toppra import constraint as tc
 from toppra.interpolator import AbstractGeometricPath
 
-from rv12l_dynamics.engine.jumps import JumpThresholds
+from rv12l_dynamics.engine.jumps import TORQUE_RATE_TIME_S, JumpThresholds
 from rv12l_dynamics.planning.planner import DEFAULT_JUMP_TOL_RAD, PlanningError, plan_cartesian
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 from rv12l_dynamics.robot.kinematics import Kinematics
@@ -48,6 +51,10 @@ logging.getLogger('toppra').addHandler(logging.NullHandler())
 
 DEFAULT_GRID_POINTS = 200
 """Grid points per segment at which toppra enforces the limits."""
+
+DEFAULT_SMOOTH_S = 2.0 * TORQUE_RATE_TIME_S
+"""Smoothing window of the timing (s): a torque swing from one effort limit to the other
+over it stays within the jump detector's default torque rate (effort / TORQUE_RATE_TIME_S)."""
 
 MAX_TIGHTENINGS = 6
 """Retimes with tightened limits before giving up (a share still above 1)."""
@@ -72,7 +79,8 @@ class Retimed:
         accel_share: per joint, peak |qdd| over its acceleration limit.
         peak_tool_speed_m_s: fastest tool origin speed along the path (m/s).
         seam_speed_m_s: the cap (m/s) or None; tightenings: retimes with tightened limits.
-        accel_limit_rad_s2: the acceleration limits held (rad/s^2).
+        accel_limit_rad_s2: the acceleration limits held (rad/s^2); smooth_s: the timing's
+            smoothing window (s).
     """
 
     trajectory: Trajectory
@@ -84,6 +92,7 @@ class Retimed:
     seam_speed_m_s: float | None
     tightenings: int
     accel_limit_rad_s2: np.ndarray
+    smooth_s: float
 
     @property
     def duration_s(self) -> float:
@@ -94,13 +103,14 @@ class Retimed:
                 'speed_share': self.speed_share.tolist(), 'torque_share': self.torque_share.tolist(),
                 'accel_share': self.accel_share.tolist(), 'accel_limit_rad_s2': self.accel_limit_rad_s2.tolist(),
                 'peak_tool_speed_m_s': self.peak_tool_speed_m_s, 'seam_speed_m_s': self.seam_speed_m_s,
-                'tightenings': self.tightenings}
+                'tightenings': self.tightenings, 'smooth_s': self.smooth_s}
 
 
 def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=None, branch: str | None = None,
            solver: IKSolver | None = None, wrench=None, wrench_frame: str = 'tool',
            accel_limit_rad_s2=None, seam_speed_m_s: float | None = None,
-           grid_points: int = DEFAULT_GRID_POINTS, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD) -> Retimed:
+           grid_points: int = DEFAULT_GRID_POINTS, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
+           smooth_s: float = DEFAULT_SMOOTH_S) -> Retimed:
     """The fastest rest-to-rest timing of the Cartesian path through `poses` (4x4, m).
 
     Args:
@@ -110,6 +120,8 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
             jump detector's acceleration thresholds.
         seam_speed_m_s: the tool origin's top speed along the path (m/s); None: no cap.
         dt_s: output sample step (s).
+        smooth_s: window (s) over which the time-optimal timing is averaged so that the
+            torques ramp instead of stepping (_Profile); 0 for the bang-bang timing itself.
 
     Raises:
         RetimeError: the path jumps, a limit cannot be held even at rest, the cap cannot be
@@ -121,6 +133,8 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
     alim = _accel_limits(robot, accel_limit_rad_s2)
     if seam_speed_m_s is not None and not (math.isfinite(seam_speed_m_s) and seam_speed_m_s > 0.0):
         raise RetimeError(f'the seam speed cap must be a positive number of m/s, got {seam_speed_m_s!r}')
+    if not (math.isfinite(smooth_s) and smooth_s >= 0.0):
+        raise RetimeError(f'the smoothing window must be zero or a positive number of seconds, got {smooth_s!r}')
     if int(grid_points) < 2:
         raise RetimeError(f'grid_points must be at least 2, got {grid_points!r}')
     dyn = InverseDynamics(robot)
@@ -135,7 +149,8 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
             law, duration = _retime_segment(
                 robot, dyn, seg, i, len(segments), vlim * scale['speed'], tau_lim * scale['torque'],
                 alim * scale['accel'],
-                None if seam_speed_m_s is None else seam_speed_m_s * scale['tool'], wrench, wrench_frame)
+                None if seam_speed_m_s is None else seam_speed_m_s * scale['tool'], wrench, wrench_frame,
+                smooth_s)
             laws.append(law)
             durations.append(duration)
         durations = np.array(durations)
@@ -152,7 +167,7 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
         if all(v <= 1.0 + SHARE_TOL for v in worst.values()):
             tool_speed = _tool_speeds(robot, traj)
             return Retimed(traj, durations, shares['speed'], shares['torque'], shares['accel'],
-                           float(np.max(tool_speed)), seam_speed_m_s, tightening, alim)
+                           float(np.max(tool_speed)), seam_speed_m_s, tightening, alim, float(smooth_s))
         for k, v in worst.items():
             if v > 1.0 + SHARE_TOL:
                 scale[k] /= v * (1.0 + 1e-3)
@@ -245,7 +260,7 @@ def _tool_speed_constraint(dof: int, length_m: float, cap_m_s: float):
 
 
 def _retime_segment(robot, dyn, seg: _Segment, i: int, n_seg: int, vlim, tau_lim, alim, cap_m_s,
-                    wrench, wrench_frame):
+                    wrench, wrench_frame, smooth_s: float):
     """toppra's time-optimal rest-to-rest (ds/dt, d2s/dt2) on the segment's grid, as a time law."""
     def inv_dyn(q, qd, qdd):
         return dyn.torque(q, qd, qdd, wrench, wrench_frame)
@@ -260,27 +275,58 @@ def _retime_segment(robot, dyn, seg: _Segment, i: int, n_seg: int, vlim, tau_lim
     sdd, sd, _ = algo.compute_parameterization(0.0, 0.0)
     if sd is None or sdd is None or not (np.all(np.isfinite(sd)) and np.all(np.isfinite(sdd))):
         raise RetimeError(_infeasible_reason(robot, dyn, seg, i, n_seg, tau_lim, wrench, wrench_frame))
-    return _const_accel_law(seg.s, np.maximum(sd, 0.0))
+    profile = _Profile(seg.s, np.maximum(sd, 0.0), smooth_s)
+    return profile.law, profile.duration_s
 
 
-def _const_accel_law(s: np.ndarray, sd: np.ndarray):
-    """The time law of ds/dt at grid points with constant d2s/dt2 between them (toppra's own
-    discretisation: x = (ds/dt)^2 changes linearly in s), and its duration (s)."""
-    ds = np.diff(s)
-    x = sd * sd
-    u = (x[1:] - x[:-1]) / (2.0 * ds)
-    mean = sd[:-1] + sd[1:]
-    if np.any(mean <= 0.0):
-        raise RetimeError('the retimed segment stops inside (zero speed between two grid points)')
-    dt = 2.0 * ds / mean
-    t = np.concatenate([[0.0], np.cumsum(dt)])
+class _Profile:
+    """A segment's timing: ds/dt at the grid points with constant d2s/dt2 between them
+    (toppra's own discretisation: x = (ds/dt)^2 linear in s), rest to rest.
 
-    def law(t_s: float) -> tuple[float, float, float]:
-        k = int(min(max(np.searchsorted(t, t_s, side='right') - 1, 0), len(dt) - 1))
-        tau = t_s - t[k]
-        return (float(s[k] + sd[k] * tau + 0.5 * u[k] * tau * tau), float(sd[k] + u[k] * tau), float(u[k]))
+    `law(t)` is that timing averaged over a sliding window of `smooth_s` seconds: the
+    window's mean of s(t), so ds/dt and d2s/dt2 are its means too. toppra's profile is
+    bang-bang in d2s/dt2, and a step in acceleration is a step in torque, which the jump
+    detector reports (torque_step, torque_rate); averaged over the window, d2s/dt2 ramps
+    instead, the segment taking `smooth_s` longer. The window may take a limit a little past
+    toppra's; retime's check then tightens the limits.
+    """
 
-    return law, float(t[-1])
+    def __init__(self, s: np.ndarray, sd: np.ndarray, smooth_s: float) -> None:
+        ds = np.diff(s)
+        x = sd * sd
+        mean = sd[:-1] + sd[1:]
+        if np.any(mean <= 0.0):
+            raise RetimeError('the retimed segment stops inside (zero speed between two grid points)')
+        self.s, self.sd = s, sd
+        self.u = (x[1:] - x[:-1]) / (2.0 * ds)
+        dt = 2.0 * ds / mean
+        self.t = np.concatenate([[0.0], np.cumsum(dt)])
+        # Integral of s over time up to each grid time, for the window's mean.
+        area = s[:-1] * dt + 0.5 * sd[:-1] * dt**2 + self.u * dt**3 / 6.0
+        self.area = np.concatenate([[0.0], np.cumsum(area)])
+        self.smooth_s = float(smooth_s)
+        self.duration_s = float(self.t[-1]) + self.smooth_s
+
+    def _at(self, t_s: float) -> tuple[float, float, float, float]:
+        """s, ds/dt, d2s/dt2 and the integral of s from 0, at t_s (s); at rest outside."""
+        end = self.t[-1]
+        if t_s <= 0.0:
+            return 0.0, 0.0, 0.0, 0.0
+        if t_s >= end:
+            return float(self.s[-1]), 0.0, 0.0, float(self.area[-1] + self.s[-1] * (t_s - end))
+        k = int(min(np.searchsorted(self.t, t_s, side='right') - 1, len(self.u) - 1))
+        tau = t_s - self.t[k]
+        s0, v0, u = self.s[k], self.sd[k], self.u[k]
+        return (float(s0 + v0 * tau + 0.5 * u * tau * tau), float(v0 + u * tau), float(u),
+                float(self.area[k] + s0 * tau + 0.5 * v0 * tau * tau + u * tau**3 / 6.0))
+
+    def law(self, t_s: float) -> tuple[float, float, float]:
+        w = self.smooth_s
+        if w <= 0.0:
+            return self._at(t_s)[:3]
+        s1, v1, _, a1 = self._at(t_s)
+        s0, v0, _, a0 = self._at(t_s - w)
+        return (a1 - a0) / w, (s1 - s0) / w, (v1 - v0) / w
 
 
 def _infeasible_reason(robot, dyn, seg, i, n_seg, tau_lim, wrench, wrench_frame) -> str:
