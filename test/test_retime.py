@@ -137,9 +137,19 @@ def _cli(*args):
     return subprocess.run([*RV12L, 'plan', *SEAM_POSES, *args], capture_output=True, text=True, timeout=300)
 
 
-def test_cli_retime_writes_the_bag_and_reports_shares(tmp_path, welded):
+def _bag_trajectory_duration_s(bag) -> float:
+    """time_from_start (s) of the last point of the bag's one /joint_trajectory message."""
     from rosbags.highlevel import AnyReader
 
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == '/joint_trajectory']
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    assert len(msgs) == 1
+    last = msgs[0].points[-1].time_from_start
+    return last.sec + last.nanosec * 1e-9
+
+
+def test_cli_retime_writes_the_bag_and_reports_shares(tmp_path, welded):
     bag = tmp_path / 'fast'
     out = _cli(*SMOOTH_START, '--retime', '--seam-speed', '0.5', '--dt', '0.005', '--wrench', *map(str, WRENCH_N_NM),
                '-o', str(bag), '--json')
@@ -147,12 +157,7 @@ def test_cli_retime_writes_the_bag_and_reports_shares(tmp_path, welded):
     d = json.loads(out.stdout)
     assert math.isclose(d['duration_s'], welded.duration_s, rel_tol=1e-9)
     assert max(d['retimed']['torque_share']) <= 1.0 + 1e-6 and max(d['retimed']['speed_share']) <= 1.0 + 1e-6
-    with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections if c.topic == '/joint_trajectory']
-        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
-    assert len(msgs) == 1
-    last = msgs[0].points[-1].time_from_start
-    assert math.isclose(last.sec + last.nanosec * 1e-9, welded.duration_s, abs_tol=1e-6)
+    assert math.isclose(_bag_trajectory_duration_s(bag), welded.duration_s, abs_tol=1e-6)
     text = _cli(*SMOOTH_START, '--retime').stdout
     assert 'retimed seam:' in text and 'peak |torque| / limit' in text and 'peak speed / limit' in text
 
@@ -178,9 +183,10 @@ def test_cli_unreachable_pose_gets_one_line():
     assert len(out.stderr.strip().splitlines()) == 1
 
 
-def test_cli_advise_retime_times_every_smooth_start(welded):
+def test_cli_advise_retime_times_every_smooth_start(tmp_path, welded):
+    bag = tmp_path / 'recommended'
     out = _cli('--duration', '5', '--advise', '--retime', '--seam-speed', '0.5', '--dt', '0.005',
-               '--wrench', *map(str, WRENCH_N_NM), '--json')
+               '--wrench', *map(str, WRENCH_N_NM), '-o', str(bag), '--json')
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     for b in d['branches']:
@@ -193,6 +199,9 @@ def test_cli_advise_retime_times_every_smooth_start(welded):
     paper = next(b for b in d['branches']
                  if np.max(np.abs(np.array(b['q0_deg']) - SEAM_Q0_SMOOTH_DEG)) < 0.01)
     assert math.isclose(paper['retimed']['duration_s'], welded.duration_s, rel_tol=1e-9)
+    # The bag holds the recommended start, retimed.
+    recommended = d['branches'][d['recommended']]['retimed']
+    assert math.isclose(_bag_trajectory_duration_s(bag), recommended['duration_s'], abs_tol=1e-6)
 
 
 def test_smoothed_timing_leaves_the_jump_detector_quiet(robot, poses, fastest):

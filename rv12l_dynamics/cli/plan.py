@@ -51,7 +51,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help='start on this IK branch, e.g. front/down/noflip')
     ex.add_argument('--advise', action='store_true',
                     help='plan from every IK solution of the start pose, report each, rank them and '
-                         'recommend one (with -o, the recommended seam is written)')
+                         'recommend one (with -o, the recommended seam is written; with --retime too, '
+                         'each start\'s fastest timing is given and the recommended start retimed is written)')
     fast = p.add_argument_group('time-optimal timing (--retime)')
     fast.add_argument('--retime', action='store_true',
                       help='instead of --duration, time the seam\'s path as fast as the drives allow '
@@ -310,9 +311,18 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         if advice.recommended is None:
             raise Rv12lError(f'no bag written: no start is recommended ({advice.reason})')
         rec = advice.branches[advice.recommended]
-        traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
-                              jump_tol_rad=math.radians(args.jump_tol))
-        written = _write(traj, bag, args, _plan_record(rec.branch, rec.q0_rad, rec.ok, advice))
+        record = _plan_record(rec.branch, rec.q0_rad, rec.ok, advice)
+        if timings is None:
+            traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
+                                  jump_tol_rad=math.radians(args.jump_tol))
+        else:  # the recommended start, retimed
+            fast = timings[advice.recommended].retimed
+            if fast is None:
+                raise Rv12lError(f'no bag written: the recommended start #{advice.recommended} cannot be retimed '
+                                 f'({timings[advice.recommended].reason})')
+            traj = fast.trajectory
+            record['retimed'] = {'duration_s': fast.duration_s, 'seam_speed_m_s': args.seam_speed}
+        written = _write(traj, bag, args, record)
     if args.json:
         d = advice.as_dict()
         d['bag'] = None if written is None else str(written)

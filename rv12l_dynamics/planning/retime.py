@@ -162,12 +162,12 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
             j = traj.jumps[0]
             raise RetimeError(f'the retimed seam jumps at t = {j.time_s:.3f} s ({j.cause}), the path did not')
         traj.with_torques(robot, wrench, wrench_frame)
-        shares = _shares(robot, traj, alim, seam_speed_m_s)
+        tool_speed = float(np.max(_tool_speeds(robot, traj)))
+        shares = _shares(robot, traj, alim, None if seam_speed_m_s is None else tool_speed / seam_speed_m_s)
         worst = {k: float(np.max(v)) for k, v in shares.items() if v is not None}
         if all(v <= 1.0 + SHARE_TOL for v in worst.values()):
-            tool_speed = _tool_speeds(robot, traj)
             return Retimed(traj, durations, shares['speed'], shares['torque'], shares['accel'],
-                           float(np.max(tool_speed)), seam_speed_m_s, tightening, alim, float(smooth_s))
+                           tool_speed, seam_speed_m_s, tightening, alim, float(smooth_s))
         for k, v in worst.items():
             if v > 1.0 + SHARE_TOL:
                 scale[k] /= v * (1.0 + 1e-3)
@@ -384,13 +384,13 @@ def _tool_speeds(robot, traj) -> np.ndarray:
     return np.array([float(np.linalg.norm(kin.jacobian(q)[:3] @ qd)) for q, qd in zip(traj.q, traj.qd)])
 
 
-def _shares(robot, traj, alim, cap_m_s) -> dict[str, np.ndarray | None]:
-    """Peak share of each limit per joint (the tool: one number), evaluated on the samples."""
+def _shares(robot, traj, alim, tool_share: float | None) -> dict[str, np.ndarray | None]:
+    """Peak share of each limit per joint (the tool's speed cap: one number, or None), on the samples."""
     lim = robot.limits
     return {'speed': np.max(np.abs(traj.qd), axis=0) / lim.velocity_rad_s,
             'torque': np.max(np.abs(traj.tau), axis=0) / lim.effort_nm,
             'accel': np.max(np.abs(traj.qdd), axis=0) / alim,
-            'tool': None if cap_m_s is None else np.array([float(np.max(_tool_speeds(robot, traj))) / cap_m_s])}
+            'tool': None if tool_share is None else np.array([tool_share])}
 
 
 @dataclass
