@@ -37,13 +37,21 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         hold = dyn.torque(Q_HOME, zero, zero)
         pushed = dyn.torque(Q_HOME, zero, zero, FORCE_N, WrenchFrame.BASE)
 
+        # Stamps 2 ms apart, each published once the node's clock has reached it: the observer
+        # works in stamp time, so what it sees does not depend on how the publisher was scheduled.
+        stamp = [cell.peer.now_s()]
+
         def stream(effort, seconds):
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                cell.peer.publish_joint_state(NAMES, Q_HOME, zero, effort=effort)
-                time.sleep(0.002)
+            first = stamp[0] + 0.002
+            for _ in range(int(seconds / 0.002)):
+                stamp[0] += 0.002
+                while cell.peer.now_s() < stamp[0]:
+                    time.sleep(0.0005)
+                cell.peer.publish_joint_state(NAMES, Q_HOME, zero, stamp_s=stamp[0], effort=effort)
+            return first
 
         cell.wait_efforts()
+        stamp[0] = cell.peer.now_s()
         start = time.monotonic()
         stream(hold, 1.5)  # the robot holds still, its drives holding gravity: no contact
         quiet = latest_status(cell.peer, 'contact', start)
@@ -51,7 +59,7 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         assert values(quiet)['contact.count'] == '0' and int(values(quiet)['samples']) > 0
         assert cell.peer.wait_for(lambda: seen[-1:] == [False], 5.0)
         contact_from = time.monotonic()
-        stream(pushed, 1.0)
+        first_pushed_s = stream(pushed, 1.0)
         assert cell.peer.wait_for(lambda: any(level(s) == 2 for _, s in cell.peer.statuses(contact_from)
                                               if s.name == 'torque_node: contact'), 5.0), cell.node.output()
         assert not any(level(s) == 2 for _, s in cell.peer.statuses(start)
@@ -62,7 +70,11 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         assert level(status) == 2 and kv['contact.count'] == '1'
         force = np.array([float(x) for x in kv['last.force_base_n'].split()])
         np.testing.assert_allclose(force, FORCE_N[:3], atol=0.05 * 1000.0)
-        assert 'joint_2' in kv['last.joints']
+        assert kv['last.joints'], kv
+        # joint_5's residual settles at 6.4 times its threshold (joint_2's at 2.2): raised within
+        # 20 ms (stamp time) of the first state that carried the force.
+        latency_s = float(kv['last.detected_s']) - first_pushed_s
+        assert 0.0 < latency_s <= 0.020, (latency_s, kv)
         stream(hold, 0.5)  # released: ~/contact goes back to False
         assert cell.peer.wait_for(lambda: seen[-1:] == [False], 5.0)
         assert 'contact at t=' in cell.node.output()  # the ERROR is in the log too
