@@ -196,3 +196,17 @@ def test_the_supervisor_says_when_it_cannot_supervise_and_reports_a_contact(robo
     bad[0, 2] = np.nan
     assert sup.update(t[-1:] + 0.001, q[-1:], qd[-1:], bad) == [] and sup.without_effort == 2
     np.testing.assert_allclose(force, w[:3], atol=0.05 * 900.0)  # the peak's wrench, not the alarm's
+
+
+def test_a_measured_step_no_drive_could_make_restarts_the_observer_instead_of_alarming(robot):
+    """A branch flip in recorded data (joint_3 0.8 rad in one sample, the efforts those of the
+    states as recorded) implies a step of momentum no drive made: not a contact."""
+    t, q, qd, qdd = motion(1.0, seed=8)
+    q = q.copy()
+    q[500:, 2] += 0.8
+    tau = efforts(robot, q, qd, qdd)
+    obs = rs.MomentumObserver(robot).observe(rs.ObserverState(), t, q, qd, tau)
+    assert obs.state.restarts == 2
+    check = rs.ContactCheck(robot, 0.15 * robot.limits.effort_nm)
+    assert check.check(rs.ContactState(), obs, q)[0] == []
+    assert np.max(np.abs(obs.r_nm)) < 1.0

@@ -42,6 +42,11 @@ MAX_GAP_S = 0.1
 """A gap between samples longer than this (s) restarts the observer from the next sample: the
 rectangle rule over a long gap would inject a false residual."""
 
+IMPLAUSIBLE_SPEED_FACTOR = 2.0
+"""A measured step faster than this many times a joint's URDF speed limit is no motion the
+drives made (a branch flip in the data, a driver glitch): the observer restarts after it
+instead of reading the momentum it implies as an external torque."""
+
 CLEAR_FRACTION = 0.8
 """A contact ends once every residual is below this share of its threshold (hysteresis)."""
 
@@ -56,9 +61,11 @@ class ObserverState:
     """p(t0) + the integral so far (N m s), so that r = K (p - p_int)."""
     r_nm: np.ndarray | None = None
     """Residual at the last sample (N m)."""
+    q_rad: np.ndarray | None = None
+    """Position at the last sample (rad)."""
     restarts: int = 0
     """How often the observer restarted (first sample, a gap longer than MAX_GAP_S, a stamp
-    that went back)."""
+    that went back, a step faster than IMPLAUSIBLE_SPEED_FACTOR times the speed limits)."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,7 @@ class MomentumObserver:
         self.robot = robot
         self.gain_per_s = gain
         self.friction_nm = friction_nm
+        self._max_step_rad_per_s = IMPLAUSIBLE_SPEED_FACTOR * robot.limits.velocity_rad_s
         self._model = robot.pin_model
         self._data = self._model.createData()
         # M qd is the RNEA at zero velocity with qd as the acceleration, without gravity.
@@ -120,21 +128,23 @@ class MomentumObserver:
         if self.friction_nm is not None:
             tau = tau - np.asarray(self.friction_nm(qd), dtype=float).reshape(n, nq)
         out = np.empty((n, nq))
-        t_last, p_int, r, restarts = state.t_s, state.p_int_nms, state.r_nm, state.restarts
+        t_last, p_int, r, restarts, q_last = state.t_s, state.p_int_nms, state.r_nm, state.restarts, state.q_rad
+        vmax = self._max_step_rad_per_s
         p_all, beta_all = self._momentum_terms(q, qd)
         drive = tau + beta_all
         for k in range(n):
             p = p_all[k]
             dt = math.inf if t_last is None else t_s[k] - t_last
-            if not 0.0 < dt <= MAX_GAP_S:
-                # First sample, gap or stamp back: start again from this sample's momentum.
+            if not 0.0 < dt <= MAX_GAP_S or np.any(np.abs(q[k] - q_last) > vmax * dt):
+                # First sample, gap, stamp back or a step no drive made: start again from this
+                # sample's momentum.
                 p_int, r, restarts = p.copy(), np.zeros(nq), restarts + 1
             else:
                 p_int = p_int + dt * (drive[k] + r)
                 r = self.gain_per_s * (p - p_int)
             out[k] = r
-            t_last = float(t_s[k])
-        return Observed(t_s, out, ObserverState(t_last, p_int, r, restarts))
+            t_last, q_last = float(t_s[k]), q[k]
+        return Observed(t_s, out, ObserverState(t_last, p_int, r, None if q_last is None else q_last.copy(), restarts))
 
 
 @dataclass(frozen=True)
