@@ -65,11 +65,20 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         assert not any(level(s) == 2 for _, s in cell.peer.statuses(start)
                        if s.name == 'torque_node: contact' and _ < contact_from), 'an alarm before the contact'
         assert cell.peer.wait_for(lambda: True in seen, 5.0)
+
+        def force_of(status):
+            return np.array([float(x) for x in values(status)['last.force_base_n'].split()])
+
+        # The status sent at the alarm holds the residual then, still rising (its lag 1/K); the
+        # periodic ones hold the contact's peak: the applied force.
+        def settled():
+            s = latest_status(cell.peer, 'contact', contact_from)
+            return s is not None and level(s) == 2 and abs(force_of(s)[2] - FORCE_N[2]) < 50.0
+        assert cell.peer.wait_for(settled, 5.0), values(latest_status(cell.peer, 'contact', contact_from))
         status = latest_status(cell.peer, 'contact', contact_from)
         kv = values(status)
-        assert level(status) == 2 and kv['contact.count'] == '1'
-        force = np.array([float(x) for x in kv['last.force_base_n'].split()])
-        np.testing.assert_allclose(force, FORCE_N[:3], atol=0.05 * 1000.0)
+        assert kv['contact.count'] == '1'
+        np.testing.assert_allclose(force_of(status), FORCE_N[:3], atol=0.05 * 1000.0)
         assert kv['last.joints'], kv
         # joint_5's residual settles at 6.4 times its threshold (joint_2's at 2.2): raised within
         # 20 ms (stamp time) of the first state that carried the force.
@@ -88,3 +97,30 @@ def test_joint_states_without_efforts_say_the_residual_is_not_supervised(cell):
     cell.stream(1.5)
     status = latest_status(cell.peer, 'contact', start)
     assert status is not None and level(status) == 0 and 'not supervised' in status.message
+
+
+def test_a_threshold_fraction_that_would_not_apply_is_refused(ros_env):
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    cell = Cell(ros_env, ['-p', 'contact.threshold_nm:=[50.0,100.0,40.0,8.0,8.0,4.0]'])
+    try:
+        cell.wait_efforts()
+        from rcl_interfaces.srv import GetParameters
+
+        getter = cell.peer.node.create_client(GetParameters, '/torque_node/get_parameters')
+        assert getter.wait_for_service(timeout_sec=10.0)
+        got = getter.call_async(GetParameters.Request(names=['contact.threshold_nm']))
+        assert cell.peer.wait_for(got.done, 10.0)
+        # (the node answering is the one this test started, not another in the domain)
+        assert list(got.result().values[0].double_array_value) == [50.0, 100.0, 40.0, 8.0, 8.0, 4.0]
+        client = cell.peer.node.create_client(SetParameters, '/torque_node/set_parameters')
+        assert client.wait_for_service(timeout_sec=10.0)
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.01)
+        future = client.call_async(SetParameters.Request(
+            parameters=[ParameterMsg(name='contact.threshold_fraction', value=value)]))
+        assert cell.peer.wait_for(future.done, 10.0)
+        result = future.result().results[0]
+        assert not result.successful and 'contact.threshold_nm gives the thresholds' in result.reason
+    finally:
+        cell.close()

@@ -194,7 +194,7 @@ def test_the_supervisor_says_when_it_cannot_supervise_and_reports_a_contact(robo
     # a NaN effort is skipped, counted, and restarts the integral (no false residual from it)
     bad = tau[-1:].copy()
     bad[0, 2] = np.nan
-    assert sup.update(t[-1:] + 0.001, q[-1:], qd[-1:], bad) == [] and sup.without_effort == 2
+    assert sup.update(t[-1:] + 0.001, q[-1:], qd[-1:], bad) == [] and sup.bad_efforts == 1
     np.testing.assert_allclose(force, w[:3], atol=0.05 * 900.0)  # the peak's wrench, not the alarm's
 
 
@@ -210,3 +210,90 @@ def test_a_measured_step_no_drive_could_make_restarts_the_observer_instead_of_al
     check = rs.ContactCheck(robot, 0.15 * robot.limits.effort_nm)
     assert check.check(rs.ContactState(), obs, q)[0] == []
     assert np.max(np.abs(obs.r_nm)) < 1.0
+
+
+def feed(sup, t, q, qd, tau, block=1):
+    started, ended = [], []
+    for a in range(0, len(t), block):
+        started += sup.update(t[a:a + block], q[a:a + block], qd[a:a + block], tau[a:a + block])
+    return started
+
+
+@pytest.mark.parametrize('rate_hz, gain', [(20.0, 50.0), (100.0, 1000.0), (250.0, 1000.0)])
+def test_the_observer_is_stable_at_any_gain_and_rate(robot, rate_hz, gain):
+    """Explicit Euler diverges once K dt > 2; the implicit update does not (review: 20 Hz
+    joint_states at the default gain gave a residual of 7e14 N m and a false contact)."""
+    t, q, qd, qdd = motion(3.0, seed=9, rate_hz=rate_hz)
+    tau = efforts(robot, q, qd, qdd) + np.random.default_rng(9).normal(0, 0.1, q.shape)
+    sup = rs.ContactSupervisor(robot, gain_per_s=gain)
+    assert feed(sup, t, q, qd, tau) == []
+    assert np.all(np.abs(sup.residual_nm) < 0.05 * robot.limits.effort_nm)
+
+
+def fast_motion(seconds: float, rate_hz: float = 500.0):
+    """motion() three times faster: joints near their speed limits."""
+    t, q, qd, qdd = motion(3.0 * seconds, seed=10, rate_hz=rate_hz / 3.0)
+    return t / 3.0, q, 3.0 * qd, 9.0 * qdd
+
+
+@pytest.mark.parametrize('gap_s', [0.03, 0.045, 0.06, 0.09])
+def test_a_dropped_burst_of_joint_states_in_fast_motion_is_no_contact(robot, gap_s):
+    t, q, qd, qdd = fast_motion(1.5)
+    assert np.max(np.abs(qd) / robot.limits.velocity_rad_s) > 0.6
+    tau = efforts(robot, q, qd, qdd)
+    keep = (t < 0.5) | (t >= 0.5 + gap_s)
+    sup = rs.ContactSupervisor(robot)
+    assert feed(sup, t[keep], q[keep], qd[keep], tau[keep]) == []
+
+
+def test_repeated_stamps_are_skipped_and_a_push_is_found_once(robot):
+    """500 Hz messages with stamps of 10 ms resolution (review: 22 contacts in 1.5 s, the
+    alarm toggling)."""
+    t, q, qd, qdd = motion(2.0, seed=11, rate_hz=500.0)
+    push = np.array([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0])
+    tau = efforts(robot, q, qd, qdd, step_wrench(1.0, push), t)
+    coarse = np.floor(t / 0.01) * 0.01
+    sup = rs.ContactSupervisor(robot)
+    started = feed(sup, coarse, q, qd, tau)
+    assert len(started) == 1 and started[0].onset_s >= 1.0
+    assert sup.observer_state.same_stamp > 0.7 * len(t)
+    assert sup.contact_state.active is not None  # the push is still on
+
+
+def test_stamps_that_never_advance_say_the_residual_is_not_supervised(robot):
+    t, q, qd, qdd = motion(0.5, seed=12)
+    sup = rs.ContactSupervisor(robot)
+    feed(sup, np.full(len(t), 5.0), q, qd, efforts(robot, q, qd, qdd))
+    level, message, values = sup.status_fields(5.0)
+    assert level == 1 and 'not supervised' in message and 'stamps do not advance' in message
+
+
+def test_slow_joint_states_say_the_residual_is_not_supervised(robot):
+    t, q, qd, qdd = motion(3.0, seed=12, rate_hz=5.0)
+    sup = rs.ContactSupervisor(robot)
+    feed(sup, t, q, qd, efforts(robot, q, qd, qdd))
+    level, message, _ = sup.status_fields(3.0)
+    assert level == 1 and 'more than 50 ms apart' in message
+
+
+def test_a_gap_during_a_contact_neither_ends_it_nor_counts_it_twice(robot):
+    t, q, qd, qdd = motion(2.0, seed=13)
+    push = np.array([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0])
+    tau = efforts(robot, q, qd, qdd, step_wrench(0.5, push), t)
+    keep = (t < 1.0) | (t >= 1.12)  # 120 ms without joint_states, the torch still pressed
+    sup = rs.ContactSupervisor(robot)
+    started = feed(sup, t[keep], q[keep], qd[keep], tau[keep])
+    assert len(started) == 1 and sup.contact_state.count == 1
+    assert sup.contact_state.active is not None and sup.last.ended_s is None
+
+
+@pytest.mark.parametrize('value', [1e300, 1.7e308, float('inf')])
+def test_absurd_efforts_are_a_driver_fault_not_a_contact(robot, value):
+    t, q, qd, qdd = motion(1.0, seed=14)
+    tau = efforts(robot, q, qd, qdd)
+    tau[300:320, 1] = value
+    sup = rs.ContactSupervisor(robot)
+    assert feed(sup, t, q, qd, tau) == []
+    assert sup.bad_efforts == 20
+    level, message, values = sup.status_fields(1.0)
+    assert level == 0 and dict(values)['samples.bad_effort'] == '20'

@@ -13,8 +13,11 @@ wrench at the tool that explains r is the least-squares solution of J^T w = r.
 
 Everything is ROS-free and batched: `observe` takes N measured samples and the carried
 `ObserverState`, and returns the N residuals with the new state; a live node calls it with a
-batch of one per joint_states message, replay with a block. The integral is the rectangle
-rule at the samples' own times, so irregular stamps are integrated as they came.
+batch of one per joint_states message, replay with a block. Discretised at the samples' own
+times (irregular stamps integrated as they came): the trapezoid rule for the model's terms and
+implicit Euler for the residual's own feedback, r_k = K / (1 + K dt) (p_k - P_k-1 - dt d_k),
+which is stable at any K dt (explicit Euler diverges once K dt > 2: 20 Hz joint_states at the
+default K).
 """
 
 from __future__ import annotations
@@ -38,9 +41,15 @@ DEFAULT_HOLD_S = 0.005
 """A residual must stay beyond its threshold this long (s) to be a contact: a one-sample
 spike of effort noise is not one."""
 
-MAX_GAP_S = 0.1
+MAX_GAP_S = 0.05
 """A gap between samples longer than this (s) restarts the observer from the next sample: the
-rectangle rule over a long gap would inject a false residual."""
+integral over a long gap of fast motion would inject a false residual. joint_states slower than
+20 Hz are not supervised (the status says so)."""
+
+WARM_UP_TIME_CONSTANTS = 3.0
+"""After a restart the residual is not judged for this many time constants 1/K (60 ms at the
+default K): it starts at zero and needs that long to reach an external torque already there
+(a contact in force through a gap is neither ended nor found again meanwhile)."""
 
 IMPLAUSIBLE_SPEED_FACTOR = 2.0
 """A measured step faster than this many times a joint's URDF speed limit is no motion the
@@ -63,6 +72,12 @@ class ObserverState:
     """Residual at the last sample (N m)."""
     q_rad: np.ndarray | None = None
     """Position at the last sample (rad)."""
+    drive_nm: np.ndarray | None = None
+    """tau + C^T qd - g at the last sample (N m), for the trapezoid rule."""
+    judged_from_s: float = -math.inf
+    """Residuals before this time (s) are warming up after a restart: not judged."""
+    same_stamp: int = 0
+    """Samples skipped because their stamp equalled the one before (coarse clocks)."""
     restarts: int = 0
     """How often the observer restarted (first sample, a gap longer than MAX_GAP_S, a stamp
     that went back, a step faster than IMPLAUSIBLE_SPEED_FACTOR times the speed limits)."""
@@ -77,6 +92,8 @@ class Observed:
     """(N, nq) residual, N m: an estimate of the external joint torque (J^T of the wrench on
     the tool), low-passed with time constant 1/K."""
     state: ObserverState
+    valid: np.ndarray | None = None
+    """(N,) bool: the residual may be judged (not a restart or its warm-up); None: all."""
 
 
 class MomentumObserver:
@@ -128,23 +145,40 @@ class MomentumObserver:
         if self.friction_nm is not None:
             tau = tau - np.asarray(self.friction_nm(qd), dtype=float).reshape(n, nq)
         out = np.empty((n, nq))
-        t_last, p_int, r, restarts, q_last = state.t_s, state.p_int_nms, state.r_nm, state.restarts, state.q_rad
+        valid = np.ones(n, dtype=bool)
+        st = state
+        t_last, p_int, r, q_last, d_last = st.t_s, st.p_int_nms, st.r_nm, st.q_rad, st.drive_nm
+        restarts, judged_from, same = st.restarts, st.judged_from_s, st.same_stamp
         vmax = self._max_step_rad_per_s
+        gain = self.gain_per_s
+        warm_up_s = WARM_UP_TIME_CONSTANTS / float(np.min(gain))
         p_all, beta_all = self._momentum_terms(q, qd)
         drive = tau + beta_all
         for k in range(n):
-            p = p_all[k]
             dt = math.inf if t_last is None else t_s[k] - t_last
+            if dt == 0.0:
+                # The same stamp again (a coarse clock): no time passed, nothing to integrate;
+                # the residual is the last one, judged as it was.
+                same += 1
+                out[k] = r
+                valid[k] = t_s[k] >= judged_from
+                continue
             if not 0.0 < dt <= MAX_GAP_S or np.any(np.abs(q[k] - q_last) > vmax * dt):
                 # First sample, gap, stamp back or a step no drive made: start again from this
                 # sample's momentum.
-                p_int, r, restarts = p.copy(), np.zeros(nq), restarts + 1
+                p_int, r, restarts = p_all[k].copy(), np.zeros(nq), restarts + 1
+                judged_from = float(t_s[k]) + warm_up_s
             else:
-                p_int = p_int + dt * (drive[k] + r)
-                r = self.gain_per_s * (p - p_int)
+                step = 0.5 * dt * (drive[k] + d_last)
+                r = gain / (1.0 + gain * dt) * (p_all[k] - p_int - step)
+                p_int = p_int + step + dt * r
             out[k] = r
-            t_last, q_last = float(t_s[k]), q[k]
-        return Observed(t_s, out, ObserverState(t_last, p_int, r, None if q_last is None else q_last.copy(), restarts))
+            valid[k] = t_s[k] >= judged_from
+            t_last, q_last, d_last = float(t_s[k]), q[k], drive[k]
+        copy = (lambda a: None if a is None else a.copy())
+        return Observed(t_s, out, ObserverState(t_s=t_last, p_int_nms=p_int, r_nm=r, q_rad=copy(q_last),
+                                                drive_nm=copy(d_last), judged_from_s=judged_from,
+                                                same_stamp=same, restarts=restarts), valid)
 
 
 @dataclass(frozen=True)
@@ -182,6 +216,8 @@ class ContactState:
     active: Contact | None = None
     count: int = 0
     """Contacts detected so far."""
+    below_since_s: float | None = None
+    """Start of the current run of samples below the clearing level, while a contact lasts."""
 
 
 @dataclass
@@ -217,10 +253,11 @@ class ContactCheck:
         """Contacts started and contacts ended in a batch of residuals, and the new state; q
         (N, nq) rad are the samples' positions, for the wrench and the tool position."""
         mag = np.abs(observed.r_nm)
+        valid = np.ones(len(mag), dtype=bool) if observed.valid is None else observed.valid
         over_joint = mag > self.threshold_nm
-        over = over_joint.any(axis=1)
+        over = over_joint.any(axis=1) & valid
         below = (mag < CLEAR_FRACTION * self.threshold_nm).all(axis=1)
-        since, active, count = state.over_since_s, state.active, state.count
+        since, active, count, calm = state.over_since_s, state.active, state.count, state.below_since_s
         started: list[Contact] = []
         ended: list[Contact] = []
         if active is None and since is None and not over.any():
@@ -230,11 +267,20 @@ class ContactCheck:
         first = 0 if active is not None or since is not None else int(np.argmax(over))
         for k in range(first, len(over)):
             t = float(observed.t_s[k])
+            if not valid[k]:  # a restart or its warm-up: a contact in force stays, a run restarts
+                since = calm = None
+                continue
             if active is not None:
                 if below[k]:
-                    ended.append(replace(active, ended_s=t))
-                    active, since = None, None
-                elif share[k] > active_share:
+                    # Ended once every residual has stayed below for the hold time too: a
+                    # residual that dips for a sample does not make the alarm flap.
+                    calm = t if calm is None else calm
+                    if t - calm >= self.hold_s:
+                        ended.append(replace(active, ended_s=calm))
+                        active, since, calm = None, None, None
+                    continue
+                calm = None
+                if share[k] > active_share:
                     # The residual still rises towards the external torque (its lag 1/K): the
                     # wrench at the peak explains the contact better than the one at the alarm.
                     wrench, tool = self.explain(q[k], observed.r_nm[k])
@@ -253,7 +299,7 @@ class ContactCheck:
                     started.append(active)
                     active_share = share[k]
                     count += 1
-        return started, ended, ContactState(since, active, count)
+        return started, ended, ContactState(since, active, count, calm)
 
 
 DEFAULT_THRESHOLD_FRACTION = 0.15
@@ -261,6 +307,10 @@ DEFAULT_THRESHOLD_FRACTION = 0.15
 limit: above what friction and a nominal model's errors usually leave in the residual of a
 welding arm at seam speeds, so that the nominal model does not alarm; an identified model's
 residual spread (`rv12l identify --validate`) gives tighter ones."""
+
+EFFORT_FAULT_FACTOR = 10.0
+"""A measured effort beyond this many times the joint's effort limit (or not finite) is a
+driver fault, not a torque: the sample is left out and counted."""
 
 ALARM_HOLD_S = 2.0
 """A contact status stays ERROR this long (s) after the residuals fell back, so that a short
@@ -291,6 +341,10 @@ class ContactSupervisor:
     """The latest contact (active or ended)."""
     peak_share: float = 0.0
     """Largest |residual| / threshold seen since the last status (the margin to an alarm)."""
+    bad_efforts: int = 0
+    """Samples left out: efforts not finite or beyond EFFORT_FAULT_FACTOR times the limits."""
+    window: list = field(default_factory=lambda: [0, 0])
+    """[samples, judged samples] since the last status."""
 
     def __post_init__(self) -> None:
         thr = (DEFAULT_THRESHOLD_FRACTION * self.robot.limits.effort_nm if self.threshold_nm is None
@@ -305,16 +359,27 @@ class ContactSupervisor:
         if effort_nm is None or np.size(effort_nm) != np.size(q):
             self.without_effort += len(np.atleast_1d(t_s))
             return []
-        if not np.all(np.isfinite(effort_nm)):
-            # A driver's NaN effort: skip the sample (its position is good), restart the integral.
-            self.without_effort += len(np.atleast_1d(t_s))
-            self.observer_state = ObserverState(restarts=self.observer_state.restarts)
-            return []
-        q2 = np.atleast_2d(q)
-        observed = self.observer.observe(self.observer_state, t_s, q2, qd, effort_nm)
+        t_s = np.atleast_1d(np.asarray(t_s, dtype=float))
+        q2, qd2 = np.atleast_2d(q), np.atleast_2d(qd)
+        tau = np.atleast_2d(np.asarray(effort_nm, dtype=float))
+        with np.errstate(invalid='ignore'):
+            good = (np.abs(tau) <= EFFORT_FAULT_FACTOR * self.robot.limits.effort_nm).all(axis=1)
+        if not good.all():
+            # A driver's NaN or absurd effort: the sample left out (its position is good); the
+            # observer bridges it as a gap.
+            self.bad_efforts += int(np.count_nonzero(~good))
+            t_s, q2, qd2, tau = t_s[good], q2[good], qd2[good], tau[good]
+            if not len(t_s):
+                return []
+        observed = self.observer.observe(self.observer_state, t_s, q2, qd2, tau)
         self.observer_state = observed.state
         self.samples += len(observed.t_s)
-        self.peak_share = max(self.peak_share, float(np.max(np.abs(observed.r_nm) / self.threshold_nm)))
+        judged = observed.valid if observed.valid is not None else np.ones(len(t_s), dtype=bool)
+        self.window[0] += len(t_s)
+        self.window[1] += int(np.count_nonzero(judged))
+        if judged.any():
+            self.peak_share = max(self.peak_share,
+                                  float(np.max(np.abs(observed.r_nm[judged]) / self.threshold_nm)))
         started, ended, self.contact_state = self.check.check(self.contact_state, observed, q2)
         for c in (*started, *ended):
             self.last = c
@@ -332,10 +397,20 @@ class ContactSupervisor:
         values += [(f'{n}.threshold_nm', f'{t:.6g}') for n, t in zip(names, self.threshold_nm)]
         if self.residual_nm is not None:
             values += [(f'{n}.residual_nm', f'{r:.6g}') for n, r in zip(names, self.residual_nm)]
-        values.append(('peak_share_of_threshold', f'{self.peak_share:.3g}'))
+        st = self.observer_state
+        values += [('peak_share_of_threshold', f'{self.peak_share:.3g}'), ('observer.restarts', str(st.restarts)),
+                   ('samples.same_stamp', str(st.same_stamp)), ('samples.bad_effort', str(self.bad_efforts)),
+                   ('samples.without_effort', str(self.without_effort))]
         self.peak_share = 0.0
+        seen, judged = self.window
+        self.window = [0, 0]
         if self.samples == 0:
             return 0, 'torque residual not supervised: joint_states carry no effort', values
+        if seen and judged < 0.5 * seen and self.contact_state.active is None:
+            why = ('their stamps do not advance' if st.same_stamp >= st.restarts else
+                   f'they come more than {MAX_GAP_S * 1e3:g} ms apart or jump')
+            return 1, (f'torque residual not supervised: {seen - judged} of the last {seen} joint_states '
+                       f'could not be judged ({why})'), values
         c = self.contact_state.active or self.last
         if c is None:
             return 0, 'no contact', values

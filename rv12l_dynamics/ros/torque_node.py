@@ -323,6 +323,9 @@ class TorqueNode(Node):
             # The jump thresholds take 0.6 ms to build: only when one of them changes.
             thresholds = (thresholds_from_params(merged, self.robot)
                           if any(k.startswith(JUMPS_PREFIX) for k in checked) else None)
+            if 'contact.threshold_fraction' in checked and [float(x) for x in merged['contact.threshold_nm']] != [0.0]:
+                raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
+                                 'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
             config = config_from_params(merged, self.robot)
             payload = payload_from_params(merged)
         except Rv12lError as err:
