@@ -121,6 +121,6 @@ def test_a_threshold_fraction_that_would_not_apply_is_refused(ros_env):
             parameters=[ParameterMsg(name='contact.threshold_fraction', value=value)]))
         assert cell.peer.wait_for(future.done, 10.0)
         result = future.result().results[0]
-        assert not result.successful and 'contact.threshold_nm gives the thresholds' in result.reason
+        assert not result.successful and 'contact.threshold_nm gives the thresholds' in result.reason, cell.node.output()
     finally:
         cell.close()
