@@ -339,10 +339,11 @@ class TorqueNode(Node):
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
             self.pipeline.set_payload(payload)
-        if self.contact is not None and (self.contact.robot is not self.pipeline.robot
-                                         or any(k.startswith('contact.') for k in checked)):
+        contact = getattr(self, 'contact', None)  # (not yet made while __init__ retypes integers)
+        if contact is not None and (contact.robot is not self.pipeline.robot
+                                    or any(k.startswith('contact.') for k in checked)):
             fresh = contact_from_params(merged, self.pipeline.robot)
-            self.contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
+            contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
         return SetParametersResult(successful=True)
 
     def now_ns(self) -> int:
