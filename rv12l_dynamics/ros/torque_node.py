@@ -323,6 +323,9 @@ class TorqueNode(Node):
             # The jump thresholds take 0.6 ms to build: only when one of them changes.
             thresholds = (thresholds_from_params(merged, self.robot)
                           if any(k.startswith(JUMPS_PREFIX) for k in checked) else None)
+            if 'contact.threshold_fraction' in checked and [float(x) for x in merged['contact.threshold_nm']] != [0.0]:
+                raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
+                                 'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
             config = config_from_params(merged, self.robot)
             payload = payload_from_params(merged)
         except Rv12lError as err:
@@ -336,10 +339,11 @@ class TorqueNode(Node):
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
             self.pipeline.set_payload(payload)
-        if self.contact is not None and (self.contact.robot is not self.pipeline.robot
-                                         or any(k.startswith('contact.') for k in checked)):
+        contact = getattr(self, 'contact', None)  # (not yet made while __init__ retypes integers)
+        if contact is not None and (contact.robot is not self.pipeline.robot
+                                    or any(k.startswith('contact.') for k in checked)):
             fresh = contact_from_params(merged, self.pipeline.robot)
-            self.contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
+            contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
         return SetParametersResult(successful=True)
 
     def now_ns(self) -> int:
