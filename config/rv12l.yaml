@@ -105,6 +105,25 @@
       # Torch principal moments of inertia about its centre of mass, in tool_link axes,
       # kg m^2 (0 to 1000). Can change at run time.
       inertia_kgm2: [0.06, 0.06, 0.03]
+    outputs:
+      # Publish the effort command every cycle on effort_controller/commands (the
+      # forward_command_controller route). false: not published (the publisher is not
+      # even made): a node for the joint_trajectory_controller route, or a monitor.
+      # (read-only: fixed at start-up)
+      effort_commands: true
+      # Publish each accepted trajectory, its points every 1/outputs.trajectory_rate_hz
+      # s with velocities, accelerations and the feedforward effort (RNEA with the
+      # payload, no process wrench, clamped as the effort commands), on
+      # joint_trajectory_controller/joint_trajectory (a stock JTC with an effort command
+      # interface executes it: docs/ros2_control.md). Refused trajectories are not
+      # published. false: not published. (read-only: fixed at start-up)
+      joint_trajectory_controller: true
+      # Points per second of the trajectory for joint_trajectory_controller, Hz (1 to
+      # 10000), besides the received points, which are all kept. JTC interpolates the
+      # effort linearly between points: at 100 Hz it stays within 0.03 N m of RNEA along
+      # the spline on a 2 s joint move given at 10 Hz (bench/bench_annotate.py). Fewer
+      # when a long trajectory would pass 100 000 points. (read-only: fixed at start-up)
+      trajectory_rate_hz: 100.0
     diagnostics:
       # Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater
       # default; 0.05 to 60). Jump warnings go out the cycle they are detected.

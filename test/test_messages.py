@@ -237,3 +237,37 @@ def test_trajectory_decoder_reads_both_byte_orders_as_rosbags_writes_them(msg, l
             time_from_start=duration(p.time_from_start)) for p in msg.points])
     raw = bytes(TS.serialize_cdr(ros, 'trajectory_msgs/msg/JointTrajectory', little_endian=little_endian))
     assert_same_trajectory(decode_joint_trajectory(raw, max_names=10, max_points=10), trajectory_data(ros))
+
+
+def _rosbags_trajectory(ann, frame_id=''):
+    Duration = T['builtin_interfaces/msg/Duration']
+    return T['trajectory_msgs/msg/JointTrajectory'](
+        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+            *divmod(int(round(ann.start_time_s * 1e9)), 1_000_000_000)), frame_id=frame_id),
+        joint_names=list(ann.joint_names),
+        points=[T['trajectory_msgs/msg/JointTrajectoryPoint'](
+            positions=ann.positions[i], velocities=ann.velocities[i], accelerations=ann.accelerations[i],
+            effort=ann.effort[i], time_from_start=Duration(*divmod(int(ann.time_from_start_ns[i]), 1_000_000_000)))
+            for i in range(len(ann.time_from_start_ns))])
+
+
+@pytest.mark.parametrize('n_joints, n_points, names', [
+    (6, 7, tuple(f'joint_{i}' for i in range(1, 7))), (3, 5, ('a', 'bb', 'ccc')), (1, 1, ('x',)), (2, 0, ('p', 'q')),
+    (6, 20_000, tuple('abcdef'))])
+def test_an_annotated_trajectory_encodes_as_rosbags_serializes_it(n_joints, n_points, names):
+    """engine.messages.encode_joint_trajectory: byte for byte rosbags' CDR of the same JointTrajectory,
+    names of every length (every alignment of the points), more points than one encoding slice."""
+    from rv12l_dynamics.engine.annotate import AnnotatedTrajectory
+    from rv12l_dynamics.engine.messages import decode_joint_trajectory, encode_joint_trajectory
+
+    rng = np.random.default_rng(n_points)
+    fields = [rng.normal(size=(n_points, n_joints)) * 100 for _ in range(4)]
+    t_ns = np.cumsum(rng.integers(1, 3_000_000_000, size=n_points))
+    ann = AnnotatedTrajectory(names, 1_765_432_100.123456789, t_ns, *fields, 100.0, 0)
+    raw = encode_joint_trajectory(ann, 'base_link')
+    assert raw == bytes(TS.serialize_cdr(_rosbags_trajectory(ann, 'base_link'), 'trajectory_msgs/msg/JointTrajectory'))
+    if n_points:  # and the node's own decoder reads it back
+        back = decode_joint_trajectory(raw, max_names=n_joints, max_points=n_points)
+        np.testing.assert_array_equal(back.positions, fields[0])
+        np.testing.assert_array_equal(back.accelerations, fields[2])
+        np.testing.assert_array_equal(np.round(back.time_from_start_s * 1e9), t_ns)

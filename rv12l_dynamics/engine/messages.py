@@ -17,6 +17,8 @@ from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectoryErro
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from rv12l_dynamics.engine.annotate import AnnotatedTrajectory
+
 
 def stamp_s(stamp: Any) -> float:
     """builtin_interfaces/Time (or Duration) as float seconds."""
@@ -142,6 +144,71 @@ class _PointLayout:
         return cls(pos + 8 - phase, tuple(count_at), tuple(data_at), pos - phase)
 
 
+def _point_starts(counts: tuple[int, ...], first: int, n_points: int):
+    """Where n_points JointTrajectoryPoints of equal array lengths `counts` lie, the first at
+    byte `first` of the message: (layout a, layout b, each point's start from byte 4, whether
+    it has layout b, the byte after the last point)."""
+    layouts = {ph: _PointLayout.of(counts, ph) for ph in (0, 4)}
+    body = first - 4
+    a = layouts[body % 8]
+    b = layouts[(body + a.size) % 8]
+    i = np.arange(n_points, dtype=np.int64)
+    # A point's alignment depends on where it starts: after the first point, the points
+    # either alternate between the two layouts or all keep the second one.
+    odd = (i % 2 == 1) if (body + a.size + b.size) % 8 == body % 8 else (i >= 1)
+    sizes = np.where(odd, b.size, a.size)
+    starts = body + np.cumsum(sizes) - sizes
+    return a, b, starts, odd, 4 + int(starts[-1] + sizes[-1])
+
+
+def encode_joint_trajectory(traj: AnnotatedTrajectory, frame_id: str = '') -> bytes:
+    """The CDR bytes (little-endian) of the trajectory_msgs/JointTrajectory of an annotated
+    trajectory (engine.annotate), as rclpy's serialize_message() of that message gives them:
+    numpy writes the points at computed offsets, in slices of DECODE_CHUNK_POINTS, where
+    rclpy's conversion of 100 000 point objects would hold the GIL for seconds."""
+    head = bytearray(b'\x00\x01\x00\x00')
+
+    def u32(value: int) -> None:
+        head.extend(bytes(-(len(head) - 4) % 4))
+        head.extend(struct.pack('<I', value))
+
+    def string(text: str) -> None:
+        data = text.encode('utf-8') + b'\x00'
+        u32(len(data))
+        head.extend(data)
+
+    sec, nanosec = divmod(int(round(traj.start_time_s * 1e9)), 1_000_000_000)
+    head.extend(struct.pack('<iI', sec, nanosec))
+    string(frame_id)
+    u32(len(traj.joint_names))
+    for name in traj.joint_names:
+        string(name)
+    fields = (traj.positions, traj.velocities, traj.accelerations, traj.effort)
+    n_points, n = traj.positions.shape
+    u32(n_points)
+    if n_points == 0:
+        return bytes(head)
+    counts = (n,) * len(POINT_FIELDS)
+    a, b, starts, odd, end = _point_starts(counts, len(head), n_points)
+    raw = bytearray(end)
+    raw[:len(head)] = head
+    u32v = np.frombuffer(raw, '<u4', (end - 4) // 4, 4)
+    f64 = np.frombuffer(raw, '<f8', (end - 4) // 8, 4)
+    i32 = u32v.view('<i4')
+    sec_ns = np.divmod(np.asarray(traj.time_from_start_ns, dtype=np.int64), 1_000_000_000)
+    columns = np.arange(n)
+    for lo in range(0, n_points, DECODE_CHUNK_POINTS):
+        sl = slice(lo, lo + DECODE_CHUNK_POINTS)
+        s, o = starts[sl], odd[sl]
+        for k, values in enumerate(fields):
+            u32v[(s + np.where(o, b.count_at[k], a.count_at[k])) // 4] = n
+            f64[((s + np.where(o, b.data_at[k], a.data_at[k])) // 8)[:, None] + columns] = values[sl]
+        t = (s + np.where(o, b.time_at, a.time_at)) // 4
+        i32[t] = sec_ns[0][sl]
+        u32v[t + 1] = sec_ns[1][sl]
+    return bytes(raw)
+
+
 def decode_joint_trajectory(raw: bytes, *, max_names: int, max_points: int) -> JointTrajectoryData:
     """trajectory_msgs/JointTrajectory from its CDR bytes, as trajectory_data(deserialize_message())
     gives it, without rclpy's conversion (1.4 s for 100 000 points, the GIL held throughout).
@@ -191,17 +258,7 @@ def _regular_points(r: _CdrReader, n_points: int, max_names: int) -> tuple | Non
             r.align(8)
         r.pos += 8 * n
     r.pos = first
-    layouts = {ph: _PointLayout.of(tuple(counts), ph) for ph in (0, 4)}
-    body = first - 4
-    a = layouts[body % 8]
-    b = layouts[(body + a.size) % 8]
-    i = np.arange(n_points, dtype=np.int64)
-    # A point's alignment depends on where it starts: after the first point, the points
-    # either alternate between the two layouts or all keep the second one.
-    odd = (i % 2 == 1) if (body + a.size + b.size) % 8 == body % 8 else (i >= 1)
-    sizes = np.where(odd, b.size, a.size)
-    starts = body + np.cumsum(sizes) - sizes
-    end = 4 + int(starts[-1] + sizes[-1])
+    a, b, starts, odd, end = _point_starts(tuple(counts), first, n_points)
     if end > len(r.raw):
         return None
     u32 = np.frombuffer(r.raw, r.order + 'u4', (len(r.raw) - 4) // 4, 4)

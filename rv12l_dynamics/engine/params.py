@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import math
 from typing import TYPE_CHECKING, Any
 
+from rv12l_dynamics.engine.annotate import DEFAULT_RATE_HZ
 from rv12l_dynamics.errors import InputError
 
 if TYPE_CHECKING:
@@ -212,6 +213,28 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'cycle; at 1 kHz each extra publication costs about as much CPU as the whole cycle\'s '
               'dynamics, so lower this when CPU matters more than a per-cycle record.',
               read_only=True, check=between(0.0, MAX_RATE_HZ, 'Hz')),
+    # The two command outputs are fixed at start-up, both ways: off is not the safe side of a
+    # switch for the robot the output feeds (a forward_command_controller holds the last effort
+    # it got, in mid-seam; a JTC goes on with the last trajectory it got, not the one in force
+    # here), and switched on at run time an output would start commanding a robot wired to the
+    # other route. Which route drives the robot is decided when the cell is launched.
+    ParamSpec('outputs.effort_commands', True,
+              'Publish the effort command every cycle on effort_controller/commands (the '
+              'forward_command_controller route). false: not published (the publisher is not even '
+              'made): a node for the joint_trajectory_controller route, or a monitor.', read_only=True),
+    ParamSpec('outputs.joint_trajectory_controller', True,
+              'Publish each accepted trajectory, its points every 1/outputs.trajectory_rate_hz s with '
+              'velocities, accelerations and the feedforward effort (RNEA with the payload, no process '
+              'wrench, clamped as the effort commands), on joint_trajectory_controller/joint_trajectory '
+              '(a stock JTC with an effort command interface executes it: docs/ros2_control.md). '
+              'Refused trajectories are not published. false: not published.', read_only=True),
+    ParamSpec('outputs.trajectory_rate_hz', DEFAULT_RATE_HZ,
+              'Points per second of the trajectory for joint_trajectory_controller, Hz (1 to '
+              f'{MAX_RATE_HZ:g}), besides the received points, which are all kept. JTC interpolates '
+              'the effort linearly between points: at 100 Hz it stays within 0.03 N m of RNEA along '
+              'the spline on a 2 s joint move given at 10 Hz (bench/bench_annotate.py). Fewer when '
+              'a long trajectory would pass 100 000 points.',
+              read_only=True, check=between(1.0, MAX_RATE_HZ, 'Hz')),
     ParamSpec('executor', 'events',
               '"events": rclpy.experimental.EventsExecutor (a third of the CPU at 1 kHz); '
               '"single_threaded": the classic executor.', read_only=True,
