@@ -100,8 +100,11 @@ class Peer:
         self.feedforward: list[JointState] = []
         self.terms: list[Float64MultiArray] = []
         self.diagnostics: list[tuple[float, DiagnosticArray]] = []
+        self.controller_trajectories: list[JointTrajectory] = []  # as a joint_trajectory_controller gets them
         self.on_effort: Callable[[float, list[float]], None] | None = None
         self.node.create_subscription(Float64MultiArray, f'{ns}/effort_controller/commands', self._effort, reliable)
+        self.node.create_subscription(JointTrajectory, f'{ns}/joint_trajectory_controller/joint_trajectory',
+                                      self._controller_trajectory, reliable)
         self._ns, self._reliable = ns, reliable
         if state_topics:
             self.listen_state_topics()
@@ -129,6 +132,15 @@ class Peer:
             self.efforts.append((t, data))
         if self.on_effort:
             self.on_effort(t, data)
+
+    def _controller_trajectory(self, msg: JointTrajectory) -> None:
+        with self.lock:
+            self.controller_trajectories.append(msg)
+
+    def publishers_of(self, topic: str) -> list[str]:
+        """The nodes publishing on topic (a name relative to the peer's namespace)."""
+        name = f'{self._ns}/{topic}'
+        return [f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in self.node.get_publishers_info_by_topic(name)]
 
     def _ff(self, msg: JointState) -> None:
         with self.lock:

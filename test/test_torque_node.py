@@ -941,3 +941,119 @@ def test_the_shipped_params_file_applies_in_a_namespace(ros_env, tmp_path):
         assert 'payload 7.5 kg' in out and 'has no section' not in out, out
     finally:
         node.stop()
+
+
+# -- the joint_trajectory_controller route (issue 15 item 4) -------------------------------
+
+def _ns_of(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _controller_trajectories(cell, count=1, timeout_s=15.0):
+    """What came on joint_trajectory_controller/joint_trajectory once `count` have."""
+    def arrived():
+        cell.publish_state()
+        with cell.peer.lock:
+            return len(cell.peer.controller_trajectories) >= count
+    assert cell.peer.wait_for(arrived, timeout_s, 0.005), (
+        f'nothing on joint_trajectory_controller/joint_trajectory; the node said:\n{cell.node.output()}')
+    with cell.peer.lock:
+        return list(cell.peer.controller_trajectories)
+
+
+def _accepted(cell, count, since):
+    def seen():
+        cell.publish_state()
+        s = latest_status(cell.peer, 'input validation', since)
+        return s is not None and values(s)['trajectories_accepted'] == str(count)
+    assert cell.peer.wait_for(seen, 15, 0.005), cell.node.output()
+
+
+def _controller_route_trajectory(cell, robot, dyn):
+    """Send a refused trajectory then a good one; check what a JTC gets: the good one alone, at
+    100 Hz (outputs.trajectory_rate_hz's default) with every point sent, efforts = RNEA."""
+    since = time.monotonic()
+    # Refused at its limits (joint_1 over its speed limit): the controller must never see it.
+    cell.peer.publish_trajectory(NAMES, [0.0, 0.05], [Q_HOME, Q_HOME + np.radians([60, 0, 0, 0, 0, 0])])
+
+    def rejected():
+        cell.publish_state()
+        s = latest_status(cell.peer, 'input validation', since)
+        return s is not None and values(s)['trajectories_rejected'] == '1'
+    assert cell.peer.wait_for(rejected, 15, 0.005), cell.node.output()
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]), 1.0, 0.05)
+    start = cell.peer.now_s() + 0.5
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+    got = _controller_trajectories(cell)
+    # (the refused one came first on the same reliable topic: had it been sent, it would be here first)
+    assert len(got) == 1, [len(m.points) for m in got]
+    msg = got[0]
+    # The stamp as sent, to the float resolution of an epoch time in s (0.24 us).
+    assert abs(_ns_of(msg.header.stamp) - round(start * 1e9)) < 1000
+    assert tuple(msg.joint_names) == NAMES
+    t_ns = np.array([_ns_of(p.time_from_start) for p in msg.points])
+    assert len(t_ns) == 101 and np.diff(t_ns).max() == 10_000_000 and np.diff(t_ns).min() == 10_000_000
+    given = np.searchsorted(t_ns, np.round(t * 1e9).astype(np.int64))
+    np.testing.assert_array_equal(t_ns[given], np.round(t * 1e9))
+    pts = {f: np.array([list(getattr(p, f)) for p in msg.points])
+           for f in ('positions', 'velocities', 'accelerations', 'effort')}
+    np.testing.assert_allclose(pts['positions'][given], q, atol=1e-12)
+    assert np.abs(pts['accelerations']).max() > 0.1 and np.abs(pts['velocities']).max() > 0.1
+    expected = np.array([dyn.torque(*row) for row in zip(pts['positions'], pts['velocities'], pts['accelerations'])])
+    np.testing.assert_allclose(pts['effort'], expected, rtol=1e-9, atol=1e-9)
+    return msg
+
+
+def test_an_accepted_trajectory_goes_to_joint_trajectory_controller_with_its_efforts(cell, robot, dyn):
+    cell.wait_efforts(5)
+    _controller_route_trajectory(cell, robot, dyn)
+    # Which routes the node feeds is fixed at start-up: neither is switched off (or on) at run time.
+    results = set_parameters(cell.peer, outputs__joint_trajectory_controller=False, outputs__effort_commands=False,
+                             outputs__trajectory_rate_hz=500.0)
+    assert not any(r.successful for r in results), [r.reason for r in results]
+    assert all('read-only' in r.reason or 'read only' in r.reason.lower() for r in results), [r.reason for r in results]
+
+
+def test_effort_commands_off_leaves_the_controller_route(ros_env, robot, dyn):
+    """outputs.effort_commands false: nobody publishes effort_controller/commands (no publisher
+    at all), the cycles go on (~/feedforward), and the JTC gets its trajectory."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                       '-p', 'outputs.effort_commands:=false'])
+    try:
+        def cycling():
+            c.publish_state()
+            return len(c.peer.feedforward) >= 20
+        assert c.peer.wait_for(cycling, 15, 0.005), c.node.output()
+        assert c.peer.publishers_of('effort_controller/commands') == []
+        assert not c.peer.efforts
+        _controller_route_trajectory(c, robot, dyn)
+        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == ['/torque_node']
+    finally:
+        c.close()
+
+
+def test_the_controller_trajectory_is_switched_off_by_its_parameter(ros_env, robot):
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                       '-p', 'outputs.joint_trajectory_controller:=false'])
+    try:
+        c.wait_efforts(5)
+        since = time.monotonic()
+        t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]), 1.0, 0.05)
+        c.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=c.peer.now_s() + 0.3)
+        _accepted(c, 1, since)
+        # No publisher on the topic at all (not a silent one), so nothing can come on it.
+        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == []
+        assert c.peer.publishers_of('effort_controller/commands') == ['/torque_node']
+        assert not c.peer.controller_trajectories
+    finally:
+        c.close()
+
+
+def test_the_controller_trajectory_on_the_nodes_own_input_stops_it_with_the_reason(ros_env):
+    node = NodeProcess(ros_env, ['-r', 'joint_trajectory:=joint_trajectory_controller/joint_trajectory'])
+    try:
+        node.proc.wait(30)
+    finally:
+        node.stop()
+    assert node.proc.returncode == 2, node.output()
+    assert 'would take its own output' in node.output() and 'Traceback' not in node.output(), node.output()

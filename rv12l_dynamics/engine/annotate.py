@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.engine.trajectory import DEFAULT_MAX_POINTS, JointTrajectoryData, TrajectorySampler
+from rv12l_dynamics.engine.trajectory import DEFAULT_MAX_POINTS, JointTrajectoryData, TrajectorySampler, validate
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -132,3 +132,17 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
         time_from_start_ns=times_ns, positions=q[:, order], velocities=qd[:, order],
         accelerations=qdd[:, order], effort=effort[:, order], rate_hz=rate,
         clamped_points=clamped)
+
+
+def controller_message(dynamics: InverseDynamics, traj: JointTrajectoryData, received_s: float,
+                       rate_hz: float = DEFAULT_RATE_HZ, *, joints: Sequence[str] | None = None,
+                       effort_limits_nm: np.ndarray | None = None,
+                       max_points: int = DEFAULT_MAX_POINTS) -> tuple[AnnotatedTrajectory, bytes]:
+    """A received trajectory (as decoded, accepted by the node at received_s, s) annotated, and
+    the CDR bytes of its JointTrajectory for joint_trajectory_controller; see annotate()."""
+    from rv12l_dynamics.engine.messages import encode_joint_trajectory
+
+    checked = validate(traj, dynamics.robot.joint_names, received_s, max_points=max_points)
+    ann = annotate(dynamics, checked, rate_hz, received_stamp_s=traj.start_time_s, joints=joints,
+                   effort_limits_nm=effort_limits_nm, max_points=max_points)
+    return ann, encode_joint_trajectory(ann)

@@ -32,6 +32,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
@@ -42,6 +43,7 @@ from rv12l_dynamics.engine.node_config import (
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
+from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -96,6 +98,7 @@ class TrajectoryWorker:
     def __init__(self, prepare) -> None:
         self._prepare = prepare
         self._jobs: deque = deque()
+        self._background: deque = deque()  # (function, args): run when no job waits, no result
         self._wake = threading.Condition()
         self.done: deque = deque()
         self.busy = False  # a job submitted whose result is not yet taken (loop thread only)
@@ -112,6 +115,13 @@ class TrajectoryWorker:
             self._jobs.append(job)
             self._wake.notify()
 
+    def submit_background(self, function, *args) -> None:
+        """Run function(*args) in this thread once no trajectory waits to be prepared; it
+        delivers what it makes itself (from here), nothing goes to `done`."""
+        with self._wake:
+            self._background.append((function, args))
+            self._wake.notify()
+
     def _run(self) -> None:
         try:  # under SCHED_FIFO (thread_priority) the loop must preempt this thread, not share with it
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -119,25 +129,29 @@ class TrajectoryWorker:
             pass
         while True:
             with self._wake:
-                while not self._jobs:
+                while not self._jobs and not self._background:
                     self._wake.wait()
-                job = self._jobs.popleft()
+                job = self._jobs.popleft() if self._jobs else None
+                function, args = (self._prepare, job) if job is not None else self._background.popleft()
             interval = sys.getswitchinterval()
             sys.setswitchinterval(PREPARE_SWITCH_INTERVAL_S)
             try:
-                result = self._prepare(*job)
+                result = function(*args)
             except Exception as err:  # noqa: BLE001 - a MemoryError, a bug: refused, the worker goes on
                 result = f'cannot be prepared ({type(err).__name__}: {err})'
             finally:
                 sys.setswitchinterval(interval)
-            self.done.append(result)
+            if job is not None:
+                self.done.append(result)
 
 
 class TorqueNode(Node):
-    """Feedforward joint torques for ros2_control's forward_command_controller.
+    """Feedforward joint torques for ros2_control's forward_command_controller, and each
+    accepted trajectory with its feedforward efforts for a joint_trajectory_controller.
 
     Subscribes joint_states, joint_trajectory, tool_wrench; publishes
-    effort_controller/commands, ~/feedforward, ~/torque_terms and /diagnostics. Every input
+    effort_controller/commands, joint_trajectory_controller/joint_trajectory (each switched by
+    outputs.*), ~/feedforward, ~/torque_terms and /diagnostics. Every input
     arrives as CDR bytes: one over its byte cap (inputs.*) or that cannot be decoded is
     refused, counted and reported; trajectories are decoded and prepared in a worker thread
     (TrajectoryWorker) and made active between two cycles.
@@ -185,12 +199,26 @@ class TorqueNode(Node):
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
-        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw, reliable, raw=True)
+        self._trajectory_sub = self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw,
+                                                        reliable, raw=True)
         self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
         # Trajectories wait here (at most qos.depth) while the one before is being prepared.
         self._trajectories_waiting: deque[bytes] = deque()
         self._worker = TrajectoryWorker(self._prepare_trajectory)
-        self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
+        # (None when its output is off: outputs.*)
+        self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
+                           if values['outputs.effort_commands'] else None)
+        self.jtc_pub = None
+        if values['outputs.joint_trajectory_controller']:
+            self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
+                                                 reliable)
+            if self.jtc_pub.topic_name == self._trajectory_sub.topic_name:
+                raise InputError(
+                    f'joint_trajectory and joint_trajectory_controller/joint_trajectory are both '
+                    f'{self.jtc_pub.topic_name}: the node would take its own output for a new trajectory, '
+                    'again and again. Remap one of them, or set outputs.joint_trajectory_controller:=false')
+        self._accepted_seen = 0  # pipeline.trajectories_accepted when last looked at
+        self._annotation_dynamics: InverseDynamics | None = None  # the worker thread's own
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
         self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
@@ -368,9 +396,12 @@ class TorqueNode(Node):
                 self._rejected('joint_states', f'cannot decode ({err})')
                 return
             decoded = msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp)
+        pending = self.pipeline.pending_trajectory
         reason = self.pipeline.joint_state(*decoded, self.now_s())
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        if pending is not None and self.pipeline.trajectories_accepted != self._accepted_seen:
+            self._accepted(*pending)  # the trajectory that waited for this first state
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
@@ -428,12 +459,48 @@ class TorqueNode(Node):
             if reason:
                 self.get_logger().warn(reason)
                 self._publish_diagnostics()
-            elif prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
+                continue
+            if self.pipeline.trajectories_accepted != self._accepted_seen:
+                self._accepted(prepared.traj, prepared.request.now_s)
+            if prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
                 self.get_logger().info(
                     f'trajectory of {prepared.traj.time_from_start_s.shape[0]} points prepared in '
                     f'{time.perf_counter() - self._worker.submitted_s:.3f} s, '
                     f'{self._worker.cycles_while_busy} control cycles meanwhile')
         self._next_trajectory()
+
+    def _accepted(self, traj, received_s: float) -> None:
+        """A trajectory made active: its annotated copy for joint_trajectory_controller is made
+        and sent from the worker thread (after any trajectory waiting to be prepared)."""
+        self._accepted_seen = self.pipeline.trajectories_accepted
+        if self.jtc_pub is not None:
+            self._worker.submit_background(self._send_to_controller, traj, received_s,
+                                           self.pipeline.sampler.generation)
+
+    def _send_to_controller(self, traj, received_s: float, generation: int) -> None:
+        """In the worker thread: annotate, encode and publish (rclpy's publish is thread-safe)."""
+        pipeline = self.pipeline
+        if pipeline.sampler.generation != generation:
+            return  # another trajectory came in force meanwhile: the controller gets that one
+        dyn = self._annotation_dynamics
+        if dyn is None or dyn.robot is not pipeline.robot:  # (a payload changed at run time)
+            dyn = self._annotation_dynamics = InverseDynamics(pipeline.robot)
+        cfg = pipeline.config
+        try:
+            ann, raw = controller_message(dyn, traj, received_s, self.values['outputs.trajectory_rate_hz'],
+                                          joints=self.joints, max_points=pipeline.sampler.max_points,
+                                          effort_limits_nm=cfg.effort_limits_nm if cfg.clamp_efforts else None)
+        except Exception as err:  # noqa: BLE001 - said, the node goes on (a MemoryError, a bug)
+            self.get_logger().error(f'the trajectory in force could not be sent to joint_trajectory_controller '
+                                    f'({type(err).__name__}: {err})')
+            return
+        self.jtc_pub.publish(raw)
+        line = (f'sent to {self.jtc_pub.topic_name}: {len(ann.time_from_start_ns)} points '
+                f'({ann.rate_hz:g} Hz and the received ones) with feedforward efforts')
+        if ann.clamped_points:
+            self.get_logger().warn(f'{line}, clamped to the effort limits at {ann.clamped_points} points')
+        else:
+            self.get_logger().info(line)
 
     def _on_wrench_raw(self, raw: bytes) -> None:
         if self._too_big('tool_wrench', raw, 'inputs.max_message_bytes'):
@@ -458,7 +525,8 @@ class TorqueNode(Node):
         if result.publish:
             idx = self._command_index
             np.take(result.tau_nm, idx, out=self._effort_out)
-            self.effort_pub.publish(self._effort_raw.bytes())
+            if self.effort_pub is not None:
+                self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
         if start >= self._listen_next:
             self._listen_next = start + 1.0 / LISTENERS_PER_S
@@ -544,8 +612,11 @@ class TorqueNode(Node):
     def _check_graph(self, now: float) -> None:
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
         self._graph_next = now + GRAPH_CHECK_PERIOD_S
-        topic = self.effort_pub.topic_name
-        publishers = [_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
+        # The command output in use: the effort stream, else the trajectory for a JTC.
+        command_pub = self.effort_pub if self.effort_pub is not None else self.jtc_pub
+        topic = command_pub.topic_name if command_pub is not None else '(no command output)'
+        publishers = ([_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
+                      if command_pub is not None else [])
         nodes = [_qualified(ns, name) for name, ns in self.get_node_names_and_namespaces()]
         status = command_publishers_status(self._name, self.get_fully_qualified_name(), topic, publishers, nodes,
                                            self.values['diagnostics.hardware_id'])
