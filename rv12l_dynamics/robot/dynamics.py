@@ -190,7 +190,15 @@ class InverseDynamics:
                              f'{q.shape}, {qd.shape}, {qdd.shape}')
         if wrench is not None:
             wrench = np.broadcast_to(np.asarray(wrench, dtype=float), (len(q), 6))
+        finite = np.isfinite(q).all(axis=1) & np.isfinite(qd).all(axis=1) & np.isfinite(qdd).all(axis=1)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            try:
+                self._check(q[i], qd[i], qdd[i])
+            except InputError as err:
+                raise InputError(f'sample {i}: {err}') from None
+        # Checked once for all: per sample only the RNEA (the per-call checks cost ten times it).
         out = np.empty_like(q)
         for i in range(len(q)):
-            out[i] = self.torque(q[i], qd[i], qdd[i], None if wrench is None else wrench[i], frame)
+            out[i] = self._rnea(q[i], qd[i], qdd[i], None if wrench is None else self._wrench(wrench[i]), frame)
         return out
