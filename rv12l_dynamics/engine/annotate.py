@@ -71,8 +71,9 @@ class AnnotatedTrajectory:
 def dense_times_ns(time_from_start_s: np.ndarray, rate_hz: float,
                    max_points: int = DEFAULT_MAX_POINTS) -> tuple[np.ndarray, float]:
     """The points' times (int64 ns from the start): every given one, and between the first and
-    the last one every 1/rate_hz s but within half of that of a given one; at most max_points in all (the rate lowered to fit, or
-    only the given times when they fill the cap). Returns (times, the rate used in Hz)."""
+    the last one every 1/rate_hz s (but within half of that of a given one); at most max_points
+    in all (the rate lowered to fit, or only the given times when they fill the cap).
+    Returns (times, the rate used in Hz)."""
     given = np.round(np.asarray(time_from_start_s, dtype=float) * 1e9).astype(np.int64)
     span_ns = int(given[-1] - given[0])
     room = max_points - given.shape[0]
