@@ -97,3 +97,22 @@ def test_efforts_are_clamped_as_the_node_clamps_and_ordered_as_its_joints(robot,
     assert shuffled.joint_names == tuple(order)
     np.testing.assert_array_equal(shuffled.effort, free.effort[:, idx])
     np.testing.assert_array_equal(shuffled.positions, free.positions[:, idx])
+
+
+def test_a_long_annotation_pauses_between_chunks_and_can_give_up(robot, dyn):
+    """between_chunks runs every CHUNK_POINTS points (the node prepares waiting trajectories
+    there); True from it gives the annotation up; the chunks change no number."""
+    from rv12l_dynamics.engine.annotate import CHUNK_POINTS
+
+    checked = _joint_move(robot, dt_s=0.01)
+    calls = []
+    whole = annotate(dyn, checked, 1000.0, received_stamp_s=0.0, between_chunks=lambda: calls.append(1) and False)
+    n = len(whole.time_from_start_ns)
+    assert n > CHUNK_POINTS and len(calls) == -(-n // CHUNK_POINTS)
+    assert annotate(dyn, checked, 1000.0, received_stamp_s=0.0, between_chunks=lambda: True) is None
+    one = annotate(dyn, checked, 1000.0, received_stamp_s=0.0)
+    np.testing.assert_array_equal(one.effort, whole.effort)
+    sampler = TrajectorySampler(robot.joint_names)
+    sampler.set(checked, START_S + checked.time_from_start_s[0], (checked.positions[0], checked.velocities[0], None))
+    q, _, _ = sampler.sample_many(START_S + whole.time_from_start_ns * 1e-9)
+    np.testing.assert_allclose(whole.positions, q, atol=1e-9)

@@ -28,7 +28,7 @@ import numpy as np
 from rv12l_dynamics.engine.trajectory import DEFAULT_MAX_POINTS, JointTrajectoryData, TrajectorySampler, validate
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from rv12l_dynamics.robot.dynamics import InverseDynamics
 
@@ -39,6 +39,11 @@ linearly between points; the spline's torque curves are smooth enough that at 10
 effort stays within 0.023 N m of RNEA on a 2 s joint move given at 10 Hz (0.0036 N m at
 250 Hz), and within 0.0072 N m on the paper's 5 s seam given at 100 Hz: 501 points, 0.12 MB
 (bench/bench_annotate.py prints these)."""
+
+
+CHUNK_POINTS = 1024
+"""Points sampled and given their RNEA between two calls of annotate()'s between_chunks
+(about 10 ms here): a caller's thread may do more urgent work there, or give up."""
 
 
 @dataclass(frozen=True)
@@ -93,10 +98,10 @@ def dense_times_ns(time_from_start_s: np.ndarray, rate_hz: float,
 
 def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: float = DEFAULT_RATE_HZ, *,
              received_stamp_s: float, joints: Sequence[str] | None = None,
-             effort_limits_nm: np.ndarray | None = None,
-             max_points: int = DEFAULT_MAX_POINTS) -> AnnotatedTrajectory:
+             effort_limits_nm: np.ndarray | None = None, max_points: int = DEFAULT_MAX_POINTS,
+             between_chunks: Callable[[], bool] | None = None) -> AnnotatedTrajectory | None:
     """The annotated trajectory of a validated one (trajectory.validate(): model joint order,
-    its start time resolved).
+    its start time resolved); None if between_chunks said to give up.
 
     Args:
         dynamics: The inverse dynamics of the robot with its payload (one per thread).
@@ -106,6 +111,7 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
         joints: The output's joint order (a permutation of the model's); None: model order.
         effort_limits_nm: Per model joint, N m: efforts clamped to +-these; None: not clamped.
         max_points: The most points (JTC has no cap; the node takes at most this many in).
+        between_chunks: Called after every CHUNK_POINTS points; True: give up.
     """
     model = checked.joint_names
     times_ns, rate = dense_times_ns(checked.time_from_start_s, rate_hz, max_points)
@@ -119,8 +125,13 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
     t_s = start + times_ns * 1e-9
     # The given points at the very times the sampler's segments start (not a rounding before).
     t_s[np.searchsorted(times_ns, np.round(tfs * 1e9).astype(np.int64))] = start + tfs
-    q, qd, qdd = sampler.sample_many(t_s)
-    effort = dynamics.torque_batch(q, qd, qdd)
+    q, qd, qdd, effort = (np.empty((len(t_s), len(model))) for _ in range(4))
+    for lo in range(0, len(t_s), CHUNK_POINTS):
+        sl = slice(lo, lo + CHUNK_POINTS)
+        q[sl], qd[sl], qdd[sl] = sampler.sample_many(t_s[sl])
+        effort[sl] = dynamics.torque_batch(q[sl], qd[sl], qdd[sl])
+        if between_chunks is not None and between_chunks():
+            return None
     clamped = 0
     if effort_limits_nm is not None:
         over = np.abs(effort) > effort_limits_nm
@@ -137,13 +148,14 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
 
 def controller_message(dynamics: InverseDynamics, traj: JointTrajectoryData, received_s: float,
                        rate_hz: float = DEFAULT_RATE_HZ, *, joints: Sequence[str] | None = None,
-                       effort_limits_nm: np.ndarray | None = None,
-                       max_points: int = DEFAULT_MAX_POINTS) -> tuple[AnnotatedTrajectory, bytes]:
+                       effort_limits_nm: np.ndarray | None = None, max_points: int = DEFAULT_MAX_POINTS,
+                       between_chunks: Callable[[], bool] | None = None) -> tuple[AnnotatedTrajectory, bytes] | None:
     """A received trajectory (as decoded, accepted by the node at received_s, s) annotated, and
-    the CDR bytes of its JointTrajectory for joint_trajectory_controller; see annotate()."""
+    the CDR bytes of its JointTrajectory for joint_trajectory_controller; see annotate()
+    (None: given up)."""
     from rv12l_dynamics.engine.messages import encode_joint_trajectory
 
     checked = validate(traj, dynamics.robot.joint_names, received_s, max_points=max_points)
     ann = annotate(dynamics, checked, rate_hz, received_stamp_s=traj.start_time_s, joints=joints,
-                   effort_limits_nm=effort_limits_nm, max_points=max_points)
-    return ann, encode_joint_trajectory(ann)
+                   effort_limits_nm=effort_limits_nm, max_points=max_points, between_chunks=between_chunks)
+    return None if ann is None else (ann, encode_joint_trajectory(ann))

@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 
 import numpy as np
 import rclpy
@@ -131,18 +132,31 @@ class TrajectoryWorker:
             with self._wake:
                 while not self._jobs and not self._background:
                     self._wake.wait()
-                job = self._jobs.popleft() if self._jobs else None
-                function, args = (self._prepare, job) if job is not None else self._background.popleft()
+                background = None if self._jobs else self._background.popleft()
             interval = sys.getswitchinterval()
             sys.setswitchinterval(PREPARE_SWITCH_INTERVAL_S)
             try:
-                result = function(*args)
-            except Exception as err:  # noqa: BLE001 - a MemoryError, a bug: refused, the worker goes on
-                result = f'cannot be prepared ({type(err).__name__}: {err})'
+                if background is None:
+                    self.prepare_waiting()
+                else:
+                    function, args = background
+                    function(*args)
+            except Exception:  # noqa: BLE001 - a background job's bug: said, the worker goes on
+                traceback.print_exc()
             finally:
                 sys.setswitchinterval(interval)
-            if job is not None:
-                self.done.append(result)
+
+    def prepare_waiting(self) -> None:
+        """Prepare the trajectories submitted so far, into `done`. In this thread only: a long
+        background job calls it now and then, so that it holds back no trajectory to make active."""
+        while self._jobs:
+            with self._wake:
+                job = self._jobs.popleft()
+            try:
+                result = self._prepare(*job)
+            except Exception as err:  # noqa: BLE001 - a MemoryError, a bug: refused, the worker goes on
+                result = f'cannot be prepared ({type(err).__name__}: {err})'
+            self.done.append(result)
 
 
 class TorqueNode(Node):
@@ -486,14 +500,22 @@ class TorqueNode(Node):
         if dyn is None or dyn.robot is not pipeline.robot:  # (a payload changed at run time)
             dyn = self._annotation_dynamics = InverseDynamics(pipeline.robot)
         cfg = pipeline.config
+
+        def superseded() -> bool:  # between chunks of a long one
+            self._worker.prepare_waiting()
+            return self.pipeline.sampler.generation != generation
         try:
-            ann, raw = controller_message(dyn, traj, received_s, self.values['outputs.trajectory_rate_hz'],
-                                          joints=self.joints, max_points=pipeline.sampler.max_points,
-                                          effort_limits_nm=cfg.effort_limits_nm if cfg.clamp_efforts else None)
+            made = controller_message(dyn, traj, received_s, self.values['outputs.trajectory_rate_hz'],
+                                      joints=self.joints, max_points=pipeline.sampler.max_points,
+                                      effort_limits_nm=cfg.effort_limits_nm if cfg.clamp_efforts else None,
+                                      between_chunks=superseded)
         except Exception as err:  # noqa: BLE001 - said, the node goes on (a MemoryError, a bug)
             self.get_logger().error(f'the trajectory in force could not be sent to joint_trajectory_controller '
                                     f'({type(err).__name__}: {err})')
             return
+        if made is None or superseded():
+            return
+        ann, raw = made
         self.jtc_pub.publish(raw)
         line = (f'sent to {self.jtc_pub.topic_name}: {len(ann.time_from_start_ns)} points '
                 f'({ann.rate_hz:g} Hz and the received ones) with feedforward efforts')
