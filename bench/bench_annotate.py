@@ -5,6 +5,7 @@ its points strays from the RNEA torque along the node's spline (sampled at --che
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -16,6 +17,11 @@ from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySamp
 from rv12l_dynamics.planning.planner import plan_joint, plan_seam
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 from rv12l_dynamics.robot.model import RobotModel
+
+
+def _long(robot: RobotModel, seconds: float) -> JointTrajectoryData:
+    move = plan_joint(robot, np.radians([10, 30, 20, -15, 40, 5]), np.radians([60, -10, 45, 40, -20, 90]), seconds, 0.001)
+    return JointTrajectoryData(robot.joint_names, 1000.0, move.t_s, move.q, move.qd, move.qdd)
 
 
 def _cases(robot: RobotModel) -> dict[str, JointTrajectoryData]:
@@ -33,7 +39,10 @@ def main() -> None:
     parser.add_argument('--rates', type=float, nargs='+', default=[0.0, 50.0, 100.0, 250.0, 500.0, 1000.0],
                         help='annotation rates, Hz (0: the received points only)')
     parser.add_argument('--check-hz', type=float, default=5000.0, help='where the error is looked at, Hz')
+    parser.add_argument('--long-s', type=float, default=99.9,
+                        help='then the time to annotate a joint move of this many seconds given at 1 kHz (0: skip)')
     args = parser.parse_args()
+    print(f'load average {os.getloadavg()[0]:.2f}')
     robot = RobotModel.default()
     dyn = InverseDynamics(robot)
     for label, traj in _cases(robot).items():
@@ -55,6 +64,16 @@ def main() -> None:
             err = linear - exact
             print(f'{rate:8g} {len(t_pts):7d} {len(raw) / 1e6:6.3f} {made_ms:8.1f} '
                   f'{np.max(np.abs(err)):12.4g} {np.sqrt(np.mean(err ** 2)):12.4g}')
+
+    if args.long_s > 0:
+        traj = _long(robot, args.long_s)
+        checked = validate(traj, robot.joint_names, 1000.0)
+        t0 = time.perf_counter()
+        ann = annotate(dyn, checked, 100.0, received_stamp_s=0.0)
+        raw = encode_joint_trajectory(ann)
+        print(f'{args.long_s:g} s joint move given at 1 kHz ({len(traj.time_from_start_s)} points): annotated '
+              f'and encoded in {time.perf_counter() - t0:.2f} s, {len(ann.time_from_start_ns)} points, '
+              f'{len(raw) / 1e6:.1f} MB; load average {os.getloadavg()[0]:.2f}')
 
 
 if __name__ == '__main__':
