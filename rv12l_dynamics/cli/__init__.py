@@ -14,7 +14,7 @@ if TYPE_CHECKING:
 
 # Subcommand modules of this package, each with add_parser(subparsers) and run(args) -> int.
 # Imported lazily so that `rv12l --help` stays fast.
-COMMANDS = ('point', 'params', 'ik', 'plan', 'play', 'replay', 'report')
+COMMANDS = ('point', 'params', 'ik', 'plan', 'play', 'replay', 'report', 'excite', 'identify')
 
 
 def build_parser() -> argparse.ArgumentParser:

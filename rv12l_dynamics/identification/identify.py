@@ -15,7 +15,8 @@ import numpy as np
 
 from rv12l_dynamics.identification.fit import LeastSquares, consistent_fit, least_squares
 from rv12l_dynamics.identification.parameters import (
-    N_INERTIAL, BaseParameters, Regressor, base_parameters, link_parameters, parameter_labels, placement_transform)
+    N_INERTIAL, PARAMETER_NAMES, BaseParameters, Regressor, base_parameters, link_parameters, parameter_labels,
+    placement_transform)
 from rv12l_dynamics.identification.signals import IdentificationInputError, Samples
 from rv12l_dynamics.robot.payload import Payload
 
@@ -35,7 +36,8 @@ class Identification:
         parameters: Full parameter vector (parameters.Regressor's columns): link standard
             parameters (payload included in the last link), Coulomb N m, viscous N m s/rad.
         labels: Name of each parameter.
-        base: The base parameters; least_squares: their fit, with standard deviations.
+        base: The base parameters; least_squares: their fit, with standard deviations;
+            base_labels: their names (a regrouped one by its leading standard parameter).
         condition_number: Of the base regressor of the data.
         payload: The identified payload (payload-only), else None.
         payload_std: Standard deviations of (mass kg, com x y z m) for the payload-only fit.
@@ -48,6 +50,7 @@ class Identification:
     base: BaseParameters
     least_squares: LeastSquares
     condition_number: float
+    base_labels: list[str] = field(default_factory=list)
     payload: Payload | None = None
     payload_std: np.ndarray | None = None
     n_samples: int = 0
@@ -115,7 +118,8 @@ def identify(robot, samples: Samples, max_condition: float = MAX_CONDITION, seed
     friction = np.arange(nq * N_INERTIAL, nq * (N_INERTIAL + 2))
     pi = consistent_fit(rows, samples.tau, ls.joint_sigma_nm, nominal_parameters(robot),
                         bodies=[N_INERTIAL * j for j in range(nq)], friction=friction)
-    return Identification(robot.joint_names, pi, labels, base, ls, ls.condition_number, n_samples=len(samples),
+    return Identification(robot.joint_names, pi, labels, base, ls, ls.condition_number,
+                          [labels[c] for c in base.independent], n_samples=len(samples),
                           warnings=list(samples.warnings) + still)
 
 
@@ -137,7 +141,7 @@ def identify_payload(robot, samples: Samples, max_condition: float = MAX_CONDITI
     tau = samples.tau - full @ arm  # what the payload and the friction must explain
     fr = [nq * N_INERTIAL + i for i in np.flatnonzero(moving)] + [nq * (N_INERTIAL + 1) + i for i in np.flatnonzero(moving)]
     rows = np.concatenate([full[:, :, link * N_INERTIAL:(link + 1) * N_INERTIAL] @ to_link, full[:, :, fr]], axis=2)
-    labels = [f'payload.{p}' for p in ('m', 'mcx', 'mcy', 'mcz', 'Ixx', 'Ixy', 'Iyy', 'Ixz', 'Iyz', 'Izz')]
+    labels = [f'payload.{p}' for p in PARAMETER_NAMES]
     all_labels = parameter_labels(robot.joint_names)
     labels += [all_labels[i] for i in fr]
     # Every column of this small regressor that the data touch is kept: a combination a wrist
@@ -165,7 +169,8 @@ def identify_payload(robot, samples: Samples, max_condition: float = MAX_CONDITI
         sd = ls.std[[pos[k] for k in range(4)]]
         std[0] = sd[0]
         std[1:] = np.sqrt((sd[1:] / m) ** 2 + (h * sd[0] / m ** 2) ** 2)
-    return Identification(robot.joint_names, params, all_labels, base, ls, ls.condition_number, payload=payload,
+    return Identification(robot.joint_names, params, all_labels, base, ls, ls.condition_number,
+                          [labels[c] for c in base.independent], payload=payload,
                           payload_std=std, n_samples=len(samples), warnings=list(samples.warnings) + still)
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from rv12l_dynamics.identification.parameters import Regressor, friction_torque, link_parameters
+from rv12l_dynamics.identification.parameters import friction_torque, link_parameters
 from rv12l_dynamics.robot.payload import Payload
 
 TRUE_PAYLOAD = Payload(mass_kg=9.5, com_m=(0.01, -0.02, 0.14), inertia_kgm2=(0.05, 0.045, 0.02))
@@ -80,8 +80,29 @@ class SensorNoise:
     effort_nm: float | np.ndarray = (2.0, 3.0, 1.5, 0.4, 0.3, 0.2)
 
 
-def nominal_torque(model: pin.Model, q, qd, qdd) -> np.ndarray:
-    """Rigid-body torques of a model without friction, (N, nq): the regressor with its friction zero."""
-    reg = Regressor(model)
-    pi = np.concatenate([link_parameters(model), np.zeros(2 * model.nq)])
-    return reg.rows(q, qd, qdd) @ pi
+
+def record_bag(truth: GroundTruth, joint_names, motion, duration_s: float, path, noise: SensorNoise = SensorNoise(),
+               rate_hz: float = 250.0, seed: int = 0, gaps_s=(), storage: str = 'sqlite3'):
+    """A bag of what the true robot's drives report while following `motion` (t_s -> (q, qd,
+    qdd), rad, rad/s, rad/s^2, t from the first state) for duration_s: /joint_states with
+    position, velocity and effort (its torque) plus white noise, at rate_hz
+    (reference.synthbags.write_recording, today's bag writer of `rv12l plan -o`)."""
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    rng = np.random.default_rng(seed)
+    n = len(joint_names)
+    sd = [np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in
+          (noise.position_rad, noise.velocity_rad_s, noise.effort_nm)]
+    start = [None]
+
+    def states(t_s: float):
+        if start[0] is None:
+            start[0] = t_s
+        q, qd, qdd = (np.atleast_2d(a) for a in motion(t_s - start[0]))
+        tau = truth.torque(q, qd, qdd)[0]
+        return (q[0] + rng.normal(size=n) * sd[0], qd[0] + rng.normal(size=n) * sd[1],
+                tau + rng.normal(size=n) * sd[2])
+
+    rec = Recording(tuple(joint_names), states=states, states_duration_s=duration_s, state_rate_hz=rate_hz,
+                    gaps_s=gaps_s)
+    return write_recording(rec, path, storage)

@@ -44,7 +44,8 @@ class Recording:
         state_latency_s: How much older the header stamp is than the log time, s.
         tail_s: joint_states kept coming this long after the motion ended, s.
         states: Instead of sampling the trajectory: a function t_s (from the bag start) ->
-            (q rad, qd rad/s), and states_duration_s how long it reports.
+            (q rad, qd rad/s) or (q rad, qd rad/s, effort N m), and states_duration_s how
+            long it reports.
         wrench: A function t_s (from the bag start) -> (force N, torque N m) in wrench_frame,
             published at wrench_rate_hz from the trajectory start to its end, or None.
         gaps_s: (from, to) intervals (s from the bag start) in which no joint_states are logged.
@@ -60,7 +61,7 @@ class Recording:
     state_offset_s: float = 0.001
     state_latency_s: float = 0.00025
     tail_s: float = 0.3
-    states: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None
+    states: Callable[[float], tuple[np.ndarray, ...]] | None = None
     states_duration_s: float = 0.0
     wrench: Callable[[float], tuple[Sequence[float], Sequence[float]]] | None = None
     wrench_rate_hz: float = 100.0
@@ -138,10 +139,11 @@ def write_recording(rec: Recording, path: str | Path, storage: str = 'sqlite3', 
         if any(a <= rel < b for a, b in rec.gaps_s):
             continue
         st_ns = log_ns - _ns(rec.state_latency_s)
-        q, qd = state(st_ns * 1e-9)
+        q, qd, *effort = state(st_ns * 1e-9)
         out.append((log_ns, 'joint_states', 'sensor_msgs/msg/JointState', t['sensor_msgs/msg/JointState'](
             header=Header(stamp=stamp(st_ns), frame_id=''), name=names_list,
-            position=np.array(q, dtype=np.float64), velocity=np.array(qd, dtype=np.float64), effort=empty)))
+            position=np.array(q, dtype=np.float64), velocity=np.array(qd, dtype=np.float64),
+            effort=np.array(effort[0], dtype=np.float64) if effort else empty)))
     if rec.wrench is not None:
         w_end = (rec.start_delay_s + float(rec.t_s[-1])) if rec.t_s is not None else end_s
         w_start = rec.start_delay_s if rec.t_s is not None else 0.0

@@ -1,0 +1,137 @@
+"""The identified model as a YAML file (`rv12l identify -o MODEL.yaml`).
+
+    rv12l_identified_model: 1
+    kind: full | payload
+    urdf: the URDF whose kinematics were used (null: the bundled RV12L)
+    base_link, tool_link, joint_names
+    links: (kind full) per joint, the link it moves as Pinocchio carries it, payload included
+        in the last: mass_kg, com_m (joint frame), inertia_kgm2 (3x3 about the centre of mass),
+        dynamic_parameters (the 10 standard parameters, which are what is loaded)
+    payload: (kind payload) mass_kg, com_m, inertia_kgm2 in the tool frame
+    friction: per joint, coulomb_nm, viscous_nm_s_rad (fc tanh(qd / v0) + fv qd, v0 below)
+    friction_velocity_rad_s, condition_number, base_parameters (name, value, std), sources
+
+SI units throughout (kg, m, kg m^2, N m, rad/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rv12l_dynamics.bags.outputs import Kind, claim, staged
+from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.identification.parameters import FRICTION_VELOCITY_RAD_S, N_INERTIAL
+
+HEADER = 'rv12l_identified_model'
+VERSION = 1
+
+
+def _foreign(path: Path) -> str | None:
+    try:
+        with path.open(encoding='utf-8', errors='replace') as f:
+            first = f.readline()
+    except OSError as err:
+        return f'unreadable ({err.strerror})'
+    return None if first.startswith(HEADER) else f'not a model file of rv12l (its first line is not "{HEADER}: ...")'
+
+
+MODEL_FILE = Kind('model file', _foreign, file=True)
+
+
+class ModelFileError(InputError):
+    """A model file that cannot be read."""
+
+
+@dataclass
+class ModelFile:
+    """What a model file holds (module docstring), as arrays."""
+
+    kind: str
+    urdf: str | None
+    base_link: str
+    tool_link: str
+    joint_names: tuple[str, ...]
+    link_parameters: np.ndarray | None  # (nq * 10,) for kind full
+    payload: dict | None  # mass_kg, com_m, inertia_kgm2 for kind payload
+    coulomb_nm: np.ndarray
+    viscous_nm_s_rad: np.ndarray
+    condition_number: float | None = None
+
+
+def document(ident, robot, urdf: str | None, sources) -> dict:
+    """The YAML document of an Identification of `robot`."""
+    import pinocchio as pin
+
+    names = list(robot.joint_names)
+    doc = {HEADER: VERSION, 'kind': 'payload' if ident.payload is not None else 'full',
+           'urdf': urdf, 'base_link': robot.base_link, 'tool_link': robot.tool_link, 'joint_names': names}
+    if ident.payload is None:
+        links = {}
+        for j, name in enumerate(names):
+            p = ident.link_parameters[j * N_INERTIAL:(j + 1) * N_INERTIAL]
+            body = pin.Inertia.FromDynamicParameters(p)
+            links[name] = {'mass_kg': float(body.mass), 'com_m': [float(c) for c in body.lever],
+                           'inertia_kgm2': np.asarray(body.inertia).tolist(),
+                           'dynamic_parameters': [float(v) for v in p]}
+        doc['links'] = links
+    else:
+        pl = ident.payload
+        doc['payload'] = {'mass_kg': pl.mass_kg, 'com_m': list(pl.com_m),
+                          'inertia_kgm2': np.asarray(pl.inertia_matrix).tolist()}
+    doc['friction'] = {n: {'coulomb_nm': float(fc), 'viscous_nm_s_rad': float(fv)}
+                       for n, fc, fv in zip(names, ident.coulomb_nm, ident.viscous_nm_s_rad)}
+    doc['friction_velocity_rad_s'] = FRICTION_VELOCITY_RAD_S
+    doc['condition_number'] = float(ident.condition_number)
+    doc['base_parameters'] = [{'name': name, 'value': float(v), 'std': float(s)} for name, v, s in
+                              zip(ident.base_labels, ident.least_squares.beta, ident.least_squares.std)]
+    doc['sources'] = [str(s) for s in sources]
+    return doc
+
+
+def write(doc: dict, path: str | Path, force: bool = False, inputs=()) -> Path:
+    """Write a document (claimed like every output: outputs.claim, staged, renamed in place)."""
+    import yaml
+
+    target = claim(path, MODEL_FILE, force, inputs=inputs)
+    with staged(target) as tmp:
+        Path(tmp).write_text(yaml.safe_dump(doc, sort_keys=False, width=120), encoding='utf-8')
+    return target.path
+
+
+def read(path: str | Path) -> ModelFile:
+    """Read and check a model file."""
+    import yaml
+
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except OSError as err:
+        raise ModelFileError(f'model file {path}: {err.strerror}') from err
+    except yaml.YAMLError as err:
+        raise ModelFileError(f'model file {path} is not YAML: {str(err).splitlines()[0]}') from err
+    if not isinstance(doc, dict) or doc.get(HEADER) != VERSION:
+        raise ModelFileError(f'model file {path} is not an rv12l identified model (version {VERSION}); '
+                             f'write one with rv12l identify -o')
+    try:
+        names = tuple(str(n) for n in doc['joint_names'])
+        friction = doc['friction']
+        fc = np.array([float(friction[n]['coulomb_nm']) for n in names])
+        fv = np.array([float(friction[n]['viscous_nm_s_rad']) for n in names])
+        kind = doc['kind']
+        links = None
+        if kind == 'full':
+            links = np.concatenate([np.asarray(doc['links'][n]['dynamic_parameters'], dtype=float) for n in names])
+            if links.shape != (len(names) * N_INERTIAL,):
+                raise ValueError('each link needs 10 dynamic_parameters')
+        elif kind != 'payload':
+            raise ValueError(f'kind must be full or payload, not {kind!r}')
+        mf = ModelFile(kind, doc.get('urdf'), str(doc['base_link']), str(doc['tool_link']), names, links,
+                       doc.get('payload'), fc, fv, doc.get('condition_number'))
+    except (KeyError, TypeError, ValueError) as err:
+        raise ModelFileError(f'model file {path}: {type(err).__name__} {err}') from err
+    if not (np.all(np.isfinite(fc)) and np.all(np.isfinite(fv))) or (links is not None and not np.all(np.isfinite(links))):
+        raise ModelFileError(f'model file {path}: a value is not finite')
+    return mf
