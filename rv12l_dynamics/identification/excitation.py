@@ -161,13 +161,17 @@ def optimise(regressor: Regressor, limits: ExcitationLimits, q_start_rad: np.nda
     res = minimize(cost, x0, method='SLSQP',
                    constraints=[LinearConstraint(a_ineq, lb, ub), LinearConstraint(a_eq, 0.0, 0.0)],
                    options={'maxiter': iterations, 'ftol': 1e-4})
-    x = res.x
-    # SLSQP may end a hair outside a linear bound: scale back in (x = 0 is feasible).
-    y = a_ineq @ x
-    over = float(np.max(np.concatenate([y / np.where(ub > 0, ub, np.inf), y / np.where(lb < 0, lb, -np.inf)])))
-    if over > 1.0:
-        x = x / over
-    if cost(x) > start_cost:
-        x = x0
+    x = res.x if cost(res.x) < start_cost else x0
+    # SLSQP may end a hair outside a bound, and the bounds were checked on a grid: scale the
+    # motion about q_start back inside them on a grid 50 times finer (x = 0 is feasible).
+    fine = trajectory(x).evaluate(np.linspace(0.0, period_s, 50 * len(t_check) + 1))
+    over = 1.0
+    for values, low, high in ((fine[0] - q_start, lo - q_start, hi - q_start),
+                              (fine[1], -limits.velocity_rad_s, limits.velocity_rad_s),
+                              (fine[2], -limits.acceleration_rad_s2, limits.acceleration_rad_s2)):
+        with np.errstate(divide='ignore', invalid='ignore'):
+            ratio = np.where(values > 0, values / high, np.where(values < 0, values / low, 0.0))
+        over = max(over, float(np.nanmax(ratio[:, joints])))
+    x = x / over
     return Excitation(trajectory(x), float(np.exp(cost(x))), float(np.exp(start_cost)), base.count, moving,
                       int(res.nit), str(res.message))

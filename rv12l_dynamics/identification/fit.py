@@ -92,12 +92,17 @@ def consistent_fit(rows: np.ndarray, tau: np.ndarray, sigma_nm: np.ndarray, nomi
     n, nq, p = rows.shape
     w = (rows / sigma_nm[None, :, None]).reshape(-1, p)
     z = (tau / sigma_nm).ravel()
-    # The residual through the R of a QR: a p x p problem instead of (N nq) x p.
-    q_, r_ = np.linalg.qr(w)
-    zr = q_.T @ z
-    scale = float(np.mean(np.sum(w ** 2, axis=0)))
+    # ||w x - z||^2 = ||L x - y||^2 + const with L^T L = w^T w (from its eigenvalues, which
+    # may be zero: the unidentifiable directions): a p x p problem instead of (N nq) x p.
+    gram = w.T @ w
+    lam, vec = np.linalg.eigh(gram)
+    keep = lam > 1e-12 * lam[-1]
+    root = np.sqrt(lam[keep])
+    lmat = root[:, None] * vec[:, keep].T
+    y = (vec[:, keep].T @ (w.T @ z)) / root
+    scale = float(np.trace(gram)) / p
     x = cp.Variable(p)
-    objective = cp.sum_squares(r_ @ x - zr) + RIDGE * scale * cp.sum_squares(x - nominal)
+    objective = cp.sum_squares(lmat @ x - y) + RIDGE * scale * cp.sum_squares(x - nominal)
     basis = pseudo_inertia_basis()
     constraints = []
     for start in bodies:

@@ -1,0 +1,229 @@
+"""Identification (issue 16) on synthetic bags: a ground-truth robot that differs from the
+nominal model in every link's mass, centre of mass and inertia, in the payload and in
+friction, recorded with noise on position, velocity and effort."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rv12l_dynamics.cli import main
+from rv12l_dynamics.identification.excitation import ExcitationLimits, FourierTrajectory, optimise
+from rv12l_dynamics.identification.parameters import (
+    Regressor, base_parameters, friction_torque, link_parameters, pseudo_inertia_basis, random_samples)
+from rv12l_dynamics.identification.signals import IdentificationInputError, JointStateSeries, clean_stamps, estimate
+from rv12l_dynamics.identification.synthetic import SensorNoise, TRUE_PAYLOAD, ground_truth, record_bag
+from rv12l_dynamics.robot.model import RobotModel
+
+NOISE = SensorNoise()
+EFFORT_SD = np.asarray(NOISE.effort_nm)
+WRIST = np.array([False, False, False, True, True, True])
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return RobotModel.default()
+
+
+def fourier(robot, seed: int, moving=None, scale: float = 0.3) -> FourierTrajectory:
+    """A rest-to-rest Fourier motion with random coefficients around the middle of the ranges."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(size=(2, robot.nq, 5)) * scale
+    lv = np.arange(1, 6)
+    a -= a.mean(axis=1, keepdims=True)
+    b -= np.outer(b @ lv / (lv @ lv), lv)
+    if moving is not None:
+        a[~moving] = 0.0
+        b[~moving] = 0.0
+    mid = 0.5 * (robot.limits.lower_rad + robot.limits.upper_rad)
+    return FourierTrajectory(mid, a, b, 8.0)
+
+
+def bag(robot, path, truth, traj, duration=16.0, seed=0, **kw):
+    return record_bag(truth, robot.joint_names, lambda t: traj.evaluate([t]), duration, path, NOISE,
+                      rate_hz=200.0, seed=seed, **kw)
+
+
+@pytest.fixture(scope='module')
+def full_bags(robot, tmp_path_factory):
+    d = tmp_path_factory.mktemp('ident')
+    truth = ground_truth(robot)
+    return truth, bag(robot, d / 'fit', truth, fourier(robot, 1)), bag(robot, d / 'check', truth, fourier(robot, 2), seed=1)
+
+
+def identify_json(capsys, *args):
+    assert main(['identify', *map(str, args), '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def fails(capsys, *args) -> str:
+    assert main([*map(str, args)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_regressor_gives_rnea_plus_friction_and_base_parameters_the_same_torque(robot):
+    reg = Regressor(robot.pin_model)
+    lim = robot.limits
+    base = base_parameters(reg, lim.lower_rad, lim.upper_rad, lim.velocity_rad_s)
+    assert base.count == 48  # 36 inertial (a 6R arm with a vertical first axis) + 12 friction
+    q, qd, qdd = random_samples(lim.lower_rad, lim.upper_rad, lim.velocity_rad_s, 20, seed=9)
+    fc, fv = np.arange(1.0, 7.0), np.arange(2.0, 8.0)
+    pi = np.concatenate([link_parameters(robot.pin_model), fc, fv])
+    data = robot.new_data()
+    tau = np.array([pin.rnea(robot.pin_model, data, *s) for s in zip(q, qd, qdd)]) + friction_torque(qd, fc, fv)
+    rows = reg.rows(q, qd, qdd)
+    np.testing.assert_allclose(rows @ pi, tau, atol=1e-9)
+    np.testing.assert_allclose(rows[:, :, base.independent] @ base.beta(pi), tau, atol=1e-9)
+
+
+@pytest.fixture(scope='module')
+def identified(full_bags, tmp_path_factory):
+    """`rv12l identify FIT --validate CHECK -o MODEL --json`: (its JSON, the model file)."""
+    import contextlib
+    import io
+
+    _, fit, check = full_bags
+    model = tmp_path_factory.mktemp('model') / 'model.yaml'
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--json']) == 0
+    return json.loads(out.getvalue()), model
+
+
+def test_identified_residual_is_the_effort_noise_and_far_below_the_nominal(full_bags, identified):
+    truth, _, _ = full_bags
+    d, model = identified
+    nominal = np.array(d['validation']['rms_nominal_nm'])
+    ident = np.array(d['validation']['rms_identified_nm'])
+    assert len(nominal) == len(ident) == 6
+    # Per joint, the residual on a bag not fitted is the effort noise to within 10 % (the
+    # resampling onto a uniform grid averages a little of it away: it may be below).
+    np.testing.assert_array_less(ident, 1.10 * EFFORT_SD)
+    np.testing.assert_array_less(0.85 * EFFORT_SD, ident)
+    np.testing.assert_array_less(5.0 * ident, nominal)
+    assert 1.0 < d['condition_number'] < 1e3
+    np.testing.assert_allclose(d['friction']['coulomb_nm'], truth.coulomb_nm, rtol=0.1)
+    np.testing.assert_allclose(d['friction']['viscous_nm_s_rad'], truth.viscous_nm_s_rad, rtol=0.15)
+    assert all(p['std'] >= 0 for p in d['base_parameters'])
+    assert d['model'] == str(model) and model.is_file()
+
+
+def test_physical_consistency_holds_on_the_identified_model(robot, identified):
+    from rv12l_dynamics.identification import modelfile
+
+    mf = modelfile.read(identified[1])
+    basis = pseudo_inertia_basis()
+    for j in range(robot.nq):
+        p = mf.link_parameters[10 * j:10 * j + 10]
+        assert np.linalg.eigvalsh(np.tensordot(p, basis, axes=1)).min() > 0.0
+        body = pin.Inertia.FromDynamicParameters(p)
+        assert body.mass > 0.0
+        moments = np.linalg.eigvalsh(body.inertia)
+        assert moments.min() > 0.0
+        assert np.all(moments.sum() - moments >= moments - 1e-9)  # triangle inequality
+    assert np.all(mf.coulomb_nm >= -1e-9) and np.all(mf.viscous_nm_s_rad >= -1e-9)
+
+
+def test_payload_only_recovers_the_torch_from_a_wrist_motion(robot, tmp_path, capsys):
+    truth = ground_truth(robot, arm_changed=False)
+    wrist = bag(robot, tmp_path / 'wrist', truth, fourier(robot, 3, WRIST, scale=0.5), duration=12.0)
+    d = identify_json(capsys, wrist, '--payload-only', '-o', tmp_path / 'payload.yaml')
+    assert d['payload']['mass_kg'] == pytest.approx(TRUE_PAYLOAD.mass_kg, rel=0.02)
+    np.testing.assert_allclose(d['payload']['com_m'], TRUE_PAYLOAD.com_m, atol=0.005)
+    assert d['payload']['mass_std_kg'] < 0.1
+    # the nominal model's torch is 12 kg: the estimate did not stay there
+    assert abs(robot.payload.mass_kg - TRUE_PAYLOAD.mass_kg) > 2.0
+
+
+def test_a_bag_without_efforts_is_refused_in_one_line(robot, tmp_path, capsys):
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 4)
+    plain = write_recording(Recording(robot.joint_names, states=lambda t: [x[0] for x in traj.evaluate([t])[:2]],
+                                      states_duration_s=2.0), tmp_path / 'plain')
+    line = fails(capsys, 'identify', plain)
+    assert 'has no effort' in line and str(plain) in line
+
+
+def test_efforts_of_the_wrong_length_are_refused(robot, tmp_path, capsys):
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 4)
+    short = write_recording(Recording(robot.joint_names, states_duration_s=2.0,
+                                      states=lambda t: (*[x[0] for x in traj.evaluate([t])[:2]], np.zeros(5))),
+                            tmp_path / 'short')
+    line = fails(capsys, 'identify', short)
+    assert '6 names, 6 positions and 5 efforts' in line
+
+
+def test_too_little_motion_is_refused_naming_the_joints(robot, full_bags, tmp_path, capsys):
+    truth, _, _ = full_bags
+    still = np.array([True, True, False, False, False, False])
+    slow = bag(robot, tmp_path / 'slow', truth, fourier(robot, 5, still, scale=0.2), duration=10.0)
+    line = fails(capsys, 'identify', slow)
+    assert 'do not excite the parameters' in line and 'condition number' in line
+    assert 'joint_3' in line and 'joint_6' in line and 'joint_1 ' not in line
+
+
+def test_gaps_are_said_and_each_stretch_is_used(robot, full_bags, tmp_path, capsys):
+    truth, _, check = full_bags
+    gappy = bag(robot, tmp_path / 'gappy', truth, fourier(robot, 1), gaps_s=[(5.0, 5.4), (9.0, 9.1)])
+    assert main(['identify', str(gappy), '--validate', str(check), '--json']) == 0
+    out = capsys.readouterr()
+    gap_lines = [w for w in out.err.splitlines() if 'gap' in w]
+    assert len(gap_lines) == 1 and '2 gap(s)' in gap_lines[0] and 'longest 0.40' in gap_lines[0]
+    ident = np.array(json.loads(out.out)['validation']['rms_identified_nm'])
+    np.testing.assert_array_less(ident, 1.10 * EFFORT_SD)
+
+
+def test_stale_stamps_are_dropped_with_a_warning_and_all_stale_refused():
+    t = np.arange(400) * 0.004 + 100.0
+    t[100:110] = t[99]  # a driver republishing its last state
+    q = np.sin(t)[:, None] * np.ones((1, 2))
+    series = JointStateSeries('bagX', t, q, q)
+    clean, warnings = clean_stamps(series)
+    assert len(clean.stamp_s) == 390 and np.all(np.diff(clean.stamp_s) > 0)
+    assert len(warnings) == 1 and 'bagX: 10 of 400 joint_states have a stale stamp' in warnings[0]
+    stale = JointStateSeries('bagY', np.full(400, 5.0), q, q)
+    with pytest.raises(IdentificationInputError, match='stale'):
+        estimate(stale)
+    with pytest.raises(IdentificationInputError, match='stamp is zero'):
+        clean_stamps(JointStateSeries('bagZ', np.zeros(400), q, q))
+
+
+def test_excitation_keeps_the_limits_starts_and_ends_at_rest_and_conditions_better(robot):
+    lim = robot.limits
+    clear = np.radians(5.0)
+    limits = ExcitationLimits(lim.lower_rad + clear, lim.upper_rad - clear, 0.5 * lim.velocity_rad_s, np.full(6, 3.0))
+    start = 0.5 * (lim.lower_rad + lim.upper_rad)
+    ex = optimise(Regressor(robot.pin_model), limits, start, WRIST, period_s=8.0, harmonics=4, iterations=4)
+    assert ex.condition_number < ex.initial_condition_number
+    t = np.linspace(0.0, 8.0, 4001)
+    q, qd, qdd = ex.trajectory.evaluate(t)
+    tol = 1e-6
+    assert np.all(q >= limits.lower_rad - tol) and np.all(q <= limits.upper_rad + tol)
+    assert np.all(np.abs(qd) <= limits.velocity_rad_s + tol) and np.all(np.abs(qdd) <= 3.0 + tol)
+    np.testing.assert_allclose(q[[0, -1]], [start, start], atol=1e-9)
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(qdd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(q[:, :3], np.broadcast_to(start[:3], (len(t), 3)))
+    assert np.ptp(q[:, 3:], axis=0).min() > np.radians(10.0)
+
+
+def test_excite_writes_a_bag_the_node_can_run(robot, tmp_path, capsys):
+    from rv12l_dynamics.bags.replay import read_messages
+
+    out = tmp_path / 'excite'
+    assert main(['excite', '--joints', '4', '5', 'joint_6', '--iterations', '2', '--harmonics', '3',
+                 '--period', '6', '--periods', '2', '-o', str(out), '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d['excited'] == ['joint_4', 'joint_5', 'joint_6'] and d['condition_number'] > 1.0
+    topics = {m[0] for m in read_messages(out)}
+    assert topics == {'/joint_trajectory', '/joint_states'}
+    line = fails(capsys, 'excite', '--joints', '7')
+    assert "'7' is neither a joint number" in line
