@@ -227,3 +227,19 @@ def test_excite_writes_a_bag_the_node_can_run(robot, tmp_path, capsys):
     assert topics == {'/joint_trajectory', '/joint_states'}
     line = fails(capsys, 'excite', '--joints', '7')
     assert "'7' is neither a joint number" in line
+
+
+def test_point_with_the_identified_model_gives_the_true_robot_torques(robot, full_bags, identified, capsys):
+    truth, _, _ = full_bags
+    q_deg = [10, 30, -20, 10, 40, 5]
+    q = np.radians(q_deg)
+    true_tau = pin.rnea(truth.model, truth.model.createData(), q, np.zeros(6), np.zeros(6))
+    nominal_tau = pin.rnea(robot.pin_model, robot.new_data(), q, np.zeros(6), np.zeros(6))
+    assert main(['point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--json']) == 0
+    tau = np.array(json.loads(capsys.readouterr().out)['tau'])
+    # gravity within 1 % of the largest true torque on every joint; the nominal model is 50 N m off
+    np.testing.assert_allclose(tau, true_tau, atol=0.01 * np.abs(true_tau).max())
+    assert np.abs(nominal_tau - true_tau).max() > 20.0
+    line = fails(capsys, 'point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--payload-mass', '5')
+    assert '--model carries the payload' in line
+

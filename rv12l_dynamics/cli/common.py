@@ -35,12 +35,17 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--payload-com', type=float, nargs=3, metavar=('X', 'Y', 'Z'),
                        help='torch centre of mass in the tool frame, m (default: %s)'
                             % ' '.join(f'{c:g}' for c in DEFAULT_TORCH.com_m))
+    group.add_argument('--model', metavar='MODEL.yaml',
+                       help='an identified model (rv12l identify -o): its link inertias and payload '
+                            'instead of the URDF\'s and the torch options; its URDF and chain unless --urdf')
 
 
 def robot_from_args(args: argparse.Namespace):
     """The RobotModel the options name (imported here: pinocchio loads in ~0.3 s)."""
     from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
+    if getattr(args, 'model', None):
+        return _identified_robot(args)
     if args.no_payload:
         payload = Payload.none()
     else:
@@ -50,6 +55,20 @@ def robot_from_args(args: argparse.Namespace):
             inertia_kgm2=DEFAULT_TORCH.inertia_kgm2)
     return RobotModel(args.urdf or default_urdf_path(), base_link=args.base, tool_link=args.tool,
                       payload=payload)
+
+
+def _identified_robot(args: argparse.Namespace):
+    from rv12l_dynamics.errors import InputError
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
+
+    if args.no_payload or args.payload_mass is not None or args.payload_com is not None:
+        raise InputError('--model carries the payload: --no-payload, --payload-mass and --payload-com do not '
+                         'go with it')
+    mf = modelfile.read(args.model)
+    robot = RobotModel(args.urdf or mf.urdf or default_urdf_path(), base_link=mf.base_link, tool_link=mf.tool_link,
+                       payload=mf.payload)
+    return modelfile.apply(mf, robot)
 
 
 def to_radians(values, degrees: bool) -> list[float]:

@@ -40,8 +40,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='with --validate: a page of measured, nominal and identified torques over time per joint')
     p.add_argument('--payload-only', action='store_true',
                    help='identify only the payload on the tool link (mass, centre of mass, inertia) and the '
-                        'friction of the joints that move, the arm as the nominal model has it: after a torch '
-                        'change, from a short wrist motion (rv12l excite --joints 4 5 6)')
+                        'friction of the joints that move, the arm as the model has it: after a torch '
+                        'change, from a short wrist motion (rv12l excite --joints 4 5 6); with --model, on that '
+                        'model\'s arm, which must then have been identified without a torch mounted (a full '
+                        'identification counts the torch as part of the last link)')
     p.add_argument('--topic', default='/joint_states', help='joint_states topic of the bags')
     p.add_argument('--cutoff', type=float, default=5.0, metavar='HZ',
                    help='low-pass cutoff for positions before differentiation, Hz')
@@ -74,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f'--max-condition must be a number > 1, got {args.max_condition!r}')
     if args.plot and not args.validate:
         raise InputError('--plot needs --validate BAG (the torques it draws are those of the validation bag)')
-    inputs = [*args.bags, *args.validate]
+    inputs = [*args.bags, *args.validate, *([args.model] if args.model else [])]
     target = None
     if args.output:
         from rv12l_dynamics.bags.outputs import claim
@@ -99,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'rv12l identify: warning: {w}', file=sys.stderr)
     written = None
     if target is not None:
-        doc = modelfile.document(ident, robot, args.urdf, args.bags)
+        urdf = args.urdf or (modelfile.read(args.model).urdf if args.model else None)
+        doc = modelfile.document(ident, robot, urdf, args.bags)
         written = modelfile.write(doc, target, args.force)
     plot = _plot(val, robot.joint_names, Path(args.plot), args) if args.plot else None
     if args.json:

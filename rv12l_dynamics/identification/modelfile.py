@@ -1,16 +1,19 @@
 """The identified model as a YAML file (`rv12l identify -o MODEL.yaml`).
 
     rv12l_identified_model: 1
-    kind: full | payload
+    kind: full (every link and the friction identified) | payload (the payload alone)
     urdf: the URDF whose kinematics were used (null: the bundled RV12L)
     base_link, tool_link, joint_names
-    links: (kind full) per joint, the link it moves as Pinocchio carries it, payload included
-        in the last: mass_kg, com_m (joint frame), inertia_kgm2 (3x3 about the centre of mass),
-        dynamic_parameters (the 10 standard parameters, which are what is loaded)
-    payload: (kind payload) mass_kg, com_m, inertia_kgm2 in the tool frame
-    friction: per joint, coulomb_nm, viscous_nm_s_rad (fc tanh(qd / v0) + fv qd, v0 below)
+    links: per joint, the link it moves as Pinocchio carries it: mass_kg, com_m (joint frame),
+        inertia_kgm2 (3x3 about the centre of mass), dynamic_parameters (the 10 standard
+        parameters, which are what is loaded). A full identification cannot tell the torch
+        from the last link: its torch is in the last link, and the payload is none.
+    payload: mass_kg, com_m, inertia_kgm2 (about its centre of mass) in the tool frame
+    friction: per joint, coulomb_nm, viscous_nm_s_rad (fc tanh(qd / v0) + fv qd, v0 below);
+        for kind payload, of the joints that moved (0 for the others: not identified)
     friction_velocity_rad_s, condition_number, base_parameters (name, value, std), sources
 
+A model loads as its links plus its payload (apply): `--model MODEL.yaml` of the commands.
 SI units throughout (kg, m, kg m^2, N m, rad/s).
 """
 
@@ -24,6 +27,7 @@ import numpy as np
 from rv12l_dynamics.bags.outputs import Kind, claim, staged
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.identification.parameters import FRICTION_VELOCITY_RAD_S, N_INERTIAL
+from rv12l_dynamics.robot.payload import Payload
 
 HEADER = 'rv12l_identified_model'
 VERSION = 1
@@ -54,33 +58,35 @@ class ModelFile:
     base_link: str
     tool_link: str
     joint_names: tuple[str, ...]
-    link_parameters: np.ndarray | None  # (nq * 10,) for kind full
-    payload: dict | None  # mass_kg, com_m, inertia_kgm2 for kind payload
+    link_parameters: np.ndarray  # (nq * 10,)
+    payload: Payload
     coulomb_nm: np.ndarray
     viscous_nm_s_rad: np.ndarray
     condition_number: float | None = None
 
 
 def document(ident, robot, urdf: str | None, sources) -> dict:
-    """The YAML document of an Identification of `robot`."""
+    """The YAML document of an Identification of `robot` (the model it was identified with)."""
     import pinocchio as pin
+
+    from rv12l_dynamics.identification.parameters import link_parameters
 
     names = list(robot.joint_names)
     doc = {HEADER: VERSION, 'kind': 'payload' if ident.payload is not None else 'full',
            'urdf': urdf, 'base_link': robot.base_link, 'tool_link': robot.tool_link, 'joint_names': names}
     if ident.payload is None:
-        links = {}
-        for j, name in enumerate(names):
-            p = ident.link_parameters[j * N_INERTIAL:(j + 1) * N_INERTIAL]
-            body = pin.Inertia.FromDynamicParameters(p)
-            links[name] = {'mass_kg': float(body.mass), 'com_m': [float(c) for c in body.lever],
-                           'inertia_kgm2': np.asarray(body.inertia).tolist(),
-                           'dynamic_parameters': [float(v) for v in p]}
-        doc['links'] = links
+        links, payload = ident.link_parameters, Payload.none()
     else:
-        pl = ident.payload
-        doc['payload'] = {'mass_kg': pl.mass_kg, 'com_m': list(pl.com_m),
-                          'inertia_kgm2': np.asarray(pl.inertia_matrix).tolist()}
+        links, payload = link_parameters(robot.with_payload(Payload.none()).pin_model), ident.payload
+    doc['links'] = {}
+    for j, name in enumerate(names):
+        p = links[j * N_INERTIAL:(j + 1) * N_INERTIAL]
+        body = pin.Inertia.FromDynamicParameters(p)
+        doc['links'][name] = {'mass_kg': float(body.mass), 'com_m': [float(c) for c in body.lever],
+                              'inertia_kgm2': np.asarray(body.inertia).tolist(),
+                              'dynamic_parameters': [float(v) for v in p]}
+    doc['payload'] = {'mass_kg': payload.mass_kg, 'com_m': list(payload.com_m),
+                      'inertia_kgm2': np.asarray(payload.inertia_matrix).tolist()}
     doc['friction'] = {n: {'coulomb_nm': float(fc), 'viscous_nm_s_rad': float(fv)}
                        for n, fc, fv in zip(names, ident.coulomb_nm, ident.viscous_nm_s_rad)}
     doc['friction_velocity_rad_s'] = FRICTION_VELOCITY_RAD_S
@@ -121,17 +127,26 @@ def read(path: str | Path) -> ModelFile:
         fc = np.array([float(friction[n]['coulomb_nm']) for n in names])
         fv = np.array([float(friction[n]['viscous_nm_s_rad']) for n in names])
         kind = doc['kind']
-        links = None
-        if kind == 'full':
-            links = np.concatenate([np.asarray(doc['links'][n]['dynamic_parameters'], dtype=float) for n in names])
-            if links.shape != (len(names) * N_INERTIAL,):
-                raise ValueError('each link needs 10 dynamic_parameters')
-        elif kind != 'payload':
+        if kind not in ('full', 'payload'):
             raise ValueError(f'kind must be full or payload, not {kind!r}')
+        links = np.concatenate([np.asarray(doc['links'][n]['dynamic_parameters'], dtype=float) for n in names])
+        if links.shape != (len(names) * N_INERTIAL,):
+            raise ValueError('each link needs 10 dynamic_parameters')
+        p = doc['payload']
+        payload = Payload(mass_kg=float(p['mass_kg']), com_m=tuple(float(c) for c in p['com_m']),
+                          inertia_kgm2=np.asarray(p['inertia_kgm2'], dtype=float))
         mf = ModelFile(kind, doc.get('urdf'), str(doc['base_link']), str(doc['tool_link']), names, links,
-                       doc.get('payload'), fc, fv, doc.get('condition_number'))
-    except (KeyError, TypeError, ValueError) as err:
+                       payload, fc, fv, doc.get('condition_number'))
+    except (KeyError, TypeError, ValueError, InputError) as err:
         raise ModelFileError(f'model file {path}: {type(err).__name__} {err}') from err
-    if not (np.all(np.isfinite(fc)) and np.all(np.isfinite(fv))) or (links is not None and not np.all(np.isfinite(links))):
+    if not (np.all(np.isfinite(fc)) and np.all(np.isfinite(fv)) and np.all(np.isfinite(links))):
         raise ModelFileError(f'model file {path}: a value is not finite')
     return mf
+
+
+def apply(mf: ModelFile, robot):
+    """`robot` (a RobotModel of the same chain) with the model file's links and payload."""
+    if tuple(robot.joint_names) != mf.joint_names:
+        raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
+                             f'{", ".join(robot.joint_names)}')
+    return robot.with_link_parameters(mf.link_parameters).with_payload(mf.payload)

@@ -45,14 +45,6 @@ def link_parameters(model: pin.Model) -> np.ndarray:
     return np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])
 
 
-def with_link_parameters(model: pin.Model, pi: np.ndarray) -> pin.Model:
-    """A copy of `model` whose links carry the standard parameters `pi` (nq * 10)."""
-    out = pin.Model(model)
-    for j in range(1, model.njoints):
-        out.inertias[j] = pin.Inertia.FromDynamicParameters(np.asarray(pi[(j - 1) * N_INERTIAL:j * N_INERTIAL]))
-    return out
-
-
 def parameter_labels(joint_names) -> list[str]:
     """'joint_1.m', ... then 'joint_1.fc', 'joint_1.fv' per joint: the regressor's columns."""
     return ([f'{j}.{p}' for j in joint_names for p in PARAMETER_NAMES]

@@ -153,6 +153,22 @@ class RobotModel:
         clone.pin_model = self._build_dynamic_model(payload, self.gravity_base_m_s2)
         return clone
 
+    def with_link_parameters(self, parameters: Sequence[float] | np.ndarray) -> RobotModel:
+        """The same chain with other link inertias (an identified model): the 10 standard
+        parameters of each joint's link (pin.Inertia.toDynamicParameters: kg, kg m, kg m^2
+        about the joint frame origin), in joint order; the payload is added on top as usual."""
+        params = np.asarray(parameters, dtype=float)
+        if params.shape != (10 * self.nq,) or not np.all(np.isfinite(params)):
+            raise ModelError(f'link parameters must be {10 * self.nq} finite numbers (10 per joint), '
+                             f'got shape {params.shape}')
+        clone = object.__new__(RobotModel)
+        clone.__dict__.update(self.__dict__)
+        clone._bare = pin.Model(self._bare)
+        for j in range(1, clone._bare.njoints):
+            clone._bare.inertias[j] = pin.Inertia.FromDynamicParameters(params[10 * (j - 1):10 * j])
+        clone.pin_model = clone._build_dynamic_model(self.payload, self.gravity_base_m_s2)
+        return clone
+
     @property
     def nq(self) -> int:
         """Number of joints of the chain."""
