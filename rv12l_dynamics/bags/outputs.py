@@ -248,8 +248,9 @@ def claim(path: str | Path, kind: Kind, force: bool = False, inputs: Sequence[st
     return Target(path, kind, force, notes)
 
 
-def table_kind(header: str) -> Kind:
-    """The Kind of a CSV file this package writes, known by its header's start."""
+def first_line_foreign(header: str, what: str) -> Callable[[Path], str | None]:
+    """A Kind.foreign for a file this package writes, known by its first line's start; `what`
+    names it in the reason ('a table of rv12l')."""
 
     def foreign(path: Path) -> str | None:
         try:
@@ -257,9 +258,14 @@ def table_kind(header: str) -> Kind:
                 first = f.readline()
         except OSError as err:
             return f'unreadable ({err.strerror})'
-        return None if first.startswith(header) else f'not a table of rv12l (its first line is not "{header}...")'
+        return None if first.startswith(header) else f'not {what} (its first line is not "{header}...")'
 
-    return Kind('summary table', foreign, without_force=True, file=True)
+    return foreign
+
+
+def table_kind(header: str) -> Kind:
+    """The Kind of a CSV file this package writes, known by its header's start."""
+    return Kind('summary table', first_line_foreign(header, 'a table of rv12l'), without_force=True, file=True)
 
 
 def sibling(path: Path, tag: str) -> Path:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rv12l_dynamics.bags.outputs import Kind, claim, staged
+from rv12l_dynamics.bags.outputs import Kind, claim, first_line_foreign, staged
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.identification.parameters import FRICTION_VELOCITY_RAD_S, N_INERTIAL
 from rv12l_dynamics.robot.payload import Payload
@@ -33,16 +33,7 @@ HEADER = 'rv12l_identified_model'
 VERSION = 1
 
 
-def _foreign(path: Path) -> str | None:
-    try:
-        with path.open(encoding='utf-8', errors='replace') as f:
-            first = f.readline()
-    except OSError as err:
-        return f'unreadable ({err.strerror})'
-    return None if first.startswith(HEADER) else f'not a model file of rv12l (its first line is not "{HEADER}: ...")'
-
-
-MODEL_FILE = Kind('model file', _foreign, file=True)
+MODEL_FILE = Kind('model file', first_line_foreign(HEADER, 'a model file of rv12l'), file=True)
 
 
 class ModelFileError(InputError):
