@@ -10,6 +10,11 @@
     # Path of a URDF file, used when robot_description is empty. Empty: the bundled
     # RV12L (share/rv12l_dynamics/config/rv12l.urdf). (read-only: fixed at start-up)
     urdf_path: ""
+    # Path of an identified model (rv12l identify -o MODEL.yaml): its link inertias
+    # replace the URDF's (its kinematics stay the URDF's); the payload stays the
+    # payload.* parameters (set them to a payload identification's values). Empty: the
+    # URDF's inertias. (read-only: fixed at start-up)
+    model_file: ""
     # First link of the chain; gravity and base-frame wrenches are expressed in its
     # axes. (read-only: fixed at start-up)
     base_link: "base_link"

@@ -117,9 +117,11 @@ def test_physical_consistency_holds_on_the_identified_model(robot, identified):
     from rv12l_dynamics.identification import modelfile
 
     mf = modelfile.read(identified[1])
+    # what was fitted: the links with the payload the file says was mounted on the last one
+    fitted = link_parameters(modelfile.apply(mf, robot).pin_model)
     basis = pseudo_inertia_basis()
     for j in range(robot.nq):
-        p = mf.link_parameters[10 * j:10 * j + 10]
+        p = fitted[10 * j:10 * j + 10]
         assert np.linalg.eigvalsh(np.tensordot(p, basis, axes=1)).min() > 0.0
         body = pin.Inertia.FromDynamicParameters(p)
         assert body.mass > 0.0
@@ -243,3 +245,18 @@ def test_point_with_the_identified_model_gives_the_true_robot_torques(robot, ful
     line = fails(capsys, 'point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--payload-mass', '5')
     assert '--model carries the payload' in line
 
+
+
+def test_the_node_and_replay_load_the_model_file(robot, identified):
+    """torque_node and replay build their robot with node_config.robot_from_params:
+    NodeSetup.from_values is that build without ROS."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+    from rv12l_dynamics.identification import modelfile
+
+    setup = NodeSetup.from_values({'model_file': str(identified[1])})
+    expected = modelfile.apply(modelfile.read(identified[1]), robot)
+    np.testing.assert_allclose(link_parameters(setup.robot.pin_model), link_parameters(expected.pin_model))
+    assert not np.allclose(link_parameters(setup.robot.pin_model), link_parameters(robot.pin_model))
+    with pytest.raises(InputError, match='model file /nonexistent.yaml: No such file'):
+        NodeSetup.from_values({'model_file': '/nonexistent.yaml'})

@@ -97,13 +97,18 @@ def run(args: argparse.Namespace) -> int:
         vs = _samples(robot, args.validate, args, vwarn)
         warnings.extend(f'validation: {w}' for w in vwarn)
         val = validate(robot.pin_model, vs, nominal, ident.parameters)
-    for w in warnings:
-        print(f'rv12l identify: warning: {w}', file=sys.stderr)
-    written = None
+    doc = None
     if target is not None:
         urdf = args.urdf or (modelfile.read(args.model).urdf if args.model else None)
         doc = modelfile.document(ident, robot, urdf, args.bags)
-        written = modelfile.write(doc, target, args.force)
+        light = [(n, link['mass_kg']) for n, link in doc['links'].items() if link['mass_kg'] <= 0.0]
+        if light and ident.payload is None:
+            warnings.append(f'{light[0][0]}\'s link less the payload given ({robot.payload.mass_kg:g} kg) weighs '
+                            f'{light[0][1]:.3g} kg: the payload mounted is lighter than that; the model is right '
+                            'with that payload, but identify the torch (--payload-only) before changing it')
+    for w in warnings:
+        print(f'rv12l identify: warning: {w}', file=sys.stderr)
+    written = None if doc is None else modelfile.write(doc, target, args.force)
     plot = _plot(val, robot.joint_names, Path(args.plot), args) if args.plot else None
     if args.json:
         print(json.dumps(_json(ident, robot, samples, val, written, plot, warnings)))
@@ -125,11 +130,6 @@ def _json(ident, robot, samples, val, written, plot, warnings) -> dict:
         p = ident.payload
         d['payload'] = {'mass_kg': p.mass_kg, 'com_m': list(p.com_m), 'inertia_kgm2': p.inertia_matrix.tolist(),
                         'mass_std_kg': float(ident.payload_std[0]), 'com_std_m': ident.payload_std[1:].tolist()}
-    else:
-        import pinocchio as pin
-
-        d['links'] = [{'joint': n, 'mass_kg': float(pin.Inertia.FromDynamicParameters(
-            ident.link_parameters[10 * j:10 * j + 10]).mass)} for j, n in enumerate(robot.joint_names)]
     return d
 
 
@@ -138,8 +138,6 @@ def _row(title: str, values, fmt: str = '11.3f') -> None:
 
 
 def _print(ident, robot, samples, val, written, plot, args) -> None:
-    import pinocchio as pin
-
     names = robot.joint_names
     what = 'payload' if ident.payload is not None else 'link parameters and friction'
     print(f'identified {what} from {len(args.bags)} bag(s): {len(samples)} samples (positions filtered at '
@@ -151,11 +149,6 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
         print('payload inertia about its centre of mass, kg m^2: '
               + '; '.join(' '.join(f'{v:.4f}' for v in r) for r in p.inertia_matrix))
     print(f'{"per joint":<24}' + ''.join(f'{n:>11}' for n in names))
-    if ident.payload is None:
-        masses = [pin.Inertia.FromDynamicParameters(ident.link_parameters[10 * j:10 * j + 10]).mass
-                  for j in range(robot.nq)]
-        _row('link mass, nominal kg', [robot.pin_model.inertias[j + 1].mass for j in range(robot.nq)])
-        _row('  identified kg', masses)
     _row('Coulomb friction N m', ident.coulomb_nm)
     _row('viscous N m s/rad', ident.viscous_nm_s_rad)
     if val is not None:

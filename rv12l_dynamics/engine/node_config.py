@@ -150,12 +150,18 @@ def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
 
 def robot_from_params(values: Mapping[str, Any]) -> RobotModel:
     """The RobotModel torque_node builds from its parameters: robot_description, else
-    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload."""
+    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload;
+    the link inertias of model_file when given."""
     from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
     source = values['robot_description'] or values['urdf_path'] or default_urdf_path()
-    return RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
-                      values['gravity_m_s2'])
+    robot = RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
+                       values['gravity_m_s2'])
+    if values.get('model_file'):
+        from rv12l_dynamics.identification import modelfile
+
+        robot = modelfile.apply(modelfile.read(values['model_file']), robot, payload=False)
+    return robot
 
 
 def command_joints(values: Mapping[str, Any], robot: RobotModel) -> tuple[str, ...]:

@@ -173,6 +173,11 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('urdf_path', '',
               'Path of a URDF file, used when robot_description is empty. Empty: the bundled '
               'RV12L (share/rv12l_dynamics/config/rv12l.urdf).', read_only=True, max_len=MAX_PATH_CHARS),
+    ParamSpec('model_file', '',
+              'Path of an identified model (rv12l identify -o MODEL.yaml): its link inertias replace '
+              'the URDF\'s (its kinematics stay the URDF\'s); the payload stays the payload.* parameters '
+              '(set them to a payload identification\'s values). Empty: the URDF\'s inertias.',
+              read_only=True, max_len=MAX_PATH_CHARS),
     ParamSpec('base_link', 'base_link', 'First link of the chain; gravity and base-frame wrenches '
               'are expressed in its axes.', read_only=True, max_len=MAX_NAME_CHARS),
     ParamSpec('tool_link', 'tool0', 'Last link of the chain: where the torch payload and the '

@@ -169,9 +169,10 @@ def identify_payload(robot, samples: Samples, max_condition: float = MAX_CONDITI
         sd = ls.std[[pos[k] for k in range(4)]]
         std[0] = sd[0]
         std[1:] = np.sqrt((sd[1:] / m) ** 2 + (h * sd[0] / m ** 2) ** 2)
+    # (the joints that do not move are meant to stand still here: no warning for them)
     return Identification(robot.joint_names, params, all_labels, base, ls, ls.condition_number,
                           [labels[c] for c in base.independent], payload=payload,
-                          payload_std=std, n_samples=len(samples), warnings=list(samples.warnings) + still)
+                          payload_std=std, n_samples=len(samples), warnings=list(samples.warnings))
 
 
 def _payload_params(payload: Payload) -> np.ndarray:

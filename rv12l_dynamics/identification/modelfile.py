@@ -4,11 +4,16 @@
     kind: full (every link and the friction identified) | payload (the payload alone)
     urdf: the URDF whose kinematics were used (null: the bundled RV12L)
     base_link, tool_link, joint_names
-    links: per joint, the link it moves as Pinocchio carries it: mass_kg, com_m (joint frame),
-        inertia_kgm2 (3x3 about the centre of mass), dynamic_parameters (the 10 standard
-        parameters, which are what is loaded). A full identification cannot tell the torch
-        from the last link: its torch is in the last link, and the payload is none.
-    payload: mass_kg, com_m, inertia_kgm2 (about its centre of mass) in the tool frame
+    links: per joint, the link it moves as Pinocchio carries it, without the payload: mass_kg,
+        com_m (joint frame), inertia_kgm2 (3x3 about the centre of mass), dynamic_parameters
+        (the 10 standard parameters, which are what is loaded). A full identification cannot
+        tell the torch from the last link: the last link is what was identified less the
+        payload the identification was told was mounted (the robot options, by default the
+        12 kg torch), so that the same payload gives back what was identified, and another
+        torch (a payload.* parameter, --payload-mass) replaces it. Standard parameters that the
+        motion cannot separate (joint_1's mass, ...) stay near the model identified from.
+    payload: mass_kg, com_m, inertia_kgm2 (about its centre of mass) in the tool frame: the one
+        given to a full identification, or the one a payload identification found
     friction: per joint, coulomb_nm, viscous_nm_s_rad (fc tanh(qd / v0) + fv qd, v0 below);
         for kind payload, of the joints that moved (0 for the others: not identified)
     friction_velocity_rad_s, condition_number, base_parameters (name, value, std), sources
@@ -57,7 +62,8 @@ class ModelFile:
 
 
 def document(ident, robot, urdf: str | None, sources) -> dict:
-    """The YAML document of an Identification of `robot` (the model it was identified with)."""
+    """The YAML document of an Identification of `robot` (the model it was identified with,
+    its payload the one that was mounted)."""
     import pinocchio as pin
 
     from rv12l_dynamics.identification.parameters import link_parameters
@@ -65,14 +71,16 @@ def document(ident, robot, urdf: str | None, sources) -> dict:
     names = list(robot.joint_names)
     doc = {HEADER: VERSION, 'kind': 'payload' if ident.payload is not None else 'full',
            'urdf': urdf, 'base_link': robot.base_link, 'tool_link': robot.tool_link, 'joint_names': names}
+    bare = link_parameters(robot.with_payload(Payload.none()).pin_model)
     if ident.payload is None:
-        links, payload = ident.link_parameters, Payload.none()
+        # what the given payload adds to the links (on the tool's link) comes off again
+        links, payload = ident.link_parameters - (link_parameters(robot.pin_model) - bare), robot.payload
     else:
-        links, payload = link_parameters(robot.with_payload(Payload.none()).pin_model), ident.payload
+        links, payload = bare, ident.payload
     doc['links'] = {}
     for j, name in enumerate(names):
         p = links[j * N_INERTIAL:(j + 1) * N_INERTIAL]
-        body = pin.Inertia.FromDynamicParameters(p)
+        body = pin.Inertia.FromDynamicParameters(p) if abs(p[0]) > 1e-9 else pin.Inertia.Zero()
         doc['links'][name] = {'mass_kg': float(body.mass), 'com_m': [float(c) for c in body.lever],
                               'inertia_kgm2': np.asarray(body.inertia).tolist(),
                               'dynamic_parameters': [float(v) for v in p]}
@@ -135,9 +143,11 @@ def read(path: str | Path) -> ModelFile:
     return mf
 
 
-def apply(mf: ModelFile, robot):
-    """`robot` (a RobotModel of the same chain) with the model file's links and payload."""
+def apply(mf: ModelFile, robot, payload: bool = True):
+    """`robot` (a RobotModel of the same chain) with the model file's links, and its payload
+    unless not `payload` (the robot's own stays)."""
     if tuple(robot.joint_names) != mf.joint_names:
         raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
                              f'{", ".join(robot.joint_names)}')
-    return robot.with_link_parameters(mf.link_parameters).with_payload(mf.payload)
+    robot = robot.with_link_parameters(mf.link_parameters)
+    return robot.with_payload(mf.payload) if payload else robot
