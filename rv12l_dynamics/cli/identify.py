@@ -27,7 +27,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'definite: mass > 0, inertia positive definite with the triangle inequality; friction '
                     '>= 0) by a semidefinite program (cvxpy, Clarabel). Data whose base regressor is worse '
                     'conditioned than --max-condition are refused, naming the joints that barely move. '
-                    'SI units in the JSON and the model file.',
+                    'The payload options (or --model\'s payload) name the torch mounted while recording: the '
+                    'fit cannot tell it from the last link, and the model file keeps the arm less that torch, '
+                    'so that loading it with the same payload gives the fit back. SI units in the JSON and '
+                    'the model file.',
         epilog=exit_status_epilog(damaged=False), formatter_class=DefaultsHelpFormatter)
     p.add_argument('bags', nargs='+', metavar='BAG', help='bag(s) to identify from')
     p.add_argument('-o', '--output', metavar='MODEL.yaml',
@@ -42,8 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='identify only the payload on the tool link (mass, centre of mass, inertia) and the '
                         'friction of the joints that move, the arm as the model has it: after a torch '
                         'change, from a short wrist motion (rv12l excite --joints 4 5 6); with --model, on that '
-                        'model\'s arm, which must then have been identified without a torch mounted (a full '
-                        'identification counts the torch as part of the last link)')
+                        'model\'s arm (a full identification\'s arm is what it fitted less the payload it was '
+                        'given: as right as that payload was)')
     p.add_argument('--topic', default='/joint_states', help='joint_states topic of the bags')
     p.add_argument('--cutoff', type=float, default=5.0, metavar='HZ',
                    help='low-pass cutoff for positions before differentiation, Hz')
