@@ -51,7 +51,8 @@ def bag(robot, path, truth, traj, duration=16.0, seed=0, **kw):
 def full_bags(robot, tmp_path_factory):
     d = tmp_path_factory.mktemp('ident')
     truth = ground_truth(robot)
-    return truth, bag(robot, d / 'fit', truth, fourier(robot, 1)), bag(robot, d / 'check', truth, fourier(robot, 2), seed=1)
+    return (truth, bag(robot, d / 'fit', truth, fourier(robot, 1), duration=12.0),
+            bag(robot, d / 'check', truth, fourier(robot, 2), duration=8.0, seed=1))
 
 
 def identify_json(capsys, *args):
@@ -88,10 +89,12 @@ def identified(full_bags, tmp_path_factory):
     import io
 
     _, fit, check = full_bags
-    model = tmp_path_factory.mktemp('model') / 'model.yaml'
+    folder = tmp_path_factory.mktemp('model')
+    model = folder / 'model.yaml'
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--json']) == 0
+        assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--json',
+                     '--plot', str(folder / 'page.png')]) == 0
     return json.loads(out.getvalue()), model
 
 
@@ -111,6 +114,8 @@ def test_identified_residual_is_the_effort_noise_and_far_below_the_nominal(full_
     np.testing.assert_allclose(d['friction']['viscous_nm_s_rad'], truth.viscous_nm_s_rad, rtol=0.15)
     assert all(p['std'] >= 0 for p in d['base_parameters'])
     assert d['model'] == str(model) and model.is_file()
+    with open(d['plot'], 'rb') as page:  # the report page: measured, nominal, identified per joint
+        assert page.read(8) == b'\x89PNG\r\n\x1a\n'
 
 
 def test_physical_consistency_holds_on_the_identified_model(robot, identified):
@@ -173,14 +178,16 @@ def test_too_little_motion_is_refused_naming_the_joints(robot, full_bags, tmp_pa
 
 
 def test_gaps_are_said_and_each_stretch_is_used(robot, full_bags, tmp_path, capsys):
-    truth, _, check = full_bags
-    gappy = bag(robot, tmp_path / 'gappy', truth, fourier(robot, 1), gaps_s=[(5.0, 5.4), (9.0, 9.1)])
-    assert main(['identify', str(gappy), '--validate', str(check), '--json']) == 0
+    truth, _, _ = full_bags
+    gappy = bag(robot, tmp_path / 'gappy', truth, fourier(robot, 1), duration=12.0, gaps_s=[(5.0, 5.4), (9.0, 9.1)])
+    assert main(['identify', str(gappy), '--json']) == 0
     out = capsys.readouterr()
     gap_lines = [w for w in out.err.splitlines() if 'gap' in w]
     assert len(gap_lines) == 1 and '2 gap(s)' in gap_lines[0] and 'longest 0.40' in gap_lines[0]
-    ident = np.array(json.loads(out.out)['validation']['rms_identified_nm'])
-    np.testing.assert_array_less(ident, 1.10 * EFFORT_SD)
+    d = json.loads(out.out)
+    # the three stretches are fitted, each filtered on its own
+    assert d['n_samples'] > 0.85 * 12.0 * 100
+    np.testing.assert_allclose(d['friction']['coulomb_nm'], truth.coulomb_nm, rtol=0.1)
 
 
 def test_stale_stamps_are_dropped_with_a_warning_and_all_stale_refused():
