@@ -8,8 +8,6 @@ import math
 from pathlib import Path
 import sys
 
-import numpy as np
-
 from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, exit_status_epilog, robot_from_args
 from rv12l_dynamics.errors import InputError
 
