@@ -15,6 +15,10 @@
     # payload.* parameters (set them to a payload identification's values). Empty: the
     # URDF's inertias. (read-only: fixed at start-up)
     model_file: ""
+    # Add the joint friction of model_file (Coulomb and viscous, per joint, at the
+    # commanded velocity) to the feedforward torques. The torque breakdown stays the
+    # rigid-body one. No effect without model_file. (read-only: fixed at start-up)
+    friction_feedforward: true
     # First link of the chain; gravity and base-frame wrenches are expressed in its
     # axes. (read-only: fixed at start-up)
     base_link: "base_link"

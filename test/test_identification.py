@@ -13,9 +13,10 @@ import pytest
 from rv12l_dynamics.cli import main
 from rv12l_dynamics.identification.excitation import ExcitationLimits, FourierTrajectory, optimise
 from rv12l_dynamics.identification.parameters import (
-    Regressor, base_parameters, friction_torque, link_parameters, pseudo_inertia_basis, random_samples)
+    Regressor, base_parameters, link_parameters, pseudo_inertia_basis, random_samples)
 from rv12l_dynamics.identification.signals import IdentificationInputError, JointStateSeries, clean_stamps, estimate
 from rv12l_dynamics.identification.synthetic import SensorNoise, TRUE_PAYLOAD, ground_truth, record_bag
+from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.model import RobotModel
 
 NOISE = SensorNoise()
@@ -267,3 +268,28 @@ def test_the_node_and_replay_load_the_model_file(robot, identified):
     assert not np.allclose(link_parameters(setup.robot.pin_model), link_parameters(robot.pin_model))
     with pytest.raises(InputError, match='model file /nonexistent.yaml: No such file'):
         NodeSetup.from_values({'model_file': '/nonexistent.yaml'})
+
+
+def test_replay_with_the_model_file_adds_its_friction_to_the_feedforward(robot, identified, tmp_path):
+    """torque_node's pipeline (replayed): with model_file, tau = the identified rigid-body torque
+    (the breakdown) + the identified friction at the commanded velocity; friction_feedforward
+    false leaves the rigid-body torque."""
+    from rv12l_dynamics.bags.replay import ReplayOptions, replay_bag
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 8, scale=0.1)
+    t = np.arange(0.0, 2.0 + 1e-9, 0.02)
+    goal = write_recording(Recording(robot.joint_names, t, *traj.evaluate(t), state_rate_hz=100.0), tmp_path / 'goal')
+    mf = modelfile.read(identified[1])
+    series = {}
+    for on in (True, False):
+        options = ReplayOptions(parameters={'model_file': str(identified[1]), 'friction_feedforward': on}, record=True)
+        series[on] = replay_bag(goal, None, options).series
+    for on, s in series.items():
+        moving = np.flatnonzero((np.array(s.source) == 'trajectory') & (np.abs(s.qd_rad_s).max(axis=1) > 0.05))
+        assert len(moving) > 50
+        rigid = sum(s.terms_nm[k][moving] for k in ('inertial', 'coriolis_centrifugal', 'gravity', 'external'))
+        friction = friction_torque(s.qd_rad_s[moving], mf.coulomb_nm, mf.viscous_nm_s_rad) if on else 0.0
+        np.testing.assert_allclose(s.tau_nm[moving], rigid + friction, atol=1e-6)
+    assert np.abs(series[True].tau_nm - series[False].tau_nm).max() > 10.0

@@ -127,7 +127,7 @@ def test_a_refused_huge_value_gives_a_short_reason(table):
 
 
 SAFETY_FIXED = ('clamp_efforts', 'stale_behavior', 'command_source', 'control_rate_hz', 'cycle_trigger',
-                'robot_description', 'urdf_path', 'model_file', 'gravity_m_s2', 'joints')
+                'robot_description', 'urdf_path', 'model_file', 'friction_feedforward', 'gravity_m_s2', 'joints')
 FREE_AT_RUN_TIME = ('payload.mass_kg', 'payload.com_m', 'payload.inertia_kgm2', 'diagnostics.period_s',
                     'diagnostics.hardware_id')
 """What may change at run time in either direction: the torch (a tool change), and how the

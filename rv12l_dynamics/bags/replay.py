@@ -1003,7 +1003,10 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)
         loop = _Loop(bag, stream, rep, out, options.with_inputs, summary, progress)
         runner = None
-        if options.columnar and not stream.damaged:
+        # The columnar path computes rigid-body torques only: an identified model's friction
+        # in the feedforward takes the general path.
+        friction = setup.robot.friction is not None and rep.pipeline.config.friction_feedforward
+        if options.columnar and not stream.damaged and not friction:
             from rv12l_dynamics.bags.columnar import ColumnarRunner, NotColumnar
 
             try:

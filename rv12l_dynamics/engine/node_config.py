@@ -141,6 +141,7 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
         effort_limits_nm=limits * values['effort_limit_scale'],
         joint_state_limit_margin_rad=values['joint_state_limit_margin_rad'],
         trajectory_velocity_margin=values['trajectory_velocity_margin'],
+        friction_feedforward=values.get('friction_feedforward', True),
     )
 
 

@@ -178,6 +178,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'the URDF\'s (its kinematics stay the URDF\'s); the payload stays the payload.* parameters '
               '(set them to a payload identification\'s values). Empty: the URDF\'s inertias.',
               read_only=True, max_len=MAX_PATH_CHARS),
+    ParamSpec('friction_feedforward', True,
+              'Add the joint friction of model_file (Coulomb and viscous, per joint, at the commanded '
+              'velocity) to the feedforward torques. The torque breakdown stays the rigid-body one. '
+              'No effect without model_file.', read_only=True),
     ParamSpec('base_link', 'base_link', 'First link of the chain; gravity and base-frame wrenches '
               'are expressed in its axes.', read_only=True, max_len=MAX_NAME_CHARS),
     ParamSpec('tool_link', 'tool0', 'Last link of the chain: where the torch payload and the '

@@ -16,6 +16,7 @@ import numpy as np
 from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.jumps import JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory import (
@@ -51,6 +52,7 @@ class PipelineConfig:
     effort_limits_nm: np.ndarray | None = None
     joint_state_limit_margin_rad: float = 0.2
     trajectory_velocity_margin: float = 0.1
+    friction_feedforward: bool = True
 
 
 def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -106,7 +108,9 @@ class CycleResult:
         events: Jump events first detected this cycle (filled by TorquePipeline.check).
         unchecked: True between command() and check(): the jump detector has yet to see
             this cycle.
-        tau_rnea_nm: The RNEA torque before clamping, N m (None: terms.tau).
+        tau_rnea_nm: The RNEA torque before clamping, N m (None: terms.tau), plus the joint
+            friction of an identified model (robot.friction, with friction_feedforward), which
+            the breakdown, of the rigid-body torque, leaves out.
         step: The classified trajectory step (a flip, wrap or jump the trajectory's own
             points make) the sample lies in, or None.
         origin_s: Start of the trajectory sampled (else of the latest one, else the first
@@ -622,6 +626,8 @@ class TorquePipeline:
         dyn = self.dynamics
         try:
             tau_rnea = dyn.torque(q, qd, qdd, wrench, frame)
+            if cfg.friction_feedforward and dyn.robot.friction is not None:
+                tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
         except InputError:
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'

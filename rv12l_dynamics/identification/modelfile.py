@@ -31,7 +31,8 @@ import numpy as np
 
 from rv12l_dynamics.bags.outputs import Kind, claim, first_line_foreign, staged
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.identification.parameters import FRICTION_VELOCITY_RAD_S, N_INERTIAL
+from rv12l_dynamics.identification.parameters import N_INERTIAL
+from rv12l_dynamics.robot.friction import FRICTION_VELOCITY_RAD_S
 from rv12l_dynamics.robot.payload import Payload
 
 HEADER = 'rv12l_identified_model'
@@ -144,10 +145,11 @@ def read(path: str | Path) -> ModelFile:
 
 
 def apply(mf: ModelFile, robot, payload: bool = True):
-    """`robot` (a RobotModel of the same chain) with the model file's links, and its payload
-    unless not `payload` (the robot's own stays)."""
+    """`robot` (a RobotModel of the same chain) with the model file's links and friction
+    (robot.friction), and its payload unless not `payload` (the robot's own stays)."""
     if tuple(robot.joint_names) != mf.joint_names:
         raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
                              f'{", ".join(robot.joint_names)}')
     robot = robot.with_link_parameters(mf.link_parameters)
+    robot.friction = (mf.coulomb_nm.copy(), mf.viscous_nm_s_rad.copy())
     return robot.with_payload(mf.payload) if payload else robot

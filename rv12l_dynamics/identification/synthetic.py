@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from rv12l_dynamics.identification.parameters import friction_torque, link_parameters
+from rv12l_dynamics.identification.parameters import link_parameters
+from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 
 TRUE_PAYLOAD = Payload(mass_kg=9.5, com_m=(0.01, -0.02, 0.14), inertia_kgm2=(0.05, 0.045, 0.02))

@@ -91,6 +91,8 @@ class RobotModel:
         self.tool_frame_id = self._bare.getFrameId(tool_link)
         self.joint_names: tuple[str, ...] = tuple(self._bare.names[1:])
         self.payload = payload
+        # (Coulomb N m, viscous N m s/rad) per joint of an identified model (robot.friction), or None
+        self.friction: tuple[np.ndarray, np.ndarray] | None = None
         self.gravity_base_m_s2 = _finite_vector('gravity', gravity_m_s2, 3)
         self.pin_model = self._build_dynamic_model(payload, self.gravity_base_m_s2)
         m = self.pin_model
