@@ -250,6 +250,15 @@ def test_point_with_the_identified_model_gives_the_true_robot_torques(robot, ful
     # gravity within 1 % of the largest true torque on every joint; the nominal model is 50 N m off
     np.testing.assert_allclose(tau, true_tau, atol=0.01 * np.abs(true_tau).max())
     assert np.abs(nominal_tau - true_tau).max() > 20.0
+    # moving, the identified friction is in tau (not in the breakdown)
+    assert main(['point', '--q', *map(str, q_deg), '--qd', '20', '-10', '0', '5', '0', '-30',
+                 '--model', str(identified[1]), '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    qd = np.radians([20, -10, 0, 5, 0, -30])
+    expected = friction_torque(qd, truth.coulomb_nm, truth.viscous_nm_s_rad)
+    np.testing.assert_allclose(d['friction'], expected, rtol=0.05, atol=0.05)
+    np.testing.assert_allclose(np.array(d['tau']) - sum(np.array(v) for v in d['terms'].values()), d['friction'],
+                               atol=1e-9)
     line = fails(capsys, 'point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--payload-mass', '5')
     assert '--model carries the payload' in line
 

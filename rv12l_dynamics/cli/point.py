@@ -87,7 +87,7 @@ def run_joints(args: argparse.Namespace) -> int:
     qdd = robot.joint_vector('--qdd', to_radians(args.qdd, degrees) if args.qdd else [0.0] * n)
     from rv12l_dynamics.robot.kinematics import Kinematics
 
-    terms = InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame)
+    terms = with_friction(robot, InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame), qd)
     tool_pose = Kinematics(robot).fk(q)
     _warn_outside_limits(robot, q, degrees)
     if args.json:
@@ -96,6 +96,9 @@ def run_joints(args: argparse.Namespace) -> int:
         print(json.dumps(rec))
         return 0
     print_table(robot.joint_names, q, qd, qdd, terms)
+    if robot.friction is not None:
+        print('friction of the identified model (in tau, not in the breakdown), N m: '
+              + ' '.join(f'{v:.3f}' for v in terms.tau - _rigid(terms)))
     print(f'tool pose ({robot.tool_link} in {robot.base_link}) {describe_pose(tool_pose)}')
     _print_wrench(args, robot)
     return 0
@@ -112,11 +115,28 @@ def _warn_outside_limits(robot, q: np.ndarray, degrees: bool) -> None:
                   file=sys.stderr)
 
 
+def _rigid(terms) -> np.ndarray:
+    return terms.inertial + terms.coriolis_centrifugal + terms.gravity + terms.external
+
+
+def with_friction(robot, terms, qd: np.ndarray):
+    """The terms with tau plus the joint friction of an identified model (robot.friction, as
+    torque_node adds it), the breakdown left the rigid-body one."""
+    if robot.friction is None:
+        return terms
+    import dataclasses
+
+    from rv12l_dynamics.robot.friction import friction_torque
+
+    return dataclasses.replace(terms, tau=terms.tau + friction_torque(qd, *robot.friction))
+
+
 def _record(robot, q, qd, qdd, terms, args) -> dict:
     return {
         'joint_names': list(robot.joint_names),
         'q': q.tolist(), 'qd': qd.tolist(), 'qdd': qdd.tolist(),
         'tau': terms.tau.tolist(), 'terms': terms.as_dict(),
+        'friction': None if robot.friction is None else (terms.tau - _rigid(terms)).tolist(),
         'wrench': list(args.wrench or [0.0] * 6), 'wrench_frame': args.wrench_frame,
     }
 
@@ -183,7 +203,7 @@ def run_pose(args: argparse.Namespace) -> int:
                                 'vector without J^-1)')
     for sol in chosen:
         qd, qdd = rates[sol.label]
-        terms = dyn.terms(sol.q, qd, qdd, args.wrench, args.wrench_frame)
+        terms = with_friction(robot, dyn.terms(sol.q, qd, qdd, args.wrench, args.wrench_frame), qd)
         rec = _record(robot, sol.q, qd, qdd, terms, args)
         rec.update(branch=sol.label, solver=sol.solver, turns=list(sol.turns),
                    closeness=kin.closeness(sol.q).as_dict(),
