@@ -302,3 +302,19 @@ def test_replay_with_the_model_file_adds_its_friction_to_the_feedforward(robot, 
         friction = friction_torque(s.qd_rad_s[moving], mf.coulomb_nm, mf.viscous_nm_s_rad) if on else 0.0
         np.testing.assert_allclose(s.tau_nm[moving], rigid + friction, atol=1e-6)
     assert np.abs(series[True].tau_nm - series[False].tau_nm).max() > 10.0
+
+
+def test_plan_with_the_model_file_includes_its_friction(robot, identified, capsys):
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+
+    seam = ['--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50',
+            '--duration', '2', '--dt', '0.02']
+    assert main(['plan', *seam, '--model', str(identified[1]), '--json', '--samples']) == 0
+    s = json.loads(capsys.readouterr().out)['samples']
+    mf = modelfile.read(identified[1])
+    arm = modelfile.apply(mf, robot)
+    q, qd, qdd = (np.array(s[k]) for k in ('q_rad', 'qd_rad_s', 'qdd_rad_s2'))
+    rigid = InverseDynamics(arm).torque_batch(q, qd, qdd)
+    np.testing.assert_allclose(np.array(s['tau_nm']) - rigid, friction_torque(qd, mf.coulomb_nm, mf.viscous_nm_s_rad),
+                               atol=1e-9)

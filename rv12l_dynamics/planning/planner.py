@@ -110,11 +110,16 @@ class Trajectory:
         return float(self.t_s[-1])
 
     def with_torques(self, robot: RobotModel, wrench=None, frame='tool') -> Trajectory:
-        """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch); `wrench`
-        (N, N m) on the tool in `frame` axes ('tool' or 'base')."""
+        """Fill `tau` (N m) by RNEA along the samples (InverseDynamics.torque_batch), plus the
+        friction of an identified model (robot.friction); `wrench` (N, N m) on the tool in
+        `frame` axes ('tool' or 'base')."""
         from rv12l_dynamics.robot.dynamics import InverseDynamics
 
         self.tau = InverseDynamics(robot).torque_batch(self.q, self.qd, self.qdd, wrench, frame)
+        if robot.friction is not None:  # an identified model's, as torque_node adds it
+            from rv12l_dynamics.robot.friction import friction_torque
+
+            self.tau = self.tau + friction_torque(self.qd, *robot.friction)
         return self
 
     def detect(self, robot: RobotModel, thresholds: jumps.JumpThresholds | None = None) -> list[jumps.JumpEvent]:
