@@ -318,3 +318,33 @@ def test_plan_with_the_model_file_includes_its_friction(robot, identified, capsy
     rigid = InverseDynamics(arm).torque_batch(q, qd, qdd)
     np.testing.assert_allclose(np.array(s['tau_nm']) - rigid, friction_torque(qd, mf.coulomb_nm, mf.viscous_nm_s_rad),
                                atol=1e-9)
+
+
+def test_torque_node_commands_the_identified_model_with_its_friction(robot, identified, ros_env):
+    """torque_node -p model_file:=MODEL.yaml, on measured states (no trajectory): the effort
+    command is the identified arm's torque (with the default 12 kg torch parameters, the one
+    the identification was given) plus the identified friction at the measured velocity."""
+    from ros_peer import NodeProcess, Peer
+
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+
+    mf = modelfile.read(identified[1])
+    arm = modelfile.apply(mf, robot)
+    q, qd = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0]), np.array([0.2, -0.1, 0.1, 0.3, -0.2, 0.4])
+    expected = InverseDynamics(arm).torque(q, qd, np.zeros(6)) + friction_torque(qd, mf.coulomb_nm,
+                                                                                 mf.viscous_nm_s_rad)
+    node = NodeProcess(ros_env, ['-p', f'model_file:={identified[1]}', '-p', 'joint_state_timeout_s:=2.0'])
+    peer = Peer(int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        def commanded():
+            peer.publish_joint_state(robot.joint_names, q, qd)
+            return len(peer.efforts) >= 3
+        assert peer.wait_for(commanded, 30.0, 0.01), node.output()
+        with peer.lock:
+            last = np.array(peer.efforts[-1][1])
+        np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
+        assert np.abs(expected - InverseDynamics(arm).torque(q, qd, np.zeros(6))).max() > 10.0
+    finally:
+        peer.close()
+        node.stop()
