@@ -32,7 +32,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         epilog=exit_status_epilog(damaged=False), formatter_class=DefaultsHelpFormatter)
     p.add_argument('bags', nargs='+', metavar='BAG', help='bag(s) to identify from')
     p.add_argument('-o', '--output', metavar='MODEL.yaml',
-                   help='write the identified model (load it with --model MODEL.yaml)')
+                   help='write the identified model (--model MODEL.yaml of the commands; torque_node and '
+                        'rv12l replay: -p model_file:=MODEL.yaml)')
     p.add_argument('--force', action='store_true', help='replace an existing model file at -o (and a .png at --plot)')
     p.add_argument('--validate', action='append', default=[], metavar='BAG',
                    help='per-joint RMS torque residual of the nominal and the identified model on this bag, '
@@ -157,7 +158,8 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
         _row('  nominal model N m', val.rms_nominal_nm)
         _row('  identified model N m', val.rms_identified_nm)
     if written is not None:
-        print(f'model: {written} (load it with --model {written})')
+        print(f'model: {written} (rv12l point/plan/excite --model {written}; torque_node and rv12l replay '
+              f'-p model_file:={written})')
     if plot is not None:
         print(f'plot: {plot}')
 
