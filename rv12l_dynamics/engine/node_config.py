@@ -142,6 +142,7 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
         effort_limits_nm=limits * values['effort_limit_scale'],
         joint_state_limit_margin_rad=values['joint_state_limit_margin_rad'],
         trajectory_velocity_margin=values['trajectory_velocity_margin'],
+        friction_feedforward=values.get('friction_feedforward', True),
     )
 
 
@@ -151,12 +152,18 @@ def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
 
 def robot_from_params(values: Mapping[str, Any]) -> RobotModel:
     """The RobotModel torque_node builds from its parameters: robot_description, else
-    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload."""
+    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload;
+    the link inertias of model_file when given."""
     from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
     source = values['robot_description'] or values['urdf_path'] or default_urdf_path()
-    return RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
-                      values['gravity_m_s2'])
+    robot = RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
+                       values['gravity_m_s2'])
+    if values.get('model_file'):
+        from rv12l_dynamics.identification import modelfile
+
+        robot = modelfile.apply(modelfile.read(values['model_file']), robot, payload=False)
+    return robot
 
 
 def command_joints(values: Mapping[str, Any], robot: RobotModel) -> tuple[str, ...]:

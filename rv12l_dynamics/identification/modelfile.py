@@ -1,0 +1,155 @@
+"""The identified model as a YAML file (`rv12l identify -o MODEL.yaml`).
+
+    rv12l_identified_model: 1
+    kind: full (every link and the friction identified) | payload (the payload alone)
+    urdf: the URDF whose kinematics were used (null: the bundled RV12L)
+    base_link, tool_link, joint_names
+    links: per joint, the link it moves as Pinocchio carries it, without the payload: mass_kg,
+        com_m (joint frame), inertia_kgm2 (3x3 about the centre of mass), dynamic_parameters
+        (the 10 standard parameters, which are what is loaded). A full identification cannot
+        tell the torch from the last link: the last link is what was identified less the
+        payload the identification was told was mounted (the robot options, by default the
+        12 kg torch), so that the same payload gives back what was identified, and another
+        torch (a payload.* parameter, --payload-mass) replaces it. Standard parameters that the
+        motion cannot separate (joint_1's mass, ...) stay near the model identified from.
+    payload: mass_kg, com_m, inertia_kgm2 (about its centre of mass) in the tool frame: the one
+        given to a full identification, or the one a payload identification found
+    friction: per joint, coulomb_nm, viscous_nm_s_rad (fc tanh(qd / v0) + fv qd, v0 below);
+        for kind payload, of the joints that moved (0 for the others: not identified)
+    friction_velocity_rad_s, condition_number, base_parameters (name, value, std), sources
+
+A model loads as its links plus its payload (apply): `--model MODEL.yaml` of the commands.
+SI units throughout (kg, m, kg m^2, N m, rad/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rv12l_dynamics.bags.outputs import Kind, claim, first_line_foreign, staged
+from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.identification.parameters import N_INERTIAL
+from rv12l_dynamics.robot.friction import FRICTION_VELOCITY_RAD_S
+from rv12l_dynamics.robot.payload import Payload
+
+HEADER = 'rv12l_identified_model'
+VERSION = 1
+
+
+MODEL_FILE = Kind('model file', first_line_foreign(HEADER, 'a model file of rv12l'), file=True)
+
+
+class ModelFileError(InputError):
+    """A model file that cannot be read."""
+
+
+@dataclass
+class ModelFile:
+    """What a model file holds (module docstring), as arrays."""
+
+    kind: str
+    urdf: str | None
+    base_link: str
+    tool_link: str
+    joint_names: tuple[str, ...]
+    link_parameters: np.ndarray  # (nq * 10,)
+    payload: Payload
+    coulomb_nm: np.ndarray
+    viscous_nm_s_rad: np.ndarray
+    condition_number: float | None = None
+
+
+def document(ident, robot, urdf: str | None, sources) -> dict:
+    """The YAML document of an Identification of `robot` (the model it was identified with,
+    its payload the one that was mounted)."""
+    import pinocchio as pin
+
+    from rv12l_dynamics.identification.parameters import link_parameters
+
+    names = list(robot.joint_names)
+    doc = {HEADER: VERSION, 'kind': 'payload' if ident.payload is not None else 'full',
+           'urdf': urdf, 'base_link': robot.base_link, 'tool_link': robot.tool_link, 'joint_names': names}
+    bare = link_parameters(robot.with_payload(Payload.none()).pin_model)
+    if ident.payload is None:
+        # what the given payload adds to the links (on the tool's link) comes off again
+        links, payload = ident.link_parameters - (link_parameters(robot.pin_model) - bare), robot.payload
+    else:
+        links, payload = bare, ident.payload
+    doc['links'] = {}
+    for j, name in enumerate(names):
+        p = links[j * N_INERTIAL:(j + 1) * N_INERTIAL]
+        body = pin.Inertia.FromDynamicParameters(p) if abs(p[0]) > 1e-9 else pin.Inertia.Zero()
+        doc['links'][name] = {'mass_kg': float(body.mass), 'com_m': [float(c) for c in body.lever],
+                              'inertia_kgm2': np.asarray(body.inertia).tolist(),
+                              'dynamic_parameters': [float(v) for v in p]}
+    doc['payload'] = {'mass_kg': payload.mass_kg, 'com_m': list(payload.com_m),
+                      'inertia_kgm2': np.asarray(payload.inertia_matrix).tolist()}
+    doc['friction'] = {n: {'coulomb_nm': float(fc), 'viscous_nm_s_rad': float(fv)}
+                       for n, fc, fv in zip(names, ident.coulomb_nm, ident.viscous_nm_s_rad)}
+    doc['friction_velocity_rad_s'] = FRICTION_VELOCITY_RAD_S
+    doc['condition_number'] = float(ident.condition_number)
+    doc['base_parameters'] = [{'name': name, 'value': float(v), 'std': float(s)} for name, v, s in
+                              zip(ident.base_labels, ident.least_squares.beta, ident.least_squares.std)]
+    doc['sources'] = [str(s) for s in sources]
+    return doc
+
+
+def write(doc: dict, path: str | Path, force: bool = False, inputs=()) -> Path:
+    """Write a document (claimed like every output: outputs.claim, staged, renamed in place)."""
+    import yaml
+
+    target = claim(path, MODEL_FILE, force, inputs=inputs)
+    with staged(target) as tmp:
+        Path(tmp).write_text(yaml.safe_dump(doc, sort_keys=False, width=120), encoding='utf-8')
+    return target.path
+
+
+def read(path: str | Path) -> ModelFile:
+    """Read and check a model file."""
+    import yaml
+
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except OSError as err:
+        raise ModelFileError(f'model file {path}: {err.strerror}') from err
+    except yaml.YAMLError as err:
+        raise ModelFileError(f'model file {path} is not YAML: {str(err).splitlines()[0]}') from err
+    if not isinstance(doc, dict) or doc.get(HEADER) != VERSION:
+        raise ModelFileError(f'model file {path} is not an rv12l identified model (version {VERSION}); '
+                             f'write one with rv12l identify -o')
+    try:
+        names = tuple(str(n) for n in doc['joint_names'])
+        friction = doc['friction']
+        fc = np.array([float(friction[n]['coulomb_nm']) for n in names])
+        fv = np.array([float(friction[n]['viscous_nm_s_rad']) for n in names])
+        kind = doc['kind']
+        if kind not in ('full', 'payload'):
+            raise ValueError(f'kind must be full or payload, not {kind!r}')
+        links = np.concatenate([np.asarray(doc['links'][n]['dynamic_parameters'], dtype=float) for n in names])
+        if links.shape != (len(names) * N_INERTIAL,):
+            raise ValueError('each link needs 10 dynamic_parameters')
+        p = doc['payload']
+        payload = Payload(mass_kg=float(p['mass_kg']), com_m=tuple(float(c) for c in p['com_m']),
+                          inertia_kgm2=np.asarray(p['inertia_kgm2'], dtype=float))
+        mf = ModelFile(kind, doc.get('urdf'), str(doc['base_link']), str(doc['tool_link']), names, links,
+                       payload, fc, fv, doc.get('condition_number'))
+    except (KeyError, TypeError, ValueError, InputError) as err:
+        raise ModelFileError(f'model file {path}: {type(err).__name__} {err}') from err
+    if not (np.all(np.isfinite(fc)) and np.all(np.isfinite(fv)) and np.all(np.isfinite(links))):
+        raise ModelFileError(f'model file {path}: a value is not finite')
+    return mf
+
+
+def apply(mf: ModelFile, robot, payload: bool = True):
+    """`robot` (a RobotModel of the same chain) with the model file's links and friction
+    (robot.friction), and its payload unless not `payload` (the robot's own stays)."""
+    if tuple(robot.joint_names) != mf.joint_names:
+        raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
+                             f'{", ".join(robot.joint_names)}')
+    robot = robot.with_link_parameters(mf.link_parameters)
+    robot.friction = (mf.coulomb_nm.copy(), mf.viscous_nm_s_rad.copy())
+    return robot.with_payload(mf.payload) if payload else robot

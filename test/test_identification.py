@@ -1,0 +1,350 @@
+"""Identification (issue 16) on synthetic bags: a ground-truth robot that differs from the
+nominal model in every link's mass, centre of mass and inertia, in the payload and in
+friction, recorded with noise on position, velocity and effort."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rv12l_dynamics.cli import main
+from rv12l_dynamics.identification.excitation import ExcitationLimits, FourierTrajectory, optimise
+from rv12l_dynamics.identification.parameters import (
+    Regressor, base_parameters, link_parameters, pseudo_inertia_basis, random_samples)
+from rv12l_dynamics.identification.signals import IdentificationInputError, JointStateSeries, clean_stamps, estimate
+from rv12l_dynamics.identification.synthetic import SensorNoise, TRUE_PAYLOAD, ground_truth, record_bag
+from rv12l_dynamics.robot.friction import friction_torque
+from rv12l_dynamics.robot.model import RobotModel
+
+NOISE = SensorNoise()
+EFFORT_SD = np.asarray(NOISE.effort_nm)
+WRIST = np.array([False, False, False, True, True, True])
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return RobotModel.default()
+
+
+def fourier(robot, seed: int, moving=None, scale: float = 0.3) -> FourierTrajectory:
+    """A rest-to-rest Fourier motion with random coefficients around the middle of the ranges."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(size=(2, robot.nq, 5)) * scale
+    lv = np.arange(1, 6)
+    a -= a.mean(axis=1, keepdims=True)
+    b -= np.outer(b @ lv / (lv @ lv), lv)
+    if moving is not None:
+        a[~moving] = 0.0
+        b[~moving] = 0.0
+    mid = 0.5 * (robot.limits.lower_rad + robot.limits.upper_rad)
+    return FourierTrajectory(mid, a, b, 8.0)
+
+
+def bag(robot, path, truth, traj, duration=16.0, seed=0, **kw):
+    return record_bag(truth, robot.joint_names, lambda t: traj.evaluate([t]), duration, path, NOISE,
+                      rate_hz=200.0, seed=seed, **kw)
+
+
+@pytest.fixture(scope='module')
+def full_bags(robot, tmp_path_factory):
+    d = tmp_path_factory.mktemp('ident')
+    truth = ground_truth(robot)
+    return (truth, bag(robot, d / 'fit', truth, fourier(robot, 1), duration=12.0),
+            bag(robot, d / 'check', truth, fourier(robot, 2), duration=8.0, seed=1))
+
+
+def identify_json(capsys, *args):
+    assert main(['identify', *map(str, args), '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def fails(capsys, *args) -> str:
+    assert main([*map(str, args)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_regressor_gives_rnea_plus_friction_and_base_parameters_the_same_torque(robot):
+    reg = Regressor(robot.pin_model)
+    lim = robot.limits
+    base = base_parameters(reg, lim.lower_rad, lim.upper_rad, lim.velocity_rad_s)
+    assert base.count == 48  # 36 inertial (a 6R arm with a vertical first axis) + 12 friction
+    q, qd, qdd = random_samples(lim.lower_rad, lim.upper_rad, lim.velocity_rad_s, 20, seed=9)
+    fc, fv = np.arange(1.0, 7.0), np.arange(2.0, 8.0)
+    pi = np.concatenate([link_parameters(robot.pin_model), fc, fv])
+    data = robot.new_data()
+    tau = np.array([pin.rnea(robot.pin_model, data, *s) for s in zip(q, qd, qdd)]) + friction_torque(qd, fc, fv)
+    rows = reg.rows(q, qd, qdd)
+    np.testing.assert_allclose(rows @ pi, tau, atol=1e-9)
+    np.testing.assert_allclose(rows[:, :, base.independent] @ base.beta(pi), tau, atol=1e-9)
+
+
+@pytest.fixture(scope='module')
+def identified(full_bags, tmp_path_factory):
+    """`rv12l identify FIT --validate CHECK -o MODEL --json`: (its JSON, the model file)."""
+    import contextlib
+    import io
+
+    _, fit, check = full_bags
+    folder = tmp_path_factory.mktemp('model')
+    model = folder / 'model.yaml'
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--json',
+                     '--plot', str(folder / 'page.png')]) == 0
+    return json.loads(out.getvalue()), model
+
+
+def test_identified_residual_is_the_effort_noise_and_far_below_the_nominal(full_bags, identified):
+    truth, _, _ = full_bags
+    d, model = identified
+    nominal = np.array(d['validation']['rms_nominal_nm'])
+    ident = np.array(d['validation']['rms_identified_nm'])
+    assert len(nominal) == len(ident) == 6
+    # Per joint, the residual on a bag not fitted is the effort noise to within 10 % (the
+    # resampling onto a uniform grid averages a little of it away: it may be below).
+    np.testing.assert_array_less(ident, 1.10 * EFFORT_SD)
+    np.testing.assert_array_less(0.85 * EFFORT_SD, ident)
+    np.testing.assert_array_less(5.0 * ident, nominal)
+    assert 1.0 < d['condition_number'] < 1e3
+    np.testing.assert_allclose(d['friction']['coulomb_nm'], truth.coulomb_nm, rtol=0.1)
+    np.testing.assert_allclose(d['friction']['viscous_nm_s_rad'], truth.viscous_nm_s_rad, rtol=0.15)
+    assert all(p['std'] >= 0 for p in d['base_parameters'])
+    assert d['model'] == str(model) and model.is_file()
+    with open(d['plot'], 'rb') as page:  # the report page: measured, nominal, identified per joint
+        assert page.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_physical_consistency_holds_on_the_identified_model(robot, identified):
+    from rv12l_dynamics.identification import modelfile
+
+    mf = modelfile.read(identified[1])
+    # what was fitted: the links with the payload the file says was mounted on the last one
+    fitted = link_parameters(modelfile.apply(mf, robot).pin_model)
+    basis = pseudo_inertia_basis()
+    for j in range(robot.nq):
+        p = fitted[10 * j:10 * j + 10]
+        assert np.linalg.eigvalsh(np.tensordot(p, basis, axes=1)).min() > 0.0
+        body = pin.Inertia.FromDynamicParameters(p)
+        assert body.mass > 0.0
+        moments = np.linalg.eigvalsh(body.inertia)
+        assert moments.min() > 0.0
+        assert np.all(moments.sum() - moments >= moments - 1e-9)  # triangle inequality
+    assert np.all(mf.coulomb_nm >= -1e-9) and np.all(mf.viscous_nm_s_rad >= -1e-9)
+
+
+def test_payload_only_recovers_the_torch_from_a_wrist_motion(robot, tmp_path, capsys):
+    truth = ground_truth(robot, arm_changed=False)
+    wrist = bag(robot, tmp_path / 'wrist', truth, fourier(robot, 3, WRIST, scale=0.5), duration=12.0)
+    d = identify_json(capsys, wrist, '--payload-only', '-o', tmp_path / 'payload.yaml')
+    assert d['payload']['mass_kg'] == pytest.approx(TRUE_PAYLOAD.mass_kg, rel=0.02)
+    np.testing.assert_allclose(d['payload']['com_m'], TRUE_PAYLOAD.com_m, atol=0.005)
+    assert d['payload']['mass_std_kg'] < 0.1
+    # the nominal model's torch is 12 kg: the estimate did not stay there
+    assert abs(robot.payload.mass_kg - TRUE_PAYLOAD.mass_kg) > 2.0
+
+
+def test_a_bag_without_efforts_is_refused_in_one_line(robot, tmp_path, capsys):
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 4)
+    plain = write_recording(Recording(robot.joint_names, states=lambda t: [x[0] for x in traj.evaluate([t])[:2]],
+                                      states_duration_s=2.0), tmp_path / 'plain')
+    line = fails(capsys, 'identify', plain)
+    assert 'has no effort' in line and str(plain) in line
+
+
+def test_efforts_of_the_wrong_length_are_refused(robot, tmp_path, capsys):
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 4)
+    short = write_recording(Recording(robot.joint_names, states_duration_s=2.0,
+                                      states=lambda t: (*[x[0] for x in traj.evaluate([t])[:2]], np.zeros(5))),
+                            tmp_path / 'short')
+    line = fails(capsys, 'identify', short)
+    assert '6 names, 6 positions and 5 efforts' in line
+
+
+def test_too_little_motion_is_refused_naming_the_joints(robot, full_bags, tmp_path, capsys):
+    truth, _, _ = full_bags
+    still = np.array([True, True, False, False, False, False])
+    slow = bag(robot, tmp_path / 'slow', truth, fourier(robot, 5, still, scale=0.2), duration=10.0)
+    line = fails(capsys, 'identify', slow)
+    assert 'do not excite the parameters' in line and 'condition number' in line
+    assert 'joint_3' in line and 'joint_6' in line and 'joint_1 ' not in line
+
+
+def test_gaps_are_said_and_each_stretch_is_used(robot, full_bags, tmp_path, capsys):
+    truth, _, _ = full_bags
+    gappy = bag(robot, tmp_path / 'gappy', truth, fourier(robot, 1), duration=12.0, gaps_s=[(5.0, 5.4), (9.0, 9.1)])
+    assert main(['identify', str(gappy), '--json']) == 0
+    out = capsys.readouterr()
+    gap_lines = [w for w in out.err.splitlines() if 'gap' in w]
+    assert len(gap_lines) == 1 and '2 gap(s)' in gap_lines[0] and 'longest 0.40' in gap_lines[0]
+    d = json.loads(out.out)
+    # the three stretches are fitted, each filtered on its own
+    assert d['n_samples'] > 0.85 * 12.0 * 100
+    np.testing.assert_allclose(d['friction']['coulomb_nm'], truth.coulomb_nm, rtol=0.1)
+
+
+def test_stale_stamps_are_dropped_with_a_warning_and_all_stale_refused():
+    t = np.arange(400) * 0.004 + 100.0
+    t[100:110] = t[99]  # a driver republishing its last state
+    q = np.sin(t)[:, None] * np.ones((1, 2))
+    series = JointStateSeries('bagX', t, q, q)
+    clean, warnings = clean_stamps(series)
+    assert len(clean.stamp_s) == 390 and np.all(np.diff(clean.stamp_s) > 0)
+    assert len(warnings) == 1 and 'bagX: 10 of 400 joint_states have a stale stamp' in warnings[0]
+    stale = JointStateSeries('bagY', np.full(400, 5.0), q, q)
+    with pytest.raises(IdentificationInputError, match='stale'):
+        estimate(stale)
+    with pytest.raises(IdentificationInputError, match='stamp is zero'):
+        clean_stamps(JointStateSeries('bagZ', np.zeros(400), q, q))
+
+
+def test_excitation_keeps_the_limits_starts_and_ends_at_rest_and_conditions_better(robot):
+    lim = robot.limits
+    clear = np.radians(5.0)
+    limits = ExcitationLimits(lim.lower_rad + clear, lim.upper_rad - clear, 0.5 * lim.velocity_rad_s, np.full(6, 3.0))
+    start = 0.5 * (lim.lower_rad + lim.upper_rad)
+    ex = optimise(Regressor(robot.pin_model), limits, start, WRIST, period_s=8.0, harmonics=4, iterations=4)
+    assert ex.condition_number < ex.initial_condition_number
+    t = np.linspace(0.0, 8.0, 4001)
+    q, qd, qdd = ex.trajectory.evaluate(t)
+    tol = 1e-6
+    assert np.all(q >= limits.lower_rad - tol) and np.all(q <= limits.upper_rad + tol)
+    assert np.all(np.abs(qd) <= limits.velocity_rad_s + tol) and np.all(np.abs(qdd) <= 3.0 + tol)
+    np.testing.assert_allclose(q[[0, -1]], [start, start], atol=1e-9)
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(qdd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(q[:, :3], np.broadcast_to(start[:3], (len(t), 3)))
+    assert np.ptp(q[:, 3:], axis=0).min() > np.radians(10.0)
+
+
+def test_excite_writes_a_bag_the_node_can_run(robot, tmp_path, capsys):
+    from rv12l_dynamics.bags.replay import read_messages
+
+    out = tmp_path / 'excite'
+    assert main(['excite', '--joints', '4', '5', 'joint_6', '--iterations', '2', '--harmonics', '3',
+                 '--period', '6', '--periods', '2', '-o', str(out), '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d['excited'] == ['joint_4', 'joint_5', 'joint_6'] and d['condition_number'] > 1.0
+    topics = {m[0] for m in read_messages(out)}
+    assert topics == {'/joint_trajectory', '/joint_states'}
+    line = fails(capsys, 'excite', '--joints', '7')
+    assert "'7' is neither a joint number" in line
+
+
+def test_point_with_the_identified_model_gives_the_true_robot_torques(robot, full_bags, identified, capsys):
+    truth, _, _ = full_bags
+    q_deg = [10, 30, -20, 10, 40, 5]
+    q = np.radians(q_deg)
+    true_tau = pin.rnea(truth.model, truth.model.createData(), q, np.zeros(6), np.zeros(6))
+    nominal_tau = pin.rnea(robot.pin_model, robot.new_data(), q, np.zeros(6), np.zeros(6))
+    assert main(['point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--json']) == 0
+    tau = np.array(json.loads(capsys.readouterr().out)['tau'])
+    # gravity within 1 % of the largest true torque on every joint; the nominal model is 50 N m off
+    np.testing.assert_allclose(tau, true_tau, atol=0.01 * np.abs(true_tau).max())
+    assert np.abs(nominal_tau - true_tau).max() > 20.0
+    # moving, the identified friction is in tau (not in the breakdown)
+    assert main(['point', '--q', *map(str, q_deg), '--qd', '20', '-10', '0', '5', '0', '-30',
+                 '--model', str(identified[1]), '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    qd = np.radians([20, -10, 0, 5, 0, -30])
+    expected = friction_torque(qd, truth.coulomb_nm, truth.viscous_nm_s_rad)
+    np.testing.assert_allclose(d['friction'], expected, rtol=0.05, atol=0.05)
+    np.testing.assert_allclose(np.array(d['tau']) - sum(np.array(v) for v in d['terms'].values()), d['friction'],
+                               atol=1e-9)
+    line = fails(capsys, 'point', '--q', *map(str, q_deg), '--model', str(identified[1]), '--payload-mass', '5')
+    assert '--model carries the payload' in line
+
+
+
+def test_the_node_and_replay_load_the_model_file(robot, identified):
+    """torque_node and replay build their robot with node_config.robot_from_params:
+    NodeSetup.from_values is that build without ROS."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+    from rv12l_dynamics.identification import modelfile
+
+    setup = NodeSetup.from_values({'model_file': str(identified[1])})
+    expected = modelfile.apply(modelfile.read(identified[1]), robot)
+    np.testing.assert_allclose(link_parameters(setup.robot.pin_model), link_parameters(expected.pin_model))
+    assert not np.allclose(link_parameters(setup.robot.pin_model), link_parameters(robot.pin_model))
+    with pytest.raises(InputError, match='model file /nonexistent.yaml: No such file'):
+        NodeSetup.from_values({'model_file': '/nonexistent.yaml'})
+
+
+def test_replay_with_the_model_file_adds_its_friction_to_the_feedforward(robot, identified, tmp_path):
+    """torque_node's pipeline (replayed): with model_file, tau = the identified rigid-body torque
+    (the breakdown) + the identified friction at the commanded velocity; friction_feedforward
+    false leaves the rigid-body torque."""
+    from rv12l_dynamics.bags.replay import ReplayOptions, replay_bag
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    traj = fourier(robot, 8, scale=0.1)
+    t = np.arange(0.0, 2.0 + 1e-9, 0.02)
+    goal = write_recording(Recording(robot.joint_names, t, *traj.evaluate(t), state_rate_hz=100.0), tmp_path / 'goal')
+    mf = modelfile.read(identified[1])
+    series = {}
+    for on in (True, False):
+        options = ReplayOptions(parameters={'model_file': str(identified[1]), 'friction_feedforward': on}, record=True)
+        series[on] = replay_bag(goal, None, options).series
+    for on, s in series.items():
+        moving = np.flatnonzero((np.array(s.source) == 'trajectory') & (np.abs(s.qd_rad_s).max(axis=1) > 0.05))
+        assert len(moving) > 50
+        rigid = sum(s.terms_nm[k][moving] for k in ('inertial', 'coriolis_centrifugal', 'gravity', 'external'))
+        friction = friction_torque(s.qd_rad_s[moving], mf.coulomb_nm, mf.viscous_nm_s_rad) if on else 0.0
+        np.testing.assert_allclose(s.tau_nm[moving], rigid + friction, atol=1e-6)
+    assert np.abs(series[True].tau_nm - series[False].tau_nm).max() > 10.0
+
+
+def test_plan_with_the_model_file_includes_its_friction(robot, identified, capsys):
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+
+    seam = ['--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50',
+            '--duration', '2', '--dt', '0.02']
+    assert main(['plan', *seam, '--model', str(identified[1]), '--json', '--samples']) == 0
+    s = json.loads(capsys.readouterr().out)['samples']
+    mf = modelfile.read(identified[1])
+    arm = modelfile.apply(mf, robot)
+    q, qd, qdd = (np.array(s[k]) for k in ('q_rad', 'qd_rad_s', 'qdd_rad_s2'))
+    rigid = InverseDynamics(arm).torque_batch(q, qd, qdd)
+    np.testing.assert_allclose(np.array(s['tau_nm']) - rigid, friction_torque(qd, mf.coulomb_nm, mf.viscous_nm_s_rad),
+                               atol=1e-9)
+
+
+def test_torque_node_commands_the_identified_model_with_its_friction(robot, identified, ros_env):
+    """torque_node -p model_file:=MODEL.yaml, on measured states (no trajectory): the effort
+    command is the identified arm's torque (with the default 12 kg torch parameters, the one
+    the identification was given) plus the identified friction at the measured velocity."""
+    from ros_peer import NodeProcess, Peer
+
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
+
+    mf = modelfile.read(identified[1])
+    arm = modelfile.apply(mf, robot)
+    q, qd = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0]), np.array([0.2, -0.1, 0.1, 0.3, -0.2, 0.4])
+    expected = InverseDynamics(arm).torque(q, qd, np.zeros(6)) + friction_torque(qd, mf.coulomb_nm,
+                                                                                 mf.viscous_nm_s_rad)
+    node = NodeProcess(ros_env, ['-p', f'model_file:={identified[1]}', '-p', 'joint_state_timeout_s:=2.0'])
+    peer = Peer(int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        def commanded():
+            peer.publish_joint_state(robot.joint_names, q, qd)
+            return len(peer.efforts) >= 3
+        assert peer.wait_for(commanded, 30.0, 0.01), node.output()
+        with peer.lock:
+            last = np.array(peer.efforts[-1][1])
+        np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
+        assert np.abs(expected - InverseDynamics(arm).torque(q, qd, np.zeros(6))).max() > 10.0
+    finally:
+        peer.close()
+        node.stop()
