@@ -348,3 +348,18 @@ def test_torque_node_commands_the_identified_model_with_its_friction(robot, iden
     finally:
         peer.close()
         node.stop()
+
+
+def test_validation_gives_contact_thresholds_tighter_than_the_nominal_default(robot, identified):
+    """identify --validate reports contact thresholds for the node (issue 17): twice the
+    largest residual of the node's observer on the validation bag, with the identified model
+    and its friction; tighter than the nominal default (15 % of the effort limits)."""
+    from rv12l_dynamics.identification import modelfile
+
+    d, model = identified
+    thr = np.array(d['validation']['contact_threshold_nm'])
+    assert thr.shape == (6,) and np.all(thr > 0)
+    nominal_thr = 0.15 * robot.limits.effort_nm
+    # the identified model's thresholds are tighter than the nominal default on every joint
+    np.testing.assert_array_less(thr, nominal_thr)
+    assert modelfile.read(model).joint_names == robot.joint_names

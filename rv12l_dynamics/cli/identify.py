@@ -99,6 +99,10 @@ def run(args: argparse.Namespace) -> int:
         vs = _samples(robot, args.validate, args, vwarn)
         warnings.extend(f'validation: {w}' for w in vwarn)
         val = validate(robot.pin_model, vs, nominal, ident.parameters)
+        from rv12l_dynamics.identification.validation import contact_thresholds
+
+        identified = modelfile.apply(modelfile.from_document(modelfile.document(ident, robot, None, args.bags)), robot)
+        val.contact_threshold_nm = contact_thresholds(identified, vs)
     doc = None
     if target is not None:
         urdf = args.urdf or (modelfile.read(args.model).urdf if args.model else None)
@@ -157,6 +161,12 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
         print(f'validation on {", ".join(args.validate)} ({len(val.t_s)} samples), RMS of measured - model torque:')
         _row('  nominal model N m', val.rms_nominal_nm)
         _row('  identified model N m', val.rms_identified_nm)
+        if val.contact_threshold_nm is not None:
+            from rv12l_dynamics.identification.validation import CONTACT_MARGIN
+
+            thr = ','.join(f'{v:.3g}' for v in val.contact_threshold_nm)
+            print(f'contact thresholds ({CONTACT_MARGIN:g} x the largest torque residual of the node\'s contact observer on the '
+                  f'validation bag): torque_node -p contact.threshold_nm:=[{thr}]')
     if written is not None:
         print(f'model: {written} (rv12l point/plan/excite --model {written}; torque_node and rv12l replay '
               f'-p model_file:={written})')

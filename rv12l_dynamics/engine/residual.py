@@ -351,7 +351,7 @@ class ContactSupervisor:
                else self.threshold_nm)
         self.check = ContactCheck(self.robot, thr, self.hold_s)
         self.threshold_nm = self.check.threshold_nm
-        self.observer = MomentumObserver(self.robot, self.gain_per_s)
+        self.observer = _observer_of(self.robot, self.gain_per_s)
 
     def update(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, effort_nm: np.ndarray | None
                ) -> list[Contact]:
@@ -431,12 +431,24 @@ class ContactSupervisor:
         kept; a new model restarts the observer's integral."""
         if robot is not None and robot is not self.robot:
             self.robot = robot
-            self.observer = MomentumObserver(robot, self.gain_per_s)
+            self.observer = _observer_of(robot, self.gain_per_s)
             self.observer_state = ObserverState(restarts=self.observer_state.restarts)
         self.hold_s = self.hold_s if hold_s is None else float(hold_s)
         self.check = ContactCheck(self.robot, self.threshold_nm if threshold_nm is None else threshold_nm,
                                   self.hold_s)
         self.threshold_nm = self.check.threshold_nm
+
+
+def _observer_of(robot: RobotModel, gain_per_s: float) -> MomentumObserver:
+    """The observer of a model, its friction (an identified model's robot.friction) taken off
+    the measured efforts."""
+    friction = getattr(robot, 'friction', None)
+    if friction is None:
+        return MomentumObserver(robot, gain_per_s)
+    from rv12l_dynamics.robot.friction import friction_torque
+
+    coulomb, viscous = friction
+    return MomentumObserver(robot, gain_per_s, lambda qd: friction_torque(qd, coulomb, viscous))
 
 
 def contact_message(c: Contact, joint_names: tuple[str, ...]) -> str:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -118,6 +119,11 @@ def read(path: str | Path) -> ModelFile:
         raise ModelFileError(f'model file {path}: {err.strerror}') from err
     except yaml.YAMLError as err:
         raise ModelFileError(f'model file {path} is not YAML: {str(err).splitlines()[0]}') from err
+    return from_document(doc, path)
+
+
+def from_document(doc: Any, path: str | Path = '(document)') -> ModelFile:
+    """A model file's contents, checked (read() of a file, or a document() not written)."""
     if not isinstance(doc, dict) or doc.get(HEADER) != VERSION:
         raise ModelFileError(f'model file {path} is not an rv12l identified model (version {VERSION}); '
                              f'write one with rv12l identify -o')

@@ -22,9 +22,32 @@ class Validation:
     nominal_nm: np.ndarray
     identified_nm: np.ndarray
 
+    contact_threshold_nm: np.ndarray | None = None
+    """Per joint, CONTACT_MARGIN times the largest torque residual the node's contact observer
+    (engine/residual.py) leaves on the validation recording with the identified model: thresholds
+    for torque_node's contact.threshold_nm that this motion does not reach."""
+
     def as_dict(self) -> dict:
-        return {'rms_nominal_nm': self.rms_nominal_nm.tolist(), 'rms_identified_nm': self.rms_identified_nm.tolist(),
-                'n_samples': int(len(self.t_s))}
+        d = {'rms_nominal_nm': self.rms_nominal_nm.tolist(), 'rms_identified_nm': self.rms_identified_nm.tolist(),
+             'n_samples': int(len(self.t_s))}
+        if self.contact_threshold_nm is not None:
+            d['contact_threshold_nm'] = self.contact_threshold_nm.tolist()
+        return d
+
+
+CONTACT_MARGIN = 2.0
+"""Contact thresholds are this many times the largest observer residual of the validation bag."""
+
+
+def contact_thresholds(identified_robot, samples: Samples) -> np.ndarray:
+    """CONTACT_MARGIN x max |r| per joint of the momentum observer (the node's, with the
+    identified model and its friction) over `samples` (N m)."""
+    from rv12l_dynamics.engine.residual import ContactSupervisor
+
+    sup = ContactSupervisor(identified_robot)
+    obs = sup.observer.observe(sup.observer_state, samples.t_s, samples.q, samples.qd, samples.tau)
+    judged = obs.r_nm if obs.valid is None else obs.r_nm[obs.valid]
+    return CONTACT_MARGIN * np.max(np.abs(judged), axis=0)
 
 
 def validate(model, samples: Samples, nominal: np.ndarray, identified: np.ndarray) -> Validation:
