@@ -2,7 +2,7 @@
 # Poses: X Y Z in m, the paper's A O T in deg; speed_m_s: the peak welding speed along each seam.
 dt_s: 0.01
 air_speed_share: 0.5
-home_deg: [0, 45, 90, 0, 45, 0]
+home_deg: [0, 60, 60, 0, 60, 0]
 seams:
 - name: seam_01
   start:

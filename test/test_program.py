@@ -79,11 +79,22 @@ GOOD = {'xyz_m': [0.85, -0.328, 1.569], 'aot_deg': [-17.7, 35.4, 41.6]}
     ({'seams': [{'name': 's1', 'start': GOOD, 'duration_s': 2}]}, 'seam s1: no end pose'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'speed_m_s': 0.1}]}, 'seam s1: start and end are the same'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': {'xyz_m': [1, 2], 'aot_deg': [0, 0, 0]}, 'duration_s': 1}]},
-     'seam s1: end: xyz_m must be 3 finite numbers'),
+     'seam s1: end: xyz_m: must be 3 finite numbers'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD}]}, 'seam s1: give one of speed_m_s'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 2, 'speed': 3}]}, "unknown keys ['speed']"),
     ({'sems': []}, "unknown program keys ['sems']"),
     ('seams: [ {name: a', 'not a readable YAML program'),
+    ({'home_deg': [0, 0, 0, 0, 0, 'x'], 'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1}]},
+     'home_deg: must be 6 finite numbers'),
+    ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1, 'wrench': {'force_n': 5}}]},
+     'seam s1: wrench force_n: must be 3 finite numbers'),
+    ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1, 'wrench': {'force_n': [0, 0, True]}}]},
+     'seam s1: wrench force_n: must be 3 finite numbers'),
+    ({'seams': [{'name': 'air move home', 'start': GOOD, 'end': GOOD, 'duration_s': 1}]}, 'may not start with "air move"'),
+    ({'seams': [{'name': f's{i}', 'start': GOOD, 'end': GOOD, 'duration_s': 1} for i in range(201)]},
+     '201 seams: at most 200'),
+    ({'dt_s': 0.001, 'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 3600}]},
+     'seam s1: 3600 s is 3600000 samples'),
 ])
 def test_a_malformed_program_is_one_line_naming_the_segment(tmp_path, robot, doc, message):
     with pytest.raises(ProgramError, match=None) as err:
@@ -115,3 +126,46 @@ def test_the_shipped_ten_seam_program_loads(robot):
     program = load_program(Path(__file__).parents[1] / 'config' / 'program_ten_seams.yaml', robot)
     assert len(program.seams) == 10 and program.home_rad is not None
     assert all(s.duration_s > 0 for s in program.seams)
+
+
+def test_numbers_yaml_reads_as_strings_are_numbers(tmp_path, robot):
+    """PyYAML (YAML 1.1) reads 5e-3 as the string '5e-3'."""
+    p = write(tmp_path, 'dt_s: 5e-3\nseams:\n  - {name: s1, start: {xyz_m: [0.85, -0.328, 1.569], aot_deg: [-17.7, 35.4, 41.6]},'
+                        ' end: {xyz_m: [0.956, -0.257, 1.279], aot_deg: [-40.2, 25.7, 82.3]}, duration_s: 2e0}\n')
+    program = load_program(p, robot)
+    assert program.dt_s == 0.005 and program.seams[0].duration_s == 2.0
+
+
+def test_fast_air_moves_are_stretched_within_the_torque_and_acceleration_limits(robot):
+    from rv12l_dynamics.engine.jumps import JumpThresholds
+
+    doc = yaml.safe_load(THREE.read_text())
+    doc['air_speed_share'] = 1.0
+    doc['home_deg'] = [0, 60, 60, 0, 60, 0]
+    plan = plan_program(robot, program_from_dict(doc, robot))
+    acc = JumpThresholds.for_robot(robot).acceleration_rad_s2
+    limit = np.array([acc[n] for n in robot.joint_names])
+    assert len(plan.air_moves) == 4
+    for air in plan.air_moves:
+        assert np.all(np.abs(air.tau) <= robot.limits.effort_nm)
+        assert np.all(np.abs(air.qdd) <= limit)
+    assert plan.kinds == ['air', 'seam', 'air', 'seam', 'air', 'seam', 'air']
+    assert not plan.warnings, plan.warnings
+
+
+def test_each_reason_agrees_with_the_choice(plan):
+    for c in plan.choices:
+        if c.chosen is not c.alone_best and c.chosen.branch == c.alone_best.branch:
+            assert 'would reconfigure' not in c.reason, c.reason
+
+
+def test_the_seams_process_wrench_is_in_the_program_bag(tmp_path, robot):
+    from rv12l_dynamics.bags.replay import read_messages
+
+    doc = yaml.safe_load(THREE.read_text())
+    doc['seams'][1]['wrench'] = {'force_n': [0.0, 0.0, -20.0], 'frame': 'tool'}
+    p = write(tmp_path, doc)
+    bag = tmp_path / 'bag'
+    assert main(['program', str(p), '-o', str(bag)]) == 0
+    topics = {topic for topic, _, _ in read_messages(bag)}
+    assert '/tool_wrench' in topics

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -16,7 +17,7 @@ EXAMPLE = '''example program file (YAML; poses X Y Z in m and the paper's A O T 
 
   dt_s: 0.01              # sample step of the planned motion, s
   air_speed_share: 0.5    # air moves at this share of the URDF joint speed limits
-  home_deg: [0, 0, 0, 0, 0, 0]   # optional: start and end there
+  home_deg: [0, 60, 60, 0, 60, 0]   # optional: start and end there (not a singular pose)
   seams:
     - name: fillet_1
       start: {xyz_m: [0.8, 0.3, 1.2], aot_deg: [0, 90, 0]}
@@ -26,6 +27,18 @@ EXAMPLE = '''example program file (YAML; poses X Y Z in m and the paper's A O T 
       wrench: {force_n: [0, 0, -20], torque_nm: [0, 0, 0], frame: tool}   # optional
 
 '''
+
+
+class _Formatter(DefaultsHelpFormatter):
+    """The description wrapped; the epilog's example kept as typed (a YAML block to copy)."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text.startswith('example program file'):
+            head, _, tail = text.partition('\n\n  ')
+            example, _, statuses = ('  ' + tail).partition('\n\n')
+            return head + '\n\n' + example + '\n\n' + textwrap.fill(statuses, width, initial_indent=indent,
+                                                                   subsequent_indent=indent)
+        return super()._fill_text(text, width, indent)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'bag (a /joint_trajectory and the ideal /joint_states, as `rv12l plan -o`), which '
                     '`rv12l replay` and `rv12l report` take.',
         epilog=EXAMPLE + exit_status_epilog(damaged=False),
-        formatter_class=DefaultsHelpFormatter)
+        formatter_class=_Formatter)
     p.add_argument('program', type=Path, metavar='PROGRAM.yaml', help='the program file')
     p.add_argument('-o', '--output', type=Path, metavar='BAG', help='write the whole program as a bag here')
     p.add_argument('--force', action='store_true', help='replace a bag this package wrote at -o')
@@ -63,8 +76,16 @@ def run(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
     program = load_program(args.program, robot)
     t0 = time.perf_counter()
-    plan = plan_program(robot, program)
+
+    def progress(i: int, n: int, name: str) -> None:
+        if not args.json and sys.stderr.isatty():
+            print(f'\rplanning seam {i + 1} of {n} ({name}) from every start...', end='', file=sys.stderr, flush=True)
+    plan = plan_program(robot, program, progress)
+    if not args.json and sys.stderr.isatty():
+        print('\r' + ' ' * 70 + '\r', end='', file=sys.stderr)
     elapsed = time.perf_counter() - t0
+    for w in plan.warnings:
+        print(f'rv12l program: warning: {w}', file=sys.stderr)
     if target is not None:
         _write(plan, target, args)
     if args.json:
@@ -82,8 +103,8 @@ def _print(plan, path: Path, elapsed_s: float) -> None:
     print(f'program {path}: {seams} seams, {len(plan.air_moves)} air moves, {plan.duration_s:.2f} s; '
           f'{plan.reconfigurations} reconfigurations between seams (each seam\'s best start alone: {greedy}); '
           f'planned in {elapsed_s:.1f} s')
-    for name, a, b in plan.segments:
-        choice = next((c for c in plan.choices if c.seam.name == name), None)
+    for (name, a, b), kind in zip(plan.segments, plan.kinds):
+        choice = next((c for c in plan.choices if c.seam.name == name), None) if kind == 'seam' else None
         if choice is None:
             print(f'  {a:8.2f}-{b:8.2f} s  {name}')
             continue
@@ -106,4 +127,24 @@ def _write(plan, target, args) -> Path:
               'q0_deg': [round(v, 4) for v in np.degrees(plan.trajectory.q[0]).tolist()],
               'verdict': 'smooth', 'recommendation': None,
               'program': plan.as_dict()}
-    return write_bag(plan.trajectory, target, storage=args.storage, custom={PLAN_KEY: json.dumps(record)})
+    wrench, frame = _wrench_of(plan)
+    return write_bag(plan.trajectory, target, storage=args.storage, custom={PLAN_KEY: json.dumps(record)},
+                     wrench=wrench, wrench_frame=frame)
+
+
+def _wrench_of(plan):
+    """The seams' process wrenches as a function of the program's time (zero in the air), and
+    the link they are given in; (None, '') when no seam has one."""
+    spans = [(a, b, c.seam.wrench) for (name, a, b), kind in zip(plan.segments, plan.kinds) if kind == 'seam'
+             for c in plan.choices if c.seam.name == name and c.seam.wrench is not None]
+    if not spans:
+        return None, ''
+    seam = next(c.seam for c in plan.choices if c.seam.wrench is not None)
+    frame = plan.robot_links[1] if seam.wrench_frame == 'tool' else plan.robot_links[0]
+
+    def at(t_s: float):
+        for a, b, w in spans:
+            if a <= t_s < b:
+                return w[:3], w[3:]
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    return at, frame

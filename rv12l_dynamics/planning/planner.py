@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import TYPE_CHECKING
 
@@ -464,7 +464,7 @@ shipped bags (scripts/make_bags.py)."""
 
 
 def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', state_rate_hz: float = PLAN_STATE_RATE_HZ,
-              custom: dict[str, str] | None = None):
+              custom: dict[str, str] | None = None, wrench=None, wrench_frame: str = 'tool0'):
     """Write the seam as `ros2 bag record` would have had a robot tracked it perfectly
     (synthbags.write_recording): one trajectory_msgs/msg/JointTrajectory on /joint_trajectory
     logged at the bag start and taking effect 0.2 s later (Recording.start_delay_s), and
@@ -472,8 +472,12 @@ def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', state_rate_hz: f
     the node's own spline, 0.3 s past its end. Replayed, the bag gives the seam's torques
     and jumps; a trajectory the node refuses (e.g. over the URDF speed limit at a jump) still
     leaves the measured states, which carry the jump. `custom`: the metadata's custom_data
-    (replay.PLAN_KEY: the planner's account, for the report)."""
+    (replay.PLAN_KEY: the planner's account, for the report). `wrench`: t_s from the motion's
+    start -> (force N, torque N m) in `wrench_frame` (a link), logged on /tool_wrench."""
     from rv12l_dynamics.reference.synthbags import Recording, write_recording
 
     rec = Recording(tuple(traj.joint_names), traj.t_s, traj.q, traj.qd, traj.qdd, state_rate_hz=state_rate_hz)
+    if wrench is not None:
+        delay = rec.start_delay_s
+        rec = replace(rec, wrench=lambda t_bag_s: wrench(t_bag_s - delay), wrench_frame=wrench_frame)
     return write_recording(rec, path, storage, custom=custom)

@@ -45,6 +45,17 @@ T (s) peaks at 1.875 d / T (rad/s)."""
 MIN_AIR_MOVE_S = 0.5
 """Shortest air move (s), however short the travel."""
 
+MAX_SEAMS = 200
+"""Most seams in one program: each is planned from every start (about 1-2 s of CPU per seam
+here), so a program file of thousands is refused up front rather than run for hours."""
+
+MAX_SAMPLES_PER_SEAM = 100_000
+"""Most samples (duration_s / dt_s) per seam: 1000 s at 10 ms."""
+
+AIR_MOVE_STRETCH = 1.2
+"""An air move over a drive's torque or the detector's acceleration limit is made this much
+longer, and again, until it is within them."""
+
 
 class ProgramError(InputError):
     """A program that cannot be planned: one line naming the segment and the reason."""
@@ -128,6 +139,12 @@ class ProgramPlan:
     """The whole program as one trajectory (air, seam, air, seam, ...), from t = 0."""
     segments: list[tuple[str, float, float]]
     """(segment name, start s, end s) along `trajectory`."""
+    kinds: list[str] = field(default_factory=list)
+    """'seam' or 'air' per segment."""
+    warnings: list[str] = field(default_factory=list)
+    """What the user should know about the whole motion (a singular home, detector findings)."""
+    robot_links: tuple[str, str] = ('base_link', 'tool0')
+    """(base link, tool link) of the robot: the frames a wrench may be given in."""
 
     effort_limits_nm: np.ndarray = field(default_factory=lambda: np.ones(1))
 
@@ -139,7 +156,9 @@ class ProgramPlan:
         return {
             'duration_s': self.duration_s, 'reconfigurations': self.reconfigurations,
             'greedy_reconfigurations': self.greedy_reconfigurations,
-            'segments': [{'name': n, 'start_s': a, 'end_s': b} for n, a, b in self.segments],
+            'segments': [{'name': n, 'kind': k, 'start_s': a, 'end_s': b}
+                         for (n, a, b), k in zip(self.segments, self.kinds)],
+            'warnings': self.warnings,
             'seams': [{'name': c.seam.name, 'start': c.chosen.index, 'branch': c.chosen.branch,
                        'turns': list(c.chosen.report.turns), 'q0_rad': c.chosen.traj.q[0].tolist(),
                        'alone_best': None if c.alone_best is None else c.alone_best.index,
@@ -195,9 +214,10 @@ def _add(x: tuple, y: tuple) -> tuple:
     return tuple(a + b for a, b in zip(x, y))
 
 
-def plan_program(robot: RobotModel, program: Program) -> ProgramPlan:
+def plan_program(robot: RobotModel, program: Program, progress=None) -> ProgramPlan:
     """Plan the program (see the module's docstring). Raises ProgramError naming the segment:
-    an unreachable pose, a seam no start welds without a jump."""
+    an unreachable pose, a seam no start welds without a jump. progress(i, n, name) is called
+    before each seam is planned."""
     if not program.seams:
         raise ProgramError('the program has no seams')
     solver = IKSolver(robot)
@@ -205,7 +225,9 @@ def plan_program(robot: RobotModel, program: Program) -> ProgramPlan:
     effort = robot.limits.effort_nm
     rungs: list[list[Candidate]] = []
     alone: list[Candidate | None] = []
-    for seam in program.seams:
+    for i, seam in enumerate(program.seams):
+        if progress is not None:
+            progress(i, len(program.seams), seam.name)
         cands = candidates(robot, seam, program.dt_s, solver, dyn)
         ranking = sorted(range(len(cands)), key=lambda i: _score(cands[i].report, robot.limits))
         ok = [cands[i] for i in ranking if cands[i].report.ok]
@@ -252,6 +274,7 @@ def _explain(seam: Seam, chosen: list[Candidate], alone: list[Candidate], rungs:
              i: int) -> SeamChoice:
     c, a = chosen[i], alone[i]
     before = chosen[i - 1] if i else None
+    after = chosen[i + 1] if i + 1 < len(chosen) else None
     why = ['welds the seam without a jump']
     if before is not None:
         why.append('keeps the branch of the seam before (no reconfiguration in the air move)'
@@ -260,14 +283,20 @@ def _explain(seam: Seam, chosen: list[Candidate], alone: list[Candidate], rungs:
     if c is a:
         why.append("and is this seam's best start alone")
     else:
-        why.append(f'instead of its best start alone {a.label}, which would reconfigure between seams')
-    alternatives = []
-    for o in rungs[i]:
-        if o is c:
-            continue
-        note = 'would reconfigure' if before is not None and before.end_branch != o.branch else 'more warnings, torque steps or time'
-        alternatives.append(f'{o.label}: {note}')
+        why.append(f'instead of its best start alone {a.label}, which {_why_not(a, c, before, after)}')
+    alternatives = [f'{o.label}: {_why_not(o, c, before, after)}' for o in rungs[i] if o is not c]
     return SeamChoice(seam, c, a, f'{c.label}: ' + ', '.join(why), alternatives)
+
+
+def _why_not(o: Candidate, c: Candidate, before: Candidate | None, after: Candidate | None) -> str:
+    """Why start `o` of a seam lost to the chosen `c`, in the engineer's terms."""
+    if (before is not None and before.end_branch != o.branch) or (after is not None and o.end_branch != after.branch):
+        return 'would reconfigure in an air move'
+    if o.report.detector_warnings > c.report.detector_warnings:
+        return f'{o.report.detector_warnings} jump-detector warnings against {c.report.detector_warnings}'
+    if o.report.turns != c.report.turns:
+        return 'a whole turn of a wrist joint apart: longer air moves'
+    return 'larger torque steps or longer air moves'
 
 
 def _assemble(robot: RobotModel, program: Program, choices: list[SeamChoice], reconf: int, greedy: int
@@ -284,7 +313,7 @@ def _assemble(robot: RobotModel, program: Program, choices: list[SeamChoice], re
         q_prev = traj.q[-1]
     if program.home_rad is not None:
         parts.append(('air move home', _air(robot, q_prev, program.home_rad, program)))
-    t, q, qd, qdd, tau, branches, segments = [], [], [], [], [], [], []
+    t, q, qd, qdd, tau, branches, segments, kinds = [], [], [], [], [], [], [], []
     offset = 0.0
     dyn = InverseDynamics(robot)
     for name, traj in parts:
@@ -295,18 +324,48 @@ def _assemble(robot: RobotModel, program: Program, choices: list[SeamChoice], re
         for acc, arr in ((q, traj.q), (qd, traj.qd), (qdd, traj.qdd), (tau, torques)):
             acc.append(arr[skip:])
         branches += traj.branches[skip:]
-        segments.append((name if seam is not None else name, offset, offset + traj.duration_s))
+        segments.append((name, offset, offset + traj.duration_s))
+        kinds.append('seam' if seam is not None else 'air')
         offset += traj.duration_s
-    air = [tr for name, tr in parts if name.startswith('air move')]
+    air = [tr for (name, tr), kind in zip(parts, kinds) if kind == 'air']
     whole = Trajectory(np.concatenate(t), np.vstack(q), np.vstack(qd), np.vstack(qdd), robot.joint_names,
                        branches, [], None, 'program', np.vstack(tau))
-    return ProgramPlan(choices, air, reconf, greedy, whole, segments, robot.limits.effort_nm.copy())
+    warnings = []
+    if program.home_rad is not None:
+        from rv12l_dynamics.robot.kinematics import Kinematics
+
+        sigma = Kinematics(robot).closeness(program.home_rad).sigma_min
+        if sigma < 0.05:
+            warnings.append(f'home_deg is near a singularity (smallest singular value of the Jacobian {sigma:.3g}): '
+                            'the jump detector will warn there; a home with the wrist and elbow bent avoids it')
+    found = whole.detect(robot)
+    errors = [e for e in found if e.severity.name == 'ERROR']
+    if errors:
+        warnings.append(f'the jump detector finds {len(errors)} ERROR(s) along the whole program, the first '
+                        f'{errors[0].kind.value} at {errors[0].t_s:.3f} s')
+    return ProgramPlan(choices, air, reconf, greedy, whole, segments, kinds=kinds, warnings=warnings,
+                       robot_links=(robot.base_link, robot.tool_link), effort_limits_nm=robot.limits.effort_nm.copy())
 
 
 def _air(robot: RobotModel, q_from: np.ndarray, q_to: np.ndarray, program: Program) -> Trajectory:
+    """The air move, stretched until its torques are within the drives' limits and its
+    accelerations within the jump detector's (a fast share of the speed limits may ask more)."""
+    from rv12l_dynamics.engine.jumps import JumpThresholds
+
+    acc = JumpThresholds.for_robot(robot).acceleration_rad_s2
+    acc_limit = np.array([acc[n] for n in robot.joint_names])
     duration = air_move_s(robot, q_from, q_to, program.air_speed_share)
-    duration = math.ceil(duration / program.dt_s - 1e-9) * program.dt_s
-    return plan_joint(robot, q_from, q_to, duration, program.dt_s)
+    dyn = InverseDynamics(robot)
+    for _ in range(40):
+        duration = math.ceil(duration / program.dt_s - 1e-9) * program.dt_s
+        traj = plan_joint(robot, q_from, q_to, duration, program.dt_s)
+        traj.tau = dyn.torque_batch(traj.q, traj.qd, traj.qdd)
+        if (np.all(np.abs(traj.tau) <= robot.limits.effort_nm)
+                and np.all(np.abs(traj.qdd) <= acc_limit)):
+            return traj
+        duration *= AIR_MOVE_STRETCH
+    raise ProgramError('an air move cannot be made within the drives\' torque limits (the arm cannot hold '
+                       'its own weight at its end): check the payload and the poses')
 
 
 PROGRAM_KEYS = {'dt_s', 'air_speed_share', 'home_deg', 'seams'}
@@ -316,18 +375,36 @@ SEAM_KEYS = {'name', 'start', 'end', 'via', 'speed_m_s', 'duration_s', 'wrench'}
 def _pose(where: str, value: Any) -> np.ndarray:
     if not isinstance(value, dict) or set(value) != {'xyz_m', 'aot_deg'}:
         raise ProgramError(f'{where}: a pose is {{xyz_m: [X, Y, Z], aot_deg: [A, O, T]}} (m, deg), got {value!r}')
-    xyz, aot = value['xyz_m'], value['aot_deg']
-    for key, v in (('xyz_m', xyz), ('aot_deg', aot)):
-        if (not isinstance(v, list) or len(v) != 3
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
-            raise ProgramError(f'{where}: {key} must be 3 finite numbers, got {v!r}')
+    xyz = _numbers(f'{where}: xyz_m', value['xyz_m'], 3, 'm')
+    aot = _numbers(f'{where}: aot_deg', value['aot_deg'], 3, 'deg')
     return pose_from_xyz_aot_deg(xyz, aot)
 
 
+def _float(value: Any) -> float | None:
+    """A number from YAML: PyYAML (YAML 1.1) reads 5e-3 (no dot) as a string, so a string that
+    is a number is taken as one; booleans are not numbers."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return float(value) if isinstance(value, (int, float)) else None
+
+
 def _number(where: str, value: Any, low: float, high: float, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (low < value <= high):
+    x = _float(value)
+    if x is None or not math.isfinite(x) or not (low < x <= high):
         raise ProgramError(f'{where}: must be a number in ({low:g}, {high:g}] {unit}, got {value!r}')
-    return float(value)
+    return x
+
+
+def _numbers(where: str, value: Any, n: int, unit: str) -> list[float]:
+    xs = [_float(v) for v in value] if isinstance(value, list) else []
+    if len(xs) != n or any(x is None or not math.isfinite(x) for x in xs):
+        raise ProgramError(f'{where}: must be {n} finite numbers ({unit}), got {value!r}')
+    return xs
 
 
 def program_from_dict(doc: Any, robot: RobotModel) -> Program:
@@ -340,13 +417,14 @@ def program_from_dict(doc: Any, robot: RobotModel) -> Program:
     seams_doc = doc.get('seams')
     if not isinstance(seams_doc, list) or not seams_doc:
         raise ProgramError('`seams:` must be a non-empty list of seams')
+    if len(seams_doc) > MAX_SEAMS:
+        raise ProgramError(f'{len(seams_doc)} seams: at most {MAX_SEAMS} in one program (split it: each seam is '
+                           'planned from every start configuration)')
     dt = _number('dt_s', doc.get('dt_s', 0.01), 0.0, 1.0, 's')
     share = _number('air_speed_share', doc.get('air_speed_share', 0.5), 0.0, 1.0, '')
     home = doc.get('home_deg')
     if home is not None:
-        if not isinstance(home, list) or len(home) != robot.nq:
-            raise ProgramError(f'home_deg: {robot.nq} joint angles (deg), got {home!r}')
-        home = np.radians(robot.joint_vector('home_deg', home))
+        home = np.radians(np.array(_numbers('home_deg', home, robot.nq, 'deg')))
         lim = robot.limits
         if np.any(home < lim.lower_rad) or np.any(home > lim.upper_rad):
             raise ProgramError('home_deg: outside the joint limits')
@@ -356,6 +434,8 @@ def program_from_dict(doc: Any, robot: RobotModel) -> Program:
         if not isinstance(s, dict):
             raise ProgramError(f'{where}: a seam is a mapping (name, start, end, speed_m_s or duration_s)')
         name = str(s.get('name', f'seam_{i + 1}'))
+        if name.startswith('air move'):
+            raise ProgramError(f'{where}: a seam name may not start with "air move" (the air moves are named so)')
         where = f'seam {name}'
         if name in names:
             raise ProgramError(f'{where}: a second seam of that name')
@@ -387,18 +467,22 @@ def program_from_dict(doc: Any, robot: RobotModel) -> Program:
             w = s['wrench']
             if not isinstance(w, dict) or not set(w) <= {'force_n', 'torque_nm', 'frame'}:
                 raise ProgramError(f'{where}: wrench is {{force_n: [..], torque_nm: [..], frame: tool|base}}')
-            vec = [*w.get('force_n', [0, 0, 0]), *w.get('torque_nm', [0, 0, 0])]
-            if len(vec) != 6 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in vec):
-                raise ProgramError(f'{where}: wrench force_n and torque_nm must be 3 finite numbers each')
+            vec = [*_numbers(f'{where}: wrench force_n', w.get('force_n', [0, 0, 0]), 3, 'N'),
+                   *_numbers(f'{where}: wrench torque_nm', w.get('torque_nm', [0, 0, 0]), 3, 'N m')]
             frame = w.get('frame', 'tool')
             if frame not in ('tool', 'base'):
                 raise ProgramError(f'{where}: wrench frame must be tool or base, got {frame!r}')
             wrench = tuple(float(x) for x in vec)
         seams.append(Seam(name, start, end, via, duration, wrench, frame))
-    duration_ok = [s for s in seams if s.duration_s / dt < 2]
-    if duration_ok:
-        raise ProgramError(f'seam {duration_ok[0].name}: {duration_ok[0].duration_s:g} s is shorter than two '
-                           f'samples of dt_s {dt:g} s')
+    for s in seams:
+        if s.duration_s / dt < 2:
+            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is shorter than two samples of dt_s {dt:g} s')
+        if s.duration_s / dt > MAX_SAMPLES_PER_SEAM:
+            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is {s.duration_s / dt:.0f} samples of dt_s '
+                               f'{dt:g} s; at most {MAX_SAMPLES_PER_SEAM} (a larger dt_s, or a faster speed_m_s)')
+    frames = {s.wrench_frame for s in seams if s.wrench is not None}
+    if len(frames) > 1:
+        raise ProgramError('the seams\' wrenches are given in different frames: give them all in tool or all in base')
     return Program(tuple(seams), dt, share, home)
 
 
