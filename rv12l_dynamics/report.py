@@ -91,6 +91,12 @@ def label_rows(x_pt: list[float], widths_pt: list[float], gap_pt: float = 3.0) -
     return rows
 
 
+def _shade(ax, spans) -> None:
+    """Shade the seams of a program (the air moves between them stay white)."""
+    for a, b in spans:
+        ax.axvspan(a, b, color='#f3e6c8', alpha=0.6, lw=0, zorder=-1)
+
+
 def _mark(ax, groups, label: bool) -> None:
     for g in groups:
         color = '#c0392b' if g['level'] >= 2 else '#e67e22'
@@ -164,8 +170,9 @@ def _legend_events(fig, groups) -> None:
     fig.text(0.01, 0.005, text, fontsize=8, va='bottom', family='monospace', color='#7b241c')
 
 
-def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
-    """The three PNG figures in `out`; returns name -> path."""
+def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, Path]:
+    """The three PNG figures in `out`; returns name -> path. spans: (start, end) s on the
+    figures' time axis of the seams of a program, shaded."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -183,7 +190,8 @@ def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
     for j, name in enumerate(names):
         ax.plot(t, np.degrees(series.q_rad[:, j]), lw=1.4, label=name)
     _mark(ax, groups, label=True)
-    ax.set_xlabel('time since the first input, s')
+    _shade(ax, spans)
+    ax.set_xlabel('time since the first input, s' + (' (seams shaded)' if spans else ''))
     ax.set_ylabel('joint position, deg')
     ax.set_title(f'{title}: joint positions')
     ax.grid(True, alpha=0.3)
@@ -201,6 +209,7 @@ def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
         ax = axes[j // 2][j % 2]
         ax.plot(t, series.tau_nm[:, j], lw=1.2, color=f'C{j}')
         _mark(ax, groups, label=(j < 2))
+        _shade(ax, spans)
         _mark_nonfinite(ax, t, series.tau_nm[:, j])
         ax.set_ylabel(f'{name}, N m')
         ax.grid(True, alpha=0.3)
@@ -237,6 +246,7 @@ def figures(series: ReplaySeries, title: str, out: Path) -> dict[str, Path]:
                 if lo < y < hi:
                     ax.axhline(y, color='#7b241c', lw=0.8, ls='-.', alpha=0.6)
         _mark(ax, groups, label=(j < 2))
+        _shade(ax, spans)
         ax.set_ylabel(f'{name}, N m')
         ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
@@ -324,19 +334,21 @@ Times are seconds since the first input message.</p>
 def _seam_html(summary: ReplaySummary) -> str:
     """The start configuration and branch, and for a bag `rv12l plan -o` wrote (or its replay)
     the planner's verdict and the advisor's recommendation."""
-    import json
-
-    from rv12l_dynamics.bags.replay import PLAN_KEY, bag_custom_data
-
     series = summary.series
     q0 = ', '.join(f'{v:.2f}' for v in np.degrees(series.q_rad[0])) if series is not None and len(series.t_s) else '?'
     out = [f'<p>Start configuration ({html.escape(", ".join(summary.joint_names))}): ({q0}) deg'
            + (f', IK branch <b>{html.escape(summary.start_branch)}</b>' if summary.start_branch else '') + '.</p>']
-    try:
-        plan = json.loads(bag_custom_data(summary.bag).get(PLAN_KEY) or 'null')
-    except ValueError:
-        plan = None
-    if isinstance(plan, dict):
+    plan = _plan_record(summary) or None
+    if isinstance(plan, dict) and isinstance(plan.get('program'), dict):
+        prog = plan['program']
+        rows = ''.join(f'<tr><td>{html.escape(str(s.get("name")))}</td><td>{html.escape(str(s.get("branch")))}</td>'
+                       f'<td>{html.escape(str(s.get("reason")))}</td></tr>' for s in prog.get('seams', []))
+        out.append(f'<p>Planned by <code>rv12l program</code>: {len(prog.get("seams", []))} seams, '
+                   f'{prog.get("reconfigurations")} reconfigurations between them (each seam\'s best start alone: '
+                   f'{prog.get("greedy_reconfigurations")}), {float(prog.get("duration_s", 0)):.2f} s; the seams are '
+                   f'shaded in the figures, the air moves white.</p><table><tr><th>seam</th><th>start branch</th>'
+                   f'<th>why</th></tr>{rows}</table>')
+    elif isinstance(plan, dict):
         text = (f'Planned by <code>rv12l plan</code> from branch <b>{html.escape(str(plan.get("start_branch")))}</b>, '
                 f'verdict <b>{html.escape(str(plan.get("verdict")))}</b>.')
         rec = plan.get('recommendation')
@@ -348,6 +360,20 @@ def _seam_html(summary: ReplaySummary) -> str:
             text += f' Advisor: no start recommended ({html.escape(str(rec.get("reason")))}).'
         out.append(f'<p>{text}</p>')
     return ''.join(out)
+
+
+def _plan_record(summary: ReplaySummary) -> dict:
+    """The planner's account a bag of `rv12l plan -o` or `rv12l program -o` (or its replay)
+    carries, or {}."""
+    import json
+
+    from rv12l_dynamics.bags.replay import PLAN_KEY, bag_custom_data
+
+    try:
+        plan = json.loads(bag_custom_data(summary.bag).get(PLAN_KEY) or 'null')
+    except ValueError:
+        return {}
+    return plan if isinstance(plan, dict) else {}
 
 
 def write_report(summary: ReplaySummary, out_dir: str | Path | Target, title: str | None = None,
@@ -369,11 +395,17 @@ def write_report(summary: ReplaySummary, out_dir: str | Path | Target, title: st
         raise ReportError(f'bag {summary.bag} produced no torque commands: nothing to plot')
     target = check_report_dir(out_dir, force)
     out_dir = target.path
-    title = title or f'Seam {summary.bag.name}'
+    program = _plan_record(summary).get('program')
+    spans = ()
+    if isinstance(program, dict):
+        offset = float(program.get('time_offset_s', 0.0))
+        spans = [(seg['start_s'] + offset, seg['end_s'] + offset) for seg in program.get('segments', [])
+                 if seg.get('kind') == 'seam']
+    title = title or (f'Program {summary.bag.name}' if spans else f'Seam {summary.bag.name}')
     with staged(target, directory=True) as tmp:
         (tmp / REPORT_MARKER).write_text('written by rv12l_dynamics (rv12l report); --force may replace this '
                                          'folder while it holds only the report\'s files\n', encoding='utf-8')
-        images = figures(series, title, tmp)
+        images = figures(series, title, tmp, spans)
         write_series_csv(series, tmp / 'series.csv')
         events = event_rows(series)
         with (tmp / 'events.csv').open('w', newline='', encoding='utf-8') as f:

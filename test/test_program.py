@@ -63,6 +63,13 @@ def test_the_cli_writes_one_bag_that_replays_without_a_jump(tmp_path, capsys):
     assert summary.inputs['joint_trajectory'] == 1 and not summary.rejected, summary.format()
     assert summary.commands > 0
     assert not [e for e in summary.events if e.severity.name == 'ERROR'], summary.format()
+    # the report says it is a program, with the seams' branches, and shades them
+    out = tmp_path / 'out'
+    assert main(['replay', str(bag), '-o', str(out)]) == 0
+    assert main(['report', str(out), '-o', str(tmp_path / 'report')]) == 0
+    page = (tmp_path / 'report' / 'report.html').read_text()
+    assert 'Planned by <code>rv12l program</code>: 3 seams, 0 reconfigurations' in page
+    assert 'Program out' in page
 
 
 def write(tmp_path, doc) -> Path:

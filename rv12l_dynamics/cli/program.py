@@ -126,10 +126,15 @@ def _write(plan, target, args) -> Path:
     record = {'start_branch': first.branch,
               'q0_deg': [round(v, 4) for v in np.degrees(plan.trajectory.q[0]).tolist()],
               'verdict': 'smooth', 'recommendation': None,
-              'program': plan.as_dict()}
+              'program': dict(plan.as_dict(), time_offset_s=TRAJECTORY_DELAY_S)}
     wrench, frame = _wrench_of(plan)
     return write_bag(plan.trajectory, target, storage=args.storage, custom={PLAN_KEY: json.dumps(record)},
                      wrench=wrench, wrench_frame=frame)
+
+
+TRAJECTORY_DELAY_S = 0.2
+"""The bag's trajectory starts this long after its first message (planner.write_bag's
+Recording.start_delay_s): where the report puts the program's segments."""
 
 
 def _wrench_of(plan):
