@@ -34,7 +34,7 @@ from trajectory_msgs.msg import JointTrajectory
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.engine.messages import (
-    TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
+    TORQUE_TERMS, JointStateDecoder, SerializedTemplate, stamp_s, torque_terms_layout,
     wrench_parts)
 from rv12l_dynamics.engine.node_config import (
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
@@ -42,6 +42,8 @@ from rv12l_dynamics.engine.node_config import (
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
+from rv12l_dynamics.engine.trajectory_transfer import Refused, Unread, byte_cap_reason, read_trajectory
+from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -79,6 +81,11 @@ PREPARE_SWITCH_INTERVAL_S = 0.0005
 """The interpreter's GIL switch interval (s) while a trajectory is prepared in its thread.
 The control loop, woken for a cycle, waits up to this long for the GIL the preparing thread
 holds (the default 5 ms, two or three times a cycle, made gaps of 10-15 ms at 500 Hz)."""
+
+
+RECEIVER_POLL_PERIOD_S = 0.01
+"""How often (s, steady clock) the node takes what its trajectory receiver sent, and looks
+whether it still runs: a trajectory waits at most this long more than one taken in the node."""
 
 
 LOG_PREPARED_POINTS = 10_000
@@ -185,7 +192,18 @@ class TorqueNode(Node):
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
-        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw, reliable, raw=True)
+        self._trajectory_qos = reliable
+        self._receiver = None
+        if values['inputs.trajectory_receiver'] == 'process':
+            self._receiver = TrajectoryReceiver(
+                node_name=self.get_name(), namespace=self.get_namespace(),
+                topic=self.resolve_topic_name('joint_trajectory'), domain_id=self.context.get_domain_id(),
+                depth=depth, max_bytes=values['inputs.max_trajectory_bytes'],
+                max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points)
+            self._receiver.start()
+            self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._subscribe_trajectories()
         self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
         # Trajectories wait here (at most qos.depth) while the one before is being prepared.
         self._trajectories_waiting: deque[bytes] = deque()
@@ -343,11 +361,10 @@ class TorqueNode(Node):
 
     def _too_big(self, topic: str, raw: bytes, parameter: str) -> bool:
         """Refuse, unread, a message over its byte cap (reported at once)."""
-        cap = self.values[parameter]
-        if len(raw) <= cap:
-            return False
-        self._rejected(topic, f'{len(raw)} bytes, more than {parameter} ({cap})')
-        return True
+        reason = byte_cap_reason(len(raw), parameter, self.values[parameter])
+        if reason:
+            self._rejected(topic, reason)
+        return reason is not None
 
     def _rejected(self, topic: str, reason: str) -> None:
         """A message refused unread: counted, logged; a trajectory's refusal is published at
@@ -389,30 +406,63 @@ class TorqueNode(Node):
         (rclpy's take of the bytes, before this callback, holds the GIL while it copies the
         message, whatever its size: measured on a loaded 2-core machine, 7-55 ms for 8.8 MB,
         0.1-0.3 s for 27.6 MB, 0.6-1.6 s for 160 MB, in a bare rclpy node as well.)"""
-        if self._too_big('joint_trajectory', raw, 'inputs.max_trajectory_bytes'):
-            return
+        if not self._too_big('joint_trajectory', raw, 'inputs.max_trajectory_bytes'):
+            self._queue_trajectory(raw)
+
+    def _queue_trajectory(self, received) -> None:
+        """A trajectory's bytes, or the receiver's outcome (trajectory_transfer.Outcome)."""
         if len(self._trajectories_waiting) >= self.values['qos.depth']:
             self._rejected('joint_trajectory', f'{len(self._trajectories_waiting)} trajectories already wait '
                            'to be prepared (qos.depth)')
             return
-        self._trajectories_waiting.append(raw)
+        self._trajectories_waiting.append(received)
         self._next_trajectory()
+
+    def _subscribe_trajectories(self) -> None:
+        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw,
+                                 self._trajectory_qos, raw=True)
+
+    def _on_receiver(self) -> None:
+        """What the trajectory receiver sent, into the queue; its end said and handled."""
+        receiver = self._receiver
+        while receiver.received:
+            outcome = receiver.received.popleft()
+            if isinstance(outcome, Unread):
+                self._rejected('joint_trajectory', outcome.reason)
+            else:
+                self._queue_trajectory(outcome)
+        line = receiver.poll()
+        if line:
+            self.get_logger().error(line)
+            if receiver.fell_back:
+                self._subscribe_trajectories()
+            self._send([receiver.status(self._name, self.values['diagnostics.hardware_id'])])
+
+    def _receiver_statuses(self) -> tuple:
+        receiver = self._receiver
+        return () if receiver is None else (receiver.status(self._name, self.values['diagnostics.hardware_id']),)
+
+    def destroy_node(self) -> None:
+        if self._receiver is not None:
+            self._receiver.stop()
+        super().destroy_node()
 
     def _next_trajectory(self) -> None:
         if self._trajectories_waiting and not self._worker.busy:
             self._worker.submit(self.pipeline.trajectory_request(self.now_s()), self._trajectories_waiting.popleft())
 
-    def _prepare_trajectory(self, request: TrajectoryRequest, raw: bytes) -> PreparedTrajectory | str:
-        """In the worker thread: the prepared trajectory, or why the bytes cannot be read."""
+    def _prepare_trajectory(self, request: TrajectoryRequest, received) -> PreparedTrajectory | str:
+        """In the worker thread: the prepared trajectory, or why the bytes cannot be read.
+        (received: the message's bytes, or the receiver's outcome of reading them.)"""
         pipeline = self.pipeline
-        try:
-            traj = decode_joint_trajectory(raw, max_names=len(pipeline.sampler.joint_names),
-                                           max_points=pipeline.sampler.max_points)
-        except CdrError as err:
-            return f'cannot decode ({err})'
-        except InputError as err:
-            return PreparedTrajectory(request, None, None, f'trajectory rejected: {err}')
-        return pipeline.prepare_trajectory(request, traj)
+        outcome = (read_trajectory(received, max_names=len(pipeline.sampler.joint_names),
+                                   max_points=pipeline.sampler.max_points)
+                   if isinstance(received, bytes) else received)
+        if isinstance(outcome, Unread):
+            return outcome.reason
+        if isinstance(outcome, Refused):
+            return PreparedTrajectory(request, None, None, outcome.reason)
+        return pipeline.prepare_trajectory(request, outcome)
 
     def _install_trajectories(self) -> None:
         """Between two cycles: make what the worker prepared active, report a refusal."""
@@ -483,7 +533,7 @@ class TorqueNode(Node):
             if periodic:
                 statuses.append(self.timer_stats.status(self._name, start,
                                                         self.values['diagnostics.hardware_id']))
-                statuses += (self._clock_status, self._publishers_status)
+                statuses += (self._clock_status, self._publishers_status, *self._receiver_statuses())
             self._send(statuses)
         for status in self.schedule.new_incidents:
             self._log_incident(status)
@@ -539,7 +589,7 @@ class TorqueNode(Node):
         if line or self._publishers_status.message != before or (watch.stopped and now >= self._wall_diag_next):
             self._wall_diag_next = now + self.values['diagnostics.period_s']
             self._send([*self.pipeline.statuses(self._name, self.now_s(), hardware_id),
-                        self._clock_status, self._publishers_status])
+                        self._clock_status, self._publishers_status, *self._receiver_statuses()])
 
     def _check_graph(self, now: float) -> None:
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""

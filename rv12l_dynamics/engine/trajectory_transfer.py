@@ -1,0 +1,125 @@
+"""A received joint_trajectory's bytes to what the node prepares, and that outcome through a pipe.
+
+The node reads its trajectories either itself or through a receiver process
+(ros/trajectory_receiver.py) that takes the message, so that the node's process never copies a
+big one (taking an 8.8 MB message stalled a 2 ms timer of the same process 19-46 ms, the GIL held
+by rmw's copy; one in another process 7-10 ms: bench/bench_take_stall.py). Both call read_trajectory();
+the receiver sends its outcome with send() and the node reads it back with OutcomeReader. Nothing
+here imports ROS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+import pickle
+import struct
+
+from rv12l_dynamics.engine.messages import CdrError, decode_joint_trajectory
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData
+from rv12l_dynamics.errors import InputError
+
+
+@dataclass(frozen=True)
+class Unread:
+    """A message refused before it became a trajectory (over the byte cap, not CDR of one):
+    counted as a rejected input of its topic."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
+class Refused:
+    """A trajectory refused while it was read (too many joint names or points): counted as
+    a rejected trajectory, as one refused by validation."""
+
+    reason: str
+
+
+Outcome = JointTrajectoryData | Unread | Refused
+
+
+def byte_cap_reason(size_bytes: int, parameter: str, cap_bytes: int) -> str | None:
+    """Why a message of size_bytes is refused unread under the cap `parameter`; None: taken."""
+    if size_bytes <= cap_bytes:
+        return None
+    return f'{size_bytes} bytes, more than {parameter} ({cap_bytes})'
+
+
+def read_trajectory(raw: bytes, *, max_names: int, max_points: int) -> Outcome:
+    """The trajectory in a joint_trajectory message's CDR bytes, or why it is refused
+    (decode_joint_trajectory's limits: the model's joint count, the point cap)."""
+    try:
+        return decode_joint_trajectory(raw, max_names=max_names, max_points=max_points)
+    except CdrError as err:
+        return Unread(f'cannot decode ({err})')
+    except InputError as err:
+        return Refused(f'trajectory rejected: {err}')
+
+
+_FRAME = struct.Struct('<QI')  # pickle bytes, out-of-band buffers
+_LENGTH = struct.Struct('<Q')
+
+
+def send(fd: int, outcome: Outcome) -> None:
+    """Write one outcome to the pipe fd: a frame header, the pickle, then the arrays' bytes
+    as they are (pickle protocol 5, out of band), so the reader copies them straight into
+    their buffers."""
+    buffers: list[pickle.PickleBuffer] = []
+    head = pickle.dumps(outcome, protocol=5, buffer_callback=buffers.append)
+    views = [b.raw() for b in buffers]
+    _write_all(fd, _FRAME.pack(len(head), len(views)) + b''.join(_LENGTH.pack(v.nbytes) for v in views) + head)
+    for view in views:
+        _write_all(fd, view)
+
+
+def _write_all(fd: int, data) -> None:
+    view = memoryview(data).cast('B')
+    while view:
+        view = view[os.write(fd, view):]
+
+
+class OutcomeReader:
+    """Reads what send() wrote, one outcome at a time, from a pipe's read end.
+
+    The bytes are read with readinto() into buffers made for them: the GIL is released
+    during each read, so a reading thread does not hold up the control loop while a
+    trajectory of megabytes comes through.
+
+    The pipe is trusted: it is the one to the receiver process this node started (the
+    outcome is unpickled).
+    """
+
+    def __init__(self, fd: int) -> None:
+        self._file = os.fdopen(fd, 'rb', buffering=0)
+
+    def read(self) -> Outcome | None:
+        """The next outcome; None when the writer has closed the pipe (or died)."""
+        frame = self._exactly(_FRAME.size)
+        if frame is None:
+            return None
+        head_len, n_buffers = _FRAME.unpack(frame)
+        lengths = self._exactly(_LENGTH.size * n_buffers) if n_buffers else b''
+        head = self._exactly(head_len)
+        if lengths is None or head is None:
+            return None
+        buffers = []
+        for (n,) in _LENGTH.iter_unpack(lengths):
+            buf = self._exactly(n)
+            if buf is None:
+                return None
+            buffers.append(buf)
+        return pickle.loads(head, buffers=buffers)
+
+    def _exactly(self, n: int) -> bytearray | None:
+        buf = bytearray(n)
+        view = memoryview(buf)
+        while view:
+            got = self._file.readinto(view)
+            if not got:
+                return None
+            view = view[got:]
+        return buf
+
+    def close(self) -> None:
+        self._file.close()

@@ -1,0 +1,235 @@
+"""The trajectory receiver: a process of torque_node's own that takes its joint_trajectory messages.
+
+Taking a big message holds the GIL of the process that takes it while rmw copies it (an 8.8 MB
+trajectory stalled a 2 ms timer of the taking process 19-46 ms, even from another thread's
+executor; in another process 7-10 ms: bench/bench_take_stall.py). So with
+trajectory_receiver "process" the node does not subscribe joint_trajectory itself: this process
+does (same topic after the node's namespace and remaps, same domain, the node's QoS), refuses a
+message over inputs.max_trajectory_bytes unread, decodes the others (read_trajectory(), as the
+node would) and sends the outcome down a pipe (engine/trajectory_transfer), where the node's
+thread reads it with the GIL released and its worker prepares it as any other.
+
+Lifetimes: the receiver ends when the node does, however the node ends (its stdin, a pipe from
+the node, reaches end of file; and PR_SET_PDEATHSIG); it ignores SIGINT, so that Ctrl-C in a
+terminal stops the node, not the receiver under it. The node sees the receiver end (the
+outcome pipe reaches end of file), says so (log and /diagnostics) and starts another;
+after RESTARTS_BEFORE_FALLBACK quick deaths in a row it takes the trajectories itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import deque
+import ctypes
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Unread, byte_cap_reason, read_trajectory, send
+
+RECEIVER_SUFFIX = '_trajectory_receiver'
+"""The receiver's node name: the node's name with this suffix, in the node's namespace."""
+
+QUICK_DEATH_S = 10.0
+"""A receiver that ends within this many seconds (steady clock) of its start died quickly."""
+
+RESTARTS_BEFORE_FALLBACK = 3
+"""Quick deaths in a row after which the node stops restarting the receiver and takes the
+trajectories itself (a receiver that cannot start would otherwise be restarted forever)."""
+
+_PR_SET_PDEATHSIG = 1
+
+
+class TrajectoryReceiver:
+    """The node's side: starts the receiver process, reads its outcomes in a thread, and
+    tells the control loop's thread (poll()) when it has ended.
+
+    Outcomes wait in `received` (a deque the node's thread empties); the thread appends,
+    the loop pops: no lock needed for a deque.
+    """
+
+    def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int, depth: int,
+                 max_bytes: int, max_names: int, max_points: int) -> None:
+        self._command = [
+            '--topic', topic, '--domain', str(domain_id), '--depth', str(depth),
+            '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
+            '--ros-args', '-r', f'__node:={node_name}{RECEIVER_SUFFIX}', '-r', f'__ns:={namespace}']
+        # The package as this process imports it (a colcon install, a source tree on PYTHONPATH).
+        package_parent = str(Path(__file__).resolve().parents[2])
+        path = os.environ.get('PYTHONPATH')
+        self._env = dict(os.environ, PYTHONPATH=package_parent + (os.pathsep + path if path else ''))
+        self.topic = topic
+        self.received: deque = deque()
+        self.proc: subprocess.Popen | None = None
+        self.deaths = 0  # receivers that ended while the node ran
+        self.quick_deaths = 0  # of them in a row, each within QUICK_DEATH_S of its start
+        self.last_end = ''  # how the last one ended, for the log and the diagnostic
+        self.fell_back = False
+        self._ended = threading.Event()
+        self._read_error = ''
+        self._started_s = 0.0
+        self._stopping = False
+
+    def start(self) -> None:
+        read_fd, write_fd = os.pipe()
+        try:
+            self.proc = subprocess.Popen([sys.executable, '-m', __name__, '--fd', str(write_fd), *self._command],
+                                         env=self._env,
+                                         stdin=subprocess.PIPE, pass_fds=(write_fd,))
+        finally:
+            os.close(write_fd)  # the child's copy is the only one: its end is the pipe's end
+        self._started_s = time.monotonic()
+        self._ended.clear()
+        threading.Thread(target=self._read, args=(OutcomeReader(read_fd),), name='trajectory_receiver',
+                         daemon=True).start()
+
+    def _read(self, reader: OutcomeReader) -> None:
+        try:
+            while True:
+                try:
+                    outcome = reader.read()
+                except Exception as err:  # noqa: BLE001 - a frame that is not one: the receiver is broken
+                    self._read_error = f'sent what is not an outcome ({type(err).__name__}: {err})'
+                    self.proc.kill()
+                    outcome = None
+                if outcome is None:
+                    break
+                self.received.append(outcome)
+        finally:
+            reader.close()
+            self._ended.set()
+
+    def poll(self) -> str | None:
+        """In the loop's thread: a line for the log (ERROR) when the receiver has ended since
+        the last call, after starting another one or falling back (fell_back); else None."""
+        if self._stopping or self.fell_back or not self._ended.is_set():
+            return None
+        proc = self.proc
+        try:
+            status = proc.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:  # its pipe broke, the process lingers
+            proc.kill()
+            status = proc.wait()
+        how = self._read_error or (f'killed by signal {-status}' if status < 0 else f'exit status {status}')
+        self._read_error = ''
+        self.deaths += 1
+        quick = time.monotonic() - self._started_s < QUICK_DEATH_S
+        self.quick_deaths = self.quick_deaths + 1 if quick else 0
+        self.last_end = f'pid {proc.pid}, {how}'
+        line = (f'the trajectory receiver process ended ({self.last_end}): trajectories published meanwhile '
+                'are lost; ')
+        if self.quick_deaths >= RESTARTS_BEFORE_FALLBACK:
+            self.fell_back = True
+            return line + (f'it died {self.quick_deaths} times within {QUICK_DEATH_S:g} s of its start: the node '
+                           'takes joint_trajectory itself from now on (a big trajectory stalls the control loop)')
+        self.start()
+        return line + f'started another (pid {self.proc.pid})'
+
+    def status(self, node_name: str, hardware_id: str) -> diagnostics.Status:
+        """'<node>: trajectory receiver': OK while the first one runs, WARN once one has ended."""
+        values = [('mode', 'in node (fallback)' if self.fell_back else 'process'), ('topic', self.topic),
+                  ('deaths', str(self.deaths))]
+        if self.fell_back:
+            return diagnostics.Status(diagnostics.WARN, f'{node_name}: trajectory receiver',
+                                      f'the receiver process died {self.quick_deaths} times in a row (last: '
+                                      f'{self.last_end}): joint_trajectory is taken in the node', hardware_id, values)
+        values.append(('pid', str(self.proc.pid)))
+        if self.deaths:
+            return diagnostics.Status(diagnostics.WARN, f'{node_name}: trajectory receiver',
+                                      f'restarted {self.deaths} times (last end: {self.last_end})', hardware_id, values)
+        return diagnostics.Status(diagnostics.OK, f'{node_name}: trajectory receiver',
+                                  f'taking {self.topic} in process {self.proc.pid}', hardware_id, values)
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """End the receiver (it sees its stdin close); killed if it lingers."""
+        self._stopping = True
+        proc = self.proc
+        if proc is None or proc.poll() is not None:
+            return
+        try:
+            proc.stdin.close()
+            proc.wait(timeout_s)
+        except (OSError, subprocess.TimeoutExpired):
+            proc.kill()
+            proc.wait()
+
+
+def _die_with_parent(stop: threading.Event) -> None:
+    """Stop when the node ends: its end of stdin closes (any death, kill -9 too), or the
+    kernel's PR_SET_PDEATHSIG sends SIGTERM."""
+    parent = os.getppid()
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass  # not Linux: stdin alone
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the node; this one follows it
+    if os.getppid() != parent:  # the node ended before prctl
+        stop.set()
+
+    def watch_stdin() -> None:
+        while sys.stdin.buffer.read(4096):
+            pass
+        stop.set()
+
+    threading.Thread(target=watch_stdin, name='parent_watch', daemon=True).start()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m rv12l_dynamics.ros.trajectory_receiver` (started by torque_node, not by hand)."""
+    argv = sys.argv[1:] if argv is None else argv
+    cut = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    parser = argparse.ArgumentParser(prog='trajectory_receiver')
+    for name in ('--fd', '--domain', '--depth', '--max-bytes', '--max-names', '--max-points'):
+        parser.add_argument(name, type=int, required=True)
+    parser.add_argument('--topic', required=True)
+    args = parser.parse_args(argv[:cut])
+    stop = threading.Event()
+    _die_with_parent(stop)
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from trajectory_msgs.msg import JointTrajectory
+
+    rclpy.init(args=['trajectory_receiver', *argv[cut:]], domain_id=args.domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('trajectory_receiver')
+    lock = threading.Lock()
+
+    def on_trajectory(raw: bytes) -> None:
+        reason = byte_cap_reason(len(raw), 'inputs.max_trajectory_bytes', args.max_bytes)
+        outcome = (Unread(reason) if reason else
+                   read_trajectory(raw, max_names=args.max_names, max_points=args.max_points))
+        del raw
+        try:
+            with lock:
+                send(args.fd, outcome)
+        except BrokenPipeError:
+            stop.set()  # the node is gone
+
+    qos = QoSProfile(depth=args.depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(JointTrajectory, args.topic, on_trajectory, qos, raw=True)
+    node.get_logger().info(f'taking {args.topic} for {node.get_namespace().rstrip("/")}/'
+                           f'{node.get_name().removesuffix(RECEIVER_SUFFIX)}')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
