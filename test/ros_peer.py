@@ -167,7 +167,13 @@ class Peer:
                 p.accelerations = [float(x) for x in accelerations[i]]
             p.time_from_start = to_duration(t)
             msg.points.append(p)
+        self.wait_trajectory_subscriber()
         self.trajectory_pub.publish(msg)
+
+    def wait_trajectory_subscriber(self, timeout_s: float = 15.0) -> None:
+        """Until joint_trajectory has a subscriber (the node's receiver process is discovered
+        apart from the node: a trajectory published before would reach nobody)."""
+        self.wait_for(lambda: self.trajectory_pub.get_subscription_count() > 0, timeout_s)
 
     def publish_wrench(self, frame_id: str, force, torque, stamp_s: float | None = None) -> None:
         msg = WrenchStamped()

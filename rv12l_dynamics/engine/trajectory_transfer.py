@@ -36,6 +36,11 @@ class Refused:
     reason: str
 
 
+@dataclass(frozen=True)
+class Ready:
+    """The receiver's first message: it subscribes, messages published from now on reach it."""
+
+
 Outcome = JointTrajectoryData | Unread | Refused
 
 
@@ -61,7 +66,7 @@ _FRAME = struct.Struct('<QI')  # pickle bytes, out-of-band buffers
 _LENGTH = struct.Struct('<Q')
 
 
-def send(fd: int, outcome: Outcome) -> None:
+def send(fd: int, outcome: Outcome | Ready) -> None:
     """Write one outcome to the pipe fd: a frame header, the pickle, then the arrays' bytes
     as they are (pickle protocol 5, out of band), so the reader copies them straight into
     their buffers."""
@@ -93,7 +98,7 @@ class OutcomeReader:
     def __init__(self, fd: int) -> None:
         self._file = os.fdopen(fd, 'rb', buffering=0)
 
-    def read(self) -> Outcome | None:
+    def read(self) -> Outcome | Ready | None:
         """The next outcome; None when the writer has closed the pipe (or died)."""
         frame = self._exactly(_FRAME.size)
         if frame is None:

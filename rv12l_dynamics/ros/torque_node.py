@@ -88,6 +88,11 @@ RECEIVER_POLL_PERIOD_S = 0.01
 whether it still runs: a trajectory waits at most this long more than one taken in the node."""
 
 
+RECEIVER_READY_TIMEOUT_S = 10.0
+"""How long (s) the node's start waits for its trajectory receiver to subscribe: once it
+commands, a trajectory published is taken (a start ~0.5-1 s longer)."""
+
+
 LOG_PREPARED_POINTS = 10_000
 """A trajectory of at least this many points is logged when made active, with the time its
 preparation took and the control cycles that ran meanwhile."""
@@ -279,6 +284,9 @@ class TorqueNode(Node):
         self._clock_status = self._clock_watch.status(self._name, values['diagnostics.hardware_id'])
         self._check_graph(time.monotonic())
         self.create_timer(SUPERVISE_PERIOD_S, self._supervise, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self._receiver is not None and not self._receiver.wait_ready(RECEIVER_READY_TIMEOUT_S):
+            self.get_logger().warn(f'the trajectory receiver did not subscribe {self._receiver.topic} within '
+                                   f'{RECEIVER_READY_TIMEOUT_S:g} s: trajectories published until it does are lost')
         self.get_logger().info(
             f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '

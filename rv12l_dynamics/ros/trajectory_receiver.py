@@ -30,7 +30,7 @@ import threading
 import time
 
 from rv12l_dynamics.engine import diagnostics
-from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Unread, byte_cap_reason, read_trajectory, send
+from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Ready, Unread, byte_cap_reason, read_trajectory, send
 
 RECEIVER_SUFFIX = '_trajectory_receiver'
 """The receiver's node name: the node's name with this suffix, in the node's namespace."""
@@ -71,6 +71,7 @@ class TrajectoryReceiver:
         self.last_end = ''  # how the last one ended, for the log and the diagnostic
         self.fell_back = False
         self._ended = threading.Event()
+        self._ready = threading.Event()
         self._read_error = ''
         self._started_s = 0.0
         self._stopping = False
@@ -85,6 +86,7 @@ class TrajectoryReceiver:
             os.close(write_fd)  # the child's copy is the only one: its end is the pipe's end
         self._started_s = time.monotonic()
         self._ended.clear()
+        self._ready.clear()
         threading.Thread(target=self._read, args=(OutcomeReader(read_fd),), name='trajectory_receiver',
                          daemon=True).start()
 
@@ -99,10 +101,21 @@ class TrajectoryReceiver:
                     outcome = None
                 if outcome is None:
                     break
-                self.received.append(outcome)
+                if isinstance(outcome, Ready):
+                    self._ready.set()
+                else:
+                    self.received.append(outcome)
         finally:
             reader.close()
             self._ended.set()
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait until the receiver subscribes (True), it ends or timeout_s passes (False)."""
+        deadline = time.monotonic() + timeout_s
+        while not self._ready.wait(0.05):
+            if self._ended.is_set() or time.monotonic() > deadline:
+                return False
+        return True
 
     def poll(self) -> str | None:
         """In the loop's thread: a line for the log (ERROR) when the receiver has ended since
@@ -217,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
 
     qos = QoSProfile(depth=args.depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(JointTrajectory, args.topic, on_trajectory, qos, raw=True)
+    with lock:
+        send(args.fd, Ready())
     node.get_logger().info(f'taking {args.topic} for {node.get_namespace().rstrip("/")}/'
                            f'{node.get_name().removesuffix(RECEIVER_SUFFIX)}')
     executor = SingleThreadedExecutor()

@@ -1,0 +1,176 @@
+"""torque_node's trajectory receiver process (issue 13 item 3): the outcome's pipe format, and the
+node with its receiver over real DDS: it commands, takes, refuses and reports as it does alone,
+says when the receiver dies and starts another, and leaves none behind when it ends."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData
+from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Ready, Refused, Unread, read_trajectory, send
+
+from test_faults import NAMES, Rig, kv, latest, level
+from test_robustness import big_trajectory_bytes
+
+
+def _round_trip(*outcomes):
+    read_fd, write_fd = os.pipe()
+    reader = OutcomeReader(read_fd)
+    got = []
+    for outcome in outcomes:
+        # Written from the same thread: each must fit the pipe's buffer, or read as it goes.
+        import threading
+
+        writer = threading.Thread(target=send, args=(write_fd, outcome))
+        writer.start()
+        got.append(reader.read())
+        writer.join()
+    os.close(write_fd)
+    got.append(reader.read())  # end of file: None
+    reader.close()
+    return got
+
+
+def test_outcomes_come_through_the_pipe_as_they_were_sent():
+    q = np.radians(np.arange(600.0).reshape(100, 6))
+    regular = JointTrajectoryData(tuple(NAMES), 12.5, np.arange(100) * 0.01, q, q * 2, None)
+    ragged = JointTrajectoryData(('joint_1',), 0.0, np.array([0.1, 0.2]), [np.array([1.0]), np.array([])], [], [])
+    got = _round_trip(regular, ragged, Unread('cannot decode (x)'), Refused('trajectory rejected: y'), Ready())
+    a, b, unread, refused, ready, end = got
+    assert a.joint_names == regular.joint_names and a.start_time_s == 12.5 and a.accelerations is None
+    for field in ('time_from_start_s', 'positions', 'velocities'):
+        np.testing.assert_array_equal(getattr(a, field), getattr(regular, field))
+    assert b.joint_names == ('joint_1',) and [list(p) for p in b.positions] == [[1.0], []]
+    assert unread == Unread('cannot decode (x)') and refused == Refused('trajectory rejected: y')
+    assert ready == Ready() and end is None
+
+
+def test_read_trajectory_sorts_what_it_refuses():
+    raw = big_trajectory_bytes(np.zeros(6), 3)
+    assert read_trajectory(raw, max_names=6, max_points=10).positions.shape == (3, 6)
+    assert isinstance(read_trajectory(raw[:40], max_names=6, max_points=10), Unread)
+    refused = read_trajectory(raw, max_names=6, max_points=2)
+    assert isinstance(refused, Refused) and 'more than the limit of 2' in refused.reason
+
+
+def receiver_pid(rig, since=0.0) -> int:
+    rig.wait_status('trajectory receiver', lambda s: 'pid' in kv(s), since)
+    return int(kv(latest(rig.peer, 'trajectory receiver', since))['pid'])
+
+
+def wait_commands(rig, n=20):
+    t0 = time.monotonic()
+    assert rig.peer.wait_for(lambda: len(rig.efforts_since(t0)) >= n, 15), rig.node.output()[-3000:]
+
+
+def trajectory_counts(rig, since, accepted, rejected):
+    """Wait for input validation's counts; returns that status."""
+    return rig.wait_status('input validation', lambda s: (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected'])
+                           == (str(accepted), str(rejected)), since)
+
+
+def test_with_the_receiver_the_node_takes_refuses_and_reports_as_alone(ros_env):
+    """A good trajectory executed; one naming a seventh joint, one over the byte cap and CDR
+    garbage refused, each counted and reported as the node reports them itself."""
+    rig = Rig(ros_env, ['-p', 'inputs.max_trajectory_bytes:=100000'])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        pid = receiver_pid(rig)
+        assert pid != rig.node.proc.pid and 'taking /joint_trajectory for /torque_node' in rig.node.output()
+        since = time.monotonic()
+        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+        trajectory_counts(rig, since, 1, 0)
+        rig.peer.publish_trajectory([*NAMES, 'joint_7'], [0.5], [np.zeros(7)])
+        s = trajectory_counts(rig, since, 1, 1)
+        assert 'trajectory rejected: the trajectory names 7 joints, more than the 6' in s.message, s.message
+        big = big_trajectory_bytes(np.zeros(6), 2000)
+        rig.peer.trajectory_pub.publish(big)
+        s = trajectory_counts(rig, since, 1, 2)
+        assert f'{len(big)} bytes, more than inputs.max_trajectory_bytes (100000)' in s.message, s.message
+        rig.peer.trajectory_pub.publish(b'\x00\x01\x00\x00' + b'\xff' * 20)
+        s = trajectory_counts(rig, since, 1, 3)
+        assert 'cannot decode' in s.message and kv(s)['joint_trajectory_undecoded'] == '2', s
+        wait_commands(rig)
+        assert rig.node.alive()
+    finally:
+        rig.close()
+
+
+def test_a_killed_receiver_is_reported_and_another_started(ros_env):
+    rig = Rig(ros_env)
+    try:
+        rig.driver()
+        wait_commands(rig)
+        pid = receiver_pid(rig)
+        since = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+        s = rig.wait_status('trajectory receiver', lambda s: kv(s)['deaths'] == '1' and 'pid' in kv(s), since)
+        assert level(s) == 1 and 'killed by signal 9' in s.message, s.message
+        assert int(kv(s)['pid']) != pid
+        assert re.search(rf'ERROR.*the trajectory receiver process ended \(pid {pid}, killed by signal 9\).*'
+                         r'started another', rig.node.output()), rig.node.output()[-3000:]
+        wait_commands(rig)  # the node commanded throughout
+        # The new receiver takes trajectories. (The peer may count the killed one's subscription
+        # until DDS sees it gone: published until one is taken.)
+        assert rig.peer.wait_for(lambda: rig.node.output().count('taking /joint_trajectory') == 2, 15)
+
+        def taken():
+            rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+            s = latest(rig.peer, 'input validation', since)
+            return s is not None and int(kv(s)['trajectories_accepted']) >= 1
+        assert rig.peer.wait_for(taken, 20, 0.5), rig.node.output()[-3000:]
+    finally:
+        rig.close()
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # A zombie until its parent (init, once the node is gone) reaps it.
+    with open(f'/proc/{pid}/stat') as f:
+        return f.read().split(') ')[1][0] == 'Z'
+
+
+@pytest.mark.parametrize('how', ['SIGKILL', 'SIGINT to the process group'])
+def test_the_receiver_ends_with_the_node(ros_env, how):
+    """However the node ends (kill -9; Ctrl-C in a terminal, which signals the receiver too),
+    its receiver ends; a Ctrl-C is no receiver death to report."""
+    rig = Rig(ros_env)
+    try:
+        rig.driver()
+        wait_commands(rig)
+        pid = receiver_pid(rig)
+        node = rig.node.proc
+        if how == 'SIGKILL':
+            node.kill()
+        else:
+            os.kill(pid, signal.SIGINT)  # as the terminal sends it to both
+            node.send_signal(signal.SIGINT)
+        node.wait(15)
+        assert rig.peer.wait_for(lambda: _gone(pid), 15), f'receiver {pid} outlived the node'
+        if how != 'SIGKILL':
+            assert node.returncode == 0 and 'receiver process ended' not in rig.node.output(), rig.node.output()
+    finally:
+        rig.close()
+
+
+def test_in_node_mode_starts_no_receiver(ros_env):
+    rig = Rig(ros_env, ['-p', 'inputs.trajectory_receiver:=node'])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        since = time.monotonic()
+        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+        trajectory_counts(rig, since, 1, 0)
+        assert latest(rig.peer, 'trajectory receiver') is None and 'receiver' not in rig.node.output()
+    finally:
+        rig.close()
