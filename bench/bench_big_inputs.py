@@ -18,7 +18,8 @@ another, pre-serialized (so that its own work does not pace them):
 
 Printed per phase (from its first publication to the next phase's): the longest gap between
 two effort commands arriving at the peer that overlaps the phase, ms (at 500 Hz a command is
-due every 2 ms), the commands that arrived, and the node's largest RSS, MiB. The figures depend on the machine and its
+due every 2 ms), the commands that arrived, and the largest RSS of the node and of its child
+processes (the trajectory receiver), MiB. The figures depend on the machine and its
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
@@ -137,12 +138,14 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
             'joint_states': me.create_publisher(JointState, 'joint_states', qos)}
     marks: list[tuple[str, float]] = []
     rss: dict[str, int] = {}
+    child_rss: dict[str, int] = {}
 
     def wait(seconds: float, phase: str) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             if node.poll() is None:
                 rss[phase] = max(rss.get(phase, 0), rss_kib(node.pid))
+                child_rss[phase] = max(child_rss.get(phase, 0), children_rss_kib(node.pid))
             time.sleep(0.05)
     try:
         deadline = time.monotonic() + 30
@@ -176,8 +179,24 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
         over = (arrivals[:-1] < end) & (arrivals[1:] > start)
         gap = float(np.max(gaps[over])) if over.any() else end - start
         n = int(((arrivals[:-1] >= start) & (arrivals[:-1] < end)).sum())
-        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024)
+        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024, child_rss.get(phase, 0) / 1024)
     return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
+
+
+def children_rss_kib(pid: int) -> int:
+    """The RSS of pid's child processes (the trajectory receiver), KiB; 0: none."""
+    total = 0
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            with open(f'/proc/{pid}/task/{tid}/children') as f:
+                for child in f.read().split():
+                    try:
+                        total += rss_kib(int(child))
+                    except OSError:
+                        pass  # ended meanwhile
+    except OSError:
+        pass
+    return total
 
 
 def main() -> int:
@@ -204,11 +223,12 @@ def main() -> int:
             res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp))
             print(f'\ntree {tree}: torque_node at {args.rate:g} Hz, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
-            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s}')
-            for phase, (gap, n, rss) in res['rows'].items():
-                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f}')
+            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '
+                  f'{"children MiB":>13s}')
+            for phase, (gap, n, rss, child) in res['rows'].items():
+                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f} {child:13.1f}')
             interesting = [line for line in res['log'].splitlines()
-                           if 'prepared in' in line or 'rejected' in line or 'rror' in line]
+                           if 'prepared in' in line or 'rejected' in line or 'rror' in line or 'receiver' in line]
             for line in interesting[:12]:
                 print(f'  | {line[:200]}')
     return 0
