@@ -43,6 +43,7 @@ def test_outcomes_come_through_the_pipe_as_they_were_sent():
     ragged = JointTrajectoryData(('joint_1',), 0.0, np.array([0.1, 0.2]), [np.array([1.0]), np.array([])], [], [])
     got = _round_trip(regular, ragged, Unread('cannot decode (x)'), Refused('trajectory rejected: y'), Ready())
     a, b, unread, refused, ready, end = got
+    a, b = a.unpack(), b.unpack()
     assert a.joint_names == regular.joint_names and a.start_time_s == 12.5 and a.accelerations is None
     for field in ('time_from_start_s', 'positions', 'velocities'):
         np.testing.assert_array_equal(getattr(a, field), getattr(regular, field))

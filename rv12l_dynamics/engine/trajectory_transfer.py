@@ -15,6 +15,8 @@ import os
 import pickle
 import struct
 
+import numpy as np
+
 from rv12l_dynamics.engine.messages import CdrError, decode_joint_trajectory
 from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 from rv12l_dynamics.errors import InputError
@@ -39,6 +41,39 @@ class Refused:
 @dataclass(frozen=True)
 class Ready:
     """The receiver's first message: it subscribes, messages published from now on reach it."""
+
+
+@dataclass(frozen=True)
+class PackedTrajectory:
+    """A JointTrajectoryData as it goes through the pipe: a few arrays. Per-point sequences
+    (points whose arrays differ in length, read one by one) go as all their values and each
+    point's count, so that unpickling one is a few copies, not an array per point in one
+    call with the GIL held; unpack() (in the worker thread) makes the sequences again."""
+
+    joint_names: tuple[str, ...]
+    start_time_s: float
+    time_from_start_s: np.ndarray
+    fields: tuple  # positions, velocities, accelerations: None, an array, or ('ragged', values, counts)
+
+    @classmethod
+    def of(cls, traj: JointTrajectoryData) -> PackedTrajectory:
+        def pack(value):
+            if value is None or isinstance(value, np.ndarray):
+                return value
+            rows = [np.asarray(r, dtype=float) for r in value]
+            counts = np.array([r.shape[0] for r in rows], dtype=np.int64)
+            return ('ragged', np.concatenate(rows) if rows else np.zeros(0), counts)
+        return cls(tuple(traj.joint_names), traj.start_time_s, traj.time_from_start_s,
+                   tuple(pack(v) for v in (traj.positions, traj.velocities, traj.accelerations)))
+
+    def unpack(self) -> JointTrajectoryData:
+        def unpack(value):
+            if isinstance(value, tuple):
+                _, values, counts = value
+                return np.split(values, np.cumsum(counts)[:-1]) if counts.shape[0] else []
+            return value
+        return JointTrajectoryData(self.joint_names, self.start_time_s, self.time_from_start_s,
+                                   *(unpack(v) for v in self.fields))
 
 
 Outcome = JointTrajectoryData | Unread | Refused
@@ -67,9 +102,11 @@ _LENGTH = struct.Struct('<Q')
 
 
 def send(fd: int, outcome: Outcome | Ready) -> None:
-    """Write one outcome to the pipe fd: a frame header, the pickle, then the arrays' bytes
-    as they are (pickle protocol 5, out of band), so the reader copies them straight into
-    their buffers."""
+    """Write one outcome to the pipe fd (a trajectory as a PackedTrajectory): a frame header,
+    the pickle, then the arrays' bytes as they are (pickle protocol 5, out of band), so the
+    reader copies them straight into their buffers."""
+    if isinstance(outcome, JointTrajectoryData):
+        outcome = PackedTrajectory.of(outcome)
     buffers: list[pickle.PickleBuffer] = []
     head = pickle.dumps(outcome, protocol=5, buffer_callback=buffers.append)
     views = [b.raw() for b in buffers]
@@ -98,8 +135,9 @@ class OutcomeReader:
     def __init__(self, fd: int) -> None:
         self._file = os.fdopen(fd, 'rb', buffering=0)
 
-    def read(self) -> Outcome | Ready | None:
-        """The next outcome; None when the writer has closed the pipe (or died)."""
+    def read(self) -> PackedTrajectory | Unread | Refused | Ready | None:
+        """The next outcome as sent (a trajectory packed); None when the writer has closed
+        the pipe (or died)."""
         frame = self._exactly(_FRAME.size)
         if frame is None:
             return None

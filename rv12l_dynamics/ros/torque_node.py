@@ -42,7 +42,8 @@ from rv12l_dynamics.engine.node_config import (
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
-from rv12l_dynamics.engine.trajectory_transfer import Refused, Unread, byte_cap_reason, read_trajectory
+from rv12l_dynamics.engine.trajectory_transfer import (
+    PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
 from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver
 
 def _numeric(spec) -> bool:
@@ -463,9 +464,11 @@ class TorqueNode(Node):
         """In the worker thread: the prepared trajectory, or why the bytes cannot be read.
         (received: the message's bytes, or the receiver's outcome of reading them.)"""
         pipeline = self.pipeline
-        outcome = (read_trajectory(received, max_names=len(pipeline.sampler.joint_names),
-                                   max_points=pipeline.sampler.max_points)
-                   if isinstance(received, bytes) else received)
+        if isinstance(received, bytes):
+            outcome = read_trajectory(received, max_names=len(pipeline.sampler.joint_names),
+                                      max_points=pipeline.sampler.max_points)
+        else:
+            outcome = received.unpack() if isinstance(received, PackedTrajectory) else received
         if isinstance(outcome, Unread):
             return outcome.reason
         if isinstance(outcome, Refused):
