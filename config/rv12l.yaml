@@ -127,7 +127,8 @@
       # process the node starts (and restarts, and ends with it), so that a big
       # trajectory never stalls the control loop (taking an 8.8 MB message in the node
       # stalled its cycles 19-46 ms); "node": the node takes it itself (one process
-      # less, ~45 MiB; big trajectories stall the loop). (read-only: fixed at start-up)
+      # less, ~70 MiB of RSS; big trajectories stall the loop). (read-only: fixed at
+      # start-up)
       trajectory_receiver: "process"
     qos:
       # History depth of every subscription and publisher (1 to 10000). (read-only:

@@ -297,7 +297,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               '"process": joint_trajectory is taken, byte-capped and decoded by a receiver process the '
               'node starts (and restarts, and ends with it), so that a big trajectory never stalls the '
               'control loop (taking an 8.8 MB message in the node stalled its cycles 19-46 ms); '
-              '"node": the node takes it itself (one process less, ~45 MiB; big trajectories stall the loop).',
+              '"node": the node takes it itself (one process less, ~70 MiB of RSS; big trajectories stall the loop).',
               read_only=True, check=one_of('process', 'node')),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000).',
               read_only=True, check=lambda v: None if 1 <= v <= 10_000 else 'must be from 1 to 10000'),

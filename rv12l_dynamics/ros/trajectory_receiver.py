@@ -29,7 +29,6 @@ import sys
 import threading
 import time
 
-from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Ready, Unread, byte_cap_reason, read_trajectory, send
 
 RECEIVER_SUFFIX = '_trajectory_receiver'
@@ -41,6 +40,10 @@ QUICK_DEATH_S = 10.0
 RESTARTS_BEFORE_FALLBACK = 3
 """Quick deaths in a row after which the node stops restarting the receiver and takes the
 trajectories itself (a receiver that cannot start would otherwise be restarted forever)."""
+
+RECEIVER_NICE = 10
+"""The receiver's niceness increment: on a busy machine the control loop gets the cores first
+(a trajectory then takes longer to come through; the old one, or the gravity hold, goes on)."""
 
 _PR_SET_PDEATHSIG = 1
 
@@ -143,8 +146,13 @@ class TrajectoryReceiver:
         self.start()
         return line + f'started another (pid {self.proc.pid})'
 
-    def status(self, node_name: str, hardware_id: str) -> diagnostics.Status:
-        """'<node>: trajectory receiver': OK while the first one runs, WARN once one has ended."""
+    def status(self, node_name: str, hardware_id: str):
+        """'<node>: trajectory receiver' (a diagnostics.Status): OK while the first one runs,
+        WARN once one has ended."""
+        # Here, not at the top: the receiver process imports this module, and diagnostics
+        # brings Pinocchio (~50 MiB of RSS it has no use for).
+        from rv12l_dynamics.engine import diagnostics
+
         values = [('mode', 'in node (fallback)' if self.fell_back else 'process'), ('topic', self.topic),
                   ('deaths', str(self.deaths))]
         if self.fell_back:
@@ -204,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv[:cut])
     stop = threading.Event()
     _die_with_parent(stop)
+    os.nice(RECEIVER_NICE)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
