@@ -107,6 +107,8 @@ class Rig:
     def wait_started(self):
         assert self.peer.wait_for(lambda: (self.good_state(), len(self.peer.efforts) > 20)[1], 20, 0.005), \
             self.node.output()
+        # (Bytes published on trajectory_pub reach the node's trajectory receiver once matched.)
+        self.peer.wait_trajectory_subscriber()
 
     def check_wire(self):
         """Every effort command (and feedforward effort) since the last call is finite and in limits."""
@@ -601,7 +603,7 @@ def test_malformed_cdr_on_every_topic_is_refused_counted_and_reported(rig, dyn):
             assert rig.peer.wait_for(lambda: (rig.good_state(), len(rig.peer.efforts) > after + 5)[1], 15, 0.005), \
                 f'no effort commands after the {kind} {topic} message'
             rig.check_wire()
-    rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+    rig.good_trajectory()
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
 
 
@@ -664,7 +666,7 @@ def test_a_trajectory_over_the_byte_cap_is_refused_unread(ros_env, limits, dyn):
                         'inputs.max_trajectory_bytes (100000)')
         s = latest(rig.peer, 'input validation', since)
         assert kv(s)['joint_trajectory_undecoded'] == '1' and kv(s)['trajectories_rejected'] == '1'
-        rig.peer.publish_trajectory(NAMES, [0.1, 0.2], [rig.q, rig.q])
+        rig.good_trajectory()
         finish(rig, dyn)
     finally:
         rig.close()
