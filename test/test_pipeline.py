@@ -436,3 +436,39 @@ def test_degrees_typed_for_radians_are_said_and_not_read_as_a_flip(robot):
     reason = p.trajectory(JointTrajectoryData(robot.joint_names, 0.0, np.array([0.0, 30.0]), np.vstack([q0, q1])), 1.0)
     assert 'joint_2 at 60 rad is past its upper limit' in reason and 'in degrees? 60 deg is 1.0472 rad' in reason
     assert 'branch_flip' not in reason, reason
+
+
+def test_the_steps_of_a_big_trajectory_are_found_while_it_is_prepared(robot, monkeypatch):
+    """Finding which of 100 000 steps to classify took the control loop's thread 30-100 ms when
+    the trajectory was installed: it is done by prepare_trajectory() (the worker thread), in
+    slices, and install_trajectory() only classifies those steps. The slices find what one
+    pass over the whole trajectory finds, steps across their boundaries too."""
+    from rv12l_dynamics.engine import jumps
+
+    n, chunk = 20_000, jumps.STEP_CHUNK_POINTS
+    # q5 crossing 0 (a wrist flip's mark) into these points, slowly: within the speed limits.
+    flips_into = (chunk - 1, chunk, chunk + 1, 2 * chunk, n - 1)  # segment k: point k - 1 to point k
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.0005, 0.1])
+    positions = np.tile(q0, (n, 1))
+    for k in flips_into:
+        positions[k:, 4] *= -1.0
+    traj = JointTrajectoryData(robot.joint_names, 0.0, 1.0 + np.arange(n) * 1e-3, positions, None, None)
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
+    prepared = p.prepare_trajectory(p.trajectory_request(1.0), traj)
+    assert prepared.reason is None and set(flips_into) <= set(prepared.steps.tolist()), prepared.steps
+    checked = prepared.plan.checked
+    monkeypatch.setattr(jumps, 'STEP_CHUNK_POINTS', 10 ** 9)
+    np.testing.assert_array_equal(
+        prepared.steps, p.detector.steps_to_classify(1.0 + checked.time_from_start_s, checked.positions, q0, 1.0))
+
+    monkeypatch.undo()
+    searched = p.detector.classify_trajectory(1.0 + checked.time_from_start_s, checked.positions, q0, 1.0,
+                                              checked.start_time_s)
+
+    def not_in_the_loop(*_args, **_kw):
+        raise AssertionError('install_trajectory searched the steps again')
+    monkeypatch.setattr(p.detector, 'steps_to_classify', not_in_the_loop)
+    assert p.install_trajectory(prepared, 1.002) is None
+    _, classified = p.steps[p.sampler.generation]
+    assert classified == searched

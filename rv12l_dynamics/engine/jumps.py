@@ -464,6 +464,10 @@ _LEVEL_KINDS = (JumpKind.VELOCITY, JumpKind.ACCELERATION, JumpKind.TORQUE_RATE,
 _SING_NAMES = ('wrist', 'elbow', 'shoulder', 'jacobian')
 
 
+STEP_CHUNK_POINTS = 8192
+"""Points per numpy call of JumpDetector.steps_to_classify (each call holds the GIL)."""
+
+
 class JumpDetector:
     """Finds jumps in a joint-space motion fed one sample at a time (see `update`).
 
@@ -842,8 +846,44 @@ class JumpDetector:
                              float(abs(dq[idx[0]])), float(thr[idx[0]]), branch_before=text_a, branch_after=text_b)
         return None
 
+    def steps_to_classify(self, times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray | None,
+                          activation_s: float) -> np.ndarray:
+        """The steps classify_trajectory() looks at: indices k of the steps from point k - 1 to
+        point k (k = 0: the approach from start_q, when there is one) where a joint moves faster
+        than its jump threshold or q5 changes sign (most trajectories: none).
+
+        Numpy over STEP_CHUNK_POINTS points at a time, on thresholds read once: the worker thread
+        that prepares a trajectory calls it, and the control loop, which waits for the GIL each
+        numpy call holds, then runs only classify_trajectory()'s few classifications (over
+        100 000 points the whole took the loop thread 30-100 ms).
+        """
+        times = np.asarray(times_s, dtype=float)
+        pts = np.asarray(positions, dtype=float)
+        pos_rel, pos_abs, wrist = self._pos_rel, self._pos_abs, self._geometry is not None
+        approach = start_q is not None and bool(times[0] > activation_s)
+        found = []
+        if approach:
+            first = np.vstack([np.asarray(start_q, dtype=float)[None, :], pts[:1]])
+            found.append(self._flagged(first, np.array([activation_s, times[0]]), pos_rel, pos_abs, wrist))
+        for lo in range(0, max(len(times) - 1, 0), STEP_CHUNK_POINTS):
+            sl = slice(lo, lo + STEP_CHUNK_POINTS + 1)
+            found.append(self._flagged(pts[sl], times[sl], pos_rel, pos_abs, wrist) + lo + 1)
+        return np.concatenate(found) if found else np.zeros(0, dtype=np.int64)
+
+    @staticmethod
+    def _flagged(pts: np.ndarray, times: np.ndarray, pos_rel: np.ndarray, pos_abs: np.ndarray,
+                 wrist: bool) -> np.ndarray:
+        """Indices j of the steps pts[j] -> pts[j + 1] over a threshold or across q5 = 0."""
+        dq = np.abs(np.diff(pts, axis=0))
+        thr = np.minimum(pos_rel[None, :] * np.diff(times)[:, None], pos_abs[None, :])
+        flag = (dq > thr).any(axis=1)
+        if wrist:
+            flag |= (pts[1:, 4] > 0.0) != (pts[:-1, 4] > 0.0)
+        return np.flatnonzero(flag)
+
     def classify_trajectory(self, times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray | None,
-                            activation_s: float, origin_s: float) -> dict[int, StepClass]:
+                            activation_s: float, origin_s: float,
+                            steps: np.ndarray | None = None) -> dict[int, StepClass]:
         """The steps of a trajectory that are flips, wraps or jumps, by sampler segment index.
 
         Args:
@@ -852,36 +892,28 @@ class JumpDetector:
             start_q: Where the approach to the first point starts (rad), or None to skip it.
             activation_s: When the trajectory takes effect, s (the approach starts then).
             origin_s: The trajectory's start (header stamp), s: for t_from_start_s.
+            steps: steps_to_classify() of the same arguments, if already found (in another
+                thread); None: found here.
 
         Segment k is the sampler's (TrajectorySample.segment): 0 from the start state to
-        point 0, k from point k - 1 to point k. Only steps where a joint moves faster than
-        its jump threshold or q5 changes sign are looked at (most trajectories: none).
+        point 0, k from point k - 1 to point k.
         """
         times = np.asarray(times_s, dtype=float)
         pts = np.asarray(positions, dtype=float)
-        approach = start_q is not None and bool(times[0] > activation_s)
-        if approach:
-            pts = np.vstack([np.asarray(start_q, dtype=float)[None, :], pts])
-            times = np.concatenate([[activation_s], times])
-        if len(times) < 2:
-            return {}
-        dq = np.abs(np.diff(pts, axis=0))
-        dt = np.diff(times)
-        thr = np.minimum(self._pos_rel[None, :] * dt[:, None], self._pos_abs[None, :])
-        flag = (dq > thr).any(axis=1)
-        if self._geometry is not None:
-            flag |= (pts[1:, 4] > 0.0) != (pts[:-1, 4] > 0.0)
+        if steps is None:
+            steps = self.steps_to_classify(times, pts, start_q, activation_s)
+
+        def point(k: int) -> tuple[np.ndarray, float]:  # (q, t) of point k - 1; k = 0: the approach's start
+            return (np.asarray(start_q, dtype=float), float(activation_s)) if k == 0 else (pts[k - 1], float(times[k - 1]))
         out: dict[int, StepClass] = {}
-        for k in np.flatnonzero(flag).tolist():
-            seg = k if approach else k + 1
-            a, b = seg - 1, seg
-            where = (f'between the start state and point 0 ({times[k + 1] - origin_s:.3f} s)' if a < 0 else
-                     f'between trajectory points {a} ({times[k] - origin_s:.3f} s) and {b} '
-                     f'({times[k + 1] - origin_s:.3f} s)')
-            c = self.classify_step(pts[k], pts[k + 1], float(dt[k]), where=where)
+        for seg in np.asarray(steps).tolist():
+            (qa, ta), (qb, tb) = point(seg), point(seg + 1)
+            where = (f'between the start state and point 0 ({tb - origin_s:.3f} s)' if seg == 0 else
+                     f'between trajectory points {seg - 1} ({ta - origin_s:.3f} s) and {seg} '
+                     f'({tb - origin_s:.3f} s)')
+            c = self.classify_step(qa, qb, tb - ta, where=where)
             if c is not None:
-                out[seg] = _replace(c, point=b, t_from_start_s=float(times[k] - origin_s),
-                                    begin_s=float(times[k]), end_s=float(times[k + 1]))
+                out[seg] = _replace(c, point=seg, t_from_start_s=float(ta - origin_s), begin_s=ta, end_s=tb)
         return out
 
     def _wrist_flip(self, index: int, q: np.ndarray) -> tuple[int, float, float, float] | None:

@@ -88,6 +88,7 @@ class PreparedTrajectory:
     plan: PreparedPlan | None
     reason: str | None
     refused: JointTrajectoryData | None = None  # validated, when refused at its limits
+    steps: np.ndarray | None = None  # JumpDetector.steps_to_classify of its plan, found while prepared
 
 
 @dataclass
@@ -350,7 +351,10 @@ class TorquePipeline:
                                       max_points=self.sampler.max_points), self.trajectory_limits())
                 return PreparedTrajectory(request, traj, None, None)
             plan = self.sampler.prepare(traj, request.now_s, request.state, self.trajectory_limits())
-            return PreparedTrajectory(request, traj, plan, None)
+            times, positions, start_q, activation, _ = self._step_inputs(
+                plan.checked, request.now_s, request.state[0], plan.base is not None)
+            return PreparedTrajectory(request, traj, plan, None,
+                                      steps=self.detector.steps_to_classify(times, positions, start_q, activation))
         except LimitsError as err:
             return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}', refused=err.traj)
         except InputError as err:
@@ -376,7 +380,7 @@ class TorquePipeline:
             self.trajectories_rejected += 1
             return self._fault('joint_trajectory', self._named_steps(reason, prepared), now_s)
         self._installed(prepared.plan.checked, prepared.request.now_s, prepared.request.state[0],
-                        prepared.plan.base is not None)
+                        prepared.plan.base is not None, prepared.steps)
         return None
 
     def trajectory_limits(self) -> TrajectoryLimits:
@@ -389,18 +393,26 @@ class TorquePipeline:
         """Prepare and install at once (a trajectory that waited for the first joint state)."""
         return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
 
-    def _installed(self, checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
-                   deferred_over: bool) -> None:
-        """A trajectory just made active: counted, and its flips and jumps named from its own
-        points, once (the cycles that sample a step then name it alike whatever their phase)."""
-        self.trajectories_accepted += 1
+    @staticmethod
+    def _step_inputs(checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
+                     deferred_over: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, float, float]:
+        """classify_trajectory's times s, positions rad, approach start, activation s and origin s
+        for a trajectory received at now_s (s)."""
         start = checked.start_time_s
         activation = max(float(now_s), start)
         # A deferred start over a running trajectory approaches from that one's state then,
         # not from now's: its approach is left to the sampled checks.
-        steps = self.detector.classify_trajectory(
-            start + checked.time_from_start_s, checked.positions,
-            None if (activation > now_s and deferred_over) else start_q, activation, start)
+        return (start + checked.time_from_start_s, checked.positions,
+                None if (activation > now_s and deferred_over) else start_q, activation, start)
+
+    def _installed(self, checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
+                   deferred_over: bool, found: np.ndarray | None = None) -> None:
+        """A trajectory just made active: counted, and its flips and jumps named from its own
+        points, once (the cycles that sample a step then name it alike whatever their phase).
+        found: the steps to classify, found while it was prepared (None: found here)."""
+        self.trajectories_accepted += 1
+        *inputs, start = self._step_inputs(checked, now_s, start_q, deferred_over)
+        steps = self.detector.classify_trajectory(*inputs, start, steps=found)
         generation = self.sampler.generation
         self.steps = {g: v for g, v in self.steps.items() if g == generation - 1}
         self.steps[generation] = (start, steps)
