@@ -23,6 +23,10 @@ processes (the trajectory receiver), MiB. The figures depend on the machine and 
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
+
+With --fifo P the node (thread_priority:=P) and the peer run under SCHED_FIFO, as a cell's
+controller would: the figures then show what the inputs cost, less what other work on a
+shared machine does to the scheduling (the trajectory receiver stays at normal priority).
 """
 
 from __future__ import annotations
@@ -115,7 +119,7 @@ def inputs() -> list[tuple[str, str, list[bytes], float]]:
     ]
 
 
-def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> dict:
+def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo: int = 0) -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -126,10 +130,11 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
     if tree:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(Path(tree).resolve()), env.get('PYTHONPATH'))))
     log = open(tmp / f'node_{domain}.log', 'w')
-    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}'], env=env,
-                            stdout=log, stderr=subprocess.STDOUT)
+    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
+                             '-p', f'thread_priority:={fifo}'], env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
-    peer = subprocess.Popen([sys.executable, str(HERE), 'peer', '--out', str(out)], env=env)
+    peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
+                             '--out', str(out)], env=env)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     me = rclpy.create_node('bench_big_inputs', context=context)
@@ -210,6 +215,9 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=61, help='first ROS domain id (one per tree)')
     parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
     parser.add_argument('--log', help='keep the node logs in this folder')
+    parser.add_argument('--fifo', type=int, default=0,
+                        help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
+                             'the commands: other work on the machine then delays neither (0: normal scheduling)')
     args = parser.parse_args()
     if args.cmd == 'peer':
         return run_peer(args)
@@ -220,8 +228,9 @@ def main() -> int:
         print(f'  {phase}: {len(messages)} x {len(messages[0]) / 1e6:.1f} MB')
     with tempfile.TemporaryDirectory() as tmp:
         for k, tree in enumerate(trees):
-            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp))
-            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz, load average {load()}, '
+            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp), args.fifo)
+            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz'
+                  f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
             print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '
                   f'{"children MiB":>13s}')
