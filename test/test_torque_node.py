@@ -48,6 +48,9 @@ class Cell:
             return len(self.peer.efforts) >= start + count
         assert self.peer.wait_for(enough, timeout_s, 0.005), (
             f'no effort commands from torque_node; its output:\n{self.node.output()}')
+        # The node's trajectory receiver is another participant, discovered apart: a
+        # trajectory stamped from now must not then wait for it in publish_trajectory.
+        self.peer.wait_trajectory_subscriber()
 
     def close(self):
         self.peer.close()

@@ -175,3 +175,32 @@ def test_in_node_mode_starts_no_receiver(ros_env):
         assert latest(rig.peer, 'trajectory receiver') is None and 'receiver' not in rig.node.output()
     finally:
         rig.close()
+
+
+def test_a_receiver_that_keeps_dying_leaves_the_node_taking_trajectories_itself(ros_env):
+    """Killed at once three times in a row, the receiver is not started a fourth time: the node
+    says so (log ERROR, WARN on /diagnostics) and subscribes joint_trajectory itself."""
+    from rv12l_dynamics.ros.trajectory_receiver import RESTARTS_BEFORE_FALLBACK
+
+    rig = Rig(ros_env)
+    try:
+        rig.driver()
+        wait_commands(rig)
+        since = 0.0
+        for _ in range(RESTARTS_BEFORE_FALLBACK):
+            pid = receiver_pid(rig, since)
+            since = time.monotonic()
+            os.kill(pid, signal.SIGKILL)
+            rig.wait_status('trajectory receiver', lambda s: int(kv(s)['deaths']) >= 1, since)
+        s = rig.wait_status('trajectory receiver', lambda s: kv(s)['mode'] == 'in node (fallback)', since)
+        assert level(s) == 1 and 'joint_trajectory is taken in the node' in s.message, s.message
+        assert 'the node takes joint_trajectory itself from now on' in rig.node.output()
+        wait_commands(rig)
+
+        def taken():
+            rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+            s = latest(rig.peer, 'input validation', since)
+            return s is not None and int(kv(s)['trajectories_accepted']) >= 1
+        assert rig.peer.wait_for(taken, 20, 0.5), rig.node.output()[-3000:]
+    finally:
+        rig.close()

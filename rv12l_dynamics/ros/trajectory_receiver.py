@@ -45,6 +45,10 @@ RECEIVER_NICE = 10
 """The receiver's niceness increment: on a busy machine the control loop gets the cores first
 (a trajectory then takes longer to come through; the old one, or the gravity hold, goes on)."""
 
+LINGER_S = 1.0
+"""How long (s) a receiver whose pipe has ended may take to exit before the node kills it
+(the node looks without waiting: the control loop's thread does the looking)."""
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -77,6 +81,7 @@ class TrajectoryReceiver:
         self._ready = threading.Event()
         self._read_error = ''
         self._started_s = 0.0
+        self._ended_s = 0.0
         self._stopping = False
 
     def start(self) -> None:
@@ -110,6 +115,7 @@ class TrajectoryReceiver:
                     self.received.append(outcome)
         finally:
             reader.close()
+            self._ended_s = time.monotonic()
             self._ended.set()
 
     def wait_ready(self, timeout_s: float) -> bool:
@@ -126,9 +132,10 @@ class TrajectoryReceiver:
         if self._stopping or self.fell_back or not self._ended.is_set():
             return None
         proc = self.proc
-        try:
-            status = proc.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:  # its pipe broke, the process lingers
+        status = proc.poll()
+        if status is None:  # its pipe has ended, the process not yet
+            if time.monotonic() - self._ended_s < LINGER_S:
+                return None
             proc.kill()
             status = proc.wait()
         how = self._read_error or (f'killed by signal {-status}' if status < 0 else f'exit status {status}')
