@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 
 import numpy as np
 import rclpy
@@ -32,6 +33,7 @@ from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, JointStateDecoder, SerializedTemplate, stamp_s, torque_terms_layout,
@@ -46,6 +48,7 @@ from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
 from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver
+from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 def _numeric(spec) -> bool:
     """A double or double-array parameter (typed by the table, not by rclpy)."""
@@ -110,6 +113,7 @@ class TrajectoryWorker:
     def __init__(self, prepare) -> None:
         self._prepare = prepare
         self._jobs: deque = deque()
+        self._background: deque = deque()  # (function, args): run when no job waits, no result
         self._wake = threading.Condition()
         self.done: deque = deque()
         self.busy = False  # a job submitted whose result is not yet taken (loop thread only)
@@ -126,6 +130,13 @@ class TrajectoryWorker:
             self._jobs.append(job)
             self._wake.notify()
 
+    def submit_background(self, function, *args) -> None:
+        """Run function(*args) in this thread once no trajectory waits to be prepared; it
+        delivers what it makes itself (from here), nothing goes to `done`."""
+        with self._wake:
+            self._background.append((function, args))
+            self._wake.notify()
+
     def _run(self) -> None:
         try:  # under SCHED_FIFO (thread_priority) the loop must preempt this thread, not share with it
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -133,25 +144,42 @@ class TrajectoryWorker:
             pass
         while True:
             with self._wake:
-                while not self._jobs:
+                while not self._jobs and not self._background:
                     self._wake.wait()
-                job = self._jobs.popleft()
+                background = None if self._jobs else self._background.popleft()
             interval = sys.getswitchinterval()
             sys.setswitchinterval(PREPARE_SWITCH_INTERVAL_S)
+            try:
+                if background is None:
+                    self.prepare_waiting()
+                else:
+                    function, args = background
+                    function(*args)
+            except Exception:  # noqa: BLE001 - a background job's bug: said, the worker goes on
+                traceback.print_exc()
+            finally:
+                sys.setswitchinterval(interval)
+
+    def prepare_waiting(self) -> None:
+        """Prepare the trajectories submitted so far, into `done`. In this thread only: a long
+        background job calls it now and then, so that it holds back no trajectory to make active."""
+        while self._jobs:
+            with self._wake:
+                job = self._jobs.popleft()
             try:
                 result = self._prepare(*job)
             except Exception as err:  # noqa: BLE001 - a MemoryError, a bug: refused, the worker goes on
                 result = f'cannot be prepared ({type(err).__name__}: {err})'
-            finally:
-                sys.setswitchinterval(interval)
             self.done.append(result)
 
 
 class TorqueNode(Node):
-    """Feedforward joint torques for ros2_control's forward_command_controller.
+    """Feedforward joint torques for ros2_control's forward_command_controller, and each
+    accepted trajectory with its feedforward efforts for a joint_trajectory_controller.
 
     Subscribes joint_states, joint_trajectory, tool_wrench; publishes
-    effort_controller/commands, ~/feedforward, ~/torque_terms and /diagnostics. Every input
+    effort_controller/commands, joint_trajectory_controller/joint_trajectory (each switched by
+    outputs.*), ~/feedforward, ~/torque_terms and /diagnostics. Every input
     arrives as CDR bytes: one over its byte cap (inputs.*) or that cannot be decoded is
     refused, counted and reported; trajectories are decoded and prepared in a worker thread
     (TrajectoryWorker) and made active between two cycles.
@@ -200,12 +228,12 @@ class TorqueNode(Node):
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
         self._trajectory_qos = reliable
+        self._trajectory_topic = self.resolve_topic_name('joint_trajectory')
         self._receiver = None
         if values['inputs.trajectory_receiver'] == 'process':
             self._receiver = TrajectoryReceiver(
-                node_name=self.get_name(), namespace=self.get_namespace(),
-                topic=self.resolve_topic_name('joint_trajectory'), domain_id=self.context.get_domain_id(),
-                depth=depth, max_bytes=values['inputs.max_trajectory_bytes'],
+                node_name=self.get_name(), namespace=self.get_namespace(), topic=self._trajectory_topic,
+                domain_id=self.context.get_domain_id(), depth=depth, max_bytes=values['inputs.max_trajectory_bytes'],
                 max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points)
             self._receiver.start()
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -215,7 +243,20 @@ class TorqueNode(Node):
         # Trajectories wait here (at most qos.depth) while the one before is being prepared.
         self._trajectories_waiting: deque[bytes] = deque()
         self._worker = TrajectoryWorker(self._prepare_trajectory)
-        self.effort_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
+        # (None when its output is off: outputs.*)
+        self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
+                           if values['outputs.effort_commands'] else None)
+        self.jtc_pub = None
+        if values['outputs.joint_trajectory_controller']:
+            self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
+                                                 reliable)
+            if self.jtc_pub.topic_name == self._trajectory_topic:
+                raise InputError(
+                    f'joint_trajectory and joint_trajectory_controller/joint_trajectory are both '
+                    f'{self.jtc_pub.topic_name}: the node would take its own output for a new trajectory, '
+                    'again and again. Remap one of them, or set outputs.joint_trajectory_controller:=false')
+        self._accepted_seen = 0  # pipeline.trajectories_accepted when last looked at
+        self._annotation_dynamics: InverseDynamics | None = None  # the worker thread's own
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
         self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
@@ -350,6 +391,9 @@ class TorqueNode(Node):
             # The jump thresholds take 0.6 ms to build: only when one of them changes.
             thresholds = (thresholds_from_params(merged, self.robot)
                           if any(k.startswith(JUMPS_PREFIX) for k in checked) else None)
+            if 'contact.threshold_fraction' in checked and [float(x) for x in merged['contact.threshold_nm']] != [0.0]:
+                raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
+                                 'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
             config = config_from_params(merged, self.robot)
             payload = payload_from_params(merged)
         except Rv12lError as err:
@@ -363,10 +407,11 @@ class TorqueNode(Node):
         self.pipeline.config = config
         if payload != self.pipeline.robot.payload:
             self.pipeline.set_payload(payload)
-        if self.contact is not None and (self.contact.robot is not self.pipeline.robot
-                                         or any(k.startswith('contact.') for k in checked)):
+        contact = getattr(self, 'contact', None)  # (not yet made while __init__ retypes integers)
+        if contact is not None and (contact.robot is not self.pipeline.robot
+                                    or any(k.startswith('contact.') for k in checked)):
             fresh = contact_from_params(merged, self.pipeline.robot)
-            self.contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
+            contact.configure(self.pipeline.robot, fresh.threshold_nm, fresh.hold_s)
         return SetParametersResult(successful=True)
 
     def now_ns(self) -> int:
@@ -411,11 +456,14 @@ class TorqueNode(Node):
         else:
             effort = self._js_decoder.effort(raw)
         not_the_arm = self.pipeline.joint_states_not_the_arm
+        pending = self.pipeline.pending_trajectory
         reason = self.pipeline.joint_state(*decoded, self.now_s())
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
         elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
             self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
+        if pending is not None and self.pipeline.trajectories_accepted != self._accepted_seen:
+            self._accepted(*pending)  # the trajectory that waited for this first state
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
@@ -534,12 +582,56 @@ class TorqueNode(Node):
             if reason:
                 self.get_logger().warn(reason)
                 self._publish_diagnostics()
-            elif prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
+                continue
+            if self.pipeline.trajectories_accepted != self._accepted_seen:
+                self._accepted(prepared.traj, prepared.request.now_s)
+            if prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
                 self.get_logger().info(
                     f'trajectory of {prepared.traj.time_from_start_s.shape[0]} points prepared in '
                     f'{time.perf_counter() - self._worker.submitted_s:.3f} s, '
                     f'{self._worker.cycles_while_busy} control cycles meanwhile')
         self._next_trajectory()
+
+    def _accepted(self, traj, received_s: float) -> None:
+        """A trajectory made active: its annotated copy for joint_trajectory_controller is made
+        and sent from the worker thread (after any trajectory waiting to be prepared)."""
+        self._accepted_seen = self.pipeline.trajectories_accepted
+        if self.jtc_pub is not None:
+            self._worker.submit_background(self._send_to_controller, traj, received_s,
+                                           self.pipeline.sampler.generation)
+
+    def _send_to_controller(self, traj, received_s: float, generation: int) -> None:
+        """In the worker thread: annotate, encode and publish (rclpy's publish is thread-safe)."""
+        pipeline = self.pipeline
+        if pipeline.sampler.generation != generation:
+            return  # another trajectory came in force meanwhile: the controller gets that one
+        dyn = self._annotation_dynamics
+        if dyn is None or dyn.robot is not pipeline.robot:  # (a payload changed at run time)
+            dyn = self._annotation_dynamics = InverseDynamics(pipeline.robot)
+        cfg = pipeline.config
+
+        def superseded() -> bool:  # between chunks of a long one
+            self._worker.prepare_waiting()
+            return self.pipeline.sampler.generation != generation
+        try:
+            made = controller_message(dyn, traj, received_s, self.values['outputs.trajectory_rate_hz'],
+                                      joints=self.joints, max_points=pipeline.sampler.max_points,
+                                      effort_limits_nm=cfg.effort_limits_nm if cfg.clamp_efforts else None,
+                                      between_chunks=superseded)
+        except Exception as err:  # noqa: BLE001 - said, the node goes on (a MemoryError, a bug)
+            self.get_logger().error(f'the trajectory in force could not be sent to joint_trajectory_controller '
+                                    f'({type(err).__name__}: {err})')
+            return
+        if made is None or superseded():
+            return
+        ann, raw = made
+        self.jtc_pub.publish(raw)
+        line = (f'sent to {self.jtc_pub.topic_name}: {len(ann.time_from_start_ns)} points '
+                f'({ann.rate_hz:g} Hz and the received ones) with feedforward efforts')
+        if ann.clamped_points:
+            self.get_logger().warn(f'{line}, clamped to the effort limits at {ann.clamped_points} points')
+        else:
+            self.get_logger().info(line)
 
     def _on_wrench_raw(self, raw: bytes) -> None:
         if self._too_big('tool_wrench', raw, 'inputs.max_message_bytes'):
@@ -564,7 +656,8 @@ class TorqueNode(Node):
         if result.publish:
             idx = self._command_index
             np.take(result.tau_nm, idx, out=self._effort_out)
-            self.effort_pub.publish(self._effort_raw.bytes())
+            if self.effort_pub is not None:
+                self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
         if start >= self._listen_next:
             self._listen_next = start + 1.0 / LISTENERS_PER_S
@@ -652,8 +745,11 @@ class TorqueNode(Node):
     def _check_graph(self, now: float) -> None:
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
         self._graph_next = now + GRAPH_CHECK_PERIOD_S
-        topic = self.effort_pub.topic_name
-        publishers = [_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
+        # The command output in use: the effort stream, else the trajectory for a JTC.
+        command_pub = self.effort_pub if self.effort_pub is not None else self.jtc_pub
+        topic = command_pub.topic_name if command_pub is not None else '(no command output)'
+        publishers = ([_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
+                      if command_pub is not None else [])
         nodes = [_qualified(ns, name) for name, ns in self.get_node_names_and_namespaces()]
         status = command_publishers_status(self._name, self.get_fully_qualified_name(), topic, publishers, nodes,
                                            self.values['diagnostics.hardware_id'])
