@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import threading
 import time
 
 import numpy as np
@@ -24,9 +25,7 @@ def _round_trip(*outcomes):
     reader = OutcomeReader(read_fd)
     got = []
     for outcome in outcomes:
-        # Written from the same thread: each must fit the pipe's buffer, or read as it goes.
-        import threading
-
+        # Written from another thread: an outcome bigger than the pipe's buffer is read as it goes.
         writer = threading.Thread(target=send, args=(write_fd, outcome))
         writer.start()
         got.append(reader.read())
@@ -58,6 +57,16 @@ def test_read_trajectory_sorts_what_it_refuses():
     assert isinstance(read_trajectory(raw[:40], max_names=6, max_points=10), Unread)
     refused = read_trajectory(raw, max_names=6, max_points=2)
     assert isinstance(refused, Refused) and 'more than the limit of 2' in refused.reason
+
+
+def assert_trajectories_taken(rig, since):
+    """A trajectory is taken (published again and again: the peer may count a killed
+    receiver's subscription until DDS sees it gone)."""
+    def taken():
+        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+        s = latest(rig.peer, 'input validation', since)
+        return s is not None and int(kv(s)['trajectories_accepted']) >= 1
+    assert rig.peer.wait_for(taken, 20, 0.5), rig.node.output()[-3000:]
 
 
 def receiver_pid(rig, since=0.0) -> int:
@@ -118,15 +127,9 @@ def test_a_killed_receiver_is_reported_and_another_started(ros_env):
         assert re.search(rf'ERROR.*the trajectory receiver process ended \(pid {pid}, killed by signal 9\).*'
                          r'started another', rig.node.output()), rig.node.output()[-3000:]
         wait_commands(rig)  # the node commanded throughout
-        # The new receiver takes trajectories. (The peer may count the killed one's subscription
-        # until DDS sees it gone: published until one is taken.)
+        # The new receiver takes trajectories.
         assert rig.peer.wait_for(lambda: rig.node.output().count('taking /joint_trajectory') == 2, 15)
-
-        def taken():
-            rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
-            s = latest(rig.peer, 'input validation', since)
-            return s is not None and int(kv(s)['trajectories_accepted']) >= 1
-        assert rig.peer.wait_for(taken, 20, 0.5), rig.node.output()[-3000:]
+        assert_trajectories_taken(rig, since)
     finally:
         rig.close()
 
@@ -196,11 +199,6 @@ def test_a_receiver_that_keeps_dying_leaves_the_node_taking_trajectories_itself(
         assert level(s) == 1 and 'joint_trajectory is taken in the node' in s.message, s.message
         assert 'the node takes joint_trajectory itself from now on' in rig.node.output()
         wait_commands(rig)
-
-        def taken():
-            rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
-            s = latest(rig.peer, 'input validation', since)
-            return s is not None and int(kv(s)['trajectories_accepted']) >= 1
-        assert rig.peer.wait_for(taken, 20, 0.5), rig.node.output()[-3000:]
+        assert_trajectories_taken(rig, since)
     finally:
         rig.close()
