@@ -41,10 +41,6 @@ RESTARTS_BEFORE_FALLBACK = 3
 """Quick deaths in a row after which the node stops restarting the receiver and takes the
 trajectories itself (a receiver that cannot start would otherwise be restarted forever)."""
 
-RECEIVER_NICE = 10
-"""The receiver's niceness increment: on a busy machine the control loop gets the cores first
-(a trajectory then takes longer to come through; the old one, or the gravity hold, goes on)."""
-
 LINGER_S = 1.0
 """How long (s) a receiver whose pipe has ended may take to exit before the node kills it
 (the node looks without waiting: the control loop's thread does the looking)."""
@@ -219,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv[:cut])
     stop = threading.Event()
     _die_with_parent(stop)
-    os.nice(RECEIVER_NICE)
+    # (Not niced: on a busy machine a niced receiver fell behind a burst of trajectories, and
+    # DDS, keeping the last qos.depth, dropped some uncounted.)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
