@@ -18,10 +18,15 @@ another, pre-serialized (so that its own work does not pace them):
 
 Printed per phase (from its first publication to the next phase's): the longest gap between
 two effort commands arriving at the peer that overlaps the phase, ms (at 500 Hz a command is
-due every 2 ms), the commands that arrived, and the node's largest RSS, MiB. The figures depend on the machine and its
+due every 2 ms), the commands that arrived, and the largest RSS of the node and of its child
+processes (the trajectory receiver), MiB. The figures depend on the machine and its
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
+
+With --fifo P the node (thread_priority:=P) and the peer run under SCHED_FIFO, as a cell's
+controller would: the figures then show what the inputs cost, less what other work on a
+shared machine does to the scheduling (the trajectory receiver stays at normal priority).
 """
 
 from __future__ import annotations
@@ -114,7 +119,7 @@ def inputs() -> list[tuple[str, str, list[bytes], float]]:
     ]
 
 
-def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> dict:
+def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo: int = 0) -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -125,10 +130,11 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
     if tree:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(Path(tree).resolve()), env.get('PYTHONPATH'))))
     log = open(tmp / f'node_{domain}.log', 'w')
-    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}'], env=env,
-                            stdout=log, stderr=subprocess.STDOUT)
+    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
+                             '-p', f'thread_priority:={fifo}'], env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
-    peer = subprocess.Popen([sys.executable, str(HERE), 'peer', '--out', str(out)], env=env)
+    peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
+                             '--out', str(out)], env=env)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     me = rclpy.create_node('bench_big_inputs', context=context)
@@ -137,12 +143,14 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
             'joint_states': me.create_publisher(JointState, 'joint_states', qos)}
     marks: list[tuple[str, float]] = []
     rss: dict[str, int] = {}
+    child_rss: dict[str, int] = {}
 
     def wait(seconds: float, phase: str) -> None:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             if node.poll() is None:
                 rss[phase] = max(rss.get(phase, 0), rss_kib(node.pid))
+                child_rss[phase] = max(child_rss.get(phase, 0), children_rss_kib(node.pid))
             time.sleep(0.05)
     try:
         deadline = time.monotonic() + 30
@@ -176,8 +184,24 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path) -> d
         over = (arrivals[:-1] < end) & (arrivals[1:] > start)
         gap = float(np.max(gaps[over])) if over.any() else end - start
         n = int(((arrivals[:-1] >= start) & (arrivals[:-1] < end)).sum())
-        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024)
+        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024, child_rss.get(phase, 0) / 1024)
     return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
+
+
+def children_rss_kib(pid: int) -> int:
+    """The RSS of pid's child processes (the trajectory receiver), KiB; 0: none."""
+    total = 0
+    try:
+        for tid in os.listdir(f'/proc/{pid}/task'):
+            with open(f'/proc/{pid}/task/{tid}/children') as f:
+                for child in f.read().split():
+                    try:
+                        total += rss_kib(int(child))
+                    except OSError:
+                        pass  # ended meanwhile
+    except OSError:
+        pass
+    return total
 
 
 def main() -> int:
@@ -191,6 +215,9 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=61, help='first ROS domain id (one per tree)')
     parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
     parser.add_argument('--log', help='keep the node logs in this folder')
+    parser.add_argument('--fifo', type=int, default=0,
+                        help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
+                             'the commands: other work on the machine then delays neither (0: normal scheduling)')
     args = parser.parse_args()
     if args.cmd == 'peer':
         return run_peer(args)
@@ -201,14 +228,16 @@ def main() -> int:
         print(f'  {phase}: {len(messages)} x {len(messages[0]) / 1e6:.1f} MB')
     with tempfile.TemporaryDirectory() as tmp:
         for k, tree in enumerate(trees):
-            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp))
-            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz, load average {load()}, '
+            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp), args.fifo)
+            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz'
+                  f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
-            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s}')
-            for phase, (gap, n, rss) in res['rows'].items():
-                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f}')
+            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '
+                  f'{"children MiB":>13s}')
+            for phase, (gap, n, rss, child) in res['rows'].items():
+                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f} {child:13.1f}')
             interesting = [line for line in res['log'].splitlines()
-                           if 'prepared in' in line or 'rejected' in line or 'rror' in line]
+                           if 'prepared in' in line or 'rejected' in line or 'rror' in line or 'receiver' in line]
             for line in interesting[:12]:
                 print(f'  | {line[:200]}')
     return 0
