@@ -21,13 +21,23 @@ process's start-up and imports). Each timing is the best of --repeat runs (the m
 be shared); the columnar path's first run is printed too. Prints cycles per second, x real
 time, the ratios, the load average, and with --profile where the fast path's time goes.
 Issue 7 asks for >= 100x real time at 1 kHz with the output bag written.
+
+Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...]`
+builds 300 s, 1 kHz, 6-joint bags of different event densities (quiet; one trajectory; a
+position blip every 1 s and every 0.1 s; a trajectory with a 100 Hz tool_wrench; 30
+successive trajectories; the wrist in the flip zone near its singularity all along) and
+prints per bag, in one run: rosbags' own read + deserialize time, the one-shot command
+`rv12l replay BAG -o OUT -p control_rate_hz:=RATE` (a process: imports, reading, cycles,
+writing), its x real time, the ratio command / rosbags, and the events it found.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
+import re
 import shutil
 import sys
 import tempfile
@@ -180,5 +190,131 @@ def main(argv=None) -> int:
     return 0
 
 
+# -- the density suite (issue 15 item 5) ----------------------------------------------------
+
+SUITE = ('quiet', 'trajectory', 'events_1hz', 'events_10hz', 'wrench', 'trajectories_30', 'wrist_near_singular')
+"""The suite's bags, from the fewest events to the most demanding."""
+
+
+def _suite_messages(kind: str, seconds: float, rate_hz: float):
+    """(log ns, topic, msgtype, message) of one suite bag, sorted by log time."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from rv12l_dynamics.reference.synthbags import EPOCH_NS
+
+    t = get_typestore(Stores.ROS2_JAZZY).types
+    Time, Duration, Header = (t['builtin_interfaces/msg/Time'], t['builtin_interfaces/msg/Duration'],
+                              t['std_msgs/msg/Header'])
+    JS, JT, JTP = (t['sensor_msgs/msg/JointState'], t['trajectory_msgs/msg/JointTrajectory'],
+                   t['trajectory_msgs/msg/JointTrajectoryPoint'])
+    empty = np.empty(0)
+
+    def stamp(ns: int):
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    n = int(round(seconds * rate_hz))
+    log = EPOCH_NS + 1_000_000 + np.rint(np.arange(n) * (1e9 / rate_hz)).astype(np.int64)
+    ts = (log - EPOCH_NS - 250_000) * 1e-9  # the stamps, 0.25 ms behind the log times, s from the bag start
+    ph = np.outer(ts, W)
+    q = Q_MID + AMP * np.sin(ph)
+    qd = AMP * W * np.cos(ph)
+    if kind.startswith('events_'):
+        every = 1.0 if kind == 'events_1hz' else 0.1
+        blip = (ts % every) < 0.01  # a 0.4 rad position jump of joint 2 there and back, 10 ms long
+        q[blip, 1] += 0.4
+    if kind == 'wrist_near_singular':
+        q[:, 4] = 0.12 + 0.05 * np.sin(2 * np.pi * 0.05 * ts)  # rad: inside the flip zone, near the singularity
+        qd[:, 4] = 0.05 * 2 * np.pi * 0.05 * np.cos(2 * np.pi * 0.05 * ts)
+    out = [(int(log[k]), '/joint_states', 'sensor_msgs/msg/JointState',
+            JS(header=Header(stamp=stamp(int(log[k]) - 250_000), frame_id=''), name=list(NAMES),
+               position=q[k].copy(), velocity=qd[k].copy(), effort=empty)) for k in range(n)]
+    goals = {'trajectory': 1, 'wrench': 1, 'trajectories_30': 30}.get(kind, 0)
+    for g in range(goals):
+        span = seconds / goals
+        t_start = g * span  # s from the bag start: each goal replaces the last
+        tp = np.arange(0.0, span + 1e-9, 0.01)
+        php = np.outer(t_start + tp, W)
+        qp, qdp, qddp = Q_MID + AMP * np.sin(php), AMP * W * np.cos(php), -AMP * W ** 2 * np.sin(php)
+        points = [JTP(positions=qp[k], velocities=qdp[k], accelerations=qddp[k], effort=empty,
+                      time_from_start=Duration(sec=int(d // 1_000_000_000), nanosec=int(d % 1_000_000_000)))
+                  for k, d in enumerate(np.rint(tp * 1e9).astype(np.int64).tolist())]
+        at = EPOCH_NS + int(round(t_start * 1e9))
+        out.append((at, '/joint_trajectory', 'trajectory_msgs/msg/JointTrajectory',
+                    JT(header=Header(stamp=stamp(at), frame_id=''), joint_names=list(NAMES), points=points)))
+    if kind == 'wrench':
+        V, Wr, WS = t['geometry_msgs/msg/Vector3'], t['geometry_msgs/msg/Wrench'], t['geometry_msgs/msg/WrenchStamped']
+        for k in range(int(seconds * 100)):
+            at = EPOCH_NS + k * 10_000_000 + 500_000
+            fz = -30.0 - 5.0 * math.sin(2 * math.pi * 0.8 * k * 0.01)  # N along the torch
+            out.append((at, '/tool_wrench', 'geometry_msgs/msg/WrenchStamped',
+                        WS(header=Header(stamp=stamp(at - 200_000), frame_id='tool0'),
+                           wrench=Wr(force=V(x=4.0, y=-2.5, z=fz), torque=V(x=0.3, y=0.2, z=0.05)))))
+    out.sort(key=lambda m: m[0])
+    return out
+
+
+def write_suite_bag(kind: str, path: Path, seconds: float, rate_hz: float, storage: str) -> Path:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    msgs = _suite_messages(kind, seconds, rate_hz)
+    plugin = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}[storage]
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        conns = {}
+        for at, topic, typ, msg in msgs:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, typ, typestore=ts)
+            writer.write(conns[topic], at, ts.serialize_cdr(msg, typ))
+    return path
+
+
+def replay_command(bag: Path, out: Path, rate_hz: float) -> tuple[float, str]:
+    """Wall time (s) and stdout of the one-shot `rv12l replay BAG -o OUT` in a new process."""
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    cmd = [sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(bag), '-o', str(out), '--force',
+           '--no-progress', '-p', f'control_rate_hz:={rate_hz}']
+    t = time.perf_counter()
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if done.returncode not in (0, 1):
+        raise SystemExit(f'{" ".join(cmd)} failed ({done.returncode}): {done.stderr.strip()}')
+    return wall, done.stdout
+
+
+def suite(argv) -> int:
+    ap = argparse.ArgumentParser(prog='bench_replay.py suite', description='the density suite')
+    ap.add_argument('--seconds', type=float, default=300.0, help='bag length, s (default: %(default)s)')
+    ap.add_argument('--rate', type=float, default=1000.0, help='joint_states and control rate, Hz (default: %(default)s)')
+    ap.add_argument('--storage', choices=('sqlite3', 'mcap'), default='mcap', help='input storage (default: %(default)s)')
+    ap.add_argument('--only', nargs='+', choices=SUITE, help='these bags only')
+    ap.add_argument('--repeat', type=int, default=1, help='best of this many runs of each (default: %(default)s)')
+    args = ap.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix='bench_replay_suite_'))
+    print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
+    print(f'{"bag":20s} {"msgs":>7s} {"rosbags s":>9s} {"rosbags x":>9s} {"replay s":>8s} {"replay x":>8s} '
+          f'{"replay/rosbags":>14s} {"in-process s":>12s}  events')
+    try:
+        for kind in args.only or SUITE:
+            bag = write_suite_bag(kind, work / kind, args.seconds, args.rate, args.storage)
+            n, dt = best(args.repeat, lambda: read_decode(bag))
+            runs = [replay_command(bag, work / f'{kind}_out', args.rate) for _ in range(args.repeat)]
+            wall, text = min(runs, key=lambda r: r[0])
+            inner = re.search(r'in ([0-9.]+) s \(', text)
+            jumps = re.search(r'jumps: (.*)', text)
+            print(f'{kind:20s} {n:7d} {dt:9.2f} {args.seconds / dt:9.1f} {wall:8.2f} {args.seconds / wall:8.1f} '
+                  f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}  {jumps.group(1) if jumps else "?"}',
+                  flush=True)
+            shutil.rmtree(bag, ignore_errors=True)
+            shutil.rmtree(work / f'{kind}_out', ignore_errors=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print('load average at the end: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
+    print('targets (issue 15 item 5): replay x >= 150 and replay/rosbags <= 0.5 on every bag')
+    return 0
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    sys.exit(suite(sys.argv[2:]) if sys.argv[1:2] == ['suite'] else main())
