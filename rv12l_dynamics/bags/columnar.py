@@ -285,61 +285,6 @@ def _template_bytes(layout: JointStateLayout) -> bytes:
     return bytes(out)
 
 
-class _Encoder:
-    """The three per-cycle output messages as byte templates with float64 fields patched."""
-
-    def __init__(self, ts, msgs, n: int) -> None:
-        # Templates from rosbags' own serializer; the float fields are found by writing
-        # distinct sentinel values and must sit where the layout says.
-        sentinel = np.arange(1, 4 * n + 1, dtype=np.float64) * 1.0000001
-        m = msgs.effort
-        m.data = sentinel[:n].copy()
-        eff = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
-        self.eff_len, self.eff_off = len(eff), len(eff) - 8 * n
-        if eff[self.eff_off:] != sentinel[:n].tobytes():
-            raise NotColumnar('unexpected Float64MultiArray layout')
-        m = msgs.terms
-        m.data = sentinel.copy()
-        terms = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
-        self.terms_len, self.terms_off = len(terms), len(terms) - 8 * 4 * n
-        if terms[self.terms_off:] != sentinel.tobytes():
-            raise NotColumnar('unexpected Float64MultiArray layout')
-        ff = msgs.feedforward
-        ff.header.stamp = msgs.stamp(1_234_567_890_123_456_789)
-        ff.position, ff.velocity, ff.effort = sentinel[:n].copy(), sentinel[n:2 * n].copy(), sentinel[2 * n:3 * n].copy()
-        ffb = bytes(ts.serialize_cdr(ff, JOINT_STATE))
-        lay = _layout(ffb)
-        if lay.counts != (n, n, n) or struct.unpack_from('<iI', ffb, 4) != (1_234_567_890, 123_456_789):
-            raise NotColumnar('unexpected JointState layout')
-        for k, off in enumerate(lay.offsets):
-            if ffb[off:off + 8 * n] != sentinel[k * n:(k + 1) * n].tobytes():
-                raise NotColumnar('unexpected JointState layout')
-        self.ff_len, self.ff_offsets = len(ffb), lay.offsets
-        self.eff_tmpl = np.frombuffer(eff, dtype=np.uint8)
-        self.terms_tmpl = np.frombuffer(terms, dtype=np.uint8)
-        self.ff_tmpl = np.frombuffer(ffb, dtype=np.uint8)
-        self.n = n
-
-    def encode(self, t_ns: np.ndarray, tau: np.ndarray, q: np.ndarray, qd: np.ndarray,
-               terms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(effort, feedforward, torque_terms) messages, (N, message length) uint8 each."""
-        rows, n = len(t_ns), self.n
-        eff = np.empty((rows, self.eff_len), dtype=np.uint8)
-        eff[:] = self.eff_tmpl
-        eff[:, self.eff_off:].view('<f8')[:] = tau
-        trm = np.empty((rows, self.terms_len), dtype=np.uint8)
-        trm[:] = self.terms_tmpl
-        trm[:, self.terms_off:].view('<f8')[:] = terms.reshape(rows, -1)
-        ff = np.empty((rows, self.ff_len), dtype=np.uint8)
-        ff[:] = self.ff_tmpl
-        sec, nsec = np.divmod(t_ns, 1_000_000_000)
-        ff[:, 4:8].view('<i4')[:, 0] = sec
-        ff[:, 8:12].view('<u4')[:, 0] = nsec
-        for arr, off in zip((q, qd, tau), self.ff_offsets):
-            ff[:, off:off + 8 * n].view('<f8')[:] = arr
-        return eff, ff, trm
-
-
 # -- vectorised pieces of the pipeline -------------------------------------------------------
 
 def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -634,98 +579,6 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     return int(idx[i]) if i < len(idx) else 1 << 62
 
 
-def _index_bytes(msgs: list) -> tuple[int, bytes]:
-    """A chunk's message index entries for one channel, as McapWriter.write appends them
-    ((log time, offset) tuples) or as write_cycles_mcap does ((m, 2) uint64 arrays), packed:
-    (entries, bytes)."""
-    parts: list[np.ndarray] = []
-    run: list = []
-    for x in msgs:
-        if isinstance(x, np.ndarray):
-            if run:
-                parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
-                run = []
-            parts.append(x)
-        else:
-            run.append(x)
-    if run:
-        parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
-    if not parts:
-        return 0, b''
-    idx = parts[0] if len(parts) == 1 else np.concatenate(parts)
-    return len(idx), idx.astype('<u8', copy=False).tobytes()
-
-
-def _install_fast_close_chunk(storage) -> bool:
-    """Give rosbags' McapWriter `storage` a close_chunk that writes the same bytes with the
-    message indexes (16 bytes per message) packed by numpy instead of two calls per message;
-    the pending chunk's index lists may then hold (m, 2) arrays of entries (_index_bytes)."""
-    import types
-
-    try:
-        from collections import defaultdict
-        from io import BytesIO
-
-        from rosbags.rosbag2.storage_mcap import (
-            PendingChunk, write_record, write_string, write_uint16, write_uint32, write_uint64)
-    except ImportError:
-        return False
-
-    def close_chunk(self) -> None:  # rosbags 0.11 McapWriter.close_chunk, the index loop packed
-        rec = BytesIO()
-        write_uint64(rec, self.chunk.message_start_time)
-        write_uint64(rec, self.chunk.message_end_time)
-        write_uint64(rec, self.chunk.bio.tell())
-        write_uint32(rec, 0)
-
-        # the chunk record as write_record(self.bio, 0x06, head + data) writes it, with the
-        # uncompressed data written from the pending chunk's buffer (not copied twice first)
-        raw = self.chunk.bio.getbuffer()
-        compressed = self.compressor(bytes(raw)) if self.compression else raw
-        write_string(rec, self.compression)
-        write_uint64(rec, len(compressed))
-
-        chunk_start = self.bio.tell()
-        self.bio.write(b'\x06')
-        write_uint64(self.bio, rec.tell() + len(compressed))
-        self.bio.write(rec.getbuffer())
-        self.bio.write(compressed)
-        compressed_size = len(compressed)
-        del compressed
-        raw.release()
-        chunk_end = self.bio.tell()
-
-        offsets: list[tuple[int, int]] = []
-        for cid, msgs in self.chunk.msgs.items():
-            offsets.append((cid, self.bio.tell()))
-            count, packed = _index_bytes(msgs)
-            rec = BytesIO()
-            write_uint16(rec, cid)
-            write_uint32(rec, count * 16)
-            rec.write(packed)
-            write_record(self.bio, 0x07, rec)
-
-        rec = BytesIO()
-        write_uint64(rec, self.chunk.message_start_time)
-        write_uint64(rec, self.chunk.message_end_time)
-        write_uint64(rec, chunk_start)
-        write_uint64(rec, chunk_end - chunk_start)
-        write_uint32(rec, len(offsets) * 10)
-        for cid, offset in offsets:
-            write_uint16(rec, cid)
-            write_uint64(rec, offset)
-        write_uint64(rec, self.bio.tell() - chunk_end)
-        write_string(rec, self.compression)
-        write_uint64(rec, compressed_size)
-        write_uint64(rec, self.chunk.bio.tell())
-        self.chunks.append(rec)
-
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
-
-    storage.close_chunk = types.MethodType(close_chunk, storage)
-    return True
-
-
 KNOWN_STATE = {
     'TorquePipeline': {
         '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
@@ -774,19 +627,12 @@ class ColumnarRunner:
             raise NotColumnar('model with nq != joints')
         self.screen = _SingularityScreen(self.det)
         self.dyn = _Dynamics(p.dynamics)
-        self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
+        self.encoder = rep.encoder
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
         self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'encode', 'write',
                                       'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
-        self.submit = None  # set while the output is written on another thread
-        self.array_index = False  # MCAP chunk index entries as arrays (our close_chunk installed)
-        if out is not None and self._plain_mcap():
-            from importlib.metadata import version
-
-            if version('rosbags').startswith('0.11.'):
-                self.array_index = _install_fast_close_chunk(out.writer.storage)
 
     # -- writing --
 
@@ -795,143 +641,6 @@ class ColumnarRunner:
         return (o.connection(topics['effort_controller/commands'], FLOAT_ARRAY),
                 o.connection(topics['~/feedforward'], JOINT_STATE),
                 o.connection(topics['~/torque_terms'], FLOAT_ARRAY))
-
-    def _plain_sqlite(self) -> bool:
-        writer = self.out.writer
-        storage = getattr(writer, 'storage', None)
-        return (getattr(storage, 'cursor', None) is not None and isinstance(getattr(writer, 'counts', None), dict)
-                and hasattr(writer, 'min_timestamp') and hasattr(writer, 'max_timestamp')
-                and getattr(getattr(writer, 'compression_mode', None), 'name', '') == 'NONE'
-                and type(storage).__name__ == 'Sqlite3Writer')
-
-    def _submit(self, fn) -> None:
-        """Run fn, the write of some rows (a hook: a writer thread was tried and did not pay,
-        the GIL is held for most of an insert's time)."""
-        if self.submit is None:
-            fn()
-        else:
-            self.submit(fn)
-
-    def write_cycles(self, conns: Sequence[Any], t_list: list[int], parts: list[list[bytes]]) -> None:
-        """Per cycle, one message on each of `conns` (in that order) at its time."""
-        if not t_list:
-            return
-        if not self._plain_sqlite():
-            self.write_rows([(c, t, d) for k, t in enumerate(t_list) for c, d in zip(conns, (p[k] for p in parts))])
-            return
-        writer = self.out.writer
-        ids = [c.id for c in conns]
-        n = len(t_list)
-        k = len(conns)
-        flat: list = [None] * (3 * k * n)
-        for j, (cid, part) in enumerate(zip(ids, parts)):
-            flat[3 * j::3 * k] = [cid] * n
-            flat[3 * j + 1::3 * k] = t_list
-            flat[3 * j + 2::3 * k] = part
-        # Many rows per INSERT statement: the same rows in the same order (ids ascending),
-        # a third of the per-row statement overhead of executemany.
-        import sqlite3
-
-        per = 3000 if sqlite3.sqlite_version_info >= (3, 32, 0) else 333
-        width = 3 * per
-        full = len(flat) // width * width
-        many = [flat[i:i + width] for i in range(0, full, width)]
-        rest = flat[full:]
-        few = [rest[i:i + 3] for i in range(0, len(rest), 3)]
-        sql = 'INSERT INTO messages (topic_id, timestamp, data) VALUES ' + ','.join(['(?, ?, ?)'] * per)
-
-        def write() -> None:
-            cursor = writer.storage.cursor
-            if many:
-                cursor.executemany(sql, many)
-            if few:
-                cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', few)
-            for i in ids:
-                writer.counts[i] += n
-            writer.min_timestamp = min(t_list[0], writer.min_timestamp)
-            writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
-
-        self._submit(write)
-
-    def _plain_mcap(self) -> bool:
-        writer = self.out.writer
-        storage = getattr(writer, 'storage', None)
-        chunk = getattr(storage, 'chunk', None)
-        return (type(storage).__name__ == 'McapWriter' and chunk is not None
-                and all(hasattr(chunk, a) for a in ('bio', 'msgs', 'message_start_time', 'message_end_time'))
-                and all(hasattr(storage, a) for a in ('close_chunk', 'channel_stats', 'message_start_time',
-                                                      'message_end_time'))
-                and isinstance(getattr(writer, 'counts', None), dict) and hasattr(writer, 'min_timestamp')
-                and getattr(getattr(writer, 'compression_mode', None), 'name', '') in ('NONE', 'STORAGE'))
-
-    def write_cycles_mcap(self, conns: Sequence[Any], t_ns: np.ndarray, arrays: Sequence[np.ndarray]) -> None:
-        """write_cycles for rosbags' MCAP writer: the records McapWriter.write makes, message
-        for message (opcode 5, length, channel, sequence 0, log and publish time, data), built
-        with numpy and appended to the pending chunk, which is closed where write() would."""
-        writer = self.out.writer
-        storage = writer.storage
-        n, k = len(t_ns), len(conns)
-        if not n:
-            return
-        ids = [c.id for c in conns]
-        sizes = [31 + a.shape[1] for a in arrays]
-        row = sum(sizes)
-        buf = np.empty((n, row), dtype=np.uint8)
-        off = 0
-        t = np.asarray(t_ns, dtype=np.int64).astype('<u8')
-        for cid, arr, size in zip(ids, arrays, sizes):
-            ln = arr.shape[1]
-            buf[:, off] = 0x05
-            buf[:, off + 1:off + 9].view('<u8')[:, 0] = 22 + ln
-            buf[:, off + 9:off + 11].view('<u2')[:, 0] = cid
-            buf[:, off + 11:off + 15] = 0
-            buf[:, off + 15:off + 23].view('<u8')[:, 0] = t
-            buf[:, off + 23:off + 31].view('<u8')[:, 0] = t
-            buf[:, off + 31:off + size] = arr
-            off += size
-        flat = memoryview(buf.reshape(-1))
-        rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
-        kinds = np.tile(np.arange(k), n)
-        t_all = np.repeat(np.asarray(t_ns, dtype=np.int64), k)
-        total = n * k
-        first, byte_pos = 0, 0
-        limit = 2 ** 20
-        while first < total:
-            chunk = storage.chunk
-            tell0 = chunk.bio.tell()
-            ends = tell0 + np.cumsum(rec_sizes[first:])
-            over = int(np.searchsorted(ends, limit, side='right'))  # first message ending past the limit
-            last = first + min(over + 1, total - first)  # messages [first, last) go into this chunk
-            nbytes = int(ends[last - first - 1]) - tell0
-            starts = ends[:last - first] - rec_sizes[first:last]
-            chunk.bio.write(flat[byte_pos:byte_pos + nbytes])
-            kind = kinds[first:last]
-            times = t_all[first:last]
-            # chunk.msgs per channel, channels in the order they first appear (a dict's order)
-            order = [int(kind[0] + j) % k for j in range(k)]
-            for j in order:
-                sel = np.flatnonzero(kind == j)
-                if len(sel):
-                    if self.array_index:
-                        entries = np.empty((len(sel), 2), dtype='<u8')
-                        entries[:, 0] = times[sel]
-                        entries[:, 1] = starts[sel]
-                        chunk.msgs[ids[j]].append(entries)
-                    else:
-                        chunk.msgs[ids[j]].extend(zip(times[sel].tolist(), starts[sel].tolist()))
-                    storage.channel_stats[ids[j]] += len(sel)
-                    writer.counts[ids[j]] += len(sel)
-            lo, hi = int(times[0]), int(times[-1])
-            chunk.message_start_time = min(lo, chunk.message_start_time)
-            chunk.message_end_time = max(hi, chunk.message_end_time)
-            storage.message_start_time = min(lo, storage.message_start_time)
-            storage.message_end_time = max(hi, storage.message_end_time)
-            writer.min_timestamp = min(lo, writer.min_timestamp)
-            writer.max_timestamp = max(hi, writer.max_timestamp)
-            byte_pos += nbytes
-            first = last
-            if chunk.bio.tell() > limit:
-                storage.close_chunk()
 
     def _write_with_inputs(self, conns: Sequence[Any], c: np.ndarray, arrays: Sequence[np.ndarray],
                            inputs: list[tuple[str, int, Any]], due: list[bool] | None = None) -> None:
@@ -955,28 +664,7 @@ class ColumnarRunner:
                     rows.append((conn, t_list[k], part[k]))
         for topic, t_in, raw in inputs[m:]:
             rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
-        self.write_rows(rows)
-
-    def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
-        """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
-        writer = self.out.writer
-        if not self._plain_sqlite():
-            def write() -> None:
-                for conn, t, data in rows:
-                    writer.write(conn, t, data)
-        else:
-            params = [(c.id, t, d) for c, t, d in rows]
-
-            def write() -> None:
-                writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                                                  params)
-                for c, _t, _d in rows:
-                    writer.counts[c.id] += 1
-                ts = [t for _, t, _ in rows]
-                if ts:
-                    writer.min_timestamp = min(min(ts), writer.min_timestamp)
-                    writer.max_timestamp = max(max(ts), writer.max_timestamp)
-        self._submit(write)
+        self.out.write_rows(rows)
 
     # -- the bag --
 
@@ -1339,7 +1027,7 @@ class ColumnarRunner:
         if self.out is not None and self.with_inputs:
             fed = self.msgs[a:b + 1]
             if write:
-                self.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
+                self.out.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
                 fed = []
         loop.read += count
         loop.last_ns = t_b
@@ -1365,8 +1053,7 @@ class ColumnarRunner:
         terms_cmd = np.stack([terms[name][sl][:, idx] for name in TORQUE_TERMS], axis=1)
         if self.out is not None:
             t_enc = perf_counter()
-            t_list = c[sl].tolist()
-            arrays = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
+            arrays = self.encoder.cycles(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
             conns = self._conn_ids()
             # Replayer._publish: ~/feedforward and ~/torque_terms when the state schedule says
             # so (every cycle at state_publish_rate_hz 0), asked once per published cycle.
@@ -1376,24 +1063,14 @@ class ColumnarRunner:
                 due = [sched.due(x) for x in (c[sl] * 1e-9).tolist()]
                 if all(due):
                     due = None
+            t = perf_counter()
+            self.seconds['encode'] += t - t_enc
             if inputs or due is not None:
                 # Inputs between the cycles, in the general path's order: an input logged at t
                 # after the outputs of the cycles before t.
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
                 self._write_with_inputs(conns, c[sl], arrays, inputs, due)
-            elif self._plain_mcap():
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
-                self.write_cycles_mcap(conns, c[sl], arrays)
             else:
-                parts = []
-                for arr in arrays:
-                    buf, ln = arr.tobytes(), arr.shape[1]
-                    parts.append([buf[k * ln:(k + 1) * ln] for k in range(n)])
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
-                self.write_cycles(conns, t_list, parts)
+                self.out.write_cycles(conns, c[sl], arrays)
             self.seconds['write'] += perf_counter() - t
         # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
         p.faults.pop('freshness', None)

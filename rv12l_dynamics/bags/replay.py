@@ -17,16 +17,16 @@ from pathlib import Path
 import re
 import sys
 import time
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.engine.messages import TORQUE_TERMS, stamp_s, torque_terms_layout, trajectory_data, wrench_parts
-from rv12l_dynamics.bags.outputs import (BAG, Staging, Target, WriteFailed, bag_inner, claim, failure_text,
-                                    is_write_failure, staged, table_kind)
+from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
+from rv12l_dynamics.engine.messages import TORQUE_TERMS, stamp_s, trajectory_data, wrench_parts
+from rv12l_dynamics.bags.outputs import BAG, WriteFailed, claim, failure_text, is_write_failure, staged, table_kind
+from rv12l_dynamics.bags.writer import BagWriter
 from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 
 if TYPE_CHECKING:
@@ -51,7 +51,6 @@ OUTPUTS: dict[str, str] = {'effort_controller/commands': FLOAT_ARRAY, '~/feedfor
                            '~/torque_terms': FLOAT_ARRAY, '/diagnostics': DIAGNOSTICS}
 """torque_node's publishers: name as the node writes it -> message type."""
 
-STORAGES = ('sqlite3', 'mcap')
 DEFAULT_STORAGE = 'mcap'
 """The output bag's storage unless one is asked for: MCAP, ros2 bag's default since Iron (so
 Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
@@ -570,88 +569,6 @@ def _salvaged(bag: Path, topics: TopicMap, ts, cause: Exception) -> _Stream:
     return stream
 
 
-# -- writing ------------------------------------------------------------------------------
-
-class _Output:
-    """The output bag, staged beside its claimed path by outputs.Staging and renamed on commit."""
-
-    def __init__(self, target: Target, storage: str, ts) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-
-        if storage not in STORAGES:
-            raise ReplayError(f'output storage must be one of {", ".join(STORAGES)}, got {storage!r}')
-        self.target = target
-        self.stage = Staging(target, inner=bag_inner(target))
-        plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
-        self.ts = ts
-        self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
-        self.conns: dict[str, Any] = {}
-        try:
-            self.writer.open()
-        except Exception as err:  # noqa: BLE001
-            self.stage.abort()
-            if is_write_failure(err):
-                raise WriteFailed(f'cannot write output bag {target.path}: {failure_text(err)}') from err
-            raise ReplayError(f'cannot create output bag {target.path}: {err}') from err
-
-    def connection(self, topic: str, msgtype: str) -> Any:
-        conn = self.conns.get(topic)
-        if conn is None:
-            conn = self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=self.ts)
-        return conn
-
-    def write(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
-        self.writer.write(self.connection(topic, msgtype), t_ns, data)
-
-    def commit(self, custom: Mapping[str, str]) -> None:
-        """Close the bag and rename it into place (replacing an old one only now)."""
-        for key, value in custom.items():
-            self.writer.set_custom_data(key, value)
-        self.writer.close()
-        self.stage.commit()
-
-    def abort(self) -> None:
-        # abort, not close: close would write the index again onto a full disk, fail, and
-        # leave the storage file open (its space not given back until garbage collection).
-        try:
-            self.writer.abort()
-        except Exception:  # noqa: BLE001 - the temporary bag goes anyway
-            pass
-        self.stage.abort()
-
-
-class _Messages:
-    """The node's output messages as rosbags objects, made once and refilled each cycle."""
-
-    def __init__(self, ts, joints: tuple[str, ...]) -> None:
-        t = ts.types
-        self.ts = ts
-        self.Time = t['builtin_interfaces/msg/Time']
-        header = t['std_msgs/msg/Header']
-        layout = t['std_msgs/msg/MultiArrayLayout']
-        dim = t['std_msgs/msg/MultiArrayDimension']
-        empty = np.empty(0, dtype=np.float64)
-        self.effort = t[FLOAT_ARRAY](layout=layout(dim=[], data_offset=0), data=empty)
-        self.feedforward = t[JOINT_STATE](header=header(stamp=self.Time(sec=0, nanosec=0), frame_id=''),
-                                          name=list(joints), position=empty, velocity=empty, effort=empty)
-        self.terms = t[FLOAT_ARRAY](layout=layout(dim=[dim(label=label, size=size, stride=stride)
-                                                       for label, size, stride in torque_terms_layout(joints)],
-                                                  data_offset=0), data=empty)
-        status, keyvalue, array = (t['diagnostic_msgs/msg/DiagnosticStatus'], t['diagnostic_msgs/msg/KeyValue'],
-                                   t[DIAGNOSTICS])
-        # diagnostics.to_ros builds rclpy-style messages (level as bytes, header by default);
-        # this shim gives it rosbags classes with the same fields.
-        self.diag_module = SimpleNamespace(
-            DiagnosticStatus=lambda level, **kw: status(level=level[0] if isinstance(level, bytes) else int(level),
-                                                        **kw),
-            KeyValue=keyvalue,
-            DiagnosticArray=lambda status: array(header=header(stamp=self.Time(sec=0, nanosec=0), frame_id=''),
-                                                 status=status))
-
-    def stamp(self, t_ns: int) -> Any:
-        return self.Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-
-
 # -- the replay ---------------------------------------------------------------------------
 
 class _Progress:
@@ -689,7 +606,7 @@ class Replayer:
     from any source (`feed(input name, log time ns, message)` then `run_until(t ns)`).
     """
 
-    def __init__(self, setup: NodeSetup, topics: TopicMap, ts, out: _Output | None, summary: ReplaySummary,
+    def __init__(self, setup: NodeSetup, topics: TopicMap, ts, out: BagWriter | None, summary: ReplaySummary,
                  record: bool) -> None:
         self.setup = setup
         self.values = setup.values
@@ -708,7 +625,7 @@ class Replayer:
         self.triggered = self.values.get('cycle_trigger', 'timer') == 'joint_states'
         self.topics = topics
         self.out = out
-        self.msgs = _Messages(ts, self.joints)
+        self.encoder = OutputEncoder(self.joints)
         self.ts = ts
         self.summary = summary
         self.t0_ns: int | None = None
@@ -835,7 +752,6 @@ class Replayer:
 
     def _publish(self, result: CycleResult, t_ns: int) -> None:
         idx = self.idx
-        m = self.msgs
         tau = result.tau_nm[idx]
         terms = result.terms
         for row, name in enumerate(TORQUE_TERMS):
@@ -856,26 +772,19 @@ class Replayer:
             r['source'].append(result.source)
         if self.out is None:
             return
-        ser = self.ts.serialize_cdr
-        m.effort.data = tau
-        self.out.write(self.topic_ns['effort_controller/commands'], FLOAT_ARRAY, t_ns, ser(m.effort, FLOAT_ARRAY))
+        enc = self.encoder
+        self.out.write(self.topic_ns['effort_controller/commands'], FLOAT_ARRAY, t_ns, enc.effort(tau))
         if not self.state_schedule.due(t_ns * 1e-9):
             return  # as the node: ~/feedforward and ~/torque_terms at state_publish_rate_hz
-        ff = m.feedforward
-        ff.header.stamp = m.stamp(t_ns)
-        ff.position = result.q_rad[idx]
-        ff.velocity = result.qd_rad_s[idx]
-        ff.effort = tau
-        self.out.write(self.topic_ns['~/feedforward'], JOINT_STATE, t_ns, ser(ff, JOINT_STATE))
-        m.terms.data = self.terms_buf.ravel()
-        self.out.write(self.topic_ns['~/torque_terms'], FLOAT_ARRAY, t_ns, ser(m.terms, FLOAT_ARRAY))
+        self.out.write(self.topic_ns['~/feedforward'], JOINT_STATE, t_ns,
+                       enc.feedforward(t_ns, result.q_rad[idx], result.qd_rad_s[idx], tau))
+        self.out.write(self.topic_ns['~/torque_terms'], FLOAT_ARRAY, t_ns, enc.terms(self.terms_buf))
 
     def _send(self, statuses: list[diagnostics.Status], t_ns: int) -> None:
         self.summary.diagnostics += 1
         if self.out is None:
             return
-        arr = diagnostics.to_ros_array(statuses, self.msgs.diag_module, self.msgs.stamp(t_ns))
-        self.out.write(self.topic_ns['/diagnostics'], DIAGNOSTICS, t_ns, self.ts.serialize_cdr(arr, DIAGNOSTICS))
+        self.out.write(self.topic_ns['/diagnostics'], DIAGNOSTICS, t_ns, diagnostic_array(statuses, t_ns))
 
     def series(self) -> ReplaySeries:
         r = self.rows
@@ -894,7 +803,7 @@ class Replayer:
 class _Loop:
     """replay_bag's per-message step, one message at a time (the general path)."""
 
-    def __init__(self, bag: Path, stream: _Stream, rep: Replayer, out: _Output | None, with_inputs: bool,
+    def __init__(self, bag: Path, stream: _Stream, rep: Replayer, out: BagWriter | None, with_inputs: bool,
                  summary: ReplaySummary, progress: _Progress) -> None:
         self.bag, self.stream, self.rep, self.out = bag, stream, rep, out
         self.with_inputs = with_inputs
@@ -997,7 +906,7 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
         summary.damaged = stream.damaged
         summary.warnings.extend(stream.notes)
         if target is not None:
-            out = _Output(target, options.storage or DEFAULT_STORAGE, ts)
+            out = BagWriter(target, options.storage or DEFAULT_STORAGE, ts)
         rep = Replayer(setup, topics, ts, out, summary, options.record)
         show = options.progress if options.progress is not None else sys.stderr.isatty()
         progress = _Progress(bool(show), stream.start_ns, stream.end_ns, bag.name)

@@ -282,6 +282,16 @@ class SerializedTemplate:
                 raise ValueError('the header stamp is not where CDR puts it')
             self._stamp = np.frombuffer(self.buf, dtype='<u4', count=2, offset=4)
 
+    @classmethod
+    def at(cls, raw: bytes, fields: list[tuple[int, int]], stamp: bool = False) -> SerializedTemplate:
+        """A template whose float64 arrays are (offset, count) in `raw`, known by construction
+        (encoder.OutputEncoder); `stamp`: a header stamp opens the message."""
+        self = cls.__new__(cls)
+        self.buf = bytearray(raw)
+        self.arrays = [np.frombuffer(self.buf, dtype='<f8', count=n, offset=at) for at, n in fields]
+        self._stamp = np.frombuffer(self.buf, dtype='<u4', count=2, offset=4) if stamp else None
+        return self
+
     def set_stamp_ns(self, t_ns: int) -> None:
         """Header stamp from integer nanoseconds (as rclpy's Time.to_msg())."""
         self._stamp[0], self._stamp[1] = divmod(t_ns, 1_000_000_000)

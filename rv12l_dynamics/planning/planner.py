@@ -445,14 +445,14 @@ shipped bags (scripts/make_bags.py)."""
 def write_bag(traj: Trajectory, path, storage: str = 'sqlite3', state_rate_hz: float = PLAN_STATE_RATE_HZ,
               custom: dict[str, str] | None = None):
     """Write the seam as `ros2 bag record` would have had a robot tracked it perfectly
-    (synthbags.write_recording): one trajectory_msgs/msg/JointTrajectory on /joint_trajectory
+    (bags.tracking.write_recording): one trajectory_msgs/msg/JointTrajectory on /joint_trajectory
     logged at the bag start and taking effect 0.2 s later (Recording.start_delay_s), and
     sensor_msgs/msg/JointState on /joint_states at `state_rate_hz` (Hz) sampled from it with
     the node's own spline, 0.3 s past its end. Replayed, the bag gives the seam's torques
     and jumps; a trajectory the node refuses (e.g. over the URDF speed limit at a jump) still
     leaves the measured states, which carry the jump. `custom`: the metadata's custom_data
     (replay.PLAN_KEY: the planner's account, for the report)."""
-    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+    from rv12l_dynamics.bags.tracking import Recording, write_recording
 
     rec = Recording(tuple(traj.joint_names), traj.t_s, traj.q, traj.qd, traj.qdd, state_rate_hz=state_rate_hz)
     return write_recording(rec, path, storage, custom=custom)

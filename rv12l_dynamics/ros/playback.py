@@ -15,7 +15,7 @@ import time
 from typing import TYPE_CHECKING
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.bags.outputs import BAG, claim, staged_bag
+from rv12l_dynamics.bags.outputs import BAG, claim
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -156,16 +156,8 @@ class Recorder:
     def write(self, path: str | Path, storage: str = 'sqlite3') -> Path:
         """Write what was recorded to a new bag at `path` (outputs.claim'ed; temporary name,
         then renamed; storage file NAME_0.<ext> as `ros2 bag record` names it)."""
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
+        from rv12l_dynamics.bags.writer import write_bag
 
-        target = claim(path, BAG)
-        plugin = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}[storage]
-        typestore = get_typestore(Stores.ROS2_JAZZY)
-        with staged_bag(target) as tmp, Writer(tmp, version=9, storage_plugin=plugin) as writer:
-            conns = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
-                     for topic, msgtype in self.topics.items()}
-            for topic, t_ns, raw in sorted(self.messages, key=lambda m: m[1]):
-                writer.write(conns[topic], t_ns, raw)
-        path = target.path
-        return path
+        messages = ((topic, self.topics[topic], t_ns, raw) for topic, t_ns, raw in
+                    sorted(self.messages, key=lambda m: m[1]))
+        return write_bag(claim(path, BAG), messages, storage, connections=list(self.topics.items()))
