@@ -21,21 +21,20 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
 from rv12l_dynamics.engine.messages import (
-    TORQUE_TERMS, CdrError, JointStateDecoder, SerializedTemplate, decode_joint_trajectory, stamp_s, torque_terms_layout,
-    wrench_parts)
+    TORQUE_TERMS, CdrError, JointStateDecoder, decode_joint_trajectory, stamp_s, wrench_parts)
 from rv12l_dynamics.engine.node_config import (
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
     refuse_fixed_ros_parameters, robot_from_params, robot_parameters, thresholds_from_params, undeclared_parameters)
@@ -195,36 +194,10 @@ class TorqueNode(Node):
         self.terms_pub = self.create_publisher(Float64MultiArray, '~/torque_terms', reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', reliable)
 
-        # Messages are made once and refilled each cycle: the loop allocates no message classes.
-        # Their float arrays are array.array buffers (what rclpy keeps for float64[] fields)
-        # with numpy views on them, so a cycle writes the numbers in place: no lists, and no
-        # field setters checking every value.
+        # The three per-cycle messages go out as serialized templates patched in place (the
+        # encoder replay writes its bags with): no message classes, no allocation per cycle.
         n = len(self.joints)
-        self.effort_msg = Float64MultiArray()
-        self.effort_msg.data = array.array('d', bytes(8 * n))
-        self.feedforward_msg = JointState()
-        self.feedforward_msg.name = list(self.joints)
-        self.feedforward_msg.position = array.array('d', bytes(8 * n))
-        self.feedforward_msg.velocity = array.array('d', bytes(8 * n))
-        self.feedforward_msg.effort = array.array('d', bytes(8 * n))
-        self.terms_msg = Float64MultiArray()
-        self.terms_msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
-                                     for label, size, stride in torque_terms_layout(self.joints)]
-        self.terms_msg.data = array.array('d', bytes(8 * len(TORQUE_TERMS) * n))
-        # The three per-cycle messages go out as serialized templates patched in place.
-        n_terms = len(TORQUE_TERMS) * n
-        sentinel = (np.arange(1, 3 * n + n_terms + 1, dtype=np.float64) + 0.123456789) * 1.0000001
-        self.effort_msg.data = array.array('d', sentinel[:n])
-        self._effort_raw = SerializedTemplate(serialize_message(self.effort_msg), [sentinel[:n]])
-        ff = self.feedforward_msg
-        ff.header.stamp.sec, ff.header.stamp.nanosec = 1_234_567_890, 123_456_789
-        ff.position = array.array('d', sentinel[:n])
-        ff.velocity = array.array('d', sentinel[n:2 * n])
-        ff.effort = array.array('d', sentinel[2 * n:3 * n])
-        self._ff_raw = SerializedTemplate(serialize_message(ff), [sentinel[:n], sentinel[n:2 * n], sentinel[2 * n:3 * n]],
-                                          stamp=(1_234_567_890, 123_456_789))
-        self.terms_msg.data = array.array('d', sentinel[3 * n:])
-        self._terms_raw = SerializedTemplate(serialize_message(self.terms_msg), [sentinel[3 * n:]])
+        self._effort_raw, self._ff_raw, self._terms_raw = OutputEncoder(self.joints).templates()
         self._effort_out, = self._effort_raw.arrays
         self._position_out, self._velocity_out, self._ff_effort_out = self._ff_raw.arrays
         self.terms_buf = self._terms_raw.arrays[0].reshape(len(TORQUE_TERMS), n)
@@ -563,8 +536,7 @@ class TorqueNode(Node):
         self._send([s for s in statuses if s.level != diagnostics.OK])
 
     def _send(self, statuses) -> None:
-        self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,
-                                                       self.get_clock().now().to_msg()))
+        self.diag_pub.publish(diagnostic_array(statuses, self.get_clock().now().nanoseconds))
 
 
 def _too_long(spec, value) -> bool:
