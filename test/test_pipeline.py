@@ -31,11 +31,11 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
         a = whole.cycle(now_s)
         b = split.command(now_s)
         assert b.publish and b.unchecked and not b.events
-        seen = split.detector._count
+        seen = split.detector.samples
         np.testing.assert_array_equal(a.tau_nm, b.tau_nm)
         events = split.check(b, now_s)
-        assert split.detector._count == seen + 1 and not b.unchecked
-        assert split.check(b, now_s) is b.events and split.detector._count == seen + 1  # once only
+        assert split.detector.samples == seen + 1 and not b.unchecked
+        assert split.check(b, now_s) is b.events and split.detector.samples == seen + 1  # once only
         assert [(e.kind, e.joint, e.cause) for e in events] == [(e.kind, e.joint, e.cause) for e in a.events]
         kinds += [e.kind.value for e in events]
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
@@ -46,7 +46,7 @@ def test_gravity_hold_is_not_checked(robot):
     p.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 1.0, 1.0)
     r = p.command(5.0)  # joint_states 4 s old: stale
     assert r.source == 'gravity_hold' and r.publish and not r.unchecked
-    assert p.check(r, 5.0) == [] and p.detector._count == 0
+    assert p.check(r, 5.0) == [] and p.detector.samples == 0
 
 
 def test_a_trajectory_before_the_first_joint_state_starts_from_that_state(robot, dyn):

@@ -38,11 +38,11 @@ from time import perf_counter
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
 from rv12l_dynamics.robot.dynamics import TorqueTerms
 from rv12l_dynamics.engine.jumps import JumpKind
 from rv12l_dynamics.engine.messages import TORQUE_TERMS, JointStateLayout
+from rv12l_dynamics.engine.singularity import SING_MARGIN, ScreenUnavailable, SingularityScreen
 from rv12l_dynamics.engine.trajectory import Phase
 
 if TYPE_CHECKING:
@@ -52,20 +52,6 @@ if TYPE_CHECKING:
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
-
-SVD_ANCHOR = 32
-"""The singularity screen computes the Jacobian's singular values every SVD_ANCHOR-th sample
-and bounds them in between."""
-
-SVD_SUB = 8
-"""... and every SVD_SUB-th sample of an SVD_ANCHOR run where a bound reaches a threshold
-(SVD_ANCHOR a multiple of it)."""
-
-SING_MARGIN = 1e-6
-"""Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
-within which the approximate measures send a sample to the exact detector. The numpy
-forward kinematics agrees with Pinocchio's to ~1e-14."""
-
 
 class NotColumnar(Exception):
     """This bag or block cannot take the fast path (the general path is used)."""
@@ -349,284 +335,9 @@ def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS
     call sample()'s np.dot makes, through a stacked matmul.
     """
-    plan = sampler._plan
-    times = np.asarray(times, dtype=float)
-    bounds = np.asarray(plan.bounds, dtype=float)
-    k = np.searchsorted(bounds, times, side='right') - 1
-    before = k < 0
-    kk = np.where(before, 0, k)
-    hold = np.asarray(plan.hold, dtype=bool)[kk]
-    origins = np.asarray(plan.origins, dtype=float)
-    tau = np.where(hold, 0.0, times - origins[kk])
-    t2 = tau * tau
-    t3 = t2 * tau
-    powers = np.zeros((len(times), 3, 6))
-    powers[:, 0, 0] = 1.0
-    powers[:, 1, 1] = 1.0
-    powers[:, 2, 2] = 2.0
-    powers[:, 0, 1] = tau
-    powers[:, 0, 2] = t2
-    powers[:, 0, 3] = t3
-    powers[:, 0, 4] = t2 * t2
-    powers[:, 0, 5] = t3 * t2
-    powers[:, 1, 2] = 2.0 * tau
-    powers[:, 1, 3] = 3.0 * t2
-    powers[:, 1, 4] = 4.0 * t3
-    powers[:, 1, 5] = 5.0 * t2 * t2
-    powers[:, 2, 3] = 6.0 * tau
-    powers[:, 2, 4] = 12.0 * t2
-    powers[:, 2, 5] = 20.0 * t3
-    out = np.matmul(powers, plan.coef[kk])
-    if before.any():
-        out[before] = plan.before
-    phases = np.asarray([int(p) for p in plan.phases], dtype=np.int64)[kk]
-    phases[before] = int(Phase.BEFORE_START)
-    return phases, out[:, 0, :], out[:, 1, :], out[:, 2, :]
+    block = sampler.sample_block(times)
+    return block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
 
-
-class _Dynamics:
-    """InverseDynamics.terms without a wrench, for many samples, with the same calls."""
-
-    def __init__(self, dyn) -> None:
-        self.dyn = dyn
-        self.model, self.data = dyn.model, dyn.data
-        self.n = dyn.robot.nq
-        self.pool = None
-        if hasattr(pin, 'rneaInParallel') and hasattr(pin, 'ModelPool'):
-            try:
-                # One thread: an OpenMP team in this process would hang the children that
-                # replay_folder forks (libgomp is not fork-safe). Two threads gave ~0.04 s in 0.6.
-                self.threads = 1
-                self.pool = pin.ModelPool(self.model, self.threads)
-            except Exception:  # noqa: BLE001 - a build without it: the plain loop
-                self.pool = None
-        self._lower = np.tril_indices(self.n, -1)
-
-    def _rnea_many(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        rows = len(q)
-        if self.pool is not None and rows > 1:
-            out = np.zeros((self.n, rows), order='F')
-            pin.rneaInParallel(self.threads, self.pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
-                               np.asfortranarray(qdd.T), out)
-            return np.ascontiguousarray(out.T)
-        out = np.empty((rows, self.n))
-        rnea, model, data = pin.rnea, self.model, self.data
-        for i in range(rows):
-            out[i] = rnea(model, data, q[i], qd[i], qdd[i])
-        return out
-
-    def terms(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
-        rows, n = len(q), self.n
-        model, data = self.model, self.data
-        tau = self._rnea_many(q, qd, qdd)
-        vel = self._rnea_many(q, qd, np.zeros_like(q))
-        gg, crba = pin.computeGeneralizedGravity, pin.crba
-        # The same calls as InverseDynamics.terms, per sample (their results depend on q alone),
-        # each result copied straight into its row.
-        grav = np.empty((rows, n))
-        mass = np.empty((rows, n, n))
-        for qi, row in zip(q, grav):
-            row[...] = gg(model, data, qi)
-        for qi, row in zip(q, mass):
-            row[...] = crba(model, data, qi)
-        vel -= grav
-        lo = self._lower
-        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
-        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
-        return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
-                'external': np.zeros((rows, n))}
-
-
-def _mm(a: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """a @ m for a stack of rotations a (3, 3, N), samples last, and one matrix m (3, 3)."""
-    out = np.empty(a.shape)
-    for j in range(3):
-        out[:, j] = a[:, 0] * m[0, j] + a[:, 1] * m[1, j] + a[:, 2] * m[2, j]
-    return out
-
-
-def _mv(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """a @ v for a stack a (3, 3, N) and one vector v (3,): (3, N)."""
-    return a[:, 0] * v[0] + a[:, 1] * v[1] + a[:, 2] * v[2]
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for stacks of vectors (3, N)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-def _inv_cond(sv: np.ndarray) -> np.ndarray:
-    """The inverse condition number from singular values (rows, descending), as the detector
-    takes it (0 for a zero matrix)."""
-    with np.errstate(divide='ignore', invalid='ignore'):
-        return np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
-
-
-def _inv_cond_interval(jac: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) holding each Jacobian's inverse condition number: singular values of every
-    step-th matrix (the anchors: lo = hi, the value), and in between Weyl's bound
-    |s_i(J) - s_i(J_a)| <= |J - J_a|_F from the anchor before."""
-    rows = len(jac)
-    sv = np.linalg.svd(jac[::step], compute_uv=False)
-    n_anchor = len(sv)
-    smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
-    flat = np.zeros((n_anchor * step, jac[0].size))
-    flat[:rows] = jac.reshape(rows, -1)
-    flat = flat.reshape(n_anchor, step, -1)
-    flat -= flat[:, :1]
-    flat = flat.reshape(n_anchor * step, -1)[:rows]
-    d = np.sqrt(np.einsum('ij,ij->i', flat, flat))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        lo = np.maximum(smin - d, 0.0) / (smax + d)
-        hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
-    lo[::step] = hi[::step] = _inv_cond(sv)
-    return lo, hi
-
-
-class _SingularityScreen:
-    """The detector's singularity measures, approximately (numpy forward kinematics), for
-    many samples: only to decide where the exact detector must run."""
-
-    BLOCK = 4096
-    """Samples per pass (the arrays of a pass stay in cache)."""
-
-    def __init__(self, detector) -> None:
-        model = detector._model
-        self.model = model
-        self.geo = detector._geometry
-        self.tool = detector._tool
-        self.arm = detector._arm_length_m
-        self.joints = []  # (parent, R placement or None for I, p placement or None for 0, axis, K, K^2, q index)
-        for j in range(1, model.njoints):
-            jm = model.joints[j]
-            name = jm.shortname()
-            if name in ('JointModelRX', 'JointModelRY', 'JointModelRZ'):
-                axis = np.eye(3)['XYZ'.index(name[-1])]
-            elif name == 'JointModelRevoluteUnaligned':
-                axis = np.array(jm.extract().axis, dtype=float)
-            else:
-                raise NotColumnar(f'joint type {name} not supported by the singularity screen')
-            if model.nqs[j] != 1 or model.nvs[j] != 1:
-                raise NotColumnar('joint with more than one degree of freedom')
-            x, y, z = axis
-            k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-            pl = model.jointPlacements[j]
-            rp, pp = np.array(pl.rotation), np.array(pl.translation)
-            self.joints.append((model.parents[j], None if np.array_equal(rp, np.eye(3)) else rp,
-                                pp if pp.any() else None, axis, k, k @ k, model.idx_qs[j]))
-        frame = model.frames[self.tool]
-        self.tool_joint = frame.parentJoint
-        self.tool_p = np.array(frame.placement.translation)
-        self.nv = model.nv
-        if self.nv != len(self.joints):
-            raise NotColumnar('the singularity screen needs one velocity per joint')
-
-    def measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
-        (an interval holding the inverse condition number)."""
-        rows = len(q)
-        parts = [self._measures(q[i:i + self.BLOCK], thresholds) for i in range(0, max(rows, 1), self.BLOCK)]
-        if len(parts) == 1:
-            return parts[0]
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-    def _measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        rows = len(q)
-        qt = np.ascontiguousarray(q.T)
-        # Forward kinematics with the samples last: rot[j] (3, 3, N), pos[j] (3, N), axes (3, N)
-        rot: dict[int, np.ndarray] = {0: np.eye(3)[:, :, None]}
-        pos: dict[int, np.ndarray] = {0: np.zeros((3, 1))}
-        axes = {}
-        for j, (parent, rp, pp, axis, k, kk, iq) in enumerate(self.joints, start=1):
-            r_par, p_par = rot[parent], pos[parent]
-            base = r_par if rp is None else _mm(r_par, rp)
-            pos[j] = p_par if pp is None else p_par + _mv(r_par, pp)
-            s_, c_ = np.sin(qt[iq]), np.cos(qt[iq])
-            which = np.flatnonzero(axis)
-            if len(which) == 1 and abs(axis[which[0]]) == 1.0:
-                # base @ R_axis(q): two columns turn, the axis column stays
-                a0 = int(which[0])
-                sign = float(axis[a0])
-                if sign < 0.0:
-                    s_ = -s_
-                i1, i2 = (a0 + 1) % 3, (a0 + 2) % 3
-                r = np.empty((3, 3, rows))
-                b1, b2 = base[:, i1], base[:, i2]
-                r[:, a0] = base[:, a0]
-                r[:, i1] = b1 * c_ + b2 * s_
-                r[:, i2] = b2 * c_ - b1 * s_
-                rot[j] = r
-                axes[j] = r[:, a0] if sign > 0.0 else -r[:, a0]
-            else:
-                # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
-                b = np.broadcast_to(base, (3, 3, rows))
-                rot[j] = b + s_ * _mm(b, k) + (1.0 - c_) * _mm(b, kk)
-                axes[j] = _mv(rot[j], axis)
-        tj = self.tool_joint
-        p_tool = pos[tj] + _mv(rot[tj], self.tool_p)
-        nv = self.nv
-        # The Jacobian at the tool point, world axes, linear rows / arm length: (N, 6, nv)
-        jt = np.empty((6, nv, rows))
-        inv_arm = 1.0 / self.arm
-        for j in range(1, nv + 1):
-            a = axes[j]
-            jt[:3, j - 1] = _cross(a, p_tool - pos[j]) * inv_arm
-            jt[3:, j - 1] = a
-        jac = np.ascontiguousarray(jt.transpose(2, 0, 1))
-        out: dict[str, np.ndarray] = {}
-        # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
-        # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
-        # singular values are computed where that interval reaches a threshold.
-        enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
-        eps = SING_MARGIN
-
-        def straddles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-            return ((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps))
-
-        lo, hi = _inv_cond_interval(jac, SVD_ANCHOR)
-        need = straddles(lo, hi)
-        if need.any():
-            # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
-            # SVD_ANCHOR-sample runs (an interval as tight as both), then the exact values.
-            runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
-            at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
-            at = at[at < rows]
-            lo2, hi2 = _inv_cond_interval(jac[at], SVD_SUB)
-            lo[at] = np.maximum(lo[at], lo2)
-            hi[at] = np.minimum(hi[at], hi2)
-            idx = at[straddles(lo[at], hi[at])]
-            if len(idx):
-                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(jac[idx], compute_uv=False))
-        out['jacobian_lo'], out['jacobian_hi'] = lo, hi
-        geo = self.geo
-        if geo is not None:
-            a4 = axes[geo.v4 + 1]
-            a6 = axes[geo.v6 + 1]
-            c = _cross(a4, a6)
-            out['wrist'] = np.arctan2(np.sqrt((c * c).sum(0)), np.abs((a4 * a6).sum(0)))
-            w = pos[geo.j5] + _mv(rot[geo.j5], np.asarray(geo.centre_in_j5, dtype=float))
-            p2, p3 = pos[geo.j2], pos[geo.j3]
-            u = np.broadcast_to(p3 - p2, (3, rows))
-            un = np.sqrt((u * u).sum(0))
-            un = np.where(un == 0.0, 1.0, un)
-            u = u / un
-            f = w - p3
-            along = (f * u).sum(0)
-            o = f - along * u
-            out['elbow'] = np.arctan2(np.sqrt((o * o).sum(0)), np.abs(along))
-            p1, a1 = (np.array(v, dtype=float) for v in geo.axis1)
-            v = w - p1[:, None]
-            along = a1 @ v
-            o = v - along * a1[:, None]
-            out['shoulder'] = np.sqrt((o * o).sum(0))
-        return out
-
-
-# -- the block runner -----------------------------------------------------------------------
 
 def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     """First element of sorted `idx` >= p, or a large number."""
@@ -772,8 +483,11 @@ class ColumnarRunner:
                 raise NotColumnar(f'JumpDetector has no {part}')
         if p.robot.nq != len(p.robot.joint_names):
             raise NotColumnar('model with nq != joints')
-        self.screen = _SingularityScreen(self.det)
-        self.dyn = _Dynamics(p.dynamics)
+        try:
+            self.screen = SingularityScreen(self.det)
+        except ScreenUnavailable as err:
+            raise NotColumnar(str(err)) from None
+        self.dyn = p.dynamics
         self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
         self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'encode', 'write',
@@ -1187,7 +901,7 @@ class ColumnarRunner:
             special |= ~finite
             q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
         t = perf_counter()
-        terms = self.dyn.terms(q, qd, qdd)
+        terms = self.dyn.terms_batch(q, qd, qdd)
         self.seconds['dynamics'] += perf_counter() - t
         t_screen = perf_counter()
         tau = terms['tau']

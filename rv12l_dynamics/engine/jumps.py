@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.engine.singularity import SING_MARGIN, ScreenUnavailable, SingularityScreen
 from rv12l_dynamics.robot.ik import geometric_branch
 
 if TYPE_CHECKING:
@@ -464,6 +465,93 @@ _LEVEL_KINDS = (JumpKind.VELOCITY, JumpKind.ACCELERATION, JumpKind.TORQUE_RATE,
 _SING_NAMES = ('wrist', 'elbow', 'shoulder', 'jacobian')
 
 
+def _changes(on: np.ndarray, off: np.ndarray, initial: np.ndarray) -> np.ndarray:
+    """Where a condition with hysteresis may change over a block of samples: `on` (N, m)
+    sets it, `off` clears it (never both), `initial` (m,) is the state before the block.
+    (N,) True at each sample where some column's state differs from the sample before, and
+    at each column's first sample that sets or clears it after sample 0 (whose exact check
+    may have left another state than `initial`)."""
+    n_rows = on.shape[0]
+    touched = on | off
+    rows = np.arange(n_rows)[:, None]
+    idx = np.where(touched, rows, -1)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    state = np.where(idx >= 0, np.take_along_axis(on, np.maximum(idx, 0), axis=0), initial[None, :])
+    before = np.vstack([initial[None, :], state[:-1]])
+    out = (state != before).any(axis=1)
+    later = touched.copy()
+    later[0] = False
+    first = np.argmax(later, axis=0)
+    out[first[later[first, np.arange(on.shape[1])]]] = True
+    return out
+
+
+@dataclass
+class DetectorState:
+    """Everything a JumpDetector carries from one sample to the next: what goes into a block
+    of samples and comes out of it (JumpDetector.state; JumpDetector.update_block).
+
+    A block evaluated from a copy() of a state, and the next block from the state it left,
+    finds the same events as one block of both (see evaluation.py). Arrays are in model
+    joint order; times are s on the caller's clock.
+
+    Attributes:
+        count: Samples seen (the next sample's index).
+        t_last: Time of the last sample with a valid time; None before the first.
+        t_q, q_prev: Time and positions (rad) of the last finite q.
+        t_tau, tau_prev: Time and torques (N m) of the last finite tau.
+        branch: IK branch label kept with q_prev (labels given by the planner).
+        active: Per lasting per-joint check, which joints are in the condition.
+        sing_active: Per singularity measure ('wrist', 'elbow', 'shoulder', 'jacobian'), whether in it.
+        bad_input: Per input field, whether it is non-finite now (INVALID_INPUT active).
+        anchor: The wrist-flip anchor: (index, q5, q4, q6) of the last sample outside the
+            band around q5 = 0 (rad), or None.
+        seg_done, seg_prev: The classified trajectory step already reported, and the step of
+            the previous sample (the samples of a step are named by it, not by their differences).
+        counts, last: Events per kind, and the latest of each kind.
+        measures: Latest singularity measures (wrist_rad, elbow_rad, shoulder_m,
+            jacobian_inv_cond).
+    """
+
+    count: int
+    t_last: float | None
+    t_q: float | None
+    q_prev: np.ndarray
+    t_tau: float | None
+    tau_prev: np.ndarray
+    branch: Any
+    active: dict[JumpKind, np.ndarray]
+    sing_active: dict[str, bool]
+    bad_input: dict[str, bool]
+    anchor: tuple[int, float, float, float] | None
+    seg_done: StepClass | None
+    seg_prev: StepClass | None
+    counts: dict[JumpKind, int]
+    last: dict[JumpKind, JumpEvent]
+    measures: dict[str, float]
+
+    @classmethod
+    def initial(cls, n: int) -> DetectorState:
+        """The state before any sample, for n joints."""
+        return cls(count=0, t_last=None, t_q=None, q_prev=np.zeros(n), t_tau=None, tau_prev=np.zeros(n),
+                   branch=None, active={k: np.zeros(n, dtype=bool) for k in _LEVEL_KINDS},
+                   sing_active=dict.fromkeys(_SING_NAMES, False), bad_input={}, anchor=None, seg_done=None,
+                   seg_prev=None, counts=dict.fromkeys(JumpKind, 0), last={}, measures={})
+
+    def condition(self) -> tuple:
+        """What is in a lasting condition now (level checks, singularities, invalid input, the
+        step being named), comparable: it changes only where the state does beyond the last sample."""
+        return (tuple(a.tobytes() for a in self.active.values()), tuple(self.sing_active.values()),
+                tuple(self.bad_input.items()), id(self.seg_done), id(self.seg_prev))
+
+    def copy(self) -> DetectorState:
+        """An independent copy (arrays and maps copied; events and steps are immutable)."""
+        return _replace(self, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
+                        active={k: v.copy() for k, v in self.active.items()}, sing_active=dict(self.sing_active),
+                        bad_input=dict(self.bad_input), counts=dict(self.counts), last=dict(self.last),
+                        measures=dict(self.measures))
+
+
 class JumpDetector:
     """Finds jumps in a joint-space motion fed one sample at a time (see `update`).
 
@@ -504,9 +592,11 @@ class JumpDetector:
         self._mask = np.empty(n, dtype=bool)
         self._mask2 = np.empty(n, dtype=bool)
         self._fin = np.empty(n, dtype=bool)
-        self._q_prev = np.empty(n)
-        self._tau_prev = np.empty(n)
         self.set_thresholds(thresholds if thresholds is not None else JumpThresholds.for_robot(robot))
+        try:
+            self._screen_fk: SingularityScreen | None = SingularityScreen(self)
+        except ScreenUnavailable:  # joints the numpy kinematics does not model: every sample exactly
+            self._screen_fk = None
         self.reset()
 
     # -- configuration and state --------------------------------------------------------
@@ -537,45 +627,32 @@ class JumpDetector:
 
     def reset(self) -> None:
         """Forget the previous samples and all state (a new trajectory, a replay restart)."""
-        n = self._n
-        self._count = 0
-        self._t_last: float | None = None
-        self._t_q: float | None = None
-        self._t_tau: float | None = None
-        self._branch: Any = None
-        self._active = {k: np.zeros(n, dtype=bool) for k in _LEVEL_KINDS}
-        self._sing_active = dict.fromkeys(_SING_NAMES, False)
-        self._bad_input: dict[str, bool] = {}
-        self._anchor: tuple[int, float, float, float] | None = None  # index, sign q5, q4, q6
-        # The classified trajectory step already reported, and the step of the previous
-        # sample: the samples of a classified step (and the one after it, whose difference
-        # still spans part of it) are named by the step, not by their differences.
-        self._seg_done: StepClass | None = None
-        self._seg_prev: StepClass | None = None
-        self._counts = dict.fromkeys(JumpKind, 0)
-        self._last: dict[JumpKind, JumpEvent] = {}
-        self.measures: dict[str, float] = {}
-        """Latest singularity measures: wrist_rad, elbow_rad, shoulder_m, jacobian_inv_cond (1)."""
+        self.state = DetectorState.initial(self._n)
         self.history.clear()
+
+    @property
+    def measures(self) -> dict[str, float]:
+        """Latest singularity measures: wrist_rad, elbow_rad, shoulder_m, jacobian_inv_cond (1)."""
+        return self.state.measures
 
     @property
     def samples(self) -> int:
         """Samples seen (update() calls) since the start or the last reset()."""
-        return self._count
+        return self.state.count
 
     def states(self) -> dict[JumpKind, CheckState]:
         """Per-check state now (built on demand: for diagnostics, not for the control loop)."""
         out = {}
         for kind in JumpKind:
-            if kind in self._active:
-                active = tuple(n for n, a in zip(self.joint_names, self._active[kind]) if a)
+            if kind in self.state.active:
+                active = tuple(n for n, a in zip(self.joint_names, self.state.active[kind]) if a)
             elif kind is JumpKind.SINGULARITY:
-                active = tuple(s for s in _SING_NAMES if self._sing_active[s])
+                active = tuple(s for s in _SING_NAMES if self.state.sing_active[s])
             elif kind is JumpKind.INVALID_INPUT:
-                active = tuple(s for s, bad in self._bad_input.items() if bad)
+                active = tuple(s for s, bad in self.state.bad_input.items() if bad)
             else:
                 active = ()
-            out[kind] = CheckState(kind, active, self._counts[kind], self._last.get(kind))
+            out[kind] = CheckState(kind, active, self.state.counts[kind], self.state.last.get(kind))
         return out
 
     # -- the per-sample check -----------------------------------------------------------
@@ -584,7 +661,8 @@ class JumpDetector:
                qdd: Sequence[float] | np.ndarray | None = None, tau: Sequence[float] | np.ndarray | None = None,
                branch: Any = None, segment: StepClass | None = None,
                origin_s: float | None = None) -> list[JumpEvent]:
-        """Check one sample and return the events it raises (usually none).
+        """Check one sample and return the events it raises (usually none): update_block()
+        for a block of one sample (the exact check every screened-out sample of a block gets).
 
         Args:
             t_s: Sample time, s; must increase from sample to sample.
@@ -605,28 +683,223 @@ class JumpDetector:
         (ERROR): the bad field is skipped and the state keeps the last good values. A vector
         of the wrong length is a caller's bug and raises InputError.
         """
-        index = self._count
-        self._count += 1
+        return self._sample(t_s, q, qd, qdd, tau, branch, segment, origin_s)
+
+    def update_block(self, t_s: Sequence[float] | np.ndarray, q: np.ndarray, qd: np.ndarray | None = None,
+                     qdd: np.ndarray | None = None, tau: np.ndarray | None = None,
+                     branches: Sequence[Any] | None = None, segments: Sequence[StepClass | None] | None = None,
+                     origin_s: float | None = None,
+                     snapshots: list[tuple[int, DetectorState]] | None = None) -> list[JumpEvent]:
+        """Check N samples at once: the events (and the state left) of N update() calls.
+
+        Args:
+            t_s: (N,) sample times, s, increasing.
+            q, qd, qdd, tau: (N, n) arrays in rad, rad/s, rad/s^2, N m (qd, qdd, tau may be
+                None: those checks skipped).
+            branches, segments: N labels / classified steps (None entries allowed), or None.
+            origin_s: as update()'s, for every sample.
+            snapshots: If given, (block index, state copy) is appended after each sample
+                where a lasting condition started or cleared (see DetectorState.condition),
+                for Evaluation.state_at.
+
+        Each check is evaluated over the whole block as array operations (the singularity
+        measures by a numpy forward kinematics, engine/singularity.py), only to find the
+        samples where something could happen: where a threshold is crossed, a hysteresis
+        state could change, a flip could start, an input is not finite. Those samples get the
+        exact per-sample check (update()), in order; in between, the state is carried
+        forward as those samples would leave it. The events are therefore those of N
+        update() calls, byte for byte, at the cost of the array operations plus one exact
+        check per interesting sample (and the last one, which leaves exact measures).
+        """
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        n_rows = t.shape[0]
+        arrays = [None if a is None else np.asarray(a, dtype=float) for a in (q, qd, qdd, tau)]
+        for name, a in zip(('q', 'qd', 'qdd', 'tau'), arrays):
+            if a is not None and a.shape != (n_rows, self._n):
+                raise InputError(f'{name} must have shape ({n_rows}, {self._n}) to match t_s, got {a.shape}')
+        for name, labels in (('branches', branches), ('segments', segments)):
+            if labels is not None and len(labels) != n_rows:
+                raise InputError(f'{name} must have {n_rows} entries to match t_s, got {len(labels)}')
+        q, qd, qdd, tau = arrays
+        exact = self._screen(t, q, qd, qdd, tau, branches, segments)
+        events: list[JumpEvent] = []
+        state = self.state
+        base = state.count
+        done = 0
+        mark = state.condition() if snapshots is not None else None
+        for k in exact.tolist():
+            if k > done:
+                self._carry(base, done, k, t, q, tau, branches)
+            events.extend(self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
+                                       None if tau is None else tau[k], None if branches is None else branches[k],
+                                       None if segments is None else segments[k], origin_s))
+            done = k + 1
+            if mark is not None:
+                now = state.condition()
+                if now != mark:
+                    mark = now
+                    snapshots.append((k, state.copy()))
+        return events
+
+    SCREEN_MIN_SAMPLES = 16
+    """Blocks shorter than this are checked sample by sample (the screen costs more)."""
+
+    def _screen(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None,
+                tau: np.ndarray | None, branches: Sequence[Any] | None,
+                segments: Sequence[StepClass | None] | None) -> np.ndarray:
+        """Indices of the samples of a block that need the exact check (sorted; the first
+        and the last always)."""
+        n_rows = t.shape[0]
+        every = np.arange(n_rows)
+        if n_rows < self.SCREEN_MIN_SAMPLES or self._screen_fk is None:
+            return every
+        state = self.state
+        rows = [a for a in (q, qd, qdd, tau) if a is not None]
+        # Invalid input (non-finite values, times that do not increase): the whole block
+        # exactly, as it is rare and its skipped fields make the differences irregular.
+        if not np.isfinite(t).all() or not all(np.isfinite(a).all() for a in rows) or (
+                n_rows > 1 and not (t[1:] > t[:-1]).all()) or (state.t_last is not None and t[0] <= state.t_last):
+            return every
+        need = np.zeros(n_rows, dtype=bool)
+        need[0] = need[-1] = True
+        if segments is not None:
+            inside = np.fromiter((s is not None for s in segments), dtype=bool, count=n_rows)
+            need |= inside
+            need[1:] |= inside[:-1]
+        if branches is not None:
+            need[1:] |= np.fromiter((branches[k] != branches[k - 1] for k in range(1, n_rows)), dtype=bool,
+                                    count=n_rows - 1)
+        dt = t[1:] - t[:-1]
+        if n_rows > 1:
+            # Position jumps and wraps (the threshold as _check_positions computes it).
+            thr = np.minimum(self._pos_rel[None, :] * dt[:, None], self._pos_abs[None, :])
+            need[1:] |= (np.abs(q[1:] - q[:-1]) > thr).any(axis=1)
+        th = self.thresholds
+        if self._geometry is not None:
+            need |= self._flip_candidates(q)
+        levels = []
+        inside_lim = self._half_range[None, :] - np.abs(q - self._mid[None, :])
+        levels.append((JumpKind.LIMIT_PROXIMITY, inside_lim < self._margin, inside_lim > self._margin_clear))
+        levels.append((JumpKind.JOINT_LIMIT, inside_lim < 0.0, inside_lim > self._viol_clear))
+        if qd is not None:
+            v = np.abs(qd)
+            levels.append((JumpKind.VELOCITY, v > self._vel, v < self._vel_clear))
+        if qdd is not None:
+            a = np.abs(qdd)
+            levels.append((JumpKind.ACCELERATION, a > self._acc, a < self._acc_clear))
+        if tau is not None and n_rows > 1:
+            absd = np.abs(tau[1:] - tau[:-1])
+            need[1:] |= (absd > self._step).any(axis=1)
+            rate = np.zeros_like(tau)
+            rate[1:] = absd / dt[:, None]
+            # Sample 0's rate (against the state's last tau) is the exact check's: neutral here.
+            on, off = rate > self._rate, rate < self._rate_clear
+            on[0] = off[0] = False
+            levels.append((JumpKind.TORQUE_RATE, on, off))
+        for kind, on, off in levels:
+            need |= _changes(on, off, state.active[kind])
+        meas = self._screen_fk.measures(q, th)
+        eps = SING_MARGIN
+        sing = [('jacobian', th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])]
+        if self._geometry is not None:
+            sing += [('wrist', th.wrist_enter_rad, th.wrist_leave_rad, meas['wrist'], meas['wrist']),
+                     ('elbow', th.elbow_enter_rad, th.elbow_leave_rad, meas['elbow'], meas['elbow']),
+                     ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m, meas['shoulder'], meas['shoulder'])]
+        for name, enter, leave, lo, hi in sing:
+            on, off = hi < enter - eps, lo > leave + eps  # surely in, surely out
+            unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
+            initial = np.array([state.sing_active[name]])
+            need |= unsure | _changes(on[:, None], off[:, None], initial)
+            # After an unsure sample the state is the exact check's: the next sure one is exact too.
+            sure = on | off
+            last_unsure = np.maximum.accumulate(np.where(unsure, every, -1))
+            last_sure = np.maximum.accumulate(np.where(sure, every, -1))
+            need[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
+        return np.flatnonzero(need)
+
+    def _flip_candidates(self, q: np.ndarray) -> np.ndarray:
+        """(N,) the samples of a block where _wrist_flip could find a flip, and after each
+        such one the samples up to the next one outside the band around q5 = 0 (a flip found
+        moves the anchor there). The test is _wrist_flip's, against the anchor each sample
+        would see if no flip were found: the last sample outside the band before it."""
+        th = self.thresholds
+        n_rows = q.shape[0]
+        rows = np.arange(n_rows)
+        q4, q5, q6 = q[:, 3], q[:, 4], q[:, 5]
+        outside = np.abs(q5) >= th.wrist_flip_zone_rad
+        last_out = np.maximum.accumulate(np.where(outside, rows, -1))
+        before = np.empty(n_rows, dtype=np.int64)  # the anchor's row before each sample; -1: the state's
+        before[0] = -1
+        before[1:] = last_out[:-1]
+        anchor = self.state.anchor
+        if anchor is None:
+            have = before >= 0
+            a = np.maximum(before, 0)
+            a5, a4, a6 = q5[a], q4[a], q6[a]
+        else:
+            have = np.ones(n_rows, dtype=bool)
+            a = np.maximum(before, 0)
+            first = before < 0
+            a5 = np.where(first, anchor[1], q5[a])
+            a4 = np.where(first, anchor[2], q4[a])
+            a6 = np.where(first, anchor[3], q6[a])
+        d4, d6 = q4 - a4, q6 - a6
+        sw = th.wrist_flip_swing_rad
+        cand = have & (q5 != 0.0) & ((q5 > 0.0) != (a5 > 0.0)) & (np.abs(d4) >= sw) & (np.abs(d6) >= sw) & (
+            d4 * d6 < 0.0)
+        if not cand.any():
+            return cand
+        last_cand = np.maximum.accumulate(np.where(cand, rows, -1))
+        return last_cand > before
+
+    def _carry(self, base: int, a: int, b: int, t: np.ndarray, q: np.ndarray, tau: np.ndarray | None,
+               branches: Sequence[Any] | None) -> None:
+        """The state samples a..b-1 of a block leave, when the screen found nothing in them:
+        their times and values become the last ones, the wrist-flip anchor the last of them
+        outside the band around q5 = 0 (if any)."""
+        state = self.state
+        last = b - 1
+        state.count = base + b
+        state.t_last = state.t_q = float(t[last])
+        state.q_prev[:] = q[last]
+        if tau is not None:
+            state.tau_prev[:] = tau[last]
+            state.t_tau = float(t[last])
+        if self._geometry is not None:
+            out = np.flatnonzero(np.abs(q[a:b, 4]) >= self.thresholds.wrist_flip_zone_rad)
+            if len(out):
+                at = a + int(out[-1])
+                q4, q5, q6 = q[at, 3:6].tolist()
+                state.anchor = (base + at, q5, q4, q6)
+        state.seg_prev = None
+        if branches is not None and branches[last] is not None:
+            state.branch = branches[last]
+
+    def _sample(self, t_s: float, q: Any, qd: Any, qdd: Any, tau: Any, branch: Any, segment: StepClass | None,
+                origin_s: float | None) -> list[JumpEvent]:
+        """The exact check of one sample (see update())."""
+        index = self.state.count
+        self.state.count += 1
         events: list[JumpEvent] = []
         t = float(t_s)
-        if not math.isfinite(t) or (self._t_last is not None and t <= self._t_last):
+        if not math.isfinite(t) or (self.state.t_last is not None and t <= self.state.t_last):
             self._input_bad(events, t, index, 'time', f'sample time {t!r} s is not finite or does not increase '
-                            f'(previous {self._t_last!r} s); sample ignored')
+                            f'(previous {self.state.t_last!r} s); sample ignored')
             return events
-        self._t_last = t
-        if self._bad_input.get('time'):
-            self._bad_input['time'] = False
+        self.state.t_last = t
+        if self.state.bad_input.get('time'):
+            self.state.bad_input['time'] = False
 
         q = self._checked('q', q, t, index, events)
         if q is not None:
             self._check_positions(t, index, q, branch, events, segment)
             self._check_limits(t, index, q, events)
             self._check_singularity(t, index, q, events)
-            self._q_prev[:] = q
-            self._t_q = t
+            self.state.q_prev[:] = q
+            self.state.t_q = t
             # Kept with its q: a label arriving with a bad q is compared at the next good one.
             if branch is not None:
-                self._branch = branch
+                self.state.branch = branch
         if qd is not None:
             qd = self._checked('qd', qd, t, index, events)
             if qd is not None:
@@ -644,13 +917,13 @@ class JumpDetector:
             tau = self._checked('tau', tau, t, index, events)
             if tau is not None:
                 self._check_torques(t, index, tau, events)
-                self._tau_prev[:] = tau
-                self._t_tau = t
+                self.state.tau_prev[:] = tau
+                self.state.t_tau = t
         if events and origin_s is not None:
             events[:] = [_replace(e, t_from_start_s=t - origin_s) for e in events]
         for e in events:
-            self._counts[e.kind] += 1
-            self._last[e.kind] = e
+            self.state.counts[e.kind] += 1
+            self.state.last[e.kind] = e
             self.history.append(e)
         return events
 
@@ -661,8 +934,8 @@ class JumpDetector:
                              f'got shape {arr.shape}')
         np.isfinite(arr, out=self._fin)
         if np.count_nonzero(self._fin) == self._n:
-            if self._bad_input.get(name):
-                self._bad_input[name] = False
+            if self.state.bad_input.get(name):
+                self.state.bad_input[name] = False
             return arr
         bad = [self.joint_names[i] for i in np.flatnonzero(~self._fin)]
         self._input_bad(events, t, index, name, f'{name} is not finite for {", ".join(bad)}; '
@@ -671,9 +944,9 @@ class JumpDetector:
 
     def _input_bad(self, events: list[JumpEvent], t: float, index: int, name: str, cause: str,
                    joint: str | None = None) -> None:
-        if self._bad_input.get(name):
+        if self.state.bad_input.get(name):
             return  # reported when it started; still active
-        self._bad_input[name] = True
+        self.state.bad_input[name] = True
         events.append(JumpEvent(t, index, joint, JumpKind.INVALID_INPUT, cause, math.nan, math.nan, '',
                                 Severity.ERROR))
 
@@ -683,10 +956,10 @@ class JumpDetector:
         jumps: list[tuple[int, float, float]] = []  # joint index, step rad, threshold rad
         wraps: list[JumpEvent] = []
         dt = 0.0
-        if self._t_q is not None:
-            dt = t - self._t_q
+        if self.state.t_q is not None:
+            dt = t - self.state.t_q
             dq, absd, thr = self._buf_a, self._buf_b, self._buf_c
-            np.subtract(q, self._q_prev, out=dq)
+            np.subtract(q, self.state.q_prev, out=dq)
             np.abs(dq, out=absd)
             # MoveIt-style: a jump if the step beats either the absolute or the relative
             # (velocity limit x dt x factor) threshold, i.e. the smaller of the two.
@@ -709,20 +982,20 @@ class JumpDetector:
                         jumps.append((i, step, th))
 
         # A step the trajectory itself makes, classified from its points when it was accepted.
-        in_step = segment is not None or self._seg_prev is not None
-        self._seg_prev = segment
-        if segment is not None and segment is not self._seg_done:
-            self._seg_done = segment
+        in_step = segment is not None or self.state.seg_prev is not None
+        self.state.seg_prev = segment
+        if segment is not None and segment is not self.state.seg_done:
+            self.state.seg_done = segment
             events.append(self._step_event(t, index, segment))
         if in_step:
             if self._geometry is not None:
                 self._wrist_flip(index, q)  # keeps its anchor; the step named the flip
             return
 
-        if branch is not None and self._branch is not None and branch != self._branch:
+        if branch is not None and self.state.branch is not None and branch != self.state.branch:
             # Labels given (the planner): the step between the two samples, classified as the
             # node and replay classify a trajectory's points.
-            step_class = self.classify_step(self._q_prev, q, dt, self._branch, branch)
+            step_class = self.classify_step(self.state.q_prev, q, dt, self.state.branch, branch)
             events.append(self._step_event(t, index, step_class))
             if self._geometry is not None:
                 self._wrist_flip(index, q)
@@ -889,15 +1162,15 @@ class JumpDetector:
         q4, q5, q6 = q[3:6].tolist()
         th = self.thresholds
         found = None
-        anchor = self._anchor
+        anchor = self.state.anchor
         if anchor is not None and q5 != 0.0 and (q5 > 0.0) != (anchor[1] > 0.0):
             d4, d6 = q4 - anchor[2], q6 - anchor[3]
             sw = th.wrist_flip_swing_rad
             if abs(d4) >= sw and abs(d6) >= sw and d4 * d6 < 0.0:
                 found = (anchor[0], d4, d6, anchor[1])
-                self._anchor = (index, q5, q4, q6)
+                self.state.anchor = (index, q5, q4, q6)
         if abs(q5) >= th.wrist_flip_zone_rad:
-            self._anchor = (index, q5, q4, q6)
+            self.state.anchor = (index, q5, q4, q6)
         return found
 
     def _check_limits(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
@@ -907,8 +1180,8 @@ class JumpDetector:
         np.subtract(q, self._mid, out=tmp)
         np.abs(tmp, out=tmp)
         np.subtract(self._half_range, tmp, out=tmp)
-        viol = self._active[JumpKind.JOINT_LIMIT]
-        prox = self._active[JumpKind.LIMIT_PROXIMITY]
+        viol = self.state.active[JumpKind.JOINT_LIMIT]
+        prox = self.state.active[JumpKind.LIMIT_PROXIMITY]
         np.less(tmp, self._margin, out=self._mask)
         if not (np.count_nonzero(self._mask) or np.count_nonzero(prox)):
             return
@@ -940,7 +1213,7 @@ class JumpDetector:
                raw: np.ndarray, unit: str, severity: Severity, text: str, events: list[JumpEvent],
                suppress: set[int] | None = None) -> None:
         """A lasting condition per joint: report when |value| passes `limit`, clear below `clear`."""
-        active = self._active[kind]
+        active = self.state.active[kind]
         np.greater(mag, limit, out=self._mask)
         if not (np.count_nonzero(self._mask) or np.count_nonzero(active)):
             return
@@ -959,11 +1232,11 @@ class JumpDetector:
 
     def _check_torques(self, t: float, index: int, tau: np.ndarray, events: list[JumpEvent]) -> None:
         """Torque steps between samples (ERROR, each time) and torque rate (WARN, when it starts)."""
-        if self._t_tau is None:
+        if self.state.t_tau is None:
             return
-        dt = t - self._t_tau
+        dt = t - self.state.t_tau
         dtau, absd = self._buf_a, self._buf_b
-        np.subtract(tau, self._tau_prev, out=dtau)
+        np.subtract(tau, self.state.tau_prev, out=dtau)
         np.abs(dtau, out=absd)
         np.greater(absd, self._step, out=self._mask)
         stepped: set[int] | None = None
@@ -975,7 +1248,7 @@ class JumpDetector:
                 events.append(JumpEvent(
                     t, index, name, JumpKind.TORQUE_STEP,
                     f'{name} torque stepped {float(dtau[i]):+.1f} N m in {dt:.4f} s '
-                    f'({float(self._tau_prev[i]):+.1f} -> {float(tau[i]):+.1f} N m); threshold {self._step[i]:.1f} N m',
+                    f'({float(self.state.tau_prev[i]):+.1f} -> {float(tau[i]):+.1f} N m); threshold {self._step[i]:.1f} N m',
                     float(absd[i]), float(self._step[i]), 'N m', Severity.ERROR))
         rate = self._buf_c
         np.divide(absd, dt, out=rate)
@@ -987,6 +1260,23 @@ class JumpDetector:
     def _check_singularity(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
         """Closeness to a singularity: the Jacobian's inverse condition number, and the
         wrist, elbow and shoulder configurations of a spherical-wrist arm, with hysteresis."""
+        measures = self.measure(q, self.state.measures)
+        inv_cond = measures['jacobian_inv_cond']
+        th = self.thresholds
+        if self._geometry is not None:
+            self._hysteresis(t, index, 'wrist', measures['wrist_rad'], th.wrist_enter_rad, th.wrist_leave_rad,
+                             inv_cond, events)
+            self._hysteresis(t, index, 'elbow', measures['elbow_rad'], th.elbow_enter_rad, th.elbow_leave_rad,
+                             inv_cond, events)
+            self._hysteresis(t, index, 'shoulder', measures['shoulder_m'], th.shoulder_enter_m, th.shoulder_leave_m,
+                             inv_cond, events)
+        self._hysteresis(t, index, 'jacobian', inv_cond, th.jacobian_enter, th.jacobian_leave, inv_cond, events)
+
+    def measure(self, q: np.ndarray, measures: dict[str, float] | None = None) -> dict[str, float]:
+        """The singularity measures of q (rad): jacobian_inv_cond (1), and for a spherical
+        wrist wrist_rad, elbow_rad, shoulder_m; into `measures` if given. No state changes."""
+        if measures is None:
+            measures = {}
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, q)  # also the joint placements data.oMi
         pin.updateFramePlacement(model, data, self._tool)
@@ -995,9 +1285,7 @@ class JumpDetector:
         jac[:3] *= 1.0 / self._arm_length_m
         sv = _singular_values(jac)
         inv_cond = float(sv[-1] / sv[0]) if sv[0] > 0.0 else 0.0
-        measures = self.measures
         measures['jacobian_inv_cond'] = inv_cond
-        th = self.thresholds
         geo = self._geometry
         if geo is not None:
             jw = data.J  # world-frame joint Jacobian: angular rows are the joint axes
@@ -1032,15 +1320,11 @@ class JumpDetector:
             measures['wrist_rad'] = wrist
             measures['elbow_rad'] = elbow
             measures['shoulder_m'] = shoulder
-            self._hysteresis(t, index, 'wrist', wrist, th.wrist_enter_rad, th.wrist_leave_rad, inv_cond, events)
-            self._hysteresis(t, index, 'elbow', elbow, th.elbow_enter_rad, th.elbow_leave_rad, inv_cond, events)
-            self._hysteresis(t, index, 'shoulder', shoulder, th.shoulder_enter_m, th.shoulder_leave_m, inv_cond,
-                             events)
-        self._hysteresis(t, index, 'jacobian', inv_cond, th.jacobian_enter, th.jacobian_leave, inv_cond, events)
+        return measures
 
     def _hysteresis(self, t: float, index: int, name: str, value: float, enter: float, leave: float,
                     inv_cond: float, events: list[JumpEvent]) -> None:
-        active = self._sing_active
+        active = self.state.sing_active
         if active[name]:
             if value > leave:
                 active[name] = False
@@ -1078,7 +1362,7 @@ def detect_all(robot: RobotModel, t: Sequence[float] | np.ndarray, q: Sequence |
                qd: Sequence | np.ndarray | None = None, qdd: Sequence | np.ndarray | None = None,
                tau: Sequence | np.ndarray | None = None, branches: Iterable[Any] | None = None,
                thresholds: JumpThresholds | None = None) -> list[JumpEvent]:
-    """All events of a whole motion (the planner, bag replay), by the same per-sample code.
+    """All events of a whole motion (the planner, bag replay): JumpDetector.update_block.
 
     Args:
         t: N sample times, s; q, qd, qdd, tau: arrays (N, nq) in rad, rad/s, rad/s^2, N m,
@@ -1101,10 +1385,7 @@ def detect_all(robot: RobotModel, t: Sequence[float] | np.ndarray, q: Sequence |
     labels = list(branches) if branches is not None else None
     if labels is not None and len(labels) != n:
         raise InputError(f'branches must have {n} labels to match t, got {len(labels)}')
+    if q_a is None:
+        raise InputError('q is needed: the positions of the motion (rad)')
     detector = JumpDetector(robot, thresholds, history=1)
-    events: list[JumpEvent] = []
-    for k in range(n):
-        events.extend(detector.update(
-            t_arr[k], q_a[k], None if qd_a is None else qd_a[k], None if qdd_a is None else qdd_a[k],
-            None if tau_a is None else tau_a[k], None if labels is None else labels[k]))
-    return events
+    return detector.update_block(t_arr, q_a, qd_a, qdd_a, tau_a, labels)

@@ -607,7 +607,7 @@ class TorquePipeline:
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
                     step = steps.get(sample.segment)
-                    prev_s = self.detector._t_q
+                    prev_s = self.detector.state.t_q
                     if step is None and prev_s is not None:
                         # A late cycle (a loaded machine) may skip a whole short step: the
                         # difference to the previous sample spans it, and it names it.

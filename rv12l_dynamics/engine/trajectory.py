@@ -739,16 +739,71 @@ class TrajectorySampler:
         return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Sample at each of times_s (s), for offline replay: (T, n) arrays of q, qd, qdd.
+        """Sample at each of times_s (s): (T, n) arrays of q, qd, qdd, each row what sample()
+        returns at that time, bit for bit (see sample_block)."""
+        block = self.sample_block(times_s)
+        return block.q_rad, block.qd_rad_s, block.qdd_rad_s2
 
-        Each row is what sample() returns at that time, bit for bit (it is sample() in a loop).
-        """
-        times = np.asarray(times_s, dtype=float).reshape(-1)
-        out = np.empty((3, times.shape[0], self._n))
-        for i, t in enumerate(times.tolist()):
-            self.sample(t)
-            out[:, i] = self._out
-        return out[0], out[1], out[2]
+    def sample_block(self, times_s: np.ndarray) -> SampledBlock:
+        """sample() at each of times_s (finite, s) at once, bit for bit: see sample_plan()."""
+        if self._plan is None:
+            raise TrajectoryError('no trajectory has been set')
+        return sample_plan(self._plan, times_s)
+
+
+class SampledBlock(NamedTuple):
+    """TrajectorySample for many times: phase, segment, generation (T,) and q, qd, qdd (T, n)
+    in rad, rad/s, rad/s^2."""
+
+    phase: np.ndarray
+    segment: np.ndarray
+    generation: np.ndarray
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+
+
+def sample_plan(plan: _Plan, times_s: np.ndarray) -> SampledBlock:
+    """What TrajectorySampler.sample() returns at each of times_s (finite, s), bit for bit,
+    for a plan (installed, or prepared and not yet: PreparedPlan.plan).
+
+    The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
+    _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS call
+    sample()'s np.dot makes, through a stacked matmul.
+    """
+    times = np.asarray(times_s, dtype=float).reshape(-1)
+    k = np.searchsorted(plan.bounds, times, side='right') - 1
+    before = k < 0
+    kk = np.where(before, 0, k)
+    tau = np.where(plan.hold[kk], 0.0, times - plan.origins[kk])
+    t2 = tau * tau
+    t3 = t2 * tau
+    powers = np.zeros((len(times), 3, 6))
+    powers[:, 0, 0] = 1.0
+    powers[:, 1, 1] = 1.0
+    powers[:, 2, 2] = 2.0
+    powers[:, 0, 1] = tau
+    powers[:, 0, 2] = t2
+    powers[:, 0, 3] = t3
+    powers[:, 0, 4] = t2 * t2
+    powers[:, 0, 5] = t3 * t2
+    powers[:, 1, 2] = 2.0 * tau
+    powers[:, 1, 3] = 3.0 * t2
+    powers[:, 1, 4] = 4.0 * t3
+    powers[:, 1, 5] = 5.0 * t2 * t2
+    powers[:, 2, 3] = 6.0 * tau
+    powers[:, 2, 4] = 12.0 * t2
+    powers[:, 2, 5] = 20.0 * t3
+    out = np.matmul(powers, plan.coef[kk])
+    phase = plan.phases[kk].astype(np.int64)
+    segment = plan.segments[kk].astype(np.int64)
+    generation = plan.generations[kk].astype(np.int64)
+    if before.any():
+        out[before] = plan.before
+        phase[before] = int(Phase.BEFORE_START)
+        segment[before] = 0
+        generation[before] = plan.before_generation
+    return SampledBlock(phase, segment, generation, out[:, 0, :], out[:, 1, :], out[:, 2, :])
 
 
 def _evaluate(plan: _Plan, t: float, powers: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -183,14 +183,57 @@ class InverseDynamics:
 
     def torque_batch(self, q: Sequence, qd: Sequence, qdd: Sequence, wrench=None,
                      frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
-        """Torques (N m) for N samples at once: arrays of shape (N, nq), wrench (N, 6) or (6,)."""
+        """Torques (N m) for N samples at once: arrays of shape (N, nq), wrench (N, 6) or (6,).
+
+        Each row is torque() of that sample, bit for bit: without a wrench the same RNEA
+        through Pinocchio's rneaInParallel (one thread: an OpenMP team would hang the
+        children replay_folder forks, libgomp not being fork-safe).
+        """
         q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
         if q.ndim != 2 or q.shape[1] != self.robot.nq or qd.shape != q.shape or qdd.shape != q.shape:
             raise InputError(f'q, qd, qdd must all have shape (N, {self.robot.nq}), got '
                              f'{q.shape}, {qd.shape}, {qdd.shape}')
+        if wrench is None and len(q) > 1 and self._pool() is not None:
+            out = np.zeros((self.robot.nq, len(q)), order='F')
+            pin.rneaInParallel(1, self._model_pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
+                               np.asfortranarray(qdd.T), out)
+            return np.ascontiguousarray(out.T)
         if wrench is not None:
             wrench = np.broadcast_to(np.asarray(wrench, dtype=float), (len(q), 6))
         out = np.empty_like(q)
         for i in range(len(q)):
             out[i] = self.torque(q[i], qd[i], qdd[i], None if wrench is None else wrench[i], frame)
         return out
+
+    def _pool(self):
+        """Pinocchio's ModelPool for the batched RNEA (made on first use), or None without one."""
+        if not hasattr(self, '_model_pool'):
+            try:
+                self._model_pool = pin.ModelPool(self.model, 1)
+            except Exception:  # noqa: BLE001 - a build without it: the plain loop
+                self._model_pool = None
+        return self._model_pool
+
+    def terms_batch(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                    tau: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """terms() without a wrench for N samples: (N, nq) arrays 'tau', 'inertial',
+        'coriolis_centrifugal', 'gravity', 'external' (N m), each row terms()' bit for bit
+        (the same Pinocchio calls per sample). tau: torque_batch(q, qd, qdd) if known."""
+        q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
+        rows, n = q.shape
+        model, data = self.model, self.data
+        if tau is None:
+            tau = self.torque_batch(q, qd, qdd)
+        vel = self.torque_batch(q, qd, np.zeros_like(q))
+        grav = np.empty((rows, n))
+        mass = np.empty((rows, n, n))
+        for qi, row in zip(q, grav):
+            row[...] = pin.computeGeneralizedGravity(model, data, qi)
+        for qi, row in zip(q, mass):
+            row[...] = pin.crba(model, data, qi)
+        vel -= grav
+        lo = self._lower
+        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
+        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
+        return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
+                'external': np.zeros((rows, n))}
