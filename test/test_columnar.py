@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.bags.columnar import (
-    JointStateLayout, NotColumnar, _SingularityScreen, decode_joint_states, sample_columns)
+    JointStateLayout, NotColumnar, decode_joint_states, sample_columns)
 from rv12l_dynamics.bags.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
 from rv12l_dynamics.reference.synthbags import EPOCH_NS, Recording, write_recording
 
@@ -178,35 +178,6 @@ def test_sample_columns_is_sample_bit_for_bit():
             assert ref.q_rad.tobytes() == cq[k].tobytes()
             assert ref.qd_rad_s.tobytes() == cqd[k].tobytes()
             assert ref.qdd_rad_s2.tobytes() == cqdd[k].tobytes()
-
-
-def test_batched_dynamics_are_the_per_sample_terms(setup):
-    from rv12l_dynamics.bags.columnar import _Dynamics
-
-    p = setup.pipeline()
-    rng = np.random.default_rng(3)
-    q, qd, qdd = (rng.uniform(-3, 3, size=(500, 6)) for _ in range(3))
-    got = _Dynamics(p.dynamics).terms(q, qd, qdd)
-    for k in range(500):
-        ref = p.dynamics.terms(q[k], qd[k], qdd[k])
-        for name in ('tau', 'inertial', 'coriolis_centrifugal', 'gravity', 'external'):
-            assert getattr(ref, name).tobytes() == got[name][k].tobytes(), (name, k)
-
-
-def test_singularity_screen_is_close_to_the_detector(setup):
-    p = setup.pipeline()
-    det = p.detector
-    screen = _SingularityScreen(det)
-    rng = np.random.default_rng(4)
-    q = rng.uniform(-3, 3, size=(300, 6))
-    q[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
-    m = screen.measures(q, det.thresholds)
-    for k in range(300):
-        det._check_singularity(float(k), k, q[k], [])
-        for name in ('wrist', 'elbow', 'shoulder'):
-            assert abs(det.measures[f'{name}_{"m" if name == "shoulder" else "rad"}'] - m[name][k]) < 1e-9
-        lo, hi = m['jacobian_lo'][k], m['jacobian_hi'][k]
-        assert lo - 1e-12 <= det.measures['jacobian_inv_cond'] <= hi + 1e-12
 
 
 # -- whole bags -----------------------------------------------------------------------------

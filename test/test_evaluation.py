@@ -119,3 +119,30 @@ def test_state_copy_is_independent(robot):
     a = engine.evaluate(t[1000:], q[1000:], qd[1000:], qdd[1000:], first.state)
     b = engine.evaluate(t[1000:], q[1000:], qd[1000:], qdd[1000:], keep)
     assert a.events == b.events and a.events
+
+
+def test_batched_dynamics_are_the_per_sample_terms(dyn):
+    rng = np.random.default_rng(3)
+    q, qd, qdd = (rng.uniform(-3, 3, size=(500, 6)) for _ in range(3))
+    got = dyn.terms_batch(q, qd, qdd)
+    for k in range(500):
+        ref = dyn.terms(q[k], qd[k], qdd[k])
+        for name in ('tau', 'inertial', 'coriolis_centrifugal', 'gravity', 'external'):
+            assert getattr(ref, name).tobytes() == got[name][k].tobytes(), (name, k)
+
+
+def test_singularity_screen_is_close_to_the_detector(robot):
+    from rv12l_dynamics.engine.singularity import SingularityScreen
+
+    det = JumpDetector(robot)
+    screen = SingularityScreen(det)
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-3, 3, size=(300, 6))
+    q[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
+    m = screen.measures(q, det.thresholds)
+    for k in range(300):
+        exact = det.measure(q[k])
+        for name in ('wrist', 'elbow', 'shoulder'):
+            assert abs(exact[f'{name}_{"m" if name == "shoulder" else "rad"}'] - m[name][k]) < 1e-9
+        lo, hi = m['jacobian_lo'][k], m['jacobian_hi'][k]
+        assert lo - 1e-12 <= exact['jacobian_inv_cond'] <= hi + 1e-12

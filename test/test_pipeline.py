@@ -30,15 +30,44 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
                 p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
         a = whole.cycle(now_s)
         b = split.command(now_s)
-        assert b.publish and b.unchecked and not b.events
-        seen = split.detector.samples
+        # The trajectory was evaluated whole when it came: the cycle serves its events, the
+        # detector does not run.
+        assert b.publish and b.predicted and not b.unchecked
         np.testing.assert_array_equal(a.tau_nm, b.tau_nm)
         events = split.check(b, now_s)
-        assert split.detector.samples == seen + 1 and not b.unchecked
-        assert split.check(b, now_s) is b.events and split.detector.samples == seen + 1  # once only
+        assert events is b.events and split.check(b, now_s) is b.events  # once only
         assert [(e.kind, e.joint, e.cause) for e in events] == [(e.kind, e.joint, e.cause) for e in a.events]
         kinds += [e.kind.value for e in events]
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
+
+
+def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot):
+    """With the preview (the default) the cycles take the trajectory's events from its
+    evaluation; without (control_rate_hz 0) the detector checks each cycle: the same events,
+    at the same cycles, with the same torques (bit for bit: the cycle still samples and
+    computes its own)."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
+    served = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3))
+    live = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3, control_rate_hz=0.0))
+    for p in (served, live):
+        p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 9.9, 9.9)
+        assert p.trajectory(traj, 9.9) is None
+    assert served.preview is not None and live.preview is None
+    found = {id(p): [] for p in (served, live)}
+    for k, now_s in enumerate(np.arange(10.0, 10.0 + seam.t_s[-1] - seam.t_s[0] + 0.5, 0.002)):
+        if k % 5 == 0:
+            for p in (served, live):
+                p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
+        a, b = served.cycle(now_s), live.cycle(now_s)
+        assert a.tau_nm.tobytes() == b.tau_nm.tobytes() and not b.predicted
+        assert a.predicted == (a.source == 'trajectory')
+        for p, r in ((served, a), (live, b)):
+            found[id(p)] += [(k, e.kind, e.joint, e.cause, e.severity) for e in r.events]
+    assert found[id(served)] == found[id(live)] and found[id(live)]
+    ours, theirs = served.detector.states(), live.detector.states()
+    assert {k: (s.active, s.count) for k, s in ours.items()} == {k: (s.active, s.count) for k, s in theirs.items()}
 
 
 def test_gravity_hold_is_not_checked(robot):

@@ -218,6 +218,94 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     assert cell.peer.now_s() < start, 'refused only after its start time'
 
 
+def _preview(peer, since):
+    """The first `trajectory preview` status received after `since` (monotonic), with the node
+    clock stamp of its array, s; or None."""
+    with peer.lock:
+        arrays = [arr for tm, arr in peer.diagnostics if tm >= since]
+    for arr in arrays:
+        for s in arr.status:
+            if s.name == 'torque_node: trajectory preview':
+                return s, arr.header.stamp.sec + arr.header.stamp.nanosec * 1e-9
+    return None
+
+
+def test_a_branch_flip_gets_an_error_preview_before_its_start(loose_cell, robot):
+    """Issue 15.2: the trajectory is evaluated whole when it comes: its flip is an ERROR
+    `trajectory preview`, published before its start time, naming the event (time from the
+    start, joint, kind, magnitude, threshold) and the peak torques against the limits."""
+    cell = loose_cell
+    seam, window, t = _jump_window(robot)
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + 2.0
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 10), \
+        cell.node.output()
+    status, stamp_s = _preview(cell.peer, since)
+    assert stamp_s < start, f'the preview came {stamp_s - start:.3f} s after the start'
+    v = values(status)
+    assert level(status) == 2 and 'branch_flip' in status.message, status.message
+    flip = next(i for i in range(int(v['events'])) if v[f'event.{i}.kind'] == 'branch_flip')
+    assert v[f'event.{flip}.severity'] == 'ERROR'
+    assert t[19] - 1e-6 <= float(v[f'event.{flip}.t_from_start_s']) <= t[20] + 0.003
+    assert float(v[f'event.{flip}.magnitude']) > float(v[f'event.{flip}.threshold']) > 0.0
+    assert v[f'event.{flip}.joint']
+    assert {f'peak_torque_share.{j}' for j in NAMES} <= set(v) and float(v['peak_torque_share.joint_1']) > 0.0
+    log = cell.node.output()
+    assert any('[ERROR]' in line and 'trajectory preview' in line for line in log.splitlines()), log
+
+
+def test_a_clean_seam_gets_an_ok_preview(cell, robot):
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([10, -5, 8, 10, -10, 15]), 2.0)
+    start = cell.peer.now_s() + 1.0
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 10), \
+        cell.node.output()
+    status, stamp_s = _preview(cell.peer, since)
+    v = values(status)
+    assert level(status) == 0 and v['events'] == '0' and 'no jump predicted' in status.message, status.message
+    assert stamp_s < start and int(v['samples']) >= 1000 and v['rate_hz'] == '500'
+    assert 0.0 < float(v['peak_torque_share.joint_2']) < 1.0
+
+
+def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot):
+    """preview.on_jump reject: the predicted ERROR refuses the trajectory before it moves
+    (input validation names the reason), the node goes on with what it did: the cycles over
+    the trajectory's time compensate the measured state, never the trajectory's."""
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
+                          '-p', 'joint_state_timeout_s:=2.0', '-p', 'preview.on_jump:=reject'])
+    try:
+        seam, window, t = _jump_window(robot)
+        cell.q = seam.q[window][0].copy()
+        cell.peer.listen_state_topics()
+        cell.wait_efforts(5)
+        start = cell.peer.now_s() + 1.0
+        since = time.monotonic()
+        cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+
+        def refused():
+            cell.publish_state()
+            s = latest_status(cell.peer, 'input validation', since)
+            return s is not None and 'preview predicts branch_flip' in s.message
+        assert cell.peer.wait_for(refused, 10), cell.node.output()
+        s = latest_status(cell.peer, 'input validation', since)
+        assert level(s) == 2 and values(s)['trajectories_rejected'] == '1' and 'preview.on_jump' in s.message
+        assert level(_preview(cell.peer, since)[0]) == 2
+        cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+        with cell.peer.lock:
+            during = [m for m in cell.peer.feedforward
+                      if start <= m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 <= start + t[-1]]
+        assert during, 'no feedforward over the trajectory\'s time'
+        for m in during:
+            np.testing.assert_allclose(m.position, cell.q, atol=1e-12)  # the measured state, not the trajectory
+    finally:
+        cell.close()
+
+
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell

@@ -921,11 +921,18 @@ class JumpDetector:
                 self.state.t_tau = t
         if events and origin_s is not None:
             events[:] = [_replace(e, t_from_start_s=t - origin_s) for e in events]
-        for e in events:
-            self.state.counts[e.kind] += 1
-            self.state.last[e.kind] = e
-            self.history.append(e)
+        if events:
+            self.record(events)
         return events
+
+    def record(self, events: Iterable[JumpEvent]) -> None:
+        """Count events as found (in counts, latest, history): the detector's own, or those a
+        preview found for the samples the cycles now take from it."""
+        state = self.state
+        for e in events:
+            state.counts[e.kind] += 1
+            state.last[e.kind] = e
+            self.history.append(e)
 
     def _checked(self, name: str, values: Any, t: float, index: int, events: list[JumpEvent]) -> np.ndarray | None:
         arr = values if type(values) is np.ndarray and values.dtype == np.float64 else np.asarray(values, dtype=float)

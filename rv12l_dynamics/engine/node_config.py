@@ -141,6 +141,8 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
         effort_limits_nm=limits * values['effort_limit_scale'],
         joint_state_limit_margin_rad=values['joint_state_limit_margin_rad'],
         trajectory_velocity_margin=values['trajectory_velocity_margin'],
+        control_rate_hz=values['control_rate_hz'],
+        preview_on_jump=values['preview.on_jump'],
     )
 
 

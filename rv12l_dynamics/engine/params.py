@@ -39,6 +39,8 @@ class ParamSpec:
             the direction that makes it stricter. A run-time change the other way, past the
             start-up value, is refused (it would loosen what the node was started with).
         zero_is_off: 0 disables the limit (a timeout): for `tighter`, 0 is the loosest value.
+        order: For a choice with `tighter`: its values from the loosest to the strictest
+            (with tighter 'higher', a run-time change to a value before the start-up one is refused).
     """
 
     name: str
@@ -49,6 +51,7 @@ class ParamSpec:
     max_len: int | None = None
     tighter: str | None = None
     zero_is_off: bool = False
+    order: tuple = ()
 
     def __post_init__(self) -> None:
         if self.tighter not in (None, *TIGHTER):
@@ -70,7 +73,10 @@ class ParamSpec:
         """Whether `value` is a looser limit than the start-up one (see `tighter`)."""
         if self.tighter is None:
             return False
-        new, old = (math.inf if self.zero_is_off and v == 0 else v for v in (value, start_up))
+        if self.order:
+            new, old = self.order.index(value), self.order.index(start_up)
+        else:
+            new, old = (math.inf if self.zero_is_off and v == 0 else v for v in (value, start_up))
         return new > old if self.tighter == 'lower' else new < old
 
     @property
@@ -254,6 +260,14 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'and the one in force goes on. 10 % lets through the overshoot of re-interpolating a '
               'time-parameterised plan with cubic splines, not a plan made for another robot.',
               read_only=True, check=between(0.0, 1000.0, '')),
+    ParamSpec('preview.on_jump', 'warn',
+              'What a trajectory\'s preview does with a predicted ERROR (each trajectory is '
+              'evaluated whole at the control rate when it comes, before its start, and its '
+              '"trajectory preview" status published on /diagnostics): "warn": the status says it, '
+              'the trajectory runs; "reject": the trajectory is refused before it moves, with the '
+              'reason, and the one in force goes on. At run time it may only be made stricter '
+              '(warn -> reject) than at start-up.',
+              check=one_of('warn', 'reject'), tighter='higher', order=('warn', 'reject')),
     ParamSpec('trajectory_timeout_s', 0.0,
               'With command_source "trajectory": how long after the end of the last trajectory '
               f'it is still held before the input is treated as stale, s (at most {MAX_TRAJECTORY_HOLD_S:g}). '

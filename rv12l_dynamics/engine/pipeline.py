@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import threading
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.engine.jumps import JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.engine.evaluation import Engine, Evaluation
+from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.engine.preview import Preview, preview_plan
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory import (
@@ -51,6 +54,8 @@ class PipelineConfig:
     effort_limits_nm: np.ndarray | None = None
     joint_state_limit_margin_rad: float = 0.2
     trajectory_velocity_margin: float = 0.1
+    control_rate_hz: float = 500.0  # the rate trajectories are previewed at
+    preview_on_jump: str = 'warn'
 
 
 def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -76,6 +81,10 @@ class TrajectoryRequest:
 
     now_s: float
     state: tuple[np.ndarray, np.ndarray, np.ndarray] | None  # q, qd, qdd; None: no joint state yet
+    # For the preview: the detector's state (a copy), its thresholds, the robot (its payload).
+    detector: DetectorState | None = None
+    thresholds: JumpThresholds | None = None
+    robot: RobotModel | None = None
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,8 @@ class PreparedTrajectory:
     plan: PreparedPlan | None
     reason: str | None
     refused: JointTrajectoryData | None = None  # validated, when refused at its limits
+    steps: dict[int, StepClass] | None = None  # its classified steps by segment (JumpDetector.classify_trajectory)
+    preview: Preview | None = None
 
 
 @dataclass
@@ -103,7 +114,8 @@ class CycleResult:
         breakdown: The eq. 2 breakdown (before clamping), or the function that computes it
             (read `terms`: the breakdown costs three more Pinocchio calls, made only if asked).
         clamped: Per joint, True where the torque was beyond its effort limit.
-        events: Jump events first detected this cycle (filled by TorquePipeline.check).
+        events: Jump events first detected this cycle (filled by TorquePipeline.check, or
+            by command() from the trajectory's preview: see `predicted`).
         unchecked: True between command() and check(): the jump detector has yet to see
             this cycle.
         tau_rnea_nm: The RNEA torque before clamping, N m (None: terms.tau).
@@ -111,6 +123,8 @@ class CycleResult:
             points make) the sample lies in, or None.
         origin_s: Start of the trajectory sampled (else of the latest one, else the first
             cycle), s: the events' time from the start.
+        predicted: True when the events are the preview's (the trajectory was evaluated
+            whole when it came): the detector does not run in this cycle.
     """
 
     publish: bool
@@ -126,6 +140,7 @@ class CycleResult:
     tau_rnea_nm: np.ndarray | None = None
     step: StepClass | None = None
     origin_s: float | None = None
+    predicted: bool = False
 
     @property
     def terms(self) -> TorqueTerms | None:
@@ -192,6 +207,14 @@ class TorquePipeline:
         # torque of largest magnitude over its cycles with findings, and the commanded one
         # of that cycle, N m; None before the first.
         self.incident_torques: tuple[np.ndarray, np.ndarray] | None = None
+        # The previews (preview.py) by trajectory generation, two kept as `steps`; the
+        # latest; the time up to which each one's events were served to the cycles; the
+        # one the cycles serve now (the detector's state is taken from it when they stop).
+        self.evaluations: dict[int, Evaluation] = {}
+        self.preview: Preview | None = None
+        self._served_s: dict[int, float] = {}
+        self._predicting: tuple[int, Evaluation] | None = None
+        self._preview_engines: dict[int, Engine] = {}  # by thread (each its own Pinocchio data)
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -224,6 +247,7 @@ class TorquePipeline:
             self.sampler = TrajectorySampler(self.robot.joint_names, max_points=self.sampler.max_points)
             dropped = ', the trajectory in force dropped'
         self.steps = {}
+        self.evaluations, self._served_s, self._predicting = {}, {}, None
         self.last = None
         self._fault('clock', f'clock jumped back {back:.3f} s: a new time line, jump detector '
                     f'restarted{dropped}', now_s)
@@ -335,7 +359,11 @@ class TorquePipeline:
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
-        return TrajectoryRequest(now_s, self._current_state() if self.have_state else None)
+        if not self.have_state:
+            return TrajectoryRequest(now_s, None)
+        self._sync_detector()
+        return TrajectoryRequest(now_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
+                                 self.robot)
 
     def prepare_trajectory(self, request: TrajectoryRequest, traj: JointTrajectoryData) -> PreparedTrajectory:
         """Validate the trajectory and compute its splines; changes nothing (any thread)."""
@@ -350,11 +378,40 @@ class TorquePipeline:
                                       max_points=self.sampler.max_points), self.trajectory_limits())
                 return PreparedTrajectory(request, traj, None, None)
             plan = self.sampler.prepare(traj, request.now_s, request.state, self.trajectory_limits())
-            return PreparedTrajectory(request, traj, plan, None)
+            steps, preview = self._preview(request, plan)
+            reason = None
+            if preview is not None and preview.level >= diagnostics.ERROR and self.config.preview_on_jump == 'reject':
+                reason = f'trajectory rejected: {preview.refusal()}'
+            return PreparedTrajectory(request, traj, plan, reason, steps=steps, preview=preview)
         except LimitsError as err:
             return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}', refused=err.traj)
         except InputError as err:
             return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}')
+
+    def _preview(self, request: TrajectoryRequest, plan: PreparedPlan) -> tuple[dict[int, StepClass], Preview | None]:
+        """The trajectory's classified steps and its preview (any thread: its own engine)."""
+        thread = threading.get_ident()
+        engine = self._preview_engines.get(thread)
+        robot = request.robot or self.robot
+        cfg = self.config
+        if engine is None or engine.robot is not robot:
+            engine = self._preview_engines[thread] = Engine(robot, request.thresholds or self.detector.thresholds)
+        if request.thresholds is not None and engine.detector.thresholds is not request.thresholds:
+            engine.detector.set_thresholds(request.thresholds)
+        engine.effort_limits_nm = cfg.effort_limits_nm
+        engine.clamp_efforts = cfg.clamp_efforts
+        checked = plan.checked
+        start = checked.start_time_s
+        activation = max(float(request.now_s), start)
+        # A deferred start over a running trajectory approaches from that one's state then,
+        # not from now's: its approach is left to the sampled checks.
+        steps = engine.detector.classify_trajectory(
+            start + checked.time_from_start_s, checked.positions,
+            None if (activation > request.now_s and plan.base is not None) else request.state[0], activation, start)
+        if request.detector is None or not cfg.control_rate_hz > 0:
+            return steps, None
+        return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
+                                   cfg.effort_limits_nm)
 
     def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
         """Make a prepared trajectory active (or pending: no joint state when it came); the
@@ -376,7 +433,7 @@ class TorquePipeline:
             self.trajectories_rejected += 1
             return self._fault('joint_trajectory', self._named_steps(reason, prepared), now_s)
         self._installed(prepared.plan.checked, prepared.request.now_s, prepared.request.state[0],
-                        prepared.plan.base is not None)
+                        prepared.plan.base is not None, prepared.steps, prepared.preview)
         return None
 
     def trajectory_limits(self) -> TrajectoryLimits:
@@ -390,20 +447,27 @@ class TorquePipeline:
         return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
 
     def _installed(self, checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
-                   deferred_over: bool) -> None:
+                   deferred_over: bool, steps: dict[int, StepClass] | None = None,
+                   preview: Preview | None = None) -> None:
         """A trajectory just made active: counted, and its flips and jumps named from its own
-        points, once (the cycles that sample a step then name it alike whatever their phase)."""
+        points, once (the cycles that sample a step then name it alike whatever their phase),
+        and its preview kept for the cycles."""
         self.trajectories_accepted += 1
         start = checked.start_time_s
         activation = max(float(now_s), start)
-        # A deferred start over a running trajectory approaches from that one's state then,
-        # not from now's: its approach is left to the sampled checks.
-        steps = self.detector.classify_trajectory(
-            start + checked.time_from_start_s, checked.positions,
-            None if (activation > now_s and deferred_over) else start_q, activation, start)
+        if steps is None:
+            # A deferred start over a running trajectory approaches from that one's state then,
+            # not from now's: its approach is left to the sampled checks.
+            steps = self.detector.classify_trajectory(
+                start + checked.time_from_start_s, checked.positions,
+                None if (activation > now_s and deferred_over) else start_q, activation, start)
         generation = self.sampler.generation
         self.steps = {g: v for g, v in self.steps.items() if g == generation - 1}
         self.steps[generation] = (start, steps)
+        self.evaluations = {g: v for g, v in self.evaluations.items() if g == generation - 1}
+        if preview is not None:
+            self.evaluations[generation] = preview.evaluation
+            self.preview = preview
         self.origin_s = start
         self.faults.pop('joint_trajectory', None)
 
@@ -587,6 +651,7 @@ class TorquePipeline:
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
         step, origin_s = None, self.origin_s
+        predicted: tuple[int, Evaluation] | None = None
         if self.stale:
             cause = self._stale_cause(now_s, stale_state)
             if cause != self.stale_cause or 'freshness' not in self.faults:
@@ -604,10 +669,14 @@ class TorquePipeline:
             if use_traj:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'
+                evaluated = self.evaluations.get(sample.generation)
+                if evaluated is not None and evaluated.t_s[0] <= now_s <= evaluated.t_s[-1]:
+                    predicted = (sample.generation, evaluated)
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
                     step = steps.get(sample.segment)
-                    prev_s = self.detector.state.t_q
+                    prev_s = self.detector.state.t_q if self._predicting is None else self._served_s.get(
+                        self._predicting[0])
                     if step is None and prev_s is not None:
                         # A late cycle (a loaded machine) may skip a whole short step: the
                         # difference to the previous sample spans it, and it names it.
@@ -619,6 +688,10 @@ class TorquePipeline:
         wrench, frame = self._wrench_now(now_s)
         if source == 'gravity_hold':
             wrench = None
+        if wrench is not None and np.any(wrench):
+            predicted = None  # a measured wrench in the torques: the detector checks them live
+        if predicted is None and self._predicting is not None:
+            self._sync_detector()
         dyn = self.dynamics
         try:
             tau_rnea = dyn.torque(q, qd, qdd, wrench, frame)
@@ -647,15 +720,52 @@ class TorquePipeline:
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
-        result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped, unchecked=source != 'gravity_hold',
-                             tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s)
+        result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped,
+                             unchecked=source != 'gravity_hold' and predicted is None,
+                             tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s, predicted=predicted is not None)
+        if predicted is not None:
+            self._serve(predicted, now_s, result)
         self.last = result
         return result
+
+    def _serve(self, predicted: tuple[int, Evaluation], now_s: float, result: CycleResult) -> None:
+        """The cycle's events from the trajectory's preview: those of its rows since the last
+        cycle served, recorded in the detector as if it had found them."""
+        generation, evaluated = predicted
+        if self._predicting is None or self._predicting[0] != generation:
+            if self._predicting is not None:
+                self._sync_detector()
+            self._predicting = predicted
+        events = evaluated.events_in(self._served_s.get(generation, -math.inf), now_s)
+        self._served_s[generation] = now_s
+        if events:
+            self.detector.record(events)
+            result.events = events
+            if any(diagnostics.GROUP_OF[e.kind] == 'motion' for e in events):
+                self._incident_torques(result, result.tau_rnea_nm)
+
+    def _sync_detector(self, keep_predicting: bool = False) -> None:
+        """The cycles stop serving a preview: the detector takes the state the preview had at
+        the last row served (its lasting conditions, the last sample), keeping its own counts.
+        With keep_predicting, only for a look at the state (the diagnostics)."""
+        if self._predicting is None:
+            return
+        _, evaluated = self._predicting
+        if not keep_predicting:
+            self._predicting = None
+        row = evaluated.row_at(self._served_s.get(_, -math.inf))
+        if row < 0:
+            return
+        det = self.detector
+        state = evaluated.state_at(row, det)
+        state.counts, state.last = det.state.counts, det.state.last
+        det.state = state
 
     # -- diagnostics ----------------------------------------------------------------------
 
     def statuses(self, node_name: str, now_s: float, hardware_id: str = '') -> list[diagnostics.Status]:
         """The full status set but loop timing (which the node measures on the wall clock)."""
+        self._sync_detector(keep_predicting=True)
         text, kv = self._torque_report()
         out = diagnostics.detector_statuses(self.detector, node_name, now_s, hardware_id=hardware_id,
                                             torques=text, torque_values=kv)
@@ -699,6 +809,8 @@ class TorquePipeline:
             diagnostics.WARN if clamped else diagnostics.OK, f'{node_name}: effort limits', message,
             hardware_id, [('cycles_beyond_limits', str(self.clamp_count)),
                           *[(f'limit_nm.{j}', f'{v:g}') for j, v in zip(self.robot.joint_names, self.config.effort_limits_nm)]]))
+        if self.preview is not None:
+            out.append(self.preview.status(node_name, self.robot.joint_names, hardware_id))
         return out
 
     def _over_limit(self, i: int, demanded_nm: float, commanded_nm: float) -> str:

@@ -425,6 +425,8 @@ class TorqueNode(Node):
                 self._rejected('joint_trajectory', prepared)
                 continue
             reason = self.pipeline.install_trajectory(prepared, now_s)
+            if prepared.preview is not None:
+                self._publish_preview(prepared.preview)
             if reason:
                 self.get_logger().warn(reason)
                 self._publish_diagnostics()
@@ -556,6 +558,15 @@ class TorqueNode(Node):
             else:
                 self.get_logger().info(status.message + ' again')
         self._publishers_status = status
+
+    def _publish_preview(self, preview) -> None:
+        """The trajectory's preview on /diagnostics at once (before it starts), logged unless OK."""
+        status = preview.status(self._name, self.pipeline.robot.joint_names, self.values['diagnostics.hardware_id'])
+        self._send([status])
+        if status.level >= diagnostics.ERROR:
+            self.get_logger().error(f'{status.name}: {status.message}')
+        elif status.level == diagnostics.WARN:
+            self.get_logger().warn(f'{status.name}: {status.message}')
 
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""
