@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rv12l_dynamics.bags.columnar import (
-    JointStateLayout, NotColumnar, decode_joint_states, sample_columns)
+from rv12l_dynamics.bags.columnar import JointStateLayout, NotColumnar, decode_joint_states
 from rv12l_dynamics.bags.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
 from rv12l_dynamics.reference.synthbags import EPOCH_NS, Recording, write_recording
 
@@ -161,7 +160,7 @@ def test_joint_state_decoding_matches_rosbags():
         JointStateLayout.parse(b'\x01\x00\x00\x00' + raws[0][4:])  # big-endian
 
 
-def test_sample_columns_is_sample_bit_for_bit():
+def test_sample_block_is_sample_bit_for_bit():
     from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectorySampler
 
     rng = np.random.default_rng(2)
@@ -171,7 +170,8 @@ def test_sample_columns_is_sample_bit_for_bit():
     for v, a in ((None, None), (rng.normal(size=(40, 6)), None), (rng.normal(size=(40, 6)), rng.normal(size=(40, 6)))):
         s.set(JointTrajectoryData(NAMES, 100.5, tfs, q, v, a), 100.0, (np.zeros(6), None, None))
         times = np.concatenate([np.linspace(99.0, 100.5 + tfs[-1] + 1.0, 5001), 100.5 + tfs])
-        phase, cq, cqd, cqdd = sample_columns(s, times)
+        block = s.sample_block(times)
+        phase, cq, cqd, cqdd = block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
         for k, t in enumerate(times.tolist()):
             ref = s.sample(t)
             assert int(ref.phase) == phase[k]
@@ -590,9 +590,7 @@ def test_random_glitches(seed, setup, tmp_path):
 def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeypatch):
     from rv12l_dynamics.bags import columnar
 
-    known = dict(columnar.KNOWN_STATE)
-    known['TorquePipeline'] = known['TorquePipeline'] - {'stale'}
-    monkeypatch.setattr(columnar, 'KNOWN_STATE', known)
+    monkeypatch.setattr(columnar, 'KNOWN_STATE', columnar.KNOWN_STATE - {'stale'})
     s = replay_bag(BAGS / 'gravity_only', None, ReplayOptions(), setup=setup)
     assert s.columnar is None and s.cycles > 0
 

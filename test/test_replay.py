@@ -64,6 +64,17 @@ def test_same_input_same_output_byte_for_byte(jump_replay, setup, tmp_path):
     assert a == b
 
 
+def test_a_previewed_trajectory_replays_the_same_byte_for_byte(setup, tmp_path):
+    """The smooth seam's trajectory is accepted and previewed: its 'trajectory preview' status
+    goes into the bag without the preview's wall-clock evaluation time."""
+    runs = [replay_bag(BAGS / 'paper_seam_smooth', tmp_path / name, ReplayOptions(), setup=setup)
+            for name in ('a', 'b')]
+    a, b = read_messages(tmp_path / 'a'), read_messages(tmp_path / 'b')
+    assert runs[0].diagnostics and a == b
+    assert any(b'trajectory preview' in raw and b'evaluated_in_s' not in raw for topic, _, raw in a
+               if topic == '/diagnostics')
+
+
 def test_outputs_follow_the_node(jump_replay):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore

@@ -40,9 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rv12l_dynamics.robot.dynamics import TorqueTerms
-from rv12l_dynamics.engine.jumps import JumpKind
 from rv12l_dynamics.engine.messages import TORQUE_TERMS, JointStateLayout
-from rv12l_dynamics.engine.singularity import SING_MARGIN, ScreenUnavailable, SingularityScreen
 from rv12l_dynamics.engine.trajectory import Phase
 
 if TYPE_CHECKING:
@@ -273,17 +271,6 @@ def _template_bytes(layout: JointStateLayout) -> bytes:
 
 # -- vectorised pieces of the pipeline -------------------------------------------------------
 
-def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(phase, q, qd, qdd) of sampler.sample(t) for each t of `times` (finite), bit for bit.
-
-    The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
-    _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS
-    call sample()'s np.dot makes, through a stacked matmul.
-    """
-    block = sampler.sample_block(times)
-    return block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
-
-
 def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     """First element of sorted `idx` >= p, or a large number."""
     i = bisect_left(idx, p) if isinstance(idx, list) else int(np.searchsorted(idx, p))
@@ -291,24 +278,18 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
 
 
 KNOWN_STATE = {
-    'TorquePipeline': {
-        '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-        '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
-        'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
-        'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
-        'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
-        'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
-    'JumpDetector': {
-        '_acc', '_acc_clear', '_active', '_anchor', '_arm_length_m', '_bad_input', '_branch', '_buf_a', '_buf_b',
-        '_buf_c', '_count', '_counts', '_data', '_fin', '_geometry', '_half_range', '_last', '_lower', '_margin',
-        '_margin_clear', '_mask', '_mask2', '_mid', '_model', '_n', '_pos_abs', '_pos_rel', '_q_prev', '_rate',
-        '_rate_clear', '_seg_done', '_seg_prev', '_sing_active', '_step', '_t_last', '_t_q', '_t_tau', '_tau_prev', '_tool', '_upper', '_vel',
-        '_vel_clear', '_viol_clear', '_vlim', 'history', 'joint_names', 'measures', 'robot', 'thresholds'},
-}
-"""The attributes of the pipeline and the detector whose per-cycle evolution the fast path
-reproduces (or that do not change in a cycle). Other attributes, new state the fast path
-would not fast-forward, turn it off (NotColumnar) until it is taught them: then
-test/test_columnar.py, which asserts the fast path runs, fails and says so."""
+    '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
+    '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
+    'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
+    'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
+    'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
+    'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s', 'evaluations', 'preview', '_served_s', '_predicting',
+    '_preview_engines'}
+"""The pipeline's attributes whose evolution over the cycles of a block the fast path
+reproduces (or that do not change in a cycle); the jump detector's state is its own
+(JumpDetector.update_block carries it). Other attributes, new state the fast path would not
+carry, turn it off (NotColumnar) until it is taught them: then test/test_columnar.py, which
+asserts the fast path runs, fails and says so."""
 
 
 class ColumnarRunner:
@@ -326,25 +307,16 @@ class ColumnarRunner:
         p = rep.pipeline
         self.p = p
         self.det = p.detector
-        for obj in (p, p.detector):
-            extra = set(vars(obj)) - KNOWN_STATE.get(type(obj).__name__, set())
-            if extra:
-                raise NotColumnar(f'{type(obj).__name__} has state the columnar path does not know: '
-                                  f'{", ".join(sorted(extra))}')
-        for part in self._DETECTOR_PARTS:
-            if not hasattr(self.det, part):
-                raise NotColumnar(f'JumpDetector has no {part}')
+        extra = set(vars(p)) - KNOWN_STATE
+        if extra:
+            raise NotColumnar(f'TorquePipeline has state the columnar path does not know: {", ".join(sorted(extra))}')
         if p.robot.nq != len(p.robot.joint_names):
             raise NotColumnar('model with nq != joints')
-        try:
-            self.screen = SingularityScreen(self.det)
-        except ScreenUnavailable as err:
-            raise NotColumnar(str(err)) from None
         self.dyn = p.dynamics
         self.encoder = rep.encoder
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
-        self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'encode', 'write',
-                                      'general'), 0.0)
+        self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'detector', 'encode',
+                                      'write', 'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
 
@@ -381,11 +353,6 @@ class ColumnarRunner:
         self.out.write_rows(rows)
 
     # -- the bag --
-
-    _DETECTOR_PARTS = ('_count', '_t_last', '_q_prev', '_t_q', '_tau_prev', '_t_tau', '_bad_input', '_anchor',
-                       '_active', '_sing_active', '_check_singularity', '_geometry', '_pos_rel', '_pos_abs',
-                       '_vel', '_vel_clear', '_acc', '_acc_clear', '_step', '_rate', '_rate_clear', '_margin',
-                       '_margin_clear', '_viol_clear', '_mid', '_half_range', 'thresholds', 'measures')
 
     def run(self, messages, topics: dict[str, str], loop) -> Exception | None:
         """Replay `messages` ((topic, log ns, raw) in log order; topics: bag topic -> input
@@ -566,7 +533,8 @@ class ColumnarRunner:
         has_traj = sampler.has_trajectory
         t = perf_counter()
         if has_traj:
-            phase, qt, qdt, qddt = sample_columns(sampler, nowc)
+            block = sampler.sample_block(nowc)
+            phase, qt, qdt, qddt = block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
         self.seconds['sample'] += perf_counter() - t
         if cfg.command_source == 'trajectory':
             use = np.ones(N, dtype=bool)
@@ -608,61 +576,29 @@ class ColumnarRunner:
             for step in steps.values():
                 inside = (nowc >= step.begin_s) & (nowc < step.end_s)
                 special |= inside
-                special[1:] |= inside[:-1]
-        # -- the detector's checks, element-wise as it makes them, assuming each cycle's
-        # previous detector sample is the previous cycle (else that cycle is special) --
-        dt = np.empty(N)
-        dt[0] = 1.0
-        dt[1:] = nowc[1:] - nowc[:-1]
+                special[1:] |= inside[:-1] | ((nowc[:-1] < step.end_s) & (step.begin_s < nowc[1:]))
+        # The cycles whose events the trajectory's preview holds (TorquePipeline.command serves
+        # them: the detector does not run); where that starts or stops, or the trajectory
+        # changes, the pipeline's cycle hands over.
+        served = np.full(N, -1, dtype=np.int64)
+        if has_traj and use.any() and p.evaluations:
+            for gen, ev in p.evaluations.items():
+                served[use & (block.generation == gen) & (ev.t_s[0] <= nowc) & (nowc <= ev.t_s[-1])] = gen
         if N > 1:
-            dq = np.abs(q[1:] - q[:-1])
-            thr = np.minimum(det._pos_rel * dt[1:, None], det._pos_abs)
-            special[1:] |= (dq > thr).any(1)
-            dtau = np.abs(tau[1:] - tau[:-1])
-            special[1:] |= (dtau > det._step).any(1)
             special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
-        rate = np.zeros((N, q.shape[1]))
-        if N > 1:
-            rate[1:] = dtau / dt[1:, None]
-        inside = det._half_range - np.abs(q - det._mid)
-        # (on condition, off condition) per level kind, (N, n) each
-        levels = {
-            JumpKind.VELOCITY: (np.abs(qd) > det._vel, np.abs(qd) < det._vel_clear),
-            JumpKind.ACCELERATION: (np.abs(qdd) > det._acc, np.abs(qdd) < det._acc_clear),
-            JumpKind.TORQUE_RATE: (rate > det._rate, rate < det._rate_clear),
-            JumpKind.LIMIT_PROXIMITY: (inside < det._margin, inside > det._margin_clear),
-            JumpKind.JOINT_LIMIT: (inside < 0.0, inside > det._viol_clear),
-        }
-        # per kind, (on, off) as (n, N) rows; a row's sample indices are found when first asked
-        self.level_rows = {kind: (np.ascontiguousarray(on.T), np.ascontiguousarray(off.T))
-                           for kind, (on, off) in levels.items()}
-        self.level_idx: dict[tuple, np.ndarray] = {}
-        th = det.thresholds
-        meas = self.screen.measures(q, th)
-        sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])}
-        if det._geometry is not None:
-            for name, enter, leave in (('wrist', th.wrist_enter_rad, th.wrist_leave_rad),
-                                       ('elbow', th.elbow_enter_rad, th.elbow_leave_rad),
-                                       ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m)):
-                sing[name] = (enter, leave, meas[name], meas[name])
-            q5 = q[:, 4]
-            special |= np.abs(q5) < th.wrist_flip_zone_rad
-            if N > 1:
-                special[1:] |= (q5[1:] > 0.0) != (q5[:-1] > 0.0)
-        eps = SING_MARGIN
-        # (could turn on while inactive, could turn off while active), as sample indices
-        # (the masks; their sample indices are found when first asked)
-        self.sing_rows = {name: (lo < enter + eps, hi > leave - eps) for name, (enter, leave, lo, hi) in sing.items()}
-        self.sing_idx: dict[tuple, np.ndarray] = {}
+            special[1:] |= served[1:] != served[:-1]
         self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
-                        any_cl=any_cl, use=use, terms=terms)
+                        any_cl=any_cl, use=use, terms=terms, served=served,
+                        gen=block.generation if has_traj else None)
         static = np.flatnonzero(special)
         self.seconds['screen'] += perf_counter() - t_screen
         sched = rep.schedule
         force = False
         pos = 0
         while pos < N:
-            s = pos if force else self._next_special(pos, static, nowc, any_cl, q, sched)
+            s = pos if force else self._next_special(pos, static, nowc, any_cl, sched)
+            if s > pos:
+                s = self._detect(pos, s)
             if s > pos:
                 self._commit(pos, s)
             if s >= N:
@@ -673,42 +609,61 @@ class ColumnarRunner:
             rep.k += 1
             self.seconds['general'] += perf_counter() - t
             self.stats['general_cycles'] += 1
-            last = p.last
+            last, st = p.last, det.state
+            checked = (st.t_q == nowc[s] and st.t_tau == nowc[s] and st.tau_prev.tobytes() == tau[s].tobytes())
             force = not (last.publish and last.source == ('trajectory' if use[s] else 'measured')
-                         and det._t_q == nowc[s] and det._t_tau == nowc[s]
-                         and last.q_rad.tobytes() == q[s].tobytes() and det._tau_prev.tobytes() == tau[s].tobytes())
+                         and last.q_rad.tobytes() == q[s].tobytes() and last.predicted == (served[s] >= 0)
+                         and (last.predicted or checked))
             if force and last.publish and last.source in ('trajectory', 'measured') and not p.stale and (
                     last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != tau_out[s].tobytes()):
                 self.stats['mismatches'] = self.stats.get('mismatches', 0) + 1
             pos = s + 1
 
-    def _next_special(self, pos: int, static: np.ndarray, nowc: np.ndarray, any_cl: np.ndarray, q: np.ndarray,
-                      sched) -> int:
-        det = self.det
+    def _next_special(self, pos: int, static: np.ndarray, nowc: np.ndarray, any_cl: np.ndarray, sched) -> int:
+        """The next cycle from `pos` on that the pipeline itself must run: one of `static`,
+        a /diagnostics period, a clamp that starts."""
         if sched.next_s is None or nowc[pos] < sched.next_s - sched.period_s:
             return pos
         if any_cl[pos] and not sched._was_clamped:
             return pos
-        anchor = det._anchor
-        if det._geometry is not None and anchor is not None and (q[pos, 4] > 0.0) != (anchor[1] > 0.0):
-            return pos
-        best = _first_at_or_after(static, pos)
-        best = min(best, int(np.searchsorted(nowc, sched.next_s, side='left')))
-        for kind, rows in self.level_rows.items():
-            active = det._active[kind]
-            for jn in range(len(rows[0])):
-                key = (kind, jn, bool(active[jn]))
-                idx = self.level_idx.get(key)
-                if idx is None:
-                    idx = self.level_idx[key] = np.flatnonzero(rows[1 if key[2] else 0][jn])
-                best = min(best, _first_at_or_after(idx, pos))
-        for name, rows in self.sing_rows.items():
-            key = (name, bool(det._sing_active[name]))
-            idx = self.sing_idx.get(key)
-            if idx is None:
-                idx = self.sing_idx[key] = np.flatnonzero(rows[1 if key[1] else 0])
-            best = min(best, _first_at_or_after(idx, pos))
+        best = min(_first_at_or_after(static, pos), int(np.searchsorted(nowc, sched.next_s, side='left')))
         return max(best, pos)
+
+    def _detect(self, a: int, b: int) -> int:
+        """The jump detector over cycles [a, b) of the block, as one block of its own
+        (JumpDetector.update_block, the node's per-cycle check batched): they advance its
+        state if none raises an event; else the cycles before the first event do, and its
+        index is returned (that cycle is the pipeline's: its statuses go out)."""
+        det, cy = self.det, self.cyc
+        gen = int(cy['served'][a])
+        if gen >= 0:
+            return self._served(a, b, gen)
+        t = perf_counter()
+        before, history = det.state.copy(), det.history.copy()
+        sl = slice(a, b)
+        events = det.update_block(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], cy['tau'][sl])
+        if events:
+            b = a + min(e.index for e in events) - before.count
+            det.state, det.history = before, history
+            if b > a:
+                sl = slice(a, b)
+                again = det.update_block(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], cy['tau'][sl])
+                if again:
+                    raise RuntimeError(f'columnar replay: the detector found {again[0].kind.value} before its '
+                                       'first event of the same samples')
+        self.seconds['detector'] += perf_counter() - t
+        return b
+
+    def _served(self, a: int, b: int, gen: int) -> int:
+        """_detect for cycles whose events the preview of trajectory `gen` holds: up to the
+        first that serves one (TorquePipeline._serve), which is the pipeline's."""
+        p, nowc = self.p, self.cyc['nowc']
+        events = p.evaluations[gen].events_in(p._served_s.get(gen, -np.inf), float(nowc[b - 1]))
+        if events:
+            b = min(b, int(np.searchsorted(nowc, min(e.t_s for e in events), side='left')))
+        if b > a:
+            p._served_s[gen] = float(nowc[b - 1])
+        return b
 
     def _sync_inputs(self, upto: int, write: bool = True) -> list[tuple[str, int, Any]]:
         """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted);
@@ -754,7 +709,7 @@ class ColumnarRunner:
         a state change beyond what is fast-forwarded here."""
         from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S, CycleResult
 
-        rep, p, det, cy = self.rep, self.p, self.det, self.cyc
+        rep, p, cy = self.rep, self.p, self.cyc
         inputs = self._sync_inputs(self.block_i + int(self.mi[b - 1]), write=False)
         n = b - a
         L = b - 1
@@ -801,31 +756,13 @@ class ColumnarRunner:
         n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
         p.clamp_count += n_cl
         src = 'trajectory' if cy['use'][L] else 'measured'
+        origin = p.origin_s
+        if cy['use'][L] and cy['gen'] is not None:
+            step_origin = p.steps.get(int(cy['gen'][L]), (None, None))[0]
+            origin = origin if step_origin is None else step_origin
         p.last = CycleResult(True, src, tau_out[L].copy(), q[L].copy(), qd[L].copy(), qdd[L].copy(),
-                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [])
-        # The detector: n samples without an event.
-        first_index = det._count
-        det._count += n
-        t_last = float(nowc[L])
-        det._t_last = t_last
-        det._q_prev[:] = q[L]
-        det._t_q = t_last
-        det._tau_prev[:] = tau[L]
-        det._t_tau = t_last
-        det._seg_prev = None
-        for key, bad in det._bad_input.items():
-            if bad:
-                det._bad_input[key] = False
-        index_last = first_index + n - 1
-        if det._geometry is not None:
-            q4, q5, q6 = q[L, 3:6].tolist()
-            det._anchor = (index_last, q5, q4, q6)
-        before = dict(det._sing_active)
-        events: list = []
-        det._check_singularity(t_last, index_last, q[L], events)
-        if events or det._sing_active != before:
-            raise RuntimeError('columnar replay: the singularity screen missed a transition '
-                               f'at t={t_last:.6f} s ({events or det._sing_active})')
+                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [],
+                             tau_rnea_nm=tau[L].copy(), origin_s=origin, predicted=bool(cy['served'][L] >= 0))
         rep.schedule._was_clamped = bool(cy['any_cl'][L])
         s = rep.summary
         s.cycles += n
