@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rv12l_dynamics.bags.columnar import JointStateLayout, NotColumnar, decode_joint_states
+from rv12l_dynamics.bags.columnar import JointStateLayout, decode_joint_states
 from rv12l_dynamics.bags.replay import NodeSetup, ReplayOptions, load_params_file, read_messages, replay_bag
 from rv12l_dynamics.reference.synthbags import EPOCH_NS, Recording, write_recording
 

@@ -3,25 +3,22 @@ one-message-at-a-time path of replay.py, for the regular stretches of a bag.
 
 A *block* is a run of consecutive joint_states messages with one fixed CDR layout (the
 same joint names, frame_id and array lengths, little-endian), finite values, and stamps the
-pipeline accepts. For a block, everything the control cycles between its messages compute
-is done column-wise: the messages are decoded with numpy at fixed offsets, the trajectory
-is sampled for every cycle time at once, the dynamics run the same Pinocchio calls
-(rnea batched through rneaInParallel, the same C++ per sample), the jump checks are
-evaluated over the arrays, and the three per-cycle output messages are filled into byte
-templates and inserted many rows per statement (sqlite3; MCAP through rosbags' Writer).
-Trajectories with the same array lengths on every point are decoded with numpy too.
+pipeline accepts. The cycles between a block's messages go through the engine in batches:
+the messages are decoded with numpy at fixed offsets, the trajectory is sampled for every
+cycle time at once (TrajectorySampler.sample_block), the dynamics are the batched calls
+(InverseDynamics.terms_batch), the jump checks are the detector's own block check
+(JumpDetector.update_block, carrying its state), or for the cycles a trajectory's preview
+covers, the preview's events; the output messages are encoded many at a time
+(engine/encoder.py) and written many at a time (bags/writer.py).
 
-Any cycle where something *could* happen goes through the general code instead
-(`Replayer.cycle`, i.e. TorquePipeline.cycle with the real JumpDetector, the diagnostics
-schedule and rosbags' serializer): the first cycle of a block, every /diagnostics period,
-stale inputs, a trajectory outside its active phase where that matters, non-finite
-results, the start of a clamp, and every sample where a jump check is within reach of a
-threshold or a hysteresis state could change (found by exact element-wise re-evaluation of
-the detector's tests, and for the singularity measures by a numpy forward kinematics with
-a safety margin). Between such cycles the pipeline's and detector's state is
-fast-forwarded to exactly what the per-sample path would have left. Messages outside blocks
-(trajectories, wrenches, irregular joint_states) go through the general path one by one;
-after the first tool_wrench the rest of the bag does.
+The cycles where the pipeline itself decides something go through it one at a time
+(`Replayer.cycle`, i.e. TorquePipeline.cycle, the diagnostics schedule): the first cycle of
+a block, every /diagnostics period, stale inputs, a trajectory outside its active phase
+where that matters, a classified trajectory step, non-finite results, the start of a clamp,
+where a preview starts or stops serving, and every cycle with a jump event. Between them the
+pipeline's own state (KNOWN_STATE) is set to what its cycles would have left. Messages
+outside blocks (trajectories, wrenches, irregular joint_states) go through the general path
+one by one; after the first tool_wrench the rest of the bag does.
 
 Everything here is checked against the general path, byte for byte, in test/test_columnar.py.
 """
