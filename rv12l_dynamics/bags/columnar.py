@@ -316,6 +316,12 @@ class ColumnarRunner:
                                       'write', 'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
+        from rv12l_dynamics.engine.evaluation import Engine
+
+        cfg = p.config
+        self.engine = Engine(p.robot, self.det.thresholds, effort_limits_nm=cfg.effort_limits_nm,
+                             clamp_efforts=cfg.clamp_efforts)
+        self.evaluated = None  # (first cycle, Evaluation, cycles with events) of the stretch _detect evaluated
 
     # -- writing --
 
@@ -591,6 +597,7 @@ class ColumnarRunner:
         self.seconds['screen'] += perf_counter() - t_screen
         sched = rep.schedule
         force = False
+        self.evaluated = None
         pos = 0
         while pos < N:
             s = pos if force else self._next_special(pos, static, nowc, any_cl, sched)
@@ -611,6 +618,10 @@ class ColumnarRunner:
             force = not (last.publish and last.source == ('trajectory' if use[s] else 'measured')
                          and last.q_rad.tobytes() == q[s].tobytes() and last.predicted == (served[s] >= 0)
                          and (last.predicted or checked))
+            ev = self.evaluated
+            if force or ev is None or s not in ev[2]:
+                # The stretch's evaluation holds what the detector does only through its own events.
+                self.evaluated = None
             if force and last.publish and last.source in ('trajectory', 'measured') and not p.stale and (
                     last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != tau_out[s].tobytes()):
                 self.stats['mismatches'] = self.stats.get('mismatches', 0) + 1
@@ -627,29 +638,31 @@ class ColumnarRunner:
         return max(best, pos)
 
     def _detect(self, a: int, b: int) -> int:
-        """The jump detector over cycles [a, b) of the block, as one block of its own
-        (JumpDetector.update_block, the node's per-cycle check batched): they advance its
-        state if none raises an event; else the cycles before the first event do, and its
-        index is returned (that cycle is the pipeline's: its statuses go out)."""
+        """The jump checks of cycles [a, b) of the block: the engine's evaluation of the
+        stretch from the detector's state (Engine.evaluate, the node's per-cycle check
+        batched), which leaves the detector the state it had after the cycle before the
+        first event; that cycle's index is returned (it is the pipeline's: its statuses go
+        out), else b. One evaluation serves the cycles between the events of its stretch."""
         det, cy = self.det, self.cyc
         gen = int(cy['served'][a])
         if gen >= 0:
             return self._served(a, b, gen)
         t = perf_counter()
-        before, history = det.state.copy(), det.history.copy()
-        sl = slice(a, b)
-        events = det.update_block(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], cy['tau'][sl])
-        if events:
-            b = a + min(e.index for e in events) - before.count
-            det.state, det.history = before, history
-            if b > a:
-                sl = slice(a, b)
-                again = det.update_block(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], cy['tau'][sl])
-                if again:
-                    raise RuntimeError(f'columnar replay: the detector found {again[0].kind.value} before its '
-                                       'first event of the same samples')
+        if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[0] + len(self.evaluated[1])):
+            sl = slice(a, b)
+            ev = self.engine.evaluate(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], det.state.copy(),
+                                      tau_rnea_nm=cy['tau'][sl], snapshots=True)
+            rows = np.unique(np.fromiter((e.index - ev.first_index for e in ev.events), dtype=np.int64,
+                                         count=len(ev.events))) + a
+            self.evaluated = (a, ev, rows)
+        start, ev, rows = self.evaluated
+        end = min(b, _first_at_or_after(rows, a))
+        if end > a:
+            state = ev.state_at(end - 1 - start, det)
+            state.counts, state.last = det.state.counts, det.state.last
+            det.state = state
         self.seconds['detector'] += perf_counter() - t
-        return b
+        return end
 
     def _served(self, a: int, b: int, gen: int) -> int:
         """_detect for cycles whose events the preview of trajectory `gen` holds: up to the
