@@ -22,13 +22,14 @@ be shared); the columnar path's first run is printed too. Prints cycles per seco
 time, the ratios, the load average, and with --profile where the fast path's time goes.
 Issue 7 asks for >= 100x real time at 1 kHz with the output bag written.
 
-Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...]`
+Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...] [--against DIR]`
 builds 300 s, 1 kHz, 6-joint bags of different event densities (quiet; one trajectory; a
 position blip every 1 s and every 0.1 s; a trajectory with a 100 Hz tool_wrench; 30
 successive trajectories; the wrist in the flip zone near its singularity all along) and
 prints per bag, in one run: rosbags' own read + deserialize time, the one-shot command
 `rv12l replay BAG -o OUT -p control_rate_hz:=RATE` (a process: imports, reading, cycles,
-writing), its x real time, the ratio command / rosbags, and the events it found.
+writing), its x real time, the ratio command / rosbags, and the events it found; with
+--against, the same command with another checkout's package on the same bag right after.
 """
 
 from __future__ import annotations
@@ -269,11 +270,12 @@ def write_suite_bag(kind: str, path: Path, seconds: float, rate_hz: float, stora
     return path
 
 
-def replay_command(bag: Path, out: Path, rate_hz: float) -> tuple[float, str]:
-    """Wall time (s) and stdout of the one-shot `rv12l replay BAG -o OUT` in a new process."""
+def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> tuple[float, str]:
+    """Wall time (s) and stdout of the one-shot `rv12l replay BAG -o OUT` in a new process,
+    with the package of checkout `repo`."""
     import subprocess
 
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env = dict(os.environ, PYTHONPATH=str(repo))
     cmd = [sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(bag), '-o', str(out), '--force',
            '--no-progress', '-p', f'control_rate_hz:={rate_hz}']
     t = time.perf_counter()
@@ -291,11 +293,15 @@ def suite(argv) -> int:
     ap.add_argument('--storage', choices=('sqlite3', 'mcap'), default='mcap', help='input storage (default: %(default)s)')
     ap.add_argument('--only', nargs='+', choices=SUITE, help='these bags only')
     ap.add_argument('--repeat', type=int, default=1, help='best of this many runs of each (default: %(default)s)')
+    ap.add_argument('--against', type=Path, metavar='CHECKOUT',
+                    help="also time the replay with the package of another checkout (e.g. `git worktree add "
+                         "/tmp/before main`) on the same bags, right after this one's: before and after in one run")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix='bench_replay_suite_'))
     print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
     print(f'{"bag":20s} {"msgs":>7s} {"rosbags s":>9s} {"rosbags x":>9s} {"replay s":>8s} {"replay x":>8s} '
-          f'{"replay/rosbags":>14s} {"in-process s":>12s}  events')
+          f'{"replay/rosbags":>14s} {"in-process s":>12s}'
+          + (f' {"against s":>9s} {"against x":>9s} {"against/rosbags":>15s}' if args.against else '') + '  events')
     try:
         for kind in args.only or SUITE:
             bag = write_suite_bag(kind, work / kind, args.seconds, args.rate, args.storage)
@@ -304,8 +310,13 @@ def suite(argv) -> int:
             wall, text = min(runs, key=lambda r: r[0])
             inner = re.search(r'in ([0-9.]+) s \(', text)
             jumps = re.search(r'jumps: (.*)', text)
+            other = ''
+            if args.against:
+                w2 = min(replay_command(bag, work / f'{kind}_out', args.rate, args.against)[0]
+                         for _ in range(args.repeat))
+                other = f' {w2:9.2f} {args.seconds / w2:9.1f} {w2 / dt:15.2f}'
             print(f'{kind:20s} {n:7d} {dt:9.2f} {args.seconds / dt:9.1f} {wall:8.2f} {args.seconds / wall:8.1f} '
-                  f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}  {jumps.group(1) if jumps else "?"}',
+                  f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}{other}  {jumps.group(1) if jumps else "?"}',
                   flush=True)
             shutil.rmtree(bag, ignore_errors=True)
             shutil.rmtree(work / f'{kind}_out', ignore_errors=True)
