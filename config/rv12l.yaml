@@ -105,6 +105,15 @@
       # Torch principal moments of inertia about its centre of mass, in tool_link axes,
       # kg m^2 (0 to 1000). Can change at run time.
       inertia_kgm2: [0.06, 0.06, 0.03]
+    preview:
+      # What a trajectory's preview does with a predicted ERROR (each trajectory is
+      # evaluated whole at the control rate when it comes, before its start, and its
+      # "trajectory preview" status published on /diagnostics): "warn": the status says
+      # it, the trajectory runs; "reject": the trajectory is refused before it moves,
+      # with the reason, and the one in force goes on. At run time it may only be made
+      # stricter (warn -> reject) than at start-up. (at run time it may only be made
+      # stricter (higher) than at start-up)
+      on_jump: "warn"
     diagnostics:
       # Period of the full diagnostic status set on /diagnostics, s (diagnostic_updater
       # default; 0.05 to 60). Jump warnings go out the cycle they are detected.

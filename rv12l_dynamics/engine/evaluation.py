@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpThresholds, StepClass
 from rv12l_dynamics.engine.trajectory import sample_plan
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 
@@ -58,11 +58,12 @@ class Evaluation:
             detector's samples: state.count before the block + the row).
         state: The detector's state after the block: what the next block takes.
         snapshots: (row, state copy) after each row where a lasting condition started or
-            cleared (see state_at).
+            cleared (evaluate(snapshots=True); preview.Timeline.state_at uses them).
         segments: (N,) the classified trajectory step each row lies in, or None entries
             (evaluate_plan), else None.
         phase: (N,) trajectory Phase values (evaluate_plan), else None.
         origin_s: The events' time origin (the trajectory's start), s, or None.
+        first_index: The detector's sample count before the block (row k is sample first_index + k).
     """
 
     t_s: np.ndarray
@@ -91,37 +92,6 @@ class Evaluation:
     def events_in(self, after_s: float, until_s: float) -> list[JumpEvent]:
         """The events of the rows with after_s < t <= until_s (s)."""
         return [e for e in self.events if after_s < e.t_s <= until_s]
-
-    def state_at(self, row: int, detector: JumpDetector) -> DetectorState:
-        """The detector's state after `row` (a copy): the lasting conditions of the last
-        snapshot at or before it, the last sample and measures of the row itself. Counts
-        and latest events are not included (the caller keeps its own record)."""
-        base = None
-        for k, snap in self.snapshots:
-            if k > row:
-                break
-            base = snap
-        state = (base if base is not None else self._initial).copy()
-        t = float(self.t_s[row])
-        state.count = self.first_index + row + 1
-        state.t_last = state.t_q = state.t_tau = t
-        state.q_prev[:] = self.q_rad[row]
-        state.tau_prev[:] = self.tau_rnea_nm[row]
-        if detector._geometry is not None:
-            q5 = self.q_rad[:row + 1, 4]
-            out = np.flatnonzero(np.abs(q5) >= detector.thresholds.wrist_flip_zone_rad)
-            flips = [e.index - self.first_index for e in self.events
-                     if e.kind is JumpKind.WRIST_FLIP and e.index - self.first_index <= row]
-            at = max(int(out[-1]) if len(out) else -1, flips[-1] if flips else -1)
-            if at >= 0:
-                q4, q5_, q6 = self.q_rad[at, 3:6].tolist()
-                state.anchor = (self.first_index + at, q5_, q4, q6)
-        if self.segments is not None:
-            state.seg_prev = self.segments[row]
-        state.measures = detector.measure(self.q_rad[row])
-        return state
-
-    _initial: DetectorState = field(default=None, repr=False)  # the state before the block (a copy)
 
 
 class Engine:
@@ -156,7 +126,7 @@ class Engine:
         state: the detector's state before the block (taken over; None: the initial one).
         tau_rnea_nm: (N, n) torques already computed (a wrench included), else the RNEA of
         the samples without a wrench. segments, origin_s: as JumpDetector.update_block's.
-        snapshots: keep the state where lasting conditions change (for Evaluation.state_at).
+        snapshots: keep the state where lasting conditions change (Evaluation.snapshots).
         """
         t = np.asarray(t_s, dtype=float).reshape(-1)
         q, qd, qdd = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, qdd))
@@ -169,15 +139,12 @@ class Engine:
             tau_out = np.clip(tau, -limits, limits)
         det = self.detector
         det.state = state if state is not None else self.initial_state()
-        initial = det.state.copy() if snapshots else None
         first = det.state.count
         snaps: list[tuple[int, DetectorState]] | None = [] if snapshots else None
         # A torque that is not finite is never commanded; the detector sees it as invalid input.
         events = det.update_block(t, q, qd, qdd, tau, segments=segments, origin_s=origin_s, snapshots=snaps)
-        ev = Evaluation(t, q, qd, qdd, tau, tau_out, clamped, finite, events, det.state,
-                        snaps or [], segments, None, origin_s, first)
-        ev._initial = initial
-        return ev
+        return Evaluation(t, q, qd, qdd, tau, tau_out, clamped, finite, events, det.state,
+                          snaps or [], segments, None, origin_s, first)
 
     def evaluate_plan(self, plan: _Plan, t_s: np.ndarray, steps: Mapping[int, StepClass] | None = None,
                       generation: int | None = None, origin_s: float | None = None,
@@ -186,18 +153,8 @@ class Engine:
         t_s (N,) s, and evaluate it. steps: its classified steps by segment
         (JumpDetector.classify_trajectory) for the rows of `generation`."""
         block = sample_plan(plan, t_s)
-        segments = None
-        if steps:
-            t = np.asarray(t_s, dtype=float).reshape(-1)
-            ours = block.generation == generation if generation is not None else np.ones(len(t), dtype=bool)
-            segments = [steps.get(s) if o else None for s, o in zip(block.segment.tolist(), ours.tolist())]
-            # A sample may step over a whole short step: the difference to the sample before spans
-            # it, and it names it (as a late cycle does in the node).
-            for c in steps.values():
-                over = np.flatnonzero((t[1:] > c.begin_s) & (t[:-1] < c.end_s)) + 1
-                for k in over.tolist():
-                    if segments[k] is None and ours[k]:
-                        segments[k] = c
+        segments = step_segments(np.asarray(t_s, dtype=float).reshape(-1), block.segment, block.generation, steps,
+                                 generation)
         ev = self.evaluate(t_s, block.q_rad, block.qd_rad_s, block.qdd_rad_s2, state, segments=segments,
                            origin_s=origin_s, snapshots=snapshots)
         ev.phase = block.phase
@@ -206,6 +163,24 @@ class Engine:
     def terms(self, ev: Evaluation) -> dict[str, np.ndarray]:
         """The eq. 2 breakdown of an evaluation's rows without a wrench (InverseDynamics.terms_batch)."""
         return self.dynamics.terms_batch(ev.q_rad, ev.qd_rad_s, ev.qdd_rad_s2, tau=ev.tau_rnea_nm)
+
+
+def step_segments(t_s: np.ndarray, segment: np.ndarray, generation: np.ndarray,
+                  steps: Mapping[int, StepClass] | None, ours: int | None) -> list[StepClass | None] | None:
+    """Per sample (times t_s, s; the sampler's segment and generation of each), the classified
+    step it lies in (steps by segment, for generation `ours`), or None; None without steps.
+    A sample that steps over a whole short step (the difference to the sample before spans
+    it) is named by it, as a late cycle is in the node."""
+    if not steps:
+        return None
+    mine = generation == ours if ours is not None else np.ones(len(t_s), dtype=bool)
+    out = [steps.get(s) if o else None for s, o in zip(segment.tolist(), mine.tolist())]
+    for c in steps.values():
+        over = np.flatnonzero((t_s[1:] > c.begin_s) & (t_s[:-1] < c.end_s)) + 1
+        for k in over.tolist():
+            if out[k] is None and mine[k]:
+                out[k] = c
+    return out
 
 
 def control_times(start_s: float, end_s: float, rate_hz: float) -> np.ndarray:

@@ -466,24 +466,18 @@ _SING_NAMES = ('wrist', 'elbow', 'shoulder', 'jacobian')
 
 
 def _changes(on: np.ndarray, off: np.ndarray, initial: np.ndarray) -> np.ndarray:
-    """Where a condition with hysteresis may change over a block of samples: `on` (N, m)
-    sets it, `off` clears it (never both), `initial` (m,) is the state before the block.
-    (N,) True at each sample where some column's state differs from the sample before, and
-    at each column's first sample that sets or clears it after sample 0 (whose exact check
-    may have left another state than `initial`)."""
+    """Where a condition with hysteresis changes over a block of samples: `on` (N, m) sets
+    it, `off` clears it (never both), `initial` (m,) is the state before the block. (N,)
+    True at each sample where some column's state differs from the sample before."""
     n_rows = on.shape[0]
+    if not initial.any() and not on.any():
+        return np.zeros(n_rows, dtype=bool)  # never set: nothing changes (most blocks)
     touched = on | off
-    rows = np.arange(n_rows)[:, None]
-    idx = np.where(touched, rows, -1)
+    idx = np.where(touched, np.arange(n_rows)[:, None], -1)
     np.maximum.accumulate(idx, axis=0, out=idx)
     state = np.where(idx >= 0, np.take_along_axis(on, np.maximum(idx, 0), axis=0), initial[None, :])
     before = np.vstack([initial[None, :], state[:-1]])
-    out = (state != before).any(axis=1)
-    later = touched.copy()
-    later[0] = False
-    first = np.argmax(later, axis=0)
-    out[first[later[first, np.arange(on.shape[1])]]] = True
-    return out
+    return (state != before).any(axis=1)
 
 
 @dataclass
@@ -787,14 +781,24 @@ class JumpDetector:
         if qdd is not None:
             a = np.abs(qdd)
             levels.append((JumpKind.ACCELERATION, a > self._acc, a < self._acc_clear))
-        if tau is not None and n_rows > 1:
-            absd = np.abs(tau[1:] - tau[:-1])
-            need[1:] |= (absd > self._step).any(axis=1)
-            rate = np.zeros_like(tau)
-            rate[1:] = absd / dt[:, None]
-            # Sample 0's rate (against the state's last tau) is the exact check's: neutral here.
+        if tau is not None:
+            # Row 0 against the state's last torques, as _check_torques takes it (none: no rate).
+            absd = np.empty_like(tau)
+            np.abs(tau[1:] - tau[:-1], out=absd[1:])
+            step_dt = np.empty(n_rows)
+            step_dt[1:] = dt
+            first = state.t_tau is not None
+            if first:
+                np.abs(tau[0] - state.tau_prev, out=absd[0])
+                step_dt[0] = t[0] - state.t_tau
+            else:
+                absd[0] = 0.0
+                step_dt[0] = 1.0
+            need |= (absd > self._step).any(axis=1)
+            rate = absd / step_dt[:, None]
             on, off = rate > self._rate, rate < self._rate_clear
-            on[0] = off[0] = False
+            if not first:
+                on[0] = off[0] = False
             levels.append((JumpKind.TORQUE_RATE, on, off))
         for kind, on, off in levels:
             need |= _changes(on, off, state.active[kind])

@@ -16,9 +16,9 @@ import numpy as np
 
 from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.engine.evaluation import Engine, Evaluation
+from rv12l_dynamics.engine.evaluation import Engine
 from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
-from rv12l_dynamics.engine.preview import Preview, preview_plan
+from rv12l_dynamics.engine.preview import Preview, Timeline, preview_plan
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory import (
@@ -210,10 +210,10 @@ class TorquePipeline:
         # The previews (preview.py) by trajectory generation, two kept as `steps`; the
         # latest; the time up to which each one's events were served to the cycles; the
         # one the cycles serve now (the detector's state is taken from it when they stop).
-        self.evaluations: dict[int, Evaluation] = {}
+        self.evaluations: dict[int, Timeline] = {}
         self.preview: Preview | None = None
         self._served_s: dict[int, float] = {}
-        self._predicting: tuple[int, Evaluation] | None = None
+        self._predicting: tuple[int, Timeline] | None = None
         self._preview_engines: dict[int, Engine] = {}  # by thread (each its own Pinocchio data)
 
     # -- inputs ---------------------------------------------------------------------------
@@ -466,7 +466,7 @@ class TorquePipeline:
         self.steps[generation] = (start, steps)
         self.evaluations = {g: v for g, v in self.evaluations.items() if g == generation - 1}
         if preview is not None:
-            self.evaluations[generation] = preview.evaluation
+            self.evaluations[generation] = preview.timeline
             self.preview = preview
         self.origin_s = start
         self.faults.pop('joint_trajectory', None)
@@ -651,7 +651,7 @@ class TorquePipeline:
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
         step, origin_s = None, self.origin_s
-        predicted: tuple[int, Evaluation] | None = None
+        predicted: tuple[int, Timeline] | None = None
         if self.stale:
             cause = self._stale_cause(now_s, stale_state)
             if cause != self.stale_cause or 'freshness' not in self.faults:
@@ -670,7 +670,7 @@ class TorquePipeline:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'
                 evaluated = self.evaluations.get(sample.generation)
-                if evaluated is not None and evaluated.t_s[0] <= now_s <= evaluated.t_s[-1]:
+                if evaluated is not None and evaluated.covers(now_s):
                     predicted = (sample.generation, evaluated)
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
@@ -728,7 +728,7 @@ class TorquePipeline:
         self.last = result
         return result
 
-    def _serve(self, predicted: tuple[int, Evaluation], now_s: float, result: CycleResult) -> None:
+    def _serve(self, predicted: tuple[int, Timeline], now_s: float, result: CycleResult) -> None:
         """The cycle's events from the trajectory's preview: those of its rows since the last
         cycle served, recorded in the detector as if it had found them."""
         generation, evaluated = predicted
@@ -757,7 +757,7 @@ class TorquePipeline:
         if row < 0:
             return
         det = self.detector
-        state = evaluated.state_at(row, det)
+        state = evaluated.state_at(row, det, self.dynamics)
         state.counts, state.last = det.state.counts, det.state.last
         det.state = state
 

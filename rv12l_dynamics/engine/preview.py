@@ -13,19 +13,23 @@ wrench) stay in the cycle.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
+import math
 import time
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rv12l_dynamics.engine import diagnostics
-from rv12l_dynamics.engine.evaluation import Engine, Evaluation, control_times
-from rv12l_dynamics.engine.jumps import Severity
+from rv12l_dynamics.engine.evaluation import Engine, step_segments
+from rv12l_dynamics.engine.jumps import JumpKind, Severity
+from rv12l_dynamics.engine.trajectory import sample_plan
 
 if TYPE_CHECKING:
-    from rv12l_dynamics.engine.jumps import DetectorState, StepClass
+    from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, StepClass
     from rv12l_dynamics.engine.trajectory import PreparedPlan
+    from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 PREVIEW_CHECK = 'trajectory preview'
 """The status's check name: '<node>: trajectory preview'."""
@@ -33,33 +37,132 @@ PREVIEW_CHECK = 'trajectory preview'
 MAX_LISTED_EVENTS = 20
 """Events listed one by one in the status's KeyValues (the count is always there)."""
 
+CHUNK_ROWS = 16384
+"""Rows evaluated at once: the preview of a long trajectory keeps its events, not its arrays
+(memory bounded whatever its length; the cycles compute their own torques)."""
+
+HORIZON_S = 120.0
+"""A preview covers at most this much of a trajectory from its activation, s (at 1 kHz,
+~0.6 s of the worker's CPU; the trajectory is made active only once it is previewed).
+The cycles beyond it check live, as without a preview; the status says what was covered."""
+
+ANCHOR_WINDOW_ROWS = 512
+"""Rows looked back from a row for the wrist-flip anchor when the cycles stop serving a preview."""
+
+
+@dataclass
+class Timeline:
+    """What the cycles need of a preview: its events, and the detector's state at any row.
+
+    Rows are at start_s + k * period_s, k = 0 .. rows - 1 (control_times); the arrays are
+    not kept: state_at() samples the plan again where it is asked.
+    """
+
+    plan: PreparedPlan
+    steps: dict[int, StepClass]
+    start_s: float
+    period_s: float
+    rows: int
+    events: list[JumpEvent]
+    snapshots: list[tuple[int, DetectorState]]
+    initial: DetectorState
+    first_index: int
+    wrist_flip_zone_rad: float
+
+    def __post_init__(self) -> None:
+        self._event_t = [e.t_s for e in self.events]
+
+    @property
+    def end_s(self) -> float:
+        return self.t_at(self.rows - 1)
+
+    def t_at(self, row: int) -> float:
+        """Row time, s: as control_times computes it (start + k * period)."""
+        return float(self.start_s + np.float64(row) * self.period_s)
+
+    def covers(self, t_s: float) -> bool:
+        return self.start_s <= t_s <= self.end_s
+
+    def row_at(self, t_s: float) -> int:
+        """The last row at or before t_s (s); -1 before the first."""
+        if not math.isfinite(t_s) or t_s < self.start_s:
+            return -1
+        k = min(self.rows - 1, int((t_s - self.start_s) / self.period_s))
+        while k + 1 < self.rows and self.t_at(k + 1) <= t_s:
+            k += 1
+        while k >= 0 and self.t_at(k) > t_s:
+            k -= 1
+        return k
+
+    def events_in(self, after_s: float, until_s: float) -> list[JumpEvent]:
+        """The events of the rows with after_s < t <= until_s (s)."""
+        return self.events[bisect_right(self._event_t, after_s):bisect_right(self._event_t, until_s)]
+
+    def state_at(self, row: int, detector: JumpDetector, dynamics: InverseDynamics) -> DetectorState:
+        """The detector's state after `row` (a new object): the lasting conditions of the last
+        snapshot at or before it, the last sample, anchor, step and measures of the row itself
+        (the plan sampled again, with the caller's Pinocchio data). Counts and latest events
+        are the snapshot's: the caller keeps its own record."""
+        keys = [k for k, _ in self.snapshots]
+        at = bisect_right(keys, row) - 1
+        state = (self.snapshots[at][1] if at >= 0 else self.initial).copy()
+        lo = max(0, row - ANCHOR_WINDOW_ROWS + 1)
+        times = np.array([self.t_at(k) for k in range(lo, row + 1)])
+        block = sample_plan(self.plan.plan, times)
+        q, qd, qdd = block.q_rad[-1:], block.qd_rad_s[-1:], block.qdd_rad_s2[-1:]
+        t = float(times[-1])
+        state.count = self.first_index + row + 1
+        state.t_last = state.t_q = state.t_tau = t
+        state.q_prev[:] = q[0]
+        state.tau_prev[:] = dynamics.torque_batch(q, qd, qdd)[0]
+        if detector._geometry is not None:
+            outside = np.flatnonzero(np.abs(block.q_rad[:, 4]) >= self.wrist_flip_zone_rad)
+            out_row = lo + int(outside[-1]) if len(outside) else -1
+            flips = [e.index - self.first_index for e in self.events[:bisect_right(self._event_t, t)]
+                     if e.kind is JumpKind.WRIST_FLIP]
+            anchor_row = max(out_row, flips[-1] if flips else -1)
+            if anchor_row >= lo:
+                q4, q5, q6 = block.q_rad[anchor_row - lo, 3:6].tolist()
+                state.anchor = (self.first_index + anchor_row, q5, q4, q6)
+        segments = step_segments(times, block.segment, block.generation, self.steps, self.plan.generation)
+        state.seg_prev = segments[-1] if segments else None
+        state.measures = detector.measure(q[0])
+        return state
+
 
 @dataclass(frozen=True)
 class Preview:
     """A trajectory's evaluation at the control rate, before its start.
 
     Attributes:
-        evaluation: The rows from activation to the last point (see evaluation.Evaluation).
+        timeline: Its events and states by row (what the cycles serve).
         origin_s: The trajectory's start (header stamp), s: events' t_from_start_s count from it.
         activation_s: When it takes effect, s.
         rate_hz: The control rate it was evaluated at.
         level: The worst predicted event's severity (diagnostics OK, WARN or ERROR).
-        elapsed_s: The evaluation's CPU wall time (perf_counter), s.
-        effort_limits_nm: (n,) the limits the peak torques are shared against.
+        elapsed_s: The evaluation's wall time (perf_counter), s.
+        peak_share: (n,) per joint the largest demanded torque over its effort limit (1: at it).
+        motion_s: The trajectory's time from activation to its last point, s (the preview
+            covers min(motion_s, HORIZON_S) of it).
     """
 
-    evaluation: Evaluation
+    timeline: Timeline
     origin_s: float
     activation_s: float
     rate_hz: float
     level: int
     elapsed_s: float
-    effort_limits_nm: np.ndarray
+    peak_share: np.ndarray
+    motion_s: float = 0.0
+
+    @property
+    def events(self) -> list[JumpEvent]:
+        return self.timeline.events
 
     @property
     def first_error(self):
         """The first predicted ERROR event, or None."""
-        return next((e for e in self.evaluation.events if e.severity >= Severity.ERROR), None)
+        return next((e for e in self.events if e.severity >= Severity.ERROR), None)
 
     def refusal(self) -> str:
         """Why preview.on_jump "reject" refuses it (one line)."""
@@ -68,31 +171,25 @@ class Preview:
                 f'{e.cause}. What to do: {diagnostics.remedy(e)} (preview.on_jump is "reject": the '
                 'trajectory in force goes on)')
 
-    def peak_share(self) -> np.ndarray:
-        """(n,) per joint the largest demanded torque over its effort limit (1 = at the limit)."""
-        tau = self.evaluation.tau_rnea_nm
-        finite = np.where(np.isfinite(tau), np.abs(tau), np.inf)
-        return finite.max(axis=0) / self.effort_limits_nm if len(tau) else np.zeros_like(self.effort_limits_nm)
-
     def status(self, node_name: str, joint_names, hardware_id: str = '') -> diagnostics.Status:
         """The `trajectory preview` status: level the worst predicted event; message the count
         and the first of the worst; KeyValues per event (time from start, joint, kind,
         magnitude, threshold, severity) and the peak torque share of each joint's limit."""
-        ev = self.evaluation
-        events = ev.events
-        share = self.peak_share()
-        duration = float(ev.t_s[-1] - self.activation_s) if len(ev) else 0.0
-        values = [('events', str(len(events))), ('samples', str(len(ev))), ('rate_hz', f'{self.rate_hz:g}'),
-                  ('duration_s', f'{duration:.6g}'), ('start_in_s', f'{self.activation_s - self.origin_s:.6g}'),
-                  ('evaluated_in_s', f'{self.elapsed_s:.6f}')]
+        events = self.events
+        tl = self.timeline
+        duration = tl.end_s - self.activation_s
+        values = [('events', str(len(events))), ('samples', str(tl.rows)), ('rate_hz', f'{self.rate_hz:g}'),
+                  ('duration_s', f'{self.motion_s:.6g}'), ('previewed_s', f'{duration:.6g}'),
+                  ('start_in_s', f'{self.activation_s - self.origin_s:.6g}')]
+        # (Not the time the evaluation took: replay's outputs are the same bytes on every run.)
         for i, e in enumerate(events[:MAX_LISTED_EVENTS]):
             values += [(f'event.{i}.t_from_start_s', f'{e.t_s - self.origin_s:.6f}'),
                        (f'event.{i}.joint', e.joint or ','.join(e.joints) or 'arm'),
                        (f'event.{i}.kind', e.kind.value), (f'event.{i}.severity', e.severity.name),
                        (f'event.{i}.magnitude', f'{e.magnitude:.6g}'), (f'event.{i}.threshold', f'{e.threshold:.6g}'),
                        (f'event.{i}.unit', e.unit)]
-        values += [(f'peak_torque_share.{j}', f'{s:.4f}') for j, s in zip(joint_names, share.tolist())]
-        worst = max(share.tolist(), default=0.0)
+        values += [(f'peak_torque_share.{j}', f'{s:.4f}') for j, s in zip(joint_names, self.peak_share.tolist())]
+        worst = max(self.peak_share.tolist(), default=0.0)
         if not events:
             message = (f'no jump predicted over {duration:.3f} s at {self.rate_hz:g} Hz; peak torque '
                        f'{100 * worst:.0f} % of its limit')
@@ -100,19 +197,39 @@ class Preview:
             top = max(events, key=lambda e: e.severity)
             message = (f'{len(events)} event(s) predicted over {duration:.3f} s; first {top.severity.name}: '
                        f'{top.kind.value} at {top.t_s - self.origin_s:.3f} s from the start: {top.cause}')
+        if self.motion_s > duration:
+            message += (f' (the first {duration:.0f} s of {self.motion_s:.0f} s previewed, HORIZON_S; the rest '
+                        'is checked as it runs)')
         return diagnostics.Status(self.level, f'{node_name}: {PREVIEW_CHECK}', message, hardware_id, values)
 
 
 def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepClass], activation_s: float,
                  rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray) -> Preview:
-    """Evaluate a prepared trajectory from activation_s to its last point at rate_hz; the
-    detector starts from `state` (taken over; None: fresh)."""
+    """Evaluate a prepared trajectory from activation_s to its last point (and one row past
+    it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts from `state` (taken over;
+    None: fresh)."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
-    end = origin + float(checked.time_from_start_s[-1])
-    times = control_times(activation_s, max(end, activation_s), rate_hz)
-    ev = engine.evaluate_plan(prepared.plan, times, steps, prepared.generation, origin, state, snapshots=True)
-    level = max((int(e.severity) for e in ev.events), default=diagnostics.OK)
-    return Preview(ev, origin, activation_s, rate_hz, level, time.perf_counter() - start,
-                   np.asarray(effort_limits_nm, dtype=float).copy())
+    end = max(origin + float(checked.time_from_start_s[-1]), activation_s)
+    period = 1.0 / rate_hz
+    rows = int(np.floor((end - activation_s) / period + 1e-9)) + 2
+    rows = min(rows, int(HORIZON_S * rate_hz) + 1)
+    state = state if state is not None else engine.initial_state()
+    initial, first = state.copy(), state.count
+    events: list[JumpEvent] = []
+    snapshots: list[tuple[int, DetectorState]] = []
+    peak = np.zeros(len(effort_limits_nm))
+    for lo in range(0, rows, CHUNK_ROWS):
+        times = activation_s + np.arange(lo, min(rows, lo + CHUNK_ROWS)) * period
+        ev = engine.evaluate_plan(prepared.plan, times, steps, prepared.generation, origin, state, snapshots=True)
+        events += ev.events
+        snapshots += [(lo + k, snap) for k, snap in ev.snapshots]
+        tau = np.abs(ev.tau_rnea_nm)
+        np.maximum(peak, np.where(np.isfinite(tau), tau, np.inf).max(axis=0), out=peak)
+        state = ev.state
+    timeline = Timeline(prepared, steps, activation_s, period, rows, events, snapshots, initial, first,
+                        engine.detector.thresholds.wrist_flip_zone_rad)
+    level = max((int(e.severity) for e in events), default=diagnostics.OK)
+    return Preview(timeline, origin, activation_s, rate_hz, level, time.perf_counter() - start,
+                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s)
