@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics import paper
@@ -41,11 +42,13 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
 
 
-def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot):
+@pytest.mark.parametrize('wrench_from_s', [None, 12.36])
+def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_from_s):
     """With the preview (the default) the cycles take the trajectory's events from its
     evaluation; without (control_rate_hz 0) the detector checks each cycle: the same events,
     at the same cycles, with the same torques (bit for bit: the cycle still samples and
-    computes its own)."""
+    computes its own). A wrench from wrench_from_s on (just after the flip) makes the checks
+    live again: the detector goes on from the preview's state there."""
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
@@ -60,9 +63,12 @@ def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot):
         if k % 5 == 0:
             for p in (served, live):
                 p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
+                if wrench_from_s is not None and now_s >= wrench_from_s:
+                    p.tool_wrench('', [0.0, 0.0, -20.0], [0.0, 0.0, 0.0], now_s, now_s)
         a, b = served.cycle(now_s), live.cycle(now_s)
         assert a.tau_nm.tobytes() == b.tau_nm.tobytes() and not b.predicted
-        assert a.predicted == (a.source == 'trajectory')
+        wrench = wrench_from_s is not None and now_s >= wrench_from_s
+        assert a.predicted == (a.source == 'trajectory' and not wrench)
         for p, r in ((served, a), (live, b)):
             found[id(p)] += [(k, e.kind, e.joint, e.cause, e.severity) for e in r.events]
     assert found[id(served)] == found[id(live)] and found[id(live)]
