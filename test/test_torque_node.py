@@ -186,6 +186,18 @@ def _jump_window(robot, half: int = 20):
     return seam, window, seam.t_s[window] - seam.t_s[window][0]
 
 
+def _send_flip(cell, robot, lead_s: float):
+    """Put the arm at the start of the jump window and send it, to start lead_s (s) from now:
+    (seam, window, its times, its start on the node clock, monotonic time before sending)."""
+    seam, window, t = _jump_window(robot)
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + lead_s
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    return seam, window, t, start, since
+
+
 @pytest.fixture
 def loose_cell(ros_env):
     """A node that lets through trajectories over the speed limit (a loosened
@@ -202,12 +214,7 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     """By default the flip's step (235 times joint_1's speed limit) is refused when the
     trajectory comes, before it starts: an ERROR input validation naming the branch flip from
     the trajectory's points and what to do; the node goes on compensating the measured state."""
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 2.0
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 2.0)
 
     def refused():
         s = latest_status(cell.peer, 'input validation', since)
@@ -235,12 +242,7 @@ def test_a_branch_flip_gets_an_error_preview_before_its_start(loose_cell, robot)
     `trajectory preview`, published before its start time, naming the event (time from the
     start, joint, kind, magnitude, threshold) and the peak torques against the limits."""
     cell = loose_cell
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 2.0
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 2.0)
     assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 10), \
         cell.node.output()
     status, stamp_s = _preview(cell.peer, since)
@@ -279,13 +281,8 @@ def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot
     cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
                           '-p', 'joint_state_timeout_s:=2.0', '-p', 'preview.on_jump:=reject'])
     try:
-        seam, window, t = _jump_window(robot)
-        cell.q = seam.q[window][0].copy()
         cell.peer.listen_state_topics()
-        cell.wait_efforts(5)
-        start = cell.peer.now_s() + 1.0
-        since = time.monotonic()
-        cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+        seam, window, t, start, since = _send_flip(cell, robot, 1.0)
 
         def refused():
             cell.publish_state()
@@ -309,12 +306,7 @@ def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 0.5
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
     jump_t = start + t[20]
     cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 10, 0.005)
     continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
@@ -334,12 +326,7 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
     cell = loose_cell
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 0.5
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
     # Until a periodic set (1 Hz) after the flip has come.
     cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 15, 0.005)
     with cell.peer.lock:

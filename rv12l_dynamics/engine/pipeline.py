@@ -361,7 +361,7 @@ class TorquePipeline:
         self._clock_s = now_s
         if not self.have_state:
             return TrajectoryRequest(now_s, None)
-        self._sync_detector()
+        self._sync_detector(keep_predicting=True)  # the preview starts from the detector's state now
         return TrajectoryRequest(now_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
                                  self.robot)
 
