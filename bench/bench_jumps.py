@@ -1,4 +1,5 @@
-"""Cost of one JumpDetector.update() in microseconds, against one pinocchio.rnea call in the same run."""
+"""Cost of one JumpDetector.update() in microseconds, and per sample of update_block() over the
+same rows, against one pinocchio.rnea call in the same run."""
 
 from __future__ import annotations
 
@@ -49,6 +50,15 @@ def main() -> None:
             det.update(tk, qk, qdk, qddk, tauk)
         best_update = min(best_update, (time.perf_counter() - start) / len(rows))
 
+    # The same rows as one block (update_block: screened with array operations, exact where
+    # something can happen), as the preview and replay evaluate them.
+    best_block = float('inf')
+    for _ in range(args.repeats):
+        det.reset()
+        start = time.perf_counter()
+        det.update_block(t, q, qd, qdd, tau)
+        best_block = min(best_block, (time.perf_counter() - start) / len(rows))
+
     model = robot.pin_model
     data = model.createData()
     best_rnea = float('inf')
@@ -68,6 +78,8 @@ def main() -> None:
     tracemalloc.stop()
 
     print(f'JumpDetector.update: {1e6 * best_update:8.2f} us per sample (best of {args.repeats} x {len(rows)})')
+    print(f'JumpDetector.update_block: {1e6 * best_block:8.2f} us per sample ({best_update / best_block:.1f} x '
+          'fewer than update)')
     print(f'pinocchio.rnea:      {1e6 * best_rnea:8.2f} us per call')
     print(f'ratio update / rnea: {best_update / best_rnea:8.1f}')
     print(f'share of a 1 kHz cycle: {100 * best_update / 1e-3:.1f} %')
