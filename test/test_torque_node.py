@@ -334,9 +334,12 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     flip = [(arr, s) for arr in arrays for s in arr.status
             if s.name == 'torque_node: trajectory continuity' and level(s) >= 1]
     assert flip, f'no trajectory-continuity status; the node said:\n{cell.node.output()}'
-    # The immediate array is the one without the OK statuses: one, with one status in it.
+    # The immediate array is the one without the OK statuses: one, with the flip's status once
+    # in it (beside the status of another incident that started in the same cycle, if one did:
+    # a late cycle serves every previewed event it passed, a joint-limit approach as well).
     immediate = [arr for arr, _ in flip if all(level(x) >= 1 for x in arr.status)]
-    assert len(immediate) == 1 and len(immediate[0].status) == 1, [[x.name for x in a.status] for a in immediate]
+    names = [[x.name for x in a.status] for a in immediate]
+    assert len(immediate) == 1 and names[0].count('torque_node: trajectory continuity') == 1, names
     keys = {(values(s)['event.kind'], values(s)['event.t_s']) for _, s in flip}
     assert len(keys) == 1, keys  # every copy is the same incident
     last = flip[-1][1]

@@ -693,9 +693,9 @@ class TorquePipeline:
         if predicted is None and self._predicting is not None:
             self._sync_detector()
         dyn = self.dynamics
-        try:
-            tau_rnea = dyn.torque(q, qd, qdd, wrench, frame)
-        except InputError:
+        tau_rnea = dyn.torque_unchecked(q, qd, qdd, wrench, frame)
+        finite = bool(np.isfinite(tau_rnea).all())
+        if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'
 
@@ -704,7 +704,7 @@ class TorquePipeline:
         def breakdown() -> TorqueTerms:  # the same calls as dyn.terms(), RNEA's torque not redone
             return dyn.terms(q, qd, qdd, w, frame, tau=tau_rnea)
 
-        if tau_rnea is None or not np.all(np.isfinite(tau_rnea)):
+        if not finite:
             # Never on the wire: a non-finite torque is dropped and reported.
             self.nonfinite_count += 1
             self._fault('output', 'computed torque not finite: command withheld', now_s)

@@ -71,10 +71,7 @@ class Timeline:
 
     def __post_init__(self) -> None:
         self._event_t = [e.t_s for e in self.events]
-
-    @property
-    def end_s(self) -> float:
-        return self.t_at(self.rows - 1)
+        self.end_s = self.t_at(self.rows - 1)  # the last row's time, s
 
     def t_at(self, row: int) -> float:
         """Row time, s: as control_times computes it (start + k * period)."""

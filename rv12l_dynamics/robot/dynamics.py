@@ -109,6 +109,14 @@ class InverseDynamics:
         q, qd, qdd = self._check(q, qd, qdd)
         return self._rnea(q, qd, qdd, self._wrench(wrench), frame)
 
+    def torque_unchecked(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, wrench: np.ndarray | None = None,
+                         frame: WrenchFrame | str = WrenchFrame.TOOL) -> np.ndarray:
+        """torque() of float64 arrays of shape (nq,) and a wrench (6,) or None, without
+        checking them (their check costs five RNEAs): for the control cycle, whose arrays are
+        its own and whose result is checked for finiteness. Non-finite input gives a
+        non-finite torque, never an exception."""
+        return self._rnea(q, qd, qdd, wrench if wrench is not None and wrench.any() else None, frame)
+
     def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: np.ndarray | None,
               frame: WrenchFrame | str) -> np.ndarray:
         """torque() on checked arrays and a checked wrench (None for none)."""
