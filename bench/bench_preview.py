@@ -79,7 +79,7 @@ def main() -> int:
     events = prepared.preview.events
 
     # The per-sample detector over the same rows, in the same run.
-    t = prepared.preview.timeline.start_s + np.arange(rows) / args.rate
+    t = np.array([prepared.preview.timeline.t_at(k) for k in range(rows)])
     block = p.sampler.sample_block(t)
     tau = p.dynamics.torque_batch(block.q_rad, block.qd_rad_s, block.qdd_rad_s2)
     det = JumpDetector(robot)

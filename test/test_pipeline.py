@@ -471,3 +471,33 @@ def test_degrees_typed_for_radians_are_said_and_not_read_as_a_flip(robot):
     reason = p.trajectory(JointTrajectoryData(robot.joint_names, 0.0, np.array([0.0, 30.0]), np.vstack([q0, q1])), 1.0)
     assert 'joint_2 at 60 rad is past its upper limit' in reason and 'in degrees? 60 deg is 1.0472 rad' in reason
     assert 'branch_flip' not in reason, reason
+
+
+def test_a_start_deferred_over_a_running_trajectory_is_previewed_through_the_handoff(robot):
+    """The preview of a trajectory that starts later, while another runs, evaluates from now:
+    the rows up to its start follow the one in force, so the arm's motion meanwhile (0.5 rad
+    of joint_1 here) is no predicted position jump; the handoff itself is checked."""
+    from rv12l_dynamics.engine.trajectory import TrajectorySampler
+
+    q0 = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    q1 = q0 + [1.0, 0, 0, 0, 0, 0]
+    times = np.linspace(0.0, 2.0, 21)
+    s = (times / 2.0) ** 2 * (3 - 2 * times / 2.0)
+    first = JointTrajectoryData(robot.joint_names, 10.0, times, q0 + np.outer(s, q1 - q0))
+    p = TorquePipeline(robot)
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 10.0, 10.0)
+    assert p.trajectory(first, 10.0) is None
+    for k in range(250):
+        now = 10.0 + 0.002 * k
+        p.joint_state(robot.joint_names, q0, np.zeros(6), now, now)
+        p.cycle(now)
+    # The rest of the first, as a new trajectory to start at 11.5 s: continuous with it.
+    ref = TrajectorySampler(robot.joint_names)
+    ref.set(first, 10.0, (q0, None, None))
+    rest_t = np.linspace(0.0, 0.5, 11)
+    q_rest, qd_rest, _ = ref.sample_many(11.5 + rest_t)
+    second = JointTrajectoryData(robot.joint_names, 11.5, rest_t, q_rest, qd_rest)
+    prepared = p.prepare_trajectory(p.trajectory_request(10.5), second)
+    assert prepared.reason is None and prepared.preview is not None
+    assert [e.kind.value for e in prepared.preview.events if e.kind.value == 'position_jump'] == []
+    assert np.max(np.abs(ref.sample(11.5).q_rad.copy() - ref.sample(10.498).q_rad)) > 0.4  # the arm moves meanwhile

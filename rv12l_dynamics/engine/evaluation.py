@@ -181,12 +181,3 @@ def step_segments(t_s: np.ndarray, segment: np.ndarray, generation: np.ndarray,
             if out[k] is None and mine[k]:
                 out[k] = c
     return out
-
-
-def control_times(start_s: float, end_s: float, rate_hz: float) -> np.ndarray:
-    """The cycle times of a control rate from start_s to end_s (s) inclusive of the first,
-    and one past the end: start + k / rate."""
-    period = 1.0 / rate_hz
-    count = int(np.floor((end_s - start_s) / period + 1e-9)) + 2
-    return start_s + np.arange(count) * period
-

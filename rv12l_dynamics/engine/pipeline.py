@@ -411,7 +411,7 @@ class TorquePipeline:
         if request.detector is None or not cfg.control_rate_hz > 0:
             return steps, None
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
-                                   cfg.effort_limits_nm)
+                                   cfg.effort_limits_nm, from_s=request.now_s)
 
     def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
         """Make a prepared trajectory active (or pending: no joint state when it came); the
@@ -736,7 +736,7 @@ class TorquePipeline:
             if self._predicting is not None:
                 self._sync_detector()
             self._predicting = predicted
-        events = evaluated.events_in(self._served_s.get(generation, -math.inf), now_s)
+        events = evaluated.events_in(self._served_s.get(generation, evaluated.served_after_s), now_s)
         self._served_s[generation] = now_s
         if events:
             self.detector.record(events)

@@ -54,8 +54,9 @@ ANCHOR_WINDOW_ROWS = 512
 class Timeline:
     """What the cycles need of a preview: its events, and the detector's state at any row.
 
-    Rows are at start_s + k * period_s, k = 0 .. rows - 1 (control_times); the arrays are
-    not kept: state_at() samples the plan again where it is asked.
+    Rows are at start_s + (k + offset) * period_s, k = 0 .. rows - 1; the arrays are
+    not kept: state_at() samples the plan again where it is asked. `served`: the events
+    from activation_s on (the cycles serve only those).
     """
 
     plan: PreparedPlan
@@ -68,23 +69,28 @@ class Timeline:
     initial: DetectorState
     first_index: int
     wrist_flip_zone_rad: float
+    activation_s: float = -math.inf  # the rows before it sample the trajectory it follows
+    offset: int = 0  # row k is at start_s + (k + offset) * period_s
 
     def __post_init__(self) -> None:
         self._event_t = [e.t_s for e in self.events]
         self.end_s = self.t_at(self.rows - 1)  # the last row's time, s
+        # Served from activation on (before it, the trajectory in force has its own preview).
+        self.served_after_s = float(np.nextafter(self.activation_s, -math.inf))
+        self.served = self.events[bisect_right(self._event_t, self.served_after_s):]
 
     def t_at(self, row: int) -> float:
-        """Row time, s: as control_times computes it (start + k * period)."""
-        return float(self.start_s + np.float64(row) * self.period_s)
+        """Row time, s, as preview_plan computes it."""
+        return float(self.start_s + np.float64(row + self.offset) * self.period_s)
 
     def covers(self, t_s: float) -> bool:
-        return self.start_s <= t_s <= self.end_s
+        return self.activation_s <= t_s <= self.end_s
 
     def row_at(self, t_s: float) -> int:
         """The last row at or before t_s (s); -1 before the first."""
-        if not math.isfinite(t_s) or t_s < self.start_s:
+        if not math.isfinite(t_s) or t_s < self.t_at(0):
             return -1
-        k = min(self.rows - 1, int((t_s - self.start_s) / self.period_s))
+        k = min(self.rows - 1, math.floor((t_s - self.start_s) / self.period_s) - self.offset)
         while k + 1 < self.rows and self.t_at(k + 1) <= t_s:
             k += 1
         while k >= 0 and self.t_at(k) > t_s:
@@ -154,7 +160,8 @@ class Preview:
 
     @property
     def events(self) -> list[JumpEvent]:
-        return self.timeline.events
+        """The predicted events from activation on."""
+        return self.timeline.served
 
     @property
     def first_error(self):
@@ -201,24 +208,33 @@ class Preview:
 
 
 def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepClass], activation_s: float,
-                 rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray) -> Preview:
-    """Evaluate a prepared trajectory from activation_s to its last point (and one row past
-    it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts from `state` (taken over;
-    None: fresh)."""
+                 rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray,
+                 from_s: float | None = None) -> Preview:
+    """Evaluate a prepared trajectory's plan from from_s (default activation_s) to its last
+    point (and one row past it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts
+    from `state` (taken over; None: fresh), the state at from_s. A start deferred after now
+    is evaluated from now (from_s): the rows before activation_s sample what runs until
+    then (the plan keeps it), so that the handoff is checked as the cycles will meet it;
+    only the events from activation_s on are the trajectory's (Preview.events)."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
     end = max(origin + float(checked.time_from_start_s[-1]), activation_s)
     period = 1.0 / rate_hz
-    rows = int(np.floor((end - activation_s) / period + 1e-9)) + 2
-    rows = min(rows, int(HORIZON_S * rate_hz) + 1)
     state = state if state is not None else engine.initial_state()
+    # Rows at activation + k / rate (the grid hits the activation), from from_s on, after the
+    # detector's last sample (a cycle at the very time the trajectory came).
+    offset = -math.floor((activation_s - from_s) / period) if from_s is not None and from_s < activation_s else 0
+    while state.t_last is not None and activation_s + offset * period <= state.t_last:
+        offset += 1
+    rows = int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset
+    rows = max(1, min(rows, int(HORIZON_S * rate_hz) + 1 - min(offset, 0)))
     initial, first = state.copy(), state.count
     events: list[JumpEvent] = []
     snapshots: list[tuple[int, DetectorState]] = []
     peak = np.zeros(len(effort_limits_nm))
     for lo in range(0, rows, CHUNK_ROWS):
-        times = activation_s + np.arange(lo, min(rows, lo + CHUNK_ROWS)) * period
+        times = activation_s + np.arange(offset + lo, offset + min(rows, lo + CHUNK_ROWS)) * period
         ev = engine.evaluate_plan(prepared.plan, times, steps, prepared.generation, origin, state, snapshots=True)
         events += ev.events
         snapshots += [(lo + k, snap) for k, snap in ev.snapshots]
@@ -226,7 +242,7 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
         np.maximum(peak, np.where(np.isfinite(tau), tau, np.inf).max(axis=0), out=peak)
         state = ev.state
     timeline = Timeline(prepared, steps, activation_s, period, rows, events, snapshots, initial, first,
-                        engine.detector.thresholds.wrist_flip_zone_rad)
-    level = max((int(e.severity) for e in events), default=diagnostics.OK)
+                        engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset)
+    level = max((int(e.severity) for e in timeline.served), default=diagnostics.OK)
     return Preview(timeline, origin, activation_s, rate_hz, level, time.perf_counter() - start,
                    peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s)
