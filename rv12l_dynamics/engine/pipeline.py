@@ -16,9 +16,9 @@ import numpy as np
 
 from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.engine.evaluation import Engine, Evaluation
+from rv12l_dynamics.engine.evaluation import Engine
 from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
-from rv12l_dynamics.engine.preview import Preview, preview_plan
+from rv12l_dynamics.engine.preview import Preview, Timeline, preview_plan
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory import (
@@ -210,10 +210,10 @@ class TorquePipeline:
         # The previews (preview.py) by trajectory generation, two kept as `steps`; the
         # latest; the time up to which each one's events were served to the cycles; the
         # one the cycles serve now (the detector's state is taken from it when they stop).
-        self.evaluations: dict[int, Evaluation] = {}
+        self.evaluations: dict[int, Timeline] = {}
         self.preview: Preview | None = None
         self._served_s: dict[int, float] = {}
-        self._predicting: tuple[int, Evaluation] | None = None
+        self._predicting: tuple[int, Timeline] | None = None
         self._preview_engines: dict[int, Engine] = {}  # by thread (each its own Pinocchio data)
 
     # -- inputs ---------------------------------------------------------------------------
@@ -361,7 +361,7 @@ class TorquePipeline:
         self._clock_s = now_s
         if not self.have_state:
             return TrajectoryRequest(now_s, None)
-        self._sync_detector()
+        self._sync_detector(keep_predicting=True)  # the preview starts from the detector's state now
         return TrajectoryRequest(now_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
                                  self.robot)
 
@@ -411,7 +411,7 @@ class TorquePipeline:
         if request.detector is None or not cfg.control_rate_hz > 0:
             return steps, None
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
-                                   cfg.effort_limits_nm)
+                                   cfg.effort_limits_nm, from_s=request.now_s)
 
     def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
         """Make a prepared trajectory active (or pending: no joint state when it came); the
@@ -466,7 +466,7 @@ class TorquePipeline:
         self.steps[generation] = (start, steps)
         self.evaluations = {g: v for g, v in self.evaluations.items() if g == generation - 1}
         if preview is not None:
-            self.evaluations[generation] = preview.evaluation
+            self.evaluations[generation] = preview.timeline
             self.preview = preview
         self.origin_s = start
         self.faults.pop('joint_trajectory', None)
@@ -651,7 +651,7 @@ class TorquePipeline:
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
         step, origin_s = None, self.origin_s
-        predicted: tuple[int, Evaluation] | None = None
+        predicted: tuple[int, Timeline] | None = None
         if self.stale:
             cause = self._stale_cause(now_s, stale_state)
             if cause != self.stale_cause or 'freshness' not in self.faults:
@@ -670,7 +670,7 @@ class TorquePipeline:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'
                 evaluated = self.evaluations.get(sample.generation)
-                if evaluated is not None and evaluated.t_s[0] <= now_s <= evaluated.t_s[-1]:
+                if evaluated is not None and evaluated.covers(now_s):
                     predicted = (sample.generation, evaluated)
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
@@ -693,9 +693,9 @@ class TorquePipeline:
         if predicted is None and self._predicting is not None:
             self._sync_detector()
         dyn = self.dynamics
-        try:
-            tau_rnea = dyn.torque(q, qd, qdd, wrench, frame)
-        except InputError:
+        tau_rnea = dyn.torque_unchecked(q, qd, qdd, wrench, frame)
+        finite = bool(np.isfinite(tau_rnea).all())
+        if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'
 
@@ -704,7 +704,7 @@ class TorquePipeline:
         def breakdown() -> TorqueTerms:  # the same calls as dyn.terms(), RNEA's torque not redone
             return dyn.terms(q, qd, qdd, w, frame, tau=tau_rnea)
 
-        if tau_rnea is None or not np.all(np.isfinite(tau_rnea)):
+        if not finite:
             # Never on the wire: a non-finite torque is dropped and reported.
             self.nonfinite_count += 1
             self._fault('output', 'computed torque not finite: command withheld', now_s)
@@ -728,7 +728,7 @@ class TorquePipeline:
         self.last = result
         return result
 
-    def _serve(self, predicted: tuple[int, Evaluation], now_s: float, result: CycleResult) -> None:
+    def _serve(self, predicted: tuple[int, Timeline], now_s: float, result: CycleResult) -> None:
         """The cycle's events from the trajectory's preview: those of its rows since the last
         cycle served, recorded in the detector as if it had found them."""
         generation, evaluated = predicted
@@ -736,7 +736,7 @@ class TorquePipeline:
             if self._predicting is not None:
                 self._sync_detector()
             self._predicting = predicted
-        events = evaluated.events_in(self._served_s.get(generation, -math.inf), now_s)
+        events = evaluated.events_in(self._served_s.get(generation, evaluated.served_after_s), now_s)
         self._served_s[generation] = now_s
         if events:
             self.detector.record(events)
@@ -757,7 +757,7 @@ class TorquePipeline:
         if row < 0:
             return
         det = self.detector
-        state = evaluated.state_at(row, det)
+        state = evaluated.state_at(row, det, self.dynamics)
         state.counts, state.last = det.state.counts, det.state.last
         det.state = state
 
