@@ -321,7 +321,7 @@ class ColumnarRunner:
         cfg = p.config
         self.engine = Engine(p.robot, self.det.thresholds, effort_limits_nm=cfg.effort_limits_nm,
                              clamp_efforts=cfg.clamp_efforts)
-        self.evaluated = None  # (first cycle, Evaluation, cycles with events) of the stretch _detect evaluated
+        self.evaluated = None  # (first cycle, end, the cycles with events) of the stretch _detect evaluated
 
     # -- writing --
 
@@ -586,7 +586,7 @@ class ColumnarRunner:
         served = np.full(N, -1, dtype=np.int64)
         if has_traj and use.any() and p.evaluations:
             for gen, ev in p.evaluations.items():
-                served[use & (block.generation == gen) & (ev.t_s[0] <= nowc) & (nowc <= ev.t_s[-1])] = gen
+                served[use & (block.generation == gen) & (ev.activation_s <= nowc) & (nowc <= ev.end_s)] = gen
         if N > 1:
             special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
             special[1:] |= served[1:] != served[:-1]
@@ -638,29 +638,30 @@ class ColumnarRunner:
         return max(best, pos)
 
     def _detect(self, a: int, b: int) -> int:
-        """The jump checks of cycles [a, b) of the block: the engine's evaluation of the
-        stretch from the detector's state (Engine.evaluate, the node's per-cycle check
-        batched), which leaves the detector the state it had after the cycle before the
-        first event; that cycle's index is returned (it is the pipeline's: its statuses go
-        out), else b. One evaluation serves the cycles between the events of its stretch."""
+        """The jump checks of cycles [a, b) of the block by the detector's own block check
+        (JumpDetector.update_block, the node's per-cycle check batched), up to the first
+        cycle with an event, whose index is returned (it is the pipeline's: its statuses go
+        out), else b. Where the events are is found once per stretch, by the engine's
+        evaluation of it from the detector's state (on its own detector)."""
         det, cy = self.det, self.cyc
         gen = int(cy['served'][a])
         if gen >= 0:
             return self._served(a, b, gen)
         t = perf_counter()
-        if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[0] + len(self.evaluated[1])):
+        nowc, q, qd, qdd, tau = cy['nowc'], cy['q'], cy['qd'], cy['qdd'], cy['tau']
+        if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[1]):
             sl = slice(a, b)
-            ev = self.engine.evaluate(cy['nowc'][sl], cy['q'][sl], cy['qd'][sl], cy['qdd'][sl], det.state.copy(),
-                                      tau_rnea_nm=cy['tau'][sl], snapshots=True)
+            ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl])
             rows = np.unique(np.fromiter((e.index - ev.first_index for e in ev.events), dtype=np.int64,
                                          count=len(ev.events))) + a
-            self.evaluated = (a, ev, rows)
-        start, ev, rows = self.evaluated
-        end = min(b, _first_at_or_after(rows, a))
+            self.evaluated = (a, b, rows)
+        end = min(b, _first_at_or_after(self.evaluated[2], a))
         if end > a:
-            state = ev.state_at(end - 1 - start, det)
-            state.counts, state.last = det.state.counts, det.state.last
-            det.state = state
+            sl = slice(a, end)
+            events = det.update_block(nowc[sl], q[sl], qd[sl], qdd[sl], tau[sl])
+            if events:
+                raise RuntimeError(f'columnar replay: the detector found {events[0].kind.value} at '
+                                   f't={events[0].t_s:.6f} s, where the engine\'s evaluation found none')
         self.seconds['detector'] += perf_counter() - t
         return end
 
@@ -668,7 +669,8 @@ class ColumnarRunner:
         """_detect for cycles whose events the preview of trajectory `gen` holds: up to the
         first that serves one (TorquePipeline._serve), which is the pipeline's."""
         p, nowc = self.p, self.cyc['nowc']
-        events = p.evaluations[gen].events_in(p._served_s.get(gen, -np.inf), float(nowc[b - 1]))
+        ev = p.evaluations[gen]
+        events = ev.events_in(p._served_s.get(gen, ev.served_after_s), float(nowc[b - 1]))
         if events:
             b = min(b, int(np.searchsorted(nowc, min(e.t_s for e in events), side='left')))
         if b > a:

@@ -56,9 +56,6 @@ DEFAULT_STORAGE = 'mcap'
 Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
 rest of a replayed cycle; see README, Performance)."""
 OUTPUT_SUFFIX = '_replay'
-WALL_CLOCK_VALUES = frozenset({'evaluated_in_s'})
-"""/diagnostics KeyValues the node fills from the wall clock (the trajectory preview's
-evaluation time): left out of a replay's statuses."""
 EXIT_NO_COMMANDS = 4
 """Exit status of a replay (or report) that produced no effort command: nothing to judge the
 seam by (the reason is one warning line)."""
@@ -787,10 +784,6 @@ class Replayer:
         self.summary.diagnostics += 1
         if self.out is None:
             return
-        # As the loop-timing status: what the node measures on the wall clock a bag cannot
-        # report, and the same bag must give the same output.
-        statuses = [replace(st, values=[kv for kv in st.values if kv[0] not in WALL_CLOCK_VALUES])
-                    if any(kv[0] in WALL_CLOCK_VALUES for kv in st.values) else st for st in statuses]
         self.out.write(self.topic_ns['/diagnostics'], DIAGNOSTICS, t_ns, diagnostic_array(statuses, t_ns))
 
     def series(self) -> ReplaySeries:
