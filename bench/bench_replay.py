@@ -279,7 +279,8 @@ def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> t
     cmd = [sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(bag), '-o', str(out), '--force',
            '--no-progress', '-p', f'control_rate_hz:={rate_hz}']
     t = time.perf_counter()
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    # In the checkout's folder: `python -m` puts the working directory first on sys.path.
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=repo)
     wall = time.perf_counter() - t
     if done.returncode not in (0, 1):
         raise SystemExit(f'{" ".join(cmd)} failed ({done.returncode}): {done.stderr.strip()}')
