@@ -133,6 +133,15 @@
       # the spline on a 2 s joint move given at 10 Hz (bench/bench_annotate.py). Fewer
       # when a long trajectory would pass 100 000 points. (read-only: fixed at start-up)
       trajectory_rate_hz: 100.0
+    preview:
+      # What a trajectory's preview does with a predicted ERROR (each trajectory is
+      # evaluated whole at the control rate when it comes, before its start, and its
+      # "trajectory preview" status published on /diagnostics): "warn": the status says
+      # it, the trajectory runs; "reject": the trajectory is refused before it moves,
+      # with the reason, and the one in force goes on. At run time it may only be made
+      # stricter (warn -> reject) than at start-up. (at run time it may only be made
+      # stricter (higher) than at start-up)
+      on_jump: "warn"
     contact:
       # Supervise the torque residual (a generalized-momentum observer on the efforts
       # that joint_states carry) and raise `contact` on /diagnostics and ~/contact when

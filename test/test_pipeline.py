@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics import paper
@@ -30,15 +31,49 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
                 p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
         a = whole.cycle(now_s)
         b = split.command(now_s)
-        assert b.publish and b.unchecked and not b.events
-        seen = split.detector._count
+        # The trajectory was evaluated whole when it came: the cycle serves its events, the
+        # detector does not run.
+        assert b.publish and b.predicted and not b.unchecked
         np.testing.assert_array_equal(a.tau_nm, b.tau_nm)
         events = split.check(b, now_s)
-        assert split.detector._count == seen + 1 and not b.unchecked
-        assert split.check(b, now_s) is b.events and split.detector._count == seen + 1  # once only
+        assert events is b.events and split.check(b, now_s) is b.events  # once only
         assert [(e.kind, e.joint, e.cause) for e in events] == [(e.kind, e.joint, e.cause) for e in a.events]
         kinds += [e.kind.value for e in events]
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
+
+
+@pytest.mark.parametrize('wrench_from_s', [None, 12.36])
+def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_from_s):
+    """With the preview (the default) the cycles take the trajectory's events from its
+    evaluation; without (control_rate_hz 0) the detector checks each cycle: the same events,
+    at the same cycles, with the same torques (bit for bit: the cycle still samples and
+    computes its own). A wrench from wrench_from_s on (just after the flip) makes the checks
+    live again: the detector goes on from the preview's state there."""
+    seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
+                     q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
+    traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
+    served = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3))
+    live = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3, control_rate_hz=0.0))
+    for p in (served, live):
+        p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 9.9, 9.9)
+        assert p.trajectory(traj, 9.9) is None
+    assert served.preview is not None and live.preview is None
+    found = {id(p): [] for p in (served, live)}
+    for k, now_s in enumerate(np.arange(10.0, 10.0 + seam.t_s[-1] - seam.t_s[0] + 0.5, 0.002)):
+        if k % 5 == 0:
+            for p in (served, live):
+                p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now_s, now_s)
+                if wrench_from_s is not None and now_s >= wrench_from_s:
+                    p.tool_wrench('', [0.0, 0.0, -20.0], [0.0, 0.0, 0.0], now_s, now_s)
+        a, b = served.cycle(now_s), live.cycle(now_s)
+        assert a.tau_nm.tobytes() == b.tau_nm.tobytes() and not b.predicted
+        wrench = wrench_from_s is not None and now_s >= wrench_from_s
+        assert a.predicted == (a.source == 'trajectory' and not wrench)
+        for p, r in ((served, a), (live, b)):
+            found[id(p)] += [(k, e.kind, e.joint, e.cause, e.severity) for e in r.events]
+    assert found[id(served)] == found[id(live)] and found[id(live)]
+    ours, theirs = served.detector.states(), live.detector.states()
+    assert {k: (s.active, s.count) for k, s in ours.items()} == {k: (s.active, s.count) for k, s in theirs.items()}
 
 
 def test_gravity_hold_is_not_checked(robot):
@@ -46,7 +81,7 @@ def test_gravity_hold_is_not_checked(robot):
     p.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 1.0, 1.0)
     r = p.command(5.0)  # joint_states 4 s old: stale
     assert r.source == 'gravity_hold' and r.publish and not r.unchecked
-    assert p.check(r, 5.0) == [] and p.detector._count == 0
+    assert p.check(r, 5.0) == [] and p.detector.samples == 0
 
 
 def test_a_trajectory_before_the_first_joint_state_starts_from_that_state(robot, dyn):
@@ -438,37 +473,31 @@ def test_degrees_typed_for_radians_are_said_and_not_read_as_a_flip(robot):
     assert 'branch_flip' not in reason, reason
 
 
-def test_the_steps_of_a_big_trajectory_are_found_while_it_is_prepared(robot, monkeypatch):
-    """Finding which of 100 000 steps to classify took the control loop's thread 30-100 ms when
-    the trajectory was installed: it is done by prepare_trajectory() (the worker thread), in
-    slices, and install_trajectory() only classifies those steps. The slices find what one
-    pass over the whole trajectory finds, steps across their boundaries too."""
-    from rv12l_dynamics.engine import jumps
+def test_a_start_deferred_over_a_running_trajectory_is_previewed_through_the_handoff(robot):
+    """The preview of a trajectory that starts later, while another runs, evaluates from now:
+    the rows up to its start follow the one in force, so the arm's motion meanwhile (0.5 rad
+    of joint_1 here) is no predicted position jump; the handoff itself is checked."""
+    from rv12l_dynamics.engine.trajectory import TrajectorySampler
 
-    n, chunk = 20_000, jumps.STEP_CHUNK_POINTS
-    # q5 crossing 0 (a wrist flip's mark) into these points, slowly: within the speed limits.
-    flips_into = (chunk - 1, chunk, chunk + 1, 2 * chunk, n - 1)  # segment k: point k - 1 to point k
-    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.0005, 0.1])
-    positions = np.tile(q0, (n, 1))
-    for k in flips_into:
-        positions[k:, 4] *= -1.0
-    traj = JointTrajectoryData(robot.joint_names, 0.0, 1.0 + np.arange(n) * 1e-3, positions, None, None)
+    q0 = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    q1 = q0 + [1.0, 0, 0, 0, 0, 0]
+    times = np.linspace(0.0, 2.0, 21)
+    s = (times / 2.0) ** 2 * (3 - 2 * times / 2.0)
+    first = JointTrajectoryData(robot.joint_names, 10.0, times, q0 + np.outer(s, q1 - q0))
     p = TorquePipeline(robot)
-    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.0, 1.0)
-    prepared = p.prepare_trajectory(p.trajectory_request(1.0), traj)
-    assert prepared.reason is None and set(flips_into) <= set(prepared.steps.tolist()), prepared.steps
-    checked = prepared.plan.checked
-    monkeypatch.setattr(jumps, 'STEP_CHUNK_POINTS', 10 ** 9)
-    np.testing.assert_array_equal(
-        prepared.steps, p.detector.steps_to_classify(1.0 + checked.time_from_start_s, checked.positions, q0, 1.0))
-
-    monkeypatch.undo()
-    searched = p.detector.classify_trajectory(1.0 + checked.time_from_start_s, checked.positions, q0, 1.0,
-                                              checked.start_time_s)
-
-    def not_in_the_loop(*_args, **_kw):
-        raise AssertionError('install_trajectory searched the steps again')
-    monkeypatch.setattr(p.detector, 'steps_to_classify', not_in_the_loop)
-    assert p.install_trajectory(prepared, 1.002) is None
-    _, classified = p.steps[p.sampler.generation]
-    assert classified == searched
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 10.0, 10.0)
+    assert p.trajectory(first, 10.0) is None
+    for k in range(250):
+        now = 10.0 + 0.002 * k
+        p.joint_state(robot.joint_names, q0, np.zeros(6), now, now)
+        p.cycle(now)
+    # The rest of the first, as a new trajectory to start at 11.5 s: continuous with it.
+    ref = TrajectorySampler(robot.joint_names)
+    ref.set(first, 10.0, (q0, None, None))
+    rest_t = np.linspace(0.0, 0.5, 11)
+    q_rest, qd_rest, _ = ref.sample_many(11.5 + rest_t)
+    second = JointTrajectoryData(robot.joint_names, 11.5, rest_t, q_rest, qd_rest)
+    prepared = p.prepare_trajectory(p.trajectory_request(10.5), second)
+    assert prepared.reason is None and prepared.preview is not None
+    assert [e.kind.value for e in prepared.preview.events if e.kind.value == 'position_jump'] == []
+    assert np.max(np.abs(ref.sample(11.5).q_rad.copy() - ref.sample(10.498).q_rad)) > 0.4  # the arm moves meanwhile

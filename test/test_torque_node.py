@@ -189,6 +189,18 @@ def _jump_window(robot, half: int = 20):
     return seam, window, seam.t_s[window] - seam.t_s[window][0]
 
 
+def _send_flip(cell, robot, lead_s: float):
+    """Put the arm at the start of the jump window and send it, to start lead_s (s) from now:
+    (seam, window, its times, its start on the node clock, monotonic time before sending)."""
+    seam, window, t = _jump_window(robot)
+    cell.q = seam.q[window][0].copy()
+    cell.wait_efforts(5)
+    start = cell.peer.now_s() + lead_s
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    return seam, window, t, start, since
+
+
 @pytest.fixture
 def loose_cell(ros_env):
     """A node that lets through trajectories over the speed limit (a loosened
@@ -205,12 +217,7 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     """By default the flip's step (235 times joint_1's speed limit) is refused when the
     trajectory comes, before it starts: an ERROR input validation naming the branch flip from
     the trajectory's points and what to do; the node goes on compensating the measured state."""
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 2.0
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 2.0)
 
     def refused():
         s = latest_status(cell.peer, 'input validation', since)
@@ -221,15 +228,88 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     assert cell.peer.now_s() < start, 'refused only after its start time'
 
 
+def _preview(peer, since):
+    """The first `trajectory preview` status received after `since` (monotonic), with the node
+    clock stamp of its array, s; or None."""
+    with peer.lock:
+        arrays = [arr for tm, arr in peer.diagnostics if tm >= since]
+    for arr in arrays:
+        for s in arr.status:
+            if s.name == 'torque_node: trajectory preview':
+                return s, arr.header.stamp.sec + arr.header.stamp.nanosec * 1e-9
+    return None
+
+
+def test_a_branch_flip_gets_an_error_preview_before_its_start(loose_cell, robot):
+    """Issue 15.2: the trajectory is evaluated whole when it comes: its flip is an ERROR
+    `trajectory preview`, published before its start time, naming the event (time from the
+    start, joint, kind, magnitude, threshold) and the peak torques against the limits."""
+    cell = loose_cell
+    seam, window, t, start, since = _send_flip(cell, robot, 2.0)
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 10), \
+        cell.node.output()
+    status, stamp_s = _preview(cell.peer, since)
+    assert stamp_s < start, f'the preview came {stamp_s - start:.3f} s after the start'
+    v = values(status)
+    assert level(status) == 2 and 'branch_flip' in status.message, status.message
+    flip = next(i for i in range(int(v['events'])) if v[f'event.{i}.kind'] == 'branch_flip')
+    assert v[f'event.{flip}.severity'] == 'ERROR'
+    assert t[19] - 1e-6 <= float(v[f'event.{flip}.t_from_start_s']) <= t[20] + 0.003
+    assert float(v[f'event.{flip}.magnitude']) > float(v[f'event.{flip}.threshold']) > 0.0
+    assert v[f'event.{flip}.joint']
+    assert {f'peak_torque_share.{j}' for j in NAMES} <= set(v) and float(v['peak_torque_share.joint_1']) > 0.0
+    log = cell.node.output()
+    assert any('[ERROR]' in line and 'trajectory preview' in line for line in log.splitlines()), log
+
+
+def test_a_clean_seam_gets_an_ok_preview(cell, robot):
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([10, -5, 8, 10, -10, 15]), 2.0)
+    start = cell.peer.now_s() + 1.0
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 10), \
+        cell.node.output()
+    status, stamp_s = _preview(cell.peer, since)
+    v = values(status)
+    assert level(status) == 0 and v['events'] == '0' and 'no jump predicted' in status.message, status.message
+    assert stamp_s < start and int(v['samples']) >= 1000 and v['rate_hz'] == '500'
+    assert 0.0 < float(v['peak_torque_share.joint_2']) < 1.0
+
+
+def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot):
+    """preview.on_jump reject: the predicted ERROR refuses the trajectory before it moves
+    (input validation names the reason), the node goes on with what it did: the cycles over
+    the trajectory's time compensate the measured state, never the trajectory's."""
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
+                          '-p', 'joint_state_timeout_s:=2.0', '-p', 'preview.on_jump:=reject'])
+    try:
+        cell.peer.listen_state_topics()
+        seam, window, t, start, since = _send_flip(cell, robot, 1.0)
+
+        def refused():
+            cell.publish_state()
+            s = latest_status(cell.peer, 'input validation', since)
+            return s is not None and 'preview predicts branch_flip' in s.message
+        assert cell.peer.wait_for(refused, 10), cell.node.output()
+        s = latest_status(cell.peer, 'input validation', since)
+        assert level(s) == 2 and values(s)['trajectories_rejected'] == '1' and 'preview.on_jump' in s.message
+        assert level(_preview(cell.peer, since)[0]) == 2
+        cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+        with cell.peer.lock:
+            during = [m for m in cell.peer.feedforward
+                      if start <= m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 <= start + t[-1]]
+        assert during, 'no feedforward over the trajectory\'s time'
+        for m in during:
+            np.testing.assert_allclose(m.position, cell.q, atol=1e-12)  # the measured state, not the trajectory
+    finally:
+        cell.close()
+
+
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 0.5
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
     jump_t = start + t[20]
     cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 10, 0.005)
     continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
@@ -249,12 +329,7 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
     cell = loose_cell
-    seam, window, t = _jump_window(robot)
-    cell.q = seam.q[window][0].copy()
-    cell.wait_efforts(5)
-    start = cell.peer.now_s() + 0.5
-    since = time.monotonic()
-    cell.peer.publish_trajectory(NAMES, t, seam.q[window], seam.qd[window], seam.qdd[window], start_s=start)
+    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
     # Until a periodic set (1 Hz) after the flip has come.
     cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 15, 0.005)
     with cell.peer.lock:
@@ -262,9 +337,12 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     flip = [(arr, s) for arr in arrays for s in arr.status
             if s.name == 'torque_node: trajectory continuity' and level(s) >= 1]
     assert flip, f'no trajectory-continuity status; the node said:\n{cell.node.output()}'
-    # The immediate array is the one without the OK statuses: one, with one status in it.
+    # The immediate array is the one without the OK statuses: one, with the flip's status once
+    # in it (beside the status of another incident that started in the same cycle, if one did:
+    # a late cycle serves every previewed event it passed, a joint-limit approach as well).
     immediate = [arr for arr, _ in flip if all(level(x) >= 1 for x in arr.status)]
-    assert len(immediate) == 1 and len(immediate[0].status) == 1, [[x.name for x in a.status] for a in immediate]
+    names = [[x.name for x in a.status] for a in immediate]
+    assert len(immediate) == 1 and names[0].count('torque_node: trajectory continuity') == 1, names
     keys = {(values(s)['event.kind'], values(s)['event.t_s']) for _, s in flip}
     assert len(keys) == 1, keys  # every copy is the same incident
     last = flip[-1][1]

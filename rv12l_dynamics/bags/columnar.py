@@ -3,25 +3,22 @@ one-message-at-a-time path of replay.py, for the regular stretches of a bag.
 
 A *block* is a run of consecutive joint_states messages with one fixed CDR layout (the
 same joint names, frame_id and array lengths, little-endian), finite values, and stamps the
-pipeline accepts. For a block, everything the control cycles between its messages compute
-is done column-wise: the messages are decoded with numpy at fixed offsets, the trajectory
-is sampled for every cycle time at once, the dynamics run the same Pinocchio calls
-(rnea batched through rneaInParallel, the same C++ per sample), the jump checks are
-evaluated over the arrays, and the three per-cycle output messages are filled into byte
-templates and inserted many rows per statement (sqlite3; MCAP through rosbags' Writer).
-Trajectories with the same array lengths on every point are decoded with numpy too.
+pipeline accepts. The cycles between a block's messages go through the engine in batches:
+the messages are decoded with numpy at fixed offsets, the trajectory is sampled for every
+cycle time at once (TrajectorySampler.sample_block), the dynamics are the batched calls
+(InverseDynamics.terms_batch), the jump checks are the detector's own block check
+(JumpDetector.update_block, carrying its state), or for the cycles a trajectory's preview
+covers, the preview's events; the output messages are encoded many at a time
+(engine/encoder.py) and written many at a time (bags/writer.py).
 
-Any cycle where something *could* happen goes through the general code instead
-(`Replayer.cycle`, i.e. TorquePipeline.cycle with the real JumpDetector, the diagnostics
-schedule and rosbags' serializer): the first cycle of a block, every /diagnostics period,
-stale inputs, a trajectory outside its active phase where that matters, non-finite
-results, the start of a clamp, and every sample where a jump check is within reach of a
-threshold or a hysteresis state could change (found by exact element-wise re-evaluation of
-the detector's tests, and for the singularity measures by a numpy forward kinematics with
-a safety margin). Between such cycles the pipeline's and detector's state is
-fast-forwarded to exactly what the per-sample path would have left. Messages outside blocks
-(trajectories, wrenches, irregular joint_states) go through the general path one by one;
-after the first tool_wrench the rest of the bag does.
+The cycles where the pipeline itself decides something go through it one at a time
+(`Replayer.cycle`, i.e. TorquePipeline.cycle, the diagnostics schedule): the first cycle of
+a block, every /diagnostics period, stale inputs, a trajectory outside its active phase
+where that matters, a classified trajectory step, non-finite results, the start of a clamp,
+where a preview starts or stops serving, and every cycle with a jump event. Between them the
+pipeline's own state (KNOWN_STATE) is set to what its cycles would have left. Messages
+outside blocks (trajectories, wrenches, irregular joint_states) go through the general path
+one by one; after the first tool_wrench the rest of the bag does.
 
 Everything here is checked against the general path, byte for byte, in test/test_columnar.py.
 """
@@ -38,10 +35,8 @@ from time import perf_counter
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin
 
 from rv12l_dynamics.robot.dynamics import TorqueTerms
-from rv12l_dynamics.engine.jumps import JumpKind
 from rv12l_dynamics.engine.messages import TORQUE_TERMS, JointStateLayout
 from rv12l_dynamics.engine.trajectory import Phase
 
@@ -52,20 +47,6 @@ if TYPE_CHECKING:
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
-
-SVD_ANCHOR = 32
-"""The singularity screen computes the Jacobian's singular values every SVD_ANCHOR-th sample
-and bounds them in between."""
-
-SVD_SUB = 8
-"""... and every SVD_SUB-th sample of an SVD_ANCHOR run where a bound reaches a threshold
-(SVD_ANCHOR a multiple of it)."""
-
-SING_MARGIN = 1e-6
-"""Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
-within which the approximate measures send a sample to the exact detector. The numpy
-forward kinematics agrees with Pinocchio's to ~1e-14."""
-
 
 class NotColumnar(Exception):
     """This bag or block cannot take the fast path (the general path is used)."""
@@ -285,348 +266,7 @@ def _template_bytes(layout: JointStateLayout) -> bytes:
     return bytes(out)
 
 
-class _Encoder:
-    """The three per-cycle output messages as byte templates with float64 fields patched."""
-
-    def __init__(self, ts, msgs, n: int) -> None:
-        # Templates from rosbags' own serializer; the float fields are found by writing
-        # distinct sentinel values and must sit where the layout says.
-        sentinel = np.arange(1, 4 * n + 1, dtype=np.float64) * 1.0000001
-        m = msgs.effort
-        m.data = sentinel[:n].copy()
-        eff = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
-        self.eff_len, self.eff_off = len(eff), len(eff) - 8 * n
-        if eff[self.eff_off:] != sentinel[:n].tobytes():
-            raise NotColumnar('unexpected Float64MultiArray layout')
-        m = msgs.terms
-        m.data = sentinel.copy()
-        terms = bytes(ts.serialize_cdr(m, FLOAT_ARRAY))
-        self.terms_len, self.terms_off = len(terms), len(terms) - 8 * 4 * n
-        if terms[self.terms_off:] != sentinel.tobytes():
-            raise NotColumnar('unexpected Float64MultiArray layout')
-        ff = msgs.feedforward
-        ff.header.stamp = msgs.stamp(1_234_567_890_123_456_789)
-        ff.position, ff.velocity, ff.effort = sentinel[:n].copy(), sentinel[n:2 * n].copy(), sentinel[2 * n:3 * n].copy()
-        ffb = bytes(ts.serialize_cdr(ff, JOINT_STATE))
-        lay = _layout(ffb)
-        if lay.counts != (n, n, n) or struct.unpack_from('<iI', ffb, 4) != (1_234_567_890, 123_456_789):
-            raise NotColumnar('unexpected JointState layout')
-        for k, off in enumerate(lay.offsets):
-            if ffb[off:off + 8 * n] != sentinel[k * n:(k + 1) * n].tobytes():
-                raise NotColumnar('unexpected JointState layout')
-        self.ff_len, self.ff_offsets = len(ffb), lay.offsets
-        self.eff_tmpl = np.frombuffer(eff, dtype=np.uint8)
-        self.terms_tmpl = np.frombuffer(terms, dtype=np.uint8)
-        self.ff_tmpl = np.frombuffer(ffb, dtype=np.uint8)
-        self.n = n
-
-    def encode(self, t_ns: np.ndarray, tau: np.ndarray, q: np.ndarray, qd: np.ndarray,
-               terms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(effort, feedforward, torque_terms) messages, (N, message length) uint8 each."""
-        rows, n = len(t_ns), self.n
-        eff = np.empty((rows, self.eff_len), dtype=np.uint8)
-        eff[:] = self.eff_tmpl
-        eff[:, self.eff_off:].view('<f8')[:] = tau
-        trm = np.empty((rows, self.terms_len), dtype=np.uint8)
-        trm[:] = self.terms_tmpl
-        trm[:, self.terms_off:].view('<f8')[:] = terms.reshape(rows, -1)
-        ff = np.empty((rows, self.ff_len), dtype=np.uint8)
-        ff[:] = self.ff_tmpl
-        sec, nsec = np.divmod(t_ns, 1_000_000_000)
-        ff[:, 4:8].view('<i4')[:, 0] = sec
-        ff[:, 8:12].view('<u4')[:, 0] = nsec
-        for arr, off in zip((q, qd, tau), self.ff_offsets):
-            ff[:, off:off + 8 * n].view('<f8')[:] = arr
-        return eff, ff, trm
-
-
 # -- vectorised pieces of the pipeline -------------------------------------------------------
-
-def sample_columns(sampler, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(phase, q, qd, qdd) of sampler.sample(t) for each t of `times` (finite), bit for bit.
-
-    The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
-    _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS
-    call sample()'s np.dot makes, through a stacked matmul.
-    """
-    plan = sampler._plan
-    times = np.asarray(times, dtype=float)
-    bounds = np.asarray(plan.bounds, dtype=float)
-    k = np.searchsorted(bounds, times, side='right') - 1
-    before = k < 0
-    kk = np.where(before, 0, k)
-    hold = np.asarray(plan.hold, dtype=bool)[kk]
-    origins = np.asarray(plan.origins, dtype=float)
-    tau = np.where(hold, 0.0, times - origins[kk])
-    t2 = tau * tau
-    t3 = t2 * tau
-    powers = np.zeros((len(times), 3, 6))
-    powers[:, 0, 0] = 1.0
-    powers[:, 1, 1] = 1.0
-    powers[:, 2, 2] = 2.0
-    powers[:, 0, 1] = tau
-    powers[:, 0, 2] = t2
-    powers[:, 0, 3] = t3
-    powers[:, 0, 4] = t2 * t2
-    powers[:, 0, 5] = t3 * t2
-    powers[:, 1, 2] = 2.0 * tau
-    powers[:, 1, 3] = 3.0 * t2
-    powers[:, 1, 4] = 4.0 * t3
-    powers[:, 1, 5] = 5.0 * t2 * t2
-    powers[:, 2, 3] = 6.0 * tau
-    powers[:, 2, 4] = 12.0 * t2
-    powers[:, 2, 5] = 20.0 * t3
-    out = np.matmul(powers, plan.coef[kk])
-    if before.any():
-        out[before] = plan.before
-    phases = np.asarray([int(p) for p in plan.phases], dtype=np.int64)[kk]
-    phases[before] = int(Phase.BEFORE_START)
-    return phases, out[:, 0, :], out[:, 1, :], out[:, 2, :]
-
-
-class _Dynamics:
-    """InverseDynamics.terms without a wrench, for many samples, with the same calls."""
-
-    def __init__(self, dyn) -> None:
-        self.dyn = dyn
-        self.model, self.data = dyn.model, dyn.data
-        self.n = dyn.robot.nq
-        self.pool = None
-        if hasattr(pin, 'rneaInParallel') and hasattr(pin, 'ModelPool'):
-            try:
-                # One thread: an OpenMP team in this process would hang the children that
-                # replay_folder forks (libgomp is not fork-safe). Two threads gave ~0.04 s in 0.6.
-                self.threads = 1
-                self.pool = pin.ModelPool(self.model, self.threads)
-            except Exception:  # noqa: BLE001 - a build without it: the plain loop
-                self.pool = None
-        self._lower = np.tril_indices(self.n, -1)
-
-    def _rnea_many(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        rows = len(q)
-        if self.pool is not None and rows > 1:
-            out = np.zeros((self.n, rows), order='F')
-            pin.rneaInParallel(self.threads, self.pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
-                               np.asfortranarray(qdd.T), out)
-            return np.ascontiguousarray(out.T)
-        out = np.empty((rows, self.n))
-        rnea, model, data = pin.rnea, self.model, self.data
-        for i in range(rows):
-            out[i] = rnea(model, data, q[i], qd[i], qdd[i])
-        return out
-
-    def terms(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict[str, np.ndarray]:
-        rows, n = len(q), self.n
-        model, data = self.model, self.data
-        tau = self._rnea_many(q, qd, qdd)
-        vel = self._rnea_many(q, qd, np.zeros_like(q))
-        gg, crba = pin.computeGeneralizedGravity, pin.crba
-        # The same calls as InverseDynamics.terms, per sample (their results depend on q alone),
-        # each result copied straight into its row.
-        grav = np.empty((rows, n))
-        mass = np.empty((rows, n, n))
-        for qi, row in zip(q, grav):
-            row[...] = gg(model, data, qi)
-        for qi, row in zip(q, mass):
-            row[...] = crba(model, data, qi)
-        vel -= grav
-        lo = self._lower
-        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
-        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
-        return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
-                'external': np.zeros((rows, n))}
-
-
-def _mm(a: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """a @ m for a stack of rotations a (3, 3, N), samples last, and one matrix m (3, 3)."""
-    out = np.empty(a.shape)
-    for j in range(3):
-        out[:, j] = a[:, 0] * m[0, j] + a[:, 1] * m[1, j] + a[:, 2] * m[2, j]
-    return out
-
-
-def _mv(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """a @ v for a stack a (3, 3, N) and one vector v (3,): (3, N)."""
-    return a[:, 0] * v[0] + a[:, 1] * v[1] + a[:, 2] * v[2]
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for stacks of vectors (3, N)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-def _inv_cond(sv: np.ndarray) -> np.ndarray:
-    """The inverse condition number from singular values (rows, descending), as the detector
-    takes it (0 for a zero matrix)."""
-    with np.errstate(divide='ignore', invalid='ignore'):
-        return np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
-
-
-def _inv_cond_interval(jac: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) holding each Jacobian's inverse condition number: singular values of every
-    step-th matrix (the anchors: lo = hi, the value), and in between Weyl's bound
-    |s_i(J) - s_i(J_a)| <= |J - J_a|_F from the anchor before."""
-    rows = len(jac)
-    sv = np.linalg.svd(jac[::step], compute_uv=False)
-    n_anchor = len(sv)
-    smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
-    flat = np.zeros((n_anchor * step, jac[0].size))
-    flat[:rows] = jac.reshape(rows, -1)
-    flat = flat.reshape(n_anchor, step, -1)
-    flat -= flat[:, :1]
-    flat = flat.reshape(n_anchor * step, -1)[:rows]
-    d = np.sqrt(np.einsum('ij,ij->i', flat, flat))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        lo = np.maximum(smin - d, 0.0) / (smax + d)
-        hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
-    lo[::step] = hi[::step] = _inv_cond(sv)
-    return lo, hi
-
-
-class _SingularityScreen:
-    """The detector's singularity measures, approximately (numpy forward kinematics), for
-    many samples: only to decide where the exact detector must run."""
-
-    BLOCK = 4096
-    """Samples per pass (the arrays of a pass stay in cache)."""
-
-    def __init__(self, detector) -> None:
-        model = detector._model
-        self.model = model
-        self.geo = detector._geometry
-        self.tool = detector._tool
-        self.arm = detector._arm_length_m
-        self.joints = []  # (parent, R placement or None for I, p placement or None for 0, axis, K, K^2, q index)
-        for j in range(1, model.njoints):
-            jm = model.joints[j]
-            name = jm.shortname()
-            if name in ('JointModelRX', 'JointModelRY', 'JointModelRZ'):
-                axis = np.eye(3)['XYZ'.index(name[-1])]
-            elif name == 'JointModelRevoluteUnaligned':
-                axis = np.array(jm.extract().axis, dtype=float)
-            else:
-                raise NotColumnar(f'joint type {name} not supported by the singularity screen')
-            if model.nqs[j] != 1 or model.nvs[j] != 1:
-                raise NotColumnar('joint with more than one degree of freedom')
-            x, y, z = axis
-            k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-            pl = model.jointPlacements[j]
-            rp, pp = np.array(pl.rotation), np.array(pl.translation)
-            self.joints.append((model.parents[j], None if np.array_equal(rp, np.eye(3)) else rp,
-                                pp if pp.any() else None, axis, k, k @ k, model.idx_qs[j]))
-        frame = model.frames[self.tool]
-        self.tool_joint = frame.parentJoint
-        self.tool_p = np.array(frame.placement.translation)
-        self.nv = model.nv
-        if self.nv != len(self.joints):
-            raise NotColumnar('the singularity screen needs one velocity per joint')
-
-    def measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
-        (an interval holding the inverse condition number)."""
-        rows = len(q)
-        parts = [self._measures(q[i:i + self.BLOCK], thresholds) for i in range(0, max(rows, 1), self.BLOCK)]
-        if len(parts) == 1:
-            return parts[0]
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-    def _measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        rows = len(q)
-        qt = np.ascontiguousarray(q.T)
-        # Forward kinematics with the samples last: rot[j] (3, 3, N), pos[j] (3, N), axes (3, N)
-        rot: dict[int, np.ndarray] = {0: np.eye(3)[:, :, None]}
-        pos: dict[int, np.ndarray] = {0: np.zeros((3, 1))}
-        axes = {}
-        for j, (parent, rp, pp, axis, k, kk, iq) in enumerate(self.joints, start=1):
-            r_par, p_par = rot[parent], pos[parent]
-            base = r_par if rp is None else _mm(r_par, rp)
-            pos[j] = p_par if pp is None else p_par + _mv(r_par, pp)
-            s_, c_ = np.sin(qt[iq]), np.cos(qt[iq])
-            which = np.flatnonzero(axis)
-            if len(which) == 1 and abs(axis[which[0]]) == 1.0:
-                # base @ R_axis(q): two columns turn, the axis column stays
-                a0 = int(which[0])
-                sign = float(axis[a0])
-                if sign < 0.0:
-                    s_ = -s_
-                i1, i2 = (a0 + 1) % 3, (a0 + 2) % 3
-                r = np.empty((3, 3, rows))
-                b1, b2 = base[:, i1], base[:, i2]
-                r[:, a0] = base[:, a0]
-                r[:, i1] = b1 * c_ + b2 * s_
-                r[:, i2] = b2 * c_ - b1 * s_
-                rot[j] = r
-                axes[j] = r[:, a0] if sign > 0.0 else -r[:, a0]
-            else:
-                # base @ (I + sin q K + (1 - cos q) K^2), Rodrigues
-                b = np.broadcast_to(base, (3, 3, rows))
-                rot[j] = b + s_ * _mm(b, k) + (1.0 - c_) * _mm(b, kk)
-                axes[j] = _mv(rot[j], axis)
-        tj = self.tool_joint
-        p_tool = pos[tj] + _mv(rot[tj], self.tool_p)
-        nv = self.nv
-        # The Jacobian at the tool point, world axes, linear rows / arm length: (N, 6, nv)
-        jt = np.empty((6, nv, rows))
-        inv_arm = 1.0 / self.arm
-        for j in range(1, nv + 1):
-            a = axes[j]
-            jt[:3, j - 1] = _cross(a, p_tool - pos[j]) * inv_arm
-            jt[3:, j - 1] = a
-        jac = np.ascontiguousarray(jt.transpose(2, 0, 1))
-        out: dict[str, np.ndarray] = {}
-        # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
-        # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
-        # singular values are computed where that interval reaches a threshold.
-        enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
-        eps = SING_MARGIN
-
-        def straddles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-            return ((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps))
-
-        lo, hi = _inv_cond_interval(jac, SVD_ANCHOR)
-        need = straddles(lo, hi)
-        if need.any():
-            # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
-            # SVD_ANCHOR-sample runs (an interval as tight as both), then the exact values.
-            runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
-            at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
-            at = at[at < rows]
-            lo2, hi2 = _inv_cond_interval(jac[at], SVD_SUB)
-            lo[at] = np.maximum(lo[at], lo2)
-            hi[at] = np.minimum(hi[at], hi2)
-            idx = at[straddles(lo[at], hi[at])]
-            if len(idx):
-                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(jac[idx], compute_uv=False))
-        out['jacobian_lo'], out['jacobian_hi'] = lo, hi
-        geo = self.geo
-        if geo is not None:
-            a4 = axes[geo.v4 + 1]
-            a6 = axes[geo.v6 + 1]
-            c = _cross(a4, a6)
-            out['wrist'] = np.arctan2(np.sqrt((c * c).sum(0)), np.abs((a4 * a6).sum(0)))
-            w = pos[geo.j5] + _mv(rot[geo.j5], np.asarray(geo.centre_in_j5, dtype=float))
-            p2, p3 = pos[geo.j2], pos[geo.j3]
-            u = np.broadcast_to(p3 - p2, (3, rows))
-            un = np.sqrt((u * u).sum(0))
-            un = np.where(un == 0.0, 1.0, un)
-            u = u / un
-            f = w - p3
-            along = (f * u).sum(0)
-            o = f - along * u
-            out['elbow'] = np.arctan2(np.sqrt((o * o).sum(0)), np.abs(along))
-            p1, a1 = (np.array(v, dtype=float) for v in geo.axis1)
-            v = w - p1[:, None]
-            along = a1 @ v
-            o = v - along * a1[:, None]
-            out['shoulder'] = np.sqrt((o * o).sum(0))
-        return out
-
-
-# -- the block runner -----------------------------------------------------------------------
 
 def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     """First element of sorted `idx` >= p, or a large number."""
@@ -634,117 +274,19 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     return int(idx[i]) if i < len(idx) else 1 << 62
 
 
-def _index_bytes(msgs: list) -> tuple[int, bytes]:
-    """A chunk's message index entries for one channel, as McapWriter.write appends them
-    ((log time, offset) tuples) or as write_cycles_mcap does ((m, 2) uint64 arrays), packed:
-    (entries, bytes)."""
-    parts: list[np.ndarray] = []
-    run: list = []
-    for x in msgs:
-        if isinstance(x, np.ndarray):
-            if run:
-                parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
-                run = []
-            parts.append(x)
-        else:
-            run.append(x)
-    if run:
-        parts.append(np.array(run, dtype='<u8').reshape(-1, 2))
-    if not parts:
-        return 0, b''
-    idx = parts[0] if len(parts) == 1 else np.concatenate(parts)
-    return len(idx), idx.astype('<u8', copy=False).tobytes()
-
-
-def _install_fast_close_chunk(storage) -> bool:
-    """Give rosbags' McapWriter `storage` a close_chunk that writes the same bytes with the
-    message indexes (16 bytes per message) packed by numpy instead of two calls per message;
-    the pending chunk's index lists may then hold (m, 2) arrays of entries (_index_bytes)."""
-    import types
-
-    try:
-        from collections import defaultdict
-        from io import BytesIO
-
-        from rosbags.rosbag2.storage_mcap import (
-            PendingChunk, write_record, write_string, write_uint16, write_uint32, write_uint64)
-    except ImportError:
-        return False
-
-    def close_chunk(self) -> None:  # rosbags 0.11 McapWriter.close_chunk, the index loop packed
-        rec = BytesIO()
-        write_uint64(rec, self.chunk.message_start_time)
-        write_uint64(rec, self.chunk.message_end_time)
-        write_uint64(rec, self.chunk.bio.tell())
-        write_uint32(rec, 0)
-
-        # the chunk record as write_record(self.bio, 0x06, head + data) writes it, with the
-        # uncompressed data written from the pending chunk's buffer (not copied twice first)
-        raw = self.chunk.bio.getbuffer()
-        compressed = self.compressor(bytes(raw)) if self.compression else raw
-        write_string(rec, self.compression)
-        write_uint64(rec, len(compressed))
-
-        chunk_start = self.bio.tell()
-        self.bio.write(b'\x06')
-        write_uint64(self.bio, rec.tell() + len(compressed))
-        self.bio.write(rec.getbuffer())
-        self.bio.write(compressed)
-        compressed_size = len(compressed)
-        del compressed
-        raw.release()
-        chunk_end = self.bio.tell()
-
-        offsets: list[tuple[int, int]] = []
-        for cid, msgs in self.chunk.msgs.items():
-            offsets.append((cid, self.bio.tell()))
-            count, packed = _index_bytes(msgs)
-            rec = BytesIO()
-            write_uint16(rec, cid)
-            write_uint32(rec, count * 16)
-            rec.write(packed)
-            write_record(self.bio, 0x07, rec)
-
-        rec = BytesIO()
-        write_uint64(rec, self.chunk.message_start_time)
-        write_uint64(rec, self.chunk.message_end_time)
-        write_uint64(rec, chunk_start)
-        write_uint64(rec, chunk_end - chunk_start)
-        write_uint32(rec, len(offsets) * 10)
-        for cid, offset in offsets:
-            write_uint16(rec, cid)
-            write_uint64(rec, offset)
-        write_uint64(rec, self.bio.tell() - chunk_end)
-        write_string(rec, self.compression)
-        write_uint64(rec, compressed_size)
-        write_uint64(rec, self.chunk.bio.tell())
-        self.chunks.append(rec)
-
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
-
-    storage.close_chunk = types.MethodType(close_chunk, storage)
-    return True
-
-
 KNOWN_STATE = {
-    'TorquePipeline': {
-        '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-        '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
-        'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
-        'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
-        'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
-        'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s'},
-    'JumpDetector': {
-        '_acc', '_acc_clear', '_active', '_anchor', '_arm_length_m', '_bad_input', '_branch', '_buf_a', '_buf_b',
-        '_buf_c', '_count', '_counts', '_data', '_fin', '_geometry', '_half_range', '_last', '_lower', '_margin',
-        '_margin_clear', '_mask', '_mask2', '_mid', '_model', '_n', '_pos_abs', '_pos_rel', '_q_prev', '_rate',
-        '_rate_clear', '_seg_done', '_seg_prev', '_sing_active', '_step', '_t_last', '_t_q', '_t_tau', '_tau_prev', '_tool', '_upper', '_vel',
-        '_vel_clear', '_viol_clear', '_vlim', 'history', 'joint_names', 'measures', 'robot', 'thresholds'},
-}
-"""The attributes of the pipeline and the detector whose per-cycle evolution the fast path
-reproduces (or that do not change in a cycle). Other attributes, new state the fast path
-would not fast-forward, turn it off (NotColumnar) until it is taught them: then
-test/test_columnar.py, which asserts the fast path runs, fails and says so."""
+    '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
+    '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
+    'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
+    'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
+    'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
+    'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s', 'evaluations', 'preview', '_served_s', '_predicting',
+    '_preview_engines'}
+"""The pipeline's attributes whose evolution over the cycles of a block the fast path
+reproduces (or that do not change in a cycle); the jump detector's state is its own
+(JumpDetector.update_block carries it). Other attributes, new state the fast path would not
+carry, turn it off (NotColumnar) until it is taught them: then test/test_columnar.py, which
+asserts the fast path runs, fails and says so."""
 
 
 class ColumnarRunner:
@@ -762,31 +304,24 @@ class ColumnarRunner:
         p = rep.pipeline
         self.p = p
         self.det = p.detector
-        for obj in (p, p.detector):
-            extra = set(vars(obj)) - KNOWN_STATE.get(type(obj).__name__, set())
-            if extra:
-                raise NotColumnar(f'{type(obj).__name__} has state the columnar path does not know: '
-                                  f'{", ".join(sorted(extra))}')
-        for part in self._DETECTOR_PARTS:
-            if not hasattr(self.det, part):
-                raise NotColumnar(f'JumpDetector has no {part}')
+        extra = set(vars(p)) - KNOWN_STATE
+        if extra:
+            raise NotColumnar(f'TorquePipeline has state the columnar path does not know: {", ".join(sorted(extra))}')
         if p.robot.nq != len(p.robot.joint_names):
             raise NotColumnar('model with nq != joints')
-        self.screen = _SingularityScreen(self.det)
-        self.dyn = _Dynamics(p.dynamics)
-        self.encoder = _Encoder(rep.ts, rep.msgs, len(rep.joints)) if out is not None else None
+        self.dyn = p.dynamics
+        self.encoder = rep.encoder
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
-        self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'encode', 'write',
-                                      'general'), 0.0)
+        self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'detector', 'encode',
+                                      'write', 'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
         self.layout: JointStateLayout | None = None
-        self.submit = None  # set while the output is written on another thread
-        self.array_index = False  # MCAP chunk index entries as arrays (our close_chunk installed)
-        if out is not None and self._plain_mcap():
-            from importlib.metadata import version
+        from rv12l_dynamics.engine.evaluation import Engine
 
-            if version('rosbags').startswith('0.11.'):
-                self.array_index = _install_fast_close_chunk(out.writer.storage)
+        cfg = p.config
+        self.engine = Engine(p.robot, self.det.thresholds, effort_limits_nm=cfg.effort_limits_nm,
+                             clamp_efforts=cfg.clamp_efforts)
+        self.evaluated = None  # (first cycle, end, the cycles with events) of the stretch _detect evaluated
 
     # -- writing --
 
@@ -795,143 +330,6 @@ class ColumnarRunner:
         return (o.connection(topics['effort_controller/commands'], FLOAT_ARRAY),
                 o.connection(topics['~/feedforward'], JOINT_STATE),
                 o.connection(topics['~/torque_terms'], FLOAT_ARRAY))
-
-    def _plain_sqlite(self) -> bool:
-        writer = self.out.writer
-        storage = getattr(writer, 'storage', None)
-        return (getattr(storage, 'cursor', None) is not None and isinstance(getattr(writer, 'counts', None), dict)
-                and hasattr(writer, 'min_timestamp') and hasattr(writer, 'max_timestamp')
-                and getattr(getattr(writer, 'compression_mode', None), 'name', '') == 'NONE'
-                and type(storage).__name__ == 'Sqlite3Writer')
-
-    def _submit(self, fn) -> None:
-        """Run fn, the write of some rows (a hook: a writer thread was tried and did not pay,
-        the GIL is held for most of an insert's time)."""
-        if self.submit is None:
-            fn()
-        else:
-            self.submit(fn)
-
-    def write_cycles(self, conns: Sequence[Any], t_list: list[int], parts: list[list[bytes]]) -> None:
-        """Per cycle, one message on each of `conns` (in that order) at its time."""
-        if not t_list:
-            return
-        if not self._plain_sqlite():
-            self.write_rows([(c, t, d) for k, t in enumerate(t_list) for c, d in zip(conns, (p[k] for p in parts))])
-            return
-        writer = self.out.writer
-        ids = [c.id for c in conns]
-        n = len(t_list)
-        k = len(conns)
-        flat: list = [None] * (3 * k * n)
-        for j, (cid, part) in enumerate(zip(ids, parts)):
-            flat[3 * j::3 * k] = [cid] * n
-            flat[3 * j + 1::3 * k] = t_list
-            flat[3 * j + 2::3 * k] = part
-        # Many rows per INSERT statement: the same rows in the same order (ids ascending),
-        # a third of the per-row statement overhead of executemany.
-        import sqlite3
-
-        per = 3000 if sqlite3.sqlite_version_info >= (3, 32, 0) else 333
-        width = 3 * per
-        full = len(flat) // width * width
-        many = [flat[i:i + width] for i in range(0, full, width)]
-        rest = flat[full:]
-        few = [rest[i:i + 3] for i in range(0, len(rest), 3)]
-        sql = 'INSERT INTO messages (topic_id, timestamp, data) VALUES ' + ','.join(['(?, ?, ?)'] * per)
-
-        def write() -> None:
-            cursor = writer.storage.cursor
-            if many:
-                cursor.executemany(sql, many)
-            if few:
-                cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)', few)
-            for i in ids:
-                writer.counts[i] += n
-            writer.min_timestamp = min(t_list[0], writer.min_timestamp)
-            writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
-
-        self._submit(write)
-
-    def _plain_mcap(self) -> bool:
-        writer = self.out.writer
-        storage = getattr(writer, 'storage', None)
-        chunk = getattr(storage, 'chunk', None)
-        return (type(storage).__name__ == 'McapWriter' and chunk is not None
-                and all(hasattr(chunk, a) for a in ('bio', 'msgs', 'message_start_time', 'message_end_time'))
-                and all(hasattr(storage, a) for a in ('close_chunk', 'channel_stats', 'message_start_time',
-                                                      'message_end_time'))
-                and isinstance(getattr(writer, 'counts', None), dict) and hasattr(writer, 'min_timestamp')
-                and getattr(getattr(writer, 'compression_mode', None), 'name', '') in ('NONE', 'STORAGE'))
-
-    def write_cycles_mcap(self, conns: Sequence[Any], t_ns: np.ndarray, arrays: Sequence[np.ndarray]) -> None:
-        """write_cycles for rosbags' MCAP writer: the records McapWriter.write makes, message
-        for message (opcode 5, length, channel, sequence 0, log and publish time, data), built
-        with numpy and appended to the pending chunk, which is closed where write() would."""
-        writer = self.out.writer
-        storage = writer.storage
-        n, k = len(t_ns), len(conns)
-        if not n:
-            return
-        ids = [c.id for c in conns]
-        sizes = [31 + a.shape[1] for a in arrays]
-        row = sum(sizes)
-        buf = np.empty((n, row), dtype=np.uint8)
-        off = 0
-        t = np.asarray(t_ns, dtype=np.int64).astype('<u8')
-        for cid, arr, size in zip(ids, arrays, sizes):
-            ln = arr.shape[1]
-            buf[:, off] = 0x05
-            buf[:, off + 1:off + 9].view('<u8')[:, 0] = 22 + ln
-            buf[:, off + 9:off + 11].view('<u2')[:, 0] = cid
-            buf[:, off + 11:off + 15] = 0
-            buf[:, off + 15:off + 23].view('<u8')[:, 0] = t
-            buf[:, off + 23:off + 31].view('<u8')[:, 0] = t
-            buf[:, off + 31:off + size] = arr
-            off += size
-        flat = memoryview(buf.reshape(-1))
-        rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
-        kinds = np.tile(np.arange(k), n)
-        t_all = np.repeat(np.asarray(t_ns, dtype=np.int64), k)
-        total = n * k
-        first, byte_pos = 0, 0
-        limit = 2 ** 20
-        while first < total:
-            chunk = storage.chunk
-            tell0 = chunk.bio.tell()
-            ends = tell0 + np.cumsum(rec_sizes[first:])
-            over = int(np.searchsorted(ends, limit, side='right'))  # first message ending past the limit
-            last = first + min(over + 1, total - first)  # messages [first, last) go into this chunk
-            nbytes = int(ends[last - first - 1]) - tell0
-            starts = ends[:last - first] - rec_sizes[first:last]
-            chunk.bio.write(flat[byte_pos:byte_pos + nbytes])
-            kind = kinds[first:last]
-            times = t_all[first:last]
-            # chunk.msgs per channel, channels in the order they first appear (a dict's order)
-            order = [int(kind[0] + j) % k for j in range(k)]
-            for j in order:
-                sel = np.flatnonzero(kind == j)
-                if len(sel):
-                    if self.array_index:
-                        entries = np.empty((len(sel), 2), dtype='<u8')
-                        entries[:, 0] = times[sel]
-                        entries[:, 1] = starts[sel]
-                        chunk.msgs[ids[j]].append(entries)
-                    else:
-                        chunk.msgs[ids[j]].extend(zip(times[sel].tolist(), starts[sel].tolist()))
-                    storage.channel_stats[ids[j]] += len(sel)
-                    writer.counts[ids[j]] += len(sel)
-            lo, hi = int(times[0]), int(times[-1])
-            chunk.message_start_time = min(lo, chunk.message_start_time)
-            chunk.message_end_time = max(hi, chunk.message_end_time)
-            storage.message_start_time = min(lo, storage.message_start_time)
-            storage.message_end_time = max(hi, storage.message_end_time)
-            writer.min_timestamp = min(lo, writer.min_timestamp)
-            writer.max_timestamp = max(hi, writer.max_timestamp)
-            byte_pos += nbytes
-            first = last
-            if chunk.bio.tell() > limit:
-                storage.close_chunk()
 
     def _write_with_inputs(self, conns: Sequence[Any], c: np.ndarray, arrays: Sequence[np.ndarray],
                            inputs: list[tuple[str, int, Any]], due: list[bool] | None = None) -> None:
@@ -955,35 +353,9 @@ class ColumnarRunner:
                     rows.append((conn, t_list[k], part[k]))
         for topic, t_in, raw in inputs[m:]:
             rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
-        self.write_rows(rows)
-
-    def write_rows(self, rows: list[tuple[Any, int, Any]]) -> None:
-        """Write (connection, t_ns, data) rows as Writer.write would, in one go for sqlite3."""
-        writer = self.out.writer
-        if not self._plain_sqlite():
-            def write() -> None:
-                for conn, t, data in rows:
-                    writer.write(conn, t, data)
-        else:
-            params = [(c.id, t, d) for c, t, d in rows]
-
-            def write() -> None:
-                writer.storage.cursor.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)',
-                                                  params)
-                for c, _t, _d in rows:
-                    writer.counts[c.id] += 1
-                ts = [t for _, t, _ in rows]
-                if ts:
-                    writer.min_timestamp = min(min(ts), writer.min_timestamp)
-                    writer.max_timestamp = max(max(ts), writer.max_timestamp)
-        self._submit(write)
+        self.out.write_rows(rows)
 
     # -- the bag --
-
-    _DETECTOR_PARTS = ('_count', '_t_last', '_q_prev', '_t_q', '_tau_prev', '_t_tau', '_bad_input', '_anchor',
-                       '_active', '_sing_active', '_check_singularity', '_geometry', '_pos_rel', '_pos_abs',
-                       '_vel', '_vel_clear', '_acc', '_acc_clear', '_step', '_rate', '_rate_clear', '_margin',
-                       '_margin_clear', '_viol_clear', '_mid', '_half_range', 'thresholds', 'measures')
 
     def run(self, messages, topics: dict[str, str], loop) -> Exception | None:
         """Replay `messages` ((topic, log ns, raw) in log order; topics: bag topic -> input
@@ -1164,7 +536,8 @@ class ColumnarRunner:
         has_traj = sampler.has_trajectory
         t = perf_counter()
         if has_traj:
-            phase, qt, qdt, qddt = sample_columns(sampler, nowc)
+            block = sampler.sample_block(nowc)
+            phase, qt, qdt, qddt = block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
         self.seconds['sample'] += perf_counter() - t
         if cfg.command_source == 'trajectory':
             use = np.ones(N, dtype=bool)
@@ -1187,7 +560,7 @@ class ColumnarRunner:
             special |= ~finite
             q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
         t = perf_counter()
-        terms = self.dyn.terms(q, qd, qdd)
+        terms = self.dyn.terms_batch(q, qd, qdd)
         self.seconds['dynamics'] += perf_counter() - t
         t_screen = perf_counter()
         tau = terms['tau']
@@ -1206,61 +579,30 @@ class ColumnarRunner:
             for step in steps.values():
                 inside = (nowc >= step.begin_s) & (nowc < step.end_s)
                 special |= inside
-                special[1:] |= inside[:-1]
-        # -- the detector's checks, element-wise as it makes them, assuming each cycle's
-        # previous detector sample is the previous cycle (else that cycle is special) --
-        dt = np.empty(N)
-        dt[0] = 1.0
-        dt[1:] = nowc[1:] - nowc[:-1]
+                special[1:] |= inside[:-1] | ((nowc[:-1] < step.end_s) & (step.begin_s < nowc[1:]))
+        # The cycles whose events the trajectory's preview holds (TorquePipeline.command serves
+        # them: the detector does not run); where that starts or stops, or the trajectory
+        # changes, the pipeline's cycle hands over.
+        served = np.full(N, -1, dtype=np.int64)
+        if has_traj and use.any() and p.evaluations:
+            for gen, ev in p.evaluations.items():
+                served[use & (block.generation == gen) & (ev.activation_s <= nowc) & (nowc <= ev.end_s)] = gen
         if N > 1:
-            dq = np.abs(q[1:] - q[:-1])
-            thr = np.minimum(det._pos_rel * dt[1:, None], det._pos_abs)
-            special[1:] |= (dq > thr).any(1)
-            dtau = np.abs(tau[1:] - tau[:-1])
-            special[1:] |= (dtau > det._step).any(1)
             special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
-        rate = np.zeros((N, q.shape[1]))
-        if N > 1:
-            rate[1:] = dtau / dt[1:, None]
-        inside = det._half_range - np.abs(q - det._mid)
-        # (on condition, off condition) per level kind, (N, n) each
-        levels = {
-            JumpKind.VELOCITY: (np.abs(qd) > det._vel, np.abs(qd) < det._vel_clear),
-            JumpKind.ACCELERATION: (np.abs(qdd) > det._acc, np.abs(qdd) < det._acc_clear),
-            JumpKind.TORQUE_RATE: (rate > det._rate, rate < det._rate_clear),
-            JumpKind.LIMIT_PROXIMITY: (inside < det._margin, inside > det._margin_clear),
-            JumpKind.JOINT_LIMIT: (inside < 0.0, inside > det._viol_clear),
-        }
-        # per kind, (on, off) as (n, N) rows; a row's sample indices are found when first asked
-        self.level_rows = {kind: (np.ascontiguousarray(on.T), np.ascontiguousarray(off.T))
-                           for kind, (on, off) in levels.items()}
-        self.level_idx: dict[tuple, np.ndarray] = {}
-        th = det.thresholds
-        meas = self.screen.measures(q, th)
-        sing = {'jacobian': (th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])}
-        if det._geometry is not None:
-            for name, enter, leave in (('wrist', th.wrist_enter_rad, th.wrist_leave_rad),
-                                       ('elbow', th.elbow_enter_rad, th.elbow_leave_rad),
-                                       ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m)):
-                sing[name] = (enter, leave, meas[name], meas[name])
-            q5 = q[:, 4]
-            special |= np.abs(q5) < th.wrist_flip_zone_rad
-            if N > 1:
-                special[1:] |= (q5[1:] > 0.0) != (q5[:-1] > 0.0)
-        eps = SING_MARGIN
-        # (could turn on while inactive, could turn off while active), as sample indices
-        # (the masks; their sample indices are found when first asked)
-        self.sing_rows = {name: (lo < enter + eps, hi > leave - eps) for name, (enter, leave, lo, hi) in sing.items()}
-        self.sing_idx: dict[tuple, np.ndarray] = {}
+            special[1:] |= served[1:] != served[:-1]
         self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
-                        any_cl=any_cl, use=use, terms=terms)
+                        any_cl=any_cl, use=use, terms=terms, served=served,
+                        gen=block.generation if has_traj else None)
         static = np.flatnonzero(special)
         self.seconds['screen'] += perf_counter() - t_screen
         sched = rep.schedule
         force = False
+        self.evaluated = None
         pos = 0
         while pos < N:
-            s = pos if force else self._next_special(pos, static, nowc, any_cl, q, sched)
+            s = pos if force else self._next_special(pos, static, nowc, any_cl, sched)
+            if s > pos:
+                s = self._detect(pos, s)
             if s > pos:
                 self._commit(pos, s)
             if s >= N:
@@ -1271,42 +613,69 @@ class ColumnarRunner:
             rep.k += 1
             self.seconds['general'] += perf_counter() - t
             self.stats['general_cycles'] += 1
-            last = p.last
+            last, st = p.last, det.state
+            checked = (st.t_q == nowc[s] and st.t_tau == nowc[s] and st.tau_prev.tobytes() == tau[s].tobytes())
             force = not (last.publish and last.source == ('trajectory' if use[s] else 'measured')
-                         and det._t_q == nowc[s] and det._t_tau == nowc[s]
-                         and last.q_rad.tobytes() == q[s].tobytes() and det._tau_prev.tobytes() == tau[s].tobytes())
+                         and last.q_rad.tobytes() == q[s].tobytes() and last.predicted == (served[s] >= 0)
+                         and (last.predicted or checked))
+            ev = self.evaluated
+            if force or ev is None or s not in ev[2]:
+                # The stretch's evaluation holds what the detector does only through its own events.
+                self.evaluated = None
             if force and last.publish and last.source in ('trajectory', 'measured') and not p.stale and (
                     last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != tau_out[s].tobytes()):
                 self.stats['mismatches'] = self.stats.get('mismatches', 0) + 1
             pos = s + 1
 
-    def _next_special(self, pos: int, static: np.ndarray, nowc: np.ndarray, any_cl: np.ndarray, q: np.ndarray,
-                      sched) -> int:
-        det = self.det
+    def _next_special(self, pos: int, static: np.ndarray, nowc: np.ndarray, any_cl: np.ndarray, sched) -> int:
+        """The next cycle from `pos` on that the pipeline itself must run: one of `static`,
+        a /diagnostics period, a clamp that starts."""
         if sched.next_s is None or nowc[pos] < sched.next_s - sched.period_s:
             return pos
         if any_cl[pos] and not sched._was_clamped:
             return pos
-        anchor = det._anchor
-        if det._geometry is not None and anchor is not None and (q[pos, 4] > 0.0) != (anchor[1] > 0.0):
-            return pos
-        best = _first_at_or_after(static, pos)
-        best = min(best, int(np.searchsorted(nowc, sched.next_s, side='left')))
-        for kind, rows in self.level_rows.items():
-            active = det._active[kind]
-            for jn in range(len(rows[0])):
-                key = (kind, jn, bool(active[jn]))
-                idx = self.level_idx.get(key)
-                if idx is None:
-                    idx = self.level_idx[key] = np.flatnonzero(rows[1 if key[2] else 0][jn])
-                best = min(best, _first_at_or_after(idx, pos))
-        for name, rows in self.sing_rows.items():
-            key = (name, bool(det._sing_active[name]))
-            idx = self.sing_idx.get(key)
-            if idx is None:
-                idx = self.sing_idx[key] = np.flatnonzero(rows[1 if key[1] else 0])
-            best = min(best, _first_at_or_after(idx, pos))
+        best = min(_first_at_or_after(static, pos), int(np.searchsorted(nowc, sched.next_s, side='left')))
         return max(best, pos)
+
+    def _detect(self, a: int, b: int) -> int:
+        """The jump checks of cycles [a, b) of the block by the detector's own block check
+        (JumpDetector.update_block, the node's per-cycle check batched), up to the first
+        cycle with an event, whose index is returned (it is the pipeline's: its statuses go
+        out), else b. Where the events are is found once per stretch, by the engine's
+        evaluation of it from the detector's state (on its own detector)."""
+        det, cy = self.det, self.cyc
+        gen = int(cy['served'][a])
+        if gen >= 0:
+            return self._served(a, b, gen)
+        t = perf_counter()
+        nowc, q, qd, qdd, tau = cy['nowc'], cy['q'], cy['qd'], cy['qdd'], cy['tau']
+        if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[1]):
+            sl = slice(a, b)
+            ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl])
+            rows = np.unique(np.fromiter((e.index - ev.first_index for e in ev.events), dtype=np.int64,
+                                         count=len(ev.events))) + a
+            self.evaluated = (a, b, rows)
+        end = min(b, _first_at_or_after(self.evaluated[2], a))
+        if end > a:
+            sl = slice(a, end)
+            events = det.update_block(nowc[sl], q[sl], qd[sl], qdd[sl], tau[sl])
+            if events:
+                raise RuntimeError(f'columnar replay: the detector found {events[0].kind.value} at '
+                                   f't={events[0].t_s:.6f} s, where the engine\'s evaluation found none')
+        self.seconds['detector'] += perf_counter() - t
+        return end
+
+    def _served(self, a: int, b: int, gen: int) -> int:
+        """_detect for cycles whose events the preview of trajectory `gen` holds: up to the
+        first that serves one (TorquePipeline._serve), which is the pipeline's."""
+        p, nowc = self.p, self.cyc['nowc']
+        ev = p.evaluations[gen]
+        events = ev.events_in(p._served_s.get(gen, ev.served_after_s), float(nowc[b - 1]))
+        if events:
+            b = min(b, int(np.searchsorted(nowc, min(e.t_s for e in events), side='left')))
+        if b > a:
+            p._served_s[gen] = float(nowc[b - 1])
+        return b
 
     def _sync_inputs(self, upto: int, write: bool = True) -> list[tuple[str, int, Any]]:
         """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted);
@@ -1339,7 +708,7 @@ class ColumnarRunner:
         if self.out is not None and self.with_inputs:
             fed = self.msgs[a:b + 1]
             if write:
-                self.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
+                self.out.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
                 fed = []
         loop.read += count
         loop.last_ns = t_b
@@ -1352,7 +721,7 @@ class ColumnarRunner:
         a state change beyond what is fast-forwarded here."""
         from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S, CycleResult
 
-        rep, p, det, cy = self.rep, self.p, self.det, self.cyc
+        rep, p, cy = self.rep, self.p, self.cyc
         inputs = self._sync_inputs(self.block_i + int(self.mi[b - 1]), write=False)
         n = b - a
         L = b - 1
@@ -1365,8 +734,7 @@ class ColumnarRunner:
         terms_cmd = np.stack([terms[name][sl][:, idx] for name in TORQUE_TERMS], axis=1)
         if self.out is not None:
             t_enc = perf_counter()
-            t_list = c[sl].tolist()
-            arrays = self.encoder.encode(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
+            arrays = self.encoder.cycles(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
             conns = self._conn_ids()
             # Replayer._publish: ~/feedforward and ~/torque_terms when the state schedule says
             # so (every cycle at state_publish_rate_hz 0), asked once per published cycle.
@@ -1376,24 +744,14 @@ class ColumnarRunner:
                 due = [sched.due(x) for x in (c[sl] * 1e-9).tolist()]
                 if all(due):
                     due = None
+            t = perf_counter()
+            self.seconds['encode'] += t - t_enc
             if inputs or due is not None:
                 # Inputs between the cycles, in the general path's order: an input logged at t
                 # after the outputs of the cycles before t.
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
                 self._write_with_inputs(conns, c[sl], arrays, inputs, due)
-            elif self._plain_mcap():
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
-                self.write_cycles_mcap(conns, c[sl], arrays)
             else:
-                parts = []
-                for arr in arrays:
-                    buf, ln = arr.tobytes(), arr.shape[1]
-                    parts.append([buf[k * ln:(k + 1) * ln] for k in range(n)])
-                t = perf_counter()
-                self.seconds['encode'] += t - t_enc
-                self.write_cycles(conns, t_list, parts)
+                self.out.write_cycles(conns, c[sl], arrays)
             self.seconds['write'] += perf_counter() - t
         # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
         p.faults.pop('freshness', None)
@@ -1410,31 +768,13 @@ class ColumnarRunner:
         n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
         p.clamp_count += n_cl
         src = 'trajectory' if cy['use'][L] else 'measured'
+        origin = p.origin_s
+        if cy['use'][L] and cy['gen'] is not None:
+            step_origin = p.steps.get(int(cy['gen'][L]), (None, None))[0]
+            origin = origin if step_origin is None else step_origin
         p.last = CycleResult(True, src, tau_out[L].copy(), q[L].copy(), qd[L].copy(), qdd[L].copy(),
-                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [])
-        # The detector: n samples without an event.
-        first_index = det._count
-        det._count += n
-        t_last = float(nowc[L])
-        det._t_last = t_last
-        det._q_prev[:] = q[L]
-        det._t_q = t_last
-        det._tau_prev[:] = tau[L]
-        det._t_tau = t_last
-        det._seg_prev = None
-        for key, bad in det._bad_input.items():
-            if bad:
-                det._bad_input[key] = False
-        index_last = first_index + n - 1
-        if det._geometry is not None:
-            q4, q5, q6 = q[L, 3:6].tolist()
-            det._anchor = (index_last, q5, q4, q6)
-        before = dict(det._sing_active)
-        events: list = []
-        det._check_singularity(t_last, index_last, q[L], events)
-        if events or det._sing_active != before:
-            raise RuntimeError('columnar replay: the singularity screen missed a transition '
-                               f'at t={t_last:.6f} s ({events or det._sing_active})')
+                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [],
+                             tau_rnea_nm=tau[L].copy(), origin_s=origin, predicted=bool(cy['served'][L] >= 0))
         rep.schedule._was_clamped = bool(cy['any_cl'][L])
         s = rep.summary
         s.cycles += n

@@ -143,6 +143,8 @@ def config_from_params(values: Mapping[str, Any], robot: RobotModel) -> Pipeline
         joint_state_limit_margin_rad=values['joint_state_limit_margin_rad'],
         trajectory_velocity_margin=values['trajectory_velocity_margin'],
         friction_feedforward=values.get('friction_feedforward', True),
+        control_rate_hz=values['control_rate_hz'],
+        preview_on_jump=values['preview.on_jump'],
     )
 
 

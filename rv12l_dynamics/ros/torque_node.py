@@ -22,22 +22,21 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import diagnostic_msgs.msg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
 from rv12l_dynamics.engine.messages import (
-    TORQUE_TERMS, JointStateDecoder, SerializedTemplate, stamp_s, torque_terms_layout,
-    wrench_parts)
+    TORQUE_TERMS, JointStateDecoder, stamp_s, wrench_parts)
 from rv12l_dynamics.engine.node_config import (
     contact_from_params,
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
@@ -269,36 +268,10 @@ class TorqueNode(Node):
                                           durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.contact_pub.publish(Bool(data=False))
 
-        # Messages are made once and refilled each cycle: the loop allocates no message classes.
-        # Their float arrays are array.array buffers (what rclpy keeps for float64[] fields)
-        # with numpy views on them, so a cycle writes the numbers in place: no lists, and no
-        # field setters checking every value.
+        # The three per-cycle messages go out as serialized templates patched in place (the
+        # encoder replay writes its bags with): no message classes, no allocation per cycle.
         n = len(self.joints)
-        self.effort_msg = Float64MultiArray()
-        self.effort_msg.data = array.array('d', bytes(8 * n))
-        self.feedforward_msg = JointState()
-        self.feedforward_msg.name = list(self.joints)
-        self.feedforward_msg.position = array.array('d', bytes(8 * n))
-        self.feedforward_msg.velocity = array.array('d', bytes(8 * n))
-        self.feedforward_msg.effort = array.array('d', bytes(8 * n))
-        self.terms_msg = Float64MultiArray()
-        self.terms_msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
-                                     for label, size, stride in torque_terms_layout(self.joints)]
-        self.terms_msg.data = array.array('d', bytes(8 * len(TORQUE_TERMS) * n))
-        # The three per-cycle messages go out as serialized templates patched in place.
-        n_terms = len(TORQUE_TERMS) * n
-        sentinel = (np.arange(1, 3 * n + n_terms + 1, dtype=np.float64) + 0.123456789) * 1.0000001
-        self.effort_msg.data = array.array('d', sentinel[:n])
-        self._effort_raw = SerializedTemplate(serialize_message(self.effort_msg), [sentinel[:n]])
-        ff = self.feedforward_msg
-        ff.header.stamp.sec, ff.header.stamp.nanosec = 1_234_567_890, 123_456_789
-        ff.position = array.array('d', sentinel[:n])
-        ff.velocity = array.array('d', sentinel[n:2 * n])
-        ff.effort = array.array('d', sentinel[2 * n:3 * n])
-        self._ff_raw = SerializedTemplate(serialize_message(ff), [sentinel[:n], sentinel[n:2 * n], sentinel[2 * n:3 * n]],
-                                          stamp=(1_234_567_890, 123_456_789))
-        self.terms_msg.data = array.array('d', sentinel[3 * n:])
-        self._terms_raw = SerializedTemplate(serialize_message(self.terms_msg), [sentinel[3 * n:]])
+        self._effort_raw, self._ff_raw, self._terms_raw = OutputEncoder(self.joints).templates()
         self._effort_out, = self._effort_raw.arrays
         self._position_out, self._velocity_out, self._ff_effort_out = self._ff_raw.arrays
         self.terms_buf = self._terms_raw.arrays[0].reshape(len(TORQUE_TERMS), n)
@@ -579,6 +552,8 @@ class TorqueNode(Node):
                 self._rejected('joint_trajectory', prepared)
                 continue
             reason = self.pipeline.install_trajectory(prepared, now_s)
+            if prepared.preview is not None:
+                self._publish_preview(prepared.preview)
             if reason:
                 self.get_logger().warn(reason)
                 self._publish_diagnostics()
@@ -761,14 +736,22 @@ class TorqueNode(Node):
                 self.get_logger().info(status.message + ' again')
         self._publishers_status = status
 
+    def _publish_preview(self, preview) -> None:
+        """The trajectory's preview on /diagnostics at once (before it starts), logged unless OK."""
+        status = preview.status(self._name, self.pipeline.robot.joint_names, self.values['diagnostics.hardware_id'])
+        self._send([status])
+        if status.level >= diagnostics.ERROR:
+            self.get_logger().error(f'{status.name}: {status.message}')
+        elif status.level == diagnostics.WARN:
+            self.get_logger().warn(f'{status.name}: {status.message}')
+
     def _publish_diagnostics(self) -> None:
         """Publish the statuses now (a rejected trajectory is reported at once)."""
         statuses = self.pipeline.statuses(self.get_name(), self.now_s(), self.values['diagnostics.hardware_id'])
         self._send([s for s in statuses if s.level != diagnostics.OK])
 
     def _send(self, statuses) -> None:
-        self.diag_pub.publish(diagnostics.to_ros_array(statuses, diagnostic_msgs.msg,
-                                                       self.get_clock().now().to_msg()))
+        self.diag_pub.publish(diagnostic_array(statuses, self.get_clock().now().nanoseconds))
 
 
 def _too_long(spec, value) -> bool:
