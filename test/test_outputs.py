@@ -281,3 +281,17 @@ def test_help_documents_the_exit_statuses():
     for command in ('replay', 'report', 'plan'):
         text = ' '.join(rv12l(command, '--help').stdout.split())
         assert 'exit status: 0 done' in text and '3 an output could not be written' in text, command
+
+
+@pytest.mark.parametrize('command', [['replay', 'seam'], PLAN, ['program', str(REPO / 'test' / 'data' / 'program_three_seams.yaml')]])
+def test_force_never_replaces_a_bag_another_tool_recorded(user, command):
+    """A bag `ros2 bag record` (here rosbags' Writer) made is the user's: --force replaces only
+    bags this package wrote (review: `rv12l program -o userbag --force` deleted a recording)."""
+    from rosbags.rosbag2 import Writer
+
+    recorded = user / 'recorded'
+    with Writer(recorded, version=9):
+        pass  # an empty recording: metadata.yaml and its storage file
+    before = tree(recorded)
+    refused(rv12l(*command, '-o', str(recorded), '--force', cwd=user), 'a bag this package did not write')
+    assert tree(recorded) == before

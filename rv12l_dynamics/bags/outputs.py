@@ -4,8 +4,9 @@ What `--force` may replace, where an output is written before it is complete, ho
 in place, and what a killed process left behind. The rules:
 
 - An existing output is replaced only with force, and only when it is what this package
-  writes there: a ROS 2 bag directory (metadata.yaml, the storage files it lists and nothing
-  else), a report folder this package marked, a summary table it wrote. A plain file, a
+  writes there: a ROS 2 bag directory this package wrote (metadata.yaml whose custom_data
+  carries WRITER_KEY, the storage files it lists and nothing else; a bag `ros2 bag record` made is
+  the user's), a report folder this package marked, a summary table it wrote. A plain file, a
   folder holding anything else, a symbolic link, the filesystem root: refused, force or not,
   with the reason. An empty folder holds nothing to lose: force replaces it (a report may
   go into one without force, as `mkdir rep; rv12l report -o rep` always did).
@@ -100,13 +101,34 @@ def _listed_files(metadata: Path) -> list[str] | str:
         return f'its metadata.yaml is not a rosbag2 one ({type(err).__name__})'
 
 
+WRITER_KEY = 'rv12l_dynamics.writer'
+"""custom_data key every bag this package writes carries (bags/writer.py): only such a bag may
+--force replace; a bag recorded by `ros2 bag record` or another tool is the user's."""
+WRITER_MARK = 'rv12l_dynamics'
+
+
+def _written_by_us(metadata: Path) -> bool:
+    from ruamel.yaml import YAML
+
+    try:
+        doc = YAML(typ='safe').load(metadata.read_text(encoding='utf-8'))
+        custom = doc['rosbag2_bagfile_information'].get('custom_data') or {}
+        return custom.get(WRITER_KEY) == WRITER_MARK
+    except Exception:  # noqa: BLE001 - unreadable: not known to be ours
+        return False
+
+
 def bag_foreign(path: Path) -> str | None:
-    """None for a ROS 2 bag directory holding nothing but its metadata and storage files."""
+    """None for a ROS 2 bag directory this package wrote (its metadata's custom_data says so),
+    holding nothing but its metadata and storage files."""
     if not (path / 'metadata.yaml').is_file():
         return 'not a ROS 2 bag directory (no metadata.yaml)'
     listed = _listed_files(path / 'metadata.yaml')
     if isinstance(listed, str):
         return listed
+    if not _written_by_us(path / 'metadata.yaml'):
+        return ('a bag this package did not write (recorded by ros2 bag or another tool, or by a version '
+                'before the mark): --force replaces only bags rv12l_dynamics wrote')
     # sqlite's journal files sit beside a .db3 that was open when its writer died.
     own = {'metadata.yaml', *listed, *(f + s for f in listed for s in ('-wal', '-shm', '-journal'))}
     extra = sorted(p.name + ('/' if p.is_dir() else '') for p in path.iterdir() if p.name not in own)

@@ -29,7 +29,7 @@ import numpy as np
 
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.bags.outputs import (BAG, Staging, Target, WriteFailed, bag_inner, claim, failure_text,
-                                         is_write_failure)
+                                         is_write_failure, WRITER_KEY, WRITER_MARK)
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
@@ -240,9 +240,10 @@ class BagWriter:
                 storage.close_chunk()
 
     def commit(self, custom: Mapping[str, str] | None = None) -> Path:
-        """Close the bag (with `custom` in its metadata's custom_data) and rename it into place
-        (replacing an old one only now)."""
-        for key, value in (custom or {}).items():
+        """Close the bag (with `custom` in its metadata's custom_data, and the mark that this
+        package wrote it: outputs.WRITER_KEY) and rename it into place (replacing an old one
+        only now)."""
+        for key, value in {**(custom or {}), WRITER_KEY: WRITER_MARK}.items():
             self.writer.set_custom_data(key, value)
         self.writer.close()
         return self.stage.commit()

@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     q, qd, qdd = traj.evaluate(t)
     written = None
     if target is not None:
-        from rv12l_dynamics.reference.synthbags import Recording, write_recording
+        from rv12l_dynamics.bags.tracking import Recording, write_recording
 
         record = {'q_start_rad': q_start.tolist(), 'a': traj.a.tolist(), 'b': traj.b.tolist(),
                   'period_s': args.period, 'periods': args.periods, 'condition_number': ex.condition_number}

@@ -87,8 +87,8 @@ def record_bag(truth: GroundTruth, joint_names, motion, duration_s: float, path,
     """A bag of what the true robot's drives report while following `motion` (t_s -> (q, qd,
     qdd), rad, rad/s, rad/s^2, t from the first state) for duration_s: /joint_states with
     position, velocity and effort (its torque) plus white noise, at rate_hz
-    (reference.synthbags.write_recording, today's bag writer of `rv12l plan -o`)."""
-    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+    (bags.tracking.write_recording, the bag writer of `rv12l plan -o`)."""
+    from rv12l_dynamics.bags.tracking import Recording, write_recording
 
     rng = np.random.default_rng(seed)
     n = len(joint_names)
