@@ -30,13 +30,15 @@ TERM_LABELS = {'inertial': 'inertial A(q) qdd', 'coriolis_centrifugal': 'Corioli
 CLUSTER_S = 0.05
 """Events closer than this (s) are marked as one group: a jump fires several checks at once."""
 FILES = ('positions.png', 'torques.png', 'torque_terms.png', 'report.html', 'series.csv', 'events.csv')
+OPTIONAL_FILES = ('residual.png',)
+"""Written when the replay has them (the torque residual: joint_states with efforts)."""
 
 
 class ReportError(Rv12lError):
     """A report that cannot be drawn: there is nothing to plot."""
 
 
-REPORT = report_kind(FILES)
+REPORT = report_kind(FILES + OPTIONAL_FILES)
 """A report folder: FILES and the marker; --force replaces nothing else (outputs.claim)."""
 
 
@@ -201,6 +203,8 @@ def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, 
     paths['positions.png'] = out / 'positions.png'
     fig.savefig(paths['positions.png'], dpi=110)
     plt.close(fig)
+    if series.residual is not None:
+        paths['residual.png'] = _residual_figure(plt, series, title, out / 'residual.png')
 
     # Figs. 5 and 7: the drive torques, one panel per joint (their scales differ 100-fold).
     rows = (len(names) + 1) // 2
@@ -263,6 +267,34 @@ def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, 
     return paths
 
 
+def _residual_figure(plt, series: ReplaySeries, title: str, path: Path) -> Path:
+    """The torque residual of each joint against its contact threshold, contacts marked."""
+    t, r, thr, names, contacts = series.residual
+    t = t - series.t0_s
+    rows = (len(names) + 1) // 2
+    fig, axes = plt.subplots(rows, 2, figsize=(12, 2.1 * rows + 1.4), sharex=True, squeeze=False)
+    for j, name in enumerate(names):
+        ax = axes[j // 2][j % 2]
+        ax.plot(t, r[:, j], lw=1.0, color='#1f77b4')
+        for sign in (1, -1):
+            ax.axhline(sign * thr[j], color='#d62728', lw=0.9, ls='--')
+        for c in contacts:
+            ax.axvspan(c.onset_s - series.t0_s, (c.ended_s if c.ended_s is not None else t[-1] + series.t0_s)
+                       - series.t0_s, color='#d62728', alpha=0.15, lw=0)
+        ax.set_ylabel(f'{name}, N m')
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel('time since the first input, s')
+    if len(names) % 2:
+        axes[-1][-1].set_visible(False)
+    fig.suptitle(f'{title}: torque residual (momentum observer) against the contact thresholds (dashed); '
+                 f'{len(contacts)} contact(s) shaded', fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_series_csv(series: ReplaySeries, path: Path) -> None:
     """One row per published cycle: time (s), source, q (rad), qd (rad/s), tau and eq. 2 terms (N m)."""
     names = series.joint_names
@@ -288,6 +320,15 @@ def _html(summary: ReplaySummary, title: str, images: dict[str, Path], events: l
     def img(name: str, alt: str) -> str:
         data = base64.b64encode(images[name].read_bytes()).decode('ascii')
         return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+    residual_html = ''
+    if 'residual.png' in images:
+        n = len(summary.contacts)
+        residual_html = (f"<h2>Torque residual (contact supervision)</h2><p>{n} contact(s)"
+                         + (': ' + '; '.join(html.escape(f'at {c.detected_s - summary.t0_s:.3f} s on {", ".join(c.joints)}, '
+                                                         f'{np.linalg.norm(c.wrench_base[:3]):.0f} N at the tool')
+                                             for c in summary.contacts[:10]) if n else '')
+                         + ".</p>" + img('residual.png', 'Torque residual per joint, N m, against the contact thresholds'))
 
     kinds = summary.jumps_by_kind
     rows = ''.join(
@@ -322,7 +363,7 @@ Times are seconds since the first input message.</p>
 {seam}{verdict}{damaged}
 <h2>Joint positions (figs. 4 and 6)</h2>{img('positions.png', 'Joint positions over time, deg, with the jump events marked')}
 <h2>Drive torques (figs. 5 and 7)</h2>{img('torques.png', 'Commanded drive torques over time, N m, with the jump events marked')}
-<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m; the axes show the seam, values off scale are triangles at the edge; dash-dot: the effort limits')}
+<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m; the axes show the seam, values off scale are triangles at the edge; dash-dot: the effort limits')}{residual_html}
 <h2>Peak torques</h2>
 <table><tr><th>joint</th><th>peak |torque| (of the finite values), N m</th><th>at t, s</th></tr>{peaks}</table>
 <h2>Events ({len(events)})</h2>
@@ -415,5 +456,6 @@ def write_report(summary: ReplaySummary, out_dir: str | Path | Target, title: st
             w.writerows(events)
         (tmp / 'report.html').write_text(_html(summary, title, images, events), encoding='utf-8')
     files = {name: out_dir / name for name in FILES}
+    files.update({name: out_dir / name for name in OPTIONAL_FILES if name in images})
     files['html'] = out_dir / 'report.html'
     return files

@@ -440,9 +440,12 @@ class ColumnarRunner:
             first = msgs[i][2]
             layout = _layout(first)
         names = layout.names
-        npos, nvel, _ = layout.counts
+        npos, nvel, neff = layout.counts
         if npos != len(names) or nvel not in (0, len(names)):
             raise NotColumnar('array lengths do not match the names')
+        if neff and self.rep.contact is not None:
+            # The torque residual is supervised message by message (Replayer.feed), as the node does.
+            raise NotColumnar('joint_states carry efforts: the torque residual is supervised')
         try:
             idx = self.p.robot.index_of(names)
         except Exception as err:  # noqa: BLE001 - InputError: the general path rejects them

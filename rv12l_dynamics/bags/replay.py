@@ -248,6 +248,9 @@ class ReplaySeries:
         events: Every jump-detector event, in time order.
         effort_limit_nm: Per joint, the effort limit (N m) the torques were clamped to, when
             known (the report's axes are bounded by it).
+        residual: When joint_states carried efforts: (stamp times s, residuals N m in model
+            joint order, thresholds N m, model joint names, contacts) of the torque-residual
+            supervision; None otherwise.
     """
 
     joint_names: tuple[str, ...]
@@ -261,6 +264,7 @@ class ReplaySeries:
     source: list[str]
     events: list[JumpEvent]
     effort_limit_nm: np.ndarray | None = None
+    residual: tuple | None = None
 
 
 @dataclass
@@ -308,6 +312,9 @@ class ReplaySummary:
     peak_torque_nm: dict[str, float] = field(default_factory=dict)
     peak_time_s: dict[str, float] = field(default_factory=dict)
     clamped_cycles: int = 0
+    contacts: list = field(default_factory=list)
+    """residual.Contact of every contact the torque-residual supervision raised (joint_states
+    with efforts), in time order."""
     stale_cycles: int = 0
     t0_s: float = 0.0
     damaged: str | None = None
@@ -350,6 +357,9 @@ class ReplaySummary:
                         if self.stale_cycles else ''))
         lines.append(f'  duration: {self.duration_s:.3f} s of bag time in {self.wall_s:.2f} s '
                      f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} cycles/s)')
+        if self.contacts:
+            lines.append(f'  contacts (torque residual): {len(self.contacts)}, the first at '
+                         f't0+{self.contacts[0].detected_s - self.t0_s:.3f} s on {", ".join(self.contacts[0].joints)}')
         kinds = self.jumps_by_kind
         lines.append('  jumps: ' + (', '.join(f'{k} {v}' for k, v in sorted(kinds.items())) if kinds else 'none'))
         # As the node's /diagnostics and log show them: one line per incident, with the remedy.
@@ -638,6 +648,12 @@ class Replayer:
         self.record = record
         self.rows: dict[str, list] = {k: [] for k in ('t', 'q', 'qd', 'qdd', 'tau', 'terms', 'source')}
         self.topic_ns = {name: topics[name] for name in OUTPUTS}
+        from rv12l_dynamics.engine.node_config import contact_from_params
+
+        # The torque-residual supervision, as the node runs it on joint_states' efforts.
+        self.contact = contact_from_params(self.values, self.pipeline.robot)
+        self._contact_idx: tuple[tuple[str, ...], np.ndarray] | None = None
+        self.residual_rows: list[tuple[float, np.ndarray]] = []
 
     # -- the clock --
 
@@ -660,6 +676,13 @@ class Replayer:
         while self.k == 0 or self.cycle_ns(self.k - 1) < last_ns:
             self._timer(self.cycle_ns(self.k))
             self.k += 1
+        if self.contact is not None:
+            from rv12l_dynamics.engine.residual import contact_message
+
+            # Said with their final account (the wrench at each contact's peak), the first five.
+            for contact in self.summary.contacts[:5]:
+                self.summary.warnings.append(
+                    f'contact: {contact_message(contact, self.pipeline.robot.joint_names, self.t0_ns * 1e-9)}')
 
     def _timer(self, t_ns: int) -> None:
         if self.triggered:
@@ -681,6 +704,9 @@ class Replayer:
         if name == 'joint_states':
             others = self.pipeline.joint_states_not_the_arm
             reason = self.pipeline.joint_state(msg.name, msg.position, msg.velocity, stamp_s(msg.header.stamp), now)
+            if (reason is None and self.contact is not None and self.pipeline.joint_states_not_the_arm == others
+                    and len(msg.effort)):
+                self._supervise_contact(msg)
             if others == 0 and self.pipeline.joint_states_not_the_arm == 1:
                 s.warnings.append(f'joint_states at t={now:.6f} s name none of the arm\'s joints ({", ".join(msg.name)}): '
                                   'another device\'s, ignored (as the node does; counted in input validation)')
@@ -703,6 +729,31 @@ class Replayer:
             s.rejected[name] += 1
             if s.rejected[name] == 1:
                 s.warnings.append(f'first rejected {name} at {self._since_t0(now)}: {reason}')
+
+    def _supervise_contact(self, msg: Any) -> None:
+        """The accepted state's efforts through the residual observer (ContactSupervisor), as
+        torque_node's _supervise_contact; contacts counted in the summary and said as warnings."""
+        p, c = self.pipeline, self.contact
+        names = tuple(msg.name)
+        if len(msg.effort) != len(names):
+            c.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas, None)
+            return
+        if self._contact_idx is None or self._contact_idx[0] != names:
+            self._contact_idx = (names, p.robot.index_of(names))
+        started = c.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas,
+                           np.asarray(msg.effort, dtype=float)[self._contact_idx[1]])
+        if self.record and c.residual_nm is not None:
+            self.residual_rows.append((p.state_stamp_s, c.residual_nm.copy()))
+        contacts = self.summary.contacts
+        contacts.extend(started)
+        # The latest account of the last contact: its peak so far (the wrench that explains it), its end.
+        latest = c.contact_state.active or c.last
+        if contacts and latest is not None and latest.onset_s == contacts[-1].onset_s:
+            contacts[-1] = latest
+
+    def contact_status(self) -> diagnostics.Status:
+        level, message, values = self.contact.status_fields(self.pipeline.state_stamp_s)
+        return diagnostics.Status(level, f'{NODE_NAME}: contact', message, self.hardware_id, values)
 
     def _since_t0(self, now_s: float) -> str:
         """A bag time as the summary's other times are given: s after the first input."""
@@ -748,7 +799,10 @@ class Replayer:
         if due is not None:
             # The node adds the loop-timing status (wall clock) to the periodic set; a bag has
             # no wall clock to report, so replay leaves it out rather than invent one.
-            self._send(due[0], t_ns)
+            statuses, periodic = due
+            if periodic and self.contact is not None and self.contact.samples:
+                statuses = [*statuses, self.contact_status()]
+            self._send(statuses, t_ns)
 
     def _publish(self, result: CycleResult, t_ns: int) -> None:
         idx = self.idx
@@ -797,7 +851,14 @@ class Replayer:
         return ReplaySeries(self.joints, (self.t0_ns or 0) * 1e-9, np.array(r['t'], dtype=np.int64) * 1e-9,
                             stack('q'), stack('qd'), stack('qdd'), stack('tau'),
                             {name: terms[:, i, :] for i, name in enumerate(TORQUE_TERMS)}, list(r['source']),
-                            list(self.summary.events))
+                            list(self.summary.events), residual=self._residual_series())
+
+    def _residual_series(self):
+        if not self.residual_rows:
+            return None
+        t = np.array([row[0] for row in self.residual_rows])
+        r = np.array([row[1] for row in self.residual_rows])
+        return (t, r, self.contact.threshold_nm.copy(), self.pipeline.robot.joint_names, list(self.summary.contacts))
 
 
 class _Loop:
@@ -1032,6 +1093,8 @@ def summary_record(summary: ReplaySummary, effort_limit_nm: Mapping[str, float])
         't0_ns': round(summary.t0_s * 1e9), 'cycles': summary.cycles, 'commands': summary.commands,
         'clamped_cycles': summary.clamped_cycles, 'stale_cycles': summary.stale_cycles,
         'inputs': dict(summary.inputs), 'rejected': dict(summary.rejected),
+        'contacts': [{'onset_s': c.onset_s, 'detected_s': c.detected_s, 'joints': list(c.joints),
+                      'force_base_n': c.wrench_base[:3].tolist()} for c in summary.contacts],
         'events': [dict(diagnostics.event_values(e)) for e in summary.events]}, separators=(',', ':'))
 
 

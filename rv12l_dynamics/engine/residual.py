@@ -451,12 +451,18 @@ def _observer_of(robot: RobotModel, gain_per_s: float) -> MomentumObserver:
     return MomentumObserver(robot, gain_per_s, lambda qd: friction_torque(qd, coulomb, viscous))
 
 
-def contact_message(c: Contact, joint_names: tuple[str, ...]) -> str:
-    """One line for the operator: where, how much, and what force at the tool explains it."""
+def contact_message(c: Contact, joint_names: tuple[str, ...], t0_s: float | None = None) -> str:
+    """One line for the operator: where, how much, and what force at the tool explains it;
+    times as t0+s when t0_s (s) is given (a replay's first input)."""
     worst = int(np.argmax(np.abs(c.residual_nm) / c.threshold_nm))
     f = c.wrench_base[:3]
-    return (f'contact at t={c.detected_s:.3f} s on {", ".join(c.joints)}: residual {c.residual_nm[worst]:+.1f} N m '
+    return (f'contact at {_at(c.detected_s, t0_s)} on {", ".join(c.joints)}: residual {c.residual_nm[worst]:+.1f} N m '
             f'on {joint_names[worst]} (threshold {c.threshold_nm[worst]:.1f}); a force of {np.linalg.norm(f):.0f} N '
             f'({f[0]:+.0f}, {f[1]:+.0f}, {f[2]:+.0f}) at the tool, at ({c.tool_position_m[0]:.3f}, '
             f'{c.tool_position_m[1]:.3f}, {c.tool_position_m[2]:.3f}) m, explains it'
-            + ('' if c.ended_s is None else f'; ended at {c.ended_s:.3f} s'))
+            + ('' if c.ended_s is None else f'; ended at {_at(c.ended_s, t0_s)}'))
+
+
+
+def _at(t_s: float, t0_s: float | None) -> str:
+    return f't={t_s:.3f} s' if t0_s is None else f't0+{t_s - t0_s:.3f} s'
