@@ -210,8 +210,14 @@ class Peer:
         return predicate()
 
     def close(self) -> None:
+        # The spin thread must be out of spin_once before the node goes: destroying a node an
+        # executor is still waiting on crashed the test process (rclpy, under load). A thread
+        # that does not stop leaves the node to the process's end rather than crash it.
         self._running = False
-        self.thread.join(timeout=2)
+        self.thread.join(timeout=30)
+        if self.thread.is_alive():
+            return
+        self.executor.remove_node(self.node)
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -88,7 +88,9 @@ class Driver:
 
     def close(self):
         self._stop.set()
-        self.thread.join(timeout=2)
+        self.thread.join(timeout=30)  # (publishing while the node is destroyed can crash rclpy)
+        if self.thread.is_alive():
+            return
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
