@@ -164,8 +164,10 @@ def test_bag_failure_leaves_nothing(tmp_path, seam_smooth, monkeypatch):
     def boom(*a, **k):
         raise OSError('disk full')
 
-    import rosbags.rosbag2
-    monkeypatch.setattr(rosbags.rosbag2.Writer, 'write', boom)
+    from rv12l_dynamics.bags.writer import BagWriter
+
+    # (the one bag writer's write of the rows, whichever way it writes them: fast or Writer.write)
+    monkeypatch.setattr(BagWriter, 'write_rows', boom)
     with pytest.raises(WriteFailed, match='disk full'):
         write_bag(seam_smooth, tmp_path / 'seam')
     assert list(tmp_path.iterdir()) == []

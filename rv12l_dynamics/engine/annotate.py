@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rv12l_dynamics.engine.trajectory import DEFAULT_MAX_POINTS, JointTrajectoryData, TrajectorySampler, validate
+from rv12l_dynamics.robot.friction import friction_torque
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -99,7 +100,8 @@ def dense_times_ns(time_from_start_s: np.ndarray, rate_hz: float,
 def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: float = DEFAULT_RATE_HZ, *,
              received_stamp_s: float, joints: Sequence[str] | None = None,
              effort_limits_nm: np.ndarray | None = None, max_points: int = DEFAULT_MAX_POINTS,
-             between_chunks: Callable[[], bool] | None = None) -> AnnotatedTrajectory | None:
+             between_chunks: Callable[[], bool] | None = None,
+             friction: bool = True) -> AnnotatedTrajectory | None:
     """The annotated trajectory of a validated one (trajectory.validate(): model joint order,
     its start time resolved); None if between_chunks said to give up.
 
@@ -112,6 +114,8 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
         effort_limits_nm: Per model joint, N m: efforts clamped to +-these; None: not clamped.
         max_points: The most points (JTC has no cap; the node takes at most this many in).
         between_chunks: Called after every CHUNK_POINTS points; True: give up.
+        friction: Add an identified model's joint friction (robot.friction) at each point's
+            velocity, as the cycle does with friction_feedforward.
     """
     model = checked.joint_names
     times_ns, rate = dense_times_ns(checked.time_from_start_s, rate_hz, max_points)
@@ -130,6 +134,8 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
         sl = slice(lo, lo + CHUNK_POINTS)
         q[sl], qd[sl], qdd[sl] = sampler.sample_many(t_s[sl])
         effort[sl] = dynamics.torque_batch(q[sl], qd[sl], qdd[sl])
+        if friction and dynamics.robot.friction is not None:
+            effort[sl] += friction_torque(qd[sl], *dynamics.robot.friction)
         if between_chunks is not None and between_chunks():
             return None
     clamped = 0
@@ -149,7 +155,8 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
 def controller_message(dynamics: InverseDynamics, traj: JointTrajectoryData, received_s: float,
                        rate_hz: float = DEFAULT_RATE_HZ, *, joints: Sequence[str] | None = None,
                        effort_limits_nm: np.ndarray | None = None, max_points: int = DEFAULT_MAX_POINTS,
-                       between_chunks: Callable[[], bool] | None = None) -> tuple[AnnotatedTrajectory, bytes] | None:
+                       between_chunks: Callable[[], bool] | None = None,
+                       friction: bool = True) -> tuple[AnnotatedTrajectory, bytes] | None:
     """A received trajectory (as decoded, accepted by the node at received_s, s) annotated, and
     the CDR bytes of its JointTrajectory for joint_trajectory_controller; see annotate()
     (None: given up)."""
@@ -157,5 +164,6 @@ def controller_message(dynamics: InverseDynamics, traj: JointTrajectoryData, rec
 
     checked = validate(traj, dynamics.robot.joint_names, received_s, max_points=max_points)
     ann = annotate(dynamics, checked, rate_hz, received_stamp_s=traj.start_time_s, joints=joints,
-                   effort_limits_nm=effort_limits_nm, max_points=max_points, between_chunks=between_chunks)
+                   effort_limits_nm=effort_limits_nm, max_points=max_points, between_chunks=between_chunks,
+                   friction=friction)
     return None if ann is None else (ann, encode_joint_trajectory(ann))

@@ -698,6 +698,10 @@ class TorquePipeline:
             self._sync_detector()
         dyn = self.dynamics
         tau_rnea = dyn.torque_unchecked(q, qd, qdd, wrench, frame)
+        if self.config.friction_feedforward and dyn.robot.friction is not None:
+            # An identified model's joint friction at the commanded velocity (the breakdown,
+            # of the rigid-body torque, leaves it out).
+            tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
         finite = bool(np.isfinite(tau_rnea).all())
         if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).

@@ -592,7 +592,7 @@ class TorqueNode(Node):
             made = controller_message(dyn, traj, received_s, self.values['outputs.trajectory_rate_hz'],
                                       joints=self.joints, max_points=pipeline.sampler.max_points,
                                       effort_limits_nm=cfg.effort_limits_nm if cfg.clamp_efforts else None,
-                                      between_chunks=superseded)
+                                      between_chunks=superseded, friction=cfg.friction_feedforward)
         except Exception as err:  # noqa: BLE001 - said, the node goes on (a MemoryError, a bug)
             self.get_logger().error(f'the trajectory in force could not be sent to joint_trajectory_controller '
                                     f'({type(err).__name__}: {err})')
