@@ -438,3 +438,22 @@ def test_no_limits_no_check():
     TrajectorySampler(NAMES).set(fast, 100.0, (ZERO, None, None))
     with pytest.raises(TrajectoryError):
         TrajectorySampler(NAMES).set(fast, 100.0, (ZERO, None, None), LIMITS)
+
+
+def test_a_trajectory_stamped_at_a_ros_time_samples_as_one_stamped_near_zero():
+    """Segment durations from time_from_start, not from differences of absolute times: at a
+    ROS time of 1.7e9 s those lose 2e-7 s to rounding, and every 25th 10 ms quintic of a seam
+    bent into a torque blip of 0.4 N m (review of the quick-start seam's report)."""
+    names = tuple(f'joint_{i}' for i in range(1, 7))
+    tfs = np.arange(0, 201) * 0.01
+    q = np.outer(np.sin(tfs), np.linspace(0.2, 0.7, 6))
+    qd = np.outer(np.cos(tfs), np.linspace(0.2, 0.7, 6))
+    qdd = np.outer(-np.sin(tfs), np.linspace(0.2, 0.7, 6))
+    out = []
+    for start in (10.0, 1_700_000_000.0):
+        s = TrajectorySampler(names)
+        s.set(JointTrajectoryData(names, start, tfs, q, qd, qdd), start, (q[0], qd[0], qdd[0]))
+        out.append(s.sample_many(start + np.arange(1, 1999) * 0.001))
+    for near_zero, at_ros_time in zip(*out):
+        # what remains is the sample times' own rounding at 1.7e9 s (2.4e-7 s)
+        np.testing.assert_allclose(at_ros_time, near_zero, atol=1e-5)

@@ -683,7 +683,9 @@ class TrajectorySampler:
                                  None if a is None else np.vstack([start_state[2], a[0]]),
                                  np.array([times[0] - activation]), mine[:1])
         if n_points > 1:
-            _spline_coefficients(q, v, a, np.diff(times), mine[int(approach):-1])
+            # (durations from time_from_start: differences of absolute times near 1.7e9 s lose
+            # 2e-7 s to rounding, which bends a 10 ms quintic into a torque blip)
+            _spline_coefficients(q, v, a, np.diff(checked.time_from_start_s), mine[int(approach):-1])
         mine[-1, 0] = q[-1]  # the hold after the last point
         if drop:
             coef = np.concatenate([coef[:n_old], mine[drop:]])
