@@ -363,3 +363,14 @@ def test_validation_gives_contact_thresholds_tighter_than_the_nominal_default(ro
     # the identified model's thresholds are tighter than the nominal default on every joint
     np.testing.assert_array_less(thr, nominal_thr)
     assert modelfile.read(model).joint_names == robot.joint_names
+
+
+def test_a_refused_plot_path_is_refused_before_anything_is_fitted_or_written(full_bags, tmp_path, capsys):
+    """Review: `--plot README.md` ran the fit, wrote the model, then exited 2."""
+    _, fit, check = full_bags
+    notes = tmp_path / 'notes.md'
+    notes.write_text('mine\n')
+    model = tmp_path / 'model.yaml'
+    assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--plot', str(notes)]) == 2
+    assert 'not a .png file' in capsys.readouterr().err
+    assert not model.exists() and notes.read_text() == 'mine\n'

@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
         from rv12l_dynamics.bags.outputs import claim
 
         target = claim(args.output, modelfile.MODEL_FILE, args.force, inputs=inputs)
+    plot_target = _claim_plot(args) if args.plot and args.validate else None
     robot = robot_from_args(args)
     from rv12l_dynamics.identification.identify import identify, identify_payload, nominal_parameters
     from rv12l_dynamics.identification.validation import validate
@@ -115,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     for w in warnings:
         print(f'rv12l identify: warning: {w}', file=sys.stderr)
     written = None if doc is None else modelfile.write(doc, target, args.force)
-    plot = _plot(val, robot.joint_names, Path(args.plot), args) if args.plot else None
+    plot = _plot(val, robot.joint_names, plot_target, args) if plot_target is not None else None
     if args.json:
         print(json.dumps(_json(ident, robot, samples, val, written, plot, warnings)))
         return 0
@@ -174,16 +175,23 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
         print(f'plot: {plot}')
 
 
-def _plot(val, names, path: Path, args) -> Path:
+def _claim_plot(args):
+    """The --plot path, checked before anything is fitted (a refused path costs no fit and
+    leaves no model file written)."""
+    from rv12l_dynamics.bags.outputs import Kind, claim
+
+    return claim(Path(args.plot), Kind('plot', lambda p: None if p.suffix == '.png' else 'not a .png file', file=True),
+                 args.force, inputs=[*args.bags, *args.validate])
+
+
+def _plot(val, names, target, args) -> Path:
     import matplotlib
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from rv12l_dynamics.bags.outputs import Kind, claim, staged
+    from rv12l_dynamics.bags.outputs import staged
 
-    target = claim(path, Kind('plot', lambda p: None if p.suffix == '.png' else 'not a .png file', file=True),
-                   args.force, inputs=[*args.bags, *args.validate])
     rows = (len(names) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows + 1.2), sharex=True, squeeze=False)
     t = val.t_s - val.t_s[0]

@@ -100,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
 def _print(plan, path: Path, elapsed_s: float) -> None:
     seams = len(plan.choices)
     greedy = plan.greedy_reconfigurations
-    print(f'program {path}: {seams} seams, {len(plan.air_moves)} air moves, {plan.duration_s:.2f} s; '
+    print(f'program {path}: {seams} seam{"s" * (seams != 1)}, {len(plan.air_moves)} air move'
+          f'{"s" * (len(plan.air_moves) != 1)}, {plan.duration_s:.2f} s; '
           f'{plan.reconfigurations} reconfigurations between seams (each seam\'s best start alone: {greedy}); '
           f'planned in {elapsed_s:.1f} s')
     for (name, a, b), kind in zip(plan.segments, plan.kinds):

@@ -293,10 +293,10 @@ def _why_not(o: Candidate, c: Candidate, before: Candidate | None, after: Candid
     if (before is not None and before.end_branch != o.branch) or (after is not None and o.end_branch != after.branch):
         return 'would reconfigure in an air move'
     if o.report.detector_warnings > c.report.detector_warnings:
-        return f'{o.report.detector_warnings} jump-detector warnings against {c.report.detector_warnings}'
+        return f'has {o.report.detector_warnings} jump-detector warnings against {c.report.detector_warnings}'
     if o.report.turns != c.report.turns:
-        return 'a whole turn of a wrist joint apart: longer air moves'
-    return 'larger torque steps or longer air moves'
+        return 'is a whole turn of a wrist joint away (longer air moves)'
+    return 'has larger torque steps or longer air moves'
 
 
 def _assemble(robot: RobotModel, program: Program, choices: list[SeamChoice], reconf: int, greedy: int
@@ -339,12 +339,19 @@ def _assemble(robot: RobotModel, program: Program, choices: list[SeamChoice], re
             warnings.append(f'home_deg is near a singularity (smallest singular value of the Jacobian {sigma:.3g}): '
                             'the jump detector will warn there; a home with the wrist and elbow bent avoids it')
     found = whole.detect(robot)
-    errors = [e for e in found if e.severity.name == 'ERROR']
-    if errors:
-        warnings.append(f'the jump detector finds {len(errors)} ERROR(s) along the whole program, the first '
-                        f'{errors[0].kind.value} at {errors[0].t_s:.3f} s')
+    for level in ('ERROR', 'WARN'):
+        hits = [e for e in found if e.severity.name == level]
+        if hits:
+            where = '; '.join(f'{e.kind.value}{" (" + e.joint + ")" if e.joint else ""} at {e.t_s:.2f} s'
+                              f' ({_segment_at(segments, e.t_s)})' for e in hits[:4])
+            warnings.append(f'the jump detector finds {len(hits)} {level}(s) along the whole program: {where}'
+                            + (' ...' if len(hits) > 4 else ''))
     return ProgramPlan(choices, air, reconf, greedy, whole, segments, kinds=kinds, warnings=warnings,
                        robot_links=(robot.base_link, robot.tool_link), effort_limits_nm=robot.limits.effort_nm.copy())
+
+
+def _segment_at(segments: list[tuple[str, float, float]], t_s: float) -> str:
+    return next((name for name, a, b in segments if a <= t_s <= b), 'after the end')
 
 
 def _air(robot: RobotModel, q_from: np.ndarray, q_to: np.ndarray, program: Program) -> Trajectory:
