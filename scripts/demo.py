@@ -110,7 +110,9 @@ def run_seam(name: str, what: str, out_dir: Path) -> dict:
     try:
         # Wait until torque_node subscribes, as a player waits for its subscribers.
         deadline = time.monotonic() + 15
-        while peer.count_publishers('effort_controller/commands') == 0 and time.monotonic() < deadline:
+        # (joint_trajectory is taken by the node's receiver process, discovered on its own)
+        while ((peer.count_publishers('effort_controller/commands') == 0 or peer.count_subscribers('joint_trajectory') == 0)
+               and time.monotonic() < deadline):
             time.sleep(0.05)
         if node_proc.poll() is not None:
             raise SystemExit(f'demo: torque_node exited; see {out_dir / "torque_node.log"}')
