@@ -501,3 +501,19 @@ def test_a_start_deferred_over_a_running_trajectory_is_previewed_through_the_han
     assert prepared.reason is None and prepared.preview is not None
     assert [e.kind.value for e in prepared.preview.events if e.kind.value == 'position_jump'] == []
     assert np.max(np.abs(ref.sample(11.5).q_rad.copy() - ref.sample(10.498).q_rad)) > 0.4  # the arm moves meanwhile
+
+
+def test_a_trajectory_that_waited_for_the_first_joint_states_says_it_starts_late(robot):
+    """Review: a trajectory stamped 'now' that arrives 2.5 s before the first joint_states starts
+    2.5 s into it, as JTC's rule has it; the node said nothing. Now it says so, once."""
+    q0 = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    times = np.linspace(0.0, 5.0, 51)
+    traj = JointTrajectoryData(robot.joint_names, 0.0, times, np.tile(q0, (51, 1)))
+    p = TorquePipeline(robot)
+    assert p.trajectory(traj, 100.0) is None and p.pending_trajectory is not None
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 102.5, 102.5)
+    assert p.late_start is not None and '2.50 s' in p.late_start and p.refused_on_activation is None
+    p2 = TorquePipeline(robot)
+    p2.trajectory(traj, 100.0)
+    p2.joint_state(robot.joint_names, q0, np.zeros(6), 100.02, 100.02)
+    assert p2.late_start is None

@@ -277,7 +277,7 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
 KNOWN_STATE = {
     '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
     '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
-    'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'rejected', 'robot',
+    'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'late_start', 'rejected', 'robot',
     'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
     'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
     'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s', 'evaluations', 'preview', '_served_s', '_predicting',

@@ -710,6 +710,9 @@ class Replayer:
             if others == 0 and self.pipeline.joint_states_not_the_arm == 1:
                 s.warnings.append(f'joint_states at t={now:.6f} s name none of the arm\'s joints ({", ".join(msg.name)}): '
                                   'another device\'s, ignored (as the node does; counted in input validation)')
+            if self.pipeline.late_start:
+                s.warnings.append(f'at {self._since_t0(now)}: {self.pipeline.late_start}')
+                self.pipeline.late_start = None
             refused = self.pipeline.refused_on_activation
             if refused:  # the trajectory that waited for this first state
                 self.pipeline.refused_on_activation = None

@@ -37,6 +37,9 @@ FAULT_HOLD_S = diagnostics.DEFAULT_HOLD_S
 the input validation status at WARN or ERROR after good input is back."""
 
 
+LATE_START_S = 0.1
+"""A trajectory that waited for the first joint_states this long past its start is said."""
+
 FUTURE_STAMP_S = 1.0
 """joint_states stamped more than this (s) ahead of the node clock are rejected: accepted,
 one such stamp made every later, correctly stamped message "older than the last one"."""
@@ -187,6 +190,9 @@ class TorquePipeline:
         # Why it was refused when the first state came (validate() cannot see the start
         # state), for the caller to report as a trajectory rejection; None otherwise.
         self.refused_on_activation: str | None = None
+        self.late_start: str | None = None
+        """Set when a trajectory that waited for the first joint_states starts later than its own
+        start (said once by the node and replay, then cleared)."""
         self.trajectories_rejected = 0
         self.clamp_count = 0
         self.nonfinite_count = 0
@@ -333,6 +339,13 @@ class TorquePipeline:
             traj, came_s = self.pending_trajectory
             self.pending_trajectory = None
             self.refused_on_activation = self._activate(traj, came_s)
+            late = now_s - max(came_s, traj.start_time_s)
+            if self.refused_on_activation is None and late > LATE_START_S:
+                # JTC's rule (a trajectory runs from its own start time) holds, but the operator
+                # should know the first command is not the trajectory's first point.
+                self.late_start = (f'trajectory received {late:.2f} s before the first joint_states: it runs from '
+                                   f'its own start time, so the first effort command is {late:.2f} s into it '
+                                   '(right if the robot\'s controller executed it meanwhile; otherwise send it again)')
         return None
 
     def input_rejected(self, name: str, reason: str, now_s: float) -> str:

@@ -437,6 +437,9 @@ class TorqueNode(Node):
             self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
         if pending is not None and self.pipeline.trajectories_accepted != self._accepted_seen:
             self._accepted(*pending)  # the trajectory that waited for this first state
+        if self.pipeline.late_start:
+            self.get_logger().warn(self.pipeline.late_start)
+            self.pipeline.late_start = None
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
