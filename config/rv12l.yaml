@@ -184,13 +184,14 @@
       # one is refused unread, with a diagnostic. 64 KiB holds the joint_states of about
       # 1000 joints (the arm's 6 take about 300 bytes). (read-only: fixed at start-up)
       max_message_bytes: 65536
-      # "process": joint_trajectory is taken, byte-capped and decoded by a receiver
-      # process the node starts (and restarts, and ends with it), so that a big
-      # trajectory never stalls the control loop (taking an 8.8 MB message in the node
-      # stalled its cycles 19-46 ms); "node": the node takes it itself (one process
-      # less, ~70 MiB of RSS; big trajectories stall the loop). (read-only: fixed at
-      # start-up)
-      trajectory_receiver: "process"
+      # "node": the node takes joint_trajectory itself (big trajectories stall the loop
+      # for tens of ms); "process": a receiver process the node starts (and restarts,
+      # and ends with it) takes, byte-caps and decodes it, so that a big message does
+      # not stall the control loop (160 MB over the cap: 410 -> 12 ms here), at ~70 MiB
+      # of RSS; under load it lost trajectories of a fast burst and the first one of a
+      # publisher that had only just matched it, so it is not the default yet. (read-
+      # only: fixed at start-up)
+      trajectory_receiver: "node"
     qos:
       # History depth of every subscription and publisher (1 to 10000). (read-only:
       # fixed at start-up)

@@ -20,6 +20,10 @@ from test_faults import NAMES, Rig, kv, latest, level
 from test_robustness import big_trajectory_bytes
 
 
+PROCESS = ['-p', 'inputs.trajectory_receiver:=process']
+"""The receiver process (not the default: see the parameter's description)."""
+
+
 def _round_trip(*outcomes):
     read_fd, write_fd = os.pipe()
     reader = OutcomeReader(read_fd)
@@ -88,7 +92,7 @@ def trajectory_counts(rig, since, accepted, rejected):
 def test_with_the_receiver_the_node_takes_refuses_and_reports_as_alone(ros_env):
     """A good trajectory executed; one naming a seventh joint, one over the byte cap and CDR
     garbage refused, each counted and reported as the node reports them itself."""
-    rig = Rig(ros_env, ['-p', 'inputs.max_trajectory_bytes:=100000'])
+    rig = Rig(ros_env, ['-p', 'inputs.max_trajectory_bytes:=100000', *PROCESS])
     try:
         rig.driver()
         wait_commands(rig)
@@ -114,7 +118,7 @@ def test_with_the_receiver_the_node_takes_refuses_and_reports_as_alone(ros_env):
 
 
 def test_a_killed_receiver_is_reported_and_another_started(ros_env):
-    rig = Rig(ros_env)
+    rig = Rig(ros_env, PROCESS)
     try:
         rig.driver()
         wait_commands(rig)
@@ -148,7 +152,7 @@ def _gone(pid: int) -> bool:
 def test_the_receiver_ends_with_the_node(ros_env, how):
     """However the node ends (kill -9; Ctrl-C in a terminal, which signals the receiver too),
     its receiver ends; a Ctrl-C is no receiver death to report."""
-    rig = Rig(ros_env)
+    rig = Rig(ros_env, PROCESS)
     try:
         rig.driver()
         wait_commands(rig)
@@ -185,7 +189,7 @@ def test_a_receiver_that_keeps_dying_leaves_the_node_taking_trajectories_itself(
     says so (log ERROR, WARN on /diagnostics) and subscribes joint_trajectory itself."""
     from rv12l_dynamics.ros.trajectory_receiver import RESTARTS_BEFORE_FALLBACK
 
-    rig = Rig(ros_env)
+    rig = Rig(ros_env, PROCESS)
     try:
         rig.driver()
         wait_commands(rig)

@@ -360,11 +360,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'refused unread, with a diagnostic. 64 KiB holds the joint_states of about 1000 joints '
               '(the arm\'s 6 take about 300 bytes).',
               read_only=True, check=between(1024, 1 << 30, 'bytes')),
-    ParamSpec('inputs.trajectory_receiver', 'process',
-              '"process": joint_trajectory is taken, byte-capped and decoded by a receiver process the '
-              'node starts (and restarts, and ends with it), so that a big trajectory never stalls the '
-              'control loop (taking an 8.8 MB message in the node stalled its cycles 19-46 ms); '
-              '"node": the node takes it itself (one process less, ~70 MiB of RSS; big trajectories stall the loop).',
+    ParamSpec('inputs.trajectory_receiver', 'node',
+              '"node": the node takes joint_trajectory itself (big trajectories stall the loop for tens of '
+              'ms); "process": a receiver process the node starts (and restarts, and ends with it) takes, '
+              'byte-caps and decodes it, so that a big message does not stall the control loop (160 MB over '
+              'the cap: 410 -> 12 ms here), at ~70 MiB of RSS; under load it lost trajectories of a fast burst '
+              'and the first one of a publisher that had only just matched it, so it is not the default yet.',
               read_only=True, check=one_of('process', 'node')),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000).',
               read_only=True, check=lambda v: None if 1 <= v <= 10_000 else 'must be from 1 to 10000'),
