@@ -54,6 +54,10 @@ PHASE_S = 3.0
 """Seconds each phase lasts after its (last) publication."""
 
 
+
+RECEIVER = ['process']
+"""inputs.trajectory_receiver the nodes are started with (--receiver)."""
+
 def run_peer(args: argparse.Namespace) -> int:
     """joint_states at 250 Hz out, effort command arrival times in; written on SIGINT."""
     import signal
@@ -130,8 +134,10 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo
     if tree:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(Path(tree).resolve()), env.get('PYTHONPATH'))))
     log = open(tmp / f'node_{domain}.log', 'w')
+    # (a tree before the parameter says it ignores it, and takes trajectories itself)
     node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
-                             '-p', f'thread_priority:={fifo}'], env=env, stdout=log, stderr=subprocess.STDOUT)
+                             '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={RECEIVER[0]}'],
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
     peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
                              '--out', str(out)], env=env)
@@ -215,10 +221,13 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=61, help='first ROS domain id (one per tree)')
     parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
     parser.add_argument('--log', help='keep the node logs in this folder')
+    parser.add_argument('--receiver', choices=('process', 'node'), default='process',
+                        help='inputs.trajectory_receiver of the nodes (the figures in docs/reliability.md: process)')
     parser.add_argument('--fifo', type=int, default=0,
                         help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
                              'the commands: other work on the machine then delays neither (0: normal scheduling)')
     args = parser.parse_args()
+    RECEIVER[0] = args.receiver
     if args.cmd == 'peer':
         return run_peer(args)
     trees = args.pythonpath or [str(HERE.parent.parent)]
