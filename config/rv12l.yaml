@@ -140,7 +140,7 @@
       # it, the trajectory runs; "reject": the trajectory is refused before it moves,
       # with the reason, and the one in force goes on. At run time it may only be made
       # stricter (warn -> reject) than at start-up. (at run time it may only be made
-      # stricter (higher) than at start-up)
+      # stricter (warn -> reject) than at start-up)
       on_jump: "warn"
     contact:
       # Supervise the torque residual (a generalized-momentum observer on the efforts

@@ -86,7 +86,8 @@ class ParamSpec:
         if self.read_only:
             return 'read-only: fixed at start-up'
         if self.tighter is not None:
-            return f'at run time it may only be made stricter ({self.tighter}) than at start-up'
+            way = ' -> '.join(self.order) if self.order else self.tighter
+            return f'at run time it may only be made stricter ({way}) than at start-up'
         return ''
 
 
