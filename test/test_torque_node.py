@@ -258,8 +258,11 @@ def test_a_branch_flip_gets_an_error_preview_before_its_start(loose_cell, robot)
     assert float(v[f'event.{flip}.magnitude']) > float(v[f'event.{flip}.threshold']) > 0.0
     assert v[f'event.{flip}.joint']
     assert {f'peak_torque_share.{j}' for j in NAMES} <= set(v) and float(v['peak_torque_share.joint_1']) > 0.0
-    log = cell.node.output()
-    assert any('[ERROR]' in line and 'trajectory preview' in line for line in log.splitlines()), log
+
+    # (the log line may be written after the status is on the wire: waited for, not raced)
+    def logged() -> bool:
+        return any('[ERROR]' in line and 'trajectory preview' in line for line in cell.node.output().splitlines())
+    assert cell.peer.wait_for(logged, 10), cell.node.output()
 
 
 def test_a_clean_seam_gets_an_ok_preview(cell, robot):
