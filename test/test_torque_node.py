@@ -355,8 +355,11 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     assert abs(float(v['torque.commanded_nm.joint_1'])) <= 600.0
     assert 'demanded' in last.message and 'commanded' in last.message
     assert 'rv12l plan --advise' in last.message and 'rv12l plan --advise' in v['event.remedy']
+    def errors_logged() -> list[str]:
+        return [line for line in cell.node.output().splitlines() if '[ERROR]' in line and 'trajectory continuity' in line]
+    cell.peer.wait_for(lambda: bool(errors_logged()), 10)  # (written beside the status: not raced)
     log = cell.node.output()
-    errors = [line for line in log.splitlines() if '[ERROR]' in line and 'trajectory continuity' in line]
+    errors = errors_logged()
     assert len(errors) == 1 and 'branch flip' in errors[0] and 'rv12l plan --advise' in errors[0], log
 
 
