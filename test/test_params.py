@@ -150,6 +150,8 @@ def test_what_can_make_the_output_less_safe_is_fixed_at_start_up(table):
     ('wrench_timeout_s', 0.0, 0.5, None),  # started off: anything is stricter
     ('jumps.torque_step_nm.joint_2', 240.0, 100.0, 300.0),
     ('jumps.limit_margin_rad.joint_3', 0.1, 0.2, 0.05),  # a wider margin warns sooner
+    ('preview.on_jump', 'warn', 'reject', None),
+    ('preview.on_jump', 'reject', 'reject', 'warn'),  # started rejecting: it may not stop
 ])
 def test_run_time_changes_may_only_tighten_the_start_up_value(table, name, start_up, stricter, looser):
     values = {**default_values(table), name: start_up}

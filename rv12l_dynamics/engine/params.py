@@ -340,9 +340,9 @@ def validate_updates(table: Mapping[str, ParamSpec], updates: Mapping[str, Any],
             raise InputError(f'parameter {name} is fixed at start-up (read-only); restart the node to change it')
         checked[name] = spec.validate(value)
         if start_up is not None and name in start_up and spec.loosens(checked[name], start_up[name]):
-            was = start_up[name]
+            now, was = (f'{v:g}' if isinstance(v, float) else repr(v) for v in (checked[name], start_up[name]))
             raise InputError(
-                f'parameter {name}: {checked[name]:g} would loosen the start-up value {was:g}'
+                f'parameter {name}: {now} would loosen the start-up value {was}'
                 f'{" (0: off)" if spec.zero_is_off else ""}; at run time it may only be made stricter '
                 f'({spec.tighter}): restart the node with the new value to loosen it')
     return checked
