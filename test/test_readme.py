@@ -1,42 +1,50 @@
-"""The README reports what the commands print: every `$ rv12l ...` example is rerun here."""
+"""The README and docs/ report what the commands print: every `$ rv12l ...` example and every
+generated section is rerun here (scripts/update_readme.py regenerates them, with the same functions)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-import re
-import shlex
-import subprocess
 import sys
 
 import pytest
 
-README = Path(__file__).resolve().parent.parent / 'README.md'
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / 'scripts'))
+import update_readme as docs  # noqa: E402
+
+EXAMPLES = [(path.relative_to(REPO).as_posix(), command, shown)
+            for path in docs.documents() for command, shown in docs.examples(path.read_text())]
+SECTIONS = [(path.relative_to(REPO).as_posix(), command, text)
+            for path in docs.documents() for command, text in docs.generated(path.read_text())]
 
 
-def examples() -> list[tuple[str, list[str]]]:
-    """(command, shown output lines) of each fenced block that starts with `$ rv12l`."""
-    found = []
-    for block in re.findall(r'```\n(\$ rv12l .*?)\n```', README.read_text(), flags=re.S):
-        command, *shown = block.split('\n')
-        found.append((command[2:], shown))
-    return found
+@pytest.mark.parametrize('doc, command, shown', EXAMPLES, ids=[f'{d}: {c[:60]}' for d, c, _ in EXAMPLES])
+def test_readme_example_output_is_what_the_command_prints(doc, command, shown):
+    assert shown == docs.example_output(command, shown), f'{doc}: rerun scripts/update_readme.py'
 
 
-@pytest.mark.parametrize('command, shown', examples(), ids=[c[:60] for c, _ in examples()])
-def test_readme_example_output_is_what_the_command_prints(command, shown):
-    args = shlex.split(command)[1:]
-    out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', *args], capture_output=True, text=True,
-                         timeout=120, check=True).stdout.rstrip('\n').split('\n')
-    if '...' not in shown:
-        assert out == shown
-        return
-    # An elided block: the lines shown before '...' open the output, those after close it.
-    cut = shown.index('...')
-    assert out[:cut] == shown[:cut]
-    assert out[len(out) - (len(shown) - cut - 1):] == shown[cut + 1:]
+@pytest.mark.parametrize('doc, command, text', SECTIONS, ids=[f'{d}: {c}' for d, c, _ in SECTIONS])
+def test_generated_section_is_what_the_command_prints(doc, command, text):
+    assert text == docs.rv12l(command), f'{doc}: rerun scripts/update_readme.py'
 
 
 def test_readme_has_the_papers_examples():
-    commands = [c for c, _ in examples()]
-    assert any('--pose 0.3 -0.6 1.8 20 40 60' in c for c in commands)
-    assert any('--advise' in c for c in commands)
+    """The paper's 3.3.1 instant and 3.3.2 seam with its advice are shown, and checked, in
+    docs/paper.md; the README's quick start shows a checked command of its own."""
+    paper = [c for d, c, _ in EXAMPLES if d == 'docs/paper.md']
+    assert any('--pose 0.3 -0.6 1.8 20 40 60' in c for c in paper)
+    assert any('--initial -130.02 -2.95 70.594' in c for c in paper)
+    assert any('--initial 49.977 67.675 70.594' in c for c in paper)
+    assert any('--advise' in c for c in paper)
+    assert any(d == 'README.md' for d, _, _ in EXAMPLES)
+
+
+def test_the_parameter_table_is_generated():
+    assert ('docs/torque_node.md', 'rv12l params --markdown') in [(d, c) for d, c, _ in SECTIONS]
+
+
+def test_elision_keeps_the_opening_and_closing_lines():
+    out = ['a', 'b', 'c', 'd', 'e']
+    assert docs.as_shown(out, ['a', '...', 'e']) == ['a', '...', 'e']
+    assert docs.as_shown(out, ['x', 'y', '...']) == ['a', 'b', '...']
+    assert docs.as_shown(out, ['x']) == out
