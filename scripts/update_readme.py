@@ -60,6 +60,12 @@ def generated(text: str) -> list[tuple[str, str]]:
     return [(m.group(2), m.group(3)) for m in GENERATED.finditer(text)]
 
 
+def section(command: str) -> str:
+    """What a generated section should hold today: the command's output between blank lines
+    (Markdown then reads a table in it as a table, whatever the marker lines around it)."""
+    return '\n' + rv12l(command) + '\n'
+
+
 def example_output(command: str, shown: list[str]) -> list[str]:
     """What an example block should show under its command line today."""
     return as_shown(rv12l(command).rstrip('\n').split('\n'), shown)
@@ -71,10 +77,10 @@ def regenerate(text: str) -> str:
         (command, shown), = examples(match.group(0))
         return '```\n' + '\n'.join([f'$ {command}', *example_output(command, shown)]) + '\n```'
 
-    def section(match: re.Match) -> str:
-        return match.group(1) + rv12l(match.group(2)) + match.group(4)
+    def generated_section(match: re.Match) -> str:
+        return match.group(1) + section(match.group(2)) + match.group(4)
 
-    return GENERATED.sub(section, EXAMPLE.sub(example, text))
+    return GENERATED.sub(generated_section, EXAMPLE.sub(example, text))
 
 
 def main() -> int:

@@ -25,7 +25,7 @@ def test_readme_example_output_is_what_the_command_prints(doc, command, shown):
 
 @pytest.mark.parametrize('doc, command, text', SECTIONS, ids=[f'{d}: {c}' for d, c, _ in SECTIONS])
 def test_generated_section_is_what_the_command_prints(doc, command, text):
-    assert text == docs.rv12l(command), f'{doc}: rerun scripts/update_readme.py'
+    assert text == docs.section(command), f'{doc}: rerun scripts/update_readme.py'
 
 
 def test_readme_has_the_papers_examples():
