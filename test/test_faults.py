@@ -1,5 +1,5 @@
 """Faults around a running torque_node, over real topics; each test's docstring states the
-node's behaviour it checks (the README's reliability section quotes them).
+node's behaviour it checks (docs/reliability.md quotes them).
 
 The node runs as its own process; the publishers that fail are rclpy nodes in this process
 (each with a context of its own, so that one can be destroyed and another started, as a

@@ -4,9 +4,13 @@ generated section is rerun here (scripts/update_readme.py regenerates them, with
 from __future__ import annotations
 
 from pathlib import Path
+import re
 import sys
 
 import pytest
+
+from rv12l_dynamics.cli.params import params_markdown
+from rv12l_dynamics.engine.node_config import full_parameter_table
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / 'scripts'))
@@ -48,3 +52,12 @@ def test_elision_keeps_the_opening_and_closing_lines():
     assert docs.as_shown(out, ['a', '...', 'e']) == ['a', '...', 'e']
     assert docs.as_shown(out, ['x', 'y', '...']) == ['a', 'b', '...']
     assert docs.as_shown(out, ['x']) == out
+
+
+def test_the_parameter_table_has_one_row_of_four_cells_per_parameter():
+    """A `|` in a description or a default is escaped, so that no row splits into more cells."""
+    table = full_parameter_table()
+    rows = params_markdown(table).rstrip('\n').split('\n')[2:]
+    assert len(rows) == len(table)
+    assert all(len(re.split(r'(?<!\\)\|', row)) == 6 for row in rows)
+    assert any('\\|' in row for row in rows)

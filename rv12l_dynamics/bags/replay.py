@@ -54,7 +54,7 @@ OUTPUTS: dict[str, str] = {'effort_controller/commands': FLOAT_ARRAY, '~/feedfor
 DEFAULT_STORAGE = 'mcap'
 """The output bag's storage unless one is asked for: MCAP, ros2 bag's default since Iron (so
 Jazzy's), and the faster to write here (an sqlite3 row costs ~2 us to insert, more than the
-rest of a replayed cycle; see README, Performance)."""
+rest of a replayed cycle; see docs/performance.md)."""
 OUTPUT_SUFFIX = '_replay'
 EXIT_NO_COMMANDS = 4
 """Exit status of a replay (or report) that produced no effort command: nothing to judge the

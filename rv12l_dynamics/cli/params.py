@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 import json
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the command line starts without the engine's imports
+    from rv12l_dynamics.engine.params import ParamSpec
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def params_markdown(table) -> str:
+def params_markdown(table: Mapping[str, ParamSpec]) -> str:
     """The parameter table as Markdown: name, default, run-time rule, description."""
     def cell(text: str) -> str:
         return text.replace('|', '\\|')
