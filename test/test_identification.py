@@ -374,3 +374,29 @@ def test_a_refused_plot_path_is_refused_before_anything_is_fitted_or_written(ful
     assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--plot', str(notes)]) == 2
     assert 'not a .png file' in capsys.readouterr().err
     assert not model.exists() and notes.read_text() == 'mine\n'
+
+
+def test_force_replaces_only_a_plot_this_package_wrote(full_bags, tmp_path, capsys):
+    """Review: any existing .png at --plot was replaced with --force (a photo of the user's):
+    only a PNG carrying this package's mark is ours; checked before anything is fitted."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from rv12l_dynamics.bags.outputs import PNG_METADATA, png_foreign
+
+    _, fit, check = full_bags
+    photo, ours = tmp_path / 'photo.png', tmp_path / 'ours.png'
+    fig = plt.figure()
+    fig.savefig(photo)
+    fig.savefig(ours, metadata=PNG_METADATA)
+    plt.close(fig)
+    before = photo.read_bytes()
+    model = tmp_path / 'model.yaml'
+    line = fails(capsys, 'identify', fit, '--validate', check, '-o', model, '--plot', photo, '--force')
+    assert 'a PNG image this package did not write' in line and 'not replaced, force or not' in line
+    assert photo.read_bytes() == before and not model.exists()
+    assert png_foreign(ours) is None
+    assert fails(capsys, 'identify', fit, '--validate', check, '--plot', ours).endswith(
+        'already exists; pass --force to replace it')

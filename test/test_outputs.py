@@ -277,6 +277,21 @@ def test_summary_table_never_replaces_a_users_file(user):
     assert tree(user) == before
 
 
+def test_folder_replay_keeps_an_earlier_summary_table_without_force(user):
+    """Review: a second folder replay replaced replay_summary.csv without --force (the table
+    was the one output rewritten by every run): it is kept, as a bag output is, until --force."""
+    folder = user / 'bags'
+    shutil.copytree(BAGS / 'gravity_only', folder / 'a')
+    table = folder / 'replay_summary.csv'
+    table.write_text('bag,output,cycles,duration_s,jumps\nold,run,1,1.0,0\n')
+    before = tree(user)
+    refused(rv12l('replay', str(folder)), 'already exists; pass --force to replace it')
+    assert tree(user) == before
+    res = rv12l('replay', str(folder), '--force')
+    assert res.returncode == 0, res.stderr
+    assert table.read_text().splitlines()[1].startswith('a,')
+
+
 def test_help_documents_the_exit_statuses():
     for command in ('replay', 'report', 'plan'):
         text = ' '.join(rv12l(command, '--help').stdout.split())

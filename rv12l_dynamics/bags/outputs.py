@@ -6,7 +6,8 @@ in place, and what a killed process left behind. The rules:
 - An existing output is replaced only with force, and only when it is what this package
   writes there: a ROS 2 bag directory this package wrote (metadata.yaml whose custom_data
   carries WRITER_KEY, the storage files it lists and nothing else; a bag `ros2 bag record` made is
-  the user's), a report folder this package marked, a summary table it wrote. A plain file, a
+  the user's), a report folder this package marked, a summary table, model file or plot it
+  wrote (known by its header line or, for a PNG, its metadata). A plain file, a
   folder holding anything else, a symbolic link, the filesystem root: refused, force or not,
   with the reason. An empty folder holds nothing to lose: force replaces it (a report may
   go into one without force, as `mkdir rep; rv12l report -o rep` always did).
@@ -63,8 +64,8 @@ class Kind:
         noun: How messages name it ('output bag', 'report folder').
         foreign: path -> None when the existing thing at path is one of ours (replaceable),
             else the reason it is not, e.g. 'holds notes.txt'.
-        without_force: An existing one of ours is replaced without --force (a summary table
-            rewritten by every run).
+        without_force: An existing one of ours is replaced without --force (no writer does so
+            today: a summary table, model or plot of an earlier run is kept unless --force).
         empty_without_force: An existing empty folder is taken without --force.
         file: The output is one file (else a folder).
     """
@@ -286,8 +287,33 @@ def first_line_foreign(header: str, what: str) -> Callable[[Path], str | None]:
 
 
 def table_kind(header: str) -> Kind:
-    """The Kind of a CSV file this package writes, known by its header's start."""
-    return Kind('summary table', first_line_foreign(header, 'a table of rv12l'), without_force=True, file=True)
+    """The Kind of a CSV file this package writes, known by its header's start: replaced only
+    with --force, as every other output is."""
+    return Kind('summary table', first_line_foreign(header, 'a table of rv12l'), file=True)
+
+
+PNG_METADATA = {WRITER_KEY: WRITER_MARK}
+"""The tEXt entry every PNG this package writes outside a report folder carries (give it to
+matplotlib's savefig(metadata=...)): only such a PNG may --force replace."""
+
+
+def png_foreign(path: Path) -> str | None:
+    """None for a PNG file this package wrote (its PNG_METADATA entry says so)."""
+    if path.suffix.lower() != '.png':
+        return 'not a .png file'
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            text = dict(getattr(im, 'text', {}) or {})
+    except (OSError, UnidentifiedImageError, ValueError) as err:
+        return f'not a PNG image ({type(err).__name__})'
+    if text.get(WRITER_KEY) != WRITER_MARK:
+        return 'a PNG image this package did not write'
+    return None
+
+
+PLOT = Kind('plot', png_foreign, file=True)
 
 
 def sibling(path: Path, tag: str) -> Path:

@@ -1135,7 +1135,7 @@ class BagFailure:
 
 TABLE_HEADER = 'bag,output,cycles,duration_s,jumps'
 TABLE = table_kind(TABLE_HEADER)
-"""A folder replay's summary table: rewritten by every run, another file never."""
+"""A folder replay's summary table: replaced only with --force (one of ours), another file never."""
 
 
 def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | BagFailure:
@@ -1174,8 +1174,8 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
         setup_from_options(options)  # a bad params file is one error, not one per bag
     jobs = [(b, default_output(b), options) for b in bags]
     # Checked before the run: a --table naming a file of the user's is refused at once.
-    table_target = claim(table if table is not None else folder / 'replay_summary.csv', TABLE,
-                              inputs=bags, others=[('bag output', j[1]) for j in jobs])
+    table_target = claim(table if table is not None else folder / 'replay_summary.csv', TABLE, options.force,
+                         inputs=bags, others=[('bag output', j[1]) for j in jobs])
     workers = workers or min(len(bags), os.cpu_count() or 1)
     if workers == 1:
         results = [_replay_one(j) for j in jobs]

@@ -34,7 +34,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('-o', '--output', metavar='MODEL.yaml',
                    help='write the identified model (--model MODEL.yaml of the commands; torque_node and '
                         'rv12l replay: -p model_file:=MODEL.yaml)')
-    p.add_argument('--force', action='store_true', help='replace an existing model file at -o (and a .png at --plot)')
+    p.add_argument('--force', action='store_true', help='replace an existing model file at -o (and the .png at --plot) that this package wrote; '
+                        'a file of anything else is refused, force or not')
     p.add_argument('--validate', action='append', default=[], metavar='BAG',
                    help='per-joint RMS torque residual of the nominal and the identified model on this bag, '
                         'not used for the fit (repeat for several)')
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output:
         from rv12l_dynamics.bags.outputs import claim
 
-        target = claim(args.output, modelfile.MODEL_FILE, args.force, inputs=inputs)
+        target = claim(args.output, modelfile.MODEL_FILE, args.force, inputs=inputs, others=[('--plot', args.plot)])
     plot_target = _claim_plot(args) if args.plot and args.validate else None
     robot = robot_from_args(args)
     from rv12l_dynamics.identification.identify import identify, identify_payload, nominal_parameters
@@ -178,10 +179,13 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
 def _claim_plot(args):
     """The --plot path, checked before anything is fitted (a refused path costs no fit and
     leaves no model file written)."""
-    from rv12l_dynamics.bags.outputs import Kind, claim
+    from rv12l_dynamics.bags.outputs import PLOT, claim
 
-    return claim(Path(args.plot), Kind('plot', lambda p: None if p.suffix == '.png' else 'not a .png file', file=True),
-                 args.force, inputs=[*args.bags, *args.validate])
+    if Path(args.plot).suffix.lower() != '.png':
+        from rv12l_dynamics.bags.outputs import OutputError
+
+        raise OutputError(f'plot {Path(args.plot).absolute()}: not a .png file')
+    return claim(Path(args.plot), PLOT, args.force, inputs=[*args.bags, *args.validate], others=[('-o', args.output)])
 
 
 def _plot(val, names, target, args) -> Path:
@@ -190,7 +194,7 @@ def _plot(val, names, target, args) -> Path:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from rv12l_dynamics.bags.outputs import staged
+    from rv12l_dynamics.bags.outputs import PNG_METADATA, staged
 
     rows = (len(names) + 1) // 2
     fig, axes = plt.subplots(rows, 2, figsize=(12, 2.3 * rows + 1.2), sharex=True, squeeze=False)
@@ -210,6 +214,6 @@ def _plot(val, names, target, args) -> Path:
     fig.suptitle('validation: measured, nominal and identified joint torques')
     fig.tight_layout()
     with staged(target) as tmp:
-        fig.savefig(tmp, dpi=100, format='png')
+        fig.savefig(tmp, dpi=100, format='png', metadata=PNG_METADATA)
     plt.close(fig)
     return target.path

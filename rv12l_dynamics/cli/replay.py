@@ -62,8 +62,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help='output bag folder (default: BAG_replay beside BAG; for a folder of bags, '
                         'each goes to <bag>_replay beside it)')
     p.add_argument('--force', action='store_true',
-                   help='replace an existing output bag, and the --report folder if this package wrote it '
-                        '(only a bag directory: metadata.yaml and its storage files; default: refuse)')
+                   help='replace an existing output bag, the --report folder and a folder\'s summary table '
+                        'if this package wrote them (only a bag directory: metadata.yaml and its storage files; '
+                        'default: refuse)')
     p.add_argument('--with-inputs', action='store_true',
                    help='copy the input topics into the output bag too (default: outputs only)')
     p.add_argument('--storage', choices=('sqlite3', 'mcap'),
