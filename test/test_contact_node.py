@@ -3,6 +3,7 @@ carry a force on the tool raise `torque_node: contact` and ~/contact, with the w
 
 from __future__ import annotations
 
+import datetime
 import threading
 import time
 
@@ -82,11 +83,50 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         assert kv['last.joints'], kv
         # joint_5's residual settles at 6.4 times its threshold (joint_2's at 2.2): raised within
         # 20 ms (stamp time) of the first state that carried the force.
-        latency_s = float(kv['last.detected_s']) - first_pushed_s
-        assert 0.0 < latency_s <= 0.020, (latency_s, kv)
+        # (the status gives times since its start and as UTC, never as 1.7e9 s stamps)
+        detected_s = datetime.datetime.fromisoformat(kv['last.detected_utc'].replace('Z', '+00:00')).timestamp()
+        latency_s = detected_s - first_pushed_s
+        assert 0.0 < latency_s <= 0.020 + 1e-6, (latency_s, kv)
+        assert 0.0 < float(kv['last.detected_since_start_s']) < 1e6, kv
         stream(hold, 0.5)  # released: ~/contact goes back to False
         assert cell.peer.wait_for(lambda: seen[-1:] == [False], 5.0)
-        assert 'contact at t=' in cell.node.output()  # the ERROR is in the log too
+        assert 'contact at t0+' in cell.node.output()  # the ERROR is in the log too
+    finally:
+        cell.close()
+
+
+def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env):
+    """Review (issue 17): the residual did not take off the measured tool_wrench, so a welding
+    force the node compensates, and the drives push against, was an ERROR `contact`. The force
+    ramps up over a second, so that a wrench delivered some ms after the joint_states that
+    carry it (two topics) moves the residual by a small share of its threshold only."""
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                          '-p', 'wrench_timeout_s:=1.0'])
+    try:
+        robot = RobotModel.default()
+        dyn = InverseDynamics(robot)
+        zero = np.zeros(6)
+        cell.wait_efforts()
+        stamp = cell.peer.now_s()
+        start = time.monotonic()
+        steps = int(2.0 / 0.002)
+        for k in range(steps):
+            stamp += 0.002
+            while cell.peer.now_s() < stamp:
+                time.sleep(0.0005)
+            force = FORCE_N * min(1.0, max(0.0, (k - 250) / 500))  # 0.5 s still, 1 s ramp, 0.5 s full
+            effort = dyn.torque(Q_HOME, zero, zero, force, WrenchFrame.BASE)
+            cell.peer.publish_wrench(robot.base_link, force[:3], force[3:], stamp_s=stamp)
+            cell.peer.publish_joint_state(NAMES, Q_HOME, zero, stamp_s=stamp, effort=effort)
+        done = time.monotonic()
+
+        def reported():
+            s = latest_status(cell.peer, 'contact', done)
+            return s is not None and int(values(s)['samples.with_process_wrench']) > 0
+        assert cell.peer.wait_for(reported, 5.0), cell.node.output()
+        status = latest_status(cell.peer, 'contact', done)
+        assert level(status) == 0 and values(status)['contact.count'] == '0', (status.message, values(status))
+        assert not any(level(s) == 2 for _, s in cell.peer.statuses(start) if s.name == 'torque_node: contact')
     finally:
         cell.close()
 

@@ -187,8 +187,8 @@ def test_the_supervisor_says_when_it_cannot_supervise_and_reports_a_contact(robo
     assert len(started) == 1 and 1.0 <= started[0].onset_s
     level, message, values = sup.status_fields(float(t[-1]))
     keys = dict(values)
-    assert level == 2 and message.startswith('contact at t=') and 'at the tool' in message
-    assert keys['contact.count'] == '1' and keys['last.ended_s'] == 'ongoing'
+    assert level == 2 and message.startswith('contact at t0+') and 'at the tool' in message
+    assert keys['contact.count'] == '1' and keys['last.ended_since_start_s'] == 'ongoing'
     force = np.array([float(x) for x in keys['last.force_base_n'].split()])
     assert force[2] < 0  # pushing down on the tool, as applied
     # a NaN effort is skipped, counted, and restarts the integral (no false residual from it)
@@ -297,3 +297,47 @@ def test_absurd_efforts_are_a_driver_fault_not_a_contact(robot, value):
     assert sup.bad_efforts == 20
     level, message, values = sup.status_fields(1.0)
     assert level == 0 and dict(values)['samples.bad_effort'] == '20'
+
+
+def test_a_measured_process_wrench_is_no_contact_and_an_unmeasured_force_still_is(robot):
+    """Review (issue 17): the residual did not subtract the measured tool_wrench, so a welding
+    process force the node compensates (the drives push against it) was reported as a contact."""
+    t, q, qd, qdd = motion(2.0, seed=3)
+    process = np.array([0.0, 0.0, -900.0, 0.0, 0.0, 0.0])  # base axes, on the tool from 1 s
+    tau = efforts(robot, q, qd, qdd, step_wrench(1.0, process), t)
+    measured = np.where((t >= 1.0)[:, None], process, 0.0)
+    told, blind = rs.ContactSupervisor(robot), rs.ContactSupervisor(robot)
+    for k in range(len(t)):
+        told.update(t[k:k + 1], q[k:k + 1], qd[k:k + 1], tau[k:k + 1], measured[k], WrenchFrame.BASE)
+        blind.update(t[k:k + 1], q[k:k + 1], qd[k:k + 1], tau[k:k + 1])
+    assert blind.contact_state.count == 1  # the same efforts, the wrench not given: a contact
+    assert told.contact_state.count == 0 and told.peak_share < 0.2
+    assert dict(told.status_fields(float(t[-1]))[2])['samples.with_process_wrench'] == str(int(np.sum(t >= 1.0)))
+    # a contact on top of the process force is still one, its residual the contact's alone
+    extra = np.array([200.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    tau2 = efforts(robot, q, qd, qdd, lambda s: process + (extra if s >= 1.5 else 0.0), t)
+    sup = rs.ContactSupervisor(robot, threshold_nm=0.03 * robot.limits.effort_nm)
+    for k in range(len(t)):
+        sup.update(t[k:k + 1], q[k:k + 1], qd[k:k + 1], tau2[k:k + 1], process, 'base')
+    assert sup.contact_state.count == 1 and sup.last.onset_s >= 1.5
+    expected = InverseDynamics(robot).tool_jacobian(q[-1], WrenchFrame.BASE).T @ extra
+    np.testing.assert_allclose(sup.residual_nm, expected, atol=0.02 * np.max(np.abs(expected)))
+
+
+def test_contact_times_are_given_since_the_start_and_as_utc_not_as_epoch_seconds(robot):
+    """Review: the status printed stamps (1.7e9 s) where a reader wants the time since the start
+    or a date."""
+    t, q, qd, qdd = motion(2.0, seed=7)
+    epoch_s = 1_781_000_000.0  # 2026-06-09T10:13:20Z
+    tau = efforts(robot, q, qd, qdd, step_wrench(1.0, [0.0, 0.0, -900.0, 0.0, 0.0, 0.0]), t)
+    sup = rs.ContactSupervisor(robot)
+    for k in range(len(t)):
+        sup.update(epoch_s + t[k:k + 1], q[k:k + 1], qd[k:k + 1], tau[k:k + 1])
+    level, message, values = sup.status_fields(epoch_s + float(t[-1]))
+    keys = dict(values)
+    detected = sup.last.detected_s - epoch_s
+    assert level == 2 and message.startswith(f'contact at t0+{detected:.3f} s (2026-06-09T10:13:2')
+    assert '1781000' not in message and not any('1781000' in v for v in keys.values())
+    assert float(keys['last.detected_since_start_s']) == pytest.approx(detected, abs=1e-6)
+    assert keys['start_utc'] == '2026-06-09T10:13:20.000000Z'
+    assert keys['last.detected_utc'].startswith('2026-06-09T10:13:21.')

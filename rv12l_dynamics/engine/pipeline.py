@@ -597,13 +597,18 @@ class TorquePipeline:
                     '(the URDF\'s joint names and the driver\'s must agree)')
         return out
 
-    def _wrench_now(self, now_s: float) -> tuple[np.ndarray | None, str]:
+    def fresh_wrench(self, now_s: float) -> tuple[np.ndarray | None, str]:
+        """The process wrench in force at now_s (s) and its frame ('tool' or 'base'), as the
+        cycle uses it; None when none came or it is stale (the cycle reports that)."""
+        return self._wrench_now(now_s, report=False)
+
+    def _wrench_now(self, now_s: float, report: bool = True) -> tuple[np.ndarray | None, str]:
         timeout = self.config.wrench_timeout_s
         if self.wrench_arrival_s == -math.inf:
             return None, 'tool'
         age = max(now_s - self.wrench_stamp_s, now_s - self.wrench_arrival_s)
         if timeout > 0 and age > timeout:
-            if 'tool_wrench' not in self.faults:
+            if report and 'tool_wrench' not in self.faults:
                 self._fault('tool_wrench', f'tool_wrench stale ({age:.3f} s old > {timeout:g} s): '
                             'treated as zero', now_s)
             return None, 'tool'

@@ -11,6 +11,10 @@ follows tau_ext through a first-order lag of time constant 1/K (rdot = K (tau_ex
 needs no acceleration: only the measured positions, velocities and efforts. The external
 wrench at the tool that explains r is the least-squares solution of J^T w = r.
 
+A process wrench measured at the tool (the node's tool_wrench: a welding force the process
+exerts on purpose) is a known external torque J^T w_process: it goes into the momentum balance
+with the efforts, so that r follows only what it does not explain (a contact), not the process.
+
 Everything is ROS-free and batched: `observe` takes N measured samples and the carried
 `ObserverState`, and returns the N residuals with the new state; a live node calls it with a
 batch of one per joint_states message, replay with a block. Discretised at the samples' own
@@ -136,14 +140,19 @@ class MomentumObserver:
         return p, beta
 
     def observe(self, state: ObserverState, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                effort_nm: np.ndarray) -> Observed:
+                effort_nm: np.ndarray, known_nm: np.ndarray | None = None) -> Observed:
         """Residuals at N measured samples (times s, positions rad, velocities rad/s, efforts
-        N m; arrays (N,) and (N, nq) in model joint order), continuing from `state`."""
+        N m; arrays (N,) and (N, nq) in model joint order), continuing from `state`.
+
+        known_nm: (N, nq) joint torques (N m) of external forces already known (J^T of a
+        measured process wrench on the tool): not part of the residual."""
         t_s = np.asarray(t_s, dtype=float).reshape(-1)
         n, nq = len(t_s), self.robot.nq
         q, qd, tau = (np.asarray(a, dtype=float).reshape(n, nq) for a in (q, qd, effort_nm))
         if self.friction_nm is not None:
             tau = tau - np.asarray(self.friction_nm(qd), dtype=float).reshape(n, nq)
+        if known_nm is not None:
+            tau = tau + np.asarray(known_nm, dtype=float).reshape(n, nq)
         out = np.empty((n, nq))
         valid = np.ones(n, dtype=bool)
         st = state
@@ -237,6 +246,11 @@ class ContactCheck:
             raise InputError(f'contact hold time must be >= 0 s, got {self.hold_s!r}')
         self.threshold_nm = thr
         self._dynamics = InverseDynamics(self.robot)
+
+    def process_torque(self, q: np.ndarray, wrench: np.ndarray, frame: WrenchFrame | str) -> np.ndarray:
+        """J^T w (N m): the joint torques a wrench (N, N m, exerted on the tool, in `frame`'s
+        axes) puts on the arm at q (rad), that an observer must not read as a contact."""
+        return -self._dynamics.external_torque(q, wrench, frame)
 
     def explain(self, q: np.ndarray, r_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tool wrench (base axes) whose J^T w is nearest r, and the tool position (m)."""
@@ -345,6 +359,11 @@ class ContactSupervisor:
     """Samples left out: efforts not finite or beyond EFFORT_FAULT_FACTOR times the limits."""
     window: list = field(default_factory=lambda: [0, 0])
     """[samples, judged samples] since the last status."""
+    with_process_wrench: int = 0
+    """Samples observed with a measured process wrench taken off the residual."""
+    t0_s: float | None = None
+    """The start its times are given from (s, the samples' clock): the node's first supervised
+    joint_states, a replay's first input; None: set by the first sample."""
 
     def __post_init__(self) -> None:
         thr = (DEFAULT_THRESHOLD_FRACTION * self.robot.limits.effort_nm if self.threshold_nm is None
@@ -353,15 +372,25 @@ class ContactSupervisor:
         self.threshold_nm = self.check.threshold_nm
         self.observer = _observer_of(self.robot, self.gain_per_s)
 
-    def update(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, effort_nm: np.ndarray | None
-               ) -> list[Contact]:
-        """Observe N samples ((N,) s, (N, nq) rad, rad/s, N m); the contacts that started."""
+    def update(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, effort_nm: np.ndarray | None,
+               wrench: np.ndarray | None = None, frame: WrenchFrame | str = WrenchFrame.TOOL) -> list[Contact]:
+        """Observe N samples ((N,) s, (N, nq) rad, rad/s, N m); the contacts that started.
+
+        wrench: the process wrench measured on the tool meanwhile ((6,) or (N, 6), N and N m,
+        exerted on the tool, in `frame`'s axes; None: none): taken off the residual, so that a
+        welding force is not a contact."""
+        if self.t0_s is None:
+            self.t0_s = float(np.atleast_1d(t_s)[0])
         if effort_nm is None or np.size(effort_nm) != np.size(q):
             self.without_effort += len(np.atleast_1d(t_s))
             return []
         t_s = np.atleast_1d(np.asarray(t_s, dtype=float))
         q2, qd2 = np.atleast_2d(q), np.atleast_2d(qd)
         tau = np.atleast_2d(np.asarray(effort_nm, dtype=float))
+        known = None
+        if wrench is not None and np.any(wrench):
+            w = np.broadcast_to(np.asarray(wrench, dtype=float), (len(t_s), 6))
+            known = np.array([self.check.process_torque(q2[k], w[k], frame) for k in range(len(t_s))])
         with np.errstate(invalid='ignore'):
             good = (np.abs(tau) <= EFFORT_FAULT_FACTOR * self.robot.limits.effort_nm).all(axis=1)
         if not good.all():
@@ -369,10 +398,12 @@ class ContactSupervisor:
             # observer bridges it as a gap.
             self.bad_efforts += int(np.count_nonzero(~good))
             t_s, q2, qd2, tau = t_s[good], q2[good], qd2[good], tau[good]
+            known = None if known is None else known[good]
             if not len(t_s):
                 return []
-        observed = self.observer.observe(self.observer_state, t_s, q2, qd2, tau)
+        observed = self.observer.observe(self.observer_state, t_s, q2, qd2, tau, known)
         self.observer_state = observed.state
+        self.with_process_wrench += 0 if known is None else len(t_s)
         self.samples += len(observed.t_s)
         judged = observed.valid if observed.valid is not None else np.ones(len(t_s), dtype=bool)
         self.window[0] += len(t_s)
@@ -400,7 +431,10 @@ class ContactSupervisor:
         st = self.observer_state
         values += [('peak_share_of_threshold', f'{self.peak_share:.3g}'), ('observer.restarts', str(st.restarts)),
                    ('samples.same_stamp', str(st.same_stamp)), ('samples.bad_effort', str(self.bad_efforts)),
-                   ('samples.without_effort', str(self.without_effort))]
+                   ('samples.without_effort', str(self.without_effort)),
+                   ('samples.with_process_wrench', str(self.with_process_wrench))]
+        t0 = self.t0_s if self.t0_s is not None else now_s
+        values.append(('start_utc', utc_text(t0)))
         self.peak_share = 0.0
         seen, judged = self.window
         self.window = [0, 0]
@@ -414,15 +448,18 @@ class ContactSupervisor:
         c = self.contact_state.active or self.last
         if c is None:
             return 0, 'no contact', values
-        values += [('last.onset_s', f'{c.onset_s:.6f}'), ('last.detected_s', f'{c.detected_s:.6f}'),
+        # Times since the start (start_utc) and as UTC: a stamp's 1.7e9 s means nothing to a reader.
+        values += [('last.onset_since_start_s', f'{c.onset_s - t0:.6f}'),
+                   ('last.detected_since_start_s', f'{c.detected_s - t0:.6f}'),
+                   ('last.detected_utc', utc_text(c.detected_s)),
                    ('last.latency_s', f'{c.latency_s:.4f}'), ('last.joints', ', '.join(c.joints)),
-                   ('last.ended_s', 'ongoing' if c.ended_s is None else f'{c.ended_s:.6f}')]
+                   ('last.ended_since_start_s', 'ongoing' if c.ended_s is None else f'{c.ended_s - t0:.6f}')]
         values += [(f'last.{n}.residual_nm', f'{r:.6g}') for n, r in zip(names, c.residual_nm)]
         values += [('last.force_base_n', ' '.join(f'{x:.4g}' for x in c.wrench_base[:3])),
                    ('last.moment_base_nm', ' '.join(f'{x:.4g}' for x in c.wrench_base[3:])),
                    ('last.tool_position_m', ' '.join(f'{x:.4f}' for x in c.tool_position_m))]
         active = c.ended_s is None or now_s - c.ended_s < ALARM_HOLD_S
-        line = contact_message(c, names)
+        line = contact_message(c, names, t0)
         return (2, line, values) if active else (0, f'no contact (last: {line})', values)
 
     def configure(self, robot: RobotModel | None = None, threshold_nm: np.ndarray | None = None,
@@ -451,9 +488,10 @@ def _observer_of(robot: RobotModel, gain_per_s: float) -> MomentumObserver:
     return MomentumObserver(robot, gain_per_s, lambda qd: friction_torque(qd, coulomb, viscous))
 
 
-def contact_message(c: Contact, joint_names: tuple[str, ...], t0_s: float | None = None) -> str:
+def contact_message(c: Contact, joint_names: tuple[str, ...], t0_s: float) -> str:
     """One line for the operator: where, how much, and what force at the tool explains it;
-    times as t0+s when t0_s (s) is given (a replay's first input)."""
+    times as t0+s after the start t0_s (s: the supervisor's t0_s, a replay's first input) and
+    as UTC."""
     worst = int(np.argmax(np.abs(c.residual_nm) / c.threshold_nm))
     f = c.wrench_base[:3]
     return (f'contact at {_at(c.detected_s, t0_s)} on {", ".join(c.joints)}: residual {c.residual_nm[worst]:+.1f} N m '
@@ -463,6 +501,16 @@ def contact_message(c: Contact, joint_names: tuple[str, ...], t0_s: float | None
             + ('' if c.ended_s is None else f'; ended at {_at(c.ended_s, t0_s)}'))
 
 
+def utc_text(t_s: float) -> str:
+    """A stamp (s since the Unix epoch, as ROS time is) as ISO 8601 UTC to the microsecond."""
+    import datetime
 
-def _at(t_s: float, t0_s: float | None) -> str:
-    return f't={t_s:.3f} s' if t0_s is None else f't0+{t_s - t0_s:.3f} s'
+    try:
+        at = datetime.datetime.fromtimestamp(t_s, datetime.timezone.utc)
+    except (OverflowError, OSError, ValueError):
+        return f'{t_s:.6f} s'
+    return at.isoformat(timespec='microseconds').replace('+00:00', 'Z')
+
+
+def _at(t_s: float, t0_s: float) -> str:
+    return f't0+{t_s - t0_s:.3f} s ({utc_text(t_s)})'

@@ -458,8 +458,10 @@ class TorqueNode(Node):
         if self._contact_index is None or self._contact_index[0] != tuple(names):
             self._contact_index = (tuple(names), self.robot.index_of(names))
         was_active = contact.contact_state.active is not None
-        started = contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas,
-                                 self.pipeline.qd_meas, np.asarray(effort, dtype=float)[self._contact_index[1]])
+        p = self.pipeline
+        started = contact.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas,
+                                 np.asarray(effort, dtype=float)[self._contact_index[1]],
+                                 *p.fresh_wrench(p.state_arrival_s))  # the welding force is no contact
         if started:
             status = self._contact_status()
             self.get_logger().error(f'{status.name}: {status.message}')
