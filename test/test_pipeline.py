@@ -517,3 +517,37 @@ def test_a_trajectory_that_waited_for_the_first_joint_states_says_it_starts_late
     p2.trajectory(traj, 100.0)
     p2.joint_state(robot.joint_names, q0, np.zeros(6), 100.02, 100.02)
     assert p2.late_start is None
+
+
+@pytest.mark.parametrize('margin', [0.1, 1e3])
+def test_a_far_approach_says_whether_the_trajectory_or_lagging_joint_states_are_at_fault(robot, margin):
+    """Review: a trajectory that starts where the arm really is, from a measured state 0.2 s
+    old (the joint_states lag), was worded as the trajectory's fault ('check the trajectory's
+    points'). The joint_states' age says which one it is: a gap the arm can cover in that time
+    is the state's; with fresh joint_states it is the trajectory's. Refused at its speed limits
+    (margin 0.1) or let through to the continuity check (margin 1e3): the same words."""
+    from rv12l_dynamics.engine.trajectory import STATE_LAGS
+
+    q_then = np.array([0.0, -0.5, 0.5, 0.0, 0.6, 0.0])
+    q_now = q_then + np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0])  # 0.125 s at joint_2's 2.4 rad/s
+    said = {}
+    for age_s in (0.2, 0.01):
+        p = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=margin, joint_state_timeout_s=1.0))
+        p.joint_state(robot.joint_names, q_then, np.zeros(6), 10.0 - age_s, 10.0 - age_s)
+        reason = p.trajectory(JointTrajectoryData(robot.joint_names, 10.0, np.array([0.05, 1.0]),
+                                                  np.vstack([q_now, q_now]), None, None), 10.0)
+        if margin < 1:
+            said[age_s] = reason
+            continue
+        assert reason is None
+        for now_s in np.arange(10.0, 10.2, 0.002):
+            p.cycle(now_s)
+        status = next(s for s in p.statuses('torque_node', 10.2, '') if s.name == 'torque_node: trajectory continuity')
+        assert status.level == diagnostics.ERROR
+        said[age_s] = status.message
+        assert dict(status.values)['event.remedy'] in status.message
+    lag, fresh = said[0.2], said[0.01]
+    assert STATE_LAGS in lag and 'joint_states, 0.200 s old' in lag and 'fix the joint_states' in lag
+    assert "check the trajectory's points" not in lag
+    assert STATE_LAGS not in fresh and 'fix the joint_states' not in fresh
+    assert "the trajectory's point 0 is joint_2 0.300 rad from where the arm is" in fresh

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.jumps import JumpKind
+from rv12l_dynamics.engine.trajectory import STATE_LAG_REMEDY, STATE_LAGS
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping, Sequence
@@ -242,6 +243,8 @@ def remedy(event: JumpEvent) -> str:
     if k is JumpKind.WRAP:
         return (f'{joints}: the same angle written with another turn (2 pi), not a motion. Unwrap the '
                 'trajectory\'s positions (numpy.unwrap) before sending them')
+    if event.point == 0 and STATE_LAGS in event.cause:
+        return STATE_LAG_REMEDY
     if k is JumpKind.POSITION_JUMP:
         return (f'{joints} cannot move that far in that time: check the trajectory\'s points here, give it more '
                 f'time, or re-plan it ({plan})')

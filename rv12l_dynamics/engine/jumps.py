@@ -1146,7 +1146,7 @@ class JumpDetector:
 
     def classify_trajectory(self, times_s: np.ndarray, positions: np.ndarray, start_q: np.ndarray | None,
                             activation_s: float, origin_s: float,
-                            steps: np.ndarray | None = None) -> dict[int, StepClass]:
+                            steps: np.ndarray | None = None, start_note: str = '') -> dict[int, StepClass]:
         """The steps of a trajectory that are flips, wraps or jumps, by sampler segment index.
 
         Args:
@@ -1157,6 +1157,8 @@ class JumpDetector:
             origin_s: The trajectory's start (header stamp), s: for t_from_start_s.
             steps: steps_to_classify() of the same arguments, if already found (in another
                 thread); None: found here.
+            start_note: Appended to the approach's cause (trajectory.start_state_note(): whether
+                the trajectory or a lagging measured state is at fault).
 
         Segment k is the sampler's (TrajectorySample.segment): 0 from the start state to
         point 0, k from point k - 1 to point k.
@@ -1171,7 +1173,7 @@ class JumpDetector:
         out: dict[int, StepClass] = {}
         for seg in np.asarray(steps).tolist():
             (qa, ta), (qb, tb) = point(seg), point(seg + 1)
-            where = (f'between the start state and point 0 ({tb - origin_s:.3f} s)' if seg == 0 else
+            where = (f'between the start state and point 0 ({tb - origin_s:.3f} s){start_note}' if seg == 0 else
                      f'between trajectory points {seg - 1} ({ta - origin_s:.3f} s) and {seg} '
                      f'({tb - origin_s:.3f} s)')
             c = self.classify_step(qa, qb, tb - ta, where=where)

@@ -23,8 +23,8 @@ from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine.trajectory import (
-    JointTrajectoryData, LimitsError, Phase, PreparedPlan, TrajectoryLimits, TrajectorySampler, check_limits,
-    degrees_hint, validate)
+    APPROACH, JointTrajectoryData, LimitsError, Phase, PreparedPlan, TrajectoryLimits, TrajectorySampler,
+    STATE_LAG_REMEDY, STATE_LAGS, check_limits, degrees_hint, start_state_note, validate)
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -90,6 +90,7 @@ class TrajectoryRequest:
     detector: DetectorState | None = None
     thresholds: JumpThresholds | None = None
     robot: RobotModel | None = None
+    state_age_s: float | None = None  # age of the joint_states `state` is; None: the desired state
 
 
 @dataclass(frozen=True)
@@ -379,8 +380,9 @@ class TorquePipeline:
         if not self.have_state:
             return TrajectoryRequest(now_s, None)
         self._sync_detector(keep_predicting=True)  # the preview starts from the detector's state now
+        measured = not (self.last is not None and self.last.source == 'trajectory')  # as _current_state()
         return TrajectoryRequest(now_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
-                                 self.robot)
+                                 self.robot, self.joint_state_age_s(now_s) if measured else None)
 
     def prepare_trajectory(self, request: TrajectoryRequest, traj: JointTrajectoryData) -> PreparedTrajectory:
         """Validate the trajectory and compute its splines; changes nothing (any thread)."""
@@ -401,7 +403,12 @@ class TorquePipeline:
                 reason = f'trajectory rejected: {preview.refusal()}'
             return PreparedTrajectory(request, traj, plan, reason, steps=steps, preview=preview)
         except LimitsError as err:
-            return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}', refused=err.traj)
+            note = ''
+            if APPROACH in str(err) and err.traj is not None and request.state is not None:
+                note = start_state_note(self.sampler.joint_names, request.state[0], err.traj.positions[0],
+                                        request.state_age_s, (request.robot or self.robot).limits.velocity_rad_s)
+                note += f'. What to do: {STATE_LAG_REMEDY}' if STATE_LAGS in note else ''
+            return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}{note}', refused=err.traj)
         except InputError as err:
             return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}')
 
@@ -422,9 +429,11 @@ class TorquePipeline:
         activation = max(float(request.now_s), start)
         # A deferred start over a running trajectory approaches from that one's state then,
         # not from now's: its approach is left to the sampled checks.
-        steps = engine.detector.classify_trajectory(
-            start + checked.time_from_start_s, checked.positions,
-            None if (activation > request.now_s and plan.base is not None) else request.state[0], activation, start)
+        start_q = None if (activation > request.now_s and plan.base is not None) else request.state[0]
+        note = '' if start_q is None else start_state_note(self.sampler.joint_names, start_q, checked.positions[0],
+                                                            request.state_age_s, robot.limits.velocity_rad_s)
+        steps = engine.detector.classify_trajectory(start + checked.time_from_start_s, checked.positions, start_q,
+                                                    activation, start, start_note=note)
         if request.detector is None or not cfg.control_rate_hz > 0:
             return steps, None
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),

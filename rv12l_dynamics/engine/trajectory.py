@@ -263,6 +263,39 @@ CHECK_CHUNK_SAMPLES = 65536
 
 APPROACH = 'on the way from the start state to point 0'
 
+STATE_LAGS = 'the measured state lags, not the trajectory'
+"""Said of an approach whose gap the joint_states' age explains (start_state_note()); the remedy
+then is the joint_states', not the trajectory's (diagnostics.remedy)."""
+
+STATE_LAG_REMEDY = ('fix the joint_states: they come late or have stalled (the driver\'s rate, latency or clock; '
+                    '`input freshness` gives their age), or lower joint_state_timeout_s so that the node holds '
+                    'instead of starting from a stale state; the trajectory itself may be right')
+
+
+def start_state_note(joint_names: Sequence[str], start_q_rad: np.ndarray, first_q_rad: np.ndarray,
+                     state_age_s: float | None, velocity_rad_s: np.ndarray) -> str:
+    """Which one is at fault when the approach from the start state to point 0 is too fast or
+    too far: the trajectory, or the measured state it starts from.
+
+    state_age_s is the age (s) of the joint_states the start state is (None: the start state is
+    the desired state of the trajectory in force, which the new one should continue). If the
+    arm, at its URDF speed limits (rad/s), can have covered the gap on every joint in that
+    time, the measured position is where the arm was, not where it is: the joint_states lag.
+    Returns '' or '; ...' to append to the finding.
+    """
+    if state_age_s is None or not math.isfinite(state_age_s):
+        return ''
+    gap = np.abs(np.asarray(first_q_rad, dtype=float) - np.asarray(start_q_rad, dtype=float))
+    j = int(np.argmax(gap / np.asarray(velocity_rad_s, dtype=float)))
+    what = f'{joint_names[j]} {gap[j]:.3f} rad'
+    age = max(state_age_s, 0.0)
+    if np.all(gap <= np.asarray(velocity_rad_s, dtype=float) * age):
+        return (f'; {STATE_LAGS}: the start state is the last joint_states, {age:.3f} s old, and the arm at '
+                f'its speed limits covers the gap to point 0 ({what}) in that time: it is where the arm was, '
+                'not where it is')
+    return (f'; the start state is the arm\'s measured position (joint_states {age:.3f} s old, too recent to '
+            f'explain the gap): the trajectory\'s point 0 is {what} from where the arm is')
+
 
 def degrees_hint(value_rad: float, lower_rad: float, upper_rad: float) -> str:
     """' (...degrees...)' when value_rad, read as degrees, lies within the limits (a value in
