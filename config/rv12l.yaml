@@ -12,9 +12,17 @@
     urdf_path: ""
     # Path of an identified model (rv12l identify -o MODEL.yaml): its link inertias
     # replace the URDF's (its kinematics stay the URDF's); the payload stays the
-    # payload.* parameters (set them to a payload identification's values). Empty: the
-    # URDF's inertias. (read-only: fixed at start-up)
+    # payload.* parameters (or payload_file's). Empty: the URDF's inertias. (read-only:
+    # fixed at start-up)
     model_file: ""
+    # Path of a model file of rv12l identify (a --payload-only one, or any -o
+    # MODEL.yaml): its payload (payload.mass_kg, payload.com_m in the tool_link frame,
+    # payload.inertia_kgm2 as a 3x3 tensor about the centre of mass) is the torch, read
+    # once at start-up, in place of the payload.* parameters, which are then refused at
+    # run time. A file that cannot be read, is not a model file, names another tool_link
+    # or gives a payload past the payload.* bounds stops the node with one line. Empty:
+    # the payload.* parameters. (read-only: fixed at start-up)
+    payload_file: ""
     # Add the joint friction of model_file (Coulomb and viscous, per joint, at the
     # commanded velocity) to the feedforward torques. The torque breakdown stays the
     # rigid-body one. No effect without model_file. (read-only: fixed at start-up)

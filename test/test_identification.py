@@ -146,6 +146,12 @@ def test_payload_only_recovers_the_torch_from_a_wrist_motion(robot, tmp_path, ca
     assert d['payload']['mass_std_kg'] < 0.1
     # the nominal model's torch is 12 kg: the estimate did not stay there
     assert abs(robot.payload.mass_kg - TRUE_PAYLOAD.mass_kg) > 2.0
+    # the node and replay take the file as it is (-p payload_file:=), no copying into payload.*
+    from rv12l_dynamics.bags.replay import NodeSetup
+
+    loaded = NodeSetup.from_values({'payload_file': str(tmp_path / 'payload.yaml')}).robot.payload
+    assert loaded.mass_kg == d['payload']['mass_kg'] and list(loaded.com_m) == d['payload']['com_m']
+    np.testing.assert_array_equal(loaded.inertia_matrix, d['payload']['inertia_kgm2'])
 
 
 def test_a_bag_without_efforts_is_refused_in_one_line(robot, tmp_path, capsys):

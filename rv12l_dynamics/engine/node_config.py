@@ -85,8 +85,31 @@ def full_parameter_table(robot: RobotModel | None = None) -> dict[str, ParamSpec
 
 
 def payload_from_params(values: Mapping[str, Any]) -> Payload:
+    """The payload.* parameters' payload (the run-time changes of the torch)."""
     return Payload(mass_kg=values['payload.mass_kg'], com_m=tuple(values['payload.com_m']),
                    inertia_kgm2=tuple(values['payload.inertia_kgm2']))
+
+
+def start_payload(values: Mapping[str, Any]) -> Payload:
+    """The torch at start-up: payload_file's when given, else the payload.* parameters."""
+    if not values.get('payload_file'):
+        return payload_from_params(values)
+    from rv12l_dynamics.identification import modelfile
+
+    path = values['payload_file']
+    try:
+        mf = modelfile.read(path)
+        if mf.tool_link != values['tool_link']:
+            raise InputError(f'{path} gives the payload on {mf.tool_link!r}, the chain ends at tool_link '
+                             f'{values["tool_link"]!r}')
+        table = {p.name: p for p in NODE_PARAMETERS}
+        # The bounds a payload.* parameter has hold for the file's values too.
+        table['payload.mass_kg'].validate(mf.payload.mass_kg)
+        table['payload.com_m'].validate(list(mf.payload.com_m))
+        table['payload.inertia_kgm2'].validate([float(x) for x in np.linalg.eigvalsh(mf.payload.inertia_matrix)])
+    except InputError as err:
+        raise InputError(f'parameter payload_file: {err}') from None
+    return mf.payload
 
 
 def thresholds_from_params(values: Mapping[str, Any], robot: RobotModel) -> JumpThresholds:
@@ -154,12 +177,12 @@ def default_values(table: Mapping[str, ParamSpec]) -> dict[str, Any]:
 
 def robot_from_params(values: Mapping[str, Any]) -> RobotModel:
     """The RobotModel torque_node builds from its parameters: robot_description, else
-    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload;
-    the link inertias of model_file when given."""
+    urdf_path, else the bundled RV12L; the chain base_link -> tool_link, gravity, payload
+    (start_payload: payload_file's or payload.*); the link inertias of model_file when given."""
     from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
 
     source = values['robot_description'] or values['urdf_path'] or default_urdf_path()
-    robot = RobotModel(source, values['base_link'], values['tool_link'], payload_from_params(values),
+    robot = RobotModel(source, values['base_link'], values['tool_link'], start_payload(values),
                        values['gravity_m_s2'])
     if values.get('model_file'):
         from rv12l_dynamics.identification import modelfile

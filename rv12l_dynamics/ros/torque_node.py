@@ -368,7 +368,12 @@ class TorqueNode(Node):
                 raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
                                  'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
             config = config_from_params(merged, self.robot)
-            payload = payload_from_params(merged)
+            payload = self.pipeline.robot.payload
+            if any(k.startswith('payload.') for k in checked):
+                if merged['payload_file']:
+                    raise InputError(f'payload.* do not apply: payload_file {merged["payload_file"]} gives the '
+                                     'payload (read-only, read at start-up); restart without it to set payload.*')
+                payload = payload_from_params(merged)
         except Rv12lError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.values = merged
