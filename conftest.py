@@ -46,31 +46,20 @@ def mutated_urdf(tmp_path):
 # Set before any rclpy process starts, so that Fast DDS discovery never leaves loopback.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-# ROS domain ids 0..101 are the ones whose ports are safe on Linux. Start at a point that
-# depends on the pid, and hold a lock on the domain while the test runs: two test sessions on
-# one machine (a developer's beside CI's, or parallel work trees) never share a domain, so one's
-# node never answers the other's peer.
-_FIRST_DOMAIN, _LAST_DOMAIN = 1, 101
-_next_domain = [_FIRST_DOMAIN + os.getpid() % (_LAST_DOMAIN - _FIRST_DOMAIN + 1)]
-_LOCK_DIR = Path(os.environ.get('TMPDIR', '/tmp'))
+# Each test holds a lock on a domain of its own while it runs, benchmarks too (ros/domains.py):
+# two test sessions on one machine (a developer's beside CI's, parallel work trees, a benchmark)
+# never share a domain, so one's node never answers the other's peer. The next domain is
+# looked for from a point that depends on the pid.
+_next_domain = [None]
 
 
 def _claim_domain():
     """(domain id, its open lock file) of the next domain no other process holds."""
-    import fcntl
+    from rv12l_dynamics.ros.domains import FIRST_DOMAIN, LAST_DOMAIN, claim_domain
 
-    span = _LAST_DOMAIN - _FIRST_DOMAIN + 1
-    for _ in range(span):
-        domain = _next_domain[0]
-        _next_domain[0] = _FIRST_DOMAIN + (domain - _FIRST_DOMAIN + 1) % span
-        lock = open(_LOCK_DIR / f'rv12l_dynamics_test_domain_{domain}.lock', 'w')  # noqa: SIM115
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            lock.close()
-            continue
-        return domain, lock
-    raise RuntimeError(f'every ROS domain {_FIRST_DOMAIN}..{_LAST_DOMAIN} is held by another test process')
+    domain, lock = claim_domain(start=_next_domain[0])
+    _next_domain[0] = domain + 1 if domain < LAST_DOMAIN else FIRST_DOMAIN
+    return domain, lock
 
 
 @pytest.fixture

@@ -48,7 +48,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
-from bench_loop import NAMES, Q_HOME, load, node_command, ros_env, rss_kib, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, rss_kib, stop  # noqa: E402
 
 PHASE_S = 3.0
 """Seconds each phase lasts after its (last) publication."""
@@ -218,7 +218,7 @@ def main() -> int:
     parser.add_argument('--pythonpath', action='append',
                         help='import rv12l_dynamics for torque_node from this folder first (repeat to compare trees)')
     parser.add_argument('--rate', type=float, default=500.0, help='control_rate_hz, Hz')
-    parser.add_argument('--domain', type=int, default=61, help='first ROS domain id (one per tree)')
+    parser.add_argument('--domain', type=int, default=None, help='first ROS domain id (one per tree; default: free ones)')
     parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
     parser.add_argument('--log', help='keep the node logs in this folder')
     parser.add_argument('--receiver', choices=('process', 'node'), default='process',
@@ -237,7 +237,8 @@ def main() -> int:
         print(f'  {phase}: {len(messages)} x {len(messages[0]) / 1e6:.1f} MB')
     with tempfile.TemporaryDirectory() as tmp:
         for k, tree in enumerate(trees):
-            res = one_tree(tree, args.rate, args.domain + k, phases, Path(args.log or tmp), args.fifo)
+            domain = claim(None if args.domain is None else args.domain + k)
+            res = one_tree(tree, args.rate, domain, phases, Path(args.log or tmp), args.fifo)
             print(f'\ntree {tree}: torque_node at {args.rate:g} Hz'
                   f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')

@@ -61,7 +61,29 @@ CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 # -- shared helpers (bench_startup.py and bench_memory.py import these) ---------------------
 
-def ros_env(domain: int) -> dict[str, str]:
+_DOMAIN_LOCKS: dict[int, object] = {}
+
+
+def claim(domain: int | None = None) -> int:
+    """`domain` (None: a free one), held for this process's life with the lock tests take
+    (rv12l_dynamics.ros.domains): a test in the same domain took a benchmark's torque_node
+    /diagnostics for its own node's. One line and exit 2 if another run holds it."""
+    from rv12l_dynamics.ros.domains import DomainTaken, claim_domain
+
+    if domain in _DOMAIN_LOCKS:
+        return domain
+    try:
+        domain, lock = claim_domain(domain)
+    except DomainTaken as err:
+        print(f'{Path(sys.argv[0]).name}: {err}', file=sys.stderr)
+        sys.exit(2)
+    _DOMAIN_LOCKS[domain] = lock
+    return domain
+
+
+def ros_env(domain: int | None = None) -> dict[str, str]:
+    """The environment of a benchmark's processes, in `domain` claim()ed."""
+    domain = claim(domain)
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain)
@@ -628,7 +650,7 @@ def main() -> int:
         q.add_argument('--executors', default='events,single_threaded')
         q.add_argument('--modes', default='timer,joint_states')
         q.add_argument('--subjects', default='bare,node')
-        q.add_argument('--domain', type=int, default=60, help='ROS_DOMAIN_ID of the runs (default 60)')
+        q.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID of the runs (default: a free one)')
         q.add_argument('--json', help='write the figures to this file')
         q.add_argument('--node-param', action='append', default=[], metavar='NAME:=VALUE',
                        help='another torque_node parameter (repeatable). With state_publish_rate_hz the '
@@ -674,6 +696,7 @@ def main() -> int:
         return run_rec(args)
     if args.cmd == 'cycle':
         return run_cycle(args)
+    args.domain = claim(args.domain)  # (the internal roles above run in the domain of their env)
     return run_all(args)
 
 

@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import HERE, load, node_command, ros_env, rss_kib, stop  # noqa: E402
+from bench_loop import HERE, claim, load, node_command, ros_env, rss_kib, stop  # noqa: E402
 
 
 def main() -> int:
@@ -40,10 +40,11 @@ def main() -> int:
     parser.add_argument('--traj-every', type=float, default=10.0, help='a new trajectory every this many s')
     parser.add_argument('--warmup', type=float, default=20.0, help='s before the start sample')
     parser.add_argument('--sample-s', type=float, default=5.0)
-    parser.add_argument('--domain', type=int, default=62, help='ROS_DOMAIN_ID (default 62)')
+    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: a free one)')
     parser.add_argument('--pythonpath', help='import rv12l_dynamics for torque_node from this folder first')
     args = parser.parse_args()
 
+    args.domain = claim(args.domain)
     env = ros_env(args.domain)
     if args.pythonpath:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (args.pythonpath, env.get('PYTHONPATH'))))

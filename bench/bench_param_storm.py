@@ -42,7 +42,7 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import NAMES, Q_HOME, cpu_s, load, node_command, ros_env, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, cpu_s, load, node_command, ros_env, stop  # noqa: E402
 
 REQUESTS = (
     ('diagnostics.hardware_id', 'x' * 100_000), ('diagnostics.period_s', 1e-6),
@@ -106,9 +106,10 @@ def main() -> int:
     parser.add_argument('--baseline', type=float, default=3.0, help='seconds of command rate before the storm')
     parser.add_argument('--grace', type=float, default=10.0, help='how long after the storm an answer counts, s')
     parser.add_argument('--control-rate', type=float, default=500.0, help='control_rate_hz of the node')
-    parser.add_argument('--domain', type=int, default=64, help='ROS_DOMAIN_ID (default 64)')
+    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: a free one)')
     parser.add_argument('--pythonpath', help='import rv12l_dynamics for torque_node from this folder first')
     args = parser.parse_args()
+    args.domain = claim(args.domain)
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
 
     import rclpy

@@ -28,17 +28,18 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import NAMES, Q_HOME, load, node_command, ros_env, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, stop  # noqa: E402
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--runs', type=int, default=7)
     parser.add_argument('--rate', type=float, default=1000.0, help='control_rate_hz of the node')
-    parser.add_argument('--domain', type=int, default=61, help='ROS_DOMAIN_ID (default 61)')
+    parser.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (default: a free one)')
     parser.add_argument('--timeout', type=float, default=20.0, help='give up on a run after this, s')
     parser.add_argument('--pythonpath', help='import rv12l_dynamics for torque_node from this folder first')
     args = parser.parse_args()
+    args.domain = claim(args.domain)
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
 
     import rclpy

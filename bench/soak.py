@@ -219,7 +219,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--json', type=Path, default=None, help='also write the figures to this file')
     args = ap.parse_args(argv)
 
-    domain = args.domain if args.domain is not None else 1 + os.getpid() % 100
+    from rv12l_dynamics.ros.domains import claim_domain
+
+    domain, _lock = claim_domain(args.domain)  # held while the soak runs: no test shares it
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain))
     exe = Path(sys.prefix) / 'bin' / 'torque_node'
     log = open(Path(os.environ.get('TMPDIR', '/tmp')) / f'soak_torque_node_{os.getpid()}.log', 'w+')

@@ -36,7 +36,13 @@ sys.path.insert(0, str(REPO))
 
 # DDS never leaves this machine, for this process and the node it starts.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', '42')
+if 'ROS_DOMAIN_ID' not in os.environ:
+    from rv12l_dynamics.ros.domains import claim_domain
+
+    # A free domain, held while the demo runs: a test in the same one took a demo's or a
+    # benchmark's torque_node for its own.
+    _DOMAIN, _DOMAIN_LOCK = claim_domain()
+    os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN)
 
 SEAMS = {
     'paper_seam_jump': 'initial configuration (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48) deg',
