@@ -68,6 +68,14 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def exit_lines(self, timeout_s: float = 30.0) -> tuple[int, list[str]]:
+        """Wait for a node that stops by itself (a refused start): (exit status, its output lines)."""
+        try:
+            self.proc.wait(timeout_s)
+        finally:
+            self.stop()
+        return self.proc.returncode, self.output().strip().splitlines()
+
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> tuple[int, float]:
         """Send sig, wait; returns (exit status, seconds it took)."""
         start = time.monotonic()

@@ -108,11 +108,5 @@ def test_torque_node_commands_the_torch_of_the_payload_file_and_keeps_it(robot, 
         node.stop()
     bad = torch_file.with_name('bad.yaml')
     bad.write_text('payload: {mass_kg: 7.5}\n')
-    node = NodeProcess(ros_env, ['-p', f'payload_file:={bad}'])
-    try:
-        node.proc.wait(30)
-    finally:
-        node.stop()
-    assert node.proc.returncode == 2, node.output()
-    lines = node.output().strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith('torque_node: error: parameter payload_file: model file'), lines
+    code, lines = NodeProcess(ros_env, ['-p', f'payload_file:={bad}']).exit_lines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith('torque_node: error: parameter payload_file: model file'), lines

@@ -772,14 +772,8 @@ def test_bad_params_file_stops_the_node_with_the_reason(ros_env, tmp_path):
 ])
 def test_a_urdf_mistake_stops_the_node_with_one_line(ros_env, mutated_urdf, old, new, message):
     bad = mutated_urdf(old, new)
-    node = NodeProcess(ros_env, ['-p', f'urdf_path:={bad}'])
-    try:
-        node.proc.wait(30)
-    finally:
-        node.stop()
-    assert node.proc.returncode == 2, node.output()
-    lines = node.output().strip().splitlines()
-    assert lines == [f'torque_node: error: URDF {bad}: {message}'], node.output()
+    code, lines = NodeProcess(ros_env, ['-p', f'urdf_path:={bad}']).exit_lines()
+    assert code == 2 and lines == [f'torque_node: error: URDF {bad}: {message}'], lines
 
 
 def test_integers_are_taken_for_double_parameters(ros_env, tmp_path, dyn, robot):
