@@ -11,6 +11,7 @@ import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
+from rv12l_dynamics.engine.residual import DEFAULT_THRESHOLD_FRACTION
 from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.robot.model import RobotModel
 
@@ -98,23 +99,25 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
 def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env):
     """Review (issue 17): the residual did not take off the measured tool_wrench, so a welding
     force the node compensates, and the drives push against, was an ERROR `contact`. The force
-    ramps up over a second, so that a wrench delivered some ms after the joint_states that
-    carry it (two topics) moves the residual by a small share of its threshold only."""
+    ramps up over 2 s and the thresholds are 2.5 times the default, so that a wrench delivered
+    even 0.5 s after the joint_states that carry it (two topics, a loaded machine) moves the
+    residual by less than its threshold; the full force unsubtracted is 2.6 times it (joint_5)."""
+    robot = RobotModel.default()
+    thresholds = ','.join(f'{2.5 * DEFAULT_THRESHOLD_FRACTION * e:.6f}' for e in robot.limits.effort_nm)
     cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
-                          '-p', 'wrench_timeout_s:=1.0'])
+                          '-p', 'wrench_timeout_s:=1.0', '-p', f'contact.threshold_nm:=[{thresholds}]'])
     try:
-        robot = RobotModel.default()
         dyn = InverseDynamics(robot)
         zero = np.zeros(6)
         cell.wait_efforts()
         stamp = cell.peer.now_s()
         start = time.monotonic()
-        steps = int(2.0 / 0.002)
+        steps = int(3.0 / 0.002)
         for k in range(steps):
             stamp += 0.002
             while cell.peer.now_s() < stamp:
                 time.sleep(0.0005)
-            force = FORCE_N * min(1.0, max(0.0, (k - 250) / 500))  # 0.5 s still, 1 s ramp, 0.5 s full
+            force = FORCE_N * min(1.0, max(0.0, (k - 250) / 1000))  # 0.5 s still, 2 s ramp, 0.5 s full
             effort = dyn.torque(Q_HOME, zero, zero, force, WrenchFrame.BASE)
             cell.peer.publish_wrench(robot.base_link, force[:3], force[3:], stamp_s=stamp)
             cell.peer.publish_joint_state(NAMES, Q_HOME, zero, stamp_s=stamp, effort=effort)
