@@ -368,7 +368,12 @@ class TorqueNode(Node):
                 raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
                                  'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
             config = config_from_params(merged, self.robot)
-            payload = payload_from_params(merged)
+            payload = self.pipeline.robot.payload
+            if any(k.startswith('payload.') for k in checked):
+                if merged['payload_file']:
+                    raise InputError(f'payload.* do not apply: payload_file {merged["payload_file"]} gives the '
+                                     'payload (read-only, read at start-up); restart without it to set payload.*')
+                payload = payload_from_params(merged)
         except Rv12lError as err:
             return SetParametersResult(successful=False, reason=str(err))
         self.values = merged
@@ -458,8 +463,10 @@ class TorqueNode(Node):
         if self._contact_index is None or self._contact_index[0] != tuple(names):
             self._contact_index = (tuple(names), self.robot.index_of(names))
         was_active = contact.contact_state.active is not None
-        started = contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas,
-                                 self.pipeline.qd_meas, np.asarray(effort, dtype=float)[self._contact_index[1]])
+        p = self.pipeline
+        started = contact.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas,
+                                 np.asarray(effort, dtype=float)[self._contact_index[1]],
+                                 *p.fresh_wrench(p.state_arrival_s))  # the welding force is no contact
         if started:
             status = self._contact_status()
             self.get_logger().error(f'{status.name}: {status.message}')
