@@ -711,8 +711,11 @@ def test_cycle_on_joint_states(ros_env, dyn):
         c.wait_efforts(5)
         time.sleep(0.05)
         first = burst(np.linspace(0.001, 0.1, 100))
-        # Every command answers one of the messages, in order, none twice: no timer cycles.
-        assert None not in first[1:], first
+        # Once the first message is taken, every command answers one of the messages, in order,
+        # none twice: no timer cycles. Before it, a loaded machine may still deliver commands of
+        # the states wait_efforts published (they answer no message of the burst).
+        first_new = next(i for i, k in enumerate(first) if k is not None)
+        assert None not in first[first_new:], first
         seen = [k for k in first if k is not None]
         assert seen == sorted(set(seen)) and seen[-1] == 99, first
         # Once they are stale the watchdog takes over: gravity hold at the last position.
