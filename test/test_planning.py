@@ -187,3 +187,30 @@ def test_plan_seam_runs_the_shared_detector(seam_smooth, seam_jump):
     assert {'branch_flip', 'torque_step'} <= kinds
     d = seam_jump.as_dict(samples=False)
     assert {'kind', 'joint', 'time_s', 'severity'} <= set(d['detections'][0])
+
+
+def _node_steps(robot, traj) -> list[tuple[int, str]]:
+    """The steps the node flags in a plan sent to it as a trajectory (its points the plan's
+    samples): (point, kind) of its preview's step events, as the node classifies them on receipt."""
+    from rv12l_dynamics.engine.pipeline import PipelineConfig, TorquePipeline
+    from rv12l_dynamics.engine.trajectory import JointTrajectoryData
+
+    p = TorquePipeline(robot, PipelineConfig(trajectory_velocity_margin=1e3))  # a fast plan is still previewed
+    p.joint_state(robot.joint_names, traj.q[0], np.zeros(6), 10.0, 10.0)
+    data = JointTrajectoryData(robot.joint_names, 0.0, traj.t_s - traj.t_s[0], traj.q, traj.qd, traj.qdd)
+    prepared = p.prepare_trajectory(p.trajectory_request(10.0), data)
+    assert prepared.reason is None, prepared.reason
+    return [(e.point, e.kind.value) for e in prepared.preview.events if e.point is not None]
+
+
+@pytest.mark.parametrize('q0_deg, duration_s', [(PAPER_Q2_DEG, 5.0), (PAPER_Q1_DEG, 5.0), (PAPER_Q2_DEG, 1.0)],
+                         ids=['clean', 'branch-flip', 'too-fast'])
+def test_the_planner_flags_a_step_where_the_node_does(robot, q0_deg, duration_s):
+    """One definition of a jump: the planner's jumps are the steps the node's detector flags
+    when the plan comes to it as a trajectory, at the same samples and of the same kind. The
+    1 s seam moves joints beyond 1.5 x their speed limit between samples: the planner's own
+    Taylor rule (0.035 rad from the prediction) called it smooth; the node flags 23 steps."""
+    tr = plan_seam(robot, *START, *END, duration_s, 0.01, q_start_deg=q0_deg, with_torques=False, detect=False)
+    node = _node_steps(robot, tr)
+    assert [(j.index, j.kind) for j in tr.jumps] == node
+    assert bool(node) == (duration_s == 1.0 or q0_deg is PAPER_Q1_DEG)

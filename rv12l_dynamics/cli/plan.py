@@ -80,9 +80,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                           'torch (default: none)')
     dyn.add_argument('--wrench-frame', choices=('base', 'tool'), default='base',
                      help='axes the wrench is given in')
-    dyn.add_argument('--jump-tol', type=float, default=2.0, metavar='DEG',
-                     help='a sample-to-sample joint step missing its Taylor prediction by more than '
-                          'this is a jump, deg')
     out = p.add_argument_group('output')
     out.add_argument('-o', '--output', metavar='BAG',
                      help='write the seam to a new ROS 2 bag directory as `ros2 bag record` would hold it '
@@ -107,8 +104,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     _check_timing_args(args)
-    if not (math.isfinite(args.jump_tol) and args.jump_tol > 0.0):
-        raise InputError(f'--jump-tol must be a positive number of degrees, got {args.jump_tol!r}')
     if args.wrench is not None and not all(math.isfinite(w) for w in args.wrench):
         raise InputError('--wrench values must be finite numbers')
     if args.initial is not None and not all(math.isfinite(v) for v in args.initial):
@@ -186,8 +181,7 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
     solver = IKSolver(robot)
     q0 = None if args.initial is None else np.radians(args.initial)
     first = start_solution(solver, start, q0, args.branch)
-    traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=first.q, via=via, solver=solver,
-                          jump_tol_rad=math.radians(args.jump_tol))
+    traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=first.q, via=via, solver=solver)
     traj.with_torques(robot, args.wrench, args.wrench_frame)
     report = branch_report(robot, traj, 0, first.turns)
     advice = None
@@ -196,7 +190,7 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
         from rv12l_dynamics.planning.advisor import advise
 
         advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
-                        wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
+                        wrench_frame=args.wrench_frame)
     written = (_write(traj, bag, args, _plan_record(first.label, first.q, report.ok, advice))
                if bag is not None else None)
     if args.json:
@@ -242,7 +236,7 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
     accel = None if args.max_accel is None else np.radians(args.max_accel)
     fast = retime(robot, [start, *via, end], args.dt, q_start=first.q, solver=solver, wrench=args.wrench,
                   wrench_frame=args.wrench_frame, accel_limit_rad_s2=accel, seam_speed_m_s=args.seam_speed,
-                  jump_tol_rad=math.radians(args.jump_tol), **_smooth(args))
+                  **_smooth(args))
     traj = fast.trajectory
     report = branch_report(robot, traj, 0, first.turns)
     record = _plan_record(first.label, first.q, report.ok, None)
@@ -296,7 +290,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
     from rv12l_dynamics.planning.planner import plan_cartesian
 
     advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
-                    wrench_frame=args.wrench_frame, jump_tol_rad=math.radians(args.jump_tol))
+                    wrench_frame=args.wrench_frame)
     timings = None
     if args.retime:
         from rv12l_dynamics.planning.retime import retime_branches
@@ -304,7 +298,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         timings = retime_branches(robot, [start, *via, end], [b.q0_rad for b in advice.branches], args.dt,
                                   wrench=args.wrench, wrench_frame=args.wrench_frame,
                                   accel_limit_rad_s2=None if args.max_accel is None else np.radians(args.max_accel),
-                                  seam_speed_m_s=args.seam_speed, jump_tol_rad=math.radians(args.jump_tol),
+                                  seam_speed_m_s=args.seam_speed,
                                   **_smooth(args))
     written = None
     if bag is not None:
@@ -313,8 +307,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         rec = advice.branches[advice.recommended]
         record = _plan_record(rec.branch, rec.q0_rad, rec.ok, advice)
         if timings is None:
-            traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
-                                  jump_tol_rad=math.radians(args.jump_tol))
+            traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via)
         else:  # the recommended start, retimed
             fast = timings[advice.recommended].retimed
             if fast is None:
@@ -407,7 +400,7 @@ def _print_jumps(report, names, indent: str = '', header: bool = True) -> None:
         step = np.degrees(j['jump_rad'])
         big = [f'{names[k]} {step[k]:+.1f}' for k in np.argsort(-np.abs(step)) if abs(step[k]) >= 1.0]
         print(f'{indent}  t = {j["time_s"]:.2f} s  {j["cause"]}: {j["branch_before"]} -> {j["branch_after"]}; '
-              f'joints (deg) {", ".join(big)}')
+              f'joints (deg) {", ".join(big)}; the node: {j["severity"]} {j["kind"]}')
         print(f'{indent}    {j["detail"]}')
     if header:
         e, w = report.detector_errors, report.detector_warnings

@@ -13,7 +13,7 @@ from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.robot.ik import IKSolver
 from rv12l_dynamics.engine.jumps import Severity
 from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE
-from rv12l_dynamics.planning.planner import DEFAULT_JUMP_TOL_RAD, detector_event_dict, plan_cartesian
+from rv12l_dynamics.planning.planner import detector_event_dict, plan_cartesian
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
 if TYPE_CHECKING:
@@ -151,7 +151,7 @@ def branch_report(robot: RobotModel, traj: Trajectory, index: int = 0, turns: Se
 
 
 def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: float,
-           via: Sequence = (), wrench=None, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
+           via: Sequence = (), wrench=None,
            min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
            limit_warn_rad: float = math.radians(1.0),
            wrench_frame: WrenchFrame | str = WrenchFrame.TOOL,
@@ -173,7 +173,8 @@ def advise(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: flo
     reports = []
     for i, sol in enumerate(sols):
         traj = plan_cartesian(robot, start_pose, end_pose, duration_s, dt_s, q_start=sol.q, via=via,
-                              solver=solver, jump_tol_rad=jump_tol_rad, min_singular_value=min_singular_value)
+                              solver=solver, min_singular_value=min_singular_value,
+                              thresholds=thresholds)
         reports.append(branch_report(robot, traj, i, sol.turns, wrench, wrench_frame, thresholds,
                                      limit_warn_rad, dyn))
         reports[-1].branch = sol.label

@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.robot.ik import IKSolver, UnreachableError, branch_label
-from rv12l_dynamics.engine.jumps import detect_all
+from rv12l_dynamics.engine.jumps import JumpDetector, detect_all
 from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
 
@@ -24,10 +24,6 @@ if TYPE_CHECKING:
     from rv12l_dynamics.robot.model import RobotModel
 
 TWO_PI = 2.0 * math.pi
-
-DEFAULT_JUMP_TOL_RAD = 0.035
-"""A sample-to-sample joint step that misses the Taylor prediction q + qd dt + qdd dt^2/2
-by more than this (rad, ~2 deg) is a jump, whatever its cause."""
 
 START_TOL_M = 1e-3
 START_TOL_RAD = math.radians(0.1)
@@ -47,6 +43,11 @@ class StartConfigurationError(PlanningError):
 class JumpEvent:
     """Where the joint path could not continue its branch smoothly.
 
+    A jump is a step between two samples that the node's jump detector classifies
+    (JumpDetector.classify_step, as the node classifies a trajectory's points on receipt):
+    the same definition, the same thresholds, so that the planner flags a step exactly
+    where the node would.
+
     Attributes:
         time_s: time of the sample after the jump (s); index: that sample's index.
         q_before, q_after: joint vectors (rad) of the samples either side.
@@ -55,6 +56,8 @@ class JumpEvent:
         jump: False for a singular sample reached smoothly (joint rates damped there).
         branch_before, branch_after: branch labels either side.
         detail: a sentence for people (which joint, how close to singular).
+        kind, severity: the detector's classification of the step (jumps.JumpKind value,
+            Severity name), '' for a singular sample.
     """
 
     time_s: float
@@ -68,13 +71,16 @@ class JumpEvent:
     branch_after: str
     detail: str
     sigma_min: float = math.nan
+    kind: str = ''
+    severity: str = ''
 
     def as_dict(self) -> dict:
         return {'time_s': self.time_s, 'index': self.index, 'q_before_rad': self.q_before.tolist(),
                 'q_after_rad': self.q_after.tolist(), 'jump_rad': self.jump_rad.tolist(),
                 'jump_deg': np.degrees(self.jump_rad).tolist(), 'cause': self.cause, 'jump': self.jump,
                 'branch_before': self.branch_before, 'branch_after': self.branch_after,
-                'sigma_min': self.sigma_min, 'detail': self.detail}
+                'sigma_min': self.sigma_min, 'detail': self.detail, 'kind': self.kind,
+                'severity': self.severity}
 
 
 @dataclass
@@ -314,15 +320,18 @@ def start_solution(solver: IKSolver, start_pose: np.ndarray, q_start=None, branc
 def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, dt_s: float,
                    q_start=None, branch: str | None = None, via: Sequence = (),
                    segment_durations_s=None, solver: IKSolver | None = None,
-                   jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
                    min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
-                   time_laws: Sequence[TimeLaw] | None = None) -> Trajectory:
+                   time_laws: Sequence[TimeLaw] | None = None,
+                   thresholds: jumps.JumpThresholds | None = None) -> Trajectory:
     """Cartesian motion of the tool (4x4 poses, m, relative to the base), sampled every dt_s.
 
     The joints follow the start branch: at each sample, the IK solution of that branch
     nearest the previous q (2 pi multiples considered). Where none continues it smoothly
     (joint limit, branch ceasing to exist, singularity), the path switches to the nearest
-    feasible solution and a JumpEvent is recorded; the jump stays in q.
+    feasible solution that does (else the nearest one) and, if the step to it is one, a
+    JumpEvent is recorded; the jump stays in q. "Smoothly" is the node's definition: a step
+    the jump detector (`thresholds`, default JumpThresholds.for_robot, the node's) does not
+    classify (JumpDetector.classify_step, as the node classifies a trajectory's points).
 
     `time_laws`: one TimeLaw per segment instead of the quintic (then `segment_durations_s`
     gives each law's duration).
@@ -360,18 +369,23 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
             qdd[k] = _damped(jac, accel - kin.jdot_qd(qk, qd[k]), min_singular_value)
             return err.sigma_min
 
+    detector = JumpDetector(robot, thresholds, history=1)
     for k, tk in enumerate(t):
         pose, twist, accel = path.at(float(tk))
         if k == 0:
             qk = first.q.copy()
         else:
             prev = q[k - 1]
-            pred = prev + qd[k - 1] * (tk - t[k - 1]) + 0.5 * qdd[k - 1] * (tk - t[k - 1]) ** 2
+            dt = float(tk - t[k - 1])
+
+            def step(qn: np.ndarray):
+                return detector.classify_step(prev, qn, dt)
+
             seeds = (prev,) if solver.solver == 'numeric' else ()
             sols = solver.solve(pose, seeds=seeds, raise_if_empty=False)
             same = [s for s in sols if s.branch == cur_branch]
             cand = min(same, key=lambda s: float(np.max(np.abs(s.q - prev))), default=None)
-            if cand is not None and float(np.max(np.abs(cand.q - pred))) <= jump_tol_rad:
+            if cand is not None and step(cand.q) is None:
                 qk = cand.q
             else:
                 if not sols:
@@ -381,18 +395,23 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
                         raise UnreachableError(f'the path leaves the workspace at t = {tk:.3f} s, '
                                                f'position ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m')
                     raise PlanningError(f'at t = {tk:.3f} s the path is reachable only outside the joint limits')
-                cause, detail = _diagnose(solver, pose, seeds, cur_branch, prev, pred, jump_tol_rad,
-                                          lower, upper, robot.joint_names, kin)
-                new = min(sols, key=lambda s: float(np.max(np.abs(s.q - prev))))
+                steps = [(step(s.q), s) for s in sols]
+                smooth = [s for c, s in steps if c is None]
+                new = min(smooth or sols, key=lambda s: float(np.max(np.abs(s.q - prev))))
                 qk = new.q
-                step = qk - prev
-                worst = int(np.argmax(np.abs(step)))
-                events.append(JumpEvent(
-                    time_s=float(tk), index=k, q_before=prev.copy(), q_after=qk.copy(), jump_rad=step,
-                    cause=cause, jump=True, branch_before=branch_label(cur_branch), branch_after=new.label,
-                    detail=f'{detail}; largest jump {math.degrees(step[worst]):+.1f} deg on '
-                           f'{robot.joint_names[worst]}',
-                    sigma_min=kin.closeness(prev).sigma_min))
+                found = next(c for c, s in steps if s is new)
+                if found is not None:
+                    cause, detail = _diagnose(solver, pose, seeds, cur_branch, prev, step, lower, upper,
+                                              robot.joint_names, kin)
+                    jump = qk - prev
+                    worst = int(np.argmax(np.abs(jump)))
+                    events.append(JumpEvent(
+                        time_s=float(tk), index=k, q_before=prev.copy(), q_after=qk.copy(), jump_rad=jump,
+                        cause=cause, jump=True, branch_before=branch_label(cur_branch), branch_after=new.label,
+                        detail=f'{detail}; largest jump {math.degrees(jump[worst]):+.1f} deg on '
+                               f'{robot.joint_names[worst]}',
+                        sigma_min=kin.closeness(prev).sigma_min, kind=found.kind.value,
+                        severity=found.severity.name))
                 cur_branch = new.branch
         q[k] = qk
         singular = rates(k, qk, twist, accel)
@@ -408,22 +427,23 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
     return Trajectory(t, q, qd, qdd, robot.joint_names, branches, events, sig, solver.solver)
 
 
-def _diagnose(solver: IKSolver, pose, seeds, branch, prev, pred, tol, lower, upper, names, kin) -> tuple[str, str]:
-    """Why the branch did not continue: a joint limit, the branch vanishing, or a singularity."""
+def _diagnose(solver: IKSolver, pose, seeds, branch, prev, step, lower, upper, names, kin) -> tuple[str, str]:
+    """Why the branch did not continue: a joint limit, the branch vanishing, or a singularity.
+    step(q): the detector's classification of the step from prev to q (None: smooth)."""
     raw = [s for s in solver.solve(pose, within_limits=False, seeds=seeds, raise_if_empty=False)
            if s.branch == branch]
     if not raw:
         return 'unreachable', f'branch {branch_label(branch)} has no solution here (edge of its workspace)'
-    cont = min((_wrap_near(s.q, prev) for s in raw), key=lambda x: float(np.max(np.abs(x - pred))))
-    if float(np.max(np.abs(cont - pred))) <= tol:
+    cont = min((_wrap_near(s.q, prev) for s in raw), key=lambda x: float(np.max(np.abs(x - prev))))
+    if step(cont) is None:
         out = np.flatnonzero((cont < lower - 1e-9) | (cont > upper + 1e-9))
         if out.size:
             parts = [f'{names[j]} would need {math.degrees(cont[j]):.1f} deg '
                      f'(limits {math.degrees(lower[j]):.1f} .. {math.degrees(upper[j]):.1f})' for j in out]
             return 'joint_limit', 'joint limit: ' + ', '.join(parts)
     c = kin.closeness(prev)
-    return 'singularity', (f'branch {branch_label(branch)} continues only by a step beyond {math.degrees(tol):.1f} '
-                           f'deg per sample: near a singularity (sigma_min {c.sigma_min:.3g}, '
+    return 'singularity', (f'branch {branch_label(branch)} continues only by a step the jump detector flags: '
+                           f'near a singularity (sigma_min {c.sigma_min:.3g}, '
                            f'condition number {c.condition_number:.3g} before the jump)')
 
 
@@ -450,7 +470,7 @@ def plan_seam(robot: RobotModel, start_xyz_m: Sequence[float], start_aot_deg: Se
     traj = plan_cartesian(robot, pose_from_xyz_aot_deg(start_xyz_m, start_aot_deg),
                           pose_from_xyz_aot_deg(end_xyz_m, end_aot_deg), duration_s, dt_s,
                           q_start=q0, branch=branch,
-                          via=[pose_from_xyz_aot_deg(p, a) for p, a in via], **kw)
+                          via=[pose_from_xyz_aot_deg(p, a) for p, a in via], thresholds=thresholds, **kw)
     if with_torques:
         traj.with_torques(robot, wrench, wrench_frame)
     if detect:

@@ -35,7 +35,7 @@ from toppra import constraint as tc
 from toppra.interpolator import AbstractGeometricPath
 
 from rv12l_dynamics.engine.jumps import TORQUE_RATE_TIME_S, JumpThresholds
-from rv12l_dynamics.planning.planner import DEFAULT_JUMP_TOL_RAD, PlanningError, plan_cartesian
+from rv12l_dynamics.planning.planner import PlanningError, plan_cartesian
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 from rv12l_dynamics.robot.kinematics import Kinematics
 
@@ -109,7 +109,7 @@ class Retimed:
 def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=None, branch: str | None = None,
            solver: IKSolver | None = None, wrench=None, wrench_frame: str = 'tool',
            accel_limit_rad_s2=None, seam_speed_m_s: float | None = None,
-           grid_points: int = DEFAULT_GRID_POINTS, jump_tol_rad: float = DEFAULT_JUMP_TOL_RAD,
+           grid_points: int = DEFAULT_GRID_POINTS, thresholds=None,
            smooth_s: float = DEFAULT_SMOOTH_S) -> Retimed:
     """The fastest rest-to-rest timing of the Cartesian path through `poses` (4x4, m).
 
@@ -122,6 +122,8 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
         dt_s: output sample step (s).
         smooth_s: window (s) over which the time-optimal timing is averaged so that the
             torques ramp instead of stepping (_Profile); 0 for the bang-bang timing itself.
+        thresholds: the jump detector's (JumpThresholds; None: the node's defaults), which
+            decide where the planned path jumps (plan_cartesian).
 
     Raises:
         RetimeError: the path jumps, a limit cannot be held even at rest, the cap cannot be
@@ -138,7 +140,7 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
     if int(grid_points) < 2:
         raise RetimeError(f'grid_points must be at least 2, got {grid_points!r}')
     dyn = InverseDynamics(robot)
-    segments = _geometric_segments(robot, poses, int(grid_points), q_start, branch, solver, jump_tol_rad)
+    segments = _geometric_segments(robot, poses, int(grid_points), q_start, branch, solver, thresholds)
     if seam_speed_m_s is not None:
         for i, seg in enumerate(segments):
             _check_cap_held(robot, dyn, seg, i, len(segments), seam_speed_m_s, alim, wrench, wrench_frame)
@@ -157,7 +159,7 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
         total = float(durations.sum())
         traj = plan_cartesian(robot, poses[0], poses[-1], total, min(dt_s, total), q_start=segments[0].q[0],
                               via=list(poses[1:-1]), segment_durations_s=durations, solver=solver,
-                              jump_tol_rad=jump_tol_rad, time_laws=laws)
+                              thresholds=thresholds, time_laws=laws)
         if traj.jumps:
             j = traj.jumps[0]
             raise RetimeError(f'the retimed seam jumps at t = {j.time_s:.3f} s ({j.cause}), the path did not')
@@ -193,13 +195,13 @@ def _uniform(t_s: float) -> tuple[float, float, float]:
     return t_s, 1.0, 0.0
 
 
-def _geometric_segments(robot, poses, n, q_start, branch, solver, jump_tol_rad) -> list[_Segment]:
+def _geometric_segments(robot, poses, n, q_start, branch, solver, thresholds) -> list[_Segment]:
     """Each segment's joint path from the planner itself, refusing a path that jumps."""
     out = []
     q0 = q_start
     for i, (a, b) in enumerate(zip(poses, poses[1:])):
         traj = plan_cartesian(robot, a, b, 1.0, 1.0 / n, q_start=q0, branch=branch if i == 0 else None,
-                              solver=solver, jump_tol_rad=jump_tol_rad, time_laws=[_uniform])
+                              solver=solver, thresholds=thresholds, time_laws=[_uniform])
         if traj.jumps:
             j = traj.jumps[0]
             raise RetimeError(
