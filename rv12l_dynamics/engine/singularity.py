@@ -37,8 +37,17 @@ def _mm(a: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 def _mv(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """a @ v for a stack a (3, 3, N) and one vector v (3,): (3, N)."""
-    return a[:, 0] * v[0] + a[:, 1] * v[1] + a[:, 2] * v[2]
+    """a @ v for a stack a (3, 3, N) and one vector v (3,): (3, N). The zero components of v
+    are skipped (link offsets are mostly along one axis): the same sums, without their zeros."""
+    out = None
+    for i in range(3):
+        if v[i] != 0.0:
+            term = a[:, i] * v[i]
+            if out is None:
+                out = term
+            else:
+                out += term
+    return np.zeros(a.shape[:1] + a.shape[2:]) if out is None else out
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -57,20 +66,28 @@ def _inv_cond(sv: np.ndarray) -> np.ndarray:
         return np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
 
 
-def _inv_cond_interval(jac: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) holding each Jacobian's inverse condition number: singular values of every
-    step-th matrix (the anchors: lo = hi, the value), and in between Weyl's bound
-    |s_i(J) - s_i(J_a)| <= |J - J_a|_F from the anchor before."""
-    rows = len(jac)
-    sv = np.linalg.svd(jac[::step], compute_uv=False)
-    n_anchor = len(sv)
+def _inv_cond_interval(jt: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) holding each Jacobian's inverse condition number, for Jacobians jt (rows,
+    cols, N) with the samples last: singular values of every step-th matrix (the anchors:
+    lo = hi, the value), and in between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F
+    from the anchor before."""
+    rows = jt.shape[-1]
+    sv = np.linalg.svd(np.moveaxis(jt[:, :, ::step], -1, 0), compute_uv=False)
     smin, smax = np.repeat(sv[:, -1], step)[:rows], np.repeat(sv[:, 0], step)[:rows]
-    flat = np.zeros((n_anchor * step, jac[0].size))
-    flat[:rows] = jac.reshape(rows, -1)
-    flat = flat.reshape(n_anchor, step, -1)
-    flat -= flat[:, :1]
-    flat = flat.reshape(n_anchor * step, -1)[:rows]
-    d = np.sqrt(np.einsum('ij,ij->i', flat, flat))
+    # |J - J_a|_F^2 summed over the entries, samples contiguous (no transposed copy of jt).
+    flat = jt.reshape(-1, rows)
+    full = rows - rows % step
+    d = np.empty(rows)
+    if full:
+        runs = flat[:, :full].reshape(flat.shape[0], -1, step)
+        diff = runs - runs[:, :, :1]
+        np.square(diff, out=diff)
+        d[:full] = diff.sum(axis=0).reshape(-1)
+    if full < rows:
+        diff = flat[:, full:] - flat[:, full:full + 1]
+        np.square(diff, out=diff)
+        d[full:] = diff.sum(axis=0)
+    np.sqrt(d, out=d)
     with np.errstate(divide='ignore', invalid='ignore'):
         lo = np.maximum(smin - d, 0.0) / (smax + d)
         hi = np.where(smax - d > 0.0, (smin + d) / (smax - d), np.inf)
@@ -128,6 +145,7 @@ class SingularityScreen:
     def _measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
         rows = len(q)
         qt = np.ascontiguousarray(q.T)
+        sin_q, cos_q = np.sin(qt), np.cos(qt)
         # Forward kinematics with the samples last: rot[j] (3, 3, N), pos[j] (3, N), axes (3, N)
         rot: dict[int, np.ndarray] = {0: np.eye(3)[:, :, None]}
         pos: dict[int, np.ndarray] = {0: np.zeros((3, 1))}
@@ -136,7 +154,7 @@ class SingularityScreen:
             r_par, p_par = rot[parent], pos[parent]
             base = r_par if rp is None else _mm(r_par, rp)
             pos[j] = p_par if pp is None else p_par + _mv(r_par, pp)
-            s_, c_ = np.sin(qt[iq]), np.cos(qt[iq])
+            s_, c_ = sin_q[iq], cos_q[iq]
             which = np.flatnonzero(axis)
             if len(which) == 1 and abs(axis[which[0]]) == 1.0:
                 # base @ R_axis(q): two columns turn, the axis column stays
@@ -148,8 +166,12 @@ class SingularityScreen:
                 r = np.empty((3, 3, rows))
                 b1, b2 = base[:, i1], base[:, i2]
                 r[:, a0] = base[:, a0]
-                r[:, i1] = b1 * c_ + b2 * s_
-                r[:, i2] = b2 * c_ - b1 * s_
+                # Written in place (each temporary of a (3, N) product costs as much as the product).
+                c1, c2 = r[:, i1], r[:, i2]
+                np.multiply(b1, c_, out=c1)
+                c1 += b2 * s_
+                np.multiply(b2, c_, out=c2)
+                c2 -= b1 * s_
                 rot[j] = r
                 axes[j] = r[:, a0] if sign > 0.0 else -r[:, a0]
             else:
@@ -161,13 +183,14 @@ class SingularityScreen:
         p_tool = pos[tj] + _mv(rot[tj], self.tool_p)
         nv = self.nv
         # The Jacobian at the tool point, world axes, linear rows / arm length: (N, 6, nv)
-        jt = np.empty((6, nv, rows))
+        jt = np.empty((6, nv, rows))  # samples last, as the kinematics: no transposed copy
         inv_arm = 1.0 / self.arm
         for j in range(1, nv + 1):
             a = axes[j]
-            jt[:3, j - 1] = _cross(a, p_tool - pos[j]) * inv_arm
+            lin = jt[:3, j - 1]
+            lin[...] = _cross(a, p_tool - pos[j])
+            lin *= inv_arm
             jt[3:, j - 1] = a
-        jac = np.ascontiguousarray(jt.transpose(2, 0, 1))
         out: dict[str, np.ndarray] = {}
         # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
         # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
@@ -178,7 +201,7 @@ class SingularityScreen:
         def straddles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
             return ((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps))
 
-        lo, hi = _inv_cond_interval(jac, SVD_ANCHOR)
+        lo, hi = _inv_cond_interval(jt, SVD_ANCHOR)
         need = straddles(lo, hi)
         if need.any():
             # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
@@ -186,12 +209,12 @@ class SingularityScreen:
             runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
             at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
             at = at[at < rows]
-            lo2, hi2 = _inv_cond_interval(jac[at], SVD_SUB)
+            lo2, hi2 = _inv_cond_interval(jt[:, :, at], SVD_SUB)
             lo[at] = np.maximum(lo[at], lo2)
             hi[at] = np.minimum(hi[at], hi2)
             idx = at[straddles(lo[at], hi[at])]
             if len(idx):
-                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(jac[idx], compute_uv=False))
+                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(np.moveaxis(jt[:, :, idx], -1, 0), compute_uv=False))
         out['jacobian_lo'], out['jacobian_hi'] = lo, hi
         geo = self.geo
         if geo is not None:
