@@ -6,13 +6,23 @@ at the control rate (pipeline.prepare_trajectory, engine/preview.py); then what 
 to make it active (install_trajectory). Timed for the paper's 5 s seam (points every 10 ms),
 stamped to start now, previewed at --rate (default 1 kHz), against the per-sample detector
 over the same rows in the same run (what a preview one sample at a time would cost).
+The CPU time of the thread (time.thread_time) is printed beside the wall time: on a loaded
+machine the wall time also counts the waits for a core.
 
-    PYTHONPATH=. python bench/bench_preview.py [--rate 1000] [--repeats 20]
+With --dds, the same trajectory over loopback DDS to a torque_node process (this tree's):
+from the publication of its bytes in this process to the arrival here of the node's
+`trajectory preview` status on /diagnostics (both transports, the node's receipt, its worker
+thread and its publication included), one trajectory every --gap s (after the previous one
+ended: each starts from rest), while this process publishes joint_states at 200 Hz, held at the
+seam's start (the node logs the step back to them at each seam's end: expected).
+
+    PYTHONPATH=. python bench/bench_preview.py [--rate 1000] [--repeats 20] [--dds [--gap 5.5] [--domain 63]]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import time
@@ -29,6 +39,9 @@ def main() -> int:
     parser.add_argument('--rate', type=float, default=1000.0, help='control rate the preview runs at, Hz')
     parser.add_argument('--repeats', type=int, default=20)
     parser.add_argument('--jump', action='store_true', help='the seam from its jumping start (a branch flip)')
+    parser.add_argument('--dds', action='store_true', help='over DDS to a torque_node process (see above)')
+    parser.add_argument('--gap', type=float, default=5.5, help='with --dds: s between two trajectories')
+    parser.add_argument('--domain', type=int, default=63, help='with --dds: ROS_DOMAIN_ID')
     args = parser.parse_args()
 
     from rclpy.serialization import serialize_message
@@ -53,28 +66,31 @@ def main() -> int:
         p.time_from_start.sec, p.time_from_start.nanosec = int(tk), int(round((tk - int(tk)) * 1e9))
         msg.points.append(p)
     raw = serialize_message(msg)  # header stamp 0: starts when it comes
+    if args.dds:
+        return over_dds(args, raw, seam.q[0], robot.joint_names, len(seam.t_s))
     config = PipelineConfig(control_rate_hz=args.rate, trajectory_velocity_margin=1e3)
     p = TorquePipeline(robot, config)
     now = 100.0
     p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
     p.cycle(now)
-    total, preview, install = [], [], []
+    total, preview, install, cpu = [], [], [], []
     for _ in range(args.repeats + 1):  # the first one warms up (imports, the worker's engine)
         now += 10.0
         p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         request = p.trajectory_request(now)
         traj = decode_joint_trajectory(raw, max_names=6, max_points=p.sampler.max_points)
         prepared = p.prepare_trajectory(request, traj)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         reason = p.install_trajectory(prepared, now)
         t2 = time.perf_counter()
         assert reason is None and prepared.preview is not None, reason
         total.append(t1 - t0)
+        cpu.append(c1 - c0)
         preview.append(prepared.preview.elapsed_s)
         install.append(t2 - t1)
         p.cycle(now + 6.0)  # past its end: the next one starts from rest
-    total, preview, install = total[1:], preview[1:], install[1:]
+    total, preview, install, cpu = total[1:], preview[1:], install[1:], cpu[1:]
     rows = prepared.preview.timeline.rows
     events = prepared.preview.events
 
@@ -95,11 +111,111 @@ def main() -> int:
           f'{"jumping" if args.jump else "smooth"} start) previewed at {args.rate:g} Hz = {rows} rows, '
           f'{len(events)} events; {args.repeats} repeats; load {load()}')
     print(f'bytes -> preview (decode, validate, splines, steps, evaluation)  {ms(total)}')
+    print(f'  the same, CPU time of the thread                                {ms(cpu)}')
     print(f'  of which the evaluation (preview_plan)                          {ms(preview)}')
     print(f'install_trajectory (the loop thread)                              {ms(install)}')
     print(f'per-sample detector alone over the same rows (1 run)          {1e3 * per_sample:9.2f} ms '
           f'({per_sample / statistics.median(preview):.1f} x the whole evaluation)')
     return 0
+
+
+def over_dds(args, raw: bytes, q0, names, points: int) -> int:
+    """--dds: publication of the trajectory's bytes -> arrival of its preview status, s."""
+    import subprocess
+    import sys
+    import tempfile
+    import threading
+    from pathlib import Path
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_loop import node_command, ros_env, stop
+
+    log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
+    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}',
+                             '-p', 'trajectory_velocity_margin:=1000.0'],
+                            env=ros_env(args.domain), stdout=log, stderr=subprocess.STDOUT)
+    context = Context()
+    rclpy.init(context=context, domain_id=args.domain)
+    me = rclpy.create_node('bench_preview', context=context)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    traj_pub = me.create_publisher(JointTrajectory, 'joint_trajectory', qos)
+    state_pub = me.create_publisher(JointState, 'joint_states', qos)
+    arrivals: list[tuple[float, str]] = []
+    lock = threading.Lock()
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        t = time.perf_counter()
+        for st in msg.status:
+            if st.name.endswith(': trajectory preview'):
+                with lock:
+                    arrivals.append((t, st.message))
+    me.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(me)
+    running = True
+
+    def spin() -> None:
+        while running and context.ok():
+            executor.spin_once(timeout_sec=0.01)
+
+    def states() -> None:
+        msg = JointState(name=list(names), position=[float(x) for x in q0], velocity=[0.0] * len(names))
+        while running:
+            msg.header.stamp = me.get_clock().now().to_msg()
+            state_pub.publish(msg)
+            time.sleep(0.005)
+    threads = [threading.Thread(target=f, daemon=True) for f in (spin, states)]
+    for th in threads:
+        th.start()
+    lat, lost = [], 0
+    try:
+        deadline = time.monotonic() + 30.0
+        while traj_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)  # the node has its first joint states
+        for k in range(args.repeats + 1):  # the first one warms the node's worker up
+            with lock:
+                seen = len(arrivals)
+            t0 = time.perf_counter()
+            traj_pub.publish(raw)
+            end = t0 + args.gap
+            while time.perf_counter() < end:
+                with lock:
+                    new = arrivals[seen:]
+                if new and k > 0 and len(lat) < k:
+                    lat.append(new[0][0] - t0)
+                time.sleep(0.001)
+            if k > 0 and len(lat) < k:
+                lost += 1
+                lat.append(math.nan)
+    finally:
+        running = False
+        for th in threads:
+            th.join(2.0)
+        rc = stop(node)
+        executor.shutdown()
+        me.destroy_node()
+        rclpy.shutdown(context=context)
+    got = [x for x in lat if x == x]
+    print(f'# bench_preview --dds: the paper\'s seam ({points} points) to torque_node over loopback DDS at '
+          f'{args.rate:g} Hz, {args.repeats} trajectories {args.gap:g} s apart; load {load()}; node exit {rc} '
+          f'(log {log.name})')
+    if got:
+        print(f'publish -> preview status received  median {1e3 * statistics.median(got):7.2f} ms  '
+              f'min {1e3 * min(got):7.2f}  max {1e3 * max(got):7.2f}  ({len(got)} of {args.repeats}; '
+              f'{lost} without a status within --gap)')
+    else:
+        print(f'no preview status arrived ({lost} trajectories); see the node log')
+    return 0 if got else 1
 
 
 if __name__ == '__main__':
