@@ -18,7 +18,7 @@ from rv12l_dynamics.engine.singularity import SING_MARGIN, ScreenUnavailable, Si
 from rv12l_dynamics.robot.ik import geometric_branch
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Mapping, Sequence
+    from collections.abc import Callable, Iterable, Mapping, Sequence
 
     from rv12l_dynamics.robot.model import RobotModel
 
@@ -754,16 +754,17 @@ class JumpDetector:
         th = self.thresholds
         if self._geometry is not None:
             need |= self._flip_candidates(q)
-        levels = []
+        # (kind, on, off): `off` made only where the condition can be set (most blocks: nowhere).
+        levels: list[tuple[JumpKind, np.ndarray, Callable[[], np.ndarray]]] = []
         inside_lim = self._half_range[None, :] - np.abs(q - self._mid[None, :])
-        levels.append((JumpKind.LIMIT_PROXIMITY, inside_lim < self._margin, inside_lim > self._margin_clear))
-        levels.append((JumpKind.JOINT_LIMIT, inside_lim < 0.0, inside_lim > self._viol_clear))
+        levels.append((JumpKind.LIMIT_PROXIMITY, inside_lim < self._margin, lambda: inside_lim > self._margin_clear))
+        levels.append((JumpKind.JOINT_LIMIT, inside_lim < 0.0, lambda: inside_lim > self._viol_clear))
         if qd is not None:
             v = np.abs(qd)
-            levels.append((JumpKind.VELOCITY, v > self._vel, v < self._vel_clear))
+            levels.append((JumpKind.VELOCITY, v > self._vel, lambda: v < self._vel_clear))
         if qdd is not None:
             a = np.abs(qdd)
-            levels.append((JumpKind.ACCELERATION, a > self._acc, a < self._acc_clear))
+            levels.append((JumpKind.ACCELERATION, a > self._acc, lambda: a < self._acc_clear))
         if tau is not None:
             # Row 0 against the state's last torques, as _check_torques takes it (none: no rate).
             absd = np.empty_like(tau)
@@ -779,12 +780,20 @@ class JumpDetector:
                 step_dt[0] = 1.0
             need |= (absd > self._step).any(axis=1)
             rate = absd / step_dt[:, None]
-            on, off = rate > self._rate, rate < self._rate_clear
+            on_rate = rate > self._rate
             if not first:
-                on[0] = off[0] = False
-            levels.append((JumpKind.TORQUE_RATE, on, off))
+                on_rate[0] = False
+
+            def off_rate() -> np.ndarray:
+                off = rate < self._rate_clear
+                if not first:
+                    off[0] = False
+                return off
+            levels.append((JumpKind.TORQUE_RATE, on_rate, off_rate))
         for kind, on, off in levels:
-            need |= _changes(on, off, state.active[kind])
+            initial = state.active[kind]
+            if initial.any() or on.any():
+                need |= _changes(on, off(), initial)
         meas = self._screen_fk.measures(q, th)
         eps = SING_MARGIN
         sing = [('jacobian', th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])]
@@ -797,6 +806,8 @@ class JumpDetector:
             unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
             initial = np.array([state.sing_active[name]])
             need |= unsure | _changes(on[:, None], off[:, None], initial)
+            if not unsure.any():
+                continue
             # After an unsure sample the state is the exact check's: the next sure one is exact too.
             sure = on | off
             last_unsure = np.maximum.accumulate(np.where(unsure, every, -1))
