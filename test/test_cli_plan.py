@@ -201,3 +201,16 @@ def test_point_quaternion_equals_aot(robot):
                       '--branch', 'front/up/flip')
     by_aot = ok_json('point', '--pose', *POSE_331, '--branch', 'front/up/flip')
     assert np.allclose(by_quat['q'], by_aot['q'], atol=1e-9)
+
+
+def test_plan_takes_the_node_s_jump_thresholds_from_its_params_file(tmp_path):
+    """What plan calls a jump is what a node run with the same params file would flag: with
+    jumps.position_jump_factor 0.2 the smooth seam's steps are beyond the node's thresholds."""
+    params = tmp_path / 'node.yaml'
+    params.write_text('/**/torque_node:\n  ros__parameters:\n    jumps:\n      position_jump_factor: 0.2\n')
+    assert ok_json('plan', *SEAM, '--initial', *PAPER_Q2_DEG)['ok']
+    d = ok_json('plan', *SEAM, '--initial', *PAPER_Q2_DEG, '--params-file', str(params))
+    assert not d['ok'] and d['jumps']
+    assert {(j['kind'], j['severity'], j['cause']) for j in d['jumps']} == {('position_jump', 'ERROR', 'speed')}
+    bad = rv12l('plan', *SEAM, '--params-file', str(tmp_path / 'missing.yaml'))
+    assert bad.returncode != 0 and 'missing.yaml' in bad.stderr and 'Traceback' not in bad.stderr

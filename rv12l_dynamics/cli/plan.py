@@ -80,6 +80,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                           'torch (default: none)')
     dyn.add_argument('--wrench-frame', choices=('base', 'tool'), default='base',
                      help='axes the wrench is given in')
+    p.add_argument('--params-file', metavar='YAML', type=Path,
+                   help='the node\'s ROS 2 parameters file (as `rv12l replay --params-file`): its jumps.* '
+                        'thresholds decide what the planner calls a jump, as the node would (default: the '
+                        'node\'s default thresholds)')
     out = p.add_argument_group('output')
     out.add_argument('-o', '--output', metavar='BAG',
                      help='write the seam to a new ROS 2 bag directory as `ros2 bag record` would hold it '
@@ -114,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     if bag is not None:
         bag = _claim_bag(bag, args.force)
     robot = robot_from_args(args)
+    args.thresholds = _node_thresholds(args.params_file, robot)
     start = xyz_aot_pose('--start', args.start)
     end = xyz_aot_pose('--end', args.end)
     via = [xyz_aot_pose(f'--via {i + 1}', v) for i, v in enumerate(args.via)]
@@ -181,16 +186,17 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
     solver = IKSolver(robot)
     q0 = None if args.initial is None else np.radians(args.initial)
     first = start_solution(solver, start, q0, args.branch)
-    traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=first.q, via=via, solver=solver)
+    traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=first.q, via=via, solver=solver,
+                          thresholds=args.thresholds)
     traj.with_torques(robot, args.wrench, args.wrench_frame)
-    report = branch_report(robot, traj, 0, first.turns)
+    report = branch_report(robot, traj, 0, first.turns, thresholds=args.thresholds)
     advice = None
     if bag is not None and not report.ok:
         # What the report of this bag will tell the engineer to do instead (~4 s more).
         from rv12l_dynamics.planning.advisor import advise
 
         advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
-                        wrench_frame=args.wrench_frame)
+                        wrench_frame=args.wrench_frame, thresholds=args.thresholds)
     written = (_write(traj, bag, args, _plan_record(first.label, first.q, report.ok, advice))
                if bag is not None else None)
     if args.json:
@@ -236,9 +242,9 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
     accel = None if args.max_accel is None else np.radians(args.max_accel)
     fast = retime(robot, [start, *via, end], args.dt, q_start=first.q, solver=solver, wrench=args.wrench,
                   wrench_frame=args.wrench_frame, accel_limit_rad_s2=accel, seam_speed_m_s=args.seam_speed,
-                  **_smooth(args))
+                  thresholds=args.thresholds, **_smooth(args))
     traj = fast.trajectory
-    report = branch_report(robot, traj, 0, first.turns)
+    report = branch_report(robot, traj, 0, first.turns, thresholds=args.thresholds)
     record = _plan_record(first.label, first.q, report.ok, None)
     record['retimed'] = {'duration_s': fast.duration_s, 'seam_speed_m_s': args.seam_speed}
     written = _write(traj, bag, args, record) if bag is not None else None
@@ -276,6 +282,16 @@ def _run_retime(args, robot, start, end, via, bag) -> int:
     return 0
 
 
+def _node_thresholds(params_file: Path | None, robot):
+    """The jump thresholds a node run with this params file uses (None: the defaults)."""
+    if params_file is None:
+        return None
+    from rv12l_dynamics.bags.replay import ReplayOptions, setup_from_options
+    from rv12l_dynamics.engine.node_config import thresholds_from_params
+
+    return thresholds_from_params(setup_from_options(ReplayOptions(params_file=params_file)).values, robot)
+
+
 def _smooth(args) -> dict:
     """retime's smooth_s when --smooth was given (else its default)."""
     return {} if args.smooth is None else {'smooth_s': args.smooth}
@@ -290,7 +306,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
     from rv12l_dynamics.planning.planner import plan_cartesian
 
     advice = advise(robot, start, end, args.duration, args.dt, via=via, wrench=args.wrench,
-                    wrench_frame=args.wrench_frame)
+                    wrench_frame=args.wrench_frame, thresholds=args.thresholds)
     timings = None
     if args.retime:
         from rv12l_dynamics.planning.retime import retime_branches
@@ -298,7 +314,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         timings = retime_branches(robot, [start, *via, end], [b.q0_rad for b in advice.branches], args.dt,
                                   wrench=args.wrench, wrench_frame=args.wrench_frame,
                                   accel_limit_rad_s2=None if args.max_accel is None else np.radians(args.max_accel),
-                                  seam_speed_m_s=args.seam_speed,
+                                  seam_speed_m_s=args.seam_speed, thresholds=args.thresholds,
                                   **_smooth(args))
     written = None
     if bag is not None:
@@ -307,7 +323,8 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
         rec = advice.branches[advice.recommended]
         record = _plan_record(rec.branch, rec.q0_rad, rec.ok, advice)
         if timings is None:
-            traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via)
+            traj = plan_cartesian(robot, start, end, args.duration, args.dt, q_start=rec.q0_rad, via=via,
+                                  thresholds=args.thresholds)
         else:  # the recommended start, retimed
             fast = timings[advice.recommended].retimed
             if fast is None:

@@ -52,7 +52,8 @@ class JumpEvent:
         time_s: time of the sample after the jump (s); index: that sample's index.
         q_before, q_after: joint vectors (rad) of the samples either side.
         jump_rad: q_after - q_before per joint (rad).
-        cause: 'joint_limit', 'unreachable' (the branch ceases to exist), or 'singularity'.
+        cause: 'joint_limit', 'unreachable' (the branch ceases to exist), 'singularity' (the
+            node's singularity measures), or 'speed' (a step beyond the jump thresholds elsewhere).
         jump: False for a singular sample reached smoothly (joint rates damped there).
         branch_before, branch_after: branch labels either side.
         detail: a sentence for people (which joint, how close to singular).
@@ -402,7 +403,7 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
                 found = next(c for c, s in steps if s is new)
                 if found is not None:
                     cause, detail = _diagnose(solver, pose, seeds, cur_branch, prev, step, lower, upper,
-                                              robot.joint_names, kin)
+                                              robot.joint_names, detector)
                     jump = qk - prev
                     worst = int(np.argmax(np.abs(jump)))
                     events.append(JumpEvent(
@@ -427,9 +428,10 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
     return Trajectory(t, q, qd, qdd, robot.joint_names, branches, events, sig, solver.solver)
 
 
-def _diagnose(solver: IKSolver, pose, seeds, branch, prev, step, lower, upper, names, kin) -> tuple[str, str]:
-    """Why the branch did not continue: a joint limit, the branch vanishing, or a singularity.
-    step(q): the detector's classification of the step from prev to q (None: smooth)."""
+def _diagnose(solver: IKSolver, pose, seeds, branch, prev, step, lower, upper, names, detector) -> tuple[str, str]:
+    """Why the branch did not continue: a joint limit, the branch vanishing, a singularity
+    (the node's: a measure below its leave threshold either side), or a step too fast for the
+    node's jump thresholds. step(q): the detector's classification of prev -> q (None: smooth)."""
     raw = [s for s in solver.solve(pose, within_limits=False, seeds=seeds, raise_if_empty=False)
            if s.branch == branch]
     if not raw:
@@ -441,10 +443,19 @@ def _diagnose(solver: IKSolver, pose, seeds, branch, prev, step, lower, upper, n
             parts = [f'{names[j]} would need {math.degrees(cont[j]):.1f} deg '
                      f'(limits {math.degrees(lower[j]):.1f} .. {math.degrees(upper[j]):.1f})' for j in out]
             return 'joint_limit', 'joint limit: ' + ', '.join(parts)
-    c = kin.closeness(prev)
-    return 'singularity', (f'branch {branch_label(branch)} continues only by a step the jump detector flags: '
-                           f'near a singularity (sigma_min {c.sigma_min:.3g}, '
-                           f'condition number {c.condition_number:.3g} before the jump)')
+    th = detector.thresholds
+    leave = {'jacobian_inv_cond': th.jacobian_leave, 'wrist_rad': th.wrist_leave_rad, 'elbow_rad': th.elbow_leave_rad,
+             'shoulder_m': th.shoulder_leave_m}
+    m = detector.measure(prev)
+    near = [k.split('_')[0] for k, lim in leave.items() if k in m and m[k] < lim]
+    if not near:
+        near = [k.split('_')[0] for k, lim in leave.items() if k in (mc := detector.measure(cont)) and mc[k] < lim]
+    if near:
+        return 'singularity', (f'branch {branch_label(branch)} continues only by a step the jump detector flags, '
+                               f'at the {" and ".join(near)} singularity (jacobian inverse condition number '
+                               f'{m["jacobian_inv_cond"]:.3g} before the jump)')
+    return 'speed', (f'branch {branch_label(branch)} continues only by a step the jump detector flags: faster than '
+                     'the jump thresholds allow (position_jump_factor x the speed limits); give the seam more time')
 
 
 def _as_pose(pose, name: str) -> np.ndarray:
