@@ -213,3 +213,13 @@ def test_smoothed_timing_leaves_the_jump_detector_quiet(robot, poses, fastest):
     bang = retime(robot, poses, 0.01, q_start=np.radians(SEAM_Q0_SMOOTH_DEG), smooth_s=0.0)
     assert [e for e in bang.trajectory.detect(robot) if e.kind is JumpKind.TORQUE_STEP]
     assert bang.duration_s < fastest.duration_s <= bang.duration_s + fastest.smooth_s + 0.05
+
+
+def test_the_geometric_pass_has_no_timing_to_call_a_fast_stretch_a_jump(robot):
+    """The geometric pass plans s over a nominal 1 s: near the shoulder singularity joint 1
+    covers its stretch there faster than 1.5 x its speed limit per unit s, which the node's
+    relative jump rule would flag at that fake timing. Only the absolute position jump counts
+    there; the retimed seam slows down and is checked with the full rule (no jump)."""
+    poses = [pose_from_xyz_aot_deg((0.5, 0.25, 1.5), (0, 0, 0)), pose_from_xyz_aot_deg((-0.5, 0.25, 1.5), (0, 0, 0))]
+    r = retime(robot, poses, 0.01)
+    assert not r.trajectory.jumps and r.duration_s > 1.0

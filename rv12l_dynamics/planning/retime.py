@@ -195,8 +195,16 @@ def _uniform(t_s: float) -> tuple[float, float, float]:
     return t_s, 1.0, 0.0
 
 
+GEOMETRIC_JUMP_FACTOR = 1e12
+"""position_jump_factor of the geometric pass: its grid has no timing (s = t over 1 s), so only
+the node's absolute position_jump_rad between two grid points makes a jump there; the relative
+rule (factor x speed limit x dt) applies to the retimed seam, planned again at its timing."""
+
+
 def _geometric_segments(robot, poses, n, q_start, branch, solver, thresholds) -> list[_Segment]:
-    """Each segment's joint path from the planner itself, refusing a path that jumps."""
+    """Each segment's joint path from the planner itself, refusing a path that jumps (a step
+    beyond the node's absolute position jump threshold, a flip: GEOMETRIC_JUMP_FACTOR)."""
+    thresholds = (thresholds or JumpThresholds.for_robot(robot)).replace(position_jump_factor=GEOMETRIC_JUMP_FACTOR)
     out = []
     q0 = q_start
     for i, (a, b) in enumerate(zip(poses, poses[1:])):
