@@ -336,20 +336,25 @@ def run_rec(args: argparse.Namespace) -> int:
 
 def run_cycle(args: argparse.Namespace) -> int:
     """CPU per control cycle, in this process: TorqueNode._on_joint_state_raw (which runs the cycle,
-    cycle_trigger joint_states, command_source auto on an active trajectory) and its parts."""
+    cycle_trigger joint_states, command_source auto on an active trajectory) and its parts. The
+    trajectory comes as the node's own do (its bytes to the subscription's callback: the worker
+    thread prepares and previews it); the figures say how many cycles its preview served.
+    (thread time: the worker's evaluation ahead, ~5 us per row, is not in them.)"""
     import rclpy
 
     from rclpy.serialization import serialize_message
 
-    from rv12l_dynamics.engine.messages import trajectory_data
     from rv12l_dynamics.ros.torque_node import TorqueNode
     from sensor_msgs.msg import JointState
 
+    from rv12l_dynamics.engine import preview
+    from rv12l_dynamics.ros.torque_node import SUPERVISE_PERIOD_S
+
+    if args.horizon_s is not None:  # a seam longer than its preview at receipt, within the run
+        preview.HORIZON_S = args.horizon_s
     rclpy.init(args=['--ros-args', '-p', 'cycle_trigger:=joint_states', '-p', f'control_rate_hz:={args.rate}'])
     node = TorqueNode()
     p = node.pipeline
-    traj = trajectory_msg(3600.0, time.time_ns())
-    p.trajectory(trajectory_data(traj), node.now_s())
     pos, vel = pattern_table(args.rate)
     js = JointState()
     js.name = list(NAMES)
@@ -358,12 +363,33 @@ def run_cycle(args: argparse.Namespace) -> int:
         js.position, js.velocity = pos[r], vel[r]
         raws.append(bytearray(serialize_message(js)))
     k = [0]
+    supervise = [time.monotonic()]
+
+    def supervision():  # the node's supervision timer (no executor spins here)
+        if time.monotonic() >= supervise[0]:
+            supervise[0] += SUPERVISE_PERIOD_S
+            node.keep_previews_ahead()
 
     def feed():
         raw = raws[k[0] % len(raws)]
         k[0] += 1
         struct.pack_into('<iI', raw, 4, *divmod(time.time_ns(), 1_000_000_000))
         node._on_joint_state_raw(bytes(raw))
+        supervision()
+
+    # The trajectory as the node gets it: its bytes on joint_trajectory, prepared and previewed
+    # by the worker thread while the cycles go on, made active between two cycles.
+    for _ in range(200):
+        feed()
+    node._on_trajectory_raw(serialize_message(trajectory_msg(args.seam_s, time.time_ns())))
+    while p.trajectories_accepted == 0:
+        feed()
+    served = [0, 0]  # whole cycles measured, of which served by the preview
+
+    def whole():
+        feed()
+        served[0] += 1
+        served[1] += p.last.predicted
 
     q, qd, qdd = np.array(pos[0]), np.array(vel[0]), np.full(6, 0.3)
     from rv12l_dynamics.engine.jumps import JumpDetector
@@ -378,9 +404,10 @@ def run_cycle(args: argparse.Namespace) -> int:
     def fresh_cycle(now_s):
         p.state_stamp_s = p.state_arrival_s = now_s  # joint_states fresh: the whole cycle runs
         p.cycle(now_s)
+        supervision()
 
     parts = {
-        'whole cycle (joint_states callback)': feed,
+        'whole cycle (joint_states callback)': whole,
         '  pipeline.joint_state': lambda: p.joint_state(NAMES, pos[1], vel[1], 1.0, node.now_s()),
         '  pipeline.cycle': lambda: fresh_cycle(node.now_s()),
         '    sampler.sample': lambda: p.sampler.sample(node.now_s()),
@@ -405,6 +432,12 @@ def run_cycle(args: argparse.Namespace) -> int:
                     time.sleep(args.pace_us * 1e-6)
             best = min(best, total / args.cycles)
         print(f'{name:40s} {1e6 * best:8.1f} us')
+        if fn is whole:
+            tl = p.evaluations.get(p.sampler.generation)
+            print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
+                  f'evaluated ahead, the detector not run); a {args.seam_s:g} s seam, preview at receipt '
+                  f'{p.preview.rows if p.preview else 0} rows (HORIZON_S {preview.HORIZON_S:g} s), evaluated now '
+                  f'{tl.rows if tl else 0} of {tl.total_rows if tl else 0} rows')
     if args.profile:
         import cProfile
         import pstats
@@ -660,6 +693,10 @@ def main() -> int:
     c.add_argument('--repeats', type=int, default=5)
     c.add_argument('--pace-us', type=float, default=0.0, help='sleep between calls, us (0: back to back)')
     c.add_argument('--profile', type=int, default=0, help='also print the top N functions of cProfile')
+    c.add_argument('--seam-s', type=float, default=3600.0, help='the trajectory\'s length, s (default 3600)')
+    c.add_argument('--horizon-s', type=float, default=None,
+                   help='the preview at receipt covers this much, s (default the node\'s preview.HORIZON_S): '
+                        'with 1 s the cycles measured run past it, as those of a long seam do')
     r = sub.add_parser('rec', help='(internal) the recorder')
     r.add_argument('--rate', type=float, default=1000.0)
     r.add_argument('--out', required=True)

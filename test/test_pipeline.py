@@ -42,13 +42,20 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
 
 
-@pytest.mark.parametrize('wrench_from_s', [None, 12.36])
-def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_from_s):
+@pytest.mark.parametrize('wrench_from_s, horizon_s', [(None, None), (12.36, None), (None, 0.25)])
+def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_from_s, horizon_s, monkeypatch):
     """With the preview (the default) the cycles take the trajectory's events from its
     evaluation; without (control_rate_hz 0) the detector checks each cycle: the same events,
     at the same cycles, with the same torques (bit for bit: the cycle still samples and
     computes its own). A wrench from wrench_from_s on (just after the flip) makes the checks
-    live again: the detector goes on from the preview's state there."""
+    live again: the detector goes on from the preview's state there. A seam longer than the
+    preview at receipt (horizon_s, preview.HORIZON_S) is served all along too: its
+    evaluation goes on a chunk at a time as the cycles need it (the node's worker keeps it ahead)."""
+    if horizon_s is not None:
+        from rv12l_dynamics.engine import preview
+
+        monkeypatch.setattr(preview, 'HORIZON_S', horizon_s)
+        monkeypatch.setattr(preview, 'CHUNK_ROWS', 97)  # chunks end anywhere: the same events
     seam = plan_seam(robot, *paper.SEAM_START, *paper.SEAM_END, paper.SEAM_DURATION_S, paper.SEAM_DT_S,
                      q_start_deg=paper.SEAM_Q0_JUMP_DEG, with_torques=False)
     traj = JointTrajectoryData(robot.joint_names, 10.0, seam.t_s - seam.t_s[0], seam.q, seam.qd, seam.qdd)
@@ -58,6 +65,8 @@ def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_
         p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), 9.9, 9.9)
         assert p.trajectory(traj, 9.9) is None
     assert served.preview is not None and live.preview is None
+    if horizon_s is not None:
+        assert served.evaluations[1].end_s == pytest.approx(10.0 + horizon_s)  # the rest to come
     found = {id(p): [] for p in (served, live)}
     for k, now_s in enumerate(np.arange(10.0, 10.0 + seam.t_s[-1] - seam.t_s[0] + 0.5, 0.002)):
         if k % 5 == 0:

@@ -588,6 +588,8 @@ class ColumnarRunner:
         # changes, the pipeline's cycle hands over.
         served = np.full(N, -1, dtype=np.int64)
         if has_traj and use.any() and p.evaluations:
+            if cfg.extend_previews:  # as far as the block's cycles would make command() extend them
+                p.extend_previews(float(nowc[use][-1]))
             for gen, ev in p.evaluations.items():
                 served[use & (block.generation == gen) & (ev.activation_s <= nowc) & (nowc <= ev.end_s)] = gen
         if N > 1:

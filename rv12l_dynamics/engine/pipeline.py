@@ -61,6 +61,9 @@ class PipelineConfig:
     friction_feedforward: bool = True
     control_rate_hz: float = 500.0  # the rate trajectories are previewed at
     preview_on_jump: str = 'warn'
+    # A cycle past what a trajectory's preview has evaluated evaluates the next chunk itself
+    # (replay); the node keeps its previews ahead from its worker thread instead (False).
+    extend_previews: bool = True
 
 
 def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -407,16 +410,8 @@ class TorquePipeline:
 
     def _preview(self, request: TrajectoryRequest, plan: PreparedPlan) -> tuple[dict[int, StepClass], Preview | None]:
         """The trajectory's classified steps and its preview (any thread: its own engine)."""
-        thread = threading.get_ident()
-        engine = self._preview_engines.get(thread)
-        robot = request.robot or self.robot
+        engine = self._preview_engine(request.robot or self.robot, request.thresholds)
         cfg = self.config
-        if engine is None or engine.robot is not robot:
-            engine = self._preview_engines[thread] = Engine(robot, request.thresholds or self.detector.thresholds)
-        if request.thresholds is not None and engine.detector.thresholds is not request.thresholds:
-            engine.detector.set_thresholds(request.thresholds)
-        engine.effort_limits_nm = cfg.effort_limits_nm
-        engine.clamp_efforts = cfg.clamp_efforts
         checked = plan.checked
         start = checked.start_time_s
         activation = max(float(request.now_s), start)
@@ -429,6 +424,28 @@ class TorquePipeline:
             return steps, None
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
                                    cfg.effort_limits_nm, from_s=request.now_s)
+
+    def _preview_engine(self, robot: RobotModel, thresholds: JumpThresholds | None) -> Engine:
+        """This thread's engine for previews, set up for robot and thresholds (None: the detector's)."""
+        thread = threading.get_ident()
+        engine = self._preview_engines.get(thread)
+        if engine is None or engine.robot is not robot:
+            engine = self._preview_engines[thread] = Engine(robot, thresholds or self.detector.thresholds)
+        if thresholds is not None and engine.detector.thresholds is not thresholds:
+            engine.detector.set_thresholds(thresholds)
+        engine.effort_limits_nm = self.config.effort_limits_nm
+        engine.clamp_efforts = self.config.clamp_efforts
+        return engine
+
+    def extend_previews(self, until_s: float, between_chunks: Callable[[], bool] | None = None) -> None:
+        """Evaluate the previews of the trajectories in force on, to until_s (s) or their end, a
+        chunk at a time (any thread: its own engine). between_chunks() True stops it. The node's
+        worker calls it ahead of the cycles; without, command() does as its cycles need."""
+        for timeline in list(self.evaluations.values()):
+            while not timeline.complete and timeline.end_s < until_s:
+                if between_chunks is not None and between_chunks():
+                    return
+                timeline.extend(self._preview_engine(timeline.robot, timeline.thresholds), until_s)
 
     def install_trajectory(self, prepared: PreparedTrajectory, now_s: float) -> str | None:
         """Make a prepared trajectory active (or pending: no joint state when it came); the
@@ -687,8 +704,11 @@ class TorquePipeline:
                 q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
                 source = 'trajectory'
                 evaluated = self.evaluations.get(sample.generation)
-                if evaluated is not None and evaluated.covers(now_s):
-                    predicted = (sample.generation, evaluated)
+                if evaluated is not None:
+                    if now_s > evaluated.end_s and cfg.extend_previews and not evaluated.complete:
+                        evaluated.extend(self._preview_engine(evaluated.robot, evaluated.thresholds), now_s)
+                    if evaluated.covers(now_s):
+                        predicted = (sample.generation, evaluated)
                 origin, steps = self.steps.get(sample.generation, (None, None))
                 if steps:
                     step = steps.get(sample.segment)
@@ -709,6 +729,9 @@ class TorquePipeline:
             predicted = None  # a measured wrench in the torques: the detector checks them live
         if predicted is None and self._predicting is not None:
             self._sync_detector()
+        if predicted is None and use_traj and not self.stale and sample.generation in self.evaluations:
+            # Checked live (a wrench, the preview not that far yet): served later from here on only.
+            self._served_s[sample.generation] = now_s
         dyn = self.dynamics
         tau_rnea = dyn.torque_unchecked(q, qd, qdd, wrench, frame)
         if self.config.friction_feedforward and dyn.robot.friction is not None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 from bisect import bisect_right
 from dataclasses import dataclass
 import math
+import threading
 import time
 from typing import TYPE_CHECKING
 
@@ -27,9 +28,10 @@ from rv12l_dynamics.engine.jumps import JumpKind, Severity
 from rv12l_dynamics.engine.trajectory import sample_plan
 
 if TYPE_CHECKING:
-    from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, StepClass
+    from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpThresholds, StepClass
     from rv12l_dynamics.engine.trajectory import PreparedPlan
     from rv12l_dynamics.robot.dynamics import InverseDynamics
+    from rv12l_dynamics.robot.model import RobotModel
 
 PREVIEW_CHECK = 'trajectory preview'
 """The status's check name: '<node>: trajectory preview'."""
@@ -42,9 +44,11 @@ CHUNK_ROWS = 16384
 (memory bounded whatever its length; the cycles compute their own torques)."""
 
 HORIZON_S = 120.0
-"""A preview covers at most this much of a trajectory from its activation, s (at 1 kHz,
-~0.6 s of the worker's CPU; the trajectory is made active only once it is previewed).
-The cycles beyond it check live, as without a preview; the status says what was covered."""
+"""The preview at receipt covers at most this much of a trajectory from its activation, s (at
+1 kHz, ~0.6 s of the worker's CPU; the trajectory is made active only once it is previewed);
+the status says what was covered. The evaluation of a longer one goes on ahead of the cycles
+(Timeline.extend: the node's worker keeps it ahead, replay extends it as its cycles need),
+so that its cycles too are served, not checked live."""
 
 ANCHOR_WINDOW_ROWS = 512
 """Rows looked back from a row for the wrist-flip anchor when the cycles stop serving a preview."""
@@ -55,8 +59,9 @@ class Timeline:
     """What the cycles need of a preview: its events, and the detector's state at any row.
 
     Rows are at start_s + (k + offset) * period_s, k = 0 .. rows - 1; the arrays are
-    not kept: state_at() samples the plan again where it is asked. `served`: the events
-    from activation_s on (the cycles serve only those).
+    not kept: state_at() samples the plan again where it is asked. A long trajectory's rows
+    come in chunks (extend()) up to total_rows. `served`: the events the preview at receipt
+    found from activation_s on (its status lists them; the cycles serve no earlier ones).
     """
 
     plan: PreparedPlan
@@ -71,13 +76,53 @@ class Timeline:
     wrist_flip_zone_rad: float
     activation_s: float = -math.inf  # the rows before it sample the trajectory it follows
     offset: int = 0  # row k is at start_s + (k + offset) * period_s
+    total_rows: int = 0  # rows up to the trajectory's end (and one past it); 0: `rows`
+    state: DetectorState | None = None  # the detector's state after the last row: extend() goes on from it
+    origin_s: float | None = None  # the events' time origin (the trajectory's start), s
+    robot: RobotModel | None = None  # what it was evaluated with (extend() uses the same)
+    thresholds: JumpThresholds | None = None
 
     def __post_init__(self) -> None:
         self._event_t = [e.t_s for e in self.events]
+        self.total_rows = max(self.total_rows, self.rows)
         self.end_s = self.t_at(self.rows - 1)  # the last row's time, s
         # Served from activation on (before it, the trajectory in force has its own preview).
         self.served_after_s = float(np.nextafter(self.activation_s, -math.inf))
         self.served = self.events[bisect_right(self._event_t, self.served_after_s):]
+        self._lock = threading.Lock()
+
+    @property
+    def complete(self) -> bool:
+        """Evaluated to the trajectory's end."""
+        return self.rows >= self.total_rows
+
+    def extend(self, engine: Engine, until_s: float, max_rows: int = CHUNK_ROWS) -> np.ndarray | None:
+        """Evaluate the next rows, up to the first at or after until_s (s) and at most max_rows,
+        from the state the last row left (the same rows and events as one evaluation of all:
+        blocks carry the detector's state). Returns the largest |demanded torque| per joint
+        over the new rows, N m (non-finite: inf), or None if there were none. Any thread, with
+        its own engine (set up with `robot` and `thresholds`); the control loop reads the rows
+        already there meanwhile: rows and end_s move only once a chunk's events are in."""
+        with self._lock:
+            target = min(self.total_rows, self.rows + max_rows)
+            if until_s < self.t_at(target - 1):
+                target = max(self.rows, math.ceil((until_s - self.start_s) / self.period_s) - self.offset + 1)
+            peak = None
+            for lo in range(self.rows, target, CHUNK_ROWS):
+                hi = min(target, lo + CHUNK_ROWS)
+                times = self.start_s + np.arange(self.offset + lo, self.offset + hi) * self.period_s
+                ev = engine.evaluate_plan(self.plan.plan, times, self.steps, self.plan.generation, self.origin_s,
+                                          self.state, snapshots=True)
+                self.events.extend(ev.events)  # before their times: events_in() bisects these
+                self._event_t.extend(e.t_s for e in ev.events)
+                self.snapshots.extend((lo + k, snap) for k, snap in ev.snapshots)
+                self.state = ev.state
+                tau = np.abs(ev.tau_rnea_nm)
+                chunk = np.where(np.isfinite(tau), tau, np.inf).max(axis=0)
+                peak = chunk if peak is None else np.maximum(peak, chunk)
+                self.end_s = self.t_at(hi - 1)
+                self.rows = hi
+            return peak
 
     def t_at(self, row: int) -> float:
         """Row time, s, as preview_plan computes it."""
@@ -157,6 +202,8 @@ class Preview:
     elapsed_s: float
     peak_share: np.ndarray
     motion_s: float = 0.0
+    rows: int = 0  # rows evaluated at receipt (the timeline goes on: Timeline.extend)
+    end_s: float = -math.inf  # the last of them, s
 
     @property
     def events(self) -> list[JumpEvent]:
@@ -180,9 +227,8 @@ class Preview:
         and the first of the worst; KeyValues per event (time from start, joint, kind,
         magnitude, threshold, severity) and the peak torque share of each joint's limit."""
         events = self.events
-        tl = self.timeline
-        duration = tl.end_s - self.activation_s
-        values = [('events', str(len(events))), ('samples', str(tl.rows)), ('rate_hz', f'{self.rate_hz:g}'),
+        duration = self.end_s - self.activation_s
+        values = [('events', str(len(events))), ('samples', str(self.rows)), ('rate_hz', f'{self.rate_hz:g}'),
                   ('duration_s', f'{self.motion_s:.6g}'), ('previewed_s', f'{duration:.6g}'),
                   ('start_in_s', f'{self.activation_s - self.origin_s:.6g}')]
         # (Not the time the evaluation took: replay's outputs are the same bytes on every run.)
@@ -227,22 +273,13 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     offset = -math.floor((activation_s - from_s) / period) if from_s is not None and from_s < activation_s else 0
     while state.t_last is not None and activation_s + offset * period <= state.t_last:
         offset += 1
-    rows = int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset
-    rows = max(1, min(rows, int(HORIZON_S * rate_hz) + 1 - min(offset, 0)))
-    initial, first = state.copy(), state.count
-    events: list[JumpEvent] = []
-    snapshots: list[tuple[int, DetectorState]] = []
-    peak = np.zeros(len(effort_limits_nm))
-    for lo in range(0, rows, CHUNK_ROWS):
-        times = activation_s + np.arange(offset + lo, offset + min(rows, lo + CHUNK_ROWS)) * period
-        ev = engine.evaluate_plan(prepared.plan, times, steps, prepared.generation, origin, state, snapshots=True)
-        events += ev.events
-        snapshots += [(lo + k, snap) for k, snap in ev.snapshots]
-        tau = np.abs(ev.tau_rnea_nm)
-        np.maximum(peak, np.where(np.isfinite(tau), tau, np.inf).max(axis=0), out=peak)
-        state = ev.state
-    timeline = Timeline(prepared, steps, activation_s, period, rows, events, snapshots, initial, first,
-                        engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset)
+    total = max(1, int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset)
+    rows = min(total, int(HORIZON_S * rate_hz) + 1 - min(offset, 0))
+    timeline = Timeline(prepared, steps, activation_s, period, 0, [], [], state.copy(), state.count,
+                        engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset, total_rows=total,
+                        state=state, origin_s=origin, robot=engine.robot, thresholds=engine.detector.thresholds)
+    peak = timeline.extend(engine, math.inf, max_rows=rows)
+    timeline.served = timeline.events[bisect_right(timeline._event_t, timeline.served_after_s):]
     level = max((int(e.severity) for e in timeline.served), default=diagnostics.OK)
     return Preview(timeline, origin, activation_s, rate_hz, level, time.perf_counter() - start,
-                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s)
+                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s, timeline.rows, timeline.end_s)

@@ -32,6 +32,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine import preview as preview_module
 from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
@@ -207,8 +208,9 @@ class TorqueNode(Node):
         if ignored:
             self.get_logger().warn(f'parameters not declared by torque_node (ignored): {", ".join(ignored)}')
         self.joints = command_joints(values, self.robot)
-        self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
+        self.pipeline = TorquePipeline(self.robot, self._pipeline_config(values),
                                        thresholds_from_params(values, self.robot))
+        self._extending = False  # an extension job is with the worker
         self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
         self.add_pre_set_parameters_callback(self._as_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -338,6 +340,13 @@ class TorqueNode(Node):
             out.append(p)
         return out
 
+    def _pipeline_config(self, values):
+        config = config_from_params(values, self.robot)
+        # A long trajectory's preview is evaluated on ahead by the worker (keep_previews_ahead),
+        # never by a cycle.
+        config.extend_previews = False
+        return config
+
     def _declare(self, spec) -> None:
         # Numbers are typed by the table, not by rclpy: `control_rate_hz:=1000` (an integer) is
         # what people type for a double parameter, and rclpy's static typing would refuse it
@@ -367,7 +376,7 @@ class TorqueNode(Node):
             if 'contact.threshold_fraction' in checked and [float(x) for x in merged['contact.threshold_nm']] != [0.0]:
                 raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
                                  'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
-            config = config_from_params(merged, self.robot)
+            config = self._pipeline_config(merged)
             payload = payload_from_params(merged)
         except Rv12lError as err:
             return SetParametersResult(successful=False, reason=str(err))
@@ -710,6 +719,7 @@ class TorqueNode(Node):
         elif line and not watch.stopped:
             self._reports.due('clock', None, now)
             self.get_logger().info(line)
+        self.keep_previews_ahead()
         hardware_id = self.values['diagnostics.hardware_id']
         self._clock_status = watch.status(self._name, hardware_id)
         before = self._publishers_status.message
@@ -719,6 +729,28 @@ class TorqueNode(Node):
             self._wall_diag_next = now + self.values['diagnostics.period_s']
             self._send([*self.pipeline.statuses(self._name, self.now_s(), hardware_id),
                         self._clock_status, self._publishers_status, *self._receiver_statuses()])
+
+    def keep_previews_ahead(self) -> None:
+        """(Every SUPERVISE_PERIOD_S.) A trajectory longer than its preview at receipt
+        (preview.HORIZON_S) has the rest evaluated by the worker, HORIZON_S at a time, once the
+        cycles are within half of it of its end: its cycles are served, not checked live."""
+        if self._extending:
+            return
+        now_s = self.now_s()
+        horizon = preview_module.HORIZON_S
+        if any(not tl.complete and tl.end_s - now_s < horizon / 2 for tl in list(self.pipeline.evaluations.values())):
+            self._extending = True
+            self._worker.submit_background(self._extend_previews, now_s + horizon)
+
+    def _extend_previews(self, until_s: float) -> None:
+        """In the worker thread; a trajectory waiting to be prepared goes first."""
+        def between_chunks() -> bool:
+            self._worker.prepare_waiting()
+            return False
+        try:
+            self.pipeline.extend_previews(until_s, between_chunks)
+        finally:
+            self._extending = False
 
     def _check_graph(self, now: float) -> None:
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
