@@ -275,7 +275,7 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
 
 
 KNOWN_STATE = {
-    '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
+    '_clock_s', '_names_cache', '_margin_bounds', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
     '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
     'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'late_start', 'rejected', 'robot',
     'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',

@@ -208,6 +208,7 @@ class TorquePipeline:
         self.undecoded = {'joint_states': 0, 'joint_trajectory': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
         self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._margin_bounds: tuple | None = None  # see _inside_margin
         self._zero = np.zeros(n)
         self._no_clamp = np.zeros(n, dtype=bool)
         self._clock_s = -math.inf  # the latest now_s seen
@@ -304,26 +305,49 @@ class TorquePipeline:
                 raise InputError(f'{len(velocity)} velocities for {len(key)} names')
             q = np.asarray(position, dtype=float)[idx]
             qd = np.asarray(velocity, dtype=float)[idx] if len(velocity) else self._zero
-            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-                bad = [self.robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
-                raise InputError(f'non-finite position or velocity for {", ".join(bad)}')
-            if not math.isfinite(stamp_s):
-                raise InputError('header stamp is not finite')
-            lim = self.robot.limits
-            margin = self.config.joint_state_limit_margin_rad
-            far = beyond_limits(q, lim.lower_rad, lim.upper_rad, margin)
-            if far.any():
-                i = int(np.argmax(far))
-                v = float(q[i])
-                side, limit = ('upper', lim.upper_rad[i]) if v > lim.upper_rad[i] else ('lower', lim.lower_rad[i])
-                raise InputError(
-                    f'{self.robot.joint_names[i]} at {v:.6g} rad is more than {margin:g} rad '
-                    f'(joint_state_limit_margin_rad) past its {side} limit {limit:+.6f} rad: a driver fault'
-                    + (', the last good state held' if self.have_state else '')
-                    + degrees_hint(v, lim.lower_rad[i], lim.upper_rad[i]))
+            # The common case in Python numbers (numpy's calls on 6 values cost ~10 times more):
+            # every position within its limits and the margin, so finite, and the velocities'
+            # sum finite, so each; anything else goes through the checks that say what is wrong.
+            if not (self._inside_margin(q.tolist()) and math.isfinite(sum(qd.tolist()))
+                    and math.isfinite(stamp_s)):
+                self._check_joint_state(q, qd, stamp_s)
         except InputError as err:
             self._names_cache = None
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
+        return self._take_joint_state(q, qd, stamp_s, now_s)
+
+    def _inside_margin(self, q_rad: list[float]) -> bool:
+        """No position (rad) beyond_limits() with the margin (NaN is not inside)."""
+        margin = self.config.joint_state_limit_margin_rad
+        lim = self.robot.limits
+        bounds = self._margin_bounds
+        if bounds is None or bounds[0] != margin or bounds[1] is not lim:
+            bounds = self._margin_bounds = (margin, lim, (lim.lower_rad - margin).tolist(),
+                                            (lim.upper_rad + margin).tolist())
+        return all(lo <= x <= hi for lo, x, hi in zip(bounds[2], q_rad, bounds[3]))
+
+    def _check_joint_state(self, q: np.ndarray, qd: np.ndarray, stamp_s: float) -> None:
+        """Raise InputError with what is wrong with a measured state (model order, rad, rad/s)."""
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            bad = [self.robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
+            raise InputError(f'non-finite position or velocity for {", ".join(bad)}')
+        if not math.isfinite(stamp_s):
+            raise InputError('header stamp is not finite')
+        lim = self.robot.limits
+        margin = self.config.joint_state_limit_margin_rad
+        far = beyond_limits(q, lim.lower_rad, lim.upper_rad, margin)
+        if far.any():
+            i = int(np.argmax(far))
+            v = float(q[i])
+            side, limit = ('upper', lim.upper_rad[i]) if v > lim.upper_rad[i] else ('lower', lim.lower_rad[i])
+            raise InputError(
+                f'{self.robot.joint_names[i]} at {v:.6g} rad is more than {margin:g} rad '
+                f'(joint_state_limit_margin_rad) past its {side} limit {limit:+.6f} rad: a driver fault'
+                + (', the last good state held' if self.have_state else '')
+                + degrees_hint(v, lim.lower_rad[i], lim.upper_rad[i]))
+
+    def _take_joint_state(self, q: np.ndarray, qd: np.ndarray, stamp_s: float, now_s: float) -> str | None:
+        """A valid state: kept unless its stamp is out of order (the reason then)."""
         if stamp_s > now_s + FUTURE_STAMP_S:
             return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is '
                                f'{stamp_s - now_s:.3f} s ahead of the node clock ({now_s:.6f} s); '
@@ -665,7 +689,8 @@ class TorquePipeline:
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
-        self._clear('clock', now_s)
+        if 'clock' in self.faults:
+            self._clear('clock', now_s)
         if self.origin_s is None:
             self.origin_s = now_s
         stale_state = self.joint_state_stale(now_s)
@@ -738,7 +763,8 @@ class TorquePipeline:
             # An identified model's joint friction at the commanded velocity (the breakdown,
             # of the rigid-body torque, leaves it out).
             tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
-        finite = bool(np.isfinite(tau_rnea).all())
+        # (A finite sum is all finite: Python numbers, ten times cheaper than numpy's all() here.)
+        finite = math.isfinite(sum(tau_rnea.tolist())) or bool(np.isfinite(tau_rnea).all())
         if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'
@@ -756,11 +782,13 @@ class TorquePipeline:
                                  breakdown if tau_rnea is not None else None, self._no_clamp)
             self.last = result
             return result
-        self._clear('output', now_s)
+        if 'output' in self.faults:
+            self._clear('output', now_s)
         limits = cfg.effort_limits_nm
         tau = tau_rnea
-        clamped = np.abs(tau) > limits
-        if clamped.any():
+        clamped = self._no_clamp
+        if any(abs(x) > lim for x, lim in zip(tau.tolist(), limits.tolist())):
+            clamped = np.abs(tau) > limits
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
@@ -911,7 +939,7 @@ class DiagnosticsSchedule:
         the effort-limits status. `new_incidents` holds the statuses of the incidents that
         started this cycle (the node logs them).
         """
-        clamped = bool(result.clamped.any())
+        clamped = True in result.clamped.tolist()  # (any(): ten times the cost on 6 values)
         clamp_started = clamped and not self._was_clamped
         self._was_clamped = clamped
         self.new_incidents = []

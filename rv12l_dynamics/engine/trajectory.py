@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 from enum import IntEnum
 import math
@@ -439,33 +440,37 @@ def _spline_coefficients(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | No
                      - 6.0 * va * T1 - 6.0 * vb * T1) / (2.0 * T2 * T3)
 
 
-def _fill_powers(powers: np.ndarray, tau: float) -> None:
-    """Rows of powers (3, 6): d^r/dtau^r of tau^j, so that powers @ coef = (q, qd, qdd).
+def _fill_powers(flat, tau: float) -> None:
+    """Rows of the powers (3, 6), given flat (18,): d^r/dtau^r of tau^j, so that
+    powers @ coef = (q, qd, qdd).
 
     Only the entries that depend on tau are written; the constant ones are set once.
+    (The sampler's flat buffer is an array.array: Python writes into it three times faster
+    than into a numpy array.)
     """
     t2 = tau * tau
     t3 = t2 * tau
-    powers[0, 1] = tau
-    powers[0, 2] = t2
-    powers[0, 3] = t3
-    powers[0, 4] = t2 * t2
-    powers[0, 5] = t3 * t2
-    powers[1, 2] = 2.0 * tau
-    powers[1, 3] = 3.0 * t2
-    powers[1, 4] = 4.0 * t3
-    powers[1, 5] = 5.0 * t2 * t2
-    powers[2, 3] = 6.0 * tau
-    powers[2, 4] = 12.0 * t2
-    powers[2, 5] = 20.0 * t3
+    flat[1] = tau
+    flat[2] = t2
+    flat[3] = t3
+    flat[4] = t2 * t2
+    flat[5] = t3 * t2
+    flat[8] = 2.0 * tau
+    flat[9] = 3.0 * t2
+    flat[10] = 4.0 * t3
+    flat[11] = 5.0 * t2 * t2
+    flat[15] = 6.0 * tau
+    flat[16] = 12.0 * t2
+    flat[17] = 20.0 * t3
 
 
-def _new_powers() -> np.ndarray:
-    powers = np.zeros((3, 6))
-    powers[0, 0] = 1.0
-    powers[1, 1] = 1.0
-    powers[2, 2] = 2.0
-    return powers
+def _new_powers() -> tuple[array.array, np.ndarray]:
+    """The powers' flat buffer and the (3, 6) array over it, constant entries set."""
+    flat = array.array('d', bytes(8 * 18))
+    flat[0] = 1.0
+    flat[7] = 1.0
+    flat[14] = 2.0
+    return flat, np.frombuffer(flat).reshape(3, 6)
 
 
 @dataclass
@@ -543,7 +548,7 @@ class TrajectorySampler:
         self._n = n
         self._plan: _Plan | None = None
         self._generation = 0
-        self._powers = _new_powers()
+        self._powers_flat, self._powers = _new_powers()
         self._out = np.zeros((3, n))  # rows q, qd, qdd
         self._q, self._qd, self._qdd = self._out
 
@@ -627,7 +632,7 @@ class TrajectorySampler:
             first = max(0, int(np.searchsorted(old.bounds, now, side='right')) - 1)
             last = max(first, int(np.searchsorted(old.bounds, activation, side='left')))
             # Fresh scratch arrays: prepare() may run in another thread than sample().
-            start_state = _evaluate(old, activation, _new_powers(), np.zeros((3, self._n)))
+            start_state = _evaluate(old, activation, np.zeros((3, self._n)))
             before, before_generation, kept = old.before, old.before_generation, (old, first, last)
         elif activation > now:
             # Nothing runs: hold the current position until the start time.
@@ -736,7 +741,7 @@ class TrajectorySampler:
                     return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
                                             0, plan.before_generation)
             lo, hi, hold, origin, phase, segment, generation = plan.segment(k)
-        _fill_powers(self._powers, 0.0 if hold else t_s - origin)
+        _fill_powers(self._powers_flat, 0.0 if hold else t_s - origin)
         np.dot(self._powers, plan.coef[plan.hint], out=self._out)
         return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
 
@@ -808,13 +813,14 @@ def sample_plan(plan: _Plan, times_s: np.ndarray) -> SampledBlock:
     return SampledBlock(phase, segment, generation, out[:, 0, :], out[:, 1, :], out[:, 2, :])
 
 
-def _evaluate(plan: _Plan, t: float, powers: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """sample() without the cached segment, into the given buffers."""
+def _evaluate(plan: _Plan, t: float, out: np.ndarray) -> np.ndarray:
+    """sample() without the cached segment, into out (3, n)."""
     k = int(np.searchsorted(plan.bounds, t, side='right')) - 1
     if k < 0:
         out[:] = plan.before
         return out
-    _fill_powers(powers, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
+    flat, powers = _new_powers()  # (fresh: prepare() may run in another thread than sample())
+    _fill_powers(flat, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
     np.dot(powers, plan.coef[k], out=out)
     return out
 

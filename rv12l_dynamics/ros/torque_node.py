@@ -439,7 +439,8 @@ class TorqueNode(Node):
             effort = self._js_decoder.effort(raw)
         not_the_arm = self.pipeline.joint_states_not_the_arm
         pending = self.pipeline.pending_trajectory
-        reason = self.pipeline.joint_state(*decoded, self.now_s())
+        now_ns = self.now_ns()  # the state's arrival, and the cycle it triggers (one clock read)
+        reason = self.pipeline.joint_state(*decoded, now_ns * 1e-9)
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
         elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
@@ -455,14 +456,15 @@ class TorqueNode(Node):
             self.get_logger().warn(refused)
             self._publish_diagnostics()
         if self._triggered:
-            self._on_cycle()
+            # (After a trajectory that waited for this state was made active, the clock read again.)
+            self._on_cycle(now_ns if pending is None else None)
 
     def _supervise_contact(self, names, effort) -> None:
         """Feed the accepted state and its efforts to the residual observer; a new contact is an
         ERROR at once (log, /diagnostics, ~/contact), its end a False on ~/contact."""
         contact = self.contact
         if len(effort) != len(names):
-            contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas, self.pipeline.qd_meas, None)
+            contact.update(self.pipeline.state_stamp_s, self.pipeline.q_meas, self.pipeline.qd_meas, None)
             return
         if self._contact_index is None or self._contact_index[0] != tuple(names):
             self._contact_index = (tuple(names), self.robot.index_of(names))
@@ -635,14 +637,17 @@ class TorqueNode(Node):
 
     # -- the cycle ------------------------------------------------------------------------
 
-    def _on_cycle(self) -> None:
+    def _on_cycle(self, now_ns: int | None = None) -> None:
+        """One control cycle at now_ns (the node clock, ns; None: read now)."""
         start = time.perf_counter()
-        now_ns = self.now_ns()
+        if now_ns is None:
+            now_ns = self.now_ns()
         now_s = now_ns * 1e-9
         result = self.pipeline.command(now_s)
         if result.publish:
             idx = self._command_index
-            np.take(result.tau_nm, idx, out=self._effort_out)
+            # (Not np.take(out=): into the message's unaligned floats it costs five times more.)
+            self._effort_out[:] = result.tau_nm[idx]
             if self.effort_pub is not None:
                 self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
@@ -653,14 +658,14 @@ class TorqueNode(Node):
         if result.publish and self.state_schedule.due(now_s):
             if self._ff_heard:
                 self._ff_raw.set_stamp_ns(now_ns)
-                np.take(result.q_rad, idx, out=self._position_out)
-                np.take(result.qd_rad_s, idx, out=self._velocity_out)
+                self._position_out[:] = result.q_rad[idx]
+                self._velocity_out[:] = result.qd_rad_s[idx]
                 self._ff_effort_out[:] = self._effort_out
                 self.feedforward_pub.publish(self._ff_raw.bytes())
             if self._terms_heard:
                 terms = result.terms
                 for name, row in self._terms_rows:
-                    np.take(getattr(terms, name), idx, out=row)
+                    row[:] = getattr(terms, name)[idx]
                 self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
