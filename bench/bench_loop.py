@@ -365,10 +365,12 @@ def run_cycle(args: argparse.Namespace) -> int:
     k = [0]
     supervise = [time.monotonic()]
 
+    keep_ahead = getattr(node, 'keep_previews_ahead', lambda: None)  # (a tree from before it: none)
+
     def supervision():  # the node's supervision timer (no executor spins here)
         if time.monotonic() >= supervise[0]:
             supervise[0] += SUPERVISE_PERIOD_S
-            node.keep_previews_ahead()
+            keep_ahead()
 
     def feed():
         raw = raws[k[0] % len(raws)]
@@ -436,8 +438,8 @@ def run_cycle(args: argparse.Namespace) -> int:
             tl = p.evaluations.get(p.sampler.generation)
             print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
                   f'evaluated ahead, the detector not run); a {args.seam_s:g} s seam, preview at receipt '
-                  f'{p.preview.rows if p.preview else 0} rows (HORIZON_S {preview.HORIZON_S:g} s), evaluated now '
-                  f'{tl.rows if tl else 0} of {tl.total_rows if tl else 0} rows')
+                  f'{p.preview.timeline.rows if p.preview else 0} rows (HORIZON_S {preview.HORIZON_S:g} s), '
+                  f'evaluated now {tl.rows if tl else 0} of {getattr(tl, "total_rows", "?")} rows')
     if args.profile:
         import cProfile
         import pstats

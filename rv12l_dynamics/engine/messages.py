@@ -460,12 +460,20 @@ class JointStateDecoder:
     def decode(self, raw: bytes) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, float] | None:
         """(names, position rad, velocity rad/s, header stamp s) of the message; None if the
         bytes are not little-endian plain CDR of a JointState (decode it another way)."""
-        if (len(raw) != self._size or any(raw[a:b] != known for a, b, known in self._runs)) and not self._learn(raw):
-            return None
+        if len(raw) != self._size or not self._known(raw):
+            if not self._learn(raw):
+                return None
         sec, nanosec = struct.unpack_from('<iI', raw, 4)
         (n_pos, o_pos), (n_vel, o_vel) = self._arrays
         return (self._names, np.frombuffer(raw, '<f8', n_pos, o_pos), np.frombuffer(raw, '<f8', n_vel, o_vel),
                 sec + nanosec * 1e-9)
+
+    def _known(self, raw: bytes) -> bool:
+        """Its meaningful bytes are the known layout's (a loop: any() over a generator costs more)."""
+        for a, b, known in self._runs:
+            if raw[a:b] != known:
+                return False
+        return True
 
     def effort(self, raw: bytes) -> np.ndarray:
         """The effort array (N m) of the message decode() read last (empty when it has none)."""

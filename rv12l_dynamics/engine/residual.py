@@ -357,7 +357,7 @@ class ContactSupervisor:
                ) -> list[Contact]:
         """Observe N samples ((N,) s, (N, nq) rad, rad/s, N m); the contacts that started."""
         if effort_nm is None or np.size(effort_nm) != np.size(q):
-            self.without_effort += len(np.atleast_1d(t_s))
+            self.without_effort += np.size(t_s)
             return []
         t_s = np.atleast_1d(np.asarray(t_s, dtype=float))
         q2, qd2 = np.atleast_2d(q), np.atleast_2d(qd)
