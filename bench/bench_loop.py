@@ -438,7 +438,8 @@ def run_cycle(args: argparse.Namespace) -> int:
             tl = p.evaluations.get(p.sampler.generation)
             print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
                   f'evaluated ahead, the detector not run); a {args.seam_s:g} s seam, preview at receipt '
-                  f'{p.preview.timeline.rows if p.preview else 0} rows (HORIZON_S {preview.HORIZON_S:g} s), '
+                  f'{getattr(p.preview, "rows", p.preview and p.preview.timeline.rows)} rows '
+                  f'(HORIZON_S {preview.HORIZON_S:g} s), '
                   f'evaluated now {tl.rows if tl else 0} of {getattr(tl, "total_rows", "?")} rows')
     if args.profile:
         import cProfile
