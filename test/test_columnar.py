@@ -248,6 +248,16 @@ def test_trajectories_as_rclpy_serializes_them(setup, tmp_path):
     assert 'trajectory' in set(f.series.source)
 
 
+def test_trajectories_longer_than_their_preview_at_receipt(setup, tmp_path, monkeypatch):
+    """Past preview.HORIZON_S the evaluation goes on as the cycles need it (in chunks of
+    CHUNK_ROWS): the fast path extends it for its blocks as the pipeline's cycle does."""
+    from rv12l_dynamics.engine import preview
+
+    monkeypatch.setattr(preview, 'HORIZON_S', 0.2)
+    monkeypatch.setattr(preview, 'CHUNK_ROWS', 61)
+    test_trajectories_mid_bag(setup, tmp_path)
+
+
 def test_small_chunks_and_blocks(setup, tmp_path, monkeypatch):
     import rv12l_dynamics.bags.columnar as columnar
 

@@ -18,7 +18,7 @@ from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.evaluation import Engine
 from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
-from rv12l_dynamics.engine.preview import Preview, Timeline, preview_plan
+from rv12l_dynamics.engine.preview import CHUNK_ROWS, Preview, Timeline, preview_plan
 from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
@@ -731,7 +731,8 @@ class TorquePipeline:
                 evaluated = self.evaluations.get(sample.generation)
                 if evaluated is not None:
                     if now_s > evaluated.end_s and cfg.extend_previews and not evaluated.complete:
-                        evaluated.extend(self._preview_engine(evaluated.robot, evaluated.thresholds), now_s)
+                        # A chunk past now at once (an evaluation's fixed cost is some hundred µs).
+                        self.extend_previews(now_s + CHUNK_ROWS * evaluated.period_s)
                     if evaluated.covers(now_s):
                         predicted = (sample.generation, evaluated)
                 origin, steps = self.steps.get(sample.generation, (None, None))
