@@ -275,7 +275,7 @@ def _first_at_or_after(idx: np.ndarray, p: int) -> int:
 
 
 KNOWN_STATE = {
-    '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
+    '_clock_s', '_names_cache', '_margin_bounds', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
     '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
     'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'late_start', 'rejected', 'robot',
     'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
@@ -588,6 +588,8 @@ class ColumnarRunner:
         # changes, the pipeline's cycle hands over.
         served = np.full(N, -1, dtype=np.int64)
         if has_traj and use.any() and p.evaluations:
+            if cfg.extend_previews:  # as far as the block's cycles would make command() extend them
+                p.extend_previews(float(nowc[use][-1]))
             for gen, ev in p.evaluations.items():
                 served[use & (block.generation == gen) & (ev.activation_s <= nowc) & (nowc <= ev.end_s)] = gen
         if N > 1:

@@ -382,7 +382,7 @@ class ContactSupervisor:
         if self.t0_s is None:
             self.t0_s = float(np.atleast_1d(t_s)[0])
         if effort_nm is None or np.size(effort_nm) != np.size(q):
-            self.without_effort += len(np.atleast_1d(t_s))
+            self.without_effort += np.size(t_s)
             return []
         t_s = np.atleast_1d(np.asarray(t_s, dtype=float))
         q2, qd2 = np.atleast_2d(q), np.atleast_2d(qd)

@@ -32,6 +32,7 @@ from std_msgs.msg import Bool, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from rv12l_dynamics.engine import diagnostics
+from rv12l_dynamics.engine import preview as preview_module
 from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
@@ -207,8 +208,9 @@ class TorqueNode(Node):
         if ignored:
             self.get_logger().warn(f'parameters not declared by torque_node (ignored): {", ".join(ignored)}')
         self.joints = command_joints(values, self.robot)
-        self.pipeline = TorquePipeline(self.robot, config_from_params(values, self.robot),
+        self.pipeline = TorquePipeline(self.robot, self._pipeline_config(values),
                                        thresholds_from_params(values, self.robot))
+        self._extending = False  # an extension job is with the worker
         self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
         self.add_pre_set_parameters_callback(self._as_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -338,6 +340,13 @@ class TorqueNode(Node):
             out.append(p)
         return out
 
+    def _pipeline_config(self, values):
+        config = config_from_params(values, self.robot)
+        # A long trajectory's preview is evaluated on ahead by the worker (keep_previews_ahead),
+        # never by a cycle.
+        config.extend_previews = False
+        return config
+
     def _declare(self, spec) -> None:
         # Numbers are typed by the table, not by rclpy: `control_rate_hz:=1000` (an integer) is
         # what people type for a double parameter, and rclpy's static typing would refuse it
@@ -367,7 +376,7 @@ class TorqueNode(Node):
             if 'contact.threshold_fraction' in checked and [float(x) for x in merged['contact.threshold_nm']] != [0.0]:
                 raise InputError('contact.threshold_fraction does not apply: contact.threshold_nm gives the '
                                  'thresholds (read-only); restart with contact.threshold_nm:=[0.0] to use the fraction')
-            config = config_from_params(merged, self.robot)
+            config = self._pipeline_config(merged)
             payload = self.pipeline.robot.payload
             if any(k.startswith('payload.') for k in checked):
                 if merged['payload_file']:
@@ -435,7 +444,8 @@ class TorqueNode(Node):
             effort = self._js_decoder.effort(raw)
         not_the_arm = self.pipeline.joint_states_not_the_arm
         pending = self.pipeline.pending_trajectory
-        reason = self.pipeline.joint_state(*decoded, self.now_s())
+        now_ns = self.now_ns()  # the state's arrival, and the cycle it triggers (one clock read)
+        reason = self.pipeline.joint_state(*decoded, now_ns * 1e-9)
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
         elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
@@ -451,14 +461,15 @@ class TorqueNode(Node):
             self.get_logger().warn(refused)
             self._publish_diagnostics()
         if self._triggered:
-            self._on_cycle()
+            # (After a trajectory that waited for this state was made active, the clock read again.)
+            self._on_cycle(now_ns if pending is None else None)
 
     def _supervise_contact(self, names, effort) -> None:
         """Feed the accepted state and its efforts to the residual observer; a new contact is an
         ERROR at once (log, /diagnostics, ~/contact), its end a False on ~/contact."""
         contact = self.contact
         if len(effort) != len(names):
-            contact.update(np.array([self.pipeline.state_stamp_s]), self.pipeline.q_meas, self.pipeline.qd_meas, None)
+            contact.update(self.pipeline.state_stamp_s, self.pipeline.q_meas, self.pipeline.qd_meas, None)
             return
         if self._contact_index is None or self._contact_index[0] != tuple(names):
             self._contact_index = (tuple(names), self.robot.index_of(names))
@@ -633,14 +644,17 @@ class TorqueNode(Node):
 
     # -- the cycle ------------------------------------------------------------------------
 
-    def _on_cycle(self) -> None:
+    def _on_cycle(self, now_ns: int | None = None) -> None:
+        """One control cycle at now_ns (the node clock, ns; None: read now)."""
         start = time.perf_counter()
-        now_ns = self.now_ns()
+        if now_ns is None:
+            now_ns = self.now_ns()
         now_s = now_ns * 1e-9
         result = self.pipeline.command(now_s)
         if result.publish:
             idx = self._command_index
-            np.take(result.tau_nm, idx, out=self._effort_out)
+            # (Not np.take(out=): into the message's unaligned floats it costs five times more.)
+            self._effort_out[:] = result.tau_nm[idx]
             if self.effort_pub is not None:
                 self.effort_pub.publish(self._effort_raw.bytes())
         self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
@@ -651,14 +665,14 @@ class TorqueNode(Node):
         if result.publish and self.state_schedule.due(now_s):
             if self._ff_heard:
                 self._ff_raw.set_stamp_ns(now_ns)
-                np.take(result.q_rad, idx, out=self._position_out)
-                np.take(result.qd_rad_s, idx, out=self._velocity_out)
+                self._position_out[:] = result.q_rad[idx]
+                self._velocity_out[:] = result.qd_rad_s[idx]
                 self._ff_effort_out[:] = self._effort_out
                 self.feedforward_pub.publish(self._ff_raw.bytes())
             if self._terms_heard:
                 terms = result.terms
                 for name, row in self._terms_rows:
-                    np.take(getattr(terms, name), idx, out=row)
+                    row[:] = getattr(terms, name)[idx]
                 self.terms_pub.publish(self._terms_raw.bytes())
         due = self.schedule.due(self.pipeline, result, now_s, self._name,
                                 self.values['diagnostics.hardware_id'])
@@ -717,6 +731,7 @@ class TorqueNode(Node):
         elif line and not watch.stopped:
             self._reports.due('clock', None, now)
             self.get_logger().info(line)
+        self.keep_previews_ahead()
         hardware_id = self.values['diagnostics.hardware_id']
         self._clock_status = watch.status(self._name, hardware_id)
         before = self._publishers_status.message
@@ -726,6 +741,28 @@ class TorqueNode(Node):
             self._wall_diag_next = now + self.values['diagnostics.period_s']
             self._send([*self.pipeline.statuses(self._name, self.now_s(), hardware_id),
                         self._clock_status, self._publishers_status, *self._receiver_statuses()])
+
+    def keep_previews_ahead(self) -> None:
+        """(Every SUPERVISE_PERIOD_S.) A trajectory longer than its preview at receipt
+        (preview.HORIZON_S) has the rest evaluated by the worker, HORIZON_S at a time, once the
+        cycles are within half of it of its end: its cycles are served, not checked live."""
+        if self._extending:
+            return
+        now_s = self.now_s()
+        horizon = preview_module.HORIZON_S
+        if any(not tl.complete and tl.end_s - now_s < horizon / 2 for tl in list(self.pipeline.evaluations.values())):
+            self._extending = True
+            self._worker.submit_background(self._extend_previews, now_s + horizon)
+
+    def _extend_previews(self, until_s: float) -> None:
+        """In the worker thread; a trajectory waiting to be prepared goes first."""
+        def between_chunks() -> bool:
+            self._worker.prepare_waiting()
+            return False
+        try:
+            self.pipeline.extend_previews(until_s, between_chunks)
+        finally:
+            self._extending = False
 
     def _check_graph(self, now: float) -> None:
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
