@@ -441,7 +441,8 @@ class TorquePipeline:
 
     def _preview(self, request: TrajectoryRequest, plan: PreparedPlan) -> tuple[dict[int, StepClass], Preview | None]:
         """The trajectory's classified steps and its preview (any thread: its own engine)."""
-        engine = self._preview_engine(request.robot or self.robot, request.thresholds)
+        robot = request.robot or self.robot
+        engine = self._preview_engine(robot, request.thresholds)
         cfg = self.config
         checked = plan.checked
         start = checked.start_time_s
