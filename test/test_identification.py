@@ -374,3 +374,24 @@ def test_a_refused_plot_path_is_refused_before_anything_is_fitted_or_written(ful
     assert main(['identify', str(fit), '--validate', str(check), '-o', str(model), '--plot', str(notes)]) == 2
     assert 'not a .png file' in capsys.readouterr().err
     assert not model.exists() and notes.read_text() == 'mine\n'
+
+
+@pytest.mark.parametrize('force', [False, True])
+def test_the_plot_may_not_take_the_model_files_path(full_bags, tmp_path, capsys, force):
+    """`-o same.png --plot same.png` wrote the model, then (with --force) replaced it with the
+    plot, or (without) exited 2 with the model written: refused before anything is fitted."""
+    _, fit, check = full_bags
+    same = tmp_path / 'same.png'
+    args = ['identify', str(fit), '--validate', str(check), '-o', str(same), '--plot', str(same)]
+    assert main(args + ['--force'] * force) == 2
+    assert 'the -o output' in capsys.readouterr().err
+    assert not same.exists()
+
+
+def test_the_plot_may_not_replace_the_model_it_was_given(full_bags, tmp_path, capsys):
+    _, fit, check = full_bags
+    model = tmp_path / 'model.png'  # (a model file is YAML whatever its name)
+    model.write_bytes(b'mine\n')
+    assert main(['identify', str(fit), '--validate', str(check), '--model', str(model), '--plot', str(model),
+                 '--force']) == 2
+    assert 'the input' in capsys.readouterr().err and model.read_bytes() == b'mine\n'

@@ -181,7 +181,8 @@ def _claim_plot(args):
     from rv12l_dynamics.bags.outputs import Kind, claim
 
     return claim(Path(args.plot), Kind('plot', lambda p: None if p.suffix == '.png' else 'not a .png file', file=True),
-                 args.force, inputs=[*args.bags, *args.validate])
+                 args.force, inputs=[*args.bags, *args.validate, *([args.model] if args.model else [])],
+                 others=[('-o', args.output)])
 
 
 def _plot(val, names, target, args) -> Path:
