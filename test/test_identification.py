@@ -395,3 +395,39 @@ def test_the_plot_may_not_replace_the_model_it_was_given(full_bags, tmp_path, ca
     assert main(['identify', str(fit), '--validate', str(check), '--model', str(model), '--plot', str(model),
                  '--force']) == 2
     assert 'the input' in capsys.readouterr().err and model.read_bytes() == b'mine\n'
+
+
+def _edited(identified, tmp_path, edit):
+    import yaml
+
+    doc = yaml.safe_load(identified[1].read_text())
+    edit(doc)
+    path = tmp_path / 'edited.yaml'
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _negative_mass(doc):
+    link = doc['links']['joint_2']
+    link['dynamic_parameters'] = [-v for v in link['dynamic_parameters']]
+
+
+def _negative_friction(doc):
+    doc['friction']['joint_2']['coulomb_nm'] = -500.0
+
+
+@pytest.mark.parametrize('edit, reason', [(_negative_mass, 'the link of joint_2 is not physical: its mass is -'),
+                                          (_negative_friction, 'friction of joint_2: coulomb_nm -500 is negative')])
+def test_a_model_file_with_a_body_that_cannot_exist_is_refused(robot, identified, tmp_path, capsys, edit, reason):
+    """A model file's link with a negative mass gave joint_2 -523 N m instead of -826 at q2 =
+    90 deg, and a negative Coulomb friction -645 N m at 1 deg/s, silently (the URDF's are
+    refused since issue 13): refused by the commands and by the node's model_file, one line."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+
+    path = _edited(identified, tmp_path, edit)
+    line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--qd', '0', '1', '0', '0', '0', '0',
+                 '--model', str(path))
+    assert f'model file {path}: {reason}' in line, line
+    with pytest.raises(InputError, match=reason):
+        NodeSetup.from_values({'model_file': str(path)})

@@ -61,6 +61,7 @@ class ModelFile:
     coulomb_nm: np.ndarray
     viscous_nm_s_rad: np.ndarray
     condition_number: float | None = None
+    path: str = '(document)'
 
 
 def document(ident, robot, urdf: str | None, sources) -> dict:
@@ -142,12 +143,47 @@ def from_document(doc: Any, path: str | Path = '(document)') -> ModelFile:
         payload = Payload(mass_kg=float(p['mass_kg']), com_m=tuple(float(c) for c in p['com_m']),
                           inertia_kgm2=np.asarray(p['inertia_kgm2'], dtype=float))
         mf = ModelFile(kind, doc.get('urdf'), str(doc['base_link']), str(doc['tool_link']), names, links,
-                       payload, fc, fv, doc.get('condition_number'))
+                       payload, fc, fv, doc.get('condition_number'), str(path))
     except (KeyError, TypeError, ValueError, InputError) as err:
         raise ModelFileError(f'model file {path}: {type(err).__name__} {err}') from err
     if not (np.all(np.isfinite(fc)) and np.all(np.isfinite(fv)) and np.all(np.isfinite(links))):
         raise ModelFileError(f'model file {path}: a value is not finite')
+    for name, coulomb, viscous in zip(names, fc, fv):
+        for what, value in (('coulomb_nm', coulomb), ('viscous_nm_s_rad', viscous)):
+            if value < -FRICTION_TOLERANCE:
+                raise ModelFileError(f'model file {path}: friction of {name}: {what} {value:g} is negative '
+                                     '(friction opposes the motion; rv12l identify fits it >= 0)')
     return mf
+
+
+FRICTION_TOLERANCE = 1e-9
+"""How far below zero (N m, N m s/rad) a friction coefficient may be: the solver's rounding."""
+
+PSEUDO_INERTIA_TOLERANCE = 1e-6
+"""How far below zero a link's pseudo-inertia eigenvalue may be, as a share of its trace (kg m^2):
+rounding, not a body that cannot exist."""
+
+
+def _check_physical(mf: ModelFile, robot) -> None:
+    """Every link of `robot` (the file's links carrying the file's payload, which is what was
+    identified: the tool's link alone may be lighter than zero less its payload) a body that
+    can exist: its pseudo-inertia positive semi-definite (mass >= 0, inertia positive with the
+    triangle inequality), as rv12l identify fits them and as a URDF is checked."""
+    import pinocchio as pin
+
+    model = robot.pin_model
+    for j in range(1, model.njoints):
+        pseudo = pin.PseudoInertia.FromInertia(model.inertias[j]).toMatrix()
+        ev = np.linalg.eigvalsh(0.5 * (pseudo + pseudo.T))
+        if ev[0] < -PSEUDO_INERTIA_TOLERANCE * max(float(np.sum(np.abs(ev))), 1e-300):
+            name = mf.joint_names[j - 1]
+            mass = model.inertias[j].mass
+            what = (f'its mass is {mass:.6g} kg' if mass < 0 else
+                    f'its inertia cannot be a body\'s (pseudo-inertia eigenvalues {", ".join(f"{e:.3g}" for e in ev)})')
+            carried = (' with the file\'s payload' if not mf.payload.is_empty
+                       and model.frames[robot.tool_frame_id].parentJoint == j else '')
+            raise ModelFileError(f'model file {mf.path}: the link of {name}{carried} is not physical: {what} '
+                                 '(rv12l identify writes physically consistent links; was it edited?)')
 
 
 def apply(mf: ModelFile, robot, payload: bool = True):
@@ -157,5 +193,6 @@ def apply(mf: ModelFile, robot, payload: bool = True):
         raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
                              f'{", ".join(robot.joint_names)}')
     robot = robot.with_link_parameters(mf.link_parameters)
+    _check_physical(mf, robot.with_payload(mf.payload))
     robot.friction = (mf.coulomb_nm.copy(), mf.viscous_nm_s_rad.copy())
     return robot.with_payload(mf.payload) if payload else robot
