@@ -111,3 +111,40 @@ def test_urdf_mistake_is_one_line_naming_the_urdf(mutated_urdf, tmp_path, old, n
         assert out.returncode == 2 and len(lines) == 1, (name, out.returncode, out.stderr)
         assert f'URDF {bad}: {message}' in lines[0], (name, out.stderr)
     assert not (tmp_path / 'out').exists()
+
+
+def _binary(tmp_path) -> Path:
+    path = tmp_path / 'bag_0.db3'
+    path.write_bytes(b'SQLite format 3\x00\xd0\xff' * 64)
+    return path
+
+
+@pytest.mark.parametrize('option, message', [
+    ('--urdf', 'URDF file cannot be read: {path}: not UTF-8 text'),
+    ('--model', 'model file {path}: not UTF-8 text'),
+])
+def test_a_binary_file_named_as_text_is_one_line(tmp_path, option, message):
+    """`--urdf /bin/ls` or `--model BAG/bag_0.db3` ended in a UnicodeDecodeError traceback."""
+    path = _binary(tmp_path)
+    out = rv12l('point', '--q', '0', '0', '0', '0', '0', '0', option, str(path))
+    assert out.returncode == 2 and 'Traceback' not in out.stderr, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and message.format(path=path) in lines[0], out.stderr
+
+
+def test_an_endless_file_is_refused_not_read_whole():
+    """`-p model_file:=/dev/zero` read until the kernel killed the node at 24 GB: every text file
+    a user names is read up to textfile.MAX_TEXT_BYTES, then refused."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import Rv12lError
+    from rv12l_dynamics.planning.program import ProgramError, load_program
+    from rv12l_dynamics.robot.model import RobotModel
+    from rv12l_dynamics.engine.params_file import ParamsFileError, read
+
+    for name in ('model_file', 'urdf_path'):
+        with pytest.raises(Rv12lError, match='/dev/zero: larger than 16000000 bytes'):
+            NodeSetup.from_values({name: '/dev/zero'})
+    with pytest.raises(ProgramError, match='larger than 16000000 bytes'):
+        load_program('/dev/zero', RobotModel.default())
+    with pytest.raises(ParamsFileError, match='larger than 16000000 bytes'):
+        read('/dev/zero')

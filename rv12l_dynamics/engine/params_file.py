@@ -16,6 +16,7 @@ import re
 from typing import Any
 
 from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.textfile import read_text
 
 
 class ParamsFileError(InputError):
@@ -36,12 +37,12 @@ def read(path: str | Path) -> dict[str, Any]:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = yaml.safe_load(read_text(path))
     except FileNotFoundError as err:
         raise ParamsFileError(f'parameters file not found: {path}') from err
     except OSError as err:
         raise ParamsFileError(f'parameters file cannot be read: {path}: {err.strerror}') from err
-    except (yaml.YAMLError, UnicodeDecodeError) as err:
+    except yaml.YAMLError as err:
         raise ParamsFileError(f'parameters file {path} is not valid YAML: {err}') from err
     if not isinstance(doc, dict):
         raise ParamsFileError(f'parameters file {path} must map node names to ros__parameters')

@@ -35,6 +35,7 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.identification.parameters import N_INERTIAL
 from rv12l_dynamics.robot.friction import FRICTION_VELOCITY_RAD_S
 from rv12l_dynamics.robot.payload import Payload
+from rv12l_dynamics.textfile import read_text
 
 HEADER = 'rv12l_identified_model'
 VERSION = 1
@@ -115,7 +116,7 @@ def read(path: str | Path) -> ModelFile:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = yaml.safe_load(read_text(path))
     except OSError as err:
         raise ModelFileError(f'model file {path}: {err.strerror}') from err
     except yaml.YAMLError as err:

@@ -32,6 +32,7 @@ from rv12l_dynamics.planning.planner import PlanningError, Trajectory, plan_cart
 from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.robot.ik import IKError, IKSolver
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
+from rv12l_dynamics.textfile import read_text
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -499,10 +500,12 @@ def load_program(path: str | Path, robot: RobotModel) -> Program:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = yaml.safe_load(read_text(path))
     except FileNotFoundError as err:
         raise ProgramError(f'{path}: no such program file') from err
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+    except OSError as err:
+        raise ProgramError(f'{path}: not a readable YAML program ({err.strerror})') from err
+    except yaml.YAMLError as err:
         raise ProgramError(f'{path}: not a readable YAML program ({str(err).splitlines()[0]})') from err
     try:
         return program_from_dict(doc, robot)

@@ -15,6 +15,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from rv12l_dynamics.errors import ModelError
+from rv12l_dynamics.textfile import read_text
 
 _NUMBER = re.compile(r'[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?')
 """A decimal number as urdfdom reads one: no units, no `nan`/`inf`, no `1_000` (float() takes those)."""
@@ -38,7 +39,7 @@ def read_urdf(source: str | Path) -> tuple[str, ET.Element]:
     else:
         path = Path(source)
         try:
-            xml = path.read_text(encoding='utf-8')
+            xml = read_text(path)
         except FileNotFoundError as err:
             raise ModelError(f'URDF file not found: {path}') from err
         except OSError as err:
