@@ -40,6 +40,13 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
     ([*PLAN, '--duration', '1', '--dt', '1e-320'], 'take a larger dt'),
     ([*PLAN, '--duration', '5', '--branch', 'front/sideways/flip'], "branch 'front/sideways/flip' has no solution"),
     ([*PLAN, '--duration', '5', '-o', '/no/such/dir/bag'], 'directory /no/such/dir does not exist'),
+    # a typo's rate wrote a million joint_states per second of motion (2.6 GB in a minute, unfinished)
+    ([*PLAN, '--duration', '2', '--state-rate', '1e6', '-o', 'x'], '--state-rate must be a number of Hz above 0 '
+                                                                     'and at most 10000, got 1000000.0'),
+    (['excite', '--state-rate', '1e6', '-o', 'x'], '--state-rate must be a number of Hz above 0 and at most 10000'),
+    # 5 for 0.5: peak speeds past the URDF limits of joints 1-3, said only in the table
+    (['excite', '--speed-scale', '5'], '--speed-scale is the share of the URDF speed limits the motion may use: '
+                                       'at most 1, got 5'),
 ])
 def test_user_mistakes_exit_2_with_one_line(args, message, tmp_path):
     out = rv12l(*args)

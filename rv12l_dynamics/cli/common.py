@@ -19,6 +19,17 @@ class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def check_state_rate(rate_hz: float) -> None:
+    """--state-rate of a command that writes joint_states: from above 0 to the node's fastest
+    state rate (a typed 1e6 wrote a million messages a second of motion, 2.6 GB of memory in
+    a minute and counting)."""
+    from rv12l_dynamics.engine.params import MAX_RATE_HZ
+    from rv12l_dynamics.errors import InputError
+
+    if not (math.isfinite(rate_hz) and 0.0 < rate_hz <= MAX_RATE_HZ):
+        raise InputError(f'--state-rate must be a number of Hz above 0 and at most {MAX_RATE_HZ:g}, got {rate_hz!r}')
+
+
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group('robot')
     group.add_argument('--urdf', metavar='PATH',

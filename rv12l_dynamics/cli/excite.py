@@ -9,7 +9,8 @@ import sys
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, exit_status_epilog, robot_from_args
+from rv12l_dynamics.cli.common import (DefaultsHelpFormatter, add_robot_options, check_state_rate, exit_status_epilog,
+                                        robot_from_args)
 from rv12l_dynamics.errors import InputError
 
 EXCITATION_KEY = 'rv12l_excitation'
@@ -78,10 +79,14 @@ def _moving(robot, joints) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     for name, v, low in (('--period', args.period, 0.0), ('--clearance', args.clearance, -1e-12),
-                         ('--speed-scale', args.speed_scale, 0.0), ('--dt', args.dt, 0.0),
-                         ('--state-rate', args.state_rate, 0.0)):
+                         ('--speed-scale', args.speed_scale, 0.0), ('--dt', args.dt, 0.0)):
         if not (math.isfinite(v) and v > low):
             raise InputError(f'{name} must be a positive number, got {v!r}')
+    if args.speed_scale > 1.0:
+        # (a typed 5 for 0.5 gave peak speeds past the URDF's on three joints, said only in the table)
+        raise InputError(f'--speed-scale is the share of the URDF speed limits the motion may use: at most 1, '
+                         f'got {args.speed_scale:g}')
+    check_state_rate(args.state_rate)
     if args.harmonics < 1 or args.periods < 1 or args.iterations < 0:
         raise InputError('--harmonics and --periods must be >= 1, --iterations >= 0')
     if not all(math.isfinite(a) and a > 0 for a in args.max_acc):

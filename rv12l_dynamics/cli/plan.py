@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, exit_status_epilog, robot_from_args
+from rv12l_dynamics.cli.common import (DefaultsHelpFormatter, add_robot_options, check_state_rate, exit_status_epilog,
+                                        robot_from_args)
 from rv12l_dynamics.cli.poses import AOT_METAVAR, xyz_aot_pose
 from rv12l_dynamics.errors import InputError, Rv12lError
 
@@ -113,8 +114,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError('--wrench values must be finite numbers')
     if args.initial is not None and not all(math.isfinite(v) for v in args.initial):
         raise InputError('--initial values must be finite numbers (deg)')
-    if not (math.isfinite(args.state_rate) and args.state_rate > 0.0):
-        raise InputError(f'--state-rate must be a positive number of Hz, got {args.state_rate!r}')
+    check_state_rate(args.state_rate)
     bag = Path(args.output) if args.output else None
     if bag is not None:
         bag = _claim_bag(bag, args.force)
