@@ -177,3 +177,18 @@ def test_use_sim_time_is_fixed_at_start_up():
     refuse_fixed_ros_parameters({'use_sim_time': False, 'payload.mass_kg': 3.0}, {'use_sim_time': False})
     with pytest.raises(InputError, match='use_sim_time is fixed at start-up \\(started with false'):
         refuse_fixed_ros_parameters({'use_sim_time': True}, {'use_sim_time': False})
+
+
+@pytest.mark.parametrize('text, value', [('1e9', 1e9), ('5e0', 5.0), ('1.0e9', 1e9), ('-2E-3', -0.002), ('.5e3', 500.0),
+                                         ('[1e-300, 1.0]', [1e-300, 1.0]), ('1.5', 1.5), ('3', 3), ('1e', '1e')])
+def test_replay_types_numbers_with_an_exponent_as_the_node_does(text, value, tmp_path):
+    """rcl reads `-p contact.hold_s:=1e9` as a double (the node: "must be from 0 to 1 s"), PyYAML
+    as a string (replay: "must be a float, got '1e9'"; `payload.mass_kg:=5e0` ran on the node and
+    was refused by replay); the same in a params file."""
+    from rv12l_dynamics.bags.replay import parse_param
+    from rv12l_dynamics.engine.params_file import values_for
+
+    assert parse_param(f'x:={text}') == ('x', value)
+    path = tmp_path / 'params.yaml'
+    path.write_text(f'/**:\n  ros__parameters:\n    x: {text}\n')
+    assert values_for(path, '/torque_node')[0] == {'x': value}

@@ -188,14 +188,16 @@ class NodeSetup:
 
 
 def parse_param(text: str) -> tuple[str, Any]:
-    """'name:=value' (value in YAML, as `ros2 run ... -p`) -> (name, value)."""
+    """'name:=value' (value in YAML, as `ros2 run ... -p`, its numbers typed as rcl does) -> (name, value)."""
     import yaml
+
+    from rv12l_dynamics.engine.params_file import load_values
 
     if ':=' not in text:
         raise ReplayError(f'parameter {text!r} must read NAME:=VALUE, e.g. control_rate_hz:=1000.0')
     name, raw = text.split(':=', 1)
     try:
-        return name.strip(), yaml.safe_load(raw)
+        return name.strip(), load_values(raw)
     except yaml.YAMLError as err:
         raise ReplayError(f'parameter {name}: value {raw!r} is not valid YAML: {err}') from err
 

@@ -11,6 +11,7 @@ to say so, naming the sections found and the node's full name.
 from __future__ import annotations
 
 import difflib
+import functools
 from pathlib import Path
 import re
 from typing import Any
@@ -31,13 +32,36 @@ def key_matches(key: str, fqn: str) -> bool:
     return re.fullmatch(pattern, fqn) is not None or key == fqn
 
 
+EXPONENT_FLOAT = re.compile(r'^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$')
+"""A number with an exponent: a double to rcl (strtod), a string to PyYAML's YAML 1.1 unless
+it has a dot and a signed exponent (1e9, 1.0e9, 5e0 were strings, 1.0e+9 a float)."""
+
+
+@functools.cache
+def _loader():
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+    Loader.add_implicit_resolver('tag:yaml.org,2002:float', EXPONENT_FLOAT, list('-+0123456789.'))
+    return Loader
+
+
+def load_values(text: str) -> Any:
+    """YAML text (a params file, a `-p NAME:=VALUE` value) with its numbers typed as rcl types
+    them: `-p contact.hold_s:=1e9` is a double to the node, so it is one to replay too."""
+    import yaml
+
+    return yaml.load(text, Loader=_loader())  # noqa: S506 - a SafeLoader with one more float form
+
+
 def read(path: str | Path) -> dict[str, Any]:
     """The top-level mapping of a params file (node keys to sections)."""
     import yaml
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(read_text(path))
+        doc = load_values(read_text(path))
     except FileNotFoundError as err:
         raise ParamsFileError(f'parameters file not found: {path}') from err
     except OSError as err:
