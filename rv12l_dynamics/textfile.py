@@ -1,4 +1,5 @@
-"""Reading a text file a user names (a URDF, a model file, a program, a parameters file).
+"""Reading a text file a user names (a URDF, a model file, a program, a parameters file), and
+this package's own YAML formats read strictly (load_strict_yaml).
 
 One reader so that every wrong path fails the same way, as an OSError whose strerror the
 caller puts in its one line: read whole, `-p model_file:=/dev/zero` grew the node to 24 GB
@@ -8,7 +9,9 @@ UnicodeDecodeError traceback.
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 import errno
+import functools
 from pathlib import Path
 
 MAX_TEXT_BYTES = 16_000_000
@@ -33,3 +36,38 @@ def read_text(path: str | Path, max_bytes: int = MAX_TEXT_BYTES) -> str:
     except UnicodeDecodeError as err:
         raise OSError(errno.EILSEQ, f'not UTF-8 text (byte {err.start} is 0x{data[err.start]:02x}): '
                       'a binary file?', str(path)) from None
+
+
+class DuplicateKeyError(ValueError):
+    """A YAML mapping that gives one key twice."""
+
+
+def load_strict_yaml(text: str):
+    """YAML of this package's own formats (program files, model files): a key given twice in a
+    mapping is refused, naming it and its line. PyYAML keeps the last one silently, so a seam's
+    `speed_m_s:` pasted twice, or a model's joint written twice, took whichever came last.
+
+    Raises:
+        DuplicateKeyError: with the key and its line; yaml.YAMLError: not YAML.
+    """
+    import yaml
+
+    return yaml.load(text, Loader=_strict_loader())  # noqa: S506 - a SafeLoader that refuses duplicates
+
+
+@functools.cache
+def _strict_loader():
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, Hashable) and key in seen:
+                    raise DuplicateKeyError(f'key {key!r} given twice (line {key_node.start_mark.line + 1}): '
+                                            'YAML would keep only the last')
+                if isinstance(key, Hashable):
+                    seen.add(key)
+            return super().construct_mapping(node, deep)
+    return StrictLoader

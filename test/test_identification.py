@@ -431,3 +431,15 @@ def test_a_model_file_with_a_body_that_cannot_exist_is_refused(robot, identified
     assert f'model file {path}: {reason}' in line, line
     with pytest.raises(InputError, match=reason):
         NodeSetup.from_values({'model_file': str(path)})
+
+
+def test_a_model_file_giving_a_key_twice_is_refused(identified, tmp_path):
+    """PyYAML keeps the last of two keys silently: a joint's friction written twice took the second."""
+    from rv12l_dynamics.identification import modelfile
+
+    text = identified[1].read_text()
+    head, sep, tail = text.partition('friction:\n')
+    path = tmp_path / 'twice.yaml'
+    path.write_text(head + sep + '  joint_1:\n    coulomb_nm: 1.0\n    viscous_nm_s_rad: 1.0\n' + tail)
+    with pytest.raises(modelfile.ModelFileError, match=r"key 'joint_1' given twice \(line \d+\)"):
+        modelfile.read(path)

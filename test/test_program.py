@@ -91,6 +91,8 @@ GOOD = {'xyz_m': [0.85, -0.328, 1.569], 'aot_deg': [-17.7, 35.4, 41.6]}
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 2, 'speed': 3}]}, "unknown keys ['speed']"),
     ({'sems': []}, "unknown program keys ['sems']"),
     ('seams: [ {name: a', 'not a readable YAML program'),
+    # a key pasted twice: PyYAML kept the last silently (this seam ran at 0.3 m/s, not 0.1)
+    ('seams:\n  - name: s1\n    speed_m_s: 0.1\n    speed_m_s: 0.3\n', "key 'speed_m_s' given twice (line 4)"),
     ({'home_deg': [0, 0, 0, 0, 0, 'x'], 'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1}]},
      'home_deg: must be 6 finite numbers'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1, 'wrench': {'force_n': 5}}]},

@@ -35,7 +35,7 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.identification.parameters import N_INERTIAL
 from rv12l_dynamics.robot.friction import FRICTION_VELOCITY_RAD_S
 from rv12l_dynamics.robot.payload import Payload
-from rv12l_dynamics.textfile import read_text
+from rv12l_dynamics.textfile import DuplicateKeyError, load_strict_yaml, read_text
 
 HEADER = 'rv12l_identified_model'
 VERSION = 1
@@ -116,9 +116,11 @@ def read(path: str | Path) -> ModelFile:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(read_text(path))
+        doc = load_strict_yaml(read_text(path))
     except OSError as err:
         raise ModelFileError(f'model file {path}: {err.strerror}') from err
+    except DuplicateKeyError as err:
+        raise ModelFileError(f'model file {path}: {err}') from err
     except yaml.YAMLError as err:
         raise ModelFileError(f'model file {path} is not YAML: {str(err).splitlines()[0]}') from err
     return from_document(doc, path)

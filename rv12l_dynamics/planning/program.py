@@ -32,7 +32,7 @@ from rv12l_dynamics.planning.planner import PlanningError, Trajectory, plan_cart
 from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.robot.ik import IKError, IKSolver
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
-from rv12l_dynamics.textfile import read_text
+from rv12l_dynamics.textfile import DuplicateKeyError, load_strict_yaml, read_text
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -500,11 +500,13 @@ def load_program(path: str | Path, robot: RobotModel) -> Program:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(read_text(path))
+        doc = load_strict_yaml(read_text(path))
     except FileNotFoundError as err:
         raise ProgramError(f'{path}: no such program file') from err
     except OSError as err:
         raise ProgramError(f'{path}: not a readable YAML program ({err.strerror})') from err
+    except DuplicateKeyError as err:
+        raise ProgramError(f'{path}: {err}') from err
     except yaml.YAMLError as err:
         raise ProgramError(f'{path}: not a readable YAML program ({str(err).splitlines()[0]})') from err
     try:
