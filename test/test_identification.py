@@ -443,3 +443,17 @@ def test_a_model_file_giving_a_key_twice_is_refused(identified, tmp_path):
     path.write_text(head + sep + '  joint_1:\n    coulomb_nm: 1.0\n    viscous_nm_s_rad: 1.0\n' + tail)
     with pytest.raises(modelfile.ModelFileError, match=r"key 'joint_1' given twice \(line \d+\)"):
         modelfile.read(path)
+
+
+@pytest.mark.parametrize('extra, reason', [
+    (['{fit}'], '{fit} is given twice (BAG and BAG): each bag once'),
+    (['--validate', '{fit}'], '--validate {fit} is also a bag to fit: a validation needs a bag the fit did not see'),
+    (['--validate', '{check}', '--validate', '{check}'], '{check} is given twice (--validate and --validate)'),
+])
+def test_a_bag_is_fitted_or_validated_on_once(full_bags, capsys, extra, reason):
+    """`identify FIT FIT` weighed the bag double, `identify FIT --validate FIT` printed the fit's
+    own residual as a validation: both silently."""
+    _, fit, check = full_bags
+    names = {'fit': fit, 'check': check}
+    line = fails(capsys, 'identify', str(fit), *(e.format(**names) for e in extra))
+    assert reason.format(**names) in line, line

@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f'--max-condition must be a number > 1, got {args.max_condition!r}')
     if args.plot and not args.validate:
         raise InputError('--plot needs --validate BAG (the torques it draws are those of the validation bag)')
+    _check_distinct(args.bags, args.validate)
     inputs = [*args.bags, *args.validate, *([args.model] if args.model else [])]
     target = None
     if args.output:
@@ -122,6 +123,21 @@ def run(args: argparse.Namespace) -> int:
         return 0
     _print(ident, robot, samples, val, written, plot, args)
     return 0
+
+
+def _check_distinct(bags, validate) -> None:
+    """Each bag once, and none both fitted and validated on: a bag given twice weighed double in
+    the fit, and one validated on that was fitted gave a residual that looked like a good model's."""
+    seen: dict[Path, str] = {}
+    for option, given in [*(('BAG', b) for b in bags), *(('--validate', b) for b in validate)]:
+        real = Path(given).resolve()
+        if real in seen:
+            first = seen[real]
+            if first == 'BAG' and option == '--validate':
+                raise InputError(f'--validate {given} is also a bag to fit: a validation needs a bag the fit '
+                                 'did not see (record another run)')
+            raise InputError(f'{given} is given twice ({first} and {option}): each bag once')
+        seen[real] = option
 
 
 def _json(ident, robot, samples, val, written, plot, warnings) -> dict:
