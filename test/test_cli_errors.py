@@ -45,6 +45,9 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
                                                                      'and at most 10000, got 1000000.0'),
     (['excite', '--state-rate', '1e6', '-o', 'x'], '--state-rate must be a number of Hz above 0 and at most 10000'),
     # 5 for 0.5: peak speeds past the URDF limits of joints 1-3, said only in the table
+    # 50 for 5: ~8 GB of constraints and hours of SLSQP (20 took 1.3 GB and more than 5 minutes)
+    (['excite', '--harmonics', '50'], '--harmonics must be from 1 to 10'),
+    (['excite', '--dt', '1e-6', '-o', 'x'], '30 s at a step of 1e-06 s is 3e+07 steps'),
     (['excite', '--speed-scale', '5'], '--speed-scale is the share of the URDF speed limits the motion may use: '
                                        'at most 1, got 5'),
 ])

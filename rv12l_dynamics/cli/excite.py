@@ -44,7 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         'each joint\'s range)')
     p.add_argument('--period', type=float, default=10.0, metavar='S', help='period of the Fourier series, s')
     p.add_argument('--periods', type=int, default=3, metavar='N', help='periods written to the bag')
-    p.add_argument('--harmonics', type=int, default=5, metavar='L', help='harmonics per joint')
+    p.add_argument('--harmonics', type=int, default=5, metavar='L',
+                   help='harmonics per joint (at most 10: the optimisation\'s memory and time grow as its square)')
     p.add_argument('--clearance', type=float, default=5.0, metavar='DEG',
                    help='stay this far inside the URDF position limits, deg')
     p.add_argument('--speed-scale', type=float, default=0.5, metavar='F',
@@ -87,8 +88,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f'--speed-scale is the share of the URDF speed limits the motion may use: at most 1, '
                          f'got {args.speed_scale:g}')
     check_state_rate(args.state_rate)
-    if args.harmonics < 1 or args.periods < 1 or args.iterations < 0:
-        raise InputError('--harmonics and --periods must be >= 1, --iterations >= 0')
+    from rv12l_dynamics.identification.excitation import MAX_HARMONICS
+    from rv12l_dynamics.planning.planner import sample_times
+
+    if not 1 <= args.harmonics <= MAX_HARMONICS or args.periods < 1 or args.iterations < 0:
+        raise InputError(f'--harmonics must be from 1 to {MAX_HARMONICS}, --periods >= 1, --iterations >= 0')
+    sample_times(args.period * args.periods, args.dt)  # (the bag's points: refused here if too many)
     if not all(math.isfinite(a) and a > 0 for a in args.max_acc):
         raise InputError('--max-acc values must be positive numbers of rad/s^2')
     target = None
@@ -121,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
                   iterations=args.iterations, seed=args.seed)
     traj = ex.trajectory
     duration = args.period * args.periods
-    t = np.arange(0.0, duration + 0.5 * args.dt, args.dt)
+    t = sample_times(duration, args.dt)
     q, qd, qdd = traj.evaluate(t)
     written = None
     if target is not None:

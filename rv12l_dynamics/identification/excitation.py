@@ -22,6 +22,12 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.identification.parameters import Regressor, base_parameters
 
 
+MAX_HARMONICS = 10
+"""Most harmonics per joint: the limit constraints grow as harmonics^2 (a grid of 160 points per
+harmonic times 2 coefficients per harmonic and joint): 10 took 0.5 GB and a minute for two
+iterations, 20 1.3 GB and more than five minutes; a typed 50 would need about 8 GB."""
+
+
 @dataclass(frozen=True)
 class ExcitationLimits:
     """Bounds the excitation keeps, per joint in model order (rad, rad/s, rad/s^2)."""
@@ -107,8 +113,9 @@ def optimise(regressor: Regressor, limits: ExcitationLimits, q_start_rad: np.nda
     if outside:
         raise InputError('the start position is outside the excitation range (limits less clearance) of joint(s) '
                          + ', '.join(str(i + 1) for i in outside))
-    if not (np.isfinite(period_s) and period_s > 0) or harmonics < 1:
-        raise InputError(f'the period must be > 0 s and harmonics >= 1, got {period_s!r}, {harmonics!r}')
+    if not (np.isfinite(period_s) and period_s > 0) or not 1 <= harmonics <= MAX_HARMONICS:
+        raise InputError(f'the period must be > 0 s and harmonics from 1 to {MAX_HARMONICS}, got {period_s!r}, '
+                         f'{harmonics!r}')
     t = np.linspace(0.0, period_s, n_samples, endpoint=False)
     t_check = np.linspace(0.0, period_s, max(20 * harmonics * 8, 400), endpoint=False)
     (pa, pb), (va, vb), (aa, ab) = _basis(t_check, period_s, harmonics)
