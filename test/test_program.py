@@ -104,6 +104,9 @@ GOOD = {'xyz_m': [0.85, -0.328, 1.569], 'aot_deg': [-17.7, 35.4, 41.6]}
      '201 seams: at most 200'),
     ({'dt_s': 0.001, 'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 3600}]},
      'seam s1: 3600 s is 3600000 samples'),
+    # (a 300-digit sample count in the line before)
+    ({'seams': [{'name': 's1', 'start': GOOD, 'end': {'xyz_m': [0.85, -0.3, 1.569], 'aot_deg': [-17.7, 35.4, 41.6]},
+                 'speed_m_s': 1e-300}]}, 'seam s1: 5.25e+298 s is 5.25e+300 samples of dt_s 0.01 s; at most 100000'),
 ])
 def test_a_malformed_program_is_one_line_naming_the_segment(tmp_path, robot, doc, message):
     with pytest.raises(ProgramError, match=None) as err:

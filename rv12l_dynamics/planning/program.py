@@ -486,7 +486,7 @@ def program_from_dict(doc: Any, robot: RobotModel) -> Program:
         if s.duration_s / dt < 2:
             raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is shorter than two samples of dt_s {dt:g} s')
         if s.duration_s / dt > MAX_SAMPLES_PER_SEAM:
-            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is {s.duration_s / dt:.0f} samples of dt_s '
+            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is {s.duration_s / dt:.7g} samples of dt_s '
                                f'{dt:g} s; at most {MAX_SAMPLES_PER_SEAM} (a larger dt_s, or a faster speed_m_s)')
     frames = {s.wrench_frame for s in seams if s.wrench is not None}
     if len(frames) > 1:
