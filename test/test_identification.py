@@ -457,3 +457,20 @@ def test_a_bag_is_fitted_or_validated_on_once(full_bags, capsys, extra, reason):
     names = {'fit': fit, 'check': check}
     line = fails(capsys, 'identify', str(fit), *(e.format(**names) for e in extra))
     assert reason.format(**names) in line, line
+
+
+def test_the_model_file_names_its_urdf_wherever_it_is_used_from(full_bags, tmp_path, monkeypatch, capsys):
+    """`identify --urdf my.urdf -o models/m.yaml` stored `urdf: my.urdf`: from another folder the
+    model then loaded no URDF, or another robot's my.urdf found there."""
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.model import default_urdf_path
+
+    _, fit, _ = full_bags
+    (tmp_path / 'my.urdf').write_text(default_urdf_path().read_text())
+    (tmp_path / 'models').mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert main(['identify', str(fit), '--urdf', 'my.urdf', '-o', 'models/m.yaml']) == 0
+    assert modelfile.read('models/m.yaml').urdf == str(tmp_path / 'my.urdf')
+    monkeypatch.chdir(tmp_path / 'models')
+    capsys.readouterr()
+    assert main(['point', '--q', '0', '90', '0', '0', '0', '0', '--model', 'm.yaml']) == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 import sys
 
@@ -108,6 +109,10 @@ def run(args: argparse.Namespace) -> int:
     doc = None
     if target is not None:
         urdf = args.urdf or (modelfile.read(args.model).urdf if args.model else None)
+        if urdf is not None and not urdf.lstrip().startswith('<'):
+            # the URDF this run loaded, wherever the model is used from (a relative path was
+            # read from the user's working directory: not found, or another robot's file there)
+            urdf = os.path.abspath(urdf)
         doc = modelfile.document(ident, robot, urdf, args.bags)
         light = [(n, link['mass_kg']) for n, link in doc['links'].items() if link['mass_kg'] <= 0.0]
         if light and ident.payload is None:
