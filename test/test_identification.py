@@ -406,3 +406,103 @@ def test_force_replaces_only_a_plot_this_package_wrote(full_bags, tmp_path, caps
     assert png_foreign(ours) is None
     assert fails(capsys, 'identify', fit, '--validate', check, '--plot', ours).endswith(
         'already exists; pass --force to replace it')
+
+
+@pytest.mark.parametrize('force', [False, True])
+def test_the_plot_may_not_take_the_model_files_path(full_bags, tmp_path, capsys, force):
+    """`-o same.png --plot same.png` wrote the model, then (with --force) replaced it with the
+    plot, or (without) exited 2 with the model written: refused before anything is fitted."""
+    _, fit, check = full_bags
+    same = tmp_path / 'same.png'
+    args = ['identify', str(fit), '--validate', str(check), '-o', str(same), '--plot', str(same)]
+    assert main(args + ['--force'] * force) == 2
+    assert 'is the --plot output' in capsys.readouterr().err
+    assert not same.exists()
+
+
+def test_the_plot_may_not_replace_the_model_it_was_given(full_bags, tmp_path, capsys):
+    _, fit, check = full_bags
+    model = tmp_path / 'model.png'  # (a model file is YAML whatever its name)
+    model.write_bytes(b'mine\n')
+    assert main(['identify', str(fit), '--validate', str(check), '--model', str(model), '--plot', str(model),
+                 '--force']) == 2
+    assert 'the input' in capsys.readouterr().err and model.read_bytes() == b'mine\n'
+
+
+def _edited(identified, tmp_path, edit):
+    import yaml
+
+    doc = yaml.safe_load(identified[1].read_text())
+    edit(doc)
+    path = tmp_path / 'edited.yaml'
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _negative_mass(doc):
+    link = doc['links']['joint_2']
+    link['dynamic_parameters'] = [-v for v in link['dynamic_parameters']]
+
+
+def _negative_friction(doc):
+    doc['friction']['joint_2']['coulomb_nm'] = -500.0
+
+
+@pytest.mark.parametrize('edit, reason', [(_negative_mass, 'the link of joint_2 is not physical: its mass is -'),
+                                          (_negative_friction, 'friction of joint_2: coulomb_nm -500 is negative')])
+def test_a_model_file_with_a_body_that_cannot_exist_is_refused(robot, identified, tmp_path, capsys, edit, reason):
+    """A model file's link with a negative mass gave joint_2 -523 N m instead of -826 at q2 =
+    90 deg, and a negative Coulomb friction -645 N m at 1 deg/s, silently (the URDF's are
+    refused since issue 13): refused by the commands and by the node's model_file, one line."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+
+    path = _edited(identified, tmp_path, edit)
+    line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--qd', '0', '1', '0', '0', '0', '0',
+                 '--model', str(path))
+    assert f'model file {path}: {reason}' in line, line
+    with pytest.raises(InputError, match=reason):
+        NodeSetup.from_values({'model_file': str(path)})
+
+
+def test_a_model_file_giving_a_key_twice_is_refused(identified, tmp_path):
+    """PyYAML keeps the last of two keys silently: a joint's friction written twice took the second."""
+    from rv12l_dynamics.identification import modelfile
+
+    text = identified[1].read_text()
+    head, sep, tail = text.partition('friction:\n')
+    path = tmp_path / 'twice.yaml'
+    path.write_text(head + sep + '  joint_1:\n    coulomb_nm: 1.0\n    viscous_nm_s_rad: 1.0\n' + tail)
+    with pytest.raises(modelfile.ModelFileError, match=r"key 'joint_1' given twice \(line \d+\)"):
+        modelfile.read(path)
+
+
+@pytest.mark.parametrize('extra, reason', [
+    (['{fit}'], '{fit} is given twice (BAG and BAG): each bag once'),
+    (['--validate', '{fit}'], '--validate {fit} is also a bag to fit: a validation needs a bag the fit did not see'),
+    (['--validate', '{check}', '--validate', '{check}'], '{check} is given twice (--validate and --validate)'),
+])
+def test_a_bag_is_fitted_or_validated_on_once(full_bags, capsys, extra, reason):
+    """`identify FIT FIT` weighed the bag double, `identify FIT --validate FIT` printed the fit's
+    own residual as a validation: both silently."""
+    _, fit, check = full_bags
+    names = {'fit': fit, 'check': check}
+    line = fails(capsys, 'identify', str(fit), *(e.format(**names) for e in extra))
+    assert reason.format(**names) in line, line
+
+
+def test_the_model_file_names_its_urdf_wherever_it_is_used_from(full_bags, tmp_path, monkeypatch, capsys):
+    """`identify --urdf my.urdf -o models/m.yaml` stored `urdf: my.urdf`: from another folder the
+    model then loaded no URDF, or another robot's my.urdf found there."""
+    from rv12l_dynamics.identification import modelfile
+    from rv12l_dynamics.robot.model import default_urdf_path
+
+    _, fit, _ = full_bags
+    (tmp_path / 'my.urdf').write_text(default_urdf_path().read_text())
+    (tmp_path / 'models').mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert main(['identify', str(fit), '--urdf', 'my.urdf', '-o', 'models/m.yaml']) == 0
+    assert modelfile.read('models/m.yaml').urdf == str(tmp_path / 'my.urdf')
+    monkeypatch.chdir(tmp_path / 'models')
+    capsys.readouterr()
+    assert main(['point', '--q', '0', '90', '0', '0', '0', '0', '--model', 'm.yaml']) == 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 import sys
 
@@ -79,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f'--max-condition must be a number > 1, got {args.max_condition!r}')
     if args.plot and not args.validate:
         raise InputError('--plot needs --validate BAG (the torques it draws are those of the validation bag)')
+    _check_distinct(args.bags, args.validate)
     inputs = [*args.bags, *args.validate, *([args.model] if args.model else [])]
     target = None
     if args.output:
@@ -108,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
     doc = None
     if target is not None:
         urdf = args.urdf or (modelfile.read(args.model).urdf if args.model else None)
+        if urdf is not None and not urdf.lstrip().startswith('<'):
+            # the URDF this run loaded, wherever the model is used from (a relative path was
+            # read from the user's working directory: not found, or another robot's file there)
+            urdf = os.path.abspath(urdf)
         doc = modelfile.document(ident, robot, urdf, args.bags)
         light = [(n, link['mass_kg']) for n, link in doc['links'].items() if link['mass_kg'] <= 0.0]
         if light and ident.payload is None:
@@ -123,6 +129,21 @@ def run(args: argparse.Namespace) -> int:
         return 0
     _print(ident, robot, samples, val, written, plot, args)
     return 0
+
+
+def _check_distinct(bags, validate) -> None:
+    """Each bag once, and none both fitted and validated on: a bag given twice weighed double in
+    the fit, and one validated on that was fitted gave a residual that looked like a good model's."""
+    seen: dict[Path, str] = {}
+    for option, given in [*(('BAG', b) for b in bags), *(('--validate', b) for b in validate)]:
+        real = Path(given).resolve()
+        if real in seen:
+            first = seen[real]
+            if first == 'BAG' and option == '--validate':
+                raise InputError(f'--validate {given} is also a bag to fit: a validation needs a bag the fit '
+                                 'did not see (record another run)')
+            raise InputError(f'{given} is given twice ({first} and {option}): each bag once')
+        seen[real] = option
 
 
 def _json(ident, robot, samples, val, written, plot, warnings) -> dict:
@@ -187,7 +208,8 @@ def _claim_plot(args):
         from rv12l_dynamics.bags.outputs import OutputError
 
         raise OutputError(f'plot {Path(args.plot).absolute()}: not a .png file')
-    return claim(Path(args.plot), PLOT, args.force, inputs=[*args.bags, *args.validate], others=[('-o', args.output)])
+    return claim(Path(args.plot), PLOT, args.force, inputs=[*args.bags, *args.validate, *([args.model] if args.model else [])],
+                 others=[('-o', args.output)])
 
 
 def _plot(val, names, target, args) -> Path:

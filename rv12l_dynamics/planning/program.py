@@ -32,6 +32,7 @@ from rv12l_dynamics.planning.planner import PlanningError, Trajectory, plan_cart
 from rv12l_dynamics.robot.dynamics import InverseDynamics, WrenchFrame
 from rv12l_dynamics.robot.ik import IKError, IKSolver
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
+from rv12l_dynamics.textfile import DuplicateKeyError, load_strict_yaml, read_text
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -485,7 +486,7 @@ def program_from_dict(doc: Any, robot: RobotModel) -> Program:
         if s.duration_s / dt < 2:
             raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is shorter than two samples of dt_s {dt:g} s')
         if s.duration_s / dt > MAX_SAMPLES_PER_SEAM:
-            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is {s.duration_s / dt:.0f} samples of dt_s '
+            raise ProgramError(f'seam {s.name}: {s.duration_s:g} s is {s.duration_s / dt:.7g} samples of dt_s '
                                f'{dt:g} s; at most {MAX_SAMPLES_PER_SEAM} (a larger dt_s, or a faster speed_m_s)')
     frames = {s.wrench_frame for s in seams if s.wrench is not None}
     if len(frames) > 1:
@@ -499,10 +500,14 @@ def load_program(path: str | Path, robot: RobotModel) -> Program:
 
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding='utf-8'))
+        doc = load_strict_yaml(read_text(path))
     except FileNotFoundError as err:
         raise ProgramError(f'{path}: no such program file') from err
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+    except OSError as err:
+        raise ProgramError(f'{path}: not a readable YAML program ({err.strerror})') from err
+    except DuplicateKeyError as err:
+        raise ProgramError(f'{path}: {err}') from err
+    except yaml.YAMLError as err:
         raise ProgramError(f'{path}: not a readable YAML program ({str(err).splitlines()[0]})') from err
     try:
         return program_from_dict(doc, robot)
