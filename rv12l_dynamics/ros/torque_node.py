@@ -46,7 +46,7 @@ from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajecto
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
-from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver
+from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver, trajectory_qos
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 def _numeric(spec) -> bool:
@@ -226,13 +226,12 @@ class TorqueNode(Node):
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
-        self._trajectory_qos = reliable
         self._trajectory_topic = self.resolve_topic_name('joint_trajectory')
         self._receiver = None
         if values['inputs.trajectory_receiver'] == 'process':
             self._receiver = TrajectoryReceiver(
                 node_name=self.get_name(), namespace=self.get_namespace(), topic=self._trajectory_topic,
-                domain_id=self.context.get_domain_id(), depth=depth, max_bytes=values['inputs.max_trajectory_bytes'],
+                domain_id=self.context.get_domain_id(), max_bytes=values['inputs.max_trajectory_bytes'],
                 max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points)
             self._receiver.start()
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -498,7 +497,7 @@ class TorqueNode(Node):
 
     def _subscribe_trajectories(self) -> None:
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw,
-                                 self._trajectory_qos, raw=True)
+                                 trajectory_qos(), raw=True)
 
     def _on_receiver(self) -> None:
         """What the trajectory receiver sent, into the queue; its end said and handled."""

@@ -48,6 +48,17 @@ LINGER_S = 1.0
 _PR_SET_PDEATHSIG = 1
 
 
+def trajectory_qos():
+    """The QoS joint_trajectory is taken with, in the node or in the receiver: reliable, and
+    every sample kept until taken (KEEP_ALL). With KEEP_LAST qos.depth, DDS replaced the
+    samples not yet taken, uncounted: of 201 trajectories published back to back, the
+    receiver saw the last 10, the node 47. Taken, every one is counted: a trajectory over the
+    node's queue (qos.depth waiting to be prepared) is rejected with that reason."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=0, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
 class TrajectoryReceiver:
     """The node's side: starts the receiver process, reads its outcomes in a thread, and
     tells the control loop's thread (poll()) when it has ended.
@@ -56,10 +67,10 @@ class TrajectoryReceiver:
     the loop pops: no lock needed for a deque.
     """
 
-    def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int, depth: int,
+    def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int,
                  max_bytes: int, max_names: int, max_points: int) -> None:
         self._command = [
-            '--topic', topic, '--domain', str(domain_id), '--depth', str(depth),
+            '--topic', topic, '--domain', str(domain_id),
             '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
             '--ros-args', '-r', f'__node:={node_name}{RECEIVER_SUFFIX}', '-r', f'__ns:={namespace}']
         # The package as this process imports it (a colcon install, a source tree on PYTHONPATH).
@@ -209,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     cut = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
     parser = argparse.ArgumentParser(prog='trajectory_receiver')
-    for name in ('--fd', '--domain', '--depth', '--max-bytes', '--max-names', '--max-points'):
+    for name in ('--fd', '--domain', '--max-bytes', '--max-names', '--max-points'):
         parser.add_argument(name, type=int, required=True)
     parser.add_argument('--topic', required=True)
     args = parser.parse_args(argv[:cut])
@@ -221,7 +232,6 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from trajectory_msgs.msg import JointTrajectory
 
@@ -241,8 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         except BrokenPipeError:
             stop.set()  # the node is gone
 
-    qos = QoSProfile(depth=args.depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(JointTrajectory, args.topic, on_trajectory, qos, raw=True)
+    node.create_subscription(JointTrajectory, args.topic, on_trajectory, trajectory_qos(), raw=True)
     with lock:
         send(args.fd, Ready())
     node.get_logger().info(f'taking {args.topic} for {node.get_namespace().rstrip("/")}/'
