@@ -40,6 +40,24 @@ def _qos(depth: int = 1000):
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 
 
+DISCOVERY_TIMEOUT_S = 10.0
+"""How long (s) play() waits for its new publishers to match the subscriptions the graph
+already shows, before the first message goes out."""
+
+
+def wait_matched(node, pubs, timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
+    """Wait (at least 0.5 s, at most timeout_s) until each of the publishers `pubs` has matched
+    as many subscriptions as `node`'s graph shows on its topic. The graph sees a subscriber
+    before a new publisher's DDS writer has matched it: a message published in between reaches
+    no one (the demo's first trajectory, to a trajectory receiver that had just appeared, was
+    lost under load after a fixed 0.5 s)."""
+    start = time.monotonic()
+    time.sleep(0.5)  # (the subscriber's side of the match, which no count shows)
+    while (any(pub.get_subscription_count() < node.count_subscribers(pub.topic_name) for pub in pubs)
+           and time.monotonic() - start < timeout_s):
+        time.sleep(0.01)
+
+
 @dataclass
 class PlayStats:
     """What play() sent: messages, bag span (s) and wall time it took (s)."""
@@ -83,7 +101,7 @@ def play(node, bag: str | Path, *, rate: float = 1.0, clock_hz: float = 0.0,
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         pubs = {c.id: node.create_publisher(message_class(c.msgtype), remap.get(c.topic, c.topic), _qos())
                 for c in conns}
-        time.sleep(0.5)  # let discovery match the subscribers before the first message
+        wait_matched(node, [*pubs.values(), *([clock_pub] if clock_pub is not None else [])])
         t0_bag = reader.start_time
         t0_wall = time.monotonic()
         clock_period_ns = int(1e9 / clock_hz) if clock_hz > 0 else 0

@@ -1,0 +1,54 @@
+"""ros/playback: a bag's player waits for its publishers to match the subscribers it sees."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from rv12l_dynamics.ros.playback import _qos, wait_matched
+
+SUBSCRIBER = """
+import sys, rclpy
+from rclpy.node import Node
+from std_msgs.msg import String
+rclpy.init()
+node = Node('listener')
+got = []
+node.create_subscription(String, '/played', lambda m: got.append(m.data), 10)
+print('subscribed', flush=True)
+while not got:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print('got', got[0], flush=True)
+"""
+
+
+def test_the_first_message_after_wait_matched_reaches_a_subscriber_just_seen(ros_env):
+    """A subscriber in another process appears in the graph; a publisher created then and
+    waited for with wait_matched() has matched it, and its first message arrives (with a
+    fixed 0.5 s, the demo's first trajectory reached no one once under load: its writer had
+    not matched the trajectory receiver that had just appeared)."""
+    listener = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=ros_env, stdout=subprocess.PIPE, text=True)
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        node = Node('player', context=context)
+        assert listener.stdout.readline().strip() == 'subscribed'
+        deadline = time.monotonic() + 30
+        while node.count_subscribers('/played') == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pub = node.create_publisher(String, '/played', _qos())
+        wait_matched(node, [pub])
+        assert pub.get_subscription_count() == node.count_subscribers('/played') == 1
+        pub.publish(String(data='first'))
+        out, _ = listener.communicate(timeout=30)  # (a lost message: it waits, killed after 30 s)
+        assert out.strip() == 'got first'
+    finally:
+        listener.kill()
+        listener.wait()
+        rclpy.try_shutdown(context=context)
