@@ -189,3 +189,18 @@ def test_chain_errors():
         load_chain(ROOT / 'no_such.urdf')
     with pytest.raises(ModelError, match='parse as XML'):
         load_chain('<robot><link></robot>')
+
+
+def test_torque_batch_in_slices_is_torque_of_each_sample_bit_for_bit(robot):
+    """torque_batch calls Pinocchio RNEA_SLICE_SAMPLES samples at a time (a call holds the GIL:
+    16 384 samples at once held it 16 ms while a trajectory was prepared beside the control
+    loop); across the slices' edges each row is still torque() of its sample, bit for bit."""
+    from rv12l_dynamics.robot.dynamics import RNEA_SLICE_SAMPLES, InverseDynamics
+
+    idyn = InverseDynamics(robot)
+    rng = np.random.default_rng(7)
+    n = 2 * RNEA_SLICE_SAMPLES + 3
+    q, qd, qdd = (rng.uniform(-2.0, 2.0, (n, robot.nq)) for _ in range(3))
+    batch = idyn.torque_batch(q, qd, qdd)
+    assert batch.shape == (n, robot.nq) and batch.flags.c_contiguous
+    np.testing.assert_array_equal(batch, [idyn.torque(*s) for s in zip(q, qd, qdd)])

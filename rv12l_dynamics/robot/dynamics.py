@@ -52,6 +52,10 @@ class TorqueTerms:
         }
 
 
+RNEA_SLICE_SAMPLES = 512
+"""Samples per Pinocchio call in torque_batch(): about 1 ms with the GIL held (2 us a sample)."""
+
+
 class InverseDynamics:
     """Joint torques of a RobotModel, tau(q, qd, qdd, w_tool).
 
@@ -202,10 +206,17 @@ class InverseDynamics:
             raise InputError(f'q, qd, qdd must all have shape (N, {self.robot.nq}), got '
                              f'{q.shape}, {qd.shape}, {qdd.shape}')
         if wrench is None and len(q) > 1 and self._pool() is not None:
-            out = np.zeros((self.robot.nq, len(q)), order='F')
-            pin.rneaInParallel(1, self._model_pool, np.asfortranarray(q.T), np.asfortranarray(qd.T),
-                               np.asfortranarray(qdd.T), out)
-            return np.ascontiguousarray(out.T)
+            out = np.empty_like(q)
+            # In slices: Pinocchio holds the GIL through a call, and 16 384 samples (a preview's
+            # block) held it 14-45 ms, a stall of the control loop while a trajectory is prepared
+            # in another thread; between two slices the GIL can change hands.
+            for lo in range(0, len(q), RNEA_SLICE_SAMPLES):
+                hi = min(len(q), lo + RNEA_SLICE_SAMPLES)
+                part = np.zeros((self.robot.nq, hi - lo), order='F')
+                pin.rneaInParallel(1, self._model_pool, np.asfortranarray(q[lo:hi].T), np.asfortranarray(qd[lo:hi].T),
+                                   np.asfortranarray(qdd[lo:hi].T), part)
+                out[lo:hi] = part.T
+            return out
         if wrench is not None:
             wrench = np.broadcast_to(np.asarray(wrench, dtype=float), (len(q), 6))
         finite = np.isfinite(q).all(axis=1) & np.isfinite(qd).all(axis=1) & np.isfinite(qdd).all(axis=1)
