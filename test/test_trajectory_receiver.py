@@ -21,7 +21,7 @@ from test_robustness import big_trajectory_bytes
 
 
 PROCESS = ['-p', 'inputs.trajectory_receiver:=process']
-"""The receiver process (not the default: see the parameter's description)."""
+"""The receiver process (the default; said, so that these tests do not depend on it)."""
 
 
 def _round_trip(*outcomes):
@@ -241,3 +241,30 @@ def test_a_burst_of_trajectories_is_all_counted(ros_env, mode):
 
 BURST = 200
 """Trajectories of the burst: 20 times qos.depth."""
+
+
+def test_the_receiver_is_this_trees_whatever_the_working_directory(ros_env, tmp_path):
+    """The node started from a folder holding another rv12l_dynamics (a source checkout beside
+    an install, an old tree): its receiver is the node's own. With `python -m` the working
+    directory came first on sys.path: that folder's receiver ran (here one that exits 3; an
+    old tree's died on an argument it did not know) and the node fell back."""
+    from ros_peer import NodeProcess, node_command
+
+    other = tmp_path / 'rv12l_dynamics' / 'ros'
+    other.mkdir(parents=True)
+    for init in (tmp_path / 'rv12l_dynamics' / '__init__.py', other / '__init__.py'):
+        init.write_text('')
+    (other / 'trajectory_receiver.py').write_text('raise SystemExit(3)\n')
+    rig = Rig(ros_env)  # a peer and a driver; its node is replaced
+    rig.node.stop()
+    rig.node = NodeProcess(ros_env, ['-p', 'control_rate_hz:=500.0', *PROCESS],
+                           command=['sh', '-c', f'cd {tmp_path} && exec "$0" "$@"', *node_command()])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        assert_trajectories_taken(rig, 0.0)
+        s = latest(rig.peer, 'trajectory receiver')
+        assert kv(s)['deaths'] == '0' and kv(s)['mode'] == 'process', s
+        assert 'receiver process ended' not in rig.node.output(), rig.node.output()[-3000:]
+    finally:
+        rig.close()

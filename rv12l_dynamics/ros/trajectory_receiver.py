@@ -94,7 +94,10 @@ class TrajectoryReceiver:
     def start(self) -> None:
         read_fd, write_fd = os.pipe()
         try:
-            self.proc = subprocess.Popen([sys.executable, '-m', __name__, '--fd', str(write_fd), *self._command],
+            # -P: the working directory is not put first on sys.path (started from a source
+            # tree, `-m` imported that tree's receiver, not this one's: an old node's receiver
+            # died on an argument it did not know, three times, and the node fell back).
+            self.proc = subprocess.Popen([sys.executable, '-P', '-m', __name__, '--fd', str(write_fd), *self._command],
                                          env=self._env,
                                          stdin=subprocess.PIPE, pass_fds=(write_fd,))
         finally:
