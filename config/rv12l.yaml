@@ -184,17 +184,18 @@
       # one is refused unread, with a diagnostic. 64 KiB holds the joint_states of about
       # 1000 joints (the arm's 6 take about 300 bytes). (read-only: fixed at start-up)
       max_message_bytes: 65536
-      # "node": the node takes joint_trajectory itself (big trajectories stall the loop
-      # for tens of ms); "process": a receiver process the node starts (and restarts,
-      # and ends with it) takes, byte-caps and decodes it, so that a big message does
-      # not stall the control loop (160 MB over the cap: 410 -> 12 ms here), at ~70 MiB
-      # of RSS; under load it lost trajectories of a fast burst and the first one of a
-      # publisher that had only just matched it, so it is not the default yet. (read-
-      # only: fixed at start-up)
-      trajectory_receiver: "node"
-    qos:
-      # History depth of every subscription and publisher (1 to 10000). (read-only:
+      # "process": a receiver process the node starts (and restarts, and ends with it)
+      # takes, byte-caps and decodes joint_trajectory, so that a big message does not
+      # stall the control loop (160 MB over the cap: 259-307 -> 10-13 ms here), at ~70
+      # MiB of RSS and up to 10 ms more before a trajectory is taken; "node": the node
+      # takes it itself (a big one stalls the loop while rclpy takes it). (read-only:
       # fixed at start-up)
+      trajectory_receiver: "process"
+    qos:
+      # History depth of every subscription and publisher (1 to 10000), but
+      # joint_trajectory's, which keeps every message until taken (a burst is counted,
+      # not dropped); also how many trajectories may wait to be prepared (more are
+      # rejected, with that reason). (read-only: fixed at start-up)
       depth: 10
       # "reliable" or "best_effort" for joint_states and the effort commands;
       # best_effort matches sensor-data publishers. (read-only: fixed at start-up)
