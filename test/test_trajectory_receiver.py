@@ -211,9 +211,9 @@ def test_a_receiver_that_keeps_dying_leaves_the_node_taking_trajectories_itself(
 @pytest.mark.parametrize('mode', ['process', 'node'])
 def test_a_burst_of_trajectories_is_all_counted(ros_env, mode):
     """BURST trajectories published back to back (bad ones, as the robustness campaign sends):
-    each one is counted, rejected with its reason (validation's, or the queue's when qos.depth
-    already wait); none is lost on the way. Before, DDS's KEEP_LAST replaced those not yet
-    taken: the receiver counted 10 of 201, the node 47. A good one is accepted after."""
+    each one is counted, rejected with its reason (validation's, or superseded by newer ones
+    while qos.depth waited); none is lost on the way. Before, DDS's KEEP_LAST replaced those not
+    yet taken: the receiver counted 10 of 201, the node 47. A good one sent last is accepted."""
     rig = Rig(ros_env, ['-p', f'inputs.trajectory_receiver:={mode}'])
     try:
         rig.driver()
@@ -222,18 +222,18 @@ def test_a_burst_of_trajectories_is_all_counted(ros_env, mode):
         for i in range(BURST):
             # time_from_start going back: refused by validation, named
             rig.peer.publish_trajectory(NAMES, [0.5, 0.5 - 0.01 * (i + 1)], [np.zeros(6), np.full(6, 0.1)])
+        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
 
         def counted():
             s = latest(rig.peer, 'input validation', since)
-            return s is not None and int(kv(s)['trajectories_rejected']) >= BURST
+            return s is not None and int(kv(s)['trajectories_accepted']) + int(kv(s)['trajectories_rejected']) > BURST
         rig.peer.wait_for(counted, 60, 0.05)
         s = latest(rig.peer, 'input validation', since)
-        assert (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected']) == ('0', str(BURST)), kv(s)
-        reasons = {s.message for _, s in rig.peer.statuses(since) if s.name == 'torque_node: input validation'} - {'inputs valid'}
-        assert reasons and all(re.search(r'time_from_start|already wait to be prepared \(qos.depth\)', r)
-                               for r in reasons), reasons
-        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
-        trajectory_counts(rig, since, 1, BURST)
+        assert (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected']) == ('1', str(BURST)), kv(s)
+        assert kv(s)['joint_trajectory_undecoded'] == '0', kv(s)
+        reasons = {s.message for _, s in rig.peer.statuses(since) if s.name == 'torque_node: input validation'}
+        assert all(re.search(r'time_from_start|superseded while it waited to be prepared \(10 newer ones came: '
+                             r'qos.depth\)', r) for r in reasons - {'inputs valid'}), reasons
         assert rig.node.alive()
     finally:
         rig.close()

@@ -348,11 +348,13 @@ class TorquePipeline:
                                    '(right if the robot\'s controller executed it meanwhile; otherwise send it again)')
         return None
 
-    def input_rejected(self, name: str, reason: str, now_s: float) -> str:
+    def input_rejected(self, name: str, reason: str, now_s: float, *, undecoded: bool = True) -> str:
         """A message on input `name` ('joint_states', 'joint_trajectory', 'tool_wrench') refused
-        before it was decoded (malformed, or over the byte cap): counted and recorded as
+        before it was decoded (malformed, or over the byte cap; undecoded False: dropped for
+        another reason, a trajectory superseded while it waited): counted and recorded as
         rejected, for the input validation diagnostic."""
-        self.undecoded[name] = self.undecoded.get(name, 0) + 1
+        if undecoded:
+            self.undecoded[name] = self.undecoded.get(name, 0) + 1
         if name == 'joint_trajectory':
             self.trajectories_rejected += 1
             return self._fault(name, f'trajectory rejected: {reason}', now_s)

@@ -405,10 +405,10 @@ class TorqueNode(Node):
             self._rejected(topic, reason)
         return reason is not None
 
-    def _rejected(self, topic: str, reason: str) -> None:
+    def _rejected(self, topic: str, reason: str, undecoded: bool = True) -> None:
         """A message refused unread: counted, logged; a trajectory's refusal is published at
         once (as any trajectory's), the others' with the next periodic diagnostics."""
-        reason = self.pipeline.input_rejected(topic, reason, self.now_s())
+        reason = self.pipeline.input_rejected(topic, reason, self.now_s(), undecoded=undecoded)
         self.get_logger().warn(reason, throttle_duration_sec=1.0)
         if topic == 'joint_trajectory':
             self._publish_diagnostics()
@@ -487,11 +487,15 @@ class TorqueNode(Node):
             self._queue_trajectory(raw)
 
     def _queue_trajectory(self, received) -> None:
-        """A trajectory's bytes, or the receiver's outcome (trajectory_transfer.Outcome)."""
+        """A trajectory's bytes, or the receiver's outcome (trajectory_transfer.Outcome).
+
+        Over qos.depth waiting, the oldest is dropped, counted: a newer trajectory supersedes it
+        (as with joint_trajectory_controller; refusing the newest refused the one good trajectory
+        sent after a burst of bad ones)."""
         if len(self._trajectories_waiting) >= self.values['qos.depth']:
-            self._rejected('joint_trajectory', f'{len(self._trajectories_waiting)} trajectories already wait '
-                           'to be prepared (qos.depth)')
-            return
+            self._trajectories_waiting.popleft()
+            self._rejected('joint_trajectory', f'superseded while it waited to be prepared ({self.values["qos.depth"]} '
+                           'newer ones came: qos.depth)', undecoded=False)
         self._trajectories_waiting.append(received)
         self._next_trajectory()
 
