@@ -194,8 +194,8 @@
     qos:
       # History depth of every subscription and publisher (1 to 10000), but
       # joint_trajectory's, which keeps every message until taken (a burst is counted,
-      # not dropped); also how many trajectories may wait to be prepared (more are
-      # rejected, with that reason). (read-only: fixed at start-up)
+      # not dropped); also how many trajectories may wait to be prepared (one more
+      # supersedes the oldest, counted). (read-only: fixed at start-up)
       depth: 10
       # "reliable" or "best_effort" for joint_states and the effort commands;
       # best_effort matches sensor-data publishers. (read-only: fixed at start-up)

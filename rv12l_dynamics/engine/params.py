@@ -369,7 +369,7 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               read_only=True, check=one_of('process', 'node')),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000), but '
               'joint_trajectory\'s, which keeps every message until taken (a burst is counted, not dropped); '
-              'also how many trajectories may wait to be prepared (more are rejected, with that reason).',
+              'also how many trajectories may wait to be prepared (one more supersedes the oldest, counted).',
               read_only=True, check=lambda v: None if 1 <= v <= 10_000 else 'must be from 1 to 10000'),
     ParamSpec('qos.reliability', 'reliable',
               '"reliable" or "best_effort" for joint_states and the effort commands; '
