@@ -208,8 +208,8 @@ class InverseDynamics:
         if wrench is None and len(q) > 1 and self._pool() is not None:
             out = np.empty_like(q)
             # In slices: Pinocchio holds the GIL through a call, and 16 384 samples (a preview's
-            # block) held it 14-45 ms, a stall of the control loop while a trajectory is prepared
-            # in another thread; between two slices the GIL can change hands.
+            # block) held it 16 ms of CPU, a stall of the control loop while a trajectory is
+            # prepared in another thread; between two slices the GIL can change hands.
             for lo in range(0, len(q), RNEA_SLICE_SAMPLES):
                 hi = min(len(q), lo + RNEA_SLICE_SAMPLES)
                 part = np.zeros((self.robot.nq, hi - lo), order='F')

@@ -52,8 +52,8 @@ def trajectory_qos():
     """The QoS joint_trajectory is taken with, in the node or in the receiver: reliable, and
     every sample kept until taken (KEEP_ALL). With KEEP_LAST qos.depth, DDS replaced the
     samples not yet taken, uncounted: of 201 trajectories published back to back, the
-    receiver saw the last 10, the node 47. Taken, every one is counted: a trajectory over the
-    node's queue (qos.depth waiting to be prepared) is rejected with that reason."""
+    receiver saw the last 10, the node 47. Taken, every one is counted (one more than
+    qos.depth waiting to be prepared supersedes the oldest, which is counted as rejected)."""
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=0, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
@@ -229,8 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv[:cut])
     stop = threading.Event()
     _die_with_parent(stop)
-    # (Not niced: on a busy machine a niced receiver fell behind a burst of trajectories, and
-    # DDS, keeping the last qos.depth, dropped some uncounted.)
+    # (Not niced: on a busy machine a niced receiver fell far behind a burst of trajectories.)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
