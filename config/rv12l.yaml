@@ -186,10 +186,10 @@
       max_message_bytes: 65536
       # "process": a receiver process the node starts (and restarts, and ends with it)
       # takes, byte-caps and decodes joint_trajectory, so that a big message does not
-      # stall the control loop (160 MB over the cap: 259-307 -> 10-13 ms here), at ~70
-      # MiB of RSS and up to 10 ms more before a trajectory is taken; "node": the node
-      # takes it itself (a big one stalls the loop while rclpy takes it). (read-only:
-      # fixed at start-up)
+      # stall the control loop (160 MB over the cap: 259-1108 -> 8-14 ms here, under
+      # load), at ~70 MiB of RSS and up to 10 ms more before a trajectory is taken;
+      # "node": the node takes it itself (a big one stalls the loop while rclpy takes
+      # it). (read-only: fixed at start-up)
       trajectory_receiver: "process"
     qos:
       # History depth of every subscription and publisher (1 to 10000), but
