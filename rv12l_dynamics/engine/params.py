@@ -364,8 +364,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('inputs.trajectory_receiver', 'process',
               '"process": a receiver process the node starts (and restarts, and ends with it) takes, byte-caps '
               'and decodes joint_trajectory, so that a big message does not stall the control loop (160 MB over '
-              'the cap: 259-1108 -> 8-14 ms here, under load), at ~70 MiB of RSS and up to 10 ms more before a trajectory '
-              'is taken; "node": the node takes it itself (a big one stalls the loop while rclpy takes it).',
+              'the cap: 259-1108 -> 8-14 ms here, under load), at ~70 MiB of RSS and up to 10 ms more '
+              'before a trajectory is taken; "node": the node takes it itself (a big one stalls the loop '
+              'while rclpy takes it).',
               read_only=True, check=one_of('process', 'node')),
     ParamSpec('qos.depth', 10, 'History depth of every subscription and publisher (1 to 10000), but '
               'joint_trajectory\'s, which keeps every message until taken (a burst is counted, not dropped); '
