@@ -21,7 +21,7 @@ from test_robustness import big_trajectory_bytes
 
 
 PROCESS = ['-p', 'inputs.trajectory_receiver:=process']
-"""The receiver process (not the default: see the parameter's description)."""
+"""The receiver process (the default; said, so that these tests do not depend on it)."""
 
 
 def _round_trip(*outcomes):
@@ -204,5 +204,67 @@ def test_a_receiver_that_keeps_dying_leaves_the_node_taking_trajectories_itself(
         assert 'the node takes joint_trajectory itself from now on' in rig.node.output()
         wait_commands(rig)
         assert_trajectories_taken(rig, since)
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize('mode', ['process', 'node'])
+def test_a_burst_of_trajectories_is_all_counted(ros_env, mode):
+    """BURST trajectories published back to back (bad ones, as the robustness campaign sends):
+    each one is counted, rejected with its reason (validation's, or superseded by newer ones
+    while qos.depth waited); none is lost on the way. Before, DDS's KEEP_LAST replaced those not
+    yet taken: the receiver counted 10 of 201, the node 47. A good one sent last is accepted."""
+    rig = Rig(ros_env, ['-p', f'inputs.trajectory_receiver:={mode}'])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        since = time.monotonic()
+        for i in range(BURST):
+            # time_from_start going back: refused by validation, named
+            rig.peer.publish_trajectory(NAMES, [0.5, 0.5 - 0.01 * (i + 1)], [np.zeros(6), np.full(6, 0.1)])
+        rig.peer.publish_trajectory(NAMES, [0.5, 1.0], [np.zeros(6), np.full(6, 0.1)])
+
+        def counted():
+            s = latest(rig.peer, 'input validation', since)
+            return s is not None and int(kv(s)['trajectories_accepted']) + int(kv(s)['trajectories_rejected']) > BURST
+        rig.peer.wait_for(counted, 60, 0.05)
+        s = latest(rig.peer, 'input validation', since)
+        assert (kv(s)['trajectories_accepted'], kv(s)['trajectories_rejected']) == ('1', str(BURST)), kv(s)
+        assert kv(s)['joint_trajectory_undecoded'] == '0', kv(s)
+        reasons = {s.message for _, s in rig.peer.statuses(since) if s.name == 'torque_node: input validation'}
+        assert all(re.search(r'time_from_start|superseded while it waited to be prepared \(10 newer ones came: '
+                             r'qos.depth\)', r) for r in reasons - {'inputs valid'}), reasons
+        assert rig.node.alive()
+    finally:
+        rig.close()
+
+
+BURST = 200
+"""Trajectories of the burst: 20 times qos.depth."""
+
+
+def test_the_receiver_is_this_trees_whatever_the_working_directory(ros_env, tmp_path):
+    """The node started from a folder holding another rv12l_dynamics (a source checkout beside
+    an install, an old tree): its receiver is the node's own. With `python -m` the working
+    directory came first on sys.path: that folder's receiver ran (here one that exits 3; an
+    old tree's died on an argument it did not know) and the node fell back."""
+    from ros_peer import NodeProcess, node_command
+
+    other = tmp_path / 'rv12l_dynamics' / 'ros'
+    other.mkdir(parents=True)
+    for init in (tmp_path / 'rv12l_dynamics' / '__init__.py', other / '__init__.py'):
+        init.write_text('')
+    (other / 'trajectory_receiver.py').write_text('raise SystemExit(3)\n')
+    rig = Rig(ros_env)  # a peer and a driver; its node is replaced
+    rig.node.stop()
+    rig.node = NodeProcess(ros_env, ['-p', 'control_rate_hz:=500.0', *PROCESS],
+                           command=['sh', '-c', f'cd {tmp_path} && exec "$0" "$@"', *node_command()])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        assert_trajectories_taken(rig, 0.0)
+        s = latest(rig.peer, 'trajectory receiver')
+        assert kv(s)['deaths'] == '0' and kv(s)['mode'] == 'process', s
+        assert 'receiver process ended' not in rig.node.output(), rig.node.output()[-3000:]
     finally:
         rig.close()

@@ -47,7 +47,7 @@ from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajecto
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
-from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver
+from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver, trajectory_qos
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 def _numeric(spec) -> bool:
@@ -228,13 +228,12 @@ class TorqueNode(Node):
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
-        self._trajectory_qos = reliable
         self._trajectory_topic = self.resolve_topic_name('joint_trajectory')
         self._receiver = None
         if values['inputs.trajectory_receiver'] == 'process':
             self._receiver = TrajectoryReceiver(
                 node_name=self.get_name(), namespace=self.get_namespace(), topic=self._trajectory_topic,
-                domain_id=self.context.get_domain_id(), depth=depth, max_bytes=values['inputs.max_trajectory_bytes'],
+                domain_id=self.context.get_domain_id(), max_bytes=values['inputs.max_trajectory_bytes'],
                 max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points)
             self._receiver.start()
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -420,10 +419,10 @@ class TorqueNode(Node):
             self._rejected(topic, reason)
         return reason is not None
 
-    def _rejected(self, topic: str, reason: str) -> None:
+    def _rejected(self, topic: str, reason: str, undecoded: bool = True) -> None:
         """A message refused unread: counted, logged; a trajectory's refusal is published at
         once (as any trajectory's), the others' with the next periodic diagnostics."""
-        reason = self.pipeline.input_rejected(topic, reason, self.now_s())
+        reason = self.pipeline.input_rejected(topic, reason, self.now_s(), undecoded=undecoded)
         self.get_logger().warn(reason, throttle_duration_sec=1.0)
         if topic == 'joint_trajectory':
             self._publish_diagnostics()
@@ -506,17 +505,21 @@ class TorqueNode(Node):
             self._queue_trajectory(raw)
 
     def _queue_trajectory(self, received) -> None:
-        """A trajectory's bytes, or the receiver's outcome (trajectory_transfer.Outcome)."""
+        """A trajectory's bytes, or the receiver's outcome (trajectory_transfer.Outcome).
+
+        Over qos.depth waiting, the oldest is dropped, counted: a newer trajectory supersedes it
+        (as with joint_trajectory_controller; refusing the newest refused the one good trajectory
+        sent after a burst of bad ones)."""
         if len(self._trajectories_waiting) >= self.values['qos.depth']:
-            self._rejected('joint_trajectory', f'{len(self._trajectories_waiting)} trajectories already wait '
-                           'to be prepared (qos.depth)')
-            return
+            self._trajectories_waiting.popleft()
+            self._rejected('joint_trajectory', f'superseded while it waited to be prepared ({self.values["qos.depth"]} '
+                           'newer ones came: qos.depth)', undecoded=False)
         self._trajectories_waiting.append(received)
         self._next_trajectory()
 
     def _subscribe_trajectories(self) -> None:
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw,
-                                 self._trajectory_qos, raw=True)
+                                 trajectory_qos(), raw=True)
 
     def _on_receiver(self) -> None:
         """What the trajectory receiver sent, into the queue; its end said and handled."""

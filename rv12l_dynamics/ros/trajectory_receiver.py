@@ -48,6 +48,17 @@ LINGER_S = 1.0
 _PR_SET_PDEATHSIG = 1
 
 
+def trajectory_qos():
+    """The QoS joint_trajectory is taken with, in the node or in the receiver: reliable, and
+    every sample kept until taken (KEEP_ALL). With KEEP_LAST qos.depth, DDS replaced the
+    samples not yet taken, uncounted: of 201 trajectories published back to back, the
+    receiver saw the last 10, the node 47. Taken, every one is counted (one more than
+    qos.depth waiting to be prepared supersedes the oldest, which is counted as rejected)."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=0, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
 class TrajectoryReceiver:
     """The node's side: starts the receiver process, reads its outcomes in a thread, and
     tells the control loop's thread (poll()) when it has ended.
@@ -56,10 +67,10 @@ class TrajectoryReceiver:
     the loop pops: no lock needed for a deque.
     """
 
-    def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int, depth: int,
+    def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int,
                  max_bytes: int, max_names: int, max_points: int) -> None:
         self._command = [
-            '--topic', topic, '--domain', str(domain_id), '--depth', str(depth),
+            '--topic', topic, '--domain', str(domain_id),
             '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
             '--ros-args', '-r', f'__node:={node_name}{RECEIVER_SUFFIX}', '-r', f'__ns:={namespace}']
         # The package as this process imports it (a colcon install, a source tree on PYTHONPATH).
@@ -83,7 +94,10 @@ class TrajectoryReceiver:
     def start(self) -> None:
         read_fd, write_fd = os.pipe()
         try:
-            self.proc = subprocess.Popen([sys.executable, '-m', __name__, '--fd', str(write_fd), *self._command],
+            # -P: the working directory is not put first on sys.path (started from a source
+            # tree, `-m` imported that tree's receiver, not this one's: an old node's receiver
+            # died on an argument it did not know, three times, and the node fell back).
+            self.proc = subprocess.Popen([sys.executable, '-P', '-m', __name__, '--fd', str(write_fd), *self._command],
                                          env=self._env,
                                          stdin=subprocess.PIPE, pass_fds=(write_fd,))
         finally:
@@ -209,19 +223,17 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     cut = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
     parser = argparse.ArgumentParser(prog='trajectory_receiver')
-    for name in ('--fd', '--domain', '--depth', '--max-bytes', '--max-names', '--max-points'):
+    for name in ('--fd', '--domain', '--max-bytes', '--max-names', '--max-points'):
         parser.add_argument(name, type=int, required=True)
     parser.add_argument('--topic', required=True)
     args = parser.parse_args(argv[:cut])
     stop = threading.Event()
     _die_with_parent(stop)
-    # (Not niced: on a busy machine a niced receiver fell behind a burst of trajectories, and
-    # DDS, keeping the last qos.depth, dropped some uncounted.)
+    # (Not niced: on a busy machine a niced receiver fell far behind a burst of trajectories.)
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from trajectory_msgs.msg import JointTrajectory
 
@@ -241,8 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         except BrokenPipeError:
             stop.set()  # the node is gone
 
-    qos = QoSProfile(depth=args.depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(JointTrajectory, args.topic, on_trajectory, qos, raw=True)
+    node.create_subscription(JointTrajectory, args.topic, on_trajectory, trajectory_qos(), raw=True)
     with lock:
         send(args.fd, Ready())
     node.get_logger().info(f'taking {args.topic} for {node.get_namespace().rstrip("/")}/'
