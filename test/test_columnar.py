@@ -184,7 +184,7 @@ def test_sample_block_is_sample_bit_for_bit():
 
 @pytest.mark.parametrize('name', SHIPPED)
 def test_shipped_bags(name, setup, tmp_path):
-    f = both(BAGS / name, tmp_path, setup, expect_fast=name != 'seam_with_wrench')
+    f = both(BAGS / name, tmp_path, setup)
     if name == 'paper_seam_jump':
         assert f.events  # the jump is found on the fast path too
 
@@ -587,12 +587,84 @@ def test_random_glitches(seed, setup, tmp_path):
     both(bag, tmp_path, setup, parameters=params, expect_fast=False, storage=('mcap', 'sqlite3')[seed % 2])
 
 
-def test_unknown_pipeline_state_turns_the_fast_path_off(setup, tmp_path, monkeypatch):
+def test_the_fast_path_writes_no_other_class_s_state():
+    """columnar.py decodes, calls the pipeline's block methods and writes: it assigns no
+    attribute of the pipeline, its detector or the diagnostics schedule, and no private
+    attribute of anything but itself (it once fast-forwarded 30-odd of them)."""
+    import ast
+
     from rv12l_dynamics.bags import columnar
 
-    monkeypatch.setattr(columnar, 'KNOWN_STATE', columnar.KNOWN_STATE - {'stale'})
-    s = replay_bag(BAGS / 'gravity_only', None, ReplayOptions(), setup=setup)
-    assert s.columnar is None and s.cycles > 0
+    tree = ast.parse(Path(columnar.__file__).read_text())
+    bad = []
+    for node in ast.walk(tree):
+        targets = (node.targets if isinstance(node, ast.Assign) else [node.target]
+                   if isinstance(node, (ast.AugAssign, ast.AnnAssign)) else [])
+        for t in targets:
+            while isinstance(t, ast.Subscript):
+                t = t.value
+            if not isinstance(t, ast.Attribute):
+                continue
+            owner = ast.unparse(t.value)
+            if owner in ('p', 'self.p', 'det', 'self.det', 'sched', 'rep.schedule') or (
+                    t.attr.startswith('_') and owner != 'self'):
+                bad.append(f'line {t.lineno}: {ast.unparse(t)}')
+    assert not bad, bad
+
+
+def _wrench_raw(t_ns: int, stamp_ns: int, fz: float, frame_id: str = 'tool0') -> bytes:
+    ts = _ts()
+    t = ts.types
+    v = t['geometry_msgs/msg/Vector3']
+    m = t['geometry_msgs/msg/WrenchStamped'](
+        header=t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=stamp_ns // 10**9,
+                                                                               nanosec=stamp_ns % 10**9),
+                                        frame_id=frame_id),
+        wrench=t['geometry_msgs/msg/Wrench'](force=v(x=4.0, y=-2.5, z=fz), torque=v(x=0.3, y=0.2, z=0.05)))
+    return bytes(ts.serialize_cdr(m, 'geometry_msgs/msg/WrenchStamped'))
+
+
+@pytest.mark.parametrize('frame_id', ['tool0', 'base_link'])
+def test_a_wrench_all_along_takes_the_fast_path(frame_id, setup, tmp_path):
+    """A 100 Hz tool_wrench over the whole bag (a step in it, a gap that makes it stale, a
+    rejected frame, a frame change) and 1 kHz joint_states: the wrench each
+    cycle sees is a per-row input of the batched dynamics, byte for byte the general path,
+    and most cycles are the fast path's."""
+    if frame_id == 'base_link' and setup.robot.base_link != 'base_link':
+        pytest.skip('base link named otherwise')
+    base = write_recording(Recording(NAMES, states=sine, states_duration_s=3.0, state_rate_hz=1000.0),
+                           tmp_path / 'base', 'sqlite3')
+    msgs = bag_messages(base)
+    first = min(m[2] for m in msgs)
+    for k in range(300):
+        if 120 <= k < 150:
+            continue  # 0.3 s without: stale (> wrench_timeout_s), then back
+        tn = first + k * 10_000_000 + 500_000
+        fz = -30.0 - (40.0 if k >= 200 else 0.0) - 5.0 * np.sin(0.05 * k)  # N: a 40 N step at k = 200
+        frame = 'elsewhere' if k == 60 else ('tool0' if k >= 250 else frame_id)
+        msgs.append(('/tool_wrench', 'geometry_msgs/msg/WrenchStamped', tn, _wrench_raw(tn, tn - 200_000, fz, frame)))
+    bag = write_bag(tmp_path / 'wrench_along', msgs)
+    f = both(bag, tmp_path, setup)
+    assert f.inputs['tool_wrench'] == 270 and f.rejected['tool_wrench'] == 1
+    assert f.columnar['fast_cycles'] > 10 * f.columnar['general_cycles'], f.columnar
+    assert any(abs(x) > 0 for x in f.series.terms_nm['external'][-1])
+
+
+def test_dense_events_on_the_fast_path(setup, tmp_path):
+    """A 0.4 rad position blip every 0.1 s (10 ms long): each event's cycles go through the
+    pipeline's cycle, the cycles between them through the fast path, byte for byte."""
+    def blips(t_s: float):
+        q, qd = sine(t_s)
+        if (t_s % 0.1) < 0.01:
+            q = q.copy()
+            q[1] += 0.4
+        return q, qd
+
+    bag = write_recording(Recording(NAMES, states=blips, states_duration_s=2.0, state_rate_hz=1000.0),
+                          tmp_path / 'blips', 'sqlite3')
+    f = both(bag, tmp_path, setup)
+    assert len(f.events) >= 20
+    assert f.columnar['fast_cycles'] > 3 * f.columnar['general_cycles'], f.columnar
 
 
 def test_far_out_positions_and_a_positioners_joint_states_agree(setup, tmp_path):

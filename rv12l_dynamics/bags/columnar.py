@@ -15,10 +15,12 @@ The cycles where the pipeline itself decides something go through it one at a ti
 (`Replayer.cycle`, i.e. TorquePipeline.cycle, the diagnostics schedule): the first cycle of
 a block, every /diagnostics period, stale inputs, a trajectory outside its active phase
 where that matters, a classified trajectory step, non-finite results, the start of a clamp,
-where a preview starts or stops serving, and every cycle with a jump event. Between them the
-pipeline's own state (KNOWN_STATE) is set to what its cycles would have left. Messages
-outside blocks (trajectories, wrenches, irregular joint_states) go through the general path
-one by one; after the first tool_wrench the rest of the bag does.
+where a preview starts or stops serving, and every cycle with a jump event. The pipeline
+computes the others a block at a time and sets its own state as they leave it
+(TorquePipeline.command_block, commit_block); this module decodes, calls it and writes. A
+block's tool_wrench messages are in it (the wrench each cycle sees, held since its message,
+is a per-row input to the batched dynamics). Messages outside blocks (trajectories,
+irregular messages) go through the general path one by one.
 
 Everything here is checked against the general path, byte for byte, in test/test_columnar.py.
 """
@@ -36,17 +38,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rv12l_dynamics.robot.dynamics import TorqueTerms
+from rv12l_dynamics.bags.replay import FLOAT_ARRAY, INPUTS, JOINT_STATE, WRENCH
 from rv12l_dynamics.engine.messages import TORQUE_TERMS, JointStateLayout
-from rv12l_dynamics.engine.trajectory import Phase
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from rv12l_dynamics.bags.replay import Replayer
-
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-FLOAT_ARRAY = 'std_msgs/msg/Float64MultiArray'
 
 class NotColumnar(Exception):
     """This bag or block cannot take the fast path (the general path is used)."""
@@ -268,25 +266,15 @@ def _template_bytes(layout: JointStateLayout) -> bytes:
 
 # -- vectorised pieces of the pipeline -------------------------------------------------------
 
+def _stamps(sec: np.ndarray, nanosec: np.ndarray) -> np.ndarray:
+    """messages.stamp_s of header stamps: sec + nanosec * 1e-9 (int + float, as floats), s."""
+    return sec.astype(np.float64) + nanosec.astype(np.float64) * 1e-9
+
+
 def _first_at_or_after(idx: np.ndarray, p: int) -> int:
     """First element of sorted `idx` >= p, or a large number."""
     i = bisect_left(idx, p) if isinstance(idx, list) else int(np.searchsorted(idx, p))
     return int(idx[i]) if i < len(idx) else 1 << 62
-
-
-KNOWN_STATE = {
-    '_clock_s', '_names_cache', '_no_clamp', '_zero', 'clamp_count', 'config', 'detector', 'dynamics', 'faults',
-    '_not_the_arm', 'have_state', 'incident_torques', 'joint_states_not_the_arm', 'last', 'nonfinite_count',
-    'origin_s', 'pending_trajectory', 'q_meas', 'qd_meas', 'refused_on_activation', 'late_start', 'rejected', 'robot',
-    'sampler', 'stale', 'stale_cause', 'steps', 'undecoded',
-    'state_arrival_s', 'state_stamp_s', 'trajectories_accepted', 'trajectories_rejected', 'wrench',
-    'wrench_arrival_s', 'wrench_frame', 'wrench_stamp_s', 'evaluations', 'preview', '_served_s', '_predicting',
-    '_preview_engines'}
-"""The pipeline's attributes whose evolution over the cycles of a block the fast path
-reproduces (or that do not change in a cycle); the jump detector's state is its own
-(JumpDetector.update_block carries it). Other attributes, new state the fast path would not
-carry, turn it off (NotColumnar) until it is taught them: then test/test_columnar.py, which
-asserts the fast path runs, fails and says so."""
 
 
 class ColumnarRunner:
@@ -304,9 +292,6 @@ class ColumnarRunner:
         p = rep.pipeline
         self.p = p
         self.det = p.detector
-        extra = set(vars(p)) - KNOWN_STATE
-        if extra:
-            raise NotColumnar(f'TorquePipeline has state the columnar path does not know: {", ".join(sorted(extra))}')
         if p.robot.nq != len(p.robot.joint_names):
             raise NotColumnar('model with nq != joints')
         self.dyn = p.dynamics
@@ -346,14 +331,17 @@ class ColumnarRunner:
         for k in range(n):
             while m < len(inputs) and before[m] <= k:
                 topic, t_in, raw = inputs[m]
-                rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
+                rows.append((self._input_conn(topic), t_in, raw))
                 m += 1
             for j, (conn, part) in enumerate(zip(conns, parts)):
                 if j == 0 or due is None or due[k]:
                     rows.append((conn, t_list[k], part[k]))
         for topic, t_in, raw in inputs[m:]:
-            rows.append((self.out.connection(topic, JOINT_STATE), t_in, raw))
+            rows.append((self._input_conn(topic), t_in, raw))
         self.out.write_rows(rows)
+
+    def _input_conn(self, topic: str):
+        return self.out.connection(topic, INPUTS[self.topics[topic]])
 
     # -- the bag --
 
@@ -393,27 +381,30 @@ class ColumnarRunner:
         """Messages [0, n) of msgs; msgs[n], if there, is the next one (not yet fed)."""
         loop = self.loop
         self.msgs = msgs
+        self.topics = topics
         self.t_ns = np.fromiter(map(itemgetter(1), msgs), dtype=np.int64, count=len(msgs))
         ok = np.zeros(n, dtype=bool)
-        js_topics = {t for t, name in topics.items() if name == 'joint_states'}
-        if len(js_topics) == 1:
-            (top,) = js_topics
-            js = [i for i in range(n) if msgs[i][0] == top]
-        else:
-            js = [i for i in range(n) if msgs[i][0] in js_topics]
-        self.q = self.qd = self.stamp = None
+        names = [topics[m[0]] for m in islice(msgs, n)]
+        self.is_js = np.fromiter((x == 'joint_states' for x in names), dtype=bool, count=n)
+        self.q = self.qd = self.stamp = self.wrench = None
+        t = perf_counter()
+        js = np.flatnonzero(self.is_js).tolist()
         if js:
-            t = perf_counter()
             try:
                 self._decode(js, ok, loop)
             except NotColumnar:
                 ok[:] = False
-            self.seconds['decode'] += perf_counter() - t
+        wr = [i for i, x in enumerate(names) if x == 'tool_wrench']
+        if wr and self.q is not None:
+            try:
+                self._decode_wrenches(wr, ok, loop)
+            except NotColumnar:
+                ok[wr] = False
+        self.seconds['decode'] += perf_counter() - t
         bad = np.flatnonzero(~ok)
         i = 0
-        p = self.p
         while i < n:
-            if ok[i] and self.rep.t0_ns is not None and p.wrench_arrival_s == -math.inf:
+            if ok[i] and self.is_js[i] and self.rep.t0_ns is not None:
                 k = int(np.searchsorted(bad, i))
                 j = int(bad[k]) if k < len(bad) else n
                 j = min(j, i + BLOCK_MESSAGES)
@@ -472,43 +463,74 @@ class ColumnarRunner:
                                    self.p.config.joint_state_limit_margin_rad).any(axis=1)
         if nvel:
             self.qd[rows] = cols.velocity[:, idx]
-        # messages.stamp_s: sec + nanosec * 1e-9 (int + float, as floats)
-        self.stamp[rows] = cols.sec.astype(np.float64) + cols.nanosec.astype(np.float64) * 1e-9
+        self.stamp[rows] = _stamps(cols.sec, cols.nanosec)
         self.layout, self.names_key, self.names_idx = layout, names, idx
+
+    def _decode_wrenches(self, wr: list[int], ok: np.ndarray, loop) -> None:
+        """The chunk's geometry_msgs/WrenchStamped of the first one's frame_id (the others: the
+        general path), into self.wrench (n, 6) (N, N m) and self.stamp."""
+        msgs = self.msgs
+        first = bytes(msgs[wr[0]][2])
+        if len(first) < 16 or first[:4] != b'\x00\x01\x00\x00':
+            raise NotColumnar('not little-endian plain CDR')
+        n_frame = struct.unpack_from('<I', first, 12)[0]
+        end = 16 + n_frame
+        off = 4 + _align(end - 4, 8)
+        if n_frame < 1 or off + 48 > len(first) or first[end - 1] != 0:
+            raise NotColumnar('not a WrenchStamped')
+        frame_id = first[16:end - 1].decode('utf-8', 'replace')
+        if self.p.wrench_frame_for(frame_id) is None:
+            raise NotColumnar('wrench frame_id neither the tool nor the base link: the general path rejects it')
+        self.wrench_frame_id = frame_id
+        size = len(first)
+        raws = [msgs[i][2] for i in wr]
+        same = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws)) == size
+        rows = np.asarray(wr, dtype=np.int64)[same]
+        buf = np.frombuffer(b''.join(r for r, s_ in zip(raws, same.tolist()) if s_), dtype=np.uint8).reshape(-1, size)
+        head = np.frombuffer(first, dtype=np.uint8)
+        good = (buf[:, :4] == head[:4]).all(1) & (buf[:, 12:end] == head[12:end]).all(1)
+        w = buf[:, off:off + 48].copy().view('<f8')
+        good &= np.isfinite(w).all(1)
+        sec = buf[:, 4:8].copy().view('<i4')[:, 0].astype(np.int64)
+        nsec = buf[:, 8:12].copy().view('<u4')[:, 0].astype(np.int64)
+        ref = loop.stream.deserialize(first, WRENCH)
+        f, m = ref.wrench.force, ref.wrench.torque
+        if (ref.header.frame_id != frame_id or np.array([f.x, f.y, f.z, m.x, m.y, m.z]).tobytes() != w[0].tobytes()
+                or (ref.header.stamp.sec, ref.header.stamp.nanosec) != (int(sec[0]), int(nsec[0]))):
+            raise NotColumnar('columnar decoding of the wrench disagrees with rosbags')
+        self.wrench = np.zeros((len(msgs), 6))
+        self.wrench[rows] = w
+        self.stamp[rows] = _stamps(sec, nsec)
+        ok[rows] = good
 
     # -- one block of regular joint_states --
 
     def _block(self, i: int, j: int) -> int:
-        """Feed messages [i, j) (regular joint_states) and run the cycles before message j
-        (to the end when j is the last); returns the next message index."""
-        from rv12l_dynamics.engine.pipeline import FUTURE_STAMP_S
-
+        """Feed messages [i, j) (regular joint_states and wrenches, i a joint_states) and run
+        the cycles before message j (to the end when j is the last); returns the next message
+        index."""
         rep, p, loop = self.rep, self.p, self.loop
         rep.run_until(int(self.t_ns[i]))
-        t_msg = self.t_ns[i:j]
-        now_m = t_msg * 1e-9
-        stamp = self.stamp[i:j]
-        st_state = np.minimum(stamp, now_m)
-        prev = np.empty(j - i)
-        prev[0] = p.state_stamp_s if p.have_state else -math.inf
-        prev[1:] = st_state[:-1]
-        rejected = (stamp > now_m + FUTURE_STAMP_S) | (stamp < prev)
-        if p.pending_trajectory is not None:
-            rejected[0] = True  # the first state makes a trajectory active: the general path
-        if rejected.any():
-            r = int(np.argmax(rejected))
-            if r == 0:
-                loop.message(*self.msgs[i])
-                self.stats['general_messages'] += 1
-                return i + 1
-            j = i + r
-            t_msg, now_m, stamp, st_state = t_msg[:r], now_m[:r], stamp[:r], st_state[:r]
+        js = np.flatnonzero(self.is_js[i:j]) + i
+        r = p.accepts_joint_states(self.stamp[js], self.t_ns[js] * 1e-9)
+        if r == 0:
+            loop.message(*self.msgs[i])
+            self.stats['general_messages'] += 1
+            return i + 1
+        if r < len(js):
+            j = int(js[r])
+            js = js[:r]
+        wr = np.flatnonzero(~self.is_js[i:j]) + i
+        self.frame = p.wrench_frame_for(self.wrench_frame_id) if len(wr) else None
+        if len(wr) and p.wrench_arrival_s > -math.inf and self.frame != p.wrench_frame:
+            j = int(wr[0])  # a wrench in another frame than the one held: that one goes through the general path
         self.stats['blocks'] += 1
         self.block_i = i
         self.fed = i - 1  # last message of the block fed to the pipeline
         # The block's cycles: before message j, or when j is the end, up to and including the
         # first at or after the last message (Replayer.finish).
         t0, period = rep.t0_ns, rep.period_ns
+        t_msg = self.t_ns[i:j]
         last = int(t_msg[-1])
         limit = int(self.t_ns[j]) if j < len(self.msgs) else last
         k_hi = rep.k + math.ceil((limit - rep.cycle_ns(rep.k)) / period) + 3
@@ -520,90 +542,44 @@ class ColumnarRunner:
             stop = int(np.searchsorted(c, last, side='left'))  # first cycle at or after the last input
             c = c[:stop + 1]
         if len(c):
-            self._cycles(c, i, t_msg, now_m, st_state)
+            self._cycles(c, i, j, js)
         self._sync_inputs(j - 1)
         return j
 
-    def _cycles(self, c: np.ndarray, i: int, t_msg: np.ndarray, now_m: np.ndarray, st_state: np.ndarray) -> None:
+    def _held(self, c: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Per cycle time c (ns), the last of the chunk's messages `rows` logged at or before it
+        (-1: none)."""
+        at = np.searchsorted(self.t_ns[rows], c, side='right') - 1
+        return np.where(at >= 0, rows[np.maximum(at, 0)], -1)
+
+    def _cycles(self, c: np.ndarray, i: int, j: int, js: np.ndarray) -> None:
         rep, p, det = self.rep, self.p, self.det
-        cfg = p.config
         N = len(c)
         nowc = c * 1e-9
-        mi = np.searchsorted(t_msg, c, side='right') - 1  # message (block index) each cycle sees
-        self.mi = mi
-        qm, qdm = self.q[i + mi], self.qd[i + mi]
-        age = np.maximum(nowc - st_state[mi], nowc - now_m[mi])
-        timeout = cfg.joint_state_timeout_s
-        special = (age > timeout) if timeout > 0 else np.zeros(N, dtype=bool)
-        sampler = p.sampler
-        has_traj = sampler.has_trajectory
+        self.mi = np.searchsorted(self.t_ns[i:j], c, side='right') - 1  # message (block index) each cycle sees
+        sj = self._held(c, js)
+        now_m = self.t_ns * 1e-9
+        wr = np.flatnonzero(~self.is_js[i:j]) + i
+        w = w_st = w_arr = None
+        if len(wr) or p.wrench_arrival_s > -math.inf:
+            sw = self._held(c, wr) if len(wr) else np.full(N, -1)
+            before = sw < 0  # the wrench the pipeline holds from before the block
+            w = np.where(before[:, None], p.wrench, self.wrench[sw] if len(wr) else 0.0)
+            w_st = np.where(before, p.wrench_stamp_s, self.stamp[sw] if len(wr) else 0.0)
+            w_arr = np.where(before, p.wrench_arrival_s, now_m[sw] if len(wr) else 0.0)
         t = perf_counter()
-        if has_traj:
-            block = sampler.sample_block(nowc)
-            phase, qt, qdt, qddt = block.phase, block.q_rad, block.qd_rad_s, block.qdd_rad_s2
-        self.seconds['sample'] += perf_counter() - t
-        if cfg.command_source == 'trajectory':
-            use = np.ones(N, dtype=bool)
-            if not has_traj:
-                special[:] = True
-            elif cfg.trajectory_timeout_s > 0:
-                special |= nowc > sampler.end_time_s + cfg.trajectory_timeout_s
-        elif cfg.command_source == 'auto' and has_traj:
-            use = phase == int(Phase.ACTIVE)
-        else:
-            use = np.zeros(N, dtype=bool)
-        if has_traj and use.any():
-            q = np.where(use[:, None], qt, qm)
-            qd = np.where(use[:, None], qdt, qdm)
-            qdd = np.where(use[:, None], qddt, 0.0)
-        else:
-            q, qd, qdd = qm, qdm, np.zeros_like(qm)
-        finite = np.isfinite(q).all(1) & np.isfinite(qd).all(1) & np.isfinite(qdd).all(1)
-        if not finite.all():
-            special |= ~finite
-            q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
-        t = perf_counter()
-        terms = self.dyn.terms_batch(q, qd, qdd)
+        cb = p.command_block(nowc, self.q[sj], self.qd[sj], self.stamp[sj], now_m[sj], w, w_st, w_arr,
+                             wrench_frame=self.frame if len(wr) else None)
         self.seconds['dynamics'] += perf_counter() - t
-        t_screen = perf_counter()
-        tau = terms['tau']
-        special |= ~np.isfinite(tau).all(1)
-        lim = cfg.effort_limits_nm
-        clamped = np.abs(tau) > lim
-        any_cl = clamped.any(1)
-        tau_out = tau
-        if cfg.clamp_efforts and any_cl.any():
-            tau_out = tau.copy()
-            tau_out[any_cl] = np.clip(tau[any_cl], -lim, lim)
-        special[0] = True
-        # A classified trajectory step (a flip the trajectory's points make) and the cycle
-        # after it go through the detector, which names them by the step.
-        for _, steps in p.steps.values():
-            for step in steps.values():
-                inside = (nowc >= step.begin_s) & (nowc < step.end_s)
-                special |= inside
-                special[1:] |= inside[:-1] | ((nowc[:-1] < step.end_s) & (step.begin_s < nowc[1:]))
-        # The cycles whose events the trajectory's preview holds (TorquePipeline.command serves
-        # them: the detector does not run); where that starts or stops, or the trajectory
-        # changes, the pipeline's cycle hands over.
-        served = np.full(N, -1, dtype=np.int64)
-        if has_traj and use.any() and p.evaluations:
-            for gen, ev in p.evaluations.items():
-                served[use & (block.generation == gen) & (ev.activation_s <= nowc) & (nowc <= ev.end_s)] = gen
-        if N > 1:
-            special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
-            special[1:] |= served[1:] != served[:-1]
-        self.cyc = dict(c=c, nowc=nowc, q=q, qd=qd, qdd=qdd, tau=tau, tau_out=tau_out, clamped=clamped,
-                        any_cl=any_cl, use=use, terms=terms, served=served,
-                        gen=block.generation if has_traj else None)
-        static = np.flatnonzero(special)
-        self.seconds['screen'] += perf_counter() - t_screen
+        self.cb, self.c = cb, c
+        static = np.flatnonzero(cb.special)
         sched = rep.schedule
         force = False
         self.evaluated = None
         pos = 0
+        q, tau, use, served = cb.q_rad, cb.tau_rnea_nm, cb.use, cb.served
         while pos < N:
-            s = pos if force else self._next_special(pos, static, nowc, any_cl, sched)
+            s = pos if force else self._next_special(pos, static, nowc, cb.any_clamped, sched)
             if s > pos:
                 s = self._detect(pos, s)
             if s > pos:
@@ -611,7 +587,7 @@ class ColumnarRunner:
             if s >= N:
                 break
             t = perf_counter()
-            self._sync_inputs(i + int(mi[s]))
+            self._sync_inputs(i + int(self.mi[s]))
             rep.cycle(int(c[s]))
             rep.k += 1
             self.seconds['general'] += perf_counter() - t
@@ -626,7 +602,7 @@ class ColumnarRunner:
                 # The stretch's evaluation holds what the detector does only through its own events.
                 self.evaluated = None
             if force and last.publish and last.source in ('trajectory', 'measured') and not p.stale and (
-                    last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != tau_out[s].tobytes()):
+                    last.q_rad.tobytes() != q[s].tobytes() or last.tau_nm.tobytes() != cb.tau_nm[s].tobytes()):
                 self.stats['mismatches'] = self.stats.get('mismatches', 0) + 1
             pos = s + 1
 
@@ -635,7 +611,7 @@ class ColumnarRunner:
         a /diagnostics period, a clamp that starts."""
         if sched.next_s is None or nowc[pos] < sched.next_s - sched.period_s:
             return pos
-        if any_cl[pos] and not sched._was_clamped:
+        if sched.clamp_starts(bool(any_cl[pos])):
             return pos
         best = min(_first_at_or_after(static, pos), int(np.searchsorted(nowc, sched.next_s, side='left')))
         return max(best, pos)
@@ -646,12 +622,13 @@ class ColumnarRunner:
         cycle with an event, whose index is returned (it is the pipeline's: its statuses go
         out), else b. Where the events are is found once per stretch, by the engine's
         evaluation of it from the detector's state (on its own detector)."""
-        det, cy = self.det, self.cyc
-        gen = int(cy['served'][a])
+        det, cb = self.det, self.cb
+        nowc = cb.now_s
+        gen = int(cb.served[a])
         if gen >= 0:
-            return self._served(a, b, gen)
+            return a + self.p.served_block(gen, nowc[a:b])
         t = perf_counter()
-        nowc, q, qd, qdd, tau = cy['nowc'], cy['q'], cy['qd'], cy['qdd'], cy['tau']
+        q, qd, qdd, tau = cb.q_rad, cb.qd_rad_s, cb.qdd_rad_s2, cb.tau_rnea_nm
         if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[1]):
             sl = slice(a, b)
             ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl])
@@ -668,52 +645,36 @@ class ColumnarRunner:
         self.seconds['detector'] += perf_counter() - t
         return end
 
-    def _served(self, a: int, b: int, gen: int) -> int:
-        """_detect for cycles whose events the preview of trajectory `gen` holds: up to the
-        first that serves one (TorquePipeline._serve), which is the pipeline's."""
-        p, nowc = self.p, self.cyc['nowc']
-        ev = p.evaluations[gen]
-        events = ev.events_in(p._served_s.get(gen, ev.served_after_s), float(nowc[b - 1]))
-        if events:
-            b = min(b, int(np.searchsorted(nowc, min(e.t_s for e in events), side='left')))
-        if b > a:
-            p._served_s[gen] = float(nowc[b - 1])
-        return b
-
     def _sync_inputs(self, upto: int, write: bool = True) -> list[tuple[str, int, Any]]:
         """Feed the block's messages up to index `upto` as Replayer.feed would (all accepted);
         with_inputs, write them (or, write False, return them for the caller to write)."""
         if upto <= self.fed:
             return []
-        from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S
-
         a, b = self.fed + 1, upto
         p, rep, loop = self.p, self.rep, self.loop
-        t_b = int(self.t_ns[b])
-        now_b = t_b * 1e-9
-        stamp_b = float(self.stamp[b])
-        p.q_meas[:] = self.q[b]
-        p.qd_meas[:] = self.qd[b]
-        p.have_state = True
-        p.state_stamp_s = min(stamp_b, now_b)
-        p.state_arrival_s = now_b
-        p._names_cache = (self.names_key, self.names_idx)
-        if hasattr(p, '_clock_s'):
-            p._clock_s = max(p._clock_s, now_b)
-        f = p.faults.get('joint_states')
-        if f is not None:
-            nows = self.t_ns[a:b + 1] * 1e-9
-            if (~((0.0 <= nows - f.t_s) & (nows - f.t_s < FAULT_HOLD_S))).any():
-                del p.faults['joint_states']
-        count = b - a + 1
-        rep.summary.inputs['joint_states'] += count
+        sl = slice(a, b + 1)
+        now = self.t_ns[sl] * 1e-9
+        js = self.is_js[sl]
+        inputs = rep.summary.inputs
+        if js.all():
+            p.take_joint_states(self.names_key, self.q[sl], self.qd[sl], self.stamp[sl], now)
+            inputs['joint_states'] += len(now)
+        else:
+            rows = np.flatnonzero(js) + a
+            if len(rows):
+                p.take_joint_states(self.names_key, self.q[rows], self.qd[rows], self.stamp[rows], now[rows - a])
+            wr = np.flatnonzero(~js) + a
+            p.take_wrenches(self.wrench_frame_id, self.wrench[wr], self.stamp[wr], now[wr - a])
+            inputs['joint_states'] += len(rows)
+            inputs['tool_wrench'] += len(wr)
         fed = []
         if self.out is not None and self.with_inputs:
             fed = self.msgs[a:b + 1]
             if write:
-                self.out.write_rows([(self.out.connection(m[0], JOINT_STATE), m[1], m[2]) for m in fed])
+                self.out.write_rows([(self._input_conn(m[0]), m[1], m[2]) for m in fed])
                 fed = []
-        loop.read += count
+        t_b = int(self.t_ns[b])
+        loop.read += b - a + 1
         loop.last_ns = t_b
         loop.progress.update(t_b)
         self.fed = b
@@ -721,30 +682,28 @@ class ColumnarRunner:
 
     def _commit(self, a: int, b: int) -> None:
         """Cycles [a, b) of the current block, none of which can raise an event, a status or
-        a state change beyond what is fast-forwarded here."""
-        from rv12l_dynamics.engine.pipeline import FAULT_HOLD_S, CycleResult
-
-        rep, p, cy = self.rep, self.p, self.cyc
+        a state change beyond what TorquePipeline.commit_block sets."""
+        rep, cb = self.rep, self.cb
         inputs = self._sync_inputs(self.block_i + int(self.mi[b - 1]), write=False)
         n = b - a
         L = b - 1
-        c, nowc = cy['c'], cy['nowc']
-        q, qd, qdd, tau, tau_out = cy['q'], cy['qd'], cy['qdd'], cy['tau'], cy['tau_out']
-        terms = cy['terms']
-        idx = rep.idx
         sl = slice(a, b)
+        c = self.c[sl]
+        q, qd, qdd, tau, tau_out = cb.q_rad, cb.qd_rad_s, cb.qdd_rad_s2, cb.tau_rnea_nm, cb.tau_nm
+        terms = cb.terms
+        idx = rep.idx
         tau_cmd = tau_out[sl][:, idx]
         terms_cmd = np.stack([terms[name][sl][:, idx] for name in TORQUE_TERMS], axis=1)
         if self.out is not None:
             t_enc = perf_counter()
-            arrays = self.encoder.cycles(c[sl], tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
+            arrays = self.encoder.cycles(c, tau_cmd, q[sl][:, idx], qd[sl][:, idx], terms_cmd)
             conns = self._conn_ids()
             # Replayer._publish: ~/feedforward and ~/torque_terms when the state schedule says
             # so (every cycle at state_publish_rate_hz 0), asked once per published cycle.
             sched = getattr(rep, 'state_schedule', None)
             due = None
             if sched is not None and sched.period_s != 0.0:
-                due = [sched.due(x) for x in (c[sl] * 1e-9).tolist()]
+                due = [sched.due(x) for x in (c * 1e-9).tolist()]
                 if all(due):
                     due = None
             t = perf_counter()
@@ -752,57 +711,36 @@ class ColumnarRunner:
             if inputs or due is not None:
                 # Inputs between the cycles, in the general path's order: an input logged at t
                 # after the outputs of the cycles before t.
-                self._write_with_inputs(conns, c[sl], arrays, inputs, due)
+                self._write_with_inputs(conns, c, arrays, inputs, due)
             else:
-                self.out.write_cycles(conns, c[sl], arrays)
+                self.out.write_cycles(conns, c, arrays)
             self.seconds['write'] += perf_counter() - t
-        # The pipeline, as n cycles of TorquePipeline.cycle would leave it.
-        p.faults.pop('freshness', None)
-        for name in ('output', 'clock'):  # TorquePipeline._clear(name, now) in every such cycle
-            f = p.faults.get(name)
-            if f is not None:
-                d = nowc[sl] - f.t_s
-                if (~((0.0 <= d) & (d < FAULT_HOLD_S))).any():
-                    del p.faults[name]
-        if hasattr(p, '_clock_s'):
-            p._clock_s = float(nowc[L])
-        p.stale = False
-        p.stale_cause = None
-        n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
-        p.clamp_count += n_cl
-        src = 'trajectory' if cy['use'][L] else 'measured'
-        origin = p.origin_s
-        if cy['use'][L] and cy['gen'] is not None:
-            step_origin = p.steps.get(int(cy['gen'][L]), (None, None))[0]
-            origin = origin if step_origin is None else step_origin
-        p.last = CycleResult(True, src, tau_out[L].copy(), q[L].copy(), qd[L].copy(), qdd[L].copy(),
-                             TorqueTerms(**{k: v[L].copy() for k, v in terms.items()}), cy['clamped'][L].copy(), [],
-                             tau_rnea_nm=tau[L].copy(), origin_s=origin, predicted=bool(cy['served'][L] >= 0))
-        rep.schedule._was_clamped = bool(cy['any_cl'][L])
+        n_cl = self.p.commit_block(cb, a, b)
+        rep.schedule.passed(bool(cb.any_clamped[L]))
         s = rep.summary
         s.cycles += n
         s.commands += n
         s.clamped_cycles += n_cl
         rep.k += n
-        rep.last_cycle_ns = int(c[L])
+        rep.last_cycle_ns = int(c[-1])
         mag = np.abs(tau_cmd)
         top = mag.max(axis=0)
         better = top > rep.peak
         if better.any():
             at = mag.argmax(axis=0)
             rep.peak[better] = top[better]
-            rep.peak_t[better] = (c[sl][at[better]] - rep.t0_ns) * 1e-9
+            rep.peak_t[better] = (c[at[better]] - rep.t0_ns) * 1e-9
         if rep.record:
             r = rep.rows
-            r['t'].extend(c[sl].tolist())
+            r['t'].extend(c.tolist())
             r['q'].extend(q[sl][:, idx])
             r['qd'].extend(qd[sl][:, idx])
             r['qdd'].extend(qdd[sl][:, idx])
             r['tau'].extend(tau_cmd)
             r['terms'].extend(terms_cmd)
-            r['source'].extend(['trajectory' if u else 'measured' for u in cy['use'][sl].tolist()])
+            r['source'].extend(['trajectory' if u else 'measured' for u in cb.use[sl].tolist()])
         self.stats['fast_cycles'] += n
-        self.loop.progress.update(int(c[L]))
+        self.loop.progress.update(int(c[-1]))
 
 
 BLOCK_MESSAGES = 20_000

@@ -518,11 +518,8 @@ class TorquePipeline:
         about the tool origin (N m), along the axes of frame_id.
         """
         w = np.concatenate([np.asarray(force_n, dtype=float), np.asarray(torque_nm, dtype=float)])
-        if frame_id in ('', self.robot.tool_link):
-            frame = 'tool'
-        elif frame_id == self.robot.base_link:
-            frame = 'base'
-        else:
+        frame = self.wrench_frame_for(frame_id)
+        if frame is None:
             return self._fault('tool_wrench', f'tool_wrench rejected: frame_id {frame_id!r} is '
                                f'neither the tool link {self.robot.tool_link!r} nor the base link '
                                f'{self.robot.base_link!r}', now_s)
@@ -534,6 +531,12 @@ class TorquePipeline:
         self.wrench_arrival_s = now_s
         self._clear('tool_wrench', now_s)
         return None
+
+    def wrench_frame_for(self, frame_id: str) -> str | None:
+        """'tool' or 'base' for a wrench's frame_id (the tool or base link), else None."""
+        if frame_id in ('', self.robot.tool_link):
+            return 'tool'
+        return 'base' if frame_id == self.robot.base_link else None
 
     def set_payload(self, payload: Payload) -> None:
         """Change the torch; the dynamics switch over from the next cycle."""
@@ -782,6 +785,168 @@ class TorquePipeline:
         state.counts, state.last = det.state.counts, det.state.last
         det.state = state
 
+    # -- blocks of cycles (bag replay's fast path) ----------------------------------------
+    # The cycles between a block's input messages computed at once, and the state n such
+    # cycles leave set here: the caller runs through cycle() each one where the pipeline
+    # decides something (CycleBlock.special, events, the diagnostics schedule).
+
+    def accepts_joint_states(self, stamp_s: np.ndarray, now_s: np.ndarray) -> int:
+        """How many of a block of joint_states (header stamps and arrival times (m,), s; their
+        names, values and limits already checked) joint_state() takes one after the other before
+        the first it rejects by its stamp, or the first that makes a waiting trajectory active."""
+        if self.pending_trajectory is not None:
+            return 0
+        prev = np.empty(len(stamp_s))
+        prev[0] = self.state_stamp_s if self.have_state else -math.inf
+        prev[1:] = np.minimum(stamp_s, now_s)[:-1]
+        rejected = (stamp_s > now_s + FUTURE_STAMP_S) | (stamp_s < prev)
+        return int(np.argmax(rejected)) if rejected.any() else len(stamp_s)
+
+    def take_joint_states(self, names: tuple[str, ...], q_rad: np.ndarray, qd_rad_s: np.ndarray,
+                          stamp_s: np.ndarray, now_s: np.ndarray) -> None:
+        """joint_state() of m messages it accepts (accepts_joint_states): q_rad, qd_rad_s (m, n)
+        in model order, stamp_s and now_s (m,) s."""
+        self.q_meas[:] = q_rad[-1]
+        self.qd_meas[:] = qd_rad_s[-1]
+        self.have_state = True
+        self.state_stamp_s = min(float(stamp_s[-1]), float(now_s[-1]))
+        self.state_arrival_s = float(now_s[-1])
+        if self._names_cache is None or self._names_cache[0] != names:
+            self._names_cache = (names, self.robot.index_of(names))
+        self._clock_s = max(self._clock_s, float(now_s[-1]))
+        self._clear_block('joint_states', now_s)
+
+    def take_wrenches(self, frame_id: str, wrench: np.ndarray, stamp_s: np.ndarray, now_s: np.ndarray) -> None:
+        """tool_wrench() of m finite wrenches (m, 6) (N, N m) of one valid frame_id, stamped
+        stamp_s and arriving at now_s (m,) s."""
+        self.wrench[:] = wrench[-1]
+        self.wrench_frame = self.wrench_frame_for(frame_id)
+        self.wrench_stamp_s = float(stamp_s[-1])
+        self.wrench_arrival_s = float(now_s[-1])
+        self._clear_block('tool_wrench', now_s)
+
+    def _clear_block(self, name: str, now_s: np.ndarray) -> None:
+        """_clear(name, t) for each t of now_s (s) in turn."""
+        f = self.faults.get(name)
+        if f is not None and (~((0.0 <= now_s - f.t_s) & (now_s - f.t_s < FAULT_HOLD_S))).any():
+            del self.faults[name]
+
+    def command_block(self, now_s: np.ndarray, q_meas: np.ndarray, qd_meas: np.ndarray, stamp_s: np.ndarray,
+                      arrival_s: np.ndarray, wrench: np.ndarray | None = None, wrench_stamp_s: np.ndarray | None = None,
+                      wrench_arrival_s: np.ndarray | None = None, wrench_frame: str | None = None) -> CycleBlock:
+        """command() for N cycles at now_s (N,) s at once, each with the inputs it sees (held
+        since their messages): the measured state q_meas, qd_meas (N, n) stamped stamp_s and
+        arriving at arrival_s (N,) s; the wrench (N, 6) (N, N m; in wrench_frame, else the held one's) stamped
+        wrench_stamp_s, arriving at wrench_arrival_s (-inf: none yet). Changes nothing: the
+        cycles it marks special go through cycle(), the others are commit_block()'s."""
+        cfg = self.config
+        n_cyc = len(now_s)
+        age = np.maximum(now_s - np.minimum(stamp_s, arrival_s), now_s - arrival_s)
+        timeout = cfg.joint_state_timeout_s
+        special = (age > timeout) if timeout > 0 else np.zeros(n_cyc, dtype=bool)
+        special[0] = True
+        sampler = self.sampler
+        block = sampler.sample_block(now_s) if sampler.has_trajectory else None
+        if cfg.command_source == 'trajectory':
+            use = np.ones(n_cyc, dtype=bool)
+            if block is None:
+                special[:] = True
+            elif cfg.trajectory_timeout_s > 0:
+                special |= now_s > sampler.end_time_s + cfg.trajectory_timeout_s
+        elif cfg.command_source == 'auto' and block is not None:
+            use = block.phase == int(Phase.ACTIVE)
+        else:
+            use = np.zeros(n_cyc, dtype=bool)
+        if block is not None and use.any():
+            q = np.where(use[:, None], block.q_rad, q_meas)
+            qd = np.where(use[:, None], block.qd_rad_s, qd_meas)
+            qdd = np.where(use[:, None], block.qdd_rad_s2, 0.0)
+        else:
+            q, qd, qdd = q_meas, qd_meas, np.zeros_like(q_meas)
+        finite = np.isfinite(q).all(1) & np.isfinite(qd).all(1) & np.isfinite(qdd).all(1)
+        if not finite.all():
+            special |= ~finite
+            q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
+        live = None  # the cycles with a wrench in their torques (_wrench_now)
+        if wrench is not None:
+            have = wrench_arrival_s > -math.inf
+            w_age = np.maximum(now_s - wrench_stamp_s, now_s - wrench_arrival_s)
+            w_stale = have & (w_age > cfg.wrench_timeout_s) if cfg.wrench_timeout_s > 0 else np.zeros(n_cyc, bool)
+            # A wrench going stale is said (a fault) in its first cycle; after it the cycles drop it.
+            # (and again after each message: taking one may clear the fault, the next stale cycle sets it)
+            after = np.concatenate([[False], w_stale[:-1]])
+            special |= w_stale & (~after | np.concatenate([[True], wrench_arrival_s[1:] != wrench_arrival_s[:-1]]))
+            live = have & ~w_stale & wrench.any(1)
+            wrench = np.where(live[:, None], wrench, 0.0) if live.any() else None
+        terms = self.dynamics.terms_batch(q, qd, qdd, wrench=wrench, frame=wrench_frame or self.wrench_frame)
+        tau = terms['tau']
+        special |= ~np.isfinite(tau).all(1)
+        lim = cfg.effort_limits_nm
+        clamped = np.abs(tau) > lim
+        any_cl = clamped.any(1)
+        tau_out = tau
+        if cfg.clamp_efforts and any_cl.any():
+            tau_out = tau.copy()
+            tau_out[any_cl] = np.clip(tau[any_cl], -lim, lim)
+        # A classified trajectory step (a flip the trajectory's points make) and the cycle
+        # after it go through the detector, which names them by the step.
+        for _, steps in self.steps.values():
+            for step in steps.values():
+                inside = (now_s >= step.begin_s) & (now_s < step.end_s)
+                special |= inside
+                special[1:] |= inside[:-1] | ((now_s[:-1] < step.end_s) & (step.begin_s < now_s[1:]))
+        # The cycles whose events the trajectory's preview holds (command() serves them: the
+        # detector does not run); where that starts or stops, or the trajectory changes, cycle().
+        served = np.full(n_cyc, -1, dtype=np.int64)
+        if block is not None and use.any() and self.evaluations:
+            for gen, ev in self.evaluations.items():
+                served[use & (block.generation == gen) & (ev.activation_s <= now_s) & (now_s <= ev.end_s)] = gen
+            if live is not None:
+                served[live] = -1  # a measured wrench in the torques: the detector checks them
+        if n_cyc > 1:
+            special[1:] |= any_cl[1:] & ~any_cl[:-1]  # a clamp starts: statuses go out
+            special[1:] |= served[1:] != served[:-1]
+        return CycleBlock(now_s, q, qd, qdd, tau, tau_out, clamped, any_cl, use, terms, served,
+                          None if block is None else block.generation, special)
+
+    def served_block(self, generation: int, now_s: np.ndarray) -> int:
+        """Of cycles at now_s (s) whose events the preview of trajectory `generation` holds
+        (CycleBlock.served), how many come before the first that serves one (_serve): those
+        are recorded as served."""
+        ev = self.evaluations[generation]
+        events = ev.events_in(self._served_s.get(generation, ev.served_after_s), float(now_s[-1]))
+        n = len(now_s)
+        if events:
+            n = min(n, int(np.searchsorted(now_s, min(e.t_s for e in events), side='left')))
+        if n > 0:
+            self._served_s[generation] = float(now_s[n - 1])
+        return n
+
+    def commit_block(self, cb: CycleBlock, a: int, b: int) -> int:
+        """The state cycles [a, b) of `cb` leave, none of them special, their jump checks done
+        (JumpDetector.update_block or served_block): as b - a calls of cycle() would. Returns
+        how many of them were clamped."""
+        sl, last = slice(a, b), b - 1
+        now = cb.now_s[sl]
+        self.faults.pop('freshness', None)
+        self._clear_block('output', now)
+        self._clear_block('clock', now)
+        self._clock_s = float(now[-1])
+        self.stale = False
+        self.stale_cause = None
+        n_cl = int(np.count_nonzero(cb.any_clamped[sl]))
+        self.clamp_count += n_cl
+        origin = self.origin_s
+        if cb.use[last] and cb.generation is not None:
+            step_origin = self.steps.get(int(cb.generation[last]), (None, None))[0]
+            origin = origin if step_origin is None else step_origin
+        self.last = CycleResult(
+            True, 'trajectory' if cb.use[last] else 'measured', cb.tau_nm[last].copy(), cb.q_rad[last].copy(),
+            cb.qd_rad_s[last].copy(), cb.qdd_rad_s2[last].copy(),
+            TorqueTerms(**{k: v[last].copy() for k, v in cb.terms.items()}), cb.clamped[last].copy(), [],
+            tau_rnea_nm=cb.tau_rnea_nm[last].copy(), origin_s=origin, predicted=bool(cb.served[last] >= 0))
+        return n_cl
+
     # -- diagnostics ----------------------------------------------------------------------
 
     def statuses(self, node_name: str, now_s: float, hardware_id: str = '') -> list[diagnostics.Status]:
@@ -858,6 +1023,29 @@ class TorquePipeline:
         return text, kv
 
 
+@dataclass
+class CycleBlock:
+    """N cycles computed at once (TorquePipeline.command_block): per cycle (rows), the state
+    the torques are for (rad, rad/s, rad/s^2), the demanded and commanded torques (N m), the
+    clamp, the source (use: the trajectory, else the measured state), the eq. 2 terms (N m),
+    the trajectory whose preview serves its events (-1: none) and its generation, and
+    `special`: the cycles the pipeline decides something in (cycle() runs them)."""
+
+    now_s: np.ndarray
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+    tau_rnea_nm: np.ndarray
+    tau_nm: np.ndarray
+    clamped: np.ndarray
+    any_clamped: np.ndarray
+    use: np.ndarray
+    terms: dict[str, np.ndarray]
+    served: np.ndarray
+    generation: np.ndarray | None
+    special: np.ndarray
+
+
 class DiagnosticsSchedule:
     """When the node publishes /diagnostics: the full set every period_s, and the
     statuses that are not OK in the very cycle a jump is detected or a clamp starts.
@@ -871,6 +1059,14 @@ class DiagnosticsSchedule:
         self.next_s: float | None = None
         self._was_clamped = False
         self.new_incidents: list[diagnostics.Status] = []
+
+    def clamp_starts(self, clamped: bool) -> bool:
+        """Whether a cycle clamped so would start a clamp (its statuses due)."""
+        return clamped and not self._was_clamped
+
+    def passed(self, clamped: bool) -> None:
+        """Cycles went by with nothing due (bag replay's batches); the last one clamped or not."""
+        self._was_clamped = clamped
 
     def set_period(self, period_s: float, now_s: float) -> None:
         """A new period (s), in force from now: the next full set within period_s."""

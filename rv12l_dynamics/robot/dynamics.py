@@ -231,15 +231,23 @@ class InverseDynamics:
         return self._model_pool
 
     def terms_batch(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                    tau: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """terms() without a wrench for N samples: (N, nq) arrays 'tau', 'inertial',
-        'coriolis_centrifugal', 'gravity', 'external' (N m), each row terms()' bit for bit
-        (the same Pinocchio calls per sample). tau: torque_batch(q, qd, qdd) if known."""
+                    tau: np.ndarray | None = None, wrench: np.ndarray | None = None,
+                    frame: WrenchFrame | str = WrenchFrame.TOOL) -> dict[str, np.ndarray]:
+        """terms() for N samples: (N, nq) arrays 'tau', 'inertial', 'coriolis_centrifugal',
+        'gravity', 'external' (N m), each row terms()' bit for bit (the same Pinocchio calls
+        per sample). wrench: (N, 6) (N, N m) in `frame`, rows of zeros for none, or None.
+        tau: torque_batch(q, qd, qdd, wrench, frame) if known."""
         q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
         rows, n = q.shape
         model, data = self.model, self.data
+        external = np.zeros((rows, n))
+        with_w = np.flatnonzero(wrench.any(axis=1)) if wrench is not None else ()
         if tau is None:
             tau = self.torque_batch(q, qd, qdd)
+            for i in with_w:
+                tau[i] = self._rnea(q[i], qd[i], qdd[i], wrench[i], frame)
+        for i in with_w:
+            external[i] = -self._jacobian(q[i], frame).T @ wrench[i]
         vel = self.torque_batch(q, qd, np.zeros_like(q))
         grav = np.empty((rows, n))
         mass = np.empty((rows, n, n))
@@ -252,4 +260,4 @@ class InverseDynamics:
         mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
         inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
         return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
-                'external': np.zeros((rows, n))}
+                'external': external}
