@@ -24,7 +24,7 @@ Issue 7 asks for >= 100x real time at 1 kHz with the output bag written.
 
 Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...] [--against DIR]`
 builds 300 s, 1 kHz, 6-joint bags of different event densities (quiet; one trajectory; a
-position blip every 1 s and every 0.1 s; a trajectory with a 100 Hz tool_wrench; 30
+position blip every 1 s, 0.1 s and 1/30 s; a trajectory with a 100 Hz tool_wrench; 30
 successive trajectories; the wrist in the flip zone near its singularity all along) and
 prints per bag, in one run: rosbags' own read + deserialize time, the one-shot command
 `rv12l replay BAG -o OUT -p control_rate_hz:=RATE` (a process: imports, reading, cycles,
@@ -193,8 +193,11 @@ def main(argv=None) -> int:
 
 # -- the density suite (issue 15 item 5) ----------------------------------------------------
 
-SUITE = ('quiet', 'trajectory', 'events_1hz', 'events_10hz', 'wrench', 'trajectories_30', 'wrist_near_singular')
-"""The suite's bags, from the fewest events to the most demanding."""
+SUITE = ('quiet', 'trajectory', 'events_1hz', 'events_10hz', 'events_30hz', 'wrench', 'trajectories_30',
+         'wrist_near_singular')
+"""The suite's bags, from the fewest events to the most demanding (events_*: the density sweep,
+a 10 ms position blip every 1 s, 0.1 s, 1/30 s)."""
+EVERY_S = {'events_1hz': 1.0, 'events_10hz': 0.1, 'events_30hz': 1 / 30}
 
 
 def _suite_messages(kind: str, seconds: float, rate_hz: float):
@@ -220,7 +223,7 @@ def _suite_messages(kind: str, seconds: float, rate_hz: float):
     q = Q_MID + AMP * np.sin(ph)
     qd = AMP * W * np.cos(ph)
     if kind.startswith('events_'):
-        every = 1.0 if kind == 'events_1hz' else 0.1
+        every = EVERY_S[kind]
         blip = (ts % every) < 0.01  # a 0.4 rad position jump of joint 2 there and back, 10 ms long
         q[blip, 1] += 0.4
     if kind == 'wrist_near_singular':
@@ -275,7 +278,9 @@ def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> t
     with the package of checkout `repo`."""
     import subprocess
 
-    env = dict(os.environ, PYTHONPATH=str(repo))
+    # The checkout first; other entries kept (an extra site, say), other checkouts of the package not.
+    rest = [x for x in os.environ.get('PYTHONPATH', '').split(os.pathsep) if x and not (Path(x) / 'rv12l_dynamics').is_dir()]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(repo), *rest]))
     cmd = [sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(bag), '-o', str(out), '--force',
            '--no-progress', '-p', f'control_rate_hz:={rate_hz}']
     t = time.perf_counter()

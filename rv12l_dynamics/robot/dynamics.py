@@ -70,9 +70,6 @@ class InverseDynamics:
         self._tool_joint = self.model.frames[self._tool].parentJoint
         self._tool_placement = self.model.frames[self._tool].placement
         self._base = robot.base_frame_id
-        self._fext = pin.StdVec_Force()
-        for _ in range(self.model.njoints):
-            self._fext.append(pin.Force.Zero())
         self._zero = np.zeros(robot.nq)
         # Below the diagonal of the joint-space inertia, for mass_matrix's symmetrising.
         self._lower = np.tril_indices(robot.nq, -1)
@@ -120,13 +117,14 @@ class InverseDynamics:
     def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: np.ndarray | None,
               frame: WrenchFrame | str) -> np.ndarray:
         """torque() on checked arrays and a checked wrench (None for none)."""
-        if w is None:
-            return pin.rnea(self.model, self.data, q, qd, qdd).copy()
-        self._fext[self._tool_joint] = self._tool_force(q, w, frame)
-        try:
-            return pin.rnea(self.model, self.data, q, qd, qdd, self._fext).copy()
-        finally:
-            self._fext[self._tool_joint] = pin.Force.Zero()
+        tau = pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        # The wrench's share is the breakdown's external term, added: the terms sum to the
+        # torque exactly, and a block of samples takes the batched RNEA (terms_batch).
+        return tau if w is None else tau + self._external(q, w, frame)
+
+    def _external(self, q: np.ndarray, w: np.ndarray, frame: WrenchFrame | str) -> np.ndarray:
+        """-J^T w (N m) of a checked q and a non-zero wrench."""
+        return -self._jacobian(q, frame).T @ w
 
     def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL,
               tau: np.ndarray | None = None) -> TorqueTerms:
@@ -144,7 +142,7 @@ class InverseDynamics:
         gravity = pin.computeGeneralizedGravity(model, data, q).copy()
         velocity = pin.rnea(model, data, q, qd, self._zero) - gravity
         inertial = self._symmetric(pin.crba(model, data, q)) @ qdd
-        external = np.zeros(self.robot.nq) if w is None else -self._jacobian(q, frame).T @ w
+        external = np.zeros(self.robot.nq) if w is None else self._external(q, w, frame)
         return TorqueTerms(tau=tau, inertial=inertial, coriolis_centrifugal=velocity,
                            gravity=gravity, external=external)
 
@@ -242,12 +240,11 @@ class InverseDynamics:
         model, data = self.model, self.data
         external = np.zeros((rows, n))
         with_w = np.flatnonzero(wrench.any(axis=1)) if wrench is not None else ()
+        for i in with_w:
+            external[i] = self._external(q[i], wrench[i], frame)
         if tau is None:
             tau = self.torque_batch(q, qd, qdd)
-            for i in with_w:
-                tau[i] = self._rnea(q[i], qd[i], qdd[i], wrench[i], frame)
-        for i in with_w:
-            external[i] = -self._jacobian(q[i], frame).T @ wrench[i]
+            tau[with_w] = tau[with_w] + external[with_w]  # _rnea's sum, row by row
         vel = self.torque_batch(q, qd, np.zeros_like(q))
         grav = np.empty((rows, n))
         mass = np.empty((rows, n, n))
