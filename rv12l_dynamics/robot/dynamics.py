@@ -139,7 +139,7 @@ class InverseDynamics:
         model, data = self.model, self.data
         if tau is None:
             tau = self._rnea(q, qd, qdd, w, frame)
-        gravity = pin.computeGeneralizedGravity(model, data, q).copy()
+        gravity = pin.rnea(model, data, q, self._zero, self._zero).copy()  # as terms_batch's rneaInParallel
         velocity = pin.rnea(model, data, q, qd, self._zero) - gravity
         inertial = self._symmetric(pin.crba(model, data, q)) @ qdd
         external = np.zeros(self.robot.nq) if w is None else self._external(q, w, frame)
@@ -242,19 +242,28 @@ class InverseDynamics:
         with_w = np.flatnonzero(wrench.any(axis=1)) if wrench is not None else ()
         for i in with_w:
             external[i] = self._external(q[i], wrench[i], frame)
+        zero = np.zeros_like(q)
+        # Rows whose qdd is +0.0 throughout (measured states): their velocity RNEA is the
+        # torque's own call, and A(q) qdd is +0.0 (A's diagonal is positive), crba not needed.
+        accel = (qdd.view(np.int64) != 0).any(axis=1)
         if tau is None:
             tau = self.torque_batch(q, qd, qdd)
+            vel = tau.copy()
+            if accel.any():
+                vel[accel] = self.torque_batch(q[accel], qd[accel], zero[accel])
             tau[with_w] = tau[with_w] + external[with_w]  # _rnea's sum, row by row
-        vel = self.torque_batch(q, qd, np.zeros_like(q))
-        grav = np.empty((rows, n))
-        mass = np.empty((rows, n, n))
-        for qi, row in zip(q, grav):
-            row[...] = pin.computeGeneralizedGravity(model, data, qi)
-        for qi, row in zip(q, mass):
-            row[...] = pin.crba(model, data, qi)
+        else:
+            vel = self.torque_batch(q, qd, zero)
+        grav = self.torque_batch(q, zero, zero)  # terms(): the RNEA at rest
         vel -= grav
-        lo = self._lower
-        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
-        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
+        inertial = np.zeros((rows, n))
+        if accel.any():
+            qa = q[accel]
+            mass = np.empty((len(qa), n, n))
+            for qi, row in zip(qa, mass):
+                row[...] = pin.crba(model, data, qi)
+            lo = self._lower
+            mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
+            inertial[accel] = np.matmul(mass, qdd[accel][:, :, None])[:, :, 0]
         return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
                 'external': external}
