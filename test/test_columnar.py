@@ -589,8 +589,9 @@ def test_random_glitches(seed, setup, tmp_path):
 
 def test_the_fast_path_writes_no_other_class_s_state():
     """columnar.py decodes, calls the pipeline's block methods and writes: it assigns no
-    attribute of the pipeline, its detector or the diagnostics schedule, and no private
-    attribute of anything but itself (it once fast-forwarded 30-odd of them)."""
+    attribute of the pipeline or the diagnostics schedule, of the detector only its carried
+    DetectorState, and no private attribute of anything but itself (it once fast-forwarded
+    30-odd of them)."""
     import ast
 
     from rv12l_dynamics.bags import columnar
@@ -606,8 +607,9 @@ def test_the_fast_path_writes_no_other_class_s_state():
             if not isinstance(t, ast.Attribute):
                 continue
             owner = ast.unparse(t.value)
-            if owner in ('p', 'self.p', 'det', 'self.det', 'sched', 'rep.schedule') or (
-                    t.attr.startswith('_') and owner != 'self'):
+            if (owner in ('p', 'self.p', 'sched', 'rep.schedule')
+                    or owner in ('det', 'self.det') and t.attr != 'state'  # its explicit carried state only
+                    or t.attr.startswith('_') and owner != 'self'):
                 bad.append(f'line {t.lineno}: {ast.unparse(t)}')
     assert not bad, bad
 

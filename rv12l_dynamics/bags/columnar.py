@@ -634,6 +634,13 @@ class ColumnarRunner:
             ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl])
             rows = np.unique(np.fromiter((e.index - ev.first_index for e in ev.events), dtype=np.int64,
                                          count=len(ev.events))) + a
+            if not len(rows):
+                # No event: the same checks from the same state leave the state the detector's
+                # own would, which takes it (its state goes in and out of a block).
+                det.state = ev.state
+                self.evaluated = None
+                self.seconds['detector'] += perf_counter() - t
+                return b
             self.evaluated = (a, b, rows)
         end = min(b, _first_at_or_after(self.evaluated[2], a))
         if end > a:
