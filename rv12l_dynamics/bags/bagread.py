@@ -355,7 +355,17 @@ def _message_records(buf: bytes) -> list[int] | None:
 def _same_size_run(arr: np.ndarray, pos: int, size: int, ln: int, n: int) -> int:
     """How many message records of `size` bytes follow one another from `pos`."""
     count = (n - pos) // size
-    heads = arr[pos:pos + count * size].reshape(count, size)[:, :9]
-    ok = (heads[:, 0] == 0x05) & (heads[:, 1:].copy().view('<u8')[:, 0] == ln)
-    bad = np.flatnonzero(~ok)
-    return int(bad[0]) if len(bad) else count
+    done, window = 0, 64
+    # Windows growing fourfold: a short run (two topics interleaved) costs its own length,
+    # not the rest of the chunk.
+    while done < count:
+        m = min(window, count - done)
+        start = pos + done * size
+        heads = arr[start:start + m * size].reshape(m, size)[:, :9]
+        ok = (heads[:, 0] == 0x05) & (heads[:, 1:].copy().view('<u8')[:, 0] == ln)
+        bad = np.flatnonzero(~ok)
+        if len(bad):
+            return done + int(bad[0])
+        done += m
+        window *= 4
+    return count
