@@ -74,9 +74,6 @@ class InverseDynamics:
         self._tool_joint = self.model.frames[self._tool].parentJoint
         self._tool_placement = self.model.frames[self._tool].placement
         self._base = robot.base_frame_id
-        self._fext = pin.StdVec_Force()
-        for _ in range(self.model.njoints):
-            self._fext.append(pin.Force.Zero())
         self._zero = np.zeros(robot.nq)
         # Below the diagonal of the joint-space inertia, for mass_matrix's symmetrising.
         self._lower = np.tril_indices(robot.nq, -1)
@@ -124,13 +121,14 @@ class InverseDynamics:
     def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: np.ndarray | None,
               frame: WrenchFrame | str) -> np.ndarray:
         """torque() on checked arrays and a checked wrench (None for none)."""
-        if w is None:
-            return pin.rnea(self.model, self.data, q, qd, qdd).copy()
-        self._fext[self._tool_joint] = self._tool_force(q, w, frame)
-        try:
-            return pin.rnea(self.model, self.data, q, qd, qdd, self._fext).copy()
-        finally:
-            self._fext[self._tool_joint] = pin.Force.Zero()
+        tau = pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        # The wrench's share is the breakdown's external term, added: the terms sum to the
+        # torque exactly, and a block of samples takes the batched RNEA (terms_batch).
+        return tau if w is None else tau + self._external(q, w, frame)
+
+    def _external(self, q: np.ndarray, w: np.ndarray, frame: WrenchFrame | str) -> np.ndarray:
+        """-J^T w (N m) of a checked q and a non-zero wrench."""
+        return -self._jacobian(q, frame).T @ w
 
     def terms(self, q, qd, qdd, wrench=None, frame: WrenchFrame | str = WrenchFrame.TOOL,
               tau: np.ndarray | None = None) -> TorqueTerms:
@@ -145,10 +143,10 @@ class InverseDynamics:
         model, data = self.model, self.data
         if tau is None:
             tau = self._rnea(q, qd, qdd, w, frame)
-        gravity = pin.computeGeneralizedGravity(model, data, q).copy()
+        gravity = pin.rnea(model, data, q, self._zero, self._zero).copy()  # as terms_batch's rneaInParallel
         velocity = pin.rnea(model, data, q, qd, self._zero) - gravity
         inertial = self._symmetric(pin.crba(model, data, q)) @ qdd
-        external = np.zeros(self.robot.nq) if w is None else -self._jacobian(q, frame).T @ w
+        external = np.zeros(self.robot.nq) if w is None else self._external(q, w, frame)
         return TorqueTerms(tau=tau, inertial=inertial, coriolis_centrifugal=velocity,
                            gravity=gravity, external=external)
 
@@ -242,25 +240,41 @@ class InverseDynamics:
         return self._model_pool
 
     def terms_batch(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                    tau: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """terms() without a wrench for N samples: (N, nq) arrays 'tau', 'inertial',
-        'coriolis_centrifugal', 'gravity', 'external' (N m), each row terms()' bit for bit
-        (the same Pinocchio calls per sample). tau: torque_batch(q, qd, qdd) if known."""
+                    tau: np.ndarray | None = None, wrench: np.ndarray | None = None,
+                    frame: WrenchFrame | str = WrenchFrame.TOOL) -> dict[str, np.ndarray]:
+        """terms() for N samples: (N, nq) arrays 'tau', 'inertial', 'coriolis_centrifugal',
+        'gravity', 'external' (N m), each row terms()' bit for bit (the same Pinocchio calls
+        per sample). wrench: (N, 6) (N, N m) in `frame`, rows of zeros for none, or None.
+        tau: torque_batch(q, qd, qdd, wrench, frame) if known."""
         q, qd, qdd = (np.asarray(a, dtype=float) for a in (q, qd, qdd))
         rows, n = q.shape
         model, data = self.model, self.data
+        external = np.zeros((rows, n))
+        with_w = np.flatnonzero(wrench.any(axis=1)) if wrench is not None else ()
+        for i in with_w:
+            external[i] = self._external(q[i], wrench[i], frame)
+        zero = np.zeros_like(q)
+        # Rows whose qdd is +0.0 throughout (measured states): their velocity RNEA is the
+        # torque's own call, and A(q) qdd is +0.0 (A's diagonal is positive), crba not needed.
+        accel = (qdd.view(np.int64) != 0).any(axis=1)
         if tau is None:
             tau = self.torque_batch(q, qd, qdd)
-        vel = self.torque_batch(q, qd, np.zeros_like(q))
-        grav = np.empty((rows, n))
-        mass = np.empty((rows, n, n))
-        for qi, row in zip(q, grav):
-            row[...] = pin.computeGeneralizedGravity(model, data, qi)
-        for qi, row in zip(q, mass):
-            row[...] = pin.crba(model, data, qi)
+            vel = tau.copy()
+            if accel.any():
+                vel[accel] = self.torque_batch(q[accel], qd[accel], zero[accel])
+            tau[with_w] = tau[with_w] + external[with_w]  # _rnea's sum, row by row
+        else:
+            vel = self.torque_batch(q, qd, zero)
+        grav = self.torque_batch(q, zero, zero)  # terms(): the RNEA at rest
         vel -= grav
-        lo = self._lower
-        mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
-        inertial = np.matmul(mass, qdd[:, :, None])[:, :, 0]
+        inertial = np.zeros((rows, n))
+        if accel.any():
+            qa = q[accel]
+            mass = np.empty((len(qa), n, n))
+            for qi, row in zip(qa, mass):
+                row[...] = pin.crba(model, data, qi)
+            lo = self._lower
+            mass[:, lo[0], lo[1]] = mass.transpose(0, 2, 1)[:, lo[0], lo[1]]
+            inertial[accel] = np.matmul(mass, qdd[accel][:, :, None])[:, :, 0]
         return {'tau': tau, 'inertial': inertial, 'coriolis_centrifugal': vel, 'gravity': grav,
-                'external': np.zeros((rows, n))}
+                'external': external}
