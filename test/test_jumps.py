@@ -344,3 +344,21 @@ def test_paper_seam_smooth_branch_has_no_jumps(robot):
     assert {e.kind for e in events} & bad
     flips = [e for e in events if e.kind is JumpKind.BRANCH_FLIP]
     assert flips and flips[0].index == jumpy.jumps[0].index
+
+
+@pytest.mark.parametrize('dq_rad, duration_s, jumps', [(0.3, 10.0, False), (0.5, 2.0, False), (0.5, 0.05, True)])
+def test_a_trajectory_s_points_are_judged_by_the_speed_between_them(robot, dq_rad, duration_s, jumps):
+    """Review: a 2-point trajectory moving joint_1 0.3 rad in 10 s (0.03 rad/s) was an ERROR
+    position jump 'beyond the joint speed limits' at receipt, by the absolute cap meant for two
+    samples (0.24 rad); sparse waypoints are ordinary JTC input. Between points only the speed
+    rule holds (1.5 x 2.4 rad/s): 0.5 rad in 0.05 s is a jump, in 2 s not."""
+    det = JumpDetector(robot)
+    points = np.vstack([Q_SMOOTH, Q_SMOOTH + np.array([dq_rad, 0, 0, 0, 0, 0])])
+    times = np.array([0.0, duration_s])
+    steps = det.classify_trajectory(times, points, Q_SMOOTH, -1.0, 0.0)
+    assert bool(steps) is jumps, steps
+    if jumps:
+        (step,) = steps.values()
+        assert step.kind is JumpKind.POSITION_JUMP and 'joint_1' in step.cause
+    # Two samples that far apart are still held to the absolute cap.
+    assert det.classify_step(points[0], points[1], duration_s) is not None

@@ -1048,7 +1048,7 @@ class JumpDetector:
         return '/'.join(geometric_branch(self._model, self._data, q))
 
     def classify_step(self, q_a: np.ndarray, q_b: np.ndarray, dt_s: float, label_a: Any = None,
-                      label_b: Any = None, where: str = '') -> StepClass | None:
+                      label_b: Any = None, where: str = '', sampled: bool = True) -> StepClass | None:
         """What the step from q_a to q_b (rad) in dt_s (s) is, or None for an ordinary motion.
 
         One rule for the planner's samples (labels given) and a trajectory's points (labels
@@ -1056,13 +1056,16 @@ class JumpDetector:
         wrist flip when q5 changes sign while q4 and q6 swing opposite ways by at least
         wrist_flip_swing_rad, a wrap when the only jumps are whole turns, else a position jump
         when a joint cannot cover its step at position_jump_factor x its speed limit.
-        `where` ('between points 3 and 4') goes into the cause.
+        `where` ('between points 3 and 4') goes into the cause. `sampled`: q_a and q_b are two
+        samples of a motion (position_jump_rad caps the step too); False for two points of a
+        trajectory, between which the spline moves at its speed: only the speed rule applies (a
+        slow move given as two points 10 s apart is no jump; its samples are checked as such).
         """
         names = self.joint_names
         q_a = np.asarray(q_a, dtype=float)
         q_b = np.asarray(q_b, dtype=float)
         dq = q_b - q_a
-        thr = np.minimum(self._pos_rel * dt_s, self._pos_abs)
+        thr = np.minimum(self._pos_rel * dt_s, self._pos_abs) if sampled else self._pos_rel * dt_s
         fast = np.abs(dq) > thr
         turns = np.round(dq / TWO_PI)
         wrap = fast & (turns != 0) & (np.abs(dq - turns * TWO_PI) <= thr)
@@ -1133,7 +1136,8 @@ class JumpDetector:
         """
         times = np.asarray(times_s, dtype=float)
         pts = np.asarray(positions, dtype=float)
-        pos_rel, pos_abs, wrist = self._pos_rel, self._pos_abs, self._geometry is not None
+        # Points, not samples: the speed rule only (classify_step(sampled=False)).
+        pos_rel, pos_abs, wrist = self._pos_rel, np.full_like(self._pos_abs, np.inf), self._geometry is not None
         approach = start_q is not None and bool(times[0] > activation_s)
         found = []
         if approach:
@@ -1187,7 +1191,7 @@ class JumpDetector:
             where = (f'between the start state and point 0 ({tb - origin_s:.3f} s){start_note}' if seg == 0 else
                      f'between trajectory points {seg - 1} ({ta - origin_s:.3f} s) and {seg} '
                      f'({tb - origin_s:.3f} s)')
-            c = self.classify_step(qa, qb, tb - ta, where=where)
+            c = self.classify_step(qa, qb, tb - ta, where=where, sampled=False)
             if c is not None:
                 out[seg] = _replace(c, point=seg, t_from_start_s=float(ta - origin_s), begin_s=ta, end_s=tb)
         return out
