@@ -506,3 +506,14 @@ def test_the_model_file_names_its_urdf_wherever_it_is_used_from(full_bags, tmp_p
     monkeypatch.chdir(tmp_path / 'models')
     capsys.readouterr()
     assert main(['point', '--q', '0', '90', '0', '0', '0', '0', '--model', 'm.yaml']) == 0
+
+
+def test_the_printed_node_commands_can_be_pasted(full_bags, tmp_path, capsys):
+    """Review: identify printed `torque_node -p contact.threshold_nm:=[...]`, which rcl ignores
+    without `--ros-args` (the node ran on the default thresholds, silently)."""
+    _, fit, check = full_bags
+    assert main(['identify', str(fit), '--validate', str(check), '-o', str(tmp_path / 'm.yaml')]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if 'torque_node' in ln]
+    assert len(lines) == 2, lines  # the contact thresholds and the model file
+    for line in lines:
+        assert 'torque_node --ros-args -p ' in line, line

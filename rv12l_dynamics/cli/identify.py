@@ -189,12 +189,13 @@ def _print(ident, robot, samples, val, written, plot, args) -> None:
 
             thr = ','.join(f'{v:.3g}' for v in val.contact_threshold_nm)
             print(f'contact thresholds ({CONTACT_MARGIN:g} x the largest torque residual of the node\'s contact observer on the '
-                  f'validation bag): torque_node -p contact.threshold_nm:=[{thr}]')
+                  f'validation bag): torque_node --ros-args -p contact.threshold_nm:=[{thr}]')
     if written is not None and ident.payload is not None:
-        print(f'model: {written} (its payload: torque_node and rv12l replay -p payload_file:={written})')
+        print(f'model: {written} (its payload: torque_node --ros-args -p payload_file:={written}; '
+              f'rv12l replay BAG -p payload_file:={written})')
     elif written is not None:
-        print(f'model: {written} (rv12l point/plan/excite --model {written}; torque_node and rv12l replay '
-              f'-p model_file:={written})')
+        print(f'model: {written} (rv12l point/plan/excite --model {written}; torque_node --ros-args '
+              f'-p model_file:={written}; rv12l replay BAG -p model_file:={written})')
     if plot is not None:
         print(f'plot: {plot}')
 
