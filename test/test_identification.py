@@ -506,3 +506,80 @@ def test_the_model_file_names_its_urdf_wherever_it_is_used_from(full_bags, tmp_p
     monkeypatch.chdir(tmp_path / 'models')
     capsys.readouterr()
     assert main(['point', '--q', '0', '90', '0', '0', '0', '0', '--model', 'm.yaml']) == 0
+
+
+def _other_arm(tmp_path, name='other.urdf'):
+    """The bundled RV12L with joint_3 0.05 m further out: another arm, the same joint names."""
+    from rv12l_dynamics.robot.model import default_urdf_path
+
+    text = default_urdf_path().read_text()
+    head, sep, tail = text.partition('<joint name="joint_3"')
+    origin = tail.index('xyz="') + len('xyz="')
+    end = tail.index('"', origin)
+    xyz = [float(v) for v in tail[origin:end].split()]
+    xyz[0] += 0.05
+    path = tmp_path / name
+    path.write_text(head + sep + tail[:origin] + ' '.join(f'{v:g}' for v in xyz) + tail[end:])
+    return path
+
+
+def test_a_model_file_of_another_arm_is_refused_and_a_copy_of_its_urdf_is_not(identified, tmp_path, capsys):
+    """The node and the commands never compared the model file's urdf: with the robot loaded:
+    another arm of the same joint names took the identified inertias silently."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+    from rv12l_dynamics.robot.model import default_urdf_path
+
+    other = _other_arm(tmp_path)
+    model = str(identified[1])  # identified on the bundled RV12L (urdf: null)
+    reason = "was identified on another robot .*joint 'joint_3': origin xyz .* in the model's URDF, .* in the loaded robot's"
+    with pytest.raises(InputError, match=reason):
+        NodeSetup.from_values({'model_file': model, 'urdf_path': str(other)})
+    with pytest.raises(InputError, match=reason):
+        NodeSetup.from_values({'model_file': model, 'robot_description': other.read_text()})
+    line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--urdf', str(other), '--model', model)
+    assert 'identified on another robot' in line and "joint 'joint_3'" in line, line
+    # A model naming the other arm's URDF, loaded on the bundled one: refused too.
+    named = _edited(identified, tmp_path, lambda doc: doc.update(urdf=str(other)))
+    with pytest.raises(InputError, match=f'urdf: {other}'):
+        NodeSetup.from_values({'model_file': str(named)})
+    # The same robot from a copy elsewhere (robot_description, another path) is the same robot.
+    copy = tmp_path / 'copy.urdf'
+    copy.write_text(default_urdf_path().read_text())
+    NodeSetup.from_values({'model_file': model, 'urdf_path': str(copy)})
+    capsys.readouterr()
+    assert main(['point', '--q', '0', '90', '0', '0', '0', '0', '--urdf', str(copy), '--model', model]) == 0
+
+
+def _heavy_link(doc):
+    link = doc['links']['joint_2']
+    link['dynamic_parameters'] = [1e6 * v for v in link['dynamic_parameters']]
+
+
+def _huge_friction(doc):
+    doc['friction']['joint_2']['coulomb_nm'] = 1e308
+
+
+def _huge_viscous(doc):
+    doc['friction']['joint_5']['viscous_nm_s_rad'] = 1e4
+
+
+@pytest.mark.parametrize('edit, reason', [
+    (_heavy_link, r"the link of joint_2: its mass 4\.\d+e\+07 kg is beyond 10 times the URDF's \(45 kg\)"),
+    (_huge_friction, r"friction of joint_2: coulomb_nm 1e\+308 N m is beyond the joint's effort limit"),
+    (_huge_viscous, r"friction of joint_5: viscous_nm_s_rad at the velocity limit .* N m is beyond the joint's "
+                    r"effort limit"),
+])
+def test_a_model_file_far_beyond_its_urdf_is_refused(identified, tmp_path, capsys, edit, reason):
+    """1e6 times joint_2's link (a body that can exist) gave -1.5e8 N m, clamped; Coulomb
+    friction 1e308 with clamp_efforts:=false put 1.2e308 N m on the wire: both accepted."""
+    import re
+
+    from rv12l_dynamics.bags.replay import NodeSetup
+    from rv12l_dynamics.errors import InputError
+
+    path = _edited(identified, tmp_path, edit)
+    with pytest.raises(InputError, match=reason):
+        NodeSetup.from_values({'model_file': str(path), 'clamp_efforts': False})
+    line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--model', str(path))
+    assert re.search(reason, line), line

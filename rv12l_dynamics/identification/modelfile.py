@@ -189,12 +189,83 @@ def _check_physical(mf: ModelFile, robot) -> None:
                                  '(rv12l identify writes physically consistent links; was it edited?)')
 
 
+LINK_FACTOR = 10.0
+"""How many times the URDF's a link's mass (kg) or largest moment of inertia about its joint
+(kg m^2) may be in a model file. An identification starts from the URDF and moves the
+parameters it can see by tens of percent (a CAD model without cables and motors); ten times is
+an edited or broken file, whose torques would be ten times the arm's. The URDF's figure is
+taken as at least LINK_FLOOR of the chain's heaviest link, so that a light flange may take a
+torch the identification was not told of."""
+
+LINK_FLOOR = 0.1
+"""The share of the chain's heaviest link (mass, moment) below which a link's URDF figure is
+not taken as its bound's base (see LINK_FACTOR)."""
+
+
+def check_robot(mf: ModelFile, robot) -> None:
+    """ModelFileError unless `robot` is the robot the model file was identified on: the chain of
+    the URDF the file names (urdf:, null the bundled RV12L) from its base_link to its tool_link
+    has the joints of robot's chain (names, types, axes, origins, limits: urdf.chain_difference).
+    The URDF's contents are compared, not its path: a copy elsewhere is the same robot."""
+    from rv12l_dynamics.robot.model import default_urdf_path
+    from rv12l_dynamics.robot.urdf import chain_difference, chain_joints, read_urdf, urdf_label
+
+    source = mf.urdf or default_urdf_path()
+    try:
+        _, theirs_root = read_urdf(source)
+        theirs = chain_joints(theirs_root, mf.base_link, mf.tool_link)
+    except InputError as err:
+        raise ModelFileError(f'model file {mf.path}: its urdf: cannot be checked against the loaded robot: '
+                             f'{err}') from None
+    ours = chain_joints(read_urdf(robot.urdf_xml)[1], robot.base_link, robot.tool_link)
+    diff = chain_difference(theirs, ours, ('the model\'s URDF', 'the loaded robot\'s'))
+    if diff is not None:
+        raise ModelFileError(f'model file {mf.path} was identified on another robot '
+                             f'(urdf: {urdf_label(source, theirs_root)}): {diff}')
+
+
+def _check_bounds(mf: ModelFile, robot) -> None:
+    """Each link of the file within LINK_FACTOR of the URDF's (robot: the URDF's links), each
+    joint's friction within its effort limit: Coulomb friction (N m) at most the limit, viscous
+    friction at the joint's velocity limit at most the limit (friction the motor could not
+    overcome is no identified arm's)."""
+    urdf = robot.with_payload(Payload.none()).pin_model.inertias
+    mass = np.array([urdf[j].mass for j in range(1, len(urdf))])
+    moment = np.array([_largest_moment(urdf[j].toDynamicParameters()) for j in range(1, len(urdf))])
+    for j, name in enumerate(mf.joint_names):
+        p = mf.link_parameters[j * N_INERTIAL:(j + 1) * N_INERTIAL]
+        for what, value, base, unit in (('mass', p[0], mass, 'kg'),
+                                        ('largest moment of inertia about its joint', _largest_moment(p), moment,
+                                         'kg m^2')):
+            bound = LINK_FACTOR * max(base[j], LINK_FLOOR * float(base.max()))
+            if value > bound:
+                raise ModelFileError(f'model file {mf.path}: the link of {name}: its {what} {value:.6g} {unit} is '
+                                     f'beyond {LINK_FACTOR:g} times the URDF\'s ({base[j]:.6g} {unit}): edited or '
+                                     'for another robot?')
+    effort, speed = robot.limits.effort_nm, robot.limits.velocity_rad_s
+    for j, name in enumerate(mf.joint_names):
+        for what, value in (('coulomb_nm', mf.coulomb_nm[j]),
+                            ('viscous_nm_s_rad at the velocity limit', mf.viscous_nm_s_rad[j] * speed[j])):
+            if value > effort[j]:
+                raise ModelFileError(f'model file {mf.path}: friction of {name}: {what} {value:.6g} N m is beyond '
+                                     f'the joint\'s effort limit ({effort[j]:g} N m): edited or for another robot?')
+
+
+def _largest_moment(p: np.ndarray) -> float:
+    """The largest principal moment (kg m^2) of 10 standard parameters' inertia about the joint."""
+    ixx, ixy, iyy, ixz, iyz, izz = p[4:10]
+    return float(np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))[-1])
+
+
 def apply(mf: ModelFile, robot, payload: bool = True):
-    """`robot` (a RobotModel of the same chain) with the model file's links and friction
-    (robot.friction), and its payload unless not `payload` (the robot's own stays)."""
+    """`robot` (a RobotModel of the robot the file was identified on: check_robot) with the
+    model file's links and friction (robot.friction), checked against the URDF's
+    (_check_bounds), and its payload unless not `payload` (the robot's own stays)."""
     if tuple(robot.joint_names) != mf.joint_names:
         raise ModelFileError(f'the model file is for joints {", ".join(mf.joint_names)}; the robot has '
                              f'{", ".join(robot.joint_names)}')
+    check_robot(mf, robot)
+    _check_bounds(mf, robot)
     robot = robot.with_link_parameters(mf.link_parameters)
     _check_physical(mf, robot.with_payload(mf.payload))
     robot.friction = (mf.coulomb_nm.copy(), mf.viscous_nm_s_rad.copy())

@@ -214,3 +214,64 @@ def inertial_numbers(inertial: ET.Element, where: str) -> tuple[float, np.ndarra
         raise ModelError(f'{where}: <inertia> breaks the triangle inequality: principal moments {shown} '
                          'kg m^2, the largest above the sum of the other two (no body has such)')
     return mass, xyz, rpy, tensor
+
+
+def chain_joints(root: ET.Element, base_link: str, tool_link: str) -> list[dict]:
+    """The joints from `base_link` down to `tool_link`, base first, fixed ones included (they
+    place the next joint and the tool): what the dynamics of that chain rest on, beyond the
+    links' inertias. Each a dict: name, type, origin xyz (m) and rpy (rad), unit axis (None
+    for a fixed joint), limit lower, upper, effort, velocity (None without a <limit>).
+
+    Raises:
+        ModelError: a link is not in the URDF, or the tool is not below the base.
+    """
+    joint_of = {j.find('child').get('link'): j for j in root.findall('joint')}
+    links = {link.get('name') for link in root.findall('link')}
+    for link, role in ((base_link, 'base'), (tool_link, 'tool')):
+        if link not in links:
+            raise ModelError(f'{role} link {link!r} is not in the URDF')
+    chain, link = [], tool_link
+    while link != base_link:
+        if link not in joint_of:
+            raise ModelError(f'tool link {tool_link!r} is not below base link {base_link!r} in the URDF')
+        joint = joint_of[link]
+        where = f'joint {joint.get("name")!r}'
+        xyz, rpy = origin_numbers(joint, where)
+        kind = joint.get('type')
+        limit = joint.find('limit')
+        chain.append({
+            'name': joint.get('name'), 'type': kind, 'xyz': xyz, 'rpy': rpy,
+            'axis': None if kind == 'fixed' else unit_axis(joint, where),
+            'limit': None if limit is None else np.array(
+                [float(numbers(limit, a, '0' if a in ('lower', 'upper') else None, 1, where)[0])
+                 for a in ('lower', 'upper', 'effort', 'velocity')])})
+        link = joint.find('parent').get('link')
+    return chain[::-1]
+
+
+CHAIN_TOLERANCE = 1e-6
+"""How far (relative, and absolute in m, rad, N m, rad/s) two chains' numbers may differ and
+still be the same robot: a URDF written again with fewer digits (xacro, a CAD export)."""
+
+
+def chain_difference(ours: list[dict], theirs: list[dict], labels: tuple[str, str] = ('one', 'the other')) -> str | None:
+    """The first difference between two chain_joints() (None: the same robot), in words:
+    `joint 'joint_2': origin xyz 0 0 0.45 in <labels[0]>, 0 0 0.4 in <labels[1]>`."""
+    def shown(v):
+        return 'none' if v is None else ' '.join(f'{x:.6g}' for x in np.atleast_1d(v))
+
+    for a, b in zip(ours, theirs):
+        if a['name'] != b['name']:
+            return f'joint {a["name"]!r} in {labels[0]} where {labels[1]} has {b["name"]!r}'
+        for key, what in (('type', 'type'), ('xyz', 'origin xyz'), ('rpy', 'origin rpy'), ('axis', 'axis'),
+                          ('limit', 'limit lower upper effort velocity')):
+            x, y = a[key], b[key]
+            same = (x is y if x is None or y is None else x == y if isinstance(x, str)
+                    else np.allclose(x, y, rtol=CHAIN_TOLERANCE, atol=CHAIN_TOLERANCE))
+            if not same:
+                x, y = (x, y) if key == 'type' else (shown(x), shown(y))
+                return f'joint {a["name"]!r}: {what} {x} in {labels[0]}, {y} in {labels[1]}'
+    if len(ours) != len(theirs):
+        longer, label = (ours, labels[0]) if len(ours) > len(theirs) else (theirs, labels[1])
+        return f'only {label} has joint {longer[min(len(ours), len(theirs))]["name"]!r}'
+    return None
