@@ -106,8 +106,9 @@
     # compensation at the last measured joint positions; "stop": publish nothing. (read-
     # only: fixed at start-up)
     stale_behavior: "gravity_hold"
-    # Clamp commanded torques to the effort limits (each clamp is reported). false:
-    # publish them unclamped, still reported. (read-only: fixed at start-up)
+    # Clamp commanded torques to the effort limits (each clamp is reported). Only true:
+    # no torque beyond a limit goes on the wire, whatever the model (false published
+    # them). (read-only: fixed at start-up)
     clamp_efforts: true
     # Factor on the URDF effort limits used for clamping and the torque checks (0 <
     # scale <= 1 tightens them; it cannot raise them beyond what the drives give). (at

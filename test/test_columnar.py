@@ -317,7 +317,7 @@ def test_clamped_torques_and_other_parameters(setup, tmp_path):
                           tmp_path / 'messy', 'sqlite3')
     f = both(bag, tmp_path, setup, parameters={'effort_limit_scale': 0.5})
     assert 0 < f.clamped_cycles < f.cycles / 2
-    both(bag, tmp_path / 'x', setup, parameters={'effort_limit_scale': 0.3, 'clamp_efforts': False,
+    both(bag, tmp_path / 'x', setup, parameters={'effort_limit_scale': 0.3,
                                                  'stale_behavior': 'stop', 'joint_state_timeout_s': 0.0},
          storage='sqlite3')
 

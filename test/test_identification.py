@@ -580,6 +580,6 @@ def test_a_model_file_far_beyond_its_urdf_is_refused(identified, tmp_path, capsy
 
     path = _edited(identified, tmp_path, edit)
     with pytest.raises(InputError, match=reason):
-        NodeSetup.from_values({'model_file': str(path), 'clamp_efforts': False})
+        NodeSetup.from_values({'model_file': str(path)})
     line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--model', str(path))
     assert re.search(reason, line), line

@@ -192,3 +192,14 @@ def test_replay_types_numbers_with_an_exponent_as_the_node_does(text, value, tmp
     path = tmp_path / 'params.yaml'
     path.write_text(f'/**:\n  ros__parameters:\n    x: {text}\n')
     assert values_for(path, '/torque_node')[0] == {'x': value}
+
+
+def test_clamp_efforts_false_is_refused_at_start_up():
+    """clamp_efforts:=false published torques beyond the effort limits (1.2e308 N m on both
+    outputs from a model file's friction 1e308): the brief's rule (no over-limit torque on the
+    wire) wins, for the node and replay alike (NodeSetup builds their configuration)."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+
+    with pytest.raises(InputError, match='parameter clamp_efforts: must be true: no torque beyond an effort limit'):
+        NodeSetup.from_values({'clamp_efforts': False})
+    NodeSetup.from_values({'clamp_efforts': True})

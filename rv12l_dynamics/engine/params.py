@@ -323,8 +323,12 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'compensation at the last measured joint positions; "stop": publish nothing.',
               read_only=True, check=one_of('gravity_hold', 'stop')),
     ParamSpec('clamp_efforts', True,
-              'Clamp commanded torques to the effort limits (each clamp is reported). false: '
-              'publish them unclamped, still reported.', read_only=True),
+              'Clamp commanded torques to the effort limits (each clamp is reported). Only true: '
+              'no torque beyond a limit goes on the wire, whatever the model (false published them).',
+              read_only=True,
+              check=lambda v: None if v else 'must be true: no torque beyond an effort limit goes on the '
+                                             'wire (the clamp is reported on /diagnostics; '
+                                             'effort_limit_scale tightens the limits)'),
     ParamSpec('effort_limit_scale', 1.0,
               'Factor on the URDF effort limits used for clamping and the torque checks '
               '(0 < scale <= 1 tightens them; it cannot raise them beyond what the drives give).',
