@@ -13,6 +13,7 @@ from collections.abc import Hashable
 import errno
 import functools
 from pathlib import Path
+import re
 
 MAX_TEXT_BYTES = 16_000_000
 """The largest text file read, bytes: a URDF with its meshes referenced (not inlined) is well
@@ -70,4 +71,10 @@ def _strict_loader():
                 if isinstance(key, Hashable):
                     seen.add(key)
             return super().construct_mapping(node, deep)
+
+    # YAML 1.2's floats: PyYAML (YAML 1.1) reads a plain 5e-3 (no dot) as a string, and a
+    # reader that took strings as numbers took a quoted "0.3" too. Quoted scalars stay strings.
+    StrictLoader.add_implicit_resolver(
+        'tag:yaml.org,2002:float', re.compile(r'^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$'),
+        list('-+0123456789.'))
     return StrictLoader

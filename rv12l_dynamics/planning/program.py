@@ -389,29 +389,30 @@ def _pose(where: str, value: Any) -> np.ndarray:
 
 
 def _float(value: Any) -> float | None:
-    """A number from YAML: PyYAML (YAML 1.1) reads 5e-3 (no dot) as a string, so a string that
-    is a number is taken as one; booleans are not numbers."""
+    """A number from YAML (load_strict_yaml reads 5e-3 as one); a string (a quoted "0.3") and
+    a boolean are not numbers."""
     if isinstance(value, bool):
         return None
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return None
     return float(value) if isinstance(value, (int, float)) else None
+
+
+def _quoted(value: Any) -> str:
+    """What a refusal adds when a number was written as a string."""
+    strings = isinstance(value, str) or (isinstance(value, list) and any(isinstance(v, str) for v in value))
+    return ' (a quoted string: write the number without quotes)' if strings else ''
 
 
 def _number(where: str, value: Any, low: float, high: float, unit: str) -> float:
     x = _float(value)
     if x is None or not math.isfinite(x) or not (low < x <= high):
-        raise ProgramError(f'{where}: must be a number in ({low:g}, {high:g}] {unit}, got {value!r}')
+        raise ProgramError(f'{where}: must be a number in ({low:g}, {high:g}] {unit}, got {value!r}{_quoted(value)}')
     return x
 
 
 def _numbers(where: str, value: Any, n: int, unit: str) -> list[float]:
     xs = [_float(v) for v in value] if isinstance(value, list) else []
     if len(xs) != n or any(x is None or not math.isfinite(x) for x in xs):
-        raise ProgramError(f'{where}: must be {n} finite numbers ({unit}), got {value!r}')
+        raise ProgramError(f'{where}: must be {n} finite numbers ({unit}), got {value!r}{_quoted(value)}')
     return xs
 
 
