@@ -120,7 +120,7 @@ def test_advise_table():
 def test_existing_bag_refused_then_replaced_with_force(tmp_path):
     bag = tmp_path / 'seam'
     short = ['--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.5', '0.3', '1.7', '30', '50', '60',
-             '--duration', '0.5', '--dt', '0.1', '--initial', *PAPER_Q2_DEG]
+             '--duration', '0.5', '--dt', '0.05', '--initial', *PAPER_Q2_DEG]
     assert rv12l('plan', *short, '-o', str(bag)).returncode == 0
     again = rv12l('plan', *short, '-o', str(bag))
     assert again.returncode == 2 and 'already exists' in again.stderr and 'Traceback' not in again.stderr

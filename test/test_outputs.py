@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / 'bags'
 RV12L = [sys.executable, '-m', 'rv12l_dynamics.cli']
 PLAN = ['plan', '--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.5', '0.3', '1.7', '30', '50', '60',
-        '--duration', '0.5', '--dt', '0.1']
+        '--duration', '0.5', '--dt', '0.05']
 
 
 def rv12l(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

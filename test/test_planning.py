@@ -214,3 +214,20 @@ def test_the_planner_flags_a_step_where_the_node_does(robot, q0_deg, duration_s)
     node = _node_steps(robot, tr)
     assert [(j.index, j.kind) for j in tr.jumps] == node
     assert bool(node) == (duration_s == 1.0 or q0_deg is PAPER_Q1_DEG)
+
+
+def test_a_step_coarser_than_the_jump_detector_can_judge_is_refused(robot):
+    """--duration 1.3 --dt 0.5 reported 3 jumps "near a singularity": beyond 0.0667 s the
+    detector's absolute position_jump_rad (0.1 s at the speed limit) caps the step, and a joint
+    at 20 % of its speed limit read as a jump. Refused in one line; up to that step, judged."""
+    from rv12l_dynamics.engine.jumps import JumpDetector, JumpThresholds
+
+    assert JumpDetector(robot).coarsest_step_s == pytest.approx(0.1 / 1.5)
+    with pytest.raises(PlanningError, match=r'^time step dt 0.5 s is coarser than the jump detector can judge '
+                                            r'\(0.06667 s: .*take dt at most 0.06667 s$'):
+        plan_seam(robot, *START, *END, 1.3, 0.5, q_start_deg=PAPER_Q2_DEG)
+    assert plan_seam(robot, *START, *END, 5.0, 0.06, q_start_deg=PAPER_Q2_DEG, with_torques=False).jumps == []
+    # Thresholds that judge coarser steps (a params file's jumps.*) let them through.
+    wide = JumpThresholds.for_robot(robot).replace(position_jump_rad=20.0)
+    assert JumpDetector(robot, wide).coarsest_step_s > 0.5
+    plan_seam(robot, *START, *END, 5.0, 0.5, q_start_deg=PAPER_Q2_DEG, with_torques=False, thresholds=wide)

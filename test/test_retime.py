@@ -223,3 +223,19 @@ def test_the_geometric_pass_has_no_timing_to_call_a_fast_stretch_a_jump(robot):
     poses = [pose_from_xyz_aot_deg((0.5, 0.25, 1.5), (0, 0, 0)), pose_from_xyz_aot_deg((-0.5, 0.25, 1.5), (0, 0, 0))]
     r = retime(robot, poses, 0.01)
     assert not r.trajectory.jumps and r.duration_s > 1.0
+
+
+def test_a_step_retime_cannot_take_is_refused_in_one_line(robot, poses):
+    """--retime --dt 1e-5 ran past 90 s on a 1.2 s seam (every sample solved again at each
+    tightening); --dt 0.5 said "the retimed seam jumps ..., the path did not" (a step coarser
+    than the jump detector judges). Both one line, before any timing."""
+    from rv12l_dynamics.planning.retime import MIN_DT_S
+
+    with pytest.raises(RetimeError, match=r"the retimed seam's step dt \(--dt\) must be at least 0.0005 s, got 1e-05"):
+        retime(robot, poses, 1e-5, q_start=np.radians(SEAM_Q0_SMOOTH_DEG))
+    fine = _cli(*SMOOTH_START, '--retime', '--dt', '1e-5')
+    assert fine.returncode == 2 and fine.stderr.count('\n') == 1 and 'at least 0.0005 s' in fine.stderr, fine.stderr
+    coarse = _cli(*SMOOTH_START, '--retime', '--dt', '0.5')
+    assert coarse.returncode == 2 and coarse.stderr.count('\n') == 1, coarse.stderr
+    assert 'coarser than the jump detector can judge' in coarse.stderr, coarse.stderr
+    assert MIN_DT_S <= 1e-3  # the node's 1 kHz and 2 kHz cycles stay plannable

@@ -144,8 +144,9 @@ def _check_timing_args(args) -> None:
         elif args.duration is not None:
             raise InputError('--retime finds the duration: give --duration or --retime, not both '
                              '(or --advise --retime for both)')
-        if not (math.isfinite(args.dt) and args.dt > 0.0):
-            raise InputError(f'--dt must be a positive number of seconds, got {args.dt!r}')
+        from rv12l_dynamics.planning.retime import check_step
+
+        check_step(args.dt)
         if args.smooth is not None and not (math.isfinite(args.smooth) and args.smooth >= 0.0):
             raise InputError(f'--smooth must be zero or a positive number of seconds, got {args.smooth!r}')
         if args.seam_speed is not None and not (math.isfinite(args.seam_speed) and args.seam_speed > 0.0):

@@ -1047,6 +1047,14 @@ class JumpDetector:
             return ''
         return '/'.join(geometric_branch(self._model, self._data, q))
 
+    @property
+    def coarsest_step_s(self) -> float:
+        """The longest sample step (s) classify_step can judge: up to it, the position-jump
+        threshold grows with the step (position_jump_factor x speed limit x dt); beyond it the
+        absolute position_jump_rad, meant for the control rate, caps it, and a joint well within
+        its speed limit reads as a jump (at dt 0.5 s, one at 20 % of it with the defaults)."""
+        return float(np.min(self._pos_abs / self._pos_rel))
+
     def classify_step(self, q_a: np.ndarray, q_b: np.ndarray, dt_s: float, label_a: Any = None,
                       label_b: Any = None, where: str = '') -> StepClass | None:
         """What the step from q_a to q_b (rad) in dt_s (s) is, or None for an ordinary motion.

@@ -323,7 +323,7 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
                    segment_durations_s=None, solver: IKSolver | None = None,
                    min_singular_value: float = DEFAULT_MIN_SINGULAR_VALUE,
                    time_laws: Sequence[TimeLaw] | None = None,
-                   thresholds: jumps.JumpThresholds | None = None) -> Trajectory:
+                   thresholds: jumps.JumpThresholds | None = None, untimed: bool = False) -> Trajectory:
     """Cartesian motion of the tool (4x4 poses, m, relative to the base), sampled every dt_s.
 
     The joints follow the start branch: at each sample, the IK solution of that branch
@@ -336,6 +336,10 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
 
     `time_laws`: one TimeLaw per segment instead of the quintic (then `segment_durations_s`
     gives each law's duration).
+
+    A dt_s beyond what the detector can judge (JumpDetector.coarsest_step_s) is refused, unless
+    `untimed`: a grid of path positions whose steps only the absolute threshold judges (retime's
+    geometric pass).
 
     Joint rates are the paper's (section 3.1): qd = J^-1 v, qdd = J^-1 (a - Jdot qd), from
     the path's analytic twist v and its derivative a; damped least squares where J is
@@ -371,6 +375,12 @@ def plan_cartesian(robot: RobotModel, start_pose, end_pose, duration_s: float, d
             return err.sigma_min
 
     detector = JumpDetector(robot, thresholds, history=1)
+    coarsest = detector.coarsest_step_s
+    if not untimed and float(np.max(np.diff(t))) > coarsest * (1.0 + 1e-9):
+        raise PlanningError(f'time step dt {float(dt_s):g} s is coarser than the jump detector can judge '
+                            f'({coarsest:.4g} s: beyond it the absolute jumps.position_jump_rad caps the step '
+                            'a joint may make, and a joint well within its speed limit reads as a jump): '
+                            f'take dt at most {coarsest:.4g} s')
     for k, tk in enumerate(t):
         pose, twist, accel = path.at(float(tk))
         if k == 0:

@@ -59,12 +59,25 @@ over it stays within the jump detector's default torque rate (effort / TORQUE_RA
 MAX_TIGHTENINGS = 6
 """Retimes with tightened limits before giving up (a share still above 1)."""
 
+MIN_DT_S = 5e-4
+"""The finest output step (s) a retime takes: a 2 kHz control cycle, the fastest the node is
+run at (it interpolates between samples). The seam is planned again at this step after every
+tightening, an IK and a dynamics solve a sample: 1e-5 s on a 1.2 s seam ran past 90 s."""
+
 SHARE_TOL = 1e-6
 """A share of a limit up to 1 + this counts as within it (rounding)."""
 
 
 class RetimeError(PlanningError):
     """The seam cannot be retimed: it jumps, or the drives cannot hold it or the speed cap."""
+
+
+def check_step(dt_s: float) -> None:
+    """RetimeError unless dt_s (s) is a step retime takes: at least MIN_DT_S."""
+    if not (math.isfinite(dt_s) and dt_s >= MIN_DT_S):
+        raise RetimeError(f'the retimed seam\'s step dt (--dt) must be at least {MIN_DT_S:g} s, got {dt_s!r} (a 2 kHz '
+                          'control cycle: the node interpolates between samples, and every sample is solved again '
+                          'at each tightening of the limits)')
 
 
 @dataclass
@@ -119,7 +132,7 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
         accel_limit_rad_s2: one number for every joint or one per joint (rad/s^2); None: the
             jump detector's acceleration thresholds.
         seam_speed_m_s: the tool origin's top speed along the path (m/s); None: no cap.
-        dt_s: output sample step (s).
+        dt_s: output sample step (s), at least MIN_DT_S.
         smooth_s: window (s) over which the time-optimal timing is averaged so that the
             torques ramp instead of stepping (_Profile); 0 for the bang-bang timing itself.
         thresholds: the jump detector's (JumpThresholds; None: the node's defaults), which
@@ -130,6 +143,7 @@ def retime(robot: RobotModel, poses: Sequence[np.ndarray], dt_s: float, q_start=
             held, or the result still breaks a limit after MAX_TIGHTENINGS retimes;
         InputError (from the planner): bad poses or start.
     """
+    check_step(dt_s)
     vlim = robot.limits.velocity_rad_s
     tau_lim = robot.limits.effort_nm
     alim = _accel_limits(robot, accel_limit_rad_s2)
@@ -209,7 +223,7 @@ def _geometric_segments(robot, poses, n, q_start, branch, solver, thresholds) ->
     q0 = q_start
     for i, (a, b) in enumerate(zip(poses, poses[1:])):
         traj = plan_cartesian(robot, a, b, 1.0, 1.0 / n, q_start=q0, branch=branch if i == 0 else None,
-                              solver=solver, thresholds=thresholds, time_laws=[_uniform])
+                              solver=solver, thresholds=thresholds, time_laws=[_uniform], untimed=True)
         if traj.jumps:
             j = traj.jumps[0]
             raise RetimeError(
