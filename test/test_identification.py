@@ -532,7 +532,8 @@ def test_a_model_file_of_another_arm_is_refused_and_a_copy_of_its_urdf_is_not(id
 
     other = _other_arm(tmp_path)
     model = str(identified[1])  # identified on the bundled RV12L (urdf: null)
-    reason = "was identified on another robot .*joint 'joint_3': origin xyz .* in the model's URDF, .* in the loaded robot's"
+    reason = ("was identified on another robot .*joint 'joint_3': origin xyz .* in the model's URDF, "
+              ".* in the loaded robot's")
     with pytest.raises(InputError, match=reason):
         NodeSetup.from_values({'model_file': model, 'urdf_path': str(other)})
     with pytest.raises(InputError, match=reason):

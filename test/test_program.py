@@ -96,7 +96,8 @@ GOOD = {'xyz_m': [0.85, -0.328, 1.569], 'aot_deg': [-17.7, 35.4, 41.6]}
     # a quoted number was taken as the number
     ('seams:\n  - {name: s1, start: {xyz_m: [0.85, -0.328, 1.569], aot_deg: [-17.7, 35.4, 41.6]}, '
      'end: {xyz_m: [0.956, -0.257, 1.279], aot_deg: [-40.2, 25.7, 82.3]}, speed_m_s: "0.3"}\n',
-     "seam s1: speed_m_s: must be a number in (0, 5] m/s, got '0.3' (a quoted string: write the number without quotes)"),
+     "seam s1: speed_m_s: must be a number in (0, 5] m/s, got '0.3' (a quoted string: write the number "
+     'without quotes)'),
     ({'seams': [{'name': 's1', 'start': GOOD, 'end': {'xyz_m': [0.85, '-0.3', 1.569], 'aot_deg': [-17.7, 35.4, 41.6]},
                  'duration_s': 1}]}, 'seam s1: end: xyz_m: must be 3 finite numbers (m), got'),
     ({'home_deg': [0, 0, 0, 0, 0, 'x'], 'seams': [{'name': 's1', 'start': GOOD, 'end': GOOD, 'duration_s': 1}]},

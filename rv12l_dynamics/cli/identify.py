@@ -105,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
         val = validate(robot.pin_model, vs, nominal, ident.parameters)
         from rv12l_dynamics.identification.validation import contact_thresholds
 
-        identified = modelfile.apply(modelfile.from_document(modelfile.document(ident, robot, robot.urdf_xml, args.bags)), robot)
+        fitted = modelfile.from_document(modelfile.document(ident, robot, robot.urdf_xml, args.bags))
+        identified = modelfile.apply(fitted, robot)
         val.contact_threshold_nm = contact_thresholds(identified, vs)
     doc = None
     if target is not None:

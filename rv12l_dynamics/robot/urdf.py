@@ -254,7 +254,8 @@ CHAIN_TOLERANCE = 1e-6
 still be the same robot: a URDF written again with fewer digits (xacro, a CAD export)."""
 
 
-def chain_difference(ours: list[dict], theirs: list[dict], labels: tuple[str, str] = ('one', 'the other')) -> str | None:
+def chain_difference(ours: list[dict], theirs: list[dict],
+                     labels: tuple[str, str] = ('one', 'the other')) -> str | None:
     """The first difference between two chain_joints() (None: the same robot), in words:
     `joint 'joint_2': origin xyz 0 0 0.45 in <labels[0]>, 0 0 0.4 in <labels[1]>`."""
     def shown(v):
