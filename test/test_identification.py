@@ -584,3 +584,15 @@ def test_a_model_file_far_beyond_its_urdf_is_refused(identified, tmp_path, capsy
         NodeSetup.from_values({'model_file': str(path)})
     line = fails(capsys, 'point', '--q', '0', '90', '0', '0', '0', '0', '--model', str(path))
     assert re.search(reason, line), line
+
+
+def test_torque_node_refuses_a_model_of_another_arm_and_clamp_efforts_false_at_start(identified, tmp_path, ros_env):
+    """The node process itself (not only its configuration build): one line, exit status 2."""
+    from ros_peer import NodeProcess
+
+    other = _other_arm(tmp_path)
+    code, lines = NodeProcess(ros_env, ['-p', f'model_file:={identified[1]}', '-p', f'urdf_path:={other}']).exit_lines()
+    assert code == 2 and len(lines) == 1 and 'was identified on another robot' in lines[0], lines
+    assert "joint 'joint_3': origin xyz" in lines[0], lines
+    code, lines = NodeProcess(ros_env, ['-p', 'clamp_efforts:=false']).exit_lines()
+    assert code == 2 and len(lines) == 1 and 'parameter clamp_efforts: must be true' in lines[0], lines
