@@ -544,6 +544,9 @@ def test_a_model_file_of_another_arm_is_refused_and_a_copy_of_its_urdf_is_not(id
     named = _edited(identified, tmp_path, lambda doc: doc.update(urdf=str(other)))
     with pytest.raises(InputError, match=f'urdf: {other}'):
         NodeSetup.from_values({'model_file': str(named)})
+    gone = _edited(identified, tmp_path, lambda doc: doc.update(urdf=str(tmp_path / 'moved.urdf')))
+    with pytest.raises(InputError, match=r'its urdf: cannot be checked .*URDF file not found: .*moved.urdf \(moved\?'):
+        NodeSetup.from_values({'model_file': str(gone)})
     # The same robot from a copy elsewhere (robot_description, another path) is the same robot.
     copy = tmp_path / 'copy.urdf'
     copy.write_text(default_urdf_path().read_text())

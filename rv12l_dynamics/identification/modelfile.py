@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from rv12l_dynamics.bags.outputs import Kind, claim, first_line_foreign, staged
-from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.errors import InputError, ModelError
 from rv12l_dynamics.identification.parameters import N_INERTIAL
 from rv12l_dynamics.robot.friction import FRICTION_VELOCITY_RAD_S
 from rv12l_dynamics.robot.payload import Payload
@@ -214,9 +214,9 @@ def check_robot(mf: ModelFile, robot) -> None:
     try:
         _, theirs_root = read_urdf(source)
         theirs = chain_joints(theirs_root, mf.base_link, mf.tool_link)
-    except InputError as err:
+    except (InputError, ModelError) as err:
         raise ModelFileError(f'model file {mf.path}: its urdf: cannot be checked against the loaded robot: '
-                             f'{err}') from None
+                             f'{err} (moved? point its urdf: at the file)') from None
     ours = chain_joints(read_urdf(robot.urdf_xml)[1], robot.base_link, robot.tool_link)
     diff = chain_difference(theirs, ours, ('the model\'s URDF', 'the loaded robot\'s'))
     if diff is not None:
