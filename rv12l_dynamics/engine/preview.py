@@ -53,6 +53,11 @@ so that its cycles too are served, not checked live."""
 ANCHOR_WINDOW_ROWS = 512
 """Rows looked back from a row for the wrist-flip anchor when the cycles stop serving a preview."""
 
+LEAD_ROWS = ANCHOR_WINDOW_ROWS
+"""Rows evaluated before a deferred start, at most: the handoff from what runs until then (a
+hold, or the trajectory in force, which its own preview covers) is checked as the cycles meet
+it, and a start hours ahead costs the same as one now (the wait is not evaluated row by row)."""
+
 
 @dataclass
 class Timeline:
@@ -202,6 +207,7 @@ class Preview:
     elapsed_s: float
     peak_share: np.ndarray
     motion_s: float = 0.0
+    wait_s: float = 0.0  # from receipt to activation, s (a deferred start: queued until then)
     rows: int = 0  # rows evaluated at receipt (the timeline goes on: Timeline.extend)
     end_s: float = -math.inf  # the last of them, s
 
@@ -230,7 +236,7 @@ class Preview:
         duration = self.end_s - self.activation_s
         values = [('events', str(len(events))), ('samples', str(self.rows)), ('rate_hz', f'{self.rate_hz:g}'),
                   ('duration_s', f'{self.motion_s:.6g}'), ('previewed_s', f'{duration:.6g}'),
-                  ('start_in_s', f'{self.activation_s - self.origin_s:.6g}')]
+                  ('start_in_s', f'{self.activation_s - self.origin_s:.6g}'), ('wait_s', f'{self.wait_s:.6g}')]
         # (Not the time the evaluation took: replay's outputs are the same bytes on every run.)
         for i, e in enumerate(events[:MAX_LISTED_EVENTS]):
             values += [(f'event.{i}.t_from_start_s', f'{e.t_s - self.origin_s:.6f}'),
@@ -247,6 +253,9 @@ class Preview:
             top = max(events, key=lambda e: e.severity)
             message = (f'{len(events)} event(s) predicted over {duration:.3f} s; first {top.severity.name}: '
                        f'{top.kind.value} at {top.t_s - self.origin_s:.3f} s from the start: {top.cause}')
+        if self.wait_s > 0:
+            message += (f'; queued: starts in {self.wait_s:.6g} s (a trajectory received before then replaces it '
+                        'from its own start)')
         if self.motion_s > duration:
             message += (f' (the first {duration:.0f} s of {self.motion_s:.0f} s previewed, HORIZON_S; the rest '
                         'is checked as it runs)')
@@ -259,9 +268,10 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     """Evaluate a prepared trajectory's plan from from_s (default activation_s) to its last
     point (and one row past it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts
     from `state` (taken over; None: fresh), the state at from_s. A start deferred after now
-    is evaluated from now (from_s): the rows before activation_s sample what runs until
-    then (the plan keeps it), so that the handoff is checked as the cycles will meet it;
-    only the events from activation_s on are the trajectory's (Preview.events)."""
+    is evaluated from now (from_s), or from LEAD_ROWS rows before activation_s if that is
+    later: the rows before activation_s sample what runs until then (the plan keeps it), so
+    that the handoff is checked as the cycles will meet it; only the events from activation_s
+    on are the trajectory's (Preview.events). HORIZON_S counts from activation_s."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
@@ -271,6 +281,10 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     # Rows at activation + k / rate (the grid hits the activation), from from_s on, after the
     # detector's last sample (a cycle at the very time the trajectory came).
     offset = -math.floor((activation_s - from_s) / period) if from_s is not None and from_s < activation_s else 0
+    # A longer wait starts LEAD_ROWS before activation: the detector's first step spans the
+    # gap (its thresholds grow with the step's time, and the events before activation are not
+    # the trajectory's), the rows after it settle its state on what runs then.
+    offset = max(offset, -LEAD_ROWS)
     while state.t_last is not None and activation_s + offset * period <= state.t_last:
         offset += 1
     total = max(1, int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset)
@@ -282,4 +296,5 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     timeline.served = timeline.events[bisect_right(timeline._event_t, timeline.served_after_s):]
     level = max((int(e.severity) for e in timeline.served), default=diagnostics.OK)
     return Preview(timeline, origin, activation_s, rate_hz, level, time.perf_counter() - start,
-                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s, timeline.rows, timeline.end_s)
+                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s,
+                   0.0 if from_s is None else max(0.0, activation_s - from_s), timeline.rows, timeline.end_s)
