@@ -280,6 +280,37 @@ def test_a_clean_seam_gets_an_ok_preview(cell, robot):
     assert 0.0 < float(v['peak_torque_share.joint_2']) < 1.0
 
 
+def test_a_far_future_trajectory_is_queued_and_a_later_one_replaces_it(cell, robot):
+    """A trajectory stamped in 2038 is previewed as at once as one starting now (its wait is
+    not evaluated row by row), its status says it is queued, and a trajectory stamped now,
+    sent after it, is still taken (JTC: it replaces the queued one from its own start).
+    Before, the first one's preview evaluated the whole wait at 500 Hz and the node took no
+    other trajectory, for good."""
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([5, 0, 0, 0, 0, 0]), 2.0)
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=float(2**31 - 10))
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 30), \
+        cell.node.output()
+    status, _ = _preview(cell.peer, since)
+    v = values(status)
+    assert 'queued: starts in' in status.message and float(v['wait_s']) > 1e8, status.message
+    assert int(v['samples']) < 2 * 1001, v['samples']  # the 2 s trajectory and a short lead-in
+    later = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=0.0)
+
+    def taken():
+        cell.publish_state()
+        s = latest_status(cell.peer, 'input validation', later)
+        return s is not None and values(s).get('trajectories_accepted') == '2'
+    assert cell.peer.wait_for(taken, 30), cell.node.output()
+
+    def previewed_now():
+        s = latest_status(cell.peer, 'trajectory preview', later)
+        return s is not None and values(s)['wait_s'] == '0'
+    assert cell.peer.wait_for(previewed_now, 10), latest_status(cell.peer, 'trajectory preview', later)
+
+
 def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot):
     """preview.on_jump reject: the predicted ERROR refuses the trajectory before it moves
     (input validation names the reason), the node goes on with what it did: the cycles over
