@@ -552,3 +552,40 @@ def test_a_damaged_sqlite_page_loses_only_its_rows(tmp_path):
     assert f'inputs: joint_states {total - lost}' in got.stdout
     commands = [t for topic, t, _ in read_messages(tmp_path / 'out') if topic == '/effort_controller/commands']
     assert max(commands) >= EPOCH_NS + 1_000_000 + (total - 1) * 2_000_000 - 2_000_000
+
+
+def test_a_trajectory_stamped_far_ahead_is_previewed_without_its_wait(tmp_path, setup):
+    """The smooth seam's trajectory restamped 600 s ahead: its preview evaluates the seam and a
+    short lead-in, not the 300 000 rows of the wait (a bag restamped to 2038 never finished:
+    the wait was evaluated row by row at the control rate)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from rv12l_dynamics.engine.preview import LEAD_ROWS
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'ahead'
+    with AnyReader([BAGS / 'paper_seam_smooth'], default_typestore=ts) as reader, Writer(bag, version=9) as w:
+        conns = {}
+        for conn, t, raw in reader.messages():
+            if conn.topic not in conns:
+                conns[conn.topic] = w.add_connection(conn.topic, conn.msgtype, typestore=ts)
+            if conn.topic == '/joint_trajectory':
+                msg = ts.deserialize_cdr(raw, conn.msgtype)
+                msg.header.stamp.sec = t // 1_000_000_000 + 600
+                points = len(msg.points)
+                seam_s = msg.points[-1].time_from_start.sec + msg.points[-1].time_from_start.nanosec * 1e-9
+                raw = ts.serialize_cdr(msg, conn.msgtype)
+            w.write(conns[conn.topic], t, raw)
+    assert points > 1
+    replay_bag(bag, tmp_path / 'out', ReplayOptions(), setup=setup)
+    with AnyReader([tmp_path / 'out'], default_typestore=ts) as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        previews = [s for c, _, raw in reader.messages(connections=conns)
+                    for s in ts.deserialize_cdr(raw, c.msgtype).status if s.name.endswith('trajectory preview')]
+    assert previews
+    v = {kv.key: kv.value for kv in previews[-1].values}
+    rate_hz = float(v['rate_hz'])
+    assert int(v['samples']) <= seam_s * rate_hz + LEAD_ROWS + 3, v
+    assert float(v['wait_s']) > 590 and 'queued: starts in' in previews[-1].message, previews[-1].message
