@@ -16,7 +16,11 @@ thread and its publication included), one trajectory every --gap s (after the pr
 ended: each starts from rest), while this process publishes joint_states at 200 Hz, held at the
 seam's start (the node logs the step back to them at each seam's end: expected).
 
-    PYTHONPATH=. python bench/bench_preview.py [--rate 1000] [--repeats 20] [--dds [--gap 5.5] [--domain 63]]
+With --hold-s S the seam's last point is held S s more and the trajectory is previewed as
+under preview.on_jump "reject" (whole, up to preview.REJECT_MAX_S): the cost per s of it.
+
+    PYTHONPATH=. python bench/bench_preview.py [--rate 1000] [--repeats 20] [--hold-s 595]
+        [--dds [--gap 5.5] [--domain 63]]
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=20)
     parser.add_argument('--jump', action='store_true', help='the seam from its jumping start (a branch flip)')
     parser.add_argument('--dds', action='store_true', help='over DDS to a torque_node process (see above)')
+    parser.add_argument('--hold-s', type=float, default=0.0,
+                        help='hold the last point this much longer, s, previewed whole as under "reject"')
     parser.add_argument('--gap', type=float, default=5.5, help='with --dds: s between two trajectories')
     parser.add_argument('--domain', type=int, default=63, help='with --dds: ROS_DOMAIN_ID')
     args = parser.parse_args()
@@ -65,17 +71,25 @@ def main() -> int:
         p.positions, p.velocities, p.accelerations = seam.q[k].tolist(), seam.qd[k].tolist(), seam.qdd[k].tolist()
         p.time_from_start.sec, p.time_from_start.nanosec = int(tk), int(round((tk - int(tk)) * 1e9))
         msg.points.append(p)
+    if args.hold_s > 0:
+        p = JointTrajectoryPoint()
+        p.positions, p.velocities, p.accelerations = seam.q[-1].tolist(), [0.0] * 6, [0.0] * 6
+        tk = float(seam.t_s[-1] - seam.t_s[0]) + args.hold_s
+        p.time_from_start.sec, p.time_from_start.nanosec = int(tk), int(round((tk - int(tk)) * 1e9))
+        msg.points.append(p)
+    duration_s = float(seam.t_s[-1] - seam.t_s[0]) + args.hold_s
     raw = serialize_message(msg)  # header stamp 0: starts when it comes
     if args.dds:
         return over_dds(args, raw, seam.q[0], robot.joint_names, len(seam.t_s))
-    config = PipelineConfig(control_rate_hz=args.rate, trajectory_velocity_margin=1e3)
+    config = PipelineConfig(control_rate_hz=args.rate, trajectory_velocity_margin=1e3,
+                            preview_on_jump='reject' if args.hold_s > 0 else 'warn')
     p = TorquePipeline(robot, config)
     now = 100.0
     p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
     p.cycle(now)
     total, preview, install, cpu = [], [], [], []
     for _ in range(args.repeats + 1):  # the first one warms up (imports, the worker's engine)
-        now += 10.0
+        now += duration_s + 5.0
         p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
         t0, c0 = time.perf_counter(), time.thread_time()
         request = p.trajectory_request(now)
@@ -89,10 +103,17 @@ def main() -> int:
         cpu.append(c1 - c0)
         preview.append(prepared.preview.elapsed_s)
         install.append(t2 - t1)
-        p.cycle(now + 6.0)  # past its end: the next one starts from rest
+        p.cycle(now + duration_s + 1.0)  # past its end: the next one starts from rest
     total, preview, install, cpu = total[1:], preview[1:], install[1:], cpu[1:]
     rows = prepared.preview.timeline.rows
     events = prepared.preview.events
+    if args.hold_s > 0:
+        print(f'# bench_preview --hold-s: the paper\'s seam held to {duration_s:g} s, previewed whole at {args.rate:g} Hz '
+              f'= {rows} rows; {args.repeats} repeats; load {load()}')
+        print(f'  the evaluation (preview_plan): median {1e3 * statistics.median(preview):.1f} ms = '
+              f'{1e3 * statistics.median(preview) / duration_s:.2f} ms per s of trajectory; thread CPU of the whole '
+              f'preparation {1e3 * statistics.median(cpu) / duration_s:.2f} ms per s')
+        return 0
 
     # The per-sample detector over the same rows, in the same run.
     t = np.array([prepared.preview.timeline.t_at(k) for k in range(rows)])

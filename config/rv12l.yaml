@@ -143,12 +143,15 @@
       trajectory_rate_hz: 100.0
     preview:
       # What a trajectory's preview does with a predicted ERROR (each trajectory is
-      # evaluated whole at the control rate when it comes, before its start, and its
+      # evaluated at the control rate when it comes, before its start, and its
       # "trajectory preview" status published on /diagnostics): "warn": the status says
-      # it, the trajectory runs; "reject": the trajectory is refused before it moves,
-      # with the reason, and the one in force goes on. At run time it may only be made
-      # stricter (warn -> reject) than at start-up. (at run time it may only be made
-      # stricter (warn -> reject) than at start-up)
+      # it, the trajectory runs (the status covers its first 120 s, the rest is checked
+      # as it runs); "reject": the trajectory is evaluated whole before it is accepted,
+      # in the worker thread (about 1.3 ms of CPU per s of trajectory at 500 Hz, 2.6 ms
+      # at 1 kHz), and refused before it moves if it predicts an ERROR or runs longer
+      # than 600 s, with the reason; the one in force goes on. At run time it may only
+      # be made stricter (warn -> reject) than at start-up. (at run time it may only be
+      # made stricter (warn -> reject) than at start-up)
       on_jump: "warn"
     contact:
       # Supervise the torque residual (a generalized-momentum observer on the efforts

@@ -340,6 +340,37 @@ def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot
         cell.close()
 
 
+def test_with_preview_reject_a_flip_past_the_horizon_is_refused_and_too_long_a_seam_too(ros_env, robot):
+    """preview.on_jump reject evaluates a trajectory whole before it accepts it: a flip 125 s in
+    (past the HORIZON_S of a preview under "warn") is refused; one over REJECT_MAX_S is
+    refused with that reason. Before, the flip was accepted and would have run."""
+    from rv12l_dynamics.engine.preview import HORIZON_S, REJECT_MAX_S
+
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
+                          '-p', 'joint_state_timeout_s:=2.0', '-p', 'preview.on_jump:=reject'])
+    try:
+        seam, window, t = _jump_window(robot)
+        q = seam.q[window]
+        cell.q = q[0].copy()
+        cell.wait_efforts(5)
+        late = HORIZON_S + 5.0
+        since = time.monotonic()
+        cell.peer.publish_trajectory(NAMES, np.concatenate([[0.0], late + t]), np.vstack([q[:1], q]), start_s=0.0)
+
+        def refused(words):
+            cell.publish_state()
+            s = latest_status(cell.peer, 'input validation', since)
+            return s is not None and words in s.message
+        assert cell.peer.wait_for(lambda: refused('preview predicts branch_flip'), 30), cell.node.output()
+        since = time.monotonic()
+        cell.peer.publish_trajectory(NAMES, [0.0, REJECT_MAX_S + 1.0], [q[0], q[0]], start_s=0.0)
+        assert cell.peer.wait_for(lambda: refused(f'over the {REJECT_MAX_S:g} s'), 30), cell.node.output()
+        s = latest_status(cell.peer, 'input validation', since)
+        assert values(s)['trajectories_rejected'] == '2' and values(s)['trajectories_accepted'] == '0', s
+    finally:
+        cell.close()
+
+
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell

@@ -13,6 +13,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from rv12l_dynamics.engine.annotate import DEFAULT_RATE_HZ
+from rv12l_dynamics.engine.preview import HORIZON_S, REJECT_MAX_S
 from rv12l_dynamics.errors import InputError
 
 if TYPE_CHECKING:
@@ -303,10 +304,13 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               read_only=True, check=between(0.0, 1000.0, '')),
     ParamSpec('preview.on_jump', 'warn',
               'What a trajectory\'s preview does with a predicted ERROR (each trajectory is '
-              'evaluated whole at the control rate when it comes, before its start, and its '
+              'evaluated at the control rate when it comes, before its start, and its '
               '"trajectory preview" status published on /diagnostics): "warn": the status says it, '
-              'the trajectory runs; "reject": the trajectory is refused before it moves, with the '
-              'reason, and the one in force goes on. At run time it may only be made stricter '
+              f'the trajectory runs (the status covers its first {HORIZON_S:g} s, the rest is checked as it '
+              'runs); "reject": the trajectory is evaluated whole before it is accepted, in the '
+              'worker thread (about 1.3 ms of CPU per s of trajectory at 500 Hz, 2.6 ms at 1 kHz), and '
+              f'refused before it moves if it predicts an ERROR or runs longer than {REJECT_MAX_S:g} s, with the '
+              'reason; the one in force goes on. At run time it may only be made stricter '
               '(warn -> reject) than at start-up.',
               check=one_of('warn', 'reject'), tighter='higher', order=('warn', 'reject')),
     ParamSpec('trajectory_timeout_s', 0.0,

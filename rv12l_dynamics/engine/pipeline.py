@@ -18,7 +18,8 @@ from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.evaluation import Engine
 from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
-from rv12l_dynamics.engine.preview import CHUNK_ROWS, Preview, Timeline, preview_plan
+from rv12l_dynamics.engine.preview import (
+    CHUNK_ROWS, HORIZON_S, REJECT_MAX_S, Preview, Timeline, motion_s, preview_plan, refusal_too_long)
 from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
@@ -424,10 +425,14 @@ class TorquePipeline:
                                       max_points=self.sampler.max_points), self.trajectory_limits())
                 return PreparedTrajectory(request, traj, None, None)
             plan = self.sampler.prepare(traj, request.now_s, request.state, self.trajectory_limits())
-            steps, preview = self._preview(request, plan)
+            reject = self.config.preview_on_jump == 'reject'  # read once: it may change meanwhile
+            steps, preview = self._preview(request, plan, reject)
             reason = None
-            if preview is not None and preview.level >= diagnostics.ERROR and self.config.preview_on_jump == 'reject':
-                reason = f'trajectory rejected: {preview.refusal()}'
+            if preview is not None and reject:
+                if not preview.timeline.complete:
+                    reason = f'trajectory rejected: {refusal_too_long(preview.motion_s)}'
+                elif preview.level >= diagnostics.ERROR:
+                    reason = f'trajectory rejected: {preview.refusal()}'
             return PreparedTrajectory(request, traj, plan, reason, steps=steps, preview=preview)
         except LimitsError as err:
             note = ''
@@ -439,8 +444,10 @@ class TorquePipeline:
         except InputError as err:
             return PreparedTrajectory(request, traj, None, f'trajectory rejected: {err}')
 
-    def _preview(self, request: TrajectoryRequest, plan: PreparedPlan) -> tuple[dict[int, StepClass], Preview | None]:
-        """The trajectory's classified steps and its preview (any thread: its own engine)."""
+    def _preview(self, request: TrajectoryRequest, plan: PreparedPlan,
+                 reject: bool = False) -> tuple[dict[int, StepClass], Preview | None]:
+        """The trajectory's classified steps and its preview (any thread: its own engine); with
+        `reject` (preview.on_jump), whole up to REJECT_MAX_S: one longer has its first HORIZON_S."""
         robot = request.robot or self.robot
         engine = self._preview_engine(robot, request.thresholds)
         cfg = self.config
@@ -456,8 +463,11 @@ class TorquePipeline:
                                                     activation, start, start_note=note)
         if request.detector is None or not cfg.control_rate_hz > 0:
             return steps, None
+        # Whole under "reject", so that a refused trajectory is never executed.
+        whole = reject and motion_s(plan, activation) <= REJECT_MAX_S
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
-                                   cfg.effort_limits_nm, from_s=request.now_s)
+                                   cfg.effort_limits_nm, from_s=request.now_s,
+                                   horizon_s=math.inf if whole else HORIZON_S)
 
     def _preview_engine(self, robot: RobotModel, thresholds: JumpThresholds | None) -> Engine:
         """This thread's engine for previews, set up for robot and thresholds (None: the detector's)."""

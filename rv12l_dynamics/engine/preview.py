@@ -50,6 +50,11 @@ the status says what was covered. The evaluation of a longer one goes on ahead o
 (Timeline.extend: the node's worker keeps it ahead, replay extends it as its cycles need),
 so that its cycles too are served, not checked live."""
 
+REJECT_MAX_S = 600.0
+"""Under preview.on_jump "reject" a trajectory is evaluated whole before it is accepted (so that
+a refused one is never executed, whatever its length), in the worker thread: at most this much
+of it from its activation, s; a longer one is refused (refusal_too_long)."""
+
 ANCHOR_WINDOW_ROWS = 512
 """Rows looked back from a row for the wrist-flip anchor when the cycles stop serving a preview."""
 
@@ -262,20 +267,36 @@ class Preview:
         return diagnostics.Status(self.level, f'{node_name}: {PREVIEW_CHECK}', message, hardware_id, values)
 
 
+def refusal_too_long(motion_s: float) -> str:
+    """Why preview.on_jump "reject" refuses a trajectory of motion_s (s from its activation to its
+    last point) over REJECT_MAX_S (one line)."""
+    return (f'it runs {motion_s:.6g} s from its activation, over the {REJECT_MAX_S:g} s that preview.on_jump '
+            '"reject" evaluates whole before it accepts a trajectory. What to do: send the seam in parts of '
+            f'at most {REJECT_MAX_S:g} s, or set preview.on_jump to "warn" (the preview then covers the first '
+            f'{HORIZON_S:g} s and the rest is checked as it runs)')
+
+
+def motion_s(prepared: PreparedPlan, activation_s: float) -> float:
+    """A prepared trajectory's time from activation_s to its last point, s (0 if past)."""
+    checked = prepared.checked
+    return max(0.0, checked.start_time_s + float(checked.time_from_start_s[-1]) - activation_s)
+
+
 def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepClass], activation_s: float,
                  rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray,
-                 from_s: float | None = None) -> Preview:
+                 from_s: float | None = None, horizon_s: float = HORIZON_S) -> Preview:
     """Evaluate a prepared trajectory's plan from from_s (default activation_s) to its last
     point (and one row past it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts
     from `state` (taken over; None: fresh), the state at from_s. A start deferred after now
     is evaluated from now (from_s), or from LEAD_ROWS rows before activation_s if that is
     later: the rows before activation_s sample what runs until then (the plan keeps it), so
     that the handoff is checked as the cycles will meet it; only the events from activation_s
-    on are the trajectory's (Preview.events). HORIZON_S counts from activation_s."""
+    on are the trajectory's (Preview.events). horizon_s (HORIZON_S; inf: whole) counts from
+    activation_s."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
-    end = max(origin + float(checked.time_from_start_s[-1]), activation_s)
+    end = activation_s + motion_s(prepared, activation_s)
     period = 1.0 / rate_hz
     state = state if state is not None else engine.initial_state()
     # Rows at activation + k / rate (the grid hits the activation), from from_s on, after the
@@ -288,7 +309,7 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     while state.t_last is not None and activation_s + offset * period <= state.t_last:
         offset += 1
     total = max(1, int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset)
-    rows = min(total, int(HORIZON_S * rate_hz) + 1 - min(offset, 0))
+    rows = total if horizon_s == math.inf else min(total, int(horizon_s * rate_hz) + 1 - min(offset, 0))
     timeline = Timeline(prepared, steps, activation_s, period, 0, [], [], state.copy(), state.count,
                         engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset, total_rows=total,
                         state=state, origin_s=origin, robot=engine.robot, thresholds=engine.detector.thresholds)
