@@ -1195,6 +1195,28 @@ def test_the_controller_trajectory_is_switched_off_by_its_parameter(ros_env, rob
         c.close()
 
 
+def test_both_outputs_off_is_a_monitor_and_says_so(ros_env):
+    """outputs.effort_commands and outputs.joint_trajectory_controller false: the node commands
+    nothing and its log says so (before: "commanding joint_1 ... at 500 Hz"), one WARN naming
+    both parameters; the cycles go on (~/feedforward)."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                       '-p', 'outputs.effort_commands:=false', '-p', 'outputs.joint_trajectory_controller:=false'])
+    try:
+        def cycling():
+            c.publish_state()
+            return len(c.peer.feedforward) >= 20
+        assert c.peer.wait_for(cycling, 15, 0.005), c.node.output()
+        lines = c.node.output().splitlines()
+        assert not any('commanding joint_1' in line for line in lines), lines
+        assert any('monitoring (commanding nothing) joint_1' in line for line in lines), lines
+        warned = [line for line in lines if '[WARN]' in line and 'are both false' in line]
+        assert len(warned) == 1 and 'outputs.joint_trajectory_controller' in warned[0], lines
+        assert c.peer.publishers_of('effort_controller/commands') == []
+        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == []
+    finally:
+        c.close()
+
+
 def test_the_controller_trajectory_on_the_nodes_own_input_stops_it_with_the_reason(ros_env):
     node = NodeProcess(ros_env, ['-r', 'joint_trajectory:=joint_trajectory_controller/joint_trajectory'])
     try:

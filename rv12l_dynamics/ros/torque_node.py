@@ -313,10 +313,19 @@ class TorqueNode(Node):
         if self._receiver is not None and not self._receiver.wait_ready(RECEIVER_READY_TIMEOUT_S):
             self.get_logger().warn(f'the trajectory receiver did not subscribe {self._receiver.topic} within '
                                    f'{RECEIVER_READY_TIMEOUT_S:g} s: trajectories published until it does are lost')
+        # Both outputs off is a monitor (a run beside another controller, to watch its torques
+        # and jumps): said so, not refused; "commanding" would be false.
+        commands = values['outputs.effort_commands'] or values['outputs.joint_trajectory_controller']
+        what = 'commanding' if commands else 'monitoring (commanding nothing)'
         self.get_logger().info(
-            f'commanding {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
+            f'{what} {", ".join(self.joints)} at {values["control_rate_hz"]:g} Hz '
             f'({self.robot.nq}-joint chain {self.robot.base_link} -> {self.robot.tool_link}, '
             f'payload {self.robot.payload.mass_kg:g} kg)')
+        if not commands:
+            self.get_logger().warn(
+                'outputs.effort_commands and outputs.joint_trajectory_controller are both false: no effort command '
+                'and no trajectory for joint_trajectory_controller is published; the torques go to ~/feedforward '
+                'and ~/torque_terms, the checks to /diagnostics. Set one of them true to command the arm')
 
     # -- set-up ---------------------------------------------------------------------------
 
