@@ -93,6 +93,23 @@ def test_gravity_hold_is_not_checked(robot):
     assert p.check(r, 5.0) == [] and p.detector.samples == 0
 
 
+def test_events_with_no_trajectory_are_at_no_time_from_a_start(robot):
+    """The measured state at a wrist singularity, no trajectory ever sent: the singularity's
+    status says no "s from the start" (there is no start; before, the time since the first cycle
+    was given as one). A trajectory's own events keep their time from its start."""
+    p = TorquePipeline(robot, PipelineConfig(joint_state_timeout_s=0.0))
+    q = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])  # q5 = 0: wrist singular
+    p.joint_state(robot.joint_names, q, np.zeros(6), 1.0, 1.0)
+    events = []
+    for now_s in np.arange(1.0, 30.0, 0.5):
+        events += p.cycle(float(now_s)).events
+    assert any(e.kind.value == 'singularity' for e in events), [e.kind for e in events]
+    assert all(e.t_from_start_s is None for e in events), events
+    texts = [s.message for s in p.statuses('torque_node', 30.0)]
+    assert any('singular' in t for t in texts), texts
+    assert not any('from the start' in t for t in texts), texts
+
+
 def test_a_trajectory_before_the_first_joint_state_starts_from_that_state(robot, dyn):
     """It waits for the state (not sampled from zeros), then runs from it: the first cycles
     command the torques of the measured pose, moving towards the goal."""

@@ -773,7 +773,7 @@ class ColumnarRunner:
         n_cl = int(np.count_nonzero(cy['any_cl'][sl]))
         p.clamp_count += n_cl
         src = 'trajectory' if cy['use'][L] else 'measured'
-        origin = p.origin_s
+        origin = p.origin_s if cy['use'][L] else None  # as TorquePipeline.command(): no trajectory, no start
         if cy['use'][L] and cy['gen'] is not None:
             step_origin = p.steps.get(int(cy['gen'][L]), (None, None))[0]
             origin = origin if step_origin is None else step_origin

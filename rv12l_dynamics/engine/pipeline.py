@@ -19,7 +19,7 @@ from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.evaluation import Engine
 from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
 from rv12l_dynamics.engine.preview import (
-    CHUNK_ROWS, HORIZON_S, REJECT_MAX_S, Preview, Timeline, motion_s, preview_plan, refusal_too_long)
+    CHUNK_ROWS, REJECT_MAX_S, Preview, Timeline, motion_s, preview_plan, refusal_too_long)
 from rv12l_dynamics.robot.friction import friction_torque
 from rv12l_dynamics.robot.payload import Payload
 from rv12l_dynamics.engine import diagnostics
@@ -133,8 +133,9 @@ class CycleResult:
             the breakdown, of the rigid-body torque, leaves out.
         step: The classified trajectory step (a flip, wrap or jump the trajectory's own
             points make) the sample lies in, or None.
-        origin_s: Start of the trajectory sampled (else of the latest one, else the first
-            cycle), s: the events' time from the start.
+        origin_s: Start of the trajectory sampled (its own, else the latest one's), s: the
+            events' time from the start; None when the cycle samples no trajectory (the
+            measured state, gravity hold): its events are then at no time from a start.
         predicted: True when the events are the preview's (the trajectory was evaluated
             whole when it came): the detector does not run in this cycle.
     """
@@ -467,7 +468,7 @@ class TorquePipeline:
         whole = reject and motion_s(plan, activation) <= REJECT_MAX_S
         return steps, preview_plan(engine, plan, steps, activation, cfg.control_rate_hz, request.detector.copy(),
                                    cfg.effort_limits_nm, from_s=request.now_s,
-                                   horizon_s=math.inf if whole else HORIZON_S)
+                                   horizon_s=math.inf if whole else None)
 
     def _preview_engine(self, robot: RobotModel, thresholds: JumpThresholds | None) -> Engine:
         """This thread's engine for previews, set up for robot and thresholds (None: the detector's)."""
@@ -716,8 +717,6 @@ class TorquePipeline:
         self._clock_s = now_s
         if 'clock' in self.faults:
             self._clear('clock', now_s)
-        if self.origin_s is None:
-            self.origin_s = now_s
         stale_state = self.joint_state_stale(now_s)
         sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
         traj_stale = False
@@ -734,7 +733,7 @@ class TorquePipeline:
         # Stale joint_states mean the robot's driver is not reporting: the safe behaviour,
         # whatever the source, since nothing says the arm is where the torques assume.
         self.stale = stale_state or traj_stale
-        step, origin_s = None, self.origin_s
+        step, origin_s = None, None  # no trajectory sampled: no time from its start
         predicted: tuple[int, Timeline] | None = None
         if self.stale:
             cause = self._stale_cause(now_s, stale_state)
@@ -769,8 +768,7 @@ class TorquePipeline:
                         # A late cycle (a loaded machine) may skip a whole short step: the
                         # difference to the previous sample spans it, and it names it.
                         step = next((c for c in steps.values() if prev_s < c.end_s and c.begin_s < now_s), None)
-                if origin is not None:
-                    origin_s = origin
+                origin_s = origin if origin is not None else self.origin_s
             else:
                 q, qd, qdd, source = self.q_meas.copy(), self.qd_meas.copy(), self._zero.copy(), 'measured'
         wrench, frame = self._wrench_now(now_s)

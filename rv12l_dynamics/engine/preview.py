@@ -284,15 +284,15 @@ def motion_s(prepared: PreparedPlan, activation_s: float) -> float:
 
 def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepClass], activation_s: float,
                  rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray,
-                 from_s: float | None = None, horizon_s: float = HORIZON_S) -> Preview:
+                 from_s: float | None = None, horizon_s: float | None = None) -> Preview:
     """Evaluate a prepared trajectory's plan from from_s (default activation_s) to its last
     point (and one row past it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts
     from `state` (taken over; None: fresh), the state at from_s. A start deferred after now
     is evaluated from now (from_s), or from LEAD_ROWS rows before activation_s if that is
     later: the rows before activation_s sample what runs until then (the plan keeps it), so
     that the handoff is checked as the cycles will meet it; only the events from activation_s
-    on are the trajectory's (Preview.events). horizon_s (HORIZON_S; inf: whole) counts from
-    activation_s."""
+    on are the trajectory's (Preview.events). horizon_s (None: HORIZON_S; inf: whole) counts
+    from activation_s."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
@@ -309,6 +309,7 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     while state.t_last is not None and activation_s + offset * period <= state.t_last:
         offset += 1
     total = max(1, int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset)
+    horizon_s = HORIZON_S if horizon_s is None else horizon_s
     rows = total if horizon_s == math.inf else min(total, int(horizon_s * rate_hz) + 1 - min(offset, 0))
     timeline = Timeline(prepared, steps, activation_s, period, 0, [], [], state.copy(), state.count,
                         engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset, total_rows=total,
