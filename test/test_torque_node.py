@@ -280,6 +280,37 @@ def test_a_clean_seam_gets_an_ok_preview(cell, robot):
     assert 0.0 < float(v['peak_torque_share.joint_2']) < 1.0
 
 
+def test_a_far_future_trajectory_is_queued_and_a_later_one_replaces_it(cell, robot):
+    """A trajectory stamped in 2038 is previewed as at once as one starting now (its wait is
+    not evaluated row by row), its status says it is queued, and a trajectory stamped now,
+    sent after it, is still taken (JTC: it replaces the queued one from its own start).
+    Before, the first one's preview evaluated the whole wait at 500 Hz and the node took no
+    other trajectory, for good."""
+    cell.wait_efforts(5)
+    t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([5, 0, 0, 0, 0, 0]), 2.0)
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=float(2**31 - 10))
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 30), \
+        cell.node.output()
+    status, _ = _preview(cell.peer, since)
+    v = values(status)
+    assert 'queued: starts in' in status.message and float(v['wait_s']) > 1e8, status.message
+    assert int(v['samples']) < 2 * 1001, v['samples']  # the 2 s trajectory and a short lead-in
+    later = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=0.0)
+
+    def taken():
+        cell.publish_state()
+        s = latest_status(cell.peer, 'input validation', later)
+        return s is not None and values(s).get('trajectories_accepted') == '2'
+    assert cell.peer.wait_for(taken, 30), cell.node.output()
+
+    def previewed_now():
+        s = latest_status(cell.peer, 'trajectory preview', later)
+        return s is not None and values(s)['wait_s'] == '0'
+    assert cell.peer.wait_for(previewed_now, 10), latest_status(cell.peer, 'trajectory preview', later)
+
+
 def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot):
     """preview.on_jump reject: the predicted ERROR refuses the trajectory before it moves
     (input validation names the reason), the node goes on with what it did: the cycles over
@@ -305,6 +336,37 @@ def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot
         assert during, 'no feedforward over the trajectory\'s time'
         for m in during:
             np.testing.assert_allclose(m.position, cell.q, atol=1e-12)  # the measured state, not the trajectory
+    finally:
+        cell.close()
+
+
+def test_with_preview_reject_a_flip_past_the_horizon_is_refused_and_too_long_a_seam_too(ros_env, robot):
+    """preview.on_jump reject evaluates a trajectory whole before it accepts it: a flip 125 s in
+    (past the HORIZON_S of a preview under "warn") is refused; one over REJECT_MAX_S is
+    refused with that reason. Before, the flip was accepted and would have run."""
+    from rv12l_dynamics.engine.preview import HORIZON_S, REJECT_MAX_S
+
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'trajectory_velocity_margin:=500.0',
+                          '-p', 'joint_state_timeout_s:=2.0', '-p', 'preview.on_jump:=reject'])
+    try:
+        seam, window, t = _jump_window(robot)
+        q = seam.q[window]
+        cell.q = q[0].copy()
+        cell.wait_efforts(5)
+        late = HORIZON_S + 5.0
+        since = time.monotonic()
+        cell.peer.publish_trajectory(NAMES, np.concatenate([[0.0], late + t]), np.vstack([q[:1], q]), start_s=0.0)
+
+        def refused(words):
+            cell.publish_state()
+            s = latest_status(cell.peer, 'input validation', since)
+            return s is not None and words in s.message
+        assert cell.peer.wait_for(lambda: refused('preview predicts branch_flip'), 30), cell.node.output()
+        since = time.monotonic()
+        cell.peer.publish_trajectory(NAMES, [0.0, REJECT_MAX_S + 1.0], [q[0], q[0]], start_s=0.0)
+        assert cell.peer.wait_for(lambda: refused(f'over the {REJECT_MAX_S:g} s'), 30), cell.node.output()
+        s = latest_status(cell.peer, 'input validation', since)
+        assert values(s)['trajectories_rejected'] == '2' and values(s)['trajectories_accepted'] == '0', s
     finally:
         cell.close()
 
@@ -1129,6 +1191,28 @@ def test_the_controller_trajectory_is_switched_off_by_its_parameter(ros_env, rob
         assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == []
         assert c.peer.publishers_of('effort_controller/commands') == ['/torque_node']
         assert not c.peer.controller_trajectories
+    finally:
+        c.close()
+
+
+def test_both_outputs_off_is_a_monitor_and_says_so(ros_env):
+    """outputs.effort_commands and outputs.joint_trajectory_controller false: the node commands
+    nothing and its log says so (before: "commanding joint_1 ... at 500 Hz"), one WARN naming
+    both parameters; the cycles go on (~/feedforward)."""
+    c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                       '-p', 'outputs.effort_commands:=false', '-p', 'outputs.joint_trajectory_controller:=false'])
+    try:
+        def cycling():
+            c.publish_state()
+            return len(c.peer.feedforward) >= 20
+        assert c.peer.wait_for(cycling, 15, 0.005), c.node.output()
+        lines = c.node.output().splitlines()
+        assert not any('commanding joint_1' in line for line in lines), lines
+        assert any('monitoring (commanding nothing) joint_1' in line for line in lines), lines
+        warned = [line for line in lines if '[WARN]' in line and 'are both false' in line]
+        assert len(warned) == 1 and 'outputs.joint_trajectory_controller' in warned[0], lines
+        assert c.peer.publishers_of('effort_controller/commands') == []
+        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == []
     finally:
         c.close()
 

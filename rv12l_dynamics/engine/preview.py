@@ -50,8 +50,18 @@ the status says what was covered. The evaluation of a longer one goes on ahead o
 (Timeline.extend: the node's worker keeps it ahead, replay extends it as its cycles need),
 so that its cycles too are served, not checked live."""
 
+REJECT_MAX_S = 600.0
+"""Under preview.on_jump "reject" a trajectory is evaluated whole before it is accepted (so that
+a refused one is never executed, whatever its length), in the worker thread: at most this much
+of it from its activation, s; a longer one is refused (refusal_too_long)."""
+
 ANCHOR_WINDOW_ROWS = 512
 """Rows looked back from a row for the wrist-flip anchor when the cycles stop serving a preview."""
+
+LEAD_ROWS = ANCHOR_WINDOW_ROWS
+"""Rows evaluated before a deferred start, at most: the handoff from what runs until then (a
+hold, or the trajectory in force, which its own preview covers) is checked as the cycles meet
+it, and a start hours ahead costs the same as one now (the wait is not evaluated row by row)."""
 
 
 @dataclass
@@ -202,6 +212,7 @@ class Preview:
     elapsed_s: float
     peak_share: np.ndarray
     motion_s: float = 0.0
+    wait_s: float = 0.0  # from receipt to activation, s (a deferred start: queued until then)
     rows: int = 0  # rows evaluated at receipt (the timeline goes on: Timeline.extend)
     end_s: float = -math.inf  # the last of them, s
 
@@ -230,7 +241,7 @@ class Preview:
         duration = self.end_s - self.activation_s
         values = [('events', str(len(events))), ('samples', str(self.rows)), ('rate_hz', f'{self.rate_hz:g}'),
                   ('duration_s', f'{self.motion_s:.6g}'), ('previewed_s', f'{duration:.6g}'),
-                  ('start_in_s', f'{self.activation_s - self.origin_s:.6g}')]
+                  ('start_in_s', f'{self.activation_s - self.origin_s:.6g}'), ('wait_s', f'{self.wait_s:.6g}')]
         # (Not the time the evaluation took: replay's outputs are the same bytes on every run.)
         for i, e in enumerate(events[:MAX_LISTED_EVENTS]):
             values += [(f'event.{i}.t_from_start_s', f'{e.t_s - self.origin_s:.6f}'),
@@ -247,34 +258,59 @@ class Preview:
             top = max(events, key=lambda e: e.severity)
             message = (f'{len(events)} event(s) predicted over {duration:.3f} s; first {top.severity.name}: '
                        f'{top.kind.value} at {top.t_s - self.origin_s:.3f} s from the start: {top.cause}')
+        if self.wait_s > 0:
+            message += (f'; queued: starts in {self.wait_s:.6g} s (a trajectory received before then replaces it '
+                        'from its own start)')
         if self.motion_s > duration:
             message += (f' (the first {duration:.0f} s of {self.motion_s:.0f} s previewed, HORIZON_S; the rest '
                         'is checked as it runs)')
         return diagnostics.Status(self.level, f'{node_name}: {PREVIEW_CHECK}', message, hardware_id, values)
 
 
+def refusal_too_long(motion_s: float) -> str:
+    """Why preview.on_jump "reject" refuses a trajectory of motion_s (s from its activation to its
+    last point) over REJECT_MAX_S (one line)."""
+    return (f'it runs {motion_s:.6g} s from its activation, over the {REJECT_MAX_S:g} s that preview.on_jump '
+            '"reject" evaluates whole before it accepts a trajectory. What to do: send the seam in parts of '
+            f'at most {REJECT_MAX_S:g} s, or set preview.on_jump to "warn" (the preview then covers the first '
+            f'{HORIZON_S:g} s and the rest is checked as it runs)')
+
+
+def motion_s(prepared: PreparedPlan, activation_s: float) -> float:
+    """A prepared trajectory's time from activation_s to its last point, s (0 if past)."""
+    checked = prepared.checked
+    return max(0.0, checked.start_time_s + float(checked.time_from_start_s[-1]) - activation_s)
+
+
 def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepClass], activation_s: float,
                  rate_hz: float, state: DetectorState | None, effort_limits_nm: np.ndarray,
-                 from_s: float | None = None) -> Preview:
+                 from_s: float | None = None, horizon_s: float | None = None) -> Preview:
     """Evaluate a prepared trajectory's plan from from_s (default activation_s) to its last
     point (and one row past it) at rate_hz, CHUNK_ROWS rows at a time; the detector starts
     from `state` (taken over; None: fresh), the state at from_s. A start deferred after now
-    is evaluated from now (from_s): the rows before activation_s sample what runs until
-    then (the plan keeps it), so that the handoff is checked as the cycles will meet it;
-    only the events from activation_s on are the trajectory's (Preview.events)."""
+    is evaluated from now (from_s), or from LEAD_ROWS rows before activation_s if that is
+    later: the rows before activation_s sample what runs until then (the plan keeps it), so
+    that the handoff is checked as the cycles will meet it; only the events from activation_s
+    on are the trajectory's (Preview.events). horizon_s (None: HORIZON_S; inf: whole) counts
+    from activation_s."""
     start = time.perf_counter()
     checked = prepared.checked
     origin = checked.start_time_s
-    end = max(origin + float(checked.time_from_start_s[-1]), activation_s)
+    end = activation_s + motion_s(prepared, activation_s)
     period = 1.0 / rate_hz
     state = state if state is not None else engine.initial_state()
     # Rows at activation + k / rate (the grid hits the activation), from from_s on, after the
     # detector's last sample (a cycle at the very time the trajectory came).
     offset = -math.floor((activation_s - from_s) / period) if from_s is not None and from_s < activation_s else 0
+    # A longer wait starts LEAD_ROWS before activation: the detector's first step spans the
+    # gap (its thresholds grow with the step's time, and the events before activation are not
+    # the trajectory's), the rows after it settle its state on what runs then.
+    offset = max(offset, -LEAD_ROWS)
     while state.t_last is not None and activation_s + offset * period <= state.t_last:
         offset += 1
     total = max(1, int(np.floor((end - activation_s) / period + 1e-9)) + 2 - offset)
-    rows = min(total, int(HORIZON_S * rate_hz) + 1 - min(offset, 0))
+    horizon_s = HORIZON_S if horizon_s is None else horizon_s
+    rows = total if horizon_s == math.inf else min(total, int(horizon_s * rate_hz) + 1 - min(offset, 0))
     timeline = Timeline(prepared, steps, activation_s, period, 0, [], [], state.copy(), state.count,
                         engine.detector.thresholds.wrist_flip_zone_rad, activation_s, offset, total_rows=total,
                         state=state, origin_s=origin, robot=engine.robot, thresholds=engine.detector.thresholds)
@@ -282,4 +318,5 @@ def preview_plan(engine: Engine, prepared: PreparedPlan, steps: dict[int, StepCl
     timeline.served = timeline.events[bisect_right(timeline._event_t, timeline.served_after_s):]
     level = max((int(e.severity) for e in timeline.served), default=diagnostics.OK)
     return Preview(timeline, origin, activation_s, rate_hz, level, time.perf_counter() - start,
-                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s, timeline.rows, timeline.end_s)
+                   peak / np.asarray(effort_limits_nm, dtype=float), end - activation_s,
+                   0.0 if from_s is None else max(0.0, activation_s - from_s), timeline.rows, timeline.end_s)
