@@ -22,10 +22,12 @@ def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_pa
             assert (report / name).stat().st_size > 0, (seam, name)
     jump = summary_from_recording(tmp_path / 'demo' / 'paper_seam_jump' / 'recorded')
     smooth = summary_from_recording(tmp_path / 'demo' / 'paper_seam_smooth' / 'recorded')
-    # The live node commanded through the 5.5 s on the bag's clock (sim time). A sim-time
-    # timer fires at most once per /clock message (500 Hz from the player), so a loaded
-    # machine loses some cycles: no rate is asserted here (bench/ measures it).
-    assert jump.cycles > 0.3 * 5.5 * 500 and smooth.cycles > 0.3 * 5.5 * 500
+    # The live node commanded through the seam on the bag's clock (sim time): its commands
+    # cover the 5.5 s. A sim-time timer fires at most once per /clock message (500 Hz from the
+    # player), so a loaded machine loses cycles: no count or rate is asserted (bench/ measures
+    # it; 30 % of the cycles was too many at a load of 12).
+    for summary in (jump, smooth):
+        assert summary.cycles > 0 and summary.duration_s > 5.0, (summary.cycles, summary.duration_s)
     kinds = {e.kind.value for e in jump.events}
     # The jump seam's trajectory is refused when it comes (235 times joint_1's speed limit at
     # its branch flip), named from its points, with the remedy; the robot's recorded

@@ -21,7 +21,7 @@ from test_robustness import big_trajectory_bytes
 
 
 PROCESS = ['-p', 'inputs.trajectory_receiver:=process']
-"""The receiver process (the default; said, so that these tests do not depend on it)."""
+"""The receiver process (opt-in; said, so that these tests do not depend on the default)."""
 
 
 def _round_trip(*outcomes):
