@@ -201,3 +201,21 @@ def test_event_labels_never_overprint_and_axes_survive_a_spike():
     lo, hi = robust_range(v, 600.0)
     assert -260.0 < lo < -200.0 and 200.0 < hi < 260.0
     assert robust_range(np.full(100, 5e6), 600.0) == (-660.0, 660.0)
+
+
+def test_report_of_a_recording_says_it_read_the_bag_not_a_speed(tmp_path, capsys):
+    """A recording is read, not replayed: its summary says how many messages it read in how
+    long, never a speed against real time (review: "x real time" for a bag only read)."""
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / 'rec'
+    replay_bag(BAGS / 'gravity_only', bag)
+    assert cli_main(['report', str(bag), '-o', str(tmp_path / 'rep')]) == 0
+    out = capsys.readouterr().out
+    line = next(line for line in out.splitlines() if 'duration:' in line)
+    assert 'real time' not in line and 'cycles/s' not in line, line
+    with AnyReader([bag]) as reader:
+        wanted = {'/torque_node/feedforward', '/torque_node/torque_terms', '/diagnostics',
+                  '/joint_states', '/joint_trajectory', '/tool_wrench'}
+        total = sum(c.msgcount for c in reader.connections if c.topic in wanted)
+    assert f'read {total} messages in ' in line, (line, total)

@@ -149,8 +149,9 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
         if not any(topics[c.topic] == FEEDFORWARD for c in conns):
             raise RecordingError(f'bag {bag} holds no torque_node/{FEEDFORWARD} of type {JOINT_STATE}: '
                                  'not a recording of the node')
-        drop_terms = 0
+        drop_terms = read = 0
         for conn, log_ns, raw in reader.messages(connections=conns):
+            read += 1
             kind = topics[conn.topic]
             msg: Any = reader.deserialize(raw, conn.msgtype)
             where = f'log time {log_ns * 1e-9:.6f} s'
@@ -244,7 +245,7 @@ def summary_from_recording(bag: str | Path, namespace: str = '') -> ReplaySummar
     at = mag.argmax(axis=0) if cycles else np.zeros(n, dtype=int)
     return ReplaySummary(
         bag=bag, output=None, joint_names=names or (), cycles=ran, commands=commanded, inputs=inputs,
-        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True, start_branch=start_branch,
+        rejected=rejected, clamped_cycles=clamped, stale_cycles=stale, recording=True, start_branch=start_branch, messages_read=read,
         diagnostics=diagnostics, duration_s=float(t_a[-1] - t0) if cycles else 0.0,
         wall_s=time.monotonic() - started, events=events,
         peak_torque_nm={j: float(peak[i]) for i, j in enumerate(names or ())},

@@ -326,6 +326,8 @@ class ReplaySummary:
     series: ReplaySeries | None = None
     columnar: dict[str, Any] | None = None
     recording: bool = False
+    messages_read: int = 0
+    """Messages a recording's reader went through (all topics read); 0 for a replay."""
     start_branch: str | None = None
 
     @property
@@ -357,8 +359,13 @@ class ReplaySummary:
                      f'{self.diagnostics} diagnostic arrays; {self.clamped_cycles} cycles beyond effort limits'
                      + (f'; {self.stale_cycles} with joint_states stale (not checked for jumps)'
                         if self.stale_cycles else ''))
-        lines.append(f'  duration: {self.duration_s:.3f} s of bag time in {self.wall_s:.2f} s '
-                     f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} cycles/s)')
+        if self.recording:  # only read, not replayed: a speed against real time would mean nothing
+            lines.append(f'  duration: {self.duration_s:.3f} s of bag time; read {self.messages_read} messages '
+                         f'in {self.wall_s:.2f} s')
+        else:
+            lines.append(f'  duration: {self.duration_s:.3f} s of bag time in {self.wall_s:.2f} s '
+                         f'({self.speed_x:.1f}x real time, {self.cycles / self.wall_s if self.wall_s else 0:.0f} '
+                         'cycles/s)')
         if self.contacts:
             lines.append(f'  contacts (torque residual): {len(self.contacts)}, the first at '
                          f't0+{self.contacts[0].detected_s - self.t0_s:.3f} s on {", ".join(self.contacts[0].joints)}')
