@@ -87,6 +87,8 @@ def test_human_summary():
     assert 't = 2.35 s  joint_limit' in text and 'joint_1 +179.4' in text
     assert 'branch_flip' in text and 'torque_step' in text
     assert 'peak |dtau/dt|' in text and 'verdict: JUMPS' in text
+    sigma = next(line for line in text.splitlines() if line.startswith('closest to a singularity'))
+    assert 'no single unit' in sigma and 'm/rad' in sigma, sigma
 
 
 def test_advise_recommends_a_smooth_branch(tmp_path):
@@ -115,6 +117,7 @@ def test_advise_table():
     assert out.returncode == 0, out.stderr
     assert 'RECOMMENDED' in out.stdout and 'recommendation: #' in out.stdout
     assert 'peak |dtau/dt|' in out.stdout and 'detector:' in out.stdout
+    assert 'min sigma: smallest singular value of the tool Jacobian, 0 at a singularity; no single unit' in out.stdout
 
 
 def test_existing_bag_refused_then_replaced_with_force(tmp_path):

@@ -104,3 +104,14 @@ def test_help_gives_each_default_once_and_no_none(command):
     text = ' '.join(rv12l(command, '--help').stdout.split())
     assert '(default: None)' not in text and '(default: False)' not in text, text
     assert not re.search(r'\(default:[^)]*\) \(default:', text), text
+
+
+def test_point_tables_give_their_units():
+    """The eq. 2 columns are N m, and sigma_min is said to have no single unit (review)."""
+    out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', 'point', '--q', *map(str, Q_DEG)],
+                         capture_output=True, text=True, check=True, timeout=60).stdout
+    header = next(line for line in out.splitlines() if line.startswith('joint '))
+    assert all(f'{term} N m' in header for term in ('inertial', 'cor+cent', 'gravity', 'external')), header
+    out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', 'point', '--pose', '0.3', '-0.6', '1.8', '20',
+                          '40', '60'], capture_output=True, text=True, check=True, timeout=60).stdout
+    assert '(sigma_min: smallest singular value of the tool Jacobian, 0 at a singularity; no single unit' in out, out

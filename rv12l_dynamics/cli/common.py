@@ -7,6 +7,10 @@ import math
 
 from rv12l_dynamics.robot.payload import DEFAULT_TORCH, Payload
 
+SIGMA_MIN_NOTE = ('smallest singular value of the tool Jacobian, 0 at a singularity; no single unit, '
+                  'as the Jacobian\'s rows mix m/rad (hand speed) and rad/rad (hand turn rate)')
+"""What the printed sigma_min is, for a line under a table or beside a figure."""
+
 
 class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """argparse's defaults in the help, but only where they say something: not "(default:

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import (DefaultsHelpFormatter, add_robot_options, check_state_rate, exit_status_epilog,
-                                        robot_from_args)
+from rv12l_dynamics.cli.common import (SIGMA_MIN_NOTE, DefaultsHelpFormatter, add_robot_options, check_state_rate,
+                                        exit_status_epilog, robot_from_args)
 from rv12l_dynamics.cli.poses import AOT_METAVAR, xyz_aot_pose
 from rv12l_dynamics.errors import InputError, Rv12lError
 
@@ -214,7 +214,8 @@ def _run_plan(args, robot, start, end, via, bag) -> int:
     print(f'start branch {first.label}, q0 = ({_deg(first.q)}) deg'
           + (' (the exact IK solution nearest --initial)' if args.initial is not None else ''))
     _print_jumps(report, names)
-    print(f'closest to a singularity: sigma_min {report.min_sigma:.4g} at t = {report.min_sigma_time_s:.2f} s')
+    print(f'closest to a singularity: sigma_min {report.min_sigma:.4g} at t = {report.min_sigma_time_s:.2f} s '
+          f'({SIGMA_MIN_NOTE})')
     _print_limit_hits(report, names)
     print(f'{"per joint":<22}' + ''.join(f'{n:>11}' for n in names))
     _row('peak speed rad/s', report.peak_speed_rad_s)
@@ -358,7 +359,7 @@ def _run_advise(args, robot, start, end, via, bag) -> int:
               f'{f"{b.detector_errors}/{b.detector_warnings}":>9}{len(b.limit_hits):>7}'
               f'{b.min_sigma:>11.4f}{speed:>6.0%}{torque:>8.0%}' + _timing_cells(timings, i) + f'  {verdict}')
     print('(jumps: the planner\'s branch switches; det E/W: jump-detector errors/warnings; limit: joint-limit '
-          'hits and approaches within 1 deg; min sigma: smallest singular value of the tool Jacobian; '
+          f'hits and approaches within 1 deg; min sigma: {SIGMA_MIN_NOTE}; '
           'speed, torque: peak as a share of the URDF limit, worst joint'
           + ('' if timings is None else '; fastest: the shortest seam time within the limits (--retime), '
              'margin: 1 - its worst joint\'s peak torque share'

@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 
-from rv12l_dynamics.cli.common import DefaultsHelpFormatter, add_robot_options, robot_from_args, to_radians
+from rv12l_dynamics.cli.common import SIGMA_MIN_NOTE, DefaultsHelpFormatter, add_robot_options, robot_from_args, to_radians
 from rv12l_dynamics.cli.poses import add_pose_options, describe_pose, pose_of_args, pose_record, reexpressed_note
 from rv12l_dynamics.errors import InputError, Rv12lError
 
@@ -223,7 +223,7 @@ def run_pose(args: argparse.Namespace) -> int:
         sol, terms, rec = records[0]
         c = rec['closeness']
         print(f'branch {sol.label} (solver {sol.solver}); sigma_min {c["sigma_min"]:.4g}, '
-              f'condition number {c["condition_number"]:.4g}')
+              f'condition number {c["condition_number"]:.4g} (sigma_min: {SIGMA_MIN_NOTE})')
         print_table(robot.joint_names, sol.q, np.asarray(rec['qd']), np.asarray(rec['qdd']), terms)
     else:
         n = robot.nq
@@ -234,6 +234,7 @@ def run_pose(args: argparse.Namespace) -> int:
         for sol, terms, rec in records:
             print(f'{sol.label:<18}' + ''.join(f'{math.degrees(v):>9.2f}' for v in sol.q) + '  '
                   + ''.join(f'{v:>10.1f}' for v in terms.tau) + f'{rec["closeness"]["sigma_min"]:>10.4f}')
+        print(f'(sigma_min: {SIGMA_MIN_NOTE})')
     _print_wrench(args, robot)
     return 0
 
@@ -250,10 +251,10 @@ def _print_wrench(args, robot) -> None:
 
 def print_table(names, q, qd, qdd, terms) -> None:
     header = (f'{"joint":<10}{"q deg":>10}{"qd deg/s":>10}{"qdd deg/s2":>11}{"tau N m":>11}'
-              f'{"inertial":>11}{"cor+cent":>11}{"gravity":>11}{"external":>11}')
+              f'{"inertial N m":>14}{"cor+cent N m":>14}{"gravity N m":>14}{"external N m":>14}')
     print(header)
     for i, name in enumerate(names):
         print(f'{name:<10}{math.degrees(q[i]):>10.3f}{math.degrees(qd[i]):>10.3f}'
-              f'{math.degrees(qdd[i]):>11.3f}{terms.tau[i]:>11.3f}{terms.inertial[i]:>11.3f}'
-              f'{terms.coriolis_centrifugal[i]:>11.3f}{terms.gravity[i]:>11.3f}'
-              f'{terms.external[i]:>11.3f}')
+              f'{math.degrees(qdd[i]):>11.3f}{terms.tau[i]:>11.3f}{terms.inertial[i]:>14.3f}'
+              f'{terms.coriolis_centrifugal[i]:>14.3f}{terms.gravity[i]:>14.3f}'
+              f'{terms.external[i]:>14.3f}')
