@@ -228,6 +228,28 @@ def test_a_branch_flip_is_refused_at_receipt_with_its_name_and_remedy(cell, robo
     assert cell.peer.now_s() < start, 'refused only after its start time'
 
 
+def test_a_refused_trajectory_is_an_error_in_the_log_as_on_diagnostics(cell):
+    """A joint_1 step of 3 rad in 10 ms, refused when it comes: input validation is an ERROR,
+    and so is its log line (review: [WARN] in the log, ERROR on /diagnostics)."""
+    cell.wait_efforts(5)
+    since = time.monotonic()
+    cell.peer.publish_trajectory(NAMES, [0.0, 0.01], [Q_HOME, Q_HOME + np.array([-3.0, 0, 0, 0, 0, 0])],
+                                 start_s=cell.peer.now_s() + 1.0)
+
+    def refused():
+        cell.publish_state()
+        s = latest_status(cell.peer, 'input validation', since)
+        return s is not None and values(s)['trajectories_rejected'] == '1'
+    assert cell.peer.wait_for(refused, 10), cell.node.output()
+    assert level(latest_status(cell.peer, 'input validation', since)) == 2
+
+    # (the log line may be written after the status is on the wire: waited for, not raced)
+    def lines() -> list[str]:
+        return [line for line in cell.node.output().splitlines() if 'trajectory rejected' in line]
+    assert cell.peer.wait_for(lambda: bool(lines()), 10), cell.node.output()
+    assert all(line.startswith('[ERROR]') for line in lines()), lines()
+
+
 def _preview(peer, since):
     """The first `trajectory preview` status received after `since` (monotonic), with the node
     clock stamp of its array, s; or None."""

@@ -73,6 +73,18 @@ def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarra
     return (q_rad < lower_rad - margin_rad) | (q_rad > upper_rad + margin_rad)
 
 
+ERROR_INPUTS = ('joint_trajectory', 'output')
+"""Inputs whose refusal is an ERROR in input validation: a refused trajectory is a motion not
+compensated, a withheld output a missing command; a bad joint_states or tool_wrench message
+is a WARN (the next one is likely good)."""
+
+
+def fault_level(name: str) -> int:
+    """The diagnostic level (diagnostics.WARN or ERROR) of a problem with input `name`, the
+    same in input validation and in the node's log line."""
+    return diagnostics.ERROR if name in ERROR_INPUTS else diagnostics.WARN
+
+
 @dataclass
 class InputFault:
     """The latest problem with one input, for the input-freshness diagnostic."""
@@ -1040,10 +1052,7 @@ class TorquePipeline:
                 if self.config.stale_behavior == 'gravity_hold' and self.have_state else '; not commanding')
         out.append(fresh)
         rejected = [f for k, f in self.faults.items() if k != 'freshness']
-        level = diagnostics.OK
-        if rejected:
-            level = diagnostics.ERROR if any(f.input in ('joint_trajectory', 'output') for f in rejected) \
-                else diagnostics.WARN
+        level = max((fault_level(f.input) for f in rejected), default=diagnostics.OK)
         out.append(diagnostics.Status(
             level, f'{node_name}: input validation',
             '; '.join(f.reason for f in rejected) if rejected else 'inputs valid', hardware_id,

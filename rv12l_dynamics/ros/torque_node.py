@@ -43,7 +43,8 @@ from rv12l_dynamics.engine.node_config import (
     JUMPS_PREFIX, command_joints, config_from_params, full_parameter_table, payload_from_params,
     refuse_fixed_ros_parameters, robot_from_params, robot_parameters, thresholds_from_params, undeclared_parameters)
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
-from rv12l_dynamics.engine.pipeline import DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline, TrajectoryRequest
+from rv12l_dynamics.engine.pipeline import (DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline,
+                                            TrajectoryRequest, fault_level)
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
@@ -423,9 +424,15 @@ class TorqueNode(Node):
         """A message refused unread: counted, logged; a trajectory's refusal is published at
         once (as any trajectory's), the others' with the next periodic diagnostics."""
         reason = self.pipeline.input_rejected(topic, reason, self.now_s(), undecoded=undecoded)
-        self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        self._log_refusal(topic, reason, throttle_duration_sec=1.0)
         if topic == 'joint_trajectory':
             self._publish_diagnostics()
+
+    def _log_refusal(self, name: str, reason: str, **throttle) -> None:
+        """A refused input's log line, at its level in input validation (an operator reading
+        the log sees the severity /diagnostics gives)."""
+        logger = self.get_logger()
+        (logger.error if fault_level(name) >= diagnostics.ERROR else logger.warn)(reason, **throttle)
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
         if self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
@@ -457,7 +464,7 @@ class TorqueNode(Node):
         refused = self.pipeline.refused_on_activation
         if refused:  # the trajectory that waited for this first state
             self.pipeline.refused_on_activation = None
-            self.get_logger().warn(refused)
+            self._log_refusal('joint_trajectory', refused)
             self._publish_diagnostics()
         if self._triggered:
             # (After a trajectory that waited for this state was made active, the clock read again.)
@@ -579,7 +586,7 @@ class TorqueNode(Node):
             if prepared.preview is not None:
                 self._publish_preview(prepared.preview)
             if reason:
-                self.get_logger().warn(reason)
+                self._log_refusal('joint_trajectory', reason)
                 self._publish_diagnostics()
                 continue
             if self.pipeline.trajectories_accepted != self._accepted_seen:
