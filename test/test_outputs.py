@@ -310,3 +310,30 @@ def test_force_never_replaces_a_bag_another_tool_recorded(user, command):
     before = tree(recorded)
     refused(rv12l(*command, '-o', str(recorded), '--force', cwd=user), 'a bag this package did not write')
     assert tree(recorded) == before
+
+
+def test_folder_replay_writes_into_its_output_folder_and_leaves_the_input_alone(user):
+    """Review: `rv12l replay week -o week_out` was refused ("--output is for one bag") and a
+    folder replay could only write into its input folder. -o DIR receives every <bag>_replay
+    and the table, made if missing; the input folder is not touched; each output is guarded as
+    one bag's is (kept without --force, never a user's file, never inside a bag)."""
+    folder = user / 'week'
+    shutil.copytree(BAGS / 'gravity_only', folder / 'a')
+    shutil.copytree(BAGS / 'gravity_only', folder / 'b')
+    before = tree(folder)
+    out = user / 'week_out'
+    res = rv12l('replay', str(folder), '-o', str(out), '--jobs', '1')
+    assert res.returncode == 0, res.stderr
+    assert tree(folder) == before
+    assert sorted(p.name for p in out.iterdir()) == ['a_replay', 'b_replay', 'replay_summary.csv']
+    assert f'summary table: {out / "replay_summary.csv"}' in res.stdout
+    (out / 'mine.txt').write_text('keep\n')
+    kept = tree(out)
+    refused(rv12l('replay', str(folder), '-o', str(out)), 'already exists; pass --force to replace it')
+    assert tree(out) == kept
+    res = rv12l('replay', str(folder), '-o', str(out), '--force', '--jobs', '1')
+    assert res.returncode == 0, res.stderr
+    assert (out / 'mine.txt').read_text() == 'keep\n' and tree(folder) == before
+    refused(rv12l('replay', str(folder), '-o', str(folder / 'a' / 'x')), 'inside the input')
+    refused(rv12l('replay', str(folder), '-o', str(folder / 'a')), 'is the input')
+    assert tree(folder) == before

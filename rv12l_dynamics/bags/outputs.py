@@ -271,6 +271,30 @@ def claim(path: str | Path, kind: Kind, force: bool = False, inputs: Sequence[st
     return Target(path, kind, force, notes)
 
 
+def output_folder(path: str | Path, inputs: Sequence[str | Path] = ()) -> Path:
+    """A folder that receives several outputs (each then claimed on its own), made if missing.
+
+    Raises:
+        OutputError: `path` is an input, inside one, a file, or its parent does not exist.
+    """
+    path = Path(os.path.abspath(path))
+    real = _real(path)
+    what = f'output folder {path}'
+    for given in inputs:
+        other = _real(Path(given))
+        if real == other or _inside(real, other):
+            raise OutputError(f'{what} is {"" if real == other else "inside "}the input {given}: not written there')
+    if path.exists() and not path.is_dir():
+        raise OutputError(f'{what} is an existing file, not a folder')
+    if not path.parent.is_dir():
+        raise OutputError(f'{what}: directory {path.parent} does not exist')
+    try:
+        path.mkdir(exist_ok=True)
+    except OSError as err:
+        raise OutputError(f'{what} cannot be made: {err.strerror}') from err
+    return path
+
+
 def first_line_foreign(header: str, what: str) -> Callable[[Path], str | None]:
     """A Kind.foreign for a file this package writes, known by its first line's start; `what`
     names it in the reason ('a table of rv12l')."""

@@ -25,7 +25,8 @@ from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
 from rv12l_dynamics.engine.messages import TORQUE_TERMS, stamp_s, trajectory_data, wrench_parts
-from rv12l_dynamics.bags.outputs import BAG, WriteFailed, claim, failure_text, is_write_failure, staged, table_kind
+from rv12l_dynamics.bags.outputs import (BAG, WriteFailed, claim, failure_text, is_write_failure, output_folder, staged,
+                                         table_kind)
 from rv12l_dynamics.bags.writer import BagWriter
 from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 
@@ -1159,16 +1160,19 @@ def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary 
 
 
 def replay_folder(folder: str | Path, options: ReplayOptions | None = None, workers: int | None = None,
-                  table: str | Path | None = None) -> tuple[list[ReplaySummary], list[BagFailure], Path | None]:
+                  table: str | Path | None = None, output_dir: str | Path | None = None
+                  ) -> tuple[list[ReplaySummary], list[BagFailure], Path | None]:
     """Replay every bag of `folder` in parallel (one process per core), each to <bag>_replay
-    beside it; write the summary table (CSV) to `table` (default <folder>/replay_summary.csv).
+    in `output_dir` (made if missing; default: `folder`, beside the bag); write the summary
+    table (CSV) to `table` (default <output_dir>/replay_summary.csv).
 
     Returns (summaries, failures, table path or None when it could not be written). A bag
     that cannot be replayed, or whose output the disk refuses, is a failure (a row of the
     table with its error), not a stop for the others; so is a table the disk refuses.
 
     Raises:
-        ReplayError: no folder or no bags in it. outputs.OutputError: `table` is refused.
+        ReplayError: no folder or no bags in it. outputs.OutputError: `table` or `output_dir`
+            is refused (outputs.output_folder: a bag of the folder or inside one).
     """
     from concurrent.futures import ProcessPoolExecutor
     import csv
@@ -1184,9 +1188,10 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
     options = replace(options, progress=False, record=False)
     if options.params_file is not None:
         setup_from_options(options)  # a bad params file is one error, not one per bag
-    jobs = [(b, default_output(b), options) for b in bags]
+    into = folder if output_dir is None else output_folder(output_dir, inputs=bags)
+    jobs = [(b, into / default_output(b).name, options) for b in bags]
     # Checked before the run: a --table naming a file of the user's is refused at once.
-    table_target = claim(table if table is not None else folder / 'replay_summary.csv', TABLE, options.force,
+    table_target = claim(table if table is not None else into / 'replay_summary.csv', TABLE, options.force,
                          inputs=bags, others=[('bag output', j[1]) for j in jobs])
     workers = workers or min(len(bags), os.cpu_count() or 1)
     if workers == 1:

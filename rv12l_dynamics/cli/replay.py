@@ -52,15 +52,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     'written to a new bag, stamped with the cycle times. Same bag and parameters, same '
                     'output, byte for byte. Prints a summary: samples, duration (s), jumps by kind, '
                     'peak |torque| per joint (N m), speed (x real time). Given a folder of bags, '
-                    'replays them in parallel and writes one summary table (CSV) beside them. '
+                    'replays them in parallel and writes one summary table (CSV) with them: into the '
+                    'folder itself, or into -o DIR (for a read-only folder or the installed bags). '
                     'A bag that cannot be replayed or written is a row of that table with its error; '
                     'the others go on.',
         epilog=exit_status_epilog(commands=True))
     p.add_argument('bag', type=Path, metavar='BAG',
                    help='a bag folder (with metadata.yaml), or a folder of bag folders')
     p.add_argument('-o', '--output', type=Path, metavar='OUT',
-                   help='output bag folder (default: BAG_replay beside BAG; for a folder of bags, '
-                        'each goes to <bag>_replay beside it)')
+                   help='output bag folder (default: BAG_replay beside BAG); for a folder of bags, the '
+                        'folder (made if missing) that receives every <bag>_replay and '
+                        'replay_summary.csv (default: the input folder, each beside its bag)')
     p.add_argument('--force', action='store_true',
                    help='replace an existing output bag, the --report folder and a folder\'s summary table '
                         'if this package wrote them (only a bag directory: metadata.yaml and its storage files; '
@@ -78,7 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     folder.add_argument('--jobs', type=int, metavar='N',
                         help='parallel processes (default: one per core, at most one per bag)')
     folder.add_argument('--table', type=Path, metavar='CSV',
-                        help='summary table path (default: FOLDER/replay_summary.csv)')
+                        help='summary table path (default: replay_summary.csv in -o OUT, else in FOLDER)')
     add_replay_options(p)
     p.set_defaults(run=run)
 
@@ -96,13 +98,14 @@ def run(args: argparse.Namespace) -> int:
     bag: Path = args.bag
     is_folder = bag.is_dir() and not (bag / 'metadata.yaml').is_file() and find_bags(bag)
     if is_folder:
-        for opt, val in (('--output', args.output), ('--report', args.report)):
-            if val is not None:
-                raise InputError(f'{opt} is for one bag; {bag} is a folder of bags (each goes to <bag>_replay)')
+        if args.report is not None:
+            raise InputError(f'--report is for one bag; {bag} is a folder of bags (rv12l report on each '
+                             '<bag>_replay draws it)')
         if args.jobs is not None and args.jobs < 1:
             raise InputError(f'--jobs must be >= 1, got {args.jobs}')
         opts = options_from_args(args, with_inputs=args.with_inputs, force=args.force, storage=args.storage)
-        summaries, errors, table = replay_folder(bag, opts, workers=args.jobs, table=args.table)
+        summaries, errors, table = replay_folder(bag, opts, workers=args.jobs, table=args.table,
+                                                 output_dir=args.output)
         print(format_table(summaries))
         print(f'summary table: {table}' if table is not None else 'summary table: not written')
         for err in errors:
