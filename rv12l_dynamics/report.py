@@ -119,6 +119,9 @@ def _mark(ax, groups, label: bool) -> None:
                     bbox={'boxstyle': 'square,pad=0.1', 'fc': 'white', 'ec': 'none', 'alpha': 0.85})
 
 
+DARK_RED = '#7b241c'  # the effort limits and what is off scale or beyond them
+
+
 def robust_range(values: np.ndarray, limit: float | None, share: float = 0.005) -> tuple[float, float]:
     """y range (N m) that shows a seam's torques when a few cycles spike far beyond them:
     the values between the share and 1 - share quantiles, with 0, padded 10 %; never wider
@@ -135,6 +138,14 @@ def robust_range(values: np.ndarray, limit: float | None, share: float = 0.005) 
     return lo, hi
 
 
+def effort_limit_marks(limit_nm: float, lo: float, hi: float) -> tuple[list[float], str | None]:
+    """The effort limit lines (N m) that fall inside the y range (lo, hi), and the panel's note
+    when one is off it (the seam's torques far inside the limits): the caption's "dash-dot: the
+    effort limits" holds for every panel."""
+    shown = [y for y in (-limit_nm, limit_nm) if lo < y < hi]
+    return shown, None if len(shown) == 2 else f'effort limit \u00b1{limit_nm:.0f} N m, off scale'
+
+
 def _mark_beyond(ax, t, lines, lo: float, hi: float) -> None:
     """Values beyond the y range as triangles at its edge, and how far they went."""
     worst, n = 0.0, 0
@@ -146,7 +157,7 @@ def _mark_beyond(ax, t, lines, lo: float, hi: float) -> None:
                 n += int(side.sum())
                 worst = max(worst, float(np.max(np.abs(values[side]))))
     if n:
-        ax.set_title(f'{n} values off scale (up to {worst:.3g} N m)', loc='right', fontsize=8, color='#7b241c',
+        ax.set_title(f'{n} values off scale (up to {worst:.3g} N m)', loc='right', fontsize=8, color=DARK_RED,
                      pad=2)
 
 
@@ -169,7 +180,7 @@ def _legend_events(fig, groups) -> None:
     text = '\n'.join(f'E{n + 1} {g["label"]}' for n, g in enumerate(shown))
     if len(groups) > len(shown):
         text += f'\n... {len(groups) - len(shown)} more event groups (see the events table)'
-    fig.text(0.01, 0.005, text, fontsize=8, va='bottom', family='monospace', color='#7b241c')
+    fig.text(0.01, 0.005, text, fontsize=8, va='bottom', family='monospace', color=DARK_RED)
 
 
 def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, Path]:
@@ -246,9 +257,11 @@ def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, 
         ax.set_ylim(lo, hi)
         _mark_beyond(ax, t, lines, lo, hi)
         if limits is not None:
-            for y in (-limits[j], limits[j]):
-                if lo < y < hi:
-                    ax.axhline(y, color='#7b241c', lw=0.8, ls='-.', alpha=0.6)
+            shown, note = effort_limit_marks(float(limits[j]), lo, hi)
+            for y in shown:
+                ax.axhline(y, color=DARK_RED, lw=0.8, ls='-.', alpha=0.6, label='effort limit')
+            if note:
+                ax.text(0.99, 0.03, note, transform=ax.transAxes, ha='right', va='bottom', fontsize=7, color=DARK_RED)
         _mark(ax, groups, label=(j < 2))
         _shade(ax, spans)
         ax.set_ylabel(f'{name}, N m')
@@ -257,9 +270,13 @@ def figures(series: ReplaySeries, title: str, out: Path, spans=()) -> dict[str, 
         ax.set_xlabel('time since the first input, s')
     for k in range(len(names), rows * 2):
         axes[k // 2][k % 2].set_visible(False)
-    handles, labels = axes[0][0].get_legend_handles_labels()
+    legend = {}  # one entry per label over all panels: the limit line may be in any of them
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
     fig.suptitle(f'{title}: torque breakdown (eq. 2), N m', y=0.99)
-    fig.legend(handles, labels, loc='upper center', bbox_to_anchor=(0.5, 0.955), ncol=5, fontsize=9)
+    fig.legend(list(legend.values()), list(legend), loc='upper center', bbox_to_anchor=(0.5, 0.955), ncol=6,
+               fontsize=9)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.89, bottom=0.08, hspace=0.25, wspace=0.22)
     paths['torque_terms.png'] = out / 'torque_terms.png'
     fig.savefig(paths['torque_terms.png'], dpi=110)
@@ -343,6 +360,9 @@ def _html(summary: ReplaySummary, title: str, images: dict[str, Path], events: l
                + html.escape(', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))) + '</p>') if kinds \
         else '<p class="good">No jumps: joint motion and torques are continuous.</p>'
     seam = _seam_html(summary)
+    limits_caption = ('' if summary.series is None or summary.series.effort_limit_nm is None else
+                      '; dash-dot: the effort limits, where the axes reach them (a panel they are off says '
+                      'their value)')
     damaged = f'<p class="bad">Damaged bag: {html.escape(summary.damaged)}</p>' if summary.damaged else ''
     t0_ns = round(summary.t0_s * 1e9) if summary.cycles else None
     damaged += ''.join(f'<p class="bad">Gap: {html.escape(g.describe(t0_ns))}</p>' for g in summary.gaps)
@@ -363,7 +383,7 @@ Times are seconds since the first input message.</p>
 {seam}{verdict}{damaged}
 <h2>Joint positions (figs. 4 and 6)</h2>{img('positions.png', 'Joint positions over time, deg, with the jump events marked')}
 <h2>Drive torques (figs. 5 and 7)</h2>{img('torques.png', 'Commanded drive torques over time, N m, with the jump events marked')}
-<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m; the axes show the seam, values off scale are triangles at the edge; dash-dot: the effort limits')}{residual_html}
+<h2>Torque breakdown (eq. 2)</h2>{img('torque_terms.png', 'Inertial, Coriolis + centrifugal, gravity and external torque terms, N m; the axes show the seam, values off scale are triangles at the edge' + limits_caption)}{residual_html}
 <h2>Peak torques</h2>
 <table><tr><th>joint</th><th>peak |torque| (of the finite values), N m</th><th>at t, s</th></tr>{peaks}</table>
 <h2>Events ({len(events)})</h2>

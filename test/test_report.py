@@ -219,3 +219,17 @@ def test_report_of_a_recording_says_it_read_the_bag_not_a_speed(tmp_path, capsys
                   '/joint_states', '/joint_trajectory', '/tool_wrench'}
         total = sum(c.msgcount for c in reader.connections if c.topic in wanted)
     assert f'read {total} messages in ' in line, (line, total)
+
+
+def test_the_effort_limits_are_drawn_or_said_as_the_caption_says(jump_summary, tmp_path):
+    """Review: the caption said "dash-dot: the effort limits" where no limit line showed (a
+    smooth seam's terms far inside them). A panel draws the lines its axes reach and says the
+    limit's value when they are off; the caption says so."""
+    from rv12l_dynamics.report import effort_limit_marks
+
+    assert effort_limit_marks(600.0, -30.0, 30.0) == ([], 'effort limit \u00b1600 N m, off scale')
+    assert effort_limit_marks(600.0, -660.0, 660.0) == ([-600.0, 600.0], None)
+    assert effort_limit_marks(600.0, -30.0, 660.0)[1] is not None
+    write_report(jump_summary, tmp_path / 'rep')
+    page = (tmp_path / 'rep' / 'report.html').read_text()
+    assert 'dash-dot: the effort limits, where the axes reach them (a panel they are off says their value)' in page
