@@ -424,15 +424,25 @@ class TorqueNode(Node):
         """A message refused unread: counted, logged; a trajectory's refusal is published at
         once (as any trajectory's), the others' with the next periodic diagnostics."""
         reason = self.pipeline.input_rejected(topic, reason, self.now_s(), undecoded=undecoded)
-        self._log_refusal(topic, reason, throttle_duration_sec=1.0)
+        self._log_refusal(topic, reason, throttled=True)
         if topic == 'joint_trajectory':
             self._publish_diagnostics()
 
-    def _log_refusal(self, name: str, reason: str, **throttle) -> None:
+    def _log_refusal(self, name: str, reason: str, throttled: bool = False) -> None:
         """A refused input's log line, at its level in input validation (an operator reading
-        the log sees the severity /diagnostics gives)."""
+        the log sees the severity /diagnostics gives); throttled: at most one a second."""
+        # One call per severity and throttle: rclpy raises ValueError when one call site
+        # changes either between calls.
         logger = self.get_logger()
-        (logger.error if fault_level(name) >= diagnostics.ERROR else logger.warn)(reason, **throttle)
+        error = fault_level(name) >= diagnostics.ERROR
+        if throttled and error:
+            logger.error(reason, throttle_duration_sec=1.0)
+        elif throttled:
+            logger.warn(reason, throttle_duration_sec=1.0)
+        elif error:
+            logger.error(reason)
+        else:
+            logger.warn(reason)
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
         if self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
