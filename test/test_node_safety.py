@@ -164,17 +164,30 @@ def test_two_nodes_of_one_name_both_report_an_error(ros_env):
 def test_another_effort_publisher_is_an_error_naming_it(rig):
     """The peer publishes effort commands of its own, then stops.
 
-    Behaviour: 'command publishers' goes to ERROR naming /test_peer, logged; OK once it is gone.
+    Behaviour: 'command publishers' goes to ERROR naming /rogue_commander, logged; OK once it is
+    gone. (The rogue has its own context and node, never spun: destroying a publisher of the
+    peer's node while its executor thread waits once left the peer deaf under load.)
     """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+
     rig.driver()
     wait_efforts_after(rig, 0.0)
-    rogue = rig.peer.node.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
-    t0 = time.monotonic()
-    s = rig.wait_status('command publishers', lambda s: level(s) == 2, t0, 20)
-    assert 'another publisher on /effort_controller/commands: /test_peer' in s.message, s
-    assert rig.peer.wait_for(lambda: 'another publisher' in rig.node.output(), 10)
-    rig.peer.node.destroy_publisher(rogue)
-    rig.wait_status('command publishers', lambda s: level(s) == 0, time.monotonic(), 20)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=rig.domain)
+    rogue = Node('rogue_commander', context=ctx)
+    try:
+        rogue.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
+        t0 = time.monotonic()
+        s = rig.wait_status('command publishers', lambda s: level(s) == 2, t0, 20)
+        assert 'another publisher on /effort_controller/commands: /rogue_commander' in s.message, s
+        assert rig.peer.wait_for(lambda: 'another publisher' in rig.node.output(), 10)
+    finally:
+        t1 = time.monotonic()
+        rogue.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    rig.wait_status('command publishers', lambda s: level(s) == 0, t1, 20)
 
 
 def test_huge_and_tiny_parameter_values_are_refused(rig):
