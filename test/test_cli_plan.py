@@ -217,3 +217,13 @@ def test_plan_takes_the_node_s_jump_thresholds_from_its_params_file(tmp_path):
     assert {(j['kind'], j['severity'], j['cause']) for j in d['jumps']} == {('position_jump', 'ERROR', 'speed')}
     bad = rv12l('plan', *SEAM, '--params-file', str(tmp_path / 'missing.yaml'))
     assert bad.returncode != 0 and 'missing.yaml' in bad.stderr and 'Traceback' not in bad.stderr
+
+
+@pytest.mark.parametrize('branch', ['front/down/noflip', 'front/down/flip'])
+def test_branch_starts_on_its_solution_with_the_fewest_whole_turns(branch):
+    """Review: `--branch front/down/noflip` started at joint_6 = -327.07 deg (the advisor's #6)
+    where `rv12l point` and a user mean 32.93 deg (#7): two solutions of one label, a whole turn
+    apart; the one with the fewest turns added is taken, as point takes it."""
+    d = ok_json('plan', *SEAM, '--branch', branch)
+    assert d['branch'] == branch and d['turns'] == [0] * 6, d['turns']
+    assert all(-180.0 <= v <= 180.0 for v in d['q0_deg']), d['q0_deg']

@@ -49,7 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help='start joint vector, deg; must put the tool at the start pose (within 1 mm '
                          'and 0.1 deg, the paper prints its vectors rounded)')
     ex.add_argument('--branch', metavar='LABEL',
-                    help='start on this IK branch, e.g. front/down/noflip')
+                    help='start on this IK branch, e.g. front/down/noflip (of its solutions the one with the '
+                         'fewest whole turns, as rv12l point shows it; another one: --initial)')
     ex.add_argument('--advise', action='store_true',
                     help='plan from every IK solution of the start pose, report each, rank them and '
                          'recommend one (with -o, the recommended seam is written; with --retime too, '

@@ -154,14 +154,14 @@ def _hand_vector(name: str, values, radians: bool) -> np.ndarray:
 
 def select_solutions(solutions, branch: str | None):
     """One solution per branch (fewest whole turns added), or the one of `branch`."""
-    from rv12l_dynamics.robot.ik import ALL_BRANCHES, branch_label
+    from rv12l_dynamics.robot.ik import ALL_BRANCHES, branch_label, fewest_turns_first
 
     labels = [branch_label(b) for b in ALL_BRANCHES]
     if branch is not None and branch not in labels:
         raise InputError(f'--branch must be one of {", ".join(labels)}; got {branch!r}')
     best: dict[str, object] = {}
     for s in solutions:
-        key = (sum(abs(t) for t in s.turns), float(np.sum(np.abs(s.q))))
+        key = fewest_turns_first(s)
         if s.label not in best or key < best[s.label][0]:
             best[s.label] = (key, s)
     chosen = [best[lab][1] for lab in labels if lab in best]

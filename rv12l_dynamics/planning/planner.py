@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import Rv12lError
-from rv12l_dynamics.robot.ik import IKSolver, UnreachableError, branch_label
+from rv12l_dynamics.robot.ik import IKSolver, UnreachableError, branch_label, fewest_turns_first
 from rv12l_dynamics.engine.jumps import JumpDetector, detect_all
 from rv12l_dynamics.robot.kinematics import DEFAULT_MIN_SINGULAR_VALUE, Kinematics, SingularityError
 from rv12l_dynamics.robot.rotations import pose_from_xyz_aot_deg
@@ -310,9 +310,9 @@ def start_solution(solver: IKSolver, start_pose: np.ndarray, q_start=None, branc
                                           'solution within the joint limits')
         return best
     if branch is not None:
-        for s in sols:
-            if s.label == branch:
-                return s
+        mine = [s for s in sols if s.label == branch]
+        if mine:  # as `rv12l point` picks a branch's solution (another one: give --initial)
+            return min(mine, key=fewest_turns_first)
         raise StartConfigurationError(f'branch {branch!r} has no solution of the start pose within limits '
                                       f'(available: {sorted({s.label for s in sols})})')
     return sols[0]

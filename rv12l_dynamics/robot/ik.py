@@ -100,6 +100,12 @@ class OPWParameters:
                 'c4': self.c4, 'offsets': list(self.offsets), 'sign_corrections': list(self.sign_corrections)}
 
 
+def fewest_turns_first(solution: IKSolution) -> tuple[int, float]:
+    """Which of one branch's solutions to prefer (a joint a whole turn apart): the fewest
+    whole turns added to the principal values, then the smallest joint values (rad)."""
+    return sum(abs(t) for t in solution.turns), float(np.sum(np.abs(solution.q)))
+
+
 class NotOPWError(IKError):
     """The URDF's chain is not of the ortho-parallel basis + spherical wrist form."""
 
