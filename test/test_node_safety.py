@@ -180,7 +180,8 @@ def test_another_effort_publisher_is_an_error_naming_it(rig):
     try:
         rogue.create_publisher(Float64MultiArray, 'effort_controller/commands', 10)
         t0 = time.monotonic()
-        s = rig.wait_status('command publishers', lambda s: level(s) == 2, t0, 20)
+        # (DDS may show the publisher before its node's name: '(a node not yet identified)' first.)
+        s = rig.wait_status('command publishers', lambda s: level(s) == 2 and '/rogue_commander' in s.message, t0, 20)
         assert 'another publisher on /effort_controller/commands: /rogue_commander' in s.message, s
         assert rig.peer.wait_for(lambda: 'another publisher' in rig.node.output(), 10)
     finally:
