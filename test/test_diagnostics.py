@@ -44,6 +44,21 @@ def test_position_jump_holds_error_for_hold_time_then_clears(robot):
     assert later.level == diag.OK and later.message == 'joint motion continuous'
 
 
+def test_of_several_jumps_of_one_kind_the_worst_names_the_incident(robot):
+    # The paper's flip, replayed, was named by a 0.0096 rad step, the first over its threshold,
+    # before the 0.40 rad one two cycles later: an operator needs the big one.
+    det = JumpDetector(robot)
+    q = Q0.copy()
+    det.update(0.0, q)
+    q[1] += 0.05
+    det.update(0.01, q)
+    q[1] += 0.6
+    det.update(0.02, q)
+    traj = by_check(detector_statuses(det, 'n', now_s=0.5, hold_s=2.0))['trajectory continuity']
+    assert traj.level == diag.ERROR and traj.message.startswith('joint_2 moved +0.6'), traj.message
+    assert '2 times' in traj.message
+
+
 def test_active_condition_keeps_its_level_and_torque_check_is_separate(robot):
     det = JumpDetector(robot)
     q = Q0.copy()

@@ -156,8 +156,22 @@ class Incident:
         return ', '.join(f'{k.value} {c[k]}' for k in _PRIORITY if c[k])
 
 
+# Kinds whose magnitude and threshold are the same quantity, so that magnitude / threshold says
+# how far over it a finding is: of several of one kind the worst names the incident, not the first
+# (the paper's flip was named by a 0.0096 rad step before the 0.40 rad one).
+_GRADED = frozenset({JumpKind.POSITION_JUMP, JumpKind.VELOCITY, JumpKind.ACCELERATION,
+                     JumpKind.TORQUE_STEP, JumpKind.TORQUE_RATE})
+
+
+def _excess(e: JumpEvent) -> float:
+    """magnitude / threshold (1 at the threshold) for a graded kind, 0 otherwise."""
+    if e.kind in _GRADED and e.threshold > 0 and math.isfinite(e.magnitude) and math.isfinite(e.threshold):
+        return abs(e.magnitude) / e.threshold
+    return 0.0
+
+
 def _rank(e: JumpEvent) -> tuple:
-    return (_PRIORITY.index(e.kind), -int(e.severity))
+    return (_PRIORITY.index(e.kind), -int(e.severity), -_excess(e))
 
 
 def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> list[Incident]:
