@@ -9,18 +9,21 @@ over the same rows in the same run (what a preview one sample at a time would co
 The CPU time of the thread (time.thread_time) is printed beside the wall time: on a loaded
 machine the wall time also counts the waits for a core.
 
-With --dds, the same trajectory over loopback DDS to a torque_node process (this tree's):
-from the publication of its bytes in this process to the arrival here of the node's
-`trajectory preview` status on /diagnostics (both transports, the node's receipt, its worker
-thread and its publication included), one trajectory every --gap s (after the previous one
-ended: each starts from rest), while this process publishes joint_states at 200 Hz, held at the
-seam's start (the node logs the step back to them at each seam's end: expected).
+With --dds, the same trajectory over loopback DDS to a torque_node process (the tree on
+PYTHONPATH, or each --pythonpath tree in turn, --rounds times): from the publication of its
+bytes in this process to the arrival here of the node's `trajectory preview` status on
+/diagnostics (both transports, the node's receipt, its worker thread and its publication
+included), one trajectory every --gap s (after the previous one ended: each starts from rest),
+while this process publishes joint_states at 200 Hz, held at the seam's start (the node logs the
+step back to them at each seam's end: expected). The node runs under bench/preview_stages.py,
+which stamps each stage in between (CLOCK_MONOTONIC, as this process stamps the publication);
+the table gives the median of each interval per tree, and the worker thread's CPU time.
 
 With --hold-s S the seam's last point is held S s more and the trajectory is previewed as
 under preview.on_jump "reject" (whole, up to preview.REJECT_MAX_S): the cost per s of it.
 
     PYTHONPATH=. python bench/bench_preview.py [--rate 1000] [--repeats 20] [--hold-s 595]
-        [--dds [--gap 5.5] [--domain 63]]
+        [--dds [--gap 5.5] [--domain D] [--pythonpath BEFORE --pythonpath AFTER] [--rounds 2]]
 """
 
 from __future__ import annotations
@@ -47,7 +50,11 @@ def main() -> int:
     parser.add_argument('--hold-s', type=float, default=0.0,
                         help='hold the last point this much longer, s, previewed whole as under "reject"')
     parser.add_argument('--gap', type=float, default=5.5, help='with --dds: s between two trajectories')
-    parser.add_argument('--domain', type=int, default=63, help='with --dds: ROS_DOMAIN_ID')
+    parser.add_argument('--domain', type=int, default=None, help='with --dds: ROS_DOMAIN_ID (default: a free one)')
+    parser.add_argument('--pythonpath', action='append',
+                        help='with --dds: the tree the node imports rv12l_dynamics from (repeat: one node per tree, '
+                             'in turn; before/after in one run)')
+    parser.add_argument('--rounds', type=int, default=1, help='with --dds: rounds over the --pythonpath trees')
     args = parser.parse_args()
 
     from rclpy.serialization import serialize_message
@@ -141,14 +148,79 @@ def main() -> int:
 
 
 def over_dds(args, raw: bytes, q0, names, points: int) -> int:
-    """--dds: publication of the trajectory's bytes -> arrival of its preview status, s."""
+    """--dds: publication of the trajectory's bytes -> arrival of its preview status, s, and
+    the node's stages between (bench/preview_stages.py), for each --pythonpath tree in turn."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_loop import claim
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain = claim(args.domain)
+    trees = args.pythonpath or [None]
+    results: dict[str | None, list[tuple[float, dict]]] = {t: [] for t in trees}
+    rcs = []
+    for _ in range(args.rounds):
+        for tree in trees:
+            got, rc, log = one_node(args, raw, q0, names, domain, tree)
+            results[tree] += got
+            rcs.append(f'{rc}')
+    print(f'# bench_preview --dds: the paper\'s seam ({points} points, {len(raw)} bytes) to torque_node over loopback '
+          f'DDS at {args.rate:g} Hz, {args.repeats} trajectories {args.gap:g} s apart per node, {args.rounds} '
+          f'round(s) over {len(trees)} tree(s); load {load()}; node exits {",".join(rcs)} (last log {log})')
+    print('# stage medians, ms (each an interval between two stamps on CLOCK_MONOTONIC, bench and node; '
+          'medians of intervals do not add up to the median total)')
+    rows = [('publish -> taken (DDS, take, dispatch)', 'sent', 'taken'),
+            ('taken -> worker starts', 'taken', 'worker_start'),
+            ('decode', 'worker_start', 'decoded'),
+            ('validate, splines', 'decoded', 'evaluating'),
+            ('steps + evaluation', 'evaluating', 'evaluated'),
+            ('evaluated -> prepared', 'evaluated', 'prepared'),
+            ('prepared -> handed to the loop', 'prepared', 'handed'),
+            ('worker start -> publishing', 'worker_start', 'publishing'),
+            ('publishing -> published', 'publishing', 'published'),
+            ('published -> received (DDS)', 'published', 'received'),
+            ('worker wall (start -> prepared)', 'worker_start', 'prepared')]
+    width = max(len(r[0]) for r in rows) + 2
+
+    def med(xs):
+        xs = [x for x in xs if x == x]
+        return f'{1e3 * statistics.median(xs):8.2f}' if xs else '       -'
+    header = ''.join(f'{(tree or "(PYTHONPATH)")[-28:]:>30}' for tree in trees)
+    print(f'{"":{width}}{header}')
+    for label, a, b in rows:
+        cells = ''.join(f'{med([s.get(b, math.nan) - s.get(a, math.nan) for _, s in results[t]]):>30}'
+                        for t in trees)
+        print(f'{label:{width}}{cells}')
+    cells = ''.join(f'{med([s.get("worker_cpu_s", math.nan) for _, s in results[t]]):>30}' for t in trees)
+    print(f'{"worker thread CPU (start -> prepared)":{width}}{cells}')
+    for tree in trees:
+        lat = [x for x, _ in results[tree] if x == x]
+        lost = sum(1 for x, _ in results[tree] if x != x)
+        if lat:
+            print(f'{tree or "(PYTHONPATH)"}: publish -> preview status received  median {1e3 * statistics.median(lat):7.2f} ms'
+                  f'  min {1e3 * min(lat):7.2f}  max {1e3 * max(lat):7.2f}  ({len(lat)} trajectories; {lost} without a '
+                  'status within --gap)')
+        else:
+            print(f'{tree or "(PYTHONPATH)"}: no preview status arrived ({lost} trajectories); see the node log')
+    if len(trees) == 2:
+        a, b = ([x for x, _ in results[t] if x == x] for t in trees)
+        if a and b:
+            print(f'ratio of medians, first tree / second: {statistics.median(a) / statistics.median(b):.2f}')
+    return 0 if all(any(x == x for x, _ in r) for r in results.values()) else 1
+
+
+def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
+    """One torque_node (preview_stages.py, `tree` first on its PYTHONPATH): [(latency s, stages)]
+    of --repeats trajectories after one that warms it up, its exit status, its log's name."""
+    import json
     import subprocess
     import sys
     import tempfile
     import threading
     from pathlib import Path
 
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -157,15 +229,18 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from bench_loop import node_command, ros_env, stop
+    from bench_loop import ros_env, stop
 
+    env = ros_env(domain)
+    if tree:
+        env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
     log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
-    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}',
+    node = subprocess.Popen([sys.executable, str(Path(__file__).resolve().parent / 'preview_stages.py'),
+                             '--ros-args', '-p', f'control_rate_hz:={args.rate}',
                              '-p', 'trajectory_velocity_margin:=1000.0'],
-                            env=ros_env(args.domain), stdout=log, stderr=subprocess.STDOUT)
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
     context = Context()
-    rclpy.init(context=context, domain_id=args.domain)
+    rclpy.init(context=context, domain_id=domain)
     me = rclpy.create_node('bench_preview', context=context)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     traj_pub = me.create_publisher(JointTrajectory, 'joint_trajectory', qos)
@@ -174,7 +249,7 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
     lock = threading.Lock()
 
     def on_diag(msg: DiagnosticArray) -> None:
-        t = time.perf_counter()
+        t = time.monotonic()
         for st in msg.status:
             if st.name.endswith(': trajectory preview'):
                 with lock:
@@ -197,7 +272,7 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
     threads = [threading.Thread(target=f, daemon=True) for f in (spin, states)]
     for th in threads:
         th.start()
-    lat, lost = [], 0
+    sent, lat = [], []
     try:
         deadline = time.monotonic() + 30.0
         while traj_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -206,18 +281,18 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
         for k in range(args.repeats + 1):  # the first one warms the node's worker up
             with lock:
                 seen = len(arrivals)
-            t0 = time.perf_counter()
+            t0 = time.monotonic()
             traj_pub.publish(raw)
+            sent.append(t0)
             end = t0 + args.gap
-            while time.perf_counter() < end:
+            got = math.nan
+            while time.monotonic() < end:
                 with lock:
                     new = arrivals[seen:]
-                if new and k > 0 and len(lat) < k:
-                    lat.append(new[0][0] - t0)
+                if new and got != got:
+                    got = new[0][0]
                 time.sleep(0.001)
-            if k > 0 and len(lat) < k:
-                lost += 1
-                lat.append(math.nan)
+            lat.append(got)
     finally:
         running = False
         for th in threads:
@@ -226,17 +301,16 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
         executor.shutdown()
         me.destroy_node()
         rclpy.shutdown(context=context)
-    got = [x for x in lat if x == x]
-    print(f'# bench_preview --dds: the paper\'s seam ({points} points) to torque_node over loopback DDS at '
-          f'{args.rate:g} Hz, {args.repeats} trajectories {args.gap:g} s apart; load {load()}; node exit {rc} '
-          f'(log {log.name})')
-    if got:
-        print(f'publish -> preview status received  median {1e3 * statistics.median(got):7.2f} ms  '
-              f'min {1e3 * min(got):7.2f}  max {1e3 * max(got):7.2f}  ({len(got)} of {args.repeats}; '
-              f'{lost} without a status within --gap)')
-    else:
-        print(f'no preview status arrived ({lost} trajectories); see the node log')
-    return 0 if got else 1
+    log.seek(0)
+    stages = [json.loads(line.split(' ', 1)[1]) for line in log if line.startswith('PREVIEW_STAGES ')]
+    out = []
+    for k in range(1, args.repeats + 1):
+        # (By time, not by order: a trajectory whose preview never came has no line.)
+        s = next((dict(x) for x in stages if sent[k] <= x.get('taken', x.get('worker_start', -1.0)) < sent[k] + args.gap),
+                 {})
+        s['sent'], s['received'] = sent[k], lat[k]
+        out.append((lat[k] - sent[k], s))
+    return out, rc, log.name
 
 
 if __name__ == '__main__':

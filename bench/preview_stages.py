@@ -1,0 +1,91 @@
+"""torque_node with the stages of a trajectory's preview timed: for bench_preview.py --dds only.
+
+`python bench/preview_stages.py [--ros-args ...]` runs rv12l_dynamics.ros.torque_node.main (the
+tree on PYTHONPATH) after wrapping, in this process only, the methods a received trajectory
+goes through; the node's code is not changed and nothing of this is in it. Each stage's time is
+time.monotonic() (CLOCK_MONOTONIC, the clock bench_preview.py stamps its publication with, the
+same in both processes). Once a trajectory's preview is published, one line goes to stdout:
+
+    PREVIEW_STAGES {"taken": t, "worker_start": t, ..., "published": t, "worker_cpu_s": s}
+
+Stages (absent when the tree does not pass there):
+  taken         the joint_trajectory callback starts (DDS delivery and rclpy's take done)
+  worker_start  the worker thread starts preparing it (it holds the GIL)
+  decoded       its bytes decoded and validated (read_trajectory)
+  evaluating    splines built, steps about to be classified and the preview evaluated
+  evaluated     the preview's evaluation returned
+  prepared      the worker's preparation returned
+  handed        the loop thread takes the prepared trajectory (to make it active)
+  publishing    the `trajectory preview` status is about to be built and published
+  published     ... published (rclpy's publish returned; the log line written if not OK)
+worker_cpu_s: the worker thread's CPU time (time.thread_time) from worker_start to prepared, s:
+the rest of that interval it waited for the GIL or a core.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+
+
+def main() -> int:
+    from rv12l_dynamics.engine import pipeline as pipeline_module
+    from rv12l_dynamics.ros import torque_node as tn
+
+    record: dict[str, float] = {}
+    lock = threading.Lock()
+    cpu: dict[int, float] = {}
+
+    def mark(name: str) -> None:
+        t = time.monotonic()
+        with lock:
+            record.setdefault(name, t)
+
+    def wrap(owner, name: str, before: str | None = None, after: str | None = None, hook=None):
+        original = getattr(owner, name, None)
+        if original is None:
+            return
+
+        def wrapper(*args, **kwargs):
+            if before:
+                mark(before)
+            if hook:
+                hook('enter')
+            try:
+                return original(*args, **kwargs)
+            finally:
+                if after:
+                    mark(after)
+                if hook:
+                    hook('exit')
+        setattr(owner, name, wrapper)
+
+    def worker_cpu(phase: str) -> None:
+        ident = threading.get_ident()
+        if phase == 'enter':
+            cpu[ident] = time.thread_time()
+        elif ident in cpu:
+            with lock:
+                record.setdefault('worker_cpu_s', time.thread_time() - cpu.pop(ident))
+
+    def published(phase: str) -> None:
+        if phase != 'exit':
+            return
+        with lock:
+            line = json.dumps(dict(record))
+            record.clear()
+        print(f'PREVIEW_STAGES {line}', flush=True)
+
+    wrap(tn.TorqueNode, '_on_trajectory_raw', before='taken')
+    wrap(tn.TorqueNode, '_prepare_trajectory', before='worker_start', after='prepared', hook=worker_cpu)
+    wrap(tn, 'read_trajectory', after='decoded')
+    wrap(pipeline_module.TorquePipeline, '_preview', before='evaluating', after='evaluated')
+    wrap(tn.TorqueNode, '_install_trajectories', before='handed')
+    wrap(tn.TorqueNode, '_publish_preview', before='publishing', after='published', hook=published)
+    return tn.main()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
