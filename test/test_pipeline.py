@@ -130,6 +130,46 @@ def test_a_trajectory_before_the_first_joint_state_starts_from_that_state(robot,
     np.testing.assert_allclose(late.q_rad if late.source == 'trajectory' else goal, goal, atol=1e-9)
 
 
+def test_a_trajectory_that_waited_for_the_first_joint_state_is_no_clock_going_back(robot):
+    """It is prepared from when it came, before that state's time: the pipeline took that for
+    the clock going back (a 'clock' fault, 'jump detector restarted') at every such start."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.array([2.0]), (q0 + 0.2)[None, :], None, None)
+    p = TorquePipeline(robot)
+    assert p.trajectory(traj, 1.0) is None
+    p.joint_state(robot.joint_names, q0, np.zeros(6), 1.004, 1.004)
+    assert p.trajectories_accepted == 1 and 'clock' not in p.faults, p.faults
+
+
+def test_a_trajectory_that_waited_can_be_prepared_elsewhere_with_the_same_torques(robot):
+    """activate_pending False (the node: its worker thread prepares it, not the joint_state()
+    call in the loop): take_pending() hands it out, prepared from when it came, and the cycles
+    then command what the inline activation commands, bit for bit, late start said alike."""
+    q0 = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    traj = JointTrajectoryData(robot.joint_names, 0.0, np.linspace(0.5, 2.0, 4),
+                               q0 + np.linspace(0.05, 0.2, 4)[:, None], None, None)
+    inline = TorquePipeline(robot, PipelineConfig(control_rate_hz=500.0))
+    apart = TorquePipeline(robot, PipelineConfig(control_rate_hz=500.0, activate_pending=False))
+    for p in (inline, apart):
+        assert p.trajectory(traj, 1.0) is None and p.take_pending() is None  # no state yet
+        p.joint_state(robot.joint_names, q0, np.zeros(6), 1.3, 1.3)
+    assert inline.trajectories_accepted == 1 and inline.take_pending() is None
+    assert apart.trajectories_accepted == 0 and apart.pending_trajectory is not None
+    waited, received_s = apart.take_pending()
+    assert received_s == 1.0 and apart.pending_trajectory is None and apart.take_pending() is None
+    prepared = apart.prepare_trajectory(apart.trajectory_request(1.3, received_s), waited)
+    assert prepared.reason is None and prepared.preview is not None
+    assert apart.install_trajectory(prepared, 1.3) is None and apart.trajectories_accepted == 1
+    assert inline.late_start == apart.late_start and '0.30 s' in apart.late_start
+    assert 'clock' not in apart.faults, apart.faults
+    for now_s in 1.3 + np.arange(1, 400) * 0.002:
+        for p in (inline, apart):  # (fresh states: not stale)
+            p.joint_state(robot.joint_names, q0, np.zeros(6), float(now_s), float(now_s))
+        a, b = inline.cycle(float(now_s)), apart.cycle(float(now_s))
+        assert a.source == b.source == 'trajectory'
+        np.testing.assert_array_equal(a.tau_nm, b.tau_nm)
+
+
 def test_a_bad_trajectory_before_the_first_joint_state_is_refused_at_once(robot):
     traj = JointTrajectoryData(('a', 'b'), 0.0, np.array([1.0]), np.zeros((1, 2)), None, None)
     p = TorquePipeline(robot)

@@ -302,6 +302,42 @@ def test_a_clean_seam_gets_an_ok_preview(cell, robot):
     assert 0.0 < float(v['peak_torque_share.joint_2']) < 1.0
 
 
+def test_a_trajectory_before_the_first_joint_states_is_previewed_when_they_come(ros_env, robot, dyn):
+    """Sent before any joint_states, it waits for them, is then prepared by the worker thread (the
+    control loop's thread previewed it: 0.4-1 s of stall for a long one), its preview published
+    before its start, and it runs from the measured state: the core's torques. Before, its start
+    also counted as the clock going back ('clock jumped back ... jump detector restarted')."""
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
+    try:
+        t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([10, -5, 8, 10, -10, 15]), 1.0)
+        cell.peer.wait_trajectory_subscriber()
+        since = time.monotonic()
+        start = cell.peer.now_s() + 2.0
+        cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
+        time.sleep(0.3)  # (no joint_states yet: the node waits with it, commanding nothing)
+        assert cell.peer.wait_for(lambda: (cell.publish_state(), _preview(cell.peer, since))[1] is not None, 15), \
+            cell.node.output()
+        status, stamp_s = _preview(cell.peer, since)
+        assert level(status) == 0 and stamp_s < start, (status.message, stamp_s - start)
+        cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 15, 0.005)
+        accepted = latest_status(cell.peer, 'input validation', since)
+        assert accepted is not None and values(accepted).get('trajectories_accepted') == '1', cell.node.output()
+        said = [s.message for _, arr in cell.peer.diagnostics for s in arr.status] + cell.node.output().splitlines()
+        assert not [m for m in said if 'clock jumped back' in m], [m for m in said if 'clock' in m]
+        sampler = TrajectorySampler(robot.joint_names)
+        sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 2.0, (Q_HOME, None, None))
+        with cell.peer.lock:
+            ff = [m for m in cell.peer.feedforward
+                  if start + 0.01 < m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < start + t[-1] - 0.01]
+        assert len(ff) > 50, f'only {len(ff)} feedforward messages during the trajectory'
+        for m in ff:
+            s = sampler.sample(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+            np.testing.assert_allclose(m.position, s.q_rad, atol=1e-6)
+            np.testing.assert_allclose(m.effort, dyn.torque(s.q_rad, s.qd_rad_s, s.qdd_rad_s2), atol=1e-3)
+    finally:
+        cell.close()
+
+
 def test_a_far_future_trajectory_is_queued_and_a_later_one_replaces_it(cell, robot):
     """A trajectory stamped in 2038 is previewed as at once as one starting now (its wait is
     not evaluated row by row), its status says it is queued, and a trajectory stamped now,

@@ -65,6 +65,11 @@ class PipelineConfig:
     # A cycle past what a trajectory's preview has evaluated evaluates the next chunk itself
     # (replay); the node keeps its previews ahead from its worker thread instead (False).
     extend_previews: bool = True
+    # A trajectory that waited for the first joint_states is prepared, previewed and made active
+    # inside the joint_state() that brings that state (replay); the node takes it out with
+    # take_pending() and has its worker thread prepare it instead (False): a 120 s one
+    # previewed at 1 kHz held the control loop 0.4-1 s.
+    activate_pending: bool = True
 
 
 def beyond_limits(q_rad: np.ndarray, lower_rad: np.ndarray, upper_rad: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -107,6 +112,9 @@ class TrajectoryRequest:
     thresholds: JumpThresholds | None = None
     robot: RobotModel | None = None
     state_age_s: float | None = None  # age of the joint_states `state` is; None: the desired state
+    # A trajectory that waited for the first joint_states: when that state came, s (now_s is
+    # when the trajectory came, the time it is prepared from); None for the others.
+    first_state_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -377,18 +385,21 @@ class TorquePipeline:
         self.state_stamp_s = min(stamp_s, now_s)
         self.state_arrival_s = now_s
         self._clear('joint_states', now_s)
-        if self.pending_trajectory is not None:
+        if self.pending_trajectory is not None and self.config.activate_pending:
             traj, came_s = self.pending_trajectory
             self.pending_trajectory = None
-            self.refused_on_activation = self._activate(traj, came_s)
-            late = now_s - max(came_s, traj.start_time_s)
-            if self.refused_on_activation is None and late > LATE_START_S:
-                # JTC's rule (a trajectory runs from its own start time) holds, but the operator
-                # should know the first command is not the trajectory's first point.
-                self.late_start = (f'trajectory received {late:.2f} s before the first joint_states: it runs from '
-                                   f'its own start time, so the first effort command is {late:.2f} s into it '
-                                   '(right if the robot\'s controller executed it meanwhile; otherwise send it again)')
+            self.refused_on_activation = self._activate(traj, came_s, now_s)
         return None
+
+    def take_pending(self) -> tuple[JointTrajectoryData, float] | None:
+        """The trajectory that waited for the first joint_states and when it came (s), once that
+        state is here: taken (no longer pending), to prepare from trajectory_request(now_s,
+        received_s) (prepare_trajectory(), any thread; then install_trajectory()); None
+        otherwise. For config.activate_pending False; with True, joint_state() does all that."""
+        if self.pending_trajectory is None or not self.have_state:
+            return None
+        pending, self.pending_trajectory = self.pending_trajectory, None
+        return pending
 
     def input_rejected(self, name: str, reason: str, now_s: float, *, undecoded: bool = True) -> str:
         """A message on input `name` ('joint_states', 'joint_trajectory', 'tool_wrench') refused
@@ -410,22 +421,28 @@ class TorquePipeline:
         """
         return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
 
-    def trajectory_request(self, now_s: float) -> TrajectoryRequest:
+    def trajectory_request(self, now_s: float, received_s: float | None = None) -> TrajectoryRequest:
         """What preparing a trajectory received at now_s (s) needs of the pipeline's state.
 
         The node takes it when the message comes and prepares the trajectory in another
         thread (prepare_trajectory(), which reads nothing else that changes), so that a big
         one does not stall the control loop; install_trajectory() then makes it active.
+        received_s: a trajectory that waited for the first joint_states (now_s: when that
+        came) was received then, s, and is prepared from then.
         """
+        # (now_s, not received_s, is the clock: a received_s before it is no clock going back;
+        # taken for one, it restarted the detector and said so when a waiting one became active.)
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
+        came_s = now_s if received_s is None else received_s
         if not self.have_state:
-            return TrajectoryRequest(now_s, None)
+            return TrajectoryRequest(came_s, None)
         self._sync_detector(keep_predicting=True)  # the preview starts from the detector's state now
         measured = not (self.last is not None and self.last.source == 'trajectory')  # as _current_state()
-        return TrajectoryRequest(now_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
-                                 self.robot, self.joint_state_age_s(now_s) if measured else None)
+        return TrajectoryRequest(came_s, self._current_state(), self.detector.state.copy(), self.detector.thresholds,
+                                 self.robot, self.joint_state_age_s(now_s) if measured else None,
+                                 None if received_s is None else now_s)
 
     def prepare_trajectory(self, request: TrajectoryRequest, traj: JointTrajectoryData) -> PreparedTrajectory:
         """Validate the trajectory and compute its splines; changes nothing (any thread)."""
@@ -512,11 +529,11 @@ class TorquePipeline:
         reason = prepared.reason
         if reason is None and prepared.plan is None:
             self.pending_trajectory = (prepared.traj, prepared.request.now_s)
-            if not self.have_state:
-                return None
+            if not self.have_state or not self.config.activate_pending:
+                return None  # (the first joint state came while it was prepared: take_pending() has it)
             # The first joint state came while it was prepared: it starts from that one.
             self.pending_trajectory = None
-            return self._activate(prepared.traj, prepared.request.now_s)
+            return self._activate(prepared.traj, prepared.request.now_s, now_s)
         if reason is None:
             try:
                 self.sampler.install(prepared.plan)
@@ -527,6 +544,15 @@ class TorquePipeline:
             return self._fault('joint_trajectory', self._named_steps(reason, prepared), now_s)
         self._installed(prepared.plan.checked, prepared.request.now_s, prepared.request.state[0],
                         prepared.plan.base is not None, prepared.steps, prepared.preview)
+        first_state_s = prepared.request.first_state_s
+        late = -math.inf if first_state_s is None else (
+            first_state_s - max(prepared.request.now_s, prepared.plan.checked.start_time_s))
+        if late > LATE_START_S:
+            # JTC's rule (a trajectory runs from its own start time) holds, but the operator
+            # should know the first command is not the trajectory's first point.
+            self.late_start = (f'trajectory received {late:.2f} s before the first joint_states: it runs from '
+                               f'its own start time, so the first effort command is {late:.2f} s into it '
+                               '(right if the robot\'s controller executed it meanwhile; otherwise send it again)')
         return None
 
     def trajectory_limits(self) -> TrajectoryLimits:
@@ -535,9 +561,11 @@ class TorquePipeline:
         return TrajectoryLimits(lim.lower_rad, lim.upper_rad, lim.velocity_rad_s,
                                 self.config.trajectory_velocity_margin)
 
-    def _activate(self, traj: JointTrajectoryData, now_s: float) -> str | None:
-        """Prepare and install at once (a trajectory that waited for the first joint state)."""
-        return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s), traj), now_s)
+    def _activate(self, traj: JointTrajectoryData, received_s: float, now_s: float) -> str | None:
+        """Prepare and install at once a trajectory received at received_s (s) that waited for the
+        first joint state, here at now_s (s)."""
+        return self.install_trajectory(self.prepare_trajectory(self.trajectory_request(now_s, received_s), traj),
+                                       now_s)
 
     def _installed(self, checked: JointTrajectoryData, now_s: float, start_q: np.ndarray,
                    deferred_over: bool, steps: dict[int, StepClass] | None = None,

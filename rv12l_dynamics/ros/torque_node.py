@@ -45,6 +45,7 @@ from rv12l_dynamics.engine.node_config import (
 from rv12l_dynamics.engine.params import NODE_PARAMETERS, validate_updates
 from rv12l_dynamics.engine.pipeline import (DiagnosticsSchedule, PreparedTrajectory, StateSchedule, TorquePipeline,
                                             TrajectoryRequest, fault_level)
+from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
@@ -242,7 +243,7 @@ class TorqueNode(Node):
             self._subscribe_trajectories()
         self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
         # Trajectories wait here (at most qos.depth) while the one before is being prepared.
-        self._trajectories_waiting: deque[bytes] = deque()
+        self._trajectories_waiting: deque = deque()
         self._worker = TrajectoryWorker(self._prepare_trajectory)
         # (None when its output is off: outputs.*)
         self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
@@ -354,6 +355,7 @@ class TorqueNode(Node):
         # A long trajectory's preview is evaluated on ahead by the worker (keep_previews_ahead),
         # never by a cycle.
         config.extend_previews = False
+        config.activate_pending = False  # nor is one that waited for the first joint_states (_take_pending)
         return config
 
     def _declare(self, spec) -> None:
@@ -468,26 +470,16 @@ class TorqueNode(Node):
         else:
             effort = self._js_decoder.effort(raw)
         not_the_arm = self.pipeline.joint_states_not_the_arm
-        pending = self.pipeline.pending_trajectory
         now_ns = self.now_ns()  # the state's arrival, and the cycle it triggers (one clock read)
         reason = self.pipeline.joint_state(*decoded, now_ns * 1e-9)
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
         elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
             self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
-        if pending is not None and self.pipeline.trajectories_accepted != self._accepted_seen:
-            self._accepted(*pending)  # the trajectory that waited for this first state
-        if self.pipeline.late_start:
-            self.get_logger().warn(self.pipeline.late_start)
-            self.pipeline.late_start = None
-        refused = self.pipeline.refused_on_activation
-        if refused:  # the trajectory that waited for this first state
-            self.pipeline.refused_on_activation = None
-            self._log_refusal('joint_trajectory', refused)
-            self._publish_diagnostics()
+        if self.pipeline.pending_trajectory is not None:
+            self._take_pending()  # the trajectory that waited for this first state, to the worker
         if self._triggered:
-            # (After a trajectory that waited for this state was made active, the clock read again.)
-            self._on_cycle(now_ns if pending is None else None)
+            self._on_cycle(now_ns)
 
     def _supervise_contact(self, names, effort) -> None:
         """Feed the accepted state and its efforts to the residual observer; a new contact is an
@@ -572,15 +564,32 @@ class TorqueNode(Node):
             self._receiver.stop()
         super().destroy_node()
 
+    def _take_pending(self) -> None:
+        """A trajectory that waited for the first joint_states, once one is here: first in the
+        worker's queue (it came before any waiting), prepared from when it came."""
+        pending = self.pipeline.take_pending()
+        if pending is not None:
+            self._trajectories_waiting.appendleft(pending)
+            self._next_trajectory()
+
     def _next_trajectory(self) -> None:
         if self._trajectories_waiting and not self._worker.busy:
-            self._worker.submit(self.pipeline.trajectory_request(self.now_s()), self._trajectories_waiting.popleft())
+            received = self._trajectories_waiting.popleft()
+            if isinstance(received, tuple):  # (JointTrajectoryData, when it came): _take_pending
+                received, received_s = received
+                request = self.pipeline.trajectory_request(self.now_s(), received_s)
+            else:
+                request = self.pipeline.trajectory_request(self.now_s())
+            self._worker.submit(request, received)
 
     def _prepare_trajectory(self, request: TrajectoryRequest, received) -> PreparedTrajectory | str:
         """In the worker thread: the prepared trajectory, or why the bytes cannot be read.
-        (received: the message's bytes, or the receiver's outcome of reading them.)"""
+        (received: the message's bytes, the receiver's outcome of reading them, or a trajectory
+        that waited for the first joint_states, read.)"""
         pipeline = self.pipeline
-        if isinstance(received, bytes):
+        if isinstance(received, JointTrajectoryData):
+            outcome = received
+        elif isinstance(received, bytes):
             outcome = read_trajectory(received, max_names=len(pipeline.sampler.joint_names),
                                       max_points=pipeline.sampler.max_points)
         else:
@@ -589,7 +598,12 @@ class TorqueNode(Node):
             return outcome.reason
         if isinstance(outcome, Refused):
             return PreparedTrajectory(request, None, None, outcome.reason)
-        return pipeline.prepare_trajectory(request, outcome)
+        prepared = pipeline.prepare_trajectory(request, outcome)
+        if prepared.preview is not None:
+            # From here, as soon as it is judged: handed to the loop first, it waited for the
+            # loop's next cycle and the install (2-11 ms more, bench_preview.py --dds).
+            self._publish_preview(prepared.preview)
+        return prepared
 
     def _install_trajectories(self) -> None:
         """Between two cycles: make what the worker prepared active, report a refusal."""
@@ -601,20 +615,23 @@ class TorqueNode(Node):
             if isinstance(prepared, str):
                 self._rejected('joint_trajectory', prepared)
                 continue
-            reason = self.pipeline.install_trajectory(prepared, now_s)
-            if prepared.preview is not None:
-                self._publish_preview(prepared.preview)
+            reason = self.pipeline.install_trajectory(prepared, now_s)  # (its preview is out: _prepare_trajectory)
             if reason:
                 self._log_refusal('joint_trajectory', reason)
                 self._publish_diagnostics()
                 continue
             if self.pipeline.trajectories_accepted != self._accepted_seen:
                 self._accepted(prepared.traj, prepared.request.now_s)
+            if self.pipeline.late_start:  # (one that waited for the first joint_states)
+                self.get_logger().warn(self.pipeline.late_start)
+                self.pipeline.late_start = None
             if prepared.traj.time_from_start_s.shape[0] >= LOG_PREPARED_POINTS:
                 self.get_logger().info(
                     f'trajectory of {prepared.traj.time_from_start_s.shape[0]} points prepared in '
                     f'{time.perf_counter() - self._worker.submitted_s:.3f} s, '
                     f'{self._worker.cycles_while_busy} control cycles meanwhile')
+        if self.pipeline.pending_trajectory is not None:  # the first joint state came while it was prepared
+            self._take_pending()
         self._next_trajectory()
 
     def _accepted(self, traj, received_s: float) -> None:
@@ -813,7 +830,8 @@ class TorqueNode(Node):
         self._publishers_status = status
 
     def _publish_preview(self, preview) -> None:
-        """The trajectory's preview on /diagnostics at once (before it starts), logged unless OK."""
+        """The trajectory's preview on /diagnostics at once (before it starts), logged unless OK.
+        (In the worker thread: rclpy's publish and logging are thread-safe.)"""
         status = preview.status(self._name, self.pipeline.robot.joint_names, self.values['diagnostics.hardware_id'])
         self._send([status])
         if status.level >= diagnostics.ERROR:
