@@ -19,6 +19,13 @@ step back to them at each seam's end: expected). The node runs under bench/previ
 which stamps each stage in between (CLOCK_MONOTONIC, as this process stamps the publication);
 the table gives the median of each interval per tree, and the worker thread's CPU time.
 
+With --dds --before-states (and --hold-s, for a long one), each node gets one trajectory before
+any joint_states, which it keeps waiting; 0.5 s later the joint_states start: the longest gap
+from the first joint_states published to the first effort command (a trajectory prepared in the
+loop's thread delays it), the longest gap between the node's effort commands in the 3 s after
+the first one (the loop's stall while it is prepared elsewhere), and the time from the first
+joint_states published to its `trajectory preview` status (8 s of joint_states at most); one node per --pythonpath tree, --rounds times.
+
 With --hold-s S the seam's last point is held S s more and the trajectory is previewed as
 under preview.on_jump "reject" (whole, up to preview.REJECT_MAX_S): the cost per s of it.
 
@@ -55,6 +62,8 @@ def main() -> int:
                         help='with --dds: the tree the node imports rv12l_dynamics from (repeat: one node per tree, '
                              'in turn; before/after in one run)')
     parser.add_argument('--rounds', type=int, default=1, help='with --dds: rounds over the --pythonpath trees')
+    parser.add_argument('--before-states', action='store_true',
+                        help='with --dds: one trajectory per node, sent before its first joint_states (see above)')
     args = parser.parse_args()
 
     from rclpy.serialization import serialize_message
@@ -161,6 +170,8 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
     trees = args.pythonpath or [None]
     results: dict[str | None, list[tuple[float, dict]]] = {t: [] for t in trees}
     rcs = []
+    if args.before_states:
+        return before_states(args, raw, q0, names, domain, trees)
     for _ in range(args.rounds):
         for tree in trees:
             got, rc, log = one_node(args, raw, q0, names, domain, tree)
@@ -211,10 +222,103 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
     return 0 if all(any(x == x for x, _ in r) for r in results.values()) else 1
 
 
+def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
+    """--dds --before-states (see above)."""
+    import subprocess
+    import tempfile
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    from bench_loop import node_command, ros_env, stop
+
+    figures: dict[str | None, list[tuple[float, float]]] = {t: [] for t in trees}
+    for _ in range(args.rounds):
+        for tree in trees:
+            env = ros_env(domain)
+            if tree:
+                env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
+            log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
+            node = subprocess.Popen([*node_command(), '--ros-args',
+                                     '-p', f'control_rate_hz:={args.rate}', '-p', 'trajectory_velocity_margin:=1000.0',
+                                     '-p', 'joint_state_timeout_s:=2.0'],
+                                    env=env, stdout=log, stderr=subprocess.STDOUT)
+            context = Context()
+            rclpy.init(context=context, domain_id=domain)
+            me = rclpy.create_node('bench_preview', context=context)
+            qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            traj_pub = me.create_publisher(JointTrajectory, 'joint_trajectory', qos)
+            state_pub = me.create_publisher(JointState, 'joint_states', qos)
+            efforts: list[float] = []
+            previews: list[float] = []
+            me.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                   lambda _m: efforts.append(time.monotonic()), qos)
+
+            def on_diag(msg, previews=previews):
+                t = time.monotonic()
+                if any(st.name.endswith(': trajectory preview') for st in msg.status):
+                    previews.append(t)
+            me.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(me)
+            running = [True]
+
+            def spin(executor=executor, context=context, running=running):
+                while running[0] and context.ok():
+                    executor.spin_once(timeout_sec=0.01)
+            spinner = threading.Thread(target=spin, daemon=True)
+            spinner.start()
+            try:
+                deadline = time.monotonic() + 30.0
+                while traj_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                time.sleep(1.0)
+                traj_pub.publish(raw)  # stamp 0: it starts when it comes, and waits for the state
+                time.sleep(0.5)
+                msg = JointState(name=list(names), position=[float(x) for x in q0], velocity=[0.0] * len(names))
+                first = time.monotonic()
+                end = first + 8.0
+                while time.monotonic() < end:
+                    msg.header.stamp = me.get_clock().now().to_msg()
+                    state_pub.publish(msg)
+                    time.sleep(0.005)
+            finally:
+                running[0] = False
+                spinner.join(2.0)
+                rc = stop(node)
+                executor.shutdown()
+                me.destroy_node()
+                rclpy.shutdown(context=context)
+            e = np.array([t for t in efforts if t >= first])
+            e = e[e < e[0] + 3.0] if len(e) else e
+            gap = float(np.diff(e).max()) if len(e) > 1 else math.nan
+            seen = [t - first for t in previews if t >= first]
+            first_effort = float(e[0] - first) if len(e) else math.nan
+            figures[tree].append((gap, seen[0] if seen else math.nan, first_effort))
+            print(f'  {tree or "(PYTHONPATH)"}: first joint_states -> first effort command {1e3 * first_effort:.1f} ms, '
+                  f'longest gap between effort commands {1e3 * gap:.1f} ms ({len(e)} in 3 s); first joint_states -> '
+                  f'preview status {1e3 * seen[0] if seen else math.nan:.1f} ms; node exit {rc} (log {log.name})',
+                  flush=True)
+    print(f'# bench_preview --dds --before-states: a {args.hold_s + 5.0:g} s trajectory sent before the first '
+          f'joint_states, node at {args.rate:g} Hz, {args.rounds} round(s); load {load()}')
+    for tree in trees:
+        gaps, seen, firsts = zip(*figures[tree])
+        print(f'{tree or "(PYTHONPATH)"}: first joint_states -> first effort command median '
+              f'{1e3 * statistics.median(firsts):.1f} ms; longest effort gap median {1e3 * statistics.median(gaps):.1f} ms '
+              f'(max {1e3 * max(gaps):.1f}); first joint_states -> preview median {1e3 * statistics.median(seen):.1f} ms')
+    return 0
+
+
 def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     """One torque_node (preview_stages.py, `tree` first on its PYTHONPATH): [(latency s, stages)]
     of --repeats trajectories after one that warms it up, its exit status, its log's name."""
-    import json
     import subprocess
     import sys
     import tempfile
@@ -302,13 +406,24 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
         me.destroy_node()
         rclpy.shutdown(context=context)
     log.seek(0)
-    stages = [json.loads(line.split(' ', 1)[1]) for line in log if line.startswith('PREVIEW_STAGES ')]
+    marks = [line.split()[1:3] for line in log if line.startswith('PREVIEW_STAGE ')]
     out = []
     for k in range(1, args.repeats + 1):
-        # (By time, not by order: a trajectory whose preview never came has no line.)
-        s = next((dict(x) for x in stages if sent[k] <= x.get('taken', x.get('worker_start', -1.0)) < sent[k] + args.gap),
-                 {})
-        s['sent'], s['received'] = sent[k], lat[k]
+        # The stages of trajectory k: from the first `taken` after its publication until the
+        # next publication (each stage's first; the worker's CPU the one after its start).
+        s: dict[str, float] = {'sent': sent[k], 'received': lat[k]}
+        end = sent[k + 1] if k + 1 < len(sent) else math.inf
+        window = False
+        for name, value in marks:
+            v = float(value)
+            if name == 'taken' and sent[k] <= v < end:
+                window = True
+            elif name != 'worker_cpu_s' and not (sent[k] <= v < end):
+                if window and v >= end:
+                    break
+                continue
+            if window:
+                s.setdefault(name, v)
         out.append((lat[k] - sent[k], s))
     return out, rc, log.name
 

@@ -4,9 +4,7 @@
 tree on PYTHONPATH) after wrapping, in this process only, the methods a received trajectory
 goes through; the node's code is not changed and nothing of this is in it. Each stage's time is
 time.monotonic() (CLOCK_MONOTONIC, the clock bench_preview.py stamps its publication with, the
-same in both processes). Once a trajectory's preview is published, one line goes to stdout:
-
-    PREVIEW_STAGES {"taken": t, "worker_start": t, ..., "published": t, "worker_cpu_s": s}
+same in both processes), one line to stdout each: `PREVIEW_STAGE <name> <value>`.
 
 Stages (absent when the tree does not pass there):
   taken         the joint_trajectory callback starts (DDS delivery and rclpy's take done)
@@ -24,7 +22,6 @@ the rest of that interval it waited for the GIL or a core.
 
 from __future__ import annotations
 
-import json
 import sys
 import threading
 import time
@@ -34,56 +31,38 @@ def main() -> int:
     from rv12l_dynamics.engine import pipeline as pipeline_module
     from rv12l_dynamics.ros import torque_node as tn
 
-    record: dict[str, float] = {}
     lock = threading.Lock()
-    cpu: dict[int, float] = {}
 
-    def mark(name: str) -> None:
-        t = time.monotonic()
+    def say(name: str, value: float) -> None:
+        # (One line a stage, grouped by the bench by time: the order of the stages differs
+        # between trees, a preview published before or after its trajectory is handed over.)
         with lock:
-            record.setdefault(name, t)
+            print(f'PREVIEW_STAGE {name} {value!r}', flush=True)
 
-    def wrap(owner, name: str, before: str | None = None, after: str | None = None, hook=None):
+    def wrap(owner, name: str, before: str | None = None, after: str | None = None, thread_cpu: bool = False):
         original = getattr(owner, name, None)
         if original is None:
             return
 
         def wrapper(*args, **kwargs):
             if before:
-                mark(before)
-            if hook:
-                hook('enter')
+                say(before, time.monotonic())
+            c = time.thread_time() if thread_cpu else 0.0
             try:
                 return original(*args, **kwargs)
             finally:
                 if after:
-                    mark(after)
-                if hook:
-                    hook('exit')
+                    say(after, time.monotonic())
+                if thread_cpu:
+                    say('worker_cpu_s', time.thread_time() - c)
         setattr(owner, name, wrapper)
 
-    def worker_cpu(phase: str) -> None:
-        ident = threading.get_ident()
-        if phase == 'enter':
-            cpu[ident] = time.thread_time()
-        elif ident in cpu:
-            with lock:
-                record.setdefault('worker_cpu_s', time.thread_time() - cpu.pop(ident))
-
-    def published(phase: str) -> None:
-        if phase != 'exit':
-            return
-        with lock:
-            line = json.dumps(dict(record))
-            record.clear()
-        print(f'PREVIEW_STAGES {line}', flush=True)
-
     wrap(tn.TorqueNode, '_on_trajectory_raw', before='taken')
-    wrap(tn.TorqueNode, '_prepare_trajectory', before='worker_start', after='prepared', hook=worker_cpu)
+    wrap(tn.TorqueNode, '_prepare_trajectory', before='worker_start', after='prepared', thread_cpu=True)
     wrap(tn, 'read_trajectory', after='decoded')
     wrap(pipeline_module.TorquePipeline, '_preview', before='evaluating', after='evaluated')
     wrap(tn.TorqueNode, '_install_trajectories', before='handed')
-    wrap(tn.TorqueNode, '_publish_preview', before='publishing', after='published', hook=published)
+    wrap(tn.TorqueNode, '_publish_preview', before='publishing', after='published')
     return tn.main()
 
 
