@@ -68,7 +68,7 @@ class PipelineConfig:
     # A trajectory that waited for the first joint_states is prepared, previewed and made active
     # inside the joint_state() that brings that state (replay); the node takes it out with
     # take_pending() and has its worker thread prepare it instead (False): a 120 s one
-    # previewed at 1 kHz held the control loop 0.4-1 s.
+    # previewed at 1 kHz held the control loop 0.4-2.3 s (bench_preview.py --dds --before-states).
     activate_pending: bool = True
 
 
