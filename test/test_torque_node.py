@@ -155,12 +155,15 @@ def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
     cell = patient_cell
     cell.wait_efforts(5)
     t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]))
-    start = cell.peer.now_s() + 0.5
+    # The start leaves the worker time to prepare it on a loaded machine (0.25 s of wall time seen
+    # at a load of 18): begun late, the node's samples would not be the trajectory's.
+    lead_s = 3.0
+    start = cell.peer.now_s() + lead_s
     cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10 + lead_s, 0.005)
     # The same samples, computed here by the core: the trajectory sampler and the RNEA.
     sampler = TrajectorySampler(robot.joint_names)
-    sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 0.5, (Q_HOME, None, None))
+    sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - lead_s, (Q_HOME, None, None))
     with cell.peer.lock:
         ff = [m for m in cell.peer.feedforward
               if start + 0.01 < m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < start + t[-1] - 0.01]
