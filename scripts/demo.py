@@ -57,6 +57,9 @@ OUTPUTS = {
     'joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
 }
 CONTROL_RATE_HZ = 500.0
+NODE_START_TIMEOUT_S = 60.0
+"""How long (s) the demo waits for torque_node to command and subscribe (at load 12 it took up
+to 10 s; the bag is not played into a node that is not there)."""
 
 
 from rv12l_dynamics.bags.outputs import OutputError  # noqa: E402
@@ -90,7 +93,7 @@ def run_seam(name: str, what: str, out_dir: Path) -> dict:
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from rv12l_dynamics.ros.playback import Recorder, play
+    from rv12l_dynamics.ros.playback import PlaybackError, Recorder, play, wait_for_peers
 
     bag = REPO / 'bags' / name
     if not bag.exists():
@@ -114,12 +117,14 @@ def run_seam(name: str, what: str, out_dir: Path) -> dict:
     thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
-        # Wait until torque_node subscribes, as a player waits for its subscribers.
-        deadline = time.monotonic() + 15
-        # (joint_trajectory is taken by the node's receiver process, discovered on its own)
-        while ((peer.count_publishers('effort_controller/commands') == 0 or peer.count_subscribers('joint_trajectory') == 0)
-               and time.monotonic() < deadline):
-            time.sleep(0.05)
+        # Wait until torque_node commands and subscribes, as a player waits for its subscribers.
+        # (Not a count of subscribers: the recorder's own joint_trajectory subscription is one.
+        # joint_trajectory may be taken by the node's receiver process, discovered on its own.)
+        try:
+            wait_for_peers(peer, subscribed=['joint_trajectory'], published=['effort_controller/commands'],
+                           timeout_s=NODE_START_TIMEOUT_S)
+        except PlaybackError as err:
+            raise SystemExit(f'demo: torque_node is not up ({err}); see {out_dir / "torque_node.log"}') from None
         if node_proc.poll() is not None:
             raise SystemExit(f'demo: torque_node exited; see {out_dir / "torque_node.log"}')
         stats = play(peer, bag, clock_hz=CONTROL_RATE_HZ)

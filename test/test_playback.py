@@ -11,7 +11,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from rv12l_dynamics.ros.playback import _qos, wait_matched
+from rv12l_dynamics.ros.playback import PlaybackError, _qos, wait_for_peers, wait_matched
 
 SUBSCRIBER = """
 import sys, rclpy
@@ -51,4 +51,39 @@ def test_the_first_message_after_wait_matched_reaches_a_subscriber_just_seen(ros
     finally:
         listener.kill()
         listener.wait()
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_player_that_subscribes_the_topic_itself_waits_for_another_subscriber(ros_env):
+    """The demo's recorder subscribes joint_trajectory too: counted as a subscriber, it let the
+    demo play before torque_node's trajectory receiver (a process of its own, discovered apart)
+    was in the graph, and the one trajectory reached no one (both seams, at load 12).
+    wait_for_peers() does not count the node's own endpoints."""
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    listener = None
+    try:
+        node = Node('player', context=context)
+        node.create_subscription(String, '/played', lambda _m: None, _qos())
+        assert node.count_subscribers('/played') == 1  # what the demo waited for
+        started = time.monotonic()
+        try:
+            wait_for_peers(node, subscribed=['/played'], timeout_s=1.0)
+        except PlaybackError as err:
+            assert 'a subscriber of /played' in str(err)
+        else:
+            raise AssertionError("wait_for_peers returned with only the node's own subscription")
+        assert time.monotonic() - started >= 1.0
+        listener = subprocess.Popen([sys.executable, '-c', SUBSCRIBER], env=ros_env, stdout=subprocess.PIPE, text=True)
+        assert listener.stdout.readline().strip() == 'subscribed'
+        wait_for_peers(node, subscribed=['/played'], timeout_s=30.0)
+        pub = node.create_publisher(String, '/played', _qos())
+        wait_matched(node, [pub])
+        pub.publish(String(data='first'))
+        out, _ = listener.communicate(timeout=30)  # (a lost message: it waits, killed after 30 s)
+        assert out.strip() == 'got first'
+    finally:
+        if listener is not None:
+            listener.kill()
+            listener.wait()
         rclpy.try_shutdown(context=context)

@@ -58,6 +58,36 @@ def wait_matched(node, pubs, timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
         time.sleep(0.01)
 
 
+def wait_for_peers(node, *, subscribed: Sequence[str] = (), published: Sequence[str] = (),
+                   timeout_s: float = 60.0) -> None:
+    """Wait until each topic of `subscribed` has a subscription, and each of `published` a
+    publisher, of a node other than `node` in its graph (endpoints of unknown node count: DDS
+    has them).
+
+    `node`'s own endpoints do not count: the demo's recorder of joint_trajectory passed for
+    torque_node's trajectory receiver, whose process is discovered apart from the node's, and
+    the bag's one trajectory went out before the receiver was known (lost in both seams of a
+    demo at load 12).
+
+    Raises:
+        PlaybackError: not all there within timeout_s (the topics missing named).
+    """
+    me = (node.get_namespace().rstrip('/'), node.get_name())
+
+    def others(infos) -> bool:
+        return any((info.node_namespace.rstrip('/'), info.node_name) != me for info in infos)
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = ([f'a subscriber of {t}' for t in subscribed if not others(node.get_subscriptions_info_by_topic(t))]
+                   + [f'a publisher of {t}' for t in published if not others(node.get_publishers_info_by_topic(t))])
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise PlaybackError(f'no other node showed {" or ".join(missing)} within {timeout_s:g} s')
+        time.sleep(0.05)
+
+
 @dataclass
 class PlayStats:
     """What play() sent: messages, bag span (s) and wall time it took (s)."""
