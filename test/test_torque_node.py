@@ -40,7 +40,7 @@ class Cell:
             self.publish_state()
             time.sleep(1.0 / rate_hz)
 
-    def wait_efforts(self, count=1, timeout_s=15.0):
+    def wait_efforts(self, count=1, timeout_s=60.0):  # (a start at load 17 took 19 s)
         start = len(self.peer.efforts)
 
         def enough():
@@ -926,8 +926,28 @@ def _policies(pid: int) -> list[int]:
     return out
 
 
+def _schedules(pid: int) -> dict[str, set[tuple[int, int]]]:
+    """Thread name (comm) -> the (SCHED_* policy, real-time priority) of the threads of that name."""
+    from pathlib import Path
+
+    out: dict[str, set[tuple[int, int]]] = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            comm, fields = task.joinpath('stat').read_text().rsplit(')', 1)
+            fields = fields.split()
+            out.setdefault(comm.split('(', 1)[1], set()).add((int(fields[38]), int(fields[37])))
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that just ended
+    return out
+
+
 def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
+    """Every thread under SCHED_FIFO at thread_priority, the trajectory worker one below: at the
+    loop's priority (it set itself to normal scheduling before main() put every thread at the
+    loop's) it kept its core through a whole preparation."""
     import os
+
+    from rv12l_dynamics.ros.torque_node import WORKER_THREAD_NAME
 
     c = Cell(ros_env, ['-p', 'thread_priority:=10'])
     try:
@@ -935,6 +955,9 @@ def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
         policies = _policies(c.node.proc.pid)
         if os.geteuid() == 0:  # root here (CI): allowed, every thread FIFO (1)
             assert policies and set(policies) == {1}, policies
+            schedules = _schedules(c.node.proc.pid)
+            assert schedules.pop(WORKER_THREAD_NAME, None) == {(1, 9)}, _schedules(c.node.proc.pid)
+            assert set().union(*schedules.values()) == {(1, 10)}, schedules
         else:  # not allowed: said once, normal scheduling, still commanding
             assert 'could not enable SCHED_FIFO' in c.node.output() and set(policies) == {0}
     finally:

@@ -104,6 +104,20 @@ LOG_PREPARED_POINTS = 10_000
 preparation took and the control cycles that ran meanwhile."""
 
 
+WORKER_THREAD_NAME = 'rv12l_worker'
+"""The trajectory worker's thread name for the kernel (top -H, /proc/PID/task/TID/comm)."""
+
+
+def _name_os_thread(name: str) -> None:
+    """Name the calling thread for the kernel (15 bytes at most); Python's names stay in Python."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
+    except (OSError, AttributeError):
+        pass  # not Linux: unnamed
+
+
 class TrajectoryWorker:
     """One thread that decodes, validates and turns into splines the trajectories the node
     receives, so that the control loop goes on meanwhile (a 100 000-point trajectory takes
@@ -138,11 +152,13 @@ class TrajectoryWorker:
             self._background.append((function, args))
             self._wake.notify()
 
+    @property
+    def native_id(self) -> int:
+        """The thread's id for the kernel (a tid: its scheduling is set by configure_sched_fifo)."""
+        return self._thread.native_id
+
     def _run(self) -> None:
-        try:  # under SCHED_FIFO (thread_priority) the loop must preempt this thread, not share with it
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        except (OSError, AttributeError):
-            pass
+        _name_os_thread(WORKER_THREAD_NAME)
         while True:
             with self._wake:
                 while not self._jobs and not self._background:
@@ -567,6 +583,11 @@ class TorqueNode(Node):
         receiver = self._receiver
         return () if receiver is None else (receiver.status(self._name, self.values['diagnostics.hardware_id']),)
 
+    @property
+    def worker_thread_id(self) -> int:
+        """The trajectory worker's tid: it runs below the loop under thread_priority."""
+        return self._worker.native_id
+
     def destroy_node(self) -> None:
         if self._receiver is not None:
             self._receiver.stop()
@@ -917,21 +938,31 @@ def spin(node: Node, executor_name: str, stop=lambda: False) -> None:
         executor.shutdown()
 
 
-def configure_sched_fifo(priority: int) -> str | None:
+def configure_sched_fifo(priority: int, below: tuple[int, ...] = ()) -> str | None:
     """Put every thread of the process under SCHED_FIFO at `priority` (threads started later
-    inherit it), as realtime_tools::configure_sched_fifo does for ros2_control's loop; the
-    reason if it could not be done.
+    inherit it), as realtime_tools::configure_sched_fifo does for ros2_control's loop, but the
+    threads `below` (tids) one step lower (SCHED_OTHER at priority 1); the reason if it could
+    not be done.
 
     A timer cycle that waits for a core behind ordinary processes is a late or a skipped
     cycle. All threads, not only the one that runs the callbacks: the DDS threads that
     deliver joint_states and take the commands out hold locks the cycle waits for, and left
-    at normal priority they made the latency worse (priority inversion, measured).
+    at normal priority they made the latency worse (priority inversion, measured). The
+    trajectory worker goes below them: at the loop's priority it kept its core for a whole
+    preparation (FIFO threads of one priority do not take turns); at normal priority, while
+    it held the GIL the loop waited for, ordinary processes kept it off the cores.
     """
     if priority <= 0:
         return None
     try:
         param = os.sched_param(priority)
-        _all_threads(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, param))
+
+        def apply(tid: int) -> None:
+            if tid in below and priority == 1:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            else:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority - 1) if tid in below else param)
+        _all_threads(apply)
     except (OSError, AttributeError) as err:
         return (f'could not enable SCHED_FIFO at priority {priority} ({err}): the control loop runs at '
                 'normal priority. Give the user rtprio (e.g. "@realtime - rtprio 99" in '
@@ -995,7 +1026,7 @@ def main(argv: list[str] | None = None) -> int:
         gc.collect()
         gc.freeze()
         # Before spin() makes the executor, whose timer thread inherits policy and affinity.
-        for problem in (configure_sched_fifo(node.values['thread_priority']),
+        for problem in (configure_sched_fifo(node.values['thread_priority'], below=(node.worker_thread_id,)),
                         configure_cpu_affinity(node.values['cpu_affinity'])):
             if problem:
                 node.get_logger().warn(problem)
