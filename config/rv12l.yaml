@@ -196,15 +196,15 @@
       # one is refused unread, with a diagnostic. 64 KiB holds the joint_states of about
       # 1000 joints (the arm's 6 take about 300 bytes). (read-only: fixed at start-up)
       max_message_bytes: 65536
-      # "node" (the default): the node takes joint_trajectory itself (a big one stalls
-      # the loop while rclpy takes it); "process": a receiver process the node starts
-      # (and restarts, and ends with it) takes, byte-caps and decodes it, so that a big
+      # "process" (the default): a receiver process the node starts (and restarts, and
+      # ends with it) takes, byte-caps and decodes joint_trajectory, so that a big
       # message does not stall the control loop (160 MB over the cap: 259-1108 -> 8-14
       # ms here, under load), at ~70 MiB of RSS and up to 10 ms more before a trajectory
-      # is taken. Opt-in: the demo's one trajectory, published once, still reached no
-      # receiver in 2 of about 8 runs on a loaded machine. (read-only: fixed at start-
-      # up)
-      trajectory_receiver: "node"
+      # is taken; it is its own DDS participant: a publisher that waits for
+      # joint_trajectory's subscriber waits for it. "node": the node takes
+      # joint_trajectory itself (a big one stalls the loop while rclpy takes it). (read-
+      # only: fixed at start-up)
+      trajectory_receiver: "process"
     qos:
       # History depth of every subscription and publisher (1 to 10000), but
       # joint_trajectory's, which keeps every message until taken (a burst is counted,
