@@ -1,6 +1,6 @@
 """The longest gap between torque_node's effort commands while big inputs arrive (issue 13, item 3).
 
-    .venv/bin/python bench/bench_big_inputs.py [--pythonpath TREE]... [--rate 500] [--domain 61]
+    .venv/bin/python bench/bench_big_inputs.py [--pythonpath TREE]... [--receiver MODE[,MODE]...] [--rate 500] [--fifo P]
 
 For each tree (each --pythonpath, the folder rv12l_dynamics is imported from; default: this
 one), three processes on this machine, loopback DDS: torque_node at --rate Hz; a peer
@@ -23,6 +23,10 @@ processes (the trajectory receiver), MiB. The figures depend on the machine and 
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
+
+or the node taking trajectories itself against the receiver process, in one tree:
+
+    bench/bench_big_inputs.py --pythonpath . --pythonpath . --receiver node,process
 
 With --fifo P the node (thread_priority:=P) and the peer run under SCHED_FIFO, as a cell's
 controller would: the figures then show what the inputs cost, less what other work on a
@@ -55,8 +59,6 @@ PHASE_S = 3.0
 
 
 
-RECEIVER = ['process']
-"""inputs.trajectory_receiver the nodes are started with (--receiver)."""
 
 def run_peer(args: argparse.Namespace) -> int:
     """joint_states at 250 Hz out, effort command arrival times in; written on SIGINT."""
@@ -123,7 +125,8 @@ def inputs() -> list[tuple[str, str, list[bytes], float]]:
     ]
 
 
-def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo: int = 0) -> dict:
+def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo: int = 0,
+             receiver: str = 'process') -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -136,7 +139,7 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo
     log = open(tmp / f'node_{domain}.log', 'w')
     # (a tree before the parameter says it ignores it, and takes trajectories itself)
     node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
-                             '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={RECEIVER[0]}'],
+                             '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={receiver}'],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
     peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
@@ -221,16 +224,20 @@ def main() -> int:
     parser.add_argument('--domain', type=int, default=None, help='first ROS domain id (one per tree; default: free ones)')
     parser.add_argument('--phases', help='comma-separated phases to run (default: all)')
     parser.add_argument('--log', help='keep the node logs in this folder')
-    parser.add_argument('--receiver', choices=('process', 'node'), default='process',
-                        help='inputs.trajectory_receiver of the nodes (the figures in docs/reliability.md: process)')
+    parser.add_argument('--receiver', default='process',
+                        help='inputs.trajectory_receiver of the nodes, process or node; comma-separated, one per '
+                             '--pythonpath tree (the last one for the trees after), e.g. node,process')
     parser.add_argument('--fifo', type=int, default=0,
                         help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
                              'the commands: other work on the machine then delays neither (0: normal scheduling)')
     args = parser.parse_args()
-    RECEIVER[0] = args.receiver
     if args.cmd == 'peer':
         return run_peer(args)
     trees = args.pythonpath or [str(HERE.parent.parent)]
+    receivers = args.receiver.split(',')
+    if not set(receivers) <= {'process', 'node'}:
+        parser.error(f'--receiver: process or node, comma-separated; got {args.receiver}')
+    receivers += receivers[-1:] * (len(trees) - len(receivers))
     print(f'serializing the inputs... (load average {load()})', flush=True)
     phases = [p for p in inputs() if not args.phases or p[0] in args.phases.split(',')]
     for phase, _, messages, _ in phases:
@@ -238,8 +245,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for k, tree in enumerate(trees):
             domain = claim(None if args.domain is None else args.domain + k)
-            res = one_tree(tree, args.rate, domain, phases, Path(args.log or tmp), args.fifo)
-            print(f'\ntree {tree}: torque_node at {args.rate:g} Hz'
+            res = one_tree(tree, args.rate, domain, phases, Path(args.log or tmp), args.fifo, receivers[k])
+            print(f'\ntree {tree}, receiver {receivers[k]}: torque_node at {args.rate:g} Hz'
                   f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
             print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '
