@@ -126,7 +126,7 @@ def inputs() -> list[tuple[str, str, list[bytes], float]]:
 
 
 def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo: int = 0,
-             receiver: str = 'process') -> dict:
+             receiver: str = 'process', params: tuple[str, ...] = ()) -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -139,7 +139,8 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo
     log = open(tmp / f'node_{domain}.log', 'w')
     # (a tree before the parameter says it ignores it, and takes trajectories itself)
     node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
-                             '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={receiver}'],
+                             '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={receiver}',
+                             *(a for p in params for a in ('-p', p))],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
     peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
@@ -227,6 +228,9 @@ def main() -> int:
     parser.add_argument('--receiver', default='process',
                         help='inputs.trajectory_receiver of the nodes, process or node; comma-separated, one per '
                              '--pythonpath tree (the last one for the trees after), e.g. node,process')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='another torque_node parameter for every node (repeat), e.g. '
+                             'outputs.joint_trajectory_controller:=false')
     parser.add_argument('--fifo', type=int, default=0,
                         help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
                              'the commands: other work on the machine then delays neither (0: normal scheduling)')
@@ -245,8 +249,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for k, tree in enumerate(trees):
             domain = claim(None if args.domain is None else args.domain + k)
-            res = one_tree(tree, args.rate, domain, phases, Path(args.log or tmp), args.fifo, receivers[k])
-            print(f'\ntree {tree}, receiver {receivers[k]}: torque_node at {args.rate:g} Hz'
+            res = one_tree(tree, args.rate, domain, phases, Path(args.log or tmp), args.fifo, receivers[k],
+                           tuple(args.param))
+            print(f'\ntree {tree}, receiver {receivers[k]}{"".join(" -p " + p for p in args.param)}: '
+                  f'torque_node at {args.rate:g} Hz'
                   f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
             print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '

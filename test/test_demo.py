@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_path):
     out = subprocess.run([sys.executable, str(REPO / 'scripts' / 'demo.py'), '-o', str(tmp_path / 'demo')],
-                         env=ros_env, capture_output=True, text=True, timeout=240)
+                         env=ros_env, capture_output=True, text=True, timeout=600)  # (163-238 s at load 16-17)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'recommended: front/down/' in out.stdout
     for seam in ('paper_seam_jump', 'paper_seam_smooth'):

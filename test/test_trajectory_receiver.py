@@ -80,7 +80,8 @@ def receiver_pid(rig, since=0.0) -> int:
 
 def wait_commands(rig, n=20):
     t0 = time.monotonic()
-    assert rig.peer.wait_for(lambda: len(rig.efforts_since(t0)) >= n, 15), rig.node.output()[-3000:]
+    # (60 s: at load 19 the node had printed nothing yet after 15 s)
+    assert rig.peer.wait_for(lambda: len(rig.efforts_since(t0)) >= n, 60), rig.node.output()[-3000:]
 
 
 def trajectory_counts(rig, since, accepted, rejected):
