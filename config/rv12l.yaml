@@ -60,10 +60,11 @@
     # "single_threaded": the classic executor. (read-only: fixed at start-up)
     executor: "events"
     # SCHED_FIFO priority (1-99) of the node's threads (the control cycles, their timer,
-    # DDS), as ros2_control's controller_manager thread_priority; 0: normal scheduling.
-    # On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a
-    # group with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the
-    # node says so once and runs at normal priority. (read-only: fixed at start-up)
+    # DDS; the trajectory worker one below), as ros2_control's controller_manager
+    # thread_priority; 0: normal scheduling. On a loaded machine it keeps the cycles on
+    # time. Needs the right to it (e.g. a group with rtprio 99 in
+    # /etc/security/limits.d, or CAP_SYS_NICE); without it the node says so once and
+    # runs at normal priority. (read-only: fixed at start-up)
     thread_priority: 0
     # The CPU core (0, 1, ...) to bind every thread of the node to, as
     # ros2_control_node's cpu_affinity; -1: not bound. The cycle, its timer and the DDS

@@ -266,10 +266,10 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               check=one_of('events', 'single_threaded')),
     ParamSpec('thread_priority', 0,
               'SCHED_FIFO priority (1-99) of the node\'s threads (the control cycles, their timer, '
-              'DDS), as ros2_control\'s controller_manager thread_priority; 0: normal scheduling. '
-              'On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a group '
-              'with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the node says '
-              'so once and runs at normal priority.',
+              'DDS; the trajectory worker one below), as ros2_control\'s controller_manager '
+              'thread_priority; 0: normal scheduling. On a loaded machine it keeps the cycles on '
+              'time. Needs the right to it (e.g. a group with rtprio 99 in /etc/security/limits.d, '
+              'or CAP_SYS_NICE); without it the node says so once and runs at normal priority.',
               read_only=True, check=lambda v: None if 0 <= v <= 99 else 'must be 0 (off) or 1-99'),
     ParamSpec('cpu_affinity', -1,
               'The CPU core (0, 1, ...) to bind every thread of the node to, as ros2_control_node\'s '
