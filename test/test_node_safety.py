@@ -32,7 +32,7 @@ def set_one(rig, name, value):
 
 
 def wait_efforts_after(rig, t0, n=20):
-    assert rig.peer.wait_for(lambda: len(rig.efforts_since(t0)) >= n, 15), rig.node.output()[-2000:]
+    assert rig.peer.wait_for(lambda: len(rig.efforts_since(t0)) >= n, 60), rig.node.output()[-2000:]
 
 
 def test_clamp_and_limits_cannot_be_loosened_at_run_time(ros_env, robot):

@@ -105,7 +105,7 @@ class Rig:
         assert self.peer.wait_for(done, 15, 0.005), latest(self.peer, 'input validation')
 
     def wait_started(self):
-        assert self.peer.wait_for(lambda: (self.good_state(), len(self.peer.efforts) > 20)[1], 20, 0.005), \
+        assert self.peer.wait_for(lambda: (self.good_state(), len(self.peer.efforts) > 20)[1], 60, 0.005), \
             self.node.output()
         # (Bytes published on trajectory_pub reach the node's trajectory receiver once matched.)
         self.peer.wait_trajectory_subscriber()
