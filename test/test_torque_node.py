@@ -155,9 +155,11 @@ def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
     cell = patient_cell
     cell.wait_efforts(5)
     t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([20, -10, 15, 30, -20, 40]))
-    start = cell.peer.now_s() + 0.5
+    # 3 s ahead: at load 18 the trajectory, taken and decoded by the receiver process, was made
+    # active 0.3 s after a start 0.5 s ahead, and the cycles before it held its first point.
+    start = cell.peer.now_s() + 3.0
     cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 15, 0.005)
     # The same samples, computed here by the core: the trajectory sampler and the RNEA.
     sampler = TrajectorySampler(robot.joint_names)
     sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 0.5, (Q_HOME, None, None))
@@ -396,9 +398,9 @@ def test_with_preview_reject_a_flip_past_the_horizon_is_refused_and_too_long_a_s
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell
-    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
+    seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     jump_t = start + t[20]
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 10, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 15, 0.005)
     continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
                   and level(s) >= 1 and 'event.t_s' in values(s)]
     assert continuity, 'no trajectory-continuity warning for the branch flip'
@@ -416,9 +418,9 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
     cell = loose_cell
-    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
+    seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     # Until a periodic set (1 Hz) after the flip has come.
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 15, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 20, 0.005)
     with cell.peer.lock:
         arrays = [arr for tm, arr in cell.peer.diagnostics if tm >= since]
     flip = [(arr, s) for arr in arrays for s in arr.status
