@@ -60,10 +60,11 @@
     # "single_threaded": the classic executor. (read-only: fixed at start-up)
     executor: "events"
     # SCHED_FIFO priority (1-99) of the node's threads (the control cycles, their timer,
-    # DDS), as ros2_control's controller_manager thread_priority; 0: normal scheduling.
-    # On a loaded machine it keeps the cycles on time. Needs the right to it (e.g. a
-    # group with rtprio 99 in /etc/security/limits.d, or CAP_SYS_NICE); without it the
-    # node says so once and runs at normal priority. (read-only: fixed at start-up)
+    # DDS; the trajectory worker one below), as ros2_control's controller_manager
+    # thread_priority; 0: normal scheduling. On a loaded machine it keeps the cycles on
+    # time. Needs the right to it (e.g. a group with rtprio 99 in
+    # /etc/security/limits.d, or CAP_SYS_NICE); without it the node says so once and
+    # runs at normal priority. (read-only: fixed at start-up)
     thread_priority: 0
     # The CPU core (0, 1, ...) to bind every thread of the node to, as
     # ros2_control_node's cpu_affinity; -1: not bound. The cycle, its timer and the DDS
@@ -196,15 +197,16 @@
       # one is refused unread, with a diagnostic. 64 KiB holds the joint_states of about
       # 1000 joints (the arm's 6 take about 300 bytes). (read-only: fixed at start-up)
       max_message_bytes: 65536
-      # "node" (the default): the node takes joint_trajectory itself (a big one stalls
-      # the loop while rclpy takes it); "process": a receiver process the node starts
-      # (and restarts, and ends with it) takes, byte-caps and decodes it, so that a big
+      # "process" (the default): a receiver process the node starts (and restarts, and
+      # ends with it) takes, byte-caps and decodes joint_trajectory, so that a big
       # message does not stall the control loop (160 MB over the cap: 259-1108 -> 8-14
-      # ms here, under load), at ~70 MiB of RSS and up to 10 ms more before a trajectory
-      # is taken. Opt-in: the demo's one trajectory, published once, still reached no
-      # receiver in 2 of about 8 runs on a loaded machine. (read-only: fixed at start-
-      # up)
-      trajectory_receiver: "node"
+      # ms here, under load), at ~70 MiB of RSS, up to 10 ms more before a trajectory is
+      # taken and a longer start (the node waits for the receiver to subscribe: first
+      # command 11-15 s against 5-9 s at load 11-13); it is its own DDS participant: a
+      # publisher that waits for joint_trajectory's subscriber waits for it. "node": the
+      # node takes joint_trajectory itself (a big one stalls the loop while rclpy takes
+      # it). (read-only: fixed at start-up)
+      trajectory_receiver: "process"
     qos:
       # History depth of every subscription and publisher (1 to 10000), but
       # joint_trajectory's, which keeps every message until taken (a burst is counted,

@@ -40,7 +40,7 @@ class Cell:
             self.publish_state()
             time.sleep(1.0 / rate_hz)
 
-    def wait_efforts(self, count=1, timeout_s=15.0):
+    def wait_efforts(self, count=1, timeout_s=60.0):  # (a start at load 17 took 19 s)
         start = len(self.peer.efforts)
 
         def enough():
@@ -435,9 +435,9 @@ def test_with_preview_reject_a_flip_past_the_horizon_is_refused_and_too_long_a_s
 def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     """The paper's seam from its first initial configuration flips branch at t = 2.35 s."""
     cell = loose_cell
-    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
+    seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     jump_t = start + t[20]
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 10, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 15, 0.005)
     continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
                   and level(s) >= 1 and 'event.t_s' in values(s)]
     assert continuity, 'no trajectory-continuity warning for the branch flip'
@@ -455,9 +455,9 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     count, demanded and commanded torques, time from the trajectory start, the remedy; the
     node's log has one ERROR line for it."""
     cell = loose_cell
-    seam, window, t, start, since = _send_flip(cell, robot, 0.5)
+    seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     # Until a periodic set (1 Hz) after the flip has come.
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 15, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 20, 0.005)
     with cell.peer.lock:
         arrays = [arr for tm, arr in cell.peer.diagnostics if tm >= since]
     flip = [(arr, s) for arr in arrays for s in arr.status
@@ -965,8 +965,28 @@ def _policies(pid: int) -> list[int]:
     return out
 
 
+def _schedules(pid: int) -> dict[str, set[tuple[int, int]]]:
+    """Thread name (comm) -> the (SCHED_* policy, real-time priority) of the threads of that name."""
+    from pathlib import Path
+
+    out: dict[str, set[tuple[int, int]]] = {}
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            comm, fields = task.joinpath('stat').read_text().rsplit(')', 1)
+            fields = fields.split()
+            out.setdefault(comm.split('(', 1)[1], set()).add((int(fields[38]), int(fields[37])))
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that just ended
+    return out
+
+
 def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
+    """Every thread under SCHED_FIFO at thread_priority, the trajectory worker one below: at the
+    loop's priority (it set itself to normal scheduling before main() put every thread at the
+    loop's) it kept its core through a whole preparation."""
     import os
+
+    from rv12l_dynamics.ros.torque_node import WORKER_THREAD_NAME
 
     c = Cell(ros_env, ['-p', 'thread_priority:=10'])
     try:
@@ -974,6 +994,9 @@ def test_thread_priority_puts_the_node_under_sched_fifo(ros_env):
         policies = _policies(c.node.proc.pid)
         if os.geteuid() == 0:  # root here (CI): allowed, every thread FIFO (1)
             assert policies and set(policies) == {1}, policies
+            schedules = _schedules(c.node.proc.pid)
+            assert schedules.pop(WORKER_THREAD_NAME, None) == {(1, 9)}, _schedules(c.node.proc.pid)
+            assert set().union(*schedules.values()) == {(1, 10)}, schedules
         else:  # not allowed: said once, normal scheduling, still commanding
             assert 'could not enable SCHED_FIFO' in c.node.output() and set(policies) == {0}
     finally:
