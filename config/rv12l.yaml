@@ -121,7 +121,8 @@
       # run time.
       com_m: [0.0, 0.0, 0.1]
       # Torch principal moments of inertia about its centre of mass, in tool_link axes,
-      # kg m^2 (0 to 1000). Can change at run time.
+      # kg m^2 (0 to 1000, the largest at most the sum of the other two). Can change at
+      # run time.
       inertia_kgm2: [0.06, 0.06, 0.03]
     outputs:
       # Publish the effort command every cycle on effort_controller/commands (the

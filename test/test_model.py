@@ -95,6 +95,16 @@ def test_bad_payload_is_an_input_error():
         Payload(inertia_kgm2=(-1.0, 1.0, 1.0))
 
 
+@pytest.mark.parametrize('inertia', [(10.0, 0.01, 0.01), np.diag([0.01, 3.0, 0.5])])
+def test_a_payload_inertia_no_body_has_is_refused(inertia):
+    """Principal moments whose largest is above the sum of the other two (a URDF's such
+    <inertia> is refused by check_urdf): the torch's torques would be those of no body.
+    (Accepted before, from payload.* and from a payload file alike.)"""
+    with pytest.raises(InputError, match='triangle inequality'):
+        Payload(mass_kg=5.0, inertia_kgm2=inertia)
+    Payload(mass_kg=5.0, inertia_kgm2=(0.02, 0.01, 0.01))  # a thin rod's limit: allowed
+
+
 def test_base_must_be_an_ancestor_of_the_tool_in_the_link_tree():
     """A link beside the arm (a positioner's base) is no base for it, even off one parent."""
     from pathlib import Path

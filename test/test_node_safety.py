@@ -206,3 +206,21 @@ def test_huge_and_tiny_parameter_values_are_refused(rig):
     wait_efforts_after(rig, t0)
     s = rig.wait_status('loop timing', lambda s: True, t0)
     assert s.hardware_id == 'rv12l'
+
+
+def test_a_payload_no_body_has_is_refused_at_run_time(rig):
+    """payload.* may change at run time (a torch change); principal moments 10, 0.01, 0.01
+    kg m^2 are no body's (the largest above the sum of the other two).
+
+    Behaviour: refused with the reason (it was taken, and the node computed the torques of a
+    torch that cannot exist); a real torch's moments are taken; the commands go on.
+    """
+    rig.driver()
+    wait_efforts_after(rig, 0.0)
+    res = set_one(rig, 'payload.inertia_kgm2', [10.0, 0.01, 0.01])
+    assert not res.successful and 'triangle inequality' in res.reason, res
+    res = set_one(rig, 'payload.inertia_kgm2', [0.07, 0.07, 0.035])
+    assert res.successful, res
+    t0 = time.monotonic()
+    wait_efforts_after(rig, t0)
+    assert rig.node.alive()

@@ -16,8 +16,9 @@ from rv12l_dynamics.robot.model import RobotModel
 from rv12l_dynamics.robot.payload import Payload
 
 TORCH = Payload(mass_kg=7.5, com_m=(0.01, -0.02, 0.15),
-                inertia_kgm2=np.array([[0.05, 0.004, 0.0], [0.004, 0.07, 0.0], [0.0, 0.0, 0.02]]))
-"""A torch a payload identification found: not the 12 kg default, a full inertia tensor."""
+                inertia_kgm2=np.array([[0.05, 0.004, 0.0], [0.004, 0.07, 0.0], [0.0, 0.0, 0.03]]))
+"""A torch a payload identification found: not the 12 kg default, a full inertia tensor (of a body: its
+principal moments 0.03, 0.049, 0.071 kg m^2 meet the triangle inequality)."""
 
 
 def payload_document(robot: RobotModel, torch: Payload = TORCH, **changes) -> dict:

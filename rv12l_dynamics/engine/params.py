@@ -219,7 +219,8 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               check=finite_list(3, maximum=10.0), max_len=3),
     ParamSpec('payload.inertia_kgm2', [0.06, 0.06, 0.03],
               'Torch principal moments of inertia about its centre of mass, in tool_link axes, '
-              'kg m^2 (0 to 1000). Can change at run time.', check=finite_list(3, minimum=0.0, maximum=1000.0),
+              'kg m^2 (0 to 1000, the largest at most the sum of the other two). Can change at run time.',
+              check=finite_list(3, minimum=0.0, maximum=1000.0),
               max_len=3),
     ParamSpec('control_rate_hz', 500.0,
               'Rate of the control loop that samples the trajectory and publishes efforts, Hz '

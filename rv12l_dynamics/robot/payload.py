@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rv12l_dynamics.errors import InputError
+from rv12l_dynamics.robot.urdf import INERTIA_TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,14 @@ class Payload:
                 f'got {self.inertia_kgm2!r}')
         if not np.allclose(inertia, inertia.T):
             raise InputError('payload inertia tensor must be symmetric')
-        if np.min(np.linalg.eigvalsh(inertia)) < -1e-12:
+        moments = np.linalg.eigvalsh(inertia)  # ascending, kg m^2
+        if moments[0] < -1e-12:
             raise InputError('payload inertia tensor must be positive semi-definite')
+        # As check_urdf judges a link's <inertia>, with its tolerance for rounded moments.
+        if moments[2] > moments[0] + moments[1] + INERTIA_TOLERANCE * max(float(np.sum(moments)), 1e-300):
+            shown = ', '.join(f'{m:.6g}' for m in moments)
+            raise InputError(f'payload inertia breaks the triangle inequality: principal moments {shown} kg m^2, '
+                             'the largest above the sum of the other two (no body has such)')
         object.__setattr__(self, 'mass_kg', mass)
         object.__setattr__(self, 'com_m', tuple(float(x) for x in com))
         object.__setattr__(self, 'inertia_matrix', inertia)
