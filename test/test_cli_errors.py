@@ -9,6 +9,7 @@ import sys
 import pytest
 
 RV12L = [sys.executable, '-m', 'rv12l_dynamics.cli']
+BAG = Path(__file__).resolve().parent.parent / 'bags' / 'gravity_only'
 PLAN = ['plan', '--start', '0.5', '0.4', '1.7', '30', '50', '60', '--end', '0.3', '-0.7', '1.9', '20', '-30', '50']
 
 
@@ -50,6 +51,13 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
     (['excite', '--dt', '1e-6', '-o', 'x'], '30 s at a step of 1e-06 s is 3e+07 steps'),
     (['excite', '--speed-scale', '5'], '--speed-scale is the share of the URDF speed limits the motion may use: '
                                        'at most 1, got 5'),
+    # a /clock period under 1 ns: play published one clock tick for ever (hung, nothing else sent)
+    (['play', str(BAG), '--clock', 'inf'], '--clock must be 0 (no /clock) or a rate of Hz above 0 and at most 10000'),
+    (['play', str(BAG), '--clock', '2e9'], '--clock must be 0 (no /clock) or a rate of Hz above 0 and at most 10000'),
+    # played without any /clock, silently (a use_sim_time node then waits for ever)
+    (['play', str(BAG), '--clock', '-100'], '--clock must be 0 (no /clock) or a rate of Hz above 0'),
+    (['play', str(BAG), '--clock', 'nan'], '--clock must be 0 (no /clock) or a rate of Hz above 0'),
+    (['play', str(BAG), '--rate', 'inf'], '--rate must be a finite speed factor > 0'),
 ])
 def test_user_mistakes_exit_2_with_one_line(args, message, tmp_path):
     out = rv12l(*args)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from rv12l_dynamics.errors import InputError
 
@@ -17,16 +18,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument('bag', help='bag directory (sqlite3 or MCAP)')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor (default: %(default)s)')
     p.add_argument('--clock', type=float, default=0.0, metavar='HZ',
-                   help='also publish /clock at HZ (bag time), for nodes with use_sim_time '
-                        '(default: no clock)')
+                   help='also publish /clock at HZ (bag time, at most 10000), for nodes with use_sim_time '
+                        '(default: 0, no clock)')
     p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
     p.add_argument('--remap', nargs='+', default=[], metavar='FROM:=TO', help='rename topics')
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.rate > 0:
-        raise InputError(f'--rate must be > 0, got {args.rate}')
+    from rv12l_dynamics.engine.params import MAX_RATE_HZ
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise InputError(f'--rate must be a finite speed factor > 0, got {args.rate}')
+    # Above 1 GHz the tick period rounds to 0 ns (one stamp published for ever); a negative or
+    # NaN rate is no "no clock" a user meant: a use_sim_time node would wait for ever.
+    if not (args.clock == 0.0 or (math.isfinite(args.clock) and 0.0 < args.clock <= MAX_RATE_HZ)):
+        raise InputError(f'--clock must be 0 (no /clock) or a rate of Hz above 0 and at most {MAX_RATE_HZ:g}, '
+                         f'got {args.clock}')
     remap = {}
     for item in args.remap:
         src, sep, dst = item.partition(':=')
