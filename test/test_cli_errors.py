@@ -58,6 +58,11 @@ def rv12l(*args: str) -> subprocess.CompletedProcess:
     (['play', str(BAG), '--clock', '-100'], '--clock must be 0 (no /clock) or a rate of Hz above 0'),
     (['play', str(BAG), '--clock', 'nan'], '--clock must be 0 (no /clock) or a rate of Hz above 0'),
     (['play', str(BAG), '--rate', 'inf'], '--rate must be a finite speed factor > 0'),
+    # NaN torques printed with exit 0 (and NaN in the JSON, which is not JSON)
+    (['point', '--q', '0', '90', '0', '0', '0', '0', '--qd', '1e200', '0', '0', '0', '0', '0'],
+     'the torques are not finite'),
+    (['point', '--q', '0', '90', '0', '0', '0', '0', '--qd', '1e200', '0', '0', '0', '0', '0', '--json'],
+     'the torques are not finite'),
 ])
 def test_user_mistakes_exit_2_with_one_line(args, message, tmp_path):
     out = rv12l(*args)

@@ -88,6 +88,7 @@ def run_joints(args: argparse.Namespace) -> int:
     from rv12l_dynamics.robot.kinematics import Kinematics
 
     terms = with_friction(robot, InverseDynamics(robot).terms(q, qd, qdd, args.wrench, args.wrench_frame), qd)
+    _refuse_non_finite(robot, terms)
     tool_pose = Kinematics(robot).fk(q)
     _warn_outside_limits(robot, q, degrees)
     if args.json:
@@ -102,6 +103,19 @@ def run_joints(args: argparse.Namespace) -> int:
     print(f'tool pose ({robot.tool_link} in {robot.base_link}) {describe_pose(tool_pose)}')
     _print_wrench(args, robot)
     return 0
+
+
+def _refuse_non_finite(robot, terms, where: str = '') -> None:
+    """InputError naming the first joint and term that overflowed (a typed 1e200 deg/s): NaN
+    torques printed with exit 0 read as a result, and NaN is not JSON."""
+    for term in ('tau', 'inertial', 'coriolis_centrifugal', 'gravity', 'external'):
+        values = np.asarray(getattr(terms, term), dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            j = robot.joint_names[bad[0]]
+            raise InputError(f'{where}the torques are not finite ({term} of {j} is {values[bad[0]]}): the speeds, '
+                             'accelerations or wrench typed overflow the dynamics; check their units (deg/s, deg/s^2, '
+                             'N, N m) and size')
 
 
 def _warn_outside_limits(robot, q: np.ndarray, degrees: bool) -> None:
@@ -204,6 +218,7 @@ def run_pose(args: argparse.Namespace) -> int:
     for sol in chosen:
         qd, qdd = rates[sol.label]
         terms = with_friction(robot, dyn.terms(sol.q, qd, qdd, args.wrench, args.wrench_frame), qd)
+        _refuse_non_finite(robot, terms, f'branch {sol.label}: ')
         rec = _record(robot, sol.q, qd, qdd, terms, args)
         rec.update(branch=sol.label, solver=sol.solver, turns=list(sol.turns),
                    closeness=kin.closeness(sol.q).as_dict(),
