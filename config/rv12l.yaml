@@ -38,7 +38,8 @@
     # (read-only: fixed at start-up)
     joints: [""]
     # Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling
-    # mount. (read-only: fixed at start-up)
+    # mount (its direction; its length is Earth's, 9.7 to 9.9). (read-only: fixed at
+    # start-up)
     gravity_m_s2: [0.0, 0.0, -9.80665]
     # Rate of the control loop that samples the trajectory and publishes efforts, Hz (1
     # to 10000). Holds 1 kHz and 2 kHz on the events executor. (read-only: fixed at

@@ -203,3 +203,17 @@ def test_clamp_efforts_false_is_refused_at_start_up():
     with pytest.raises(InputError, match='parameter clamp_efforts: must be true: no torque beyond an effort limit'):
         NodeSetup.from_values({'clamp_efforts': False})
     NodeSetup.from_values({'clamp_efforts': True})
+
+
+@pytest.mark.parametrize('gravity', [[0.0, 0.0, -98.0665], [0.0, 0.0, -0.980665], [0.0, 0.0, 0.0], [-9.8, 0.0, -9.8]])
+def test_a_gravity_no_earth_cell_has_is_refused(gravity):
+    """gravity_m_s2 a decimal point off, zero, or a mount's two components both whole: the
+    node and replay computed 10 times (or none of) the arm's gravity torques, silently (each
+    component within +-100 was all that was checked). A wall or ceiling mount turns the vector;
+    its length stays Earth's."""
+    from rv12l_dynamics.bags.replay import NodeSetup
+
+    with pytest.raises(InputError, match=r'parameter gravity_m_s2: its length must be Earth.s gravity'):
+        NodeSetup.from_values({'gravity_m_s2': gravity})
+    NodeSetup.from_values({'gravity_m_s2': [0.0, 9.81, 0.0]})  # a wall mount
+    NodeSetup.from_values({'gravity_m_s2': [0.0, 0.0, 9.80665]})  # a ceiling mount

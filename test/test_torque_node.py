@@ -1247,3 +1247,10 @@ def test_the_controller_trajectory_on_the_nodes_own_input_stops_it_with_the_reas
         node.stop()
     assert node.proc.returncode == 2, node.output()
     assert 'would take its own output' in node.output() and 'Traceback' not in node.output(), node.output()
+
+
+def test_a_gravity_typo_stops_the_node_with_one_line(ros_env):
+    """`gravity_m_s2: [0.0, 0.0, -98.0665]` (a decimal point off): the node ran and commanded
+    ten times the gravity torques (clamped at the effort limits)."""
+    code, lines = NodeProcess(ros_env, ['-p', 'gravity_m_s2:=[0.0,0.0,-98.0665]']).exit_lines()
+    assert code == 2 and len(lines) == 1 and 'parameter gravity_m_s2: its length must be' in lines[0], lines

@@ -153,6 +153,24 @@ def finite_list(n: int, minimum: float | None = None, maximum: float | None = No
     return check
 
 
+GRAVITY_NORM_M_S2 = (9.7, 9.9)
+"""The length a gravity_m_s2 may have, m/s^2: Earth's at any latitude and a cell's altitude
+(9.76-9.84). A vector a decimal point off (-98.0665) or zero gave ten times (or none of) the
+arm's gravity torques, silently."""
+
+
+def earth_gravity(value: list) -> str | None:
+    bad = finite_list(3, maximum=100.0)(value)
+    if bad:
+        return bad
+    norm = math.sqrt(sum(v * v for v in value))
+    low, high = GRAVITY_NORM_M_S2
+    if not low <= norm <= high:
+        return (f'its length must be Earth\'s gravity, {low:g} to {high:g} m/s^2, got {norm:.6g} '
+                '(a wall or ceiling mount turns the vector, e.g. [0, 0, 9.80665] upside down)')
+    return None
+
+
 def unique_names(value: list) -> str | None:
     if len(set(value)) != len(value):
         return 'joint names must be unique'
@@ -210,8 +228,9 @@ NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               check=lambda v: None if all(isinstance(j, str) and len(j) <= MAX_NAME_CHARS for j in v)
               else f'every joint name must be at most {MAX_NAME_CHARS} characters'),
     ParamSpec('gravity_m_s2', [0.0, 0.0, -9.80665],
-              'Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling mount.',
-              read_only=True, check=finite_list(3, maximum=100.0), max_len=3),
+              'Gravity vector in the base_link frame, m/s^2. Change it for a wall or ceiling mount '
+              f'(its direction; its length is Earth\'s, {GRAVITY_NORM_M_S2[0]:g} to {GRAVITY_NORM_M_S2[1]:g}).',
+              read_only=True, check=earth_gravity, max_len=3),
     ParamSpec('payload.mass_kg', 12.0, 'Torch mass, kg (0: no torch; at most 1000). Can change at run time.',
               check=between(0.0, 1000.0, 'kg')),
     ParamSpec('payload.com_m', [0.0, 0.0, 0.10],
