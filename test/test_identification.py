@@ -610,3 +610,22 @@ def test_torque_node_refuses_a_model_of_another_arm_and_clamp_efforts_false_at_s
     assert "joint 'joint_3': origin xyz" in lines[0], lines
     code, lines = NodeProcess(ros_env, ['-p', 'clamp_efforts:=false']).exit_lines()
     assert code == 2 and len(lines) == 1 and 'parameter clamp_efforts: must be true' in lines[0], lines
+
+
+@pytest.mark.parametrize('damage', ['cut', 'page'])
+def test_a_damaged_bag_is_refused_in_one_line(full_bags, tmp_path, capsys, damage):
+    """A recording cut short (a recorder killed) or with a page of its storage overwritten:
+    a traceback and exit 1 before (rosbags' AnyReaderError, sqlite's DatabaseError)."""
+    import shutil
+
+    damaged = tmp_path / 'damaged'
+    shutil.copytree(full_bags[1], damaged)
+    storage, = [p for p in damaged.iterdir() if p.suffix in ('.db3', '.mcap')]
+    data = bytearray(storage.read_bytes())
+    if damage == 'cut':
+        data = data[:len(data) * 6 // 10]
+    else:  # past the schema pages: the message rows
+        data[len(data) // 2:len(data) // 2 + 8192] = b'\xa5' * 8192
+    storage.write_bytes(bytes(data))
+    line = fails(capsys, 'identify', damaged)
+    assert line.startswith('rv12l identify: error: ') and str(damaged) in line and 'damaged' in line, line

@@ -40,13 +40,22 @@ def read_joint_states(bag: str | Path, joint_names: tuple[str, ...], topic: str 
     names_seen: tuple[str, ...] | None = None
     foreign = 0
     gaps: list = []
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+    try:
+        reader = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except Exception as err:  # noqa: BLE001 - rosbags raises several kinds for a damaged bag
+        raise JointStatesError(_damaged(bag, err)) from None
+    try:
         conns = [c for c in reader.connections if c.topic == topic and c.msgtype == JOINT_STATE]
         if not conns:
             have = ', '.join(sorted({f'{c.topic} ({c.msgtype})' for c in reader.connections})) or 'no topics'
             raise JointStatesError(f'{bag}: no {JOINT_STATE} on {topic} (the bag has {have}); --topic names another')
-        for k, (_, _, raw) in enumerate(skipping_messages(reader, conns, gaps)):
-            msg = deserialize_cdr(reader.typestore, raw, JOINT_STATE)
+        for k, raw in enumerate(_raws(bag, skipping_messages(reader, conns, gaps))):
+            try:
+                msg = deserialize_cdr(reader.typestore, raw, JOINT_STATE)
+            except Exception as err:  # noqa: BLE001 - whatever a malformed message raises
+                raise JointStatesError(f'{bag}: joint_states message {k + 1} on {topic} cannot be decoded '
+                                       f'({type(err).__name__}: {err}): the bag is damaged') from None
             names = tuple(msg.name)
             if names != names_seen:
                 missing = [n for n in joint_names if n not in names]
@@ -66,6 +75,8 @@ def read_joint_states(bag: str | Path, joint_names: tuple[str, ...], topic: str 
             stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             pos.append(np.asarray(msg.position, dtype=float)[order])
             eff.append(np.asarray(msg.effort, dtype=float)[order])
+    finally:
+        reader.close()
     if warnings is not None:
         warnings.extend(f'{bag}: {g.describe()}' for g in gaps)
         if foreign:
@@ -80,3 +91,20 @@ def read_joint_states(bag: str | Path, joint_names: tuple[str, ...], topic: str 
         keep = ~bad
         return JointStateSeries(str(bag), np.array(stamps)[keep], position[keep], effort[keep])
     return JointStateSeries(str(bag), np.array(stamps), position, effort)
+
+
+def _damaged(bag: Path, err: BaseException) -> str:
+    return (f'{bag}: the bag is damaged ({type(err).__name__}: {err}); identify fits whole recordings only: '
+            'record the motion again (rv12l replay salvages what such a bag holds, for a look at it)')
+
+
+def _raws(bag: Path, messages):
+    """The raw bytes of `messages`, a read that fails part way (a damaged page) as JointStatesError."""
+    while True:
+        try:
+            _, _, raw = next(messages)
+        except StopIteration:
+            return
+        except Exception as err:  # noqa: BLE001 - sqlite's and rosbags' errors alike
+            raise JointStatesError(_damaged(bag, err)) from None
+        yield raw
