@@ -57,10 +57,12 @@ def load_strict_yaml(text: str):
 
 
 @functools.cache
-def _strict_loader():
+def unique_key_loader():
+    """yaml.SafeLoader refusing a key given twice in a mapping (DuplicateKeyError): the base of
+    every loader of this package's YAML (its own formats, ROS parameters files)."""
     import yaml
 
-    class StrictLoader(yaml.SafeLoader):
+    class UniqueKeyLoader(yaml.SafeLoader):
         def construct_mapping(self, node, deep=False):
             seen = set()
             for key_node, _ in node.value:
@@ -71,6 +73,20 @@ def _strict_loader():
                 if isinstance(key, Hashable):
                     seen.add(key)
             return super().construct_mapping(node, deep)
+    return UniqueKeyLoader
+
+
+def yaml_error_line(err) -> str:
+    """A yaml.YAMLError in one line: what and where (PyYAML's own text takes several, with carets)."""
+    mark = getattr(err, 'problem_mark', None)
+    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+    return f'line {mark.line + 1}, column {mark.column + 1}: {problem}' if mark is not None else problem
+
+
+@functools.cache
+def _strict_loader():
+    class StrictLoader(unique_key_loader()):
+        pass
 
     # YAML 1.2's floats: PyYAML (YAML 1.1) reads a plain 5e-3 (no dot) as a string, and a
     # reader that took strings as numbers took a quoted "0.3" too. Quoted scalars stay strings.

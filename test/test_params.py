@@ -217,3 +217,37 @@ def test_a_gravity_no_earth_cell_has_is_refused(gravity):
         NodeSetup.from_values({'gravity_m_s2': gravity})
     NodeSetup.from_values({'gravity_m_s2': [0.0, 9.81, 0.0]})  # a wall mount
     NodeSetup.from_values({'gravity_m_s2': [0.0, 0.0, 9.80665]})  # a ceiling mount
+
+
+@pytest.mark.parametrize('text, message', [
+    # rcl keeps the last: the node ran at 5 Hz, replay too, without a word
+    ('torque_node:\n  ros__parameters:\n    control_rate_hz: 500.0\n    control_rate_hz: 5.0\n',
+     "key 'control_rate_hz' given twice (line 4)"),
+    ('torque_node:\n  ros__parameters:\n    effort_limits_nm:\n      joint_2: 900.0\n'
+     '    effort_limits_nm:\n      joint_3: 400.0\n', "key 'effort_limits_nm' given twice (line 5)"),
+    # rcl refuses it ("Cannot have a value before ros__parameters"); replay ignored it
+    ('torque_node:\n  ros__parameters:\n    control_rate_hz: 500.0\n  control_rate_hz: 5.0\n',
+     "section 'torque_node' gives control_rate_hz beside its ros__parameters"),
+    # seven lines of PyYAML's report before
+    ('torque_node:\n  ros__parameters:\n    control_rate_hz: [1, 2\n', 'is not valid YAML: line 4'),
+])
+def test_a_params_file_mistake_is_one_line(tmp_path, text, message):
+    from rv12l_dynamics.bags.replay import ReplayError, load_params_file
+
+    path = tmp_path / 'p.yaml'
+    path.write_text(text)
+    with pytest.raises(ReplayError) as err:
+        load_params_file(path)
+    assert message in str(err.value) and len(str(err.value).splitlines()) == 1, str(err.value)
+
+
+@pytest.mark.parametrize('text, message', [
+    ('payload.com_m:={a: 1, a: 2}', "key 'a' given twice"),  # a traceback before
+    ('payload.com_m:=[1, 2', 'is not valid YAML: line 1, column 6'),  # seven lines before
+])
+def test_a_bad_param_value_is_one_line(text, message):
+    from rv12l_dynamics.bags.replay import ReplayError, parse_param
+
+    with pytest.raises(ReplayError) as err:
+        parse_param(text)
+    assert message in str(err.value) and len(str(err.value).splitlines()) == 1, str(err.value)

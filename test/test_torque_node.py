@@ -1254,3 +1254,11 @@ def test_a_gravity_typo_stops_the_node_with_one_line(ros_env):
     ten times the gravity torques (clamped at the effort limits)."""
     code, lines = NodeProcess(ros_env, ['-p', 'gravity_m_s2:=[0.0,0.0,-98.0665]']).exit_lines()
     assert code == 2 and len(lines) == 1 and 'parameter gravity_m_s2: its length must be' in lines[0], lines
+
+
+def test_a_params_file_giving_a_key_twice_stops_the_node(ros_env, tmp_path):
+    """`control_rate_hz` pasted twice: rcl keeps the last (5 Hz), and the node ran on it, silently."""
+    twice = tmp_path / 'twice.yaml'
+    twice.write_text('torque_node:\n  ros__parameters:\n    control_rate_hz: 500.0\n    control_rate_hz: 5.0\n')
+    code, lines = NodeProcess(ros_env, ['--params-file', str(twice)]).exit_lines()
+    assert code == 2 and len(lines) == 1 and "key 'control_rate_hz' given twice (line 4)" in lines[0], lines

@@ -193,14 +193,17 @@ def parse_param(text: str) -> tuple[str, Any]:
     import yaml
 
     from rv12l_dynamics.engine.params_file import load_values
+    from rv12l_dynamics.textfile import DuplicateKeyError, yaml_error_line
 
     if ':=' not in text:
         raise ReplayError(f'parameter {text!r} must read NAME:=VALUE, e.g. control_rate_hz:=1000.0')
     name, raw = text.split(':=', 1)
     try:
         return name.strip(), load_values(raw)
+    except DuplicateKeyError as err:
+        raise ReplayError(f'parameter {name}: value {raw!r}: {err}') from None
     except yaml.YAMLError as err:
-        raise ReplayError(f'parameter {name}: value {raw!r} is not valid YAML: {err}') from err
+        raise ReplayError(f'parameter {name}: value {raw!r} is not valid YAML: {yaml_error_line(err)}') from None
 
 
 # -- options and results ------------------------------------------------------------------

@@ -17,11 +17,16 @@ import re
 from typing import Any
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.textfile import read_text
+from rv12l_dynamics.textfile import DuplicateKeyError, read_text, unique_key_loader, yaml_error_line
 
 
 class ParamsFileError(InputError):
     """A parameters file that is missing, unreadable, not YAML, or not a params file."""
+
+
+class KeyGivenTwice(ParamsFileError):
+    """A parameters file giving one key twice in a mapping: rcl takes it (the last one wins), so
+    the node stops on it itself."""
 
 
 def key_matches(key: str, fqn: str) -> bool:
@@ -39,9 +44,8 @@ it has a dot and a signed exponent (1e9, 1.0e9, 5e0 were strings, 1.0e+9 a float
 
 @functools.cache
 def _loader():
-    import yaml
-
-    class Loader(yaml.SafeLoader):
+    # rcl keeps the last of a key given twice: a value pasted twice took whichever came last.
+    class Loader(unique_key_loader()):
         pass
     Loader.add_implicit_resolver('tag:yaml.org,2002:float', EXPONENT_FLOAT, list('-+0123456789.'))
     return Loader
@@ -66,8 +70,10 @@ def read(path: str | Path) -> dict[str, Any]:
         raise ParamsFileError(f'parameters file not found: {path}') from err
     except OSError as err:
         raise ParamsFileError(f'parameters file cannot be read: {path}: {err.strerror}') from err
+    except DuplicateKeyError as err:
+        raise KeyGivenTwice(f'parameters file {path}: {err}') from None
     except yaml.YAMLError as err:
-        raise ParamsFileError(f'parameters file {path} is not valid YAML: {err}') from err
+        raise ParamsFileError(f'parameters file {path} is not valid YAML: {yaml_error_line(err)}') from None
     if not isinstance(doc, dict):
         raise ParamsFileError(f'parameters file {path} must map node names to ros__parameters')
     return doc
@@ -95,6 +101,11 @@ def values_for(path: str | Path, fqn: str) -> tuple[dict[str, Any], str | None]:
             continue
         if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'), dict):
             raise ParamsFileError(f'parameters file {path}: section {key!r} has no ros__parameters mapping')
+        # rcl refuses a value there ("Cannot have a value before ros__parameters"): replay too.
+        stray = [str(k) for k, v in section.items() if k != 'ros__parameters' and not isinstance(v, dict)]
+        if stray:
+            raise ParamsFileError(f'parameters file {path}: section {key!r} gives {", ".join(stray)} beside its '
+                                  'ros__parameters: indent it under ros__parameters')
         matched = True
         _flatten('', section['ros__parameters'], values)
     return values, None if matched else no_section_reason(path, doc, fqn)

@@ -977,6 +977,22 @@ def _say_params_files_that_do_not_apply(node: Node, argv: list[str]) -> None:
             node.get_logger().warn(f'{reason} Its parameters are NOT applied: the defaults are in force.')
 
 
+def _refuse_keys_given_twice(argv: list[str]) -> None:
+    """rcl takes a params file giving a key twice and applies the last one: a value pasted twice
+    (control_rate_hz 500.0, then 5.0) ran the node on whichever came last. Stopped before the
+    node starts (params_file.KeyGivenTwice, one line, exit 2); any other trouble with the file is
+    rcl's to report, or _say_params_files_that_do_not_apply's."""
+    from rv12l_dynamics.engine import params_file
+
+    for path in params_file.params_files_of(argv):
+        try:
+            params_file.read(path)
+        except params_file.KeyGivenTwice:
+            raise
+        except params_file.ParamsFileError:
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """`ros2 run rv12l_dynamics torque_node [--ros-args ...]`."""
     stop = StopOnSignal()
@@ -987,6 +1003,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     node = None
     try:
+        _refuse_keys_given_twice(sys.argv if argv is None else argv)
         node = TorqueNode()
         _say_params_files_that_do_not_apply(node, sys.argv if argv is None else argv)
         # Everything made so far (rclpy, Pinocchio, numpy: ~40 000 objects) lives as long as
