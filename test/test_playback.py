@@ -52,3 +52,20 @@ def test_the_first_message_after_wait_matched_reaches_a_subscriber_just_seen(ros
         listener.kill()
         listener.wait()
         rclpy.try_shutdown(context=context)
+
+
+def test_a_topic_or_remap_the_bag_does_not_have_is_one_line(ros_env):
+    """`--topics /joint_state` (for /joint_states): a KeyError traceback after the whole bag was
+    opened (rosbags reads every connection when given none); `--remap /joint_state:=...`
+    played the bag unremapped, silently."""
+    from pathlib import Path
+
+    bag = Path(__file__).resolve().parent.parent / 'bags' / 'gravity_only'
+    for extra, message in ((['--topics', '/joint_state'], '--topics /joint_state: the bag has no such topic'),
+                           (['--remap', '/joint_state:=/cell_1/joint_states'],
+                            '--remap /joint_state: the bag has no such topic')):
+        out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', 'play', str(bag), *extra], env=ros_env,
+                             capture_output=True, text=True, timeout=60)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and message in lines[0], out.stderr
+        assert '/joint_states' in lines[0], lines  # what the bag has

@@ -46,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
 
     from rv12l_dynamics.ros.playback import play
 
-    rclpy.init()
+    # Not sys.argv: rcl would read --remap FROM:=TO as a (deprecated) remap rule of its own.
+    rclpy.init(args=[])
     node = Node('rv12l_play')
     try:
         stats = play(node, args.bag, rate=args.rate, clock_hz=args.clock, topics=args.topics, remap=remap)

@@ -98,6 +98,13 @@ def play(node, bag: str | Path, *, rate: float = 1.0, clock_hz: float = 0.0,
         raise PlaybackError(f'cannot open bag {bag}: {err}') from err
     clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz > 0 else None
     try:
+        # A topic named that the bag lacks (a typo): rosbags reads every connection when given
+        # none (a KeyError here), and a remap of it changes nothing.
+        have = sorted({c.topic for c in reader.connections})
+        for option, names in (('--topics', topics or ()), ('--remap', remap)):
+            missing = [t for t in names if t not in have]
+            if missing:
+                raise PlaybackError(f'{option} {missing[0]}: the bag has no such topic (it has {", ".join(have)})')
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         pubs = {c.id: node.create_publisher(message_class(c.msgtype), remap.get(c.topic, c.topic), _qos())
                 for c in conns}
