@@ -237,6 +237,23 @@ def test_full_or_read_only_disk_is_one_line_and_exit_3(user, small_disk, ro, rea
     assert list(disk.iterdir()) == []
 
 
+@pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
+def test_a_bag_the_disk_fills_at_its_close_is_one_line_and_exit_3(small_disk, storage):
+    """excite, plan and program -o on a disk with room for the messages but not for the bag's
+    close (sqlite's commit, MCAP's summary): a traceback and exit 1 before (rosbags' error out
+    of BagWriter's commit), and the .NAME.partial-PID folder left on the full disk."""
+    disk = small_disk('64k')
+    for name, args in (('ex', ['excite', '--periods', '1', '--iterations', '0']),
+                       ('p', [*PLAN[:-1], '0.01']),
+                       ('prog', ['program', str(REPO / 'test' / 'data' / 'program_three_seams.yaml')])):
+        res = rv12l(*args, '--storage', storage, '-o', str(disk / name))
+        assert 'Traceback' not in res.stderr, res.stderr[-2000:]
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 3 and len(lines) == 1, (name, res.stderr)
+        assert lines[0].startswith(f'rv12l {args[0]}: error: cannot write output bag {disk / name}: '), lines
+        assert list(disk.iterdir()) == [], (name, list(disk.iterdir()))
+
+
 def test_folder_replay_on_a_full_disk_records_the_failure_and_goes_on(small_disk):
     disk = small_disk('3m')
     for name in ('a', 'b'):

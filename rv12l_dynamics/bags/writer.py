@@ -245,7 +245,17 @@ class BagWriter:
         only now)."""
         for key, value in {**(custom or {}), WRITER_KEY: WRITER_MARK}.items():
             self.writer.set_custom_data(key, value)
-        self.writer.close()
+        try:
+            # The close writes what the messages did not (sqlite's commit, MCAP's summary, the
+            # metadata): a disk that took the messages may still refuse it.
+            self.writer.close()
+        except BaseException as err:
+            self.abort()
+            if is_write_failure(err) or isinstance(err.__cause__, OSError):
+                raise WriteFailed(f'cannot write output bag {self.target.path}: '
+                                  f'{failure_text(err.__cause__ if isinstance(err.__cause__, OSError) else err)}'
+                                  ) from err
+            raise
         return self.stage.commit()
 
     def abort(self) -> None:
