@@ -88,6 +88,7 @@ def test_a_player_that_subscribes_the_topic_itself_waits_for_another_subscriber(
             listener.wait()
         rclpy.try_shutdown(context=context)
 
+
 def test_a_topic_or_remap_the_bag_does_not_have_is_one_line(ros_env):
     """`--topics /joint_state` (for /joint_states): a KeyError traceback after the whole bag was
     opened (rosbags reads every connection when given none); `--remap /joint_state:=...`
