@@ -296,7 +296,8 @@ class ColumnarRunner:
             raise NotColumnar('model with nq != joints')
         self.dyn = p.dynamics
         self.encoder = rep.encoder
-        self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0}
+        self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0,
+                      'resumed': 0}
         self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'detector', 'encode',
                                       'write', 'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
@@ -631,7 +632,8 @@ class ColumnarRunner:
         q, qd, qdd, tau = cb.q_rad, cb.qd_rad_s, cb.qdd_rad_s2, cb.tau_rnea_nm
         if self.evaluated is None or not (self.evaluated[0] <= a and b <= self.evaluated[1]):
             sl = slice(a, b)
-            ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl])
+            ev = self.engine.evaluate(nowc[sl], q[sl], qd[sl], qdd[sl], det.state.copy(), tau_rnea_nm=tau[sl],
+                                      at_events=True)
             rows = np.unique(np.fromiter((e.index - ev.first_index for e in ev.events), dtype=np.int64,
                                          count=len(ev.events))) + a
             if not len(rows):
@@ -641,14 +643,24 @@ class ColumnarRunner:
                 self.evaluated = None
                 self.seconds['detector'] += perf_counter() - t
                 return b
-            self.evaluated = (a, b, rows)
-        end = min(b, _first_at_or_after(self.evaluated[2], a))
+            self.evaluated = (a, b, rows, {a + k: (before, after) for k, before, after in ev.at_events})
+        start, _stop, rows, around = self.evaluated
+        end = min(b, _first_at_or_after(rows, a))
         if end > a:
-            sl = slice(a, end)
-            events = det.update_block(nowc[sl], q[sl], qd[sl], qdd[sl], tau[sl])
-            if events:
-                raise RuntimeError(f'columnar replay: the detector found {events[0].kind.value} at '
-                                   f't={events[0].t_s:.6f} s, where the engine\'s evaluation found none')
+            # The detector stands where the evaluation stood (at its start, or after an event's
+            # cycle that left the state the evaluation's check of that row left): the stretch up
+            # to the next event leaves the evaluation's state before that event, whose samples
+            # need no second check. Elsewhere (a stretch cut by a diagnostics period, a cycle
+            # the pipeline ran that the evaluation did not see), the detector checks them.
+            if end in around and (a == start or (a - 1 in around and det.state.resumes_like(around[a - 1][1]))):
+                det.state = around[end][0].with_tallies_of(det.state)
+                self.stats['resumed'] += 1
+            else:
+                sl = slice(a, end)
+                events = det.update_block(nowc[sl], q[sl], qd[sl], qdd[sl], tau[sl])
+                if events:
+                    raise RuntimeError(f'columnar replay: the detector found {events[0].kind.value} at '
+                                       f't={events[0].t_s:.6f} s, where the engine\'s evaluation found none')
         self.seconds['detector'] += perf_counter() - t
         return end
 

@@ -59,6 +59,8 @@ class Evaluation:
         state: The detector's state after the block: what the next block takes.
         snapshots: (row, state copy) after each row where a lasting condition started or
             cleared (evaluate(snapshots=True); preview.Timeline.state_at uses them).
+        at_events: (row, state before, state after) of each row that raises events
+            (evaluate(at_events=True); JumpDetector.update_block's at_events).
         segments: (N,) the classified trajectory step each row lies in, or None entries
             (evaluate_plan), else None.
         phase: (N,) trajectory Phase values (evaluate_plan), else None.
@@ -77,6 +79,7 @@ class Evaluation:
     events: list[JumpEvent]
     state: DetectorState
     snapshots: list[tuple[int, DetectorState]] = field(default_factory=list)
+    at_events: list[tuple[int, DetectorState, DetectorState]] = field(default_factory=list)
     segments: list[StepClass | None] | None = None
     phase: np.ndarray | None = None
     origin_s: float | None = None
@@ -120,13 +123,14 @@ class Engine:
     def evaluate(self, t_s: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                  state: DetectorState | None = None, *, tau_rnea_nm: np.ndarray | None = None,
                  segments: list[StepClass | None] | None = None, origin_s: float | None = None,
-                 snapshots: bool = False) -> Evaluation:
+                 snapshots: bool = False, at_events: bool = False) -> Evaluation:
         """Evaluate N samples: t_s (N,) s; q, qd, qdd (N, n) rad, rad/s, rad/s^2.
 
         state: the detector's state before the block (taken over; None: the initial one).
         tau_rnea_nm: (N, n) torques already computed (a wrench included), else the RNEA of
         the samples without a wrench. segments, origin_s: as JumpDetector.update_block's.
         snapshots: keep the state where lasting conditions change (Evaluation.snapshots).
+        at_events: keep the states before and after each row with events (Evaluation.at_events).
         """
         t = np.asarray(t_s, dtype=float).reshape(-1)
         q, qd, qdd = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, qdd))
@@ -142,9 +146,11 @@ class Engine:
         first = det.state.count
         snaps: list[tuple[int, DetectorState]] | None = [] if snapshots else None
         # A torque that is not finite is never commanded; the detector sees it as invalid input.
-        events = det.update_block(t, q, qd, qdd, tau, segments=segments, origin_s=origin_s, snapshots=snaps)
+        around: list[tuple[int, DetectorState, DetectorState]] | None = [] if at_events else None
+        events = det.update_block(t, q, qd, qdd, tau, segments=segments, origin_s=origin_s, snapshots=snaps,
+                                  at_events=around)
         return Evaluation(t, q, qd, qdd, tau, tau_out, clamped, finite, events, det.state,
-                          snaps or [], segments, None, origin_s, first)
+                          snaps or [], around or [], segments, None, origin_s, first)
 
     def evaluate_plan(self, plan: _Plan, t_s: np.ndarray, steps: Mapping[int, StepClass] | None = None,
                       generation: int | None = None, origin_s: float | None = None,

@@ -521,6 +521,21 @@ class DetectorState:
         return (tuple(a.tobytes() for a in self.active.values()), tuple(self.sing_active.values()),
                 tuple(self.bad_input.items()), id(self.seg_done), id(self.seg_prev))
 
+    def resumes_like(self, other: DetectorState) -> bool:
+        """Whether the same samples from this state and from `other` leave the same state
+        apart from the event tallies (counts, last) and the singularity measures, which no
+        check reads: everything else equal, byte for byte."""
+        return (self.count == other.count and self.t_last == other.t_last and self.t_q == other.t_q
+                and self.t_tau == other.t_tau and self.q_prev.tobytes() == other.q_prev.tobytes()
+                and self.tau_prev.tobytes() == other.tau_prev.tobytes() and self.branch == other.branch
+                and self.condition() == other.condition() and self.anchor == other.anchor
+                and self.seg_done is other.seg_done and self.seg_prev is other.seg_prev
+                and self.active.keys() == other.active.keys())
+
+    def with_tallies_of(self, other: DetectorState) -> DetectorState:
+        """A copy of this state with the event tallies (counts, last) of `other`."""
+        return _replace(self.copy(), counts=dict(other.counts), last=dict(other.last))
+
     def copy(self) -> DetectorState:
         """An independent copy (arrays and maps copied; events and steps are immutable)."""
         return _replace(self, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
@@ -666,7 +681,8 @@ class JumpDetector:
                      qdd: np.ndarray | None = None, tau: np.ndarray | None = None,
                      branches: Sequence[Any] | None = None, segments: Sequence[StepClass | None] | None = None,
                      origin_s: float | None = None,
-                     snapshots: list[tuple[int, DetectorState]] | None = None) -> list[JumpEvent]:
+                     snapshots: list[tuple[int, DetectorState]] | None = None,
+                     at_events: list[tuple[int, DetectorState, DetectorState]] | None = None) -> list[JumpEvent]:
         """Check N samples at once: the events (and the state left) of N update() calls.
 
         Args:
@@ -678,6 +694,11 @@ class JumpDetector:
             snapshots: If given, (block index, state copy) is appended after each sample
                 where a lasting condition started or cleared (see DetectorState.condition),
                 for Evaluation.state_at.
+            at_events: If given, (block index, state before, state after) is appended for each
+                sample that raises events: `before` is the state a block ending just before that
+                sample would leave (its measures those of the sample before), `after` the state
+                the sample leaves. A caller that runs an event's sample another way (replay's
+                pipeline cycle) resumes from them instead of checking the samples in between again.
 
         Each check is evaluated over the whole block as array operations (the singularity
         measures by a numpy forward kinematics, engine/singularity.py), only to find the
@@ -705,11 +726,20 @@ class JumpDetector:
         done = 0
         mark = state.condition() if snapshots is not None else None
         for k in exact.tolist():
-            if k > done:
+            carried = k > done
+            if carried:
                 self._carry(base, done, k, t, q, tau, branches)
-            events.extend(self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
-                                       None if tau is None else tau[k], None if branches is None else branches[k],
-                                       None if segments is None else segments[k], origin_s))
+            before = state.copy() if at_events is not None else None
+            found = self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
+                                 None if tau is None else tau[k], None if branches is None else branches[k],
+                                 None if segments is None else segments[k], origin_s)
+            if found:
+                events.extend(found)
+                if before is not None:
+                    if carried:
+                        # A block ending at k - 1 checks it exactly: its measures are the last ones.
+                        self.measure(q[k - 1], before.measures)
+                    at_events.append((k, before, state.copy()))
             done = k + 1
             if mark is not None:
                 now = state.condition()
