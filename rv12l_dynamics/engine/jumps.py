@@ -538,10 +538,14 @@ class DetectorState:
 
     def copy(self) -> DetectorState:
         """An independent copy (arrays and maps copied; events and steps are immutable)."""
-        return _replace(self, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
-                        active={k: v.copy() for k, v in self.active.items()}, sing_active=dict(self.sing_active),
-                        bad_input=dict(self.bad_input), counts=dict(self.counts), last=dict(self.last),
-                        measures=dict(self.measures))
+        # Not dataclasses.replace, which goes through __init__: a third of the time, and
+        # update_block(at_events=...) takes one before every exact sample.
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
+                            active={k: v.copy() for k, v in self.active.items()},
+                            sing_active=dict(self.sing_active), bad_input=dict(self.bad_input),
+                            counts=dict(self.counts), last=dict(self.last), measures=dict(self.measures))
+        return new
 
 
 class JumpDetector:
@@ -719,27 +723,32 @@ class JumpDetector:
             if labels is not None and len(labels) != n_rows:
                 raise InputError(f'{name} must have {n_rows} entries to match t_s, got {len(labels)}')
         q, qd, qdd, tau = arrays
-        exact = self._screen(t, q, qd, qdd, tau, branches, segments)
+        exact, singular = self._screen(t, q, qd, qdd, tau, branches, segments)
         events: list[JumpEvent] = []
         state = self.state
         base = state.count
         done = 0
         mark = state.condition() if snapshots is not None else None
+        last_row = n_rows - 1
+        measured = True  # whether the state's measures are the last sample's
         for k in exact.tolist():
             carried = k > done
             if carried:
                 self._carry(base, done, k, t, q, tau, branches)
             before = state.copy() if at_events is not None else None
+            # The last sample's singularity check always runs: its measures are what the block leaves.
+            sing = singular is None or k == last_row or bool(singular[k])
             found = self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
                                  None if tau is None else tau[k], None if branches is None else branches[k],
-                                 None if segments is None else segments[k], origin_s)
+                                 None if segments is None else segments[k], origin_s, sing)
             if found:
                 events.extend(found)
                 if before is not None:
-                    if carried:
+                    if carried or not measured:
                         # A block ending at k - 1 checks it exactly: its measures are the last ones.
                         self.measure(q[k - 1], before.measures)
                     at_events.append((k, before, state.copy()))
+            measured = sing
             done = k + 1
             if mark is not None:
                 now = state.condition()
@@ -753,20 +762,23 @@ class JumpDetector:
 
     def _screen(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None,
                 tau: np.ndarray | None, branches: Sequence[Any] | None,
-                segments: Sequence[StepClass | None] | None) -> np.ndarray:
+                segments: Sequence[StepClass | None] | None) -> tuple[np.ndarray, np.ndarray | None]:
         """Indices of the samples of a block that need the exact check (sorted; the first
-        and the last always)."""
+        and the last always), and (N,) where that check must include the singularity
+        measures (None: everywhere). Elsewhere the measures are surely on one side of every
+        threshold and the singularity state cannot change: only the latest measures would,
+        which the block's last sample leaves exact."""
         n_rows = t.shape[0]
         every = np.arange(n_rows)
         if n_rows < self.SCREEN_MIN_SAMPLES or self._screen_fk is None:
-            return every
+            return every, None
         state = self.state
         rows = [a for a in (q, qd, qdd, tau) if a is not None]
         # Invalid input (non-finite values, times that do not increase): the whole block
         # exactly, as it is rare and its skipped fields make the differences irregular.
         if not np.isfinite(t).all() or not all(np.isfinite(a).all() for a in rows) or (
                 n_rows > 1 and not (t[1:] > t[:-1]).all()) or (state.t_last is not None and t[0] <= state.t_last):
-            return every
+            return every, None
         need = np.zeros(n_rows, dtype=bool)
         need[0] = need[-1] = True
         if segments is not None:
@@ -831,19 +843,21 @@ class JumpDetector:
             sing += [('wrist', th.wrist_enter_rad, th.wrist_leave_rad, meas['wrist'], meas['wrist']),
                      ('elbow', th.elbow_enter_rad, th.elbow_leave_rad, meas['elbow'], meas['elbow']),
                      ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m, meas['shoulder'], meas['shoulder'])]
+        singular = np.zeros(n_rows, dtype=bool)
         for name, enter, leave, lo, hi in sing:
             on, off = hi < enter - eps, lo > leave + eps  # surely in, surely out
             unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
             initial = np.array([state.sing_active[name]])
-            need |= unsure | _changes(on[:, None], off[:, None], initial)
+            singular |= unsure | _changes(on[:, None], off[:, None], initial)
             if not unsure.any():
                 continue
             # After an unsure sample the state is the exact check's: the next sure one is exact too.
             sure = on | off
             last_unsure = np.maximum.accumulate(np.where(unsure, every, -1))
             last_sure = np.maximum.accumulate(np.where(sure, every, -1))
-            need[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
-        return np.flatnonzero(need)
+            singular[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
+        need |= singular
+        return np.flatnonzero(need), singular
 
     def _flip_candidates(self, q: np.ndarray) -> np.ndarray:
         """(N,) the samples of a block where _wrist_flip could find a flip, and after each
@@ -904,8 +918,9 @@ class JumpDetector:
             state.branch = branches[last]
 
     def _sample(self, t_s: float, q: Any, qd: Any, qdd: Any, tau: Any, branch: Any, segment: StepClass | None,
-                origin_s: float | None) -> list[JumpEvent]:
-        """The exact check of one sample (see update())."""
+                origin_s: float | None, singular: bool = True) -> list[JumpEvent]:
+        """The exact check of one sample (see update()); singular False skips the singularity
+        check where the block's screen found it cannot change anything (update_block)."""
         index = self.state.count
         self.state.count += 1
         events: list[JumpEvent] = []
@@ -922,7 +937,8 @@ class JumpDetector:
         if q is not None:
             self._check_positions(t, index, q, branch, events, segment)
             self._check_limits(t, index, q, events)
-            self._check_singularity(t, index, q, events)
+            if singular:
+                self._check_singularity(t, index, q, events)
             self.state.q_prev[:] = q
             self.state.t_q = t
             # Kept with its q: a label arriving with a bad q is compared at the next good one.
