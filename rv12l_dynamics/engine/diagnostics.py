@@ -156,8 +156,11 @@ class Incident:
         return ', '.join(f'{k.value} {c[k]}' for k in _PRIORITY if c[k])
 
 
+_PRIORITY_INDEX = {k: i for i, k in enumerate(_PRIORITY)}
+
+
 def _rank(e: JumpEvent) -> tuple:
-    return (_PRIORITY.index(e.kind), -int(e.severity))
+    return (_PRIORITY_INDEX[e.kind], -int(e.severity))
 
 
 def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> list[Incident]:
@@ -165,16 +168,19 @@ def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> li
     `hold_s` apart belong to one. In the order they started."""
     out: list[Incident] = []
     open_: dict[str, Incident] = {}
+    top: dict[str, tuple] = {}  # per group, the open incident's primary's rank
     for e in events:
         g = GROUP_OF[e.kind]
         inc = open_.get(g)
-        if inc is None or e.t_s - inc.last.t_s >= hold_s or e.t_s < inc.last.t_s:
+        if inc is None or e.t_s - inc.events[-1].t_s >= hold_s or e.t_s < inc.events[-1].t_s:
             inc = open_[g] = Incident(g, e, [e])
+            top[g] = _rank(e)
             out.append(inc)
         else:
             inc.events.append(e)
-            if _rank(e) < _rank(inc.primary):
-                inc.primary = e
+            r = _rank(e)
+            if r < top[g]:
+                inc.primary, top[g] = e, r
     return out
 
 
