@@ -111,6 +111,25 @@ def test_the_carried_state_makes_split_blocks_one(robot, cuts):
     _same_state(state, whole.state)
 
 
+@pytest.mark.parametrize('name', ['jump', 'velocity', 'limit', 'wrist', 'hover', 'flip'])
+def test_the_states_around_an_event_are_those_of_the_blocks_that_end_there(robot, name):
+    # Replay resumes from them (bags/columnar.py) instead of checking the samples before an
+    # event a second time: `before` must be what a block ending just before the event's row
+    # leaves (measures included), `after` what a block ending with that row leaves.
+    t, q, qd, qdd = _motions(robot)[name]
+    whole = Engine(robot).evaluate(t, q, qd, qdd, at_events=True)
+    rows = [k for k, _, _ in whole.at_events]
+    assert rows and rows == sorted({e.index for e in whole.events})
+    for k, before, after in whole.at_events[:3] + whole.at_events[-2:]:
+        engine = Engine(robot)
+        if k:
+            _same_state(before, engine.evaluate(t[:k], q[:k], qd[:k], qdd[:k]).state)
+        else:
+            _same_state(before, engine.initial_state())
+        _same_state(after, Engine(robot).evaluate(t[:k + 1], q[:k + 1], qd[:k + 1], qdd[:k + 1]).state)
+        assert before.resumes_like(before.with_tallies_of(after)) and not before.resumes_like(after)
+
+
 def test_state_copy_is_independent(robot):
     t, q, qd, qdd = _motions(robot)['jump']
     engine = Engine(robot)

@@ -747,7 +747,10 @@ class JumpDetector:
                     if carried or not measured:
                         # A block ending at k - 1 checks it exactly: its measures are the last ones.
                         self.measure(q[k - 1], before.measures)
-                    at_events.append((k, before, state.copy()))
+                    after = state.copy()
+                    if not sing:
+                        self.measure(q[k], after.measures)
+                    at_events.append((k, before, after))
             measured = sing
             done = k + 1
             if mark is not None:
