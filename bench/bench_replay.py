@@ -302,6 +302,12 @@ def suite(argv) -> int:
     ap.add_argument('--against', type=Path, metavar='CHECKOUT',
                     help="also time the replay with the package of another checkout (e.g. `git worktree add "
                          "/tmp/before main`) on the same bags, right after this one's: before and after in one run")
+    ap.add_argument('--bags', type=Path, metavar='DIR',
+                    help='keep the bags in DIR and take those already there (made by an earlier run with the same '
+                         '--seconds, --rate and --storage): a loaded machine spends minutes making them')
+    ap.add_argument('--interleave', action='store_true',
+                    help='with --against: this checkout, the other, the other, this one (each figure the best of its '
+                         'two), so a load that changes during a bag weighs on both alike')
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix='bench_replay_suite_'))
     print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
@@ -310,21 +316,27 @@ def suite(argv) -> int:
           + (f' {"against s":>9s} {"against x":>9s} {"against/rosbags":>15s}' if args.against else '') + '  events')
     try:
         for kind in args.only or SUITE:
-            bag = write_suite_bag(kind, work / kind, args.seconds, args.rate, args.storage)
+            if args.bags is not None and (args.bags / kind / 'metadata.yaml').is_file():
+                bag = args.bags / kind
+            else:
+                bag = write_suite_bag(kind, (args.bags or work) / kind, args.seconds, args.rate, args.storage)
             n, dt = best(args.repeat, lambda: read_decode(bag))
             runs = [replay_command(bag, work / f'{kind}_out', args.rate) for _ in range(args.repeat)]
-            wall, text = min(runs, key=lambda r: r[0])
-            inner = re.search(r'in ([0-9.]+) s \(', text)
-            jumps = re.search(r'jumps: (.*)', text)
             other = ''
             if args.against:
                 w2 = min(replay_command(bag, work / f'{kind}_out', args.rate, args.against)[0]
-                         for _ in range(args.repeat))
+                         for _ in range(args.repeat * (2 if args.interleave else 1)))
+                if args.interleave:
+                    runs += [replay_command(bag, work / f'{kind}_out', args.rate) for _ in range(args.repeat)]
                 other = f' {w2:9.2f} {args.seconds / w2:9.1f} {w2 / dt:15.2f}'
+            wall, text = min(runs, key=lambda r: r[0])
+            inner = re.search(r'in ([0-9.]+) s \(', text)
+            jumps = re.search(r'jumps: (.*)', text)
             print(f'{kind:20s} {n:7d} {dt:9.2f} {args.seconds / dt:9.1f} {wall:8.2f} {args.seconds / wall:8.1f} '
                   f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}{other}  {jumps.group(1) if jumps else "?"}',
                   flush=True)
-            shutil.rmtree(bag, ignore_errors=True)
+            if args.bags is None:
+                shutil.rmtree(bag, ignore_errors=True)
             shutil.rmtree(work / f'{kind}_out', ignore_errors=True)
     finally:
         shutil.rmtree(work, ignore_errors=True)
