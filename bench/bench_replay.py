@@ -73,17 +73,22 @@ def recording(seconds: float, rate_hz: float, trajectory: bool) -> Recording:
                      start_delay_s=0.0, tail_s=0.0)
 
 
-def read_decode(bag: Path) -> tuple[int, float]:
+def read_decode(bag: Path, cpu: bool = False) -> tuple:
+    """(messages, wall s) of rosbags' own read + deserialize of every message; cpu: (messages,
+    CPU s, wall s), the CPU time of this process (a machine shared with CPU-bound work gives
+    a process a share of a core: its wall time then says more of the others than of it)."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     n = 0
     with AnyReader([bag], default_typestore=ts) as reader:
         for conn, _t, raw in reader.messages():
             ts.deserialize_cdr(raw, conn.msgtype)
             n += 1
+    if cpu:
+        return n, time.process_time() - start_cpu, time.perf_counter() - start
     return n, time.perf_counter() - start
 
 
@@ -273,9 +278,10 @@ def write_suite_bag(kind: str, path: Path, seconds: float, rate_hz: float, stora
     return path
 
 
-def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> tuple[float, str]:
-    """Wall time (s) and stdout of the one-shot `rv12l replay BAG -o OUT` in a new process,
-    with the package of checkout `repo`."""
+def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> tuple[float, str, float]:
+    """Wall time (s), stdout and CPU time (user + system, s) of the one-shot `rv12l replay BAG
+    -o OUT` in a new process, with the package of checkout `repo`."""
+    import resource
     import subprocess
 
     # The checkout first; other entries kept (an extra site, say), other checkouts of the package not.
@@ -283,13 +289,15 @@ def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> t
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(repo), *rest]))
     cmd = [sys.executable, '-m', 'rv12l_dynamics.cli', 'replay', str(bag), '-o', str(out), '--force',
            '--no-progress', '-p', f'control_rate_hz:={rate_hz}']
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     # In the checkout's folder: `python -m` puts the working directory first on sys.path.
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=repo)
     wall = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode not in (0, 1):
         raise SystemExit(f'{" ".join(cmd)} failed ({done.returncode}): {done.stderr.strip()}')
-    return wall, done.stdout
+    return wall, done.stdout, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def suite(argv) -> int:
@@ -313,27 +321,35 @@ def suite(argv) -> int:
     print('load average at the start: {:.2f} {:.2f} {:.2f}'.format(*os.getloadavg()))
     print(f'{"bag":20s} {"msgs":>7s} {"rosbags s":>9s} {"rosbags x":>9s} {"replay s":>8s} {"replay x":>8s} '
           f'{"replay/rosbags":>14s} {"in-process s":>12s}'
-          + (f' {"against s":>9s} {"against x":>9s} {"against/rosbags":>15s}' if args.against else '') + '  events')
+          + (f' {"against s":>9s} {"against x":>9s} {"against/rosbags":>15s}' if args.against else '')
+          + f' | CPU s: {"rosbags":>7s} {"replay":>6s} {"x":>5s} {"/rosbags":>8s}'
+          + (f' {"against":>7s} {"x":>5s} {"/rosbags":>8s}' if args.against else '') + '  events')
     try:
         for kind in args.only or SUITE:
             if args.bags is not None and (args.bags / kind / 'metadata.yaml').is_file():
                 bag = args.bags / kind
             else:
                 bag = write_suite_bag(kind, (args.bags or work) / kind, args.seconds, args.rate, args.storage)
-            n, dt = best(args.repeat, lambda: read_decode(bag))
+            decoded = [read_decode(bag, cpu=True) for _ in range(args.repeat)]
+            n, dt = min(decoded, key=lambda r: r[2])[::2]
+            cpu_ref = min(r[1] for r in decoded)
             runs = [replay_command(bag, work / f'{kind}_out', args.rate) for _ in range(args.repeat)]
-            other = ''
+            other = cpu_other = ''
             if args.against:
-                w2 = min(replay_command(bag, work / f'{kind}_out', args.rate, args.against)[0]
-                         for _ in range(args.repeat * (2 if args.interleave else 1)))
+                theirs = [replay_command(bag, work / f'{kind}_out', args.rate, args.against)
+                          for _ in range(args.repeat * (2 if args.interleave else 1))]
                 if args.interleave:
                     runs += [replay_command(bag, work / f'{kind}_out', args.rate) for _ in range(args.repeat)]
+                w2, c2 = min(r[0] for r in theirs), min(r[2] for r in theirs)
                 other = f' {w2:9.2f} {args.seconds / w2:9.1f} {w2 / dt:15.2f}'
-            wall, text = min(runs, key=lambda r: r[0])
+                cpu_other = f' {c2:7.2f} {args.seconds / c2:5.0f} {c2 / cpu_ref:8.2f}'
+            wall, text, _ = min(runs, key=lambda r: r[0])
+            c1 = min(r[2] for r in runs)
             inner = re.search(r'in ([0-9.]+) s \(', text)
             jumps = re.search(r'jumps: (.*)', text)
             print(f'{kind:20s} {n:7d} {dt:9.2f} {args.seconds / dt:9.1f} {wall:8.2f} {args.seconds / wall:8.1f} '
-                  f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}{other}  {jumps.group(1) if jumps else "?"}',
+                  f'{wall / dt:14.2f} {inner.group(1) if inner else "?":>12s}{other} |        {cpu_ref:7.2f} '
+                  f'{c1:6.2f} {args.seconds / c1:5.0f} {c1 / cpu_ref:8.2f}{cpu_other}  {jumps.group(1) if jumps else "?"}',
                   flush=True)
             if args.bags is None:
                 shutil.rmtree(bag, ignore_errors=True)
