@@ -22,14 +22,18 @@ be shared); the columnar path's first run is printed too. Prints cycles per seco
 time, the ratios, the load average, and with --profile where the fast path's time goes.
 Issue 7 asks for >= 100x real time at 1 kHz with the output bag written.
 
-Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...] [--against DIR]`
+Suite (issue 15 item 5): `bench_replay.py suite [--seconds 300] [--rate 1000] [--only NAME ...] [--against DIR [--interleave]] [--bags DIR]`
 builds 300 s, 1 kHz, 6-joint bags of different event densities (quiet; one trajectory; a
 position blip every 1 s, 0.1 s and 1/30 s; a trajectory with a 100 Hz tool_wrench; 30
 successive trajectories; the wrist in the flip zone near its singularity all along) and
 prints per bag, in one run: rosbags' own read + deserialize time, the one-shot command
 `rv12l replay BAG -o OUT -p control_rate_hz:=RATE` (a process: imports, reading, cycles,
 writing), its x real time, the ratio command / rosbags, and the events it found; with
---against, the same command with another checkout's package on the same bag right after.
+--against, the same command with another checkout's package on the same bag right after
+(--interleave: this checkout, the other, the other, this one). Beside the wall times, the CPU
+time of rosbags' decode (this process) and of each replay process (user + system): on a
+machine shared with CPU-bound work those are the figures to compare. --bags DIR keeps the
+bags there and takes those already made.
 """
 
 from __future__ import annotations
