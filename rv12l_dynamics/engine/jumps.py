@@ -521,12 +521,31 @@ class DetectorState:
         return (tuple(a.tobytes() for a in self.active.values()), tuple(self.sing_active.values()),
                 tuple(self.bad_input.items()), id(self.seg_done), id(self.seg_prev))
 
+    def resumes_like(self, other: DetectorState) -> bool:
+        """Whether the same samples from this state and from `other` leave the same state
+        apart from the event tallies (counts, last) and the singularity measures, which no
+        check reads: everything else equal, byte for byte."""
+        return (self.count == other.count and self.t_last == other.t_last and self.t_q == other.t_q
+                and self.t_tau == other.t_tau and self.q_prev.tobytes() == other.q_prev.tobytes()
+                and self.tau_prev.tobytes() == other.tau_prev.tobytes() and self.branch == other.branch
+                and self.condition() == other.condition() and self.anchor == other.anchor
+                and self.seg_done is other.seg_done and self.seg_prev is other.seg_prev
+                and self.active.keys() == other.active.keys())
+
+    def with_tallies_of(self, other: DetectorState) -> DetectorState:
+        """A copy of this state with the event tallies (counts, last) of `other`."""
+        return _replace(self.copy(), counts=dict(other.counts), last=dict(other.last))
+
     def copy(self) -> DetectorState:
         """An independent copy (arrays and maps copied; events and steps are immutable)."""
-        return _replace(self, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
-                        active={k: v.copy() for k, v in self.active.items()}, sing_active=dict(self.sing_active),
-                        bad_input=dict(self.bad_input), counts=dict(self.counts), last=dict(self.last),
-                        measures=dict(self.measures))
+        # Not dataclasses.replace, which goes through __init__: a third of the time, and
+        # update_block(at_events=...) takes one before every exact sample.
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
+                            active={k: v.copy() for k, v in self.active.items()},
+                            sing_active=dict(self.sing_active), bad_input=dict(self.bad_input),
+                            counts=dict(self.counts), last=dict(self.last), measures=dict(self.measures))
+        return new
 
 
 class JumpDetector:
@@ -666,7 +685,8 @@ class JumpDetector:
                      qdd: np.ndarray | None = None, tau: np.ndarray | None = None,
                      branches: Sequence[Any] | None = None, segments: Sequence[StepClass | None] | None = None,
                      origin_s: float | None = None,
-                     snapshots: list[tuple[int, DetectorState]] | None = None) -> list[JumpEvent]:
+                     snapshots: list[tuple[int, DetectorState]] | None = None,
+                     at_events: list[tuple[int, DetectorState, DetectorState]] | None = None) -> list[JumpEvent]:
         """Check N samples at once: the events (and the state left) of N update() calls.
 
         Args:
@@ -678,6 +698,11 @@ class JumpDetector:
             snapshots: If given, (block index, state copy) is appended after each sample
                 where a lasting condition started or cleared (see DetectorState.condition),
                 for Evaluation.state_at.
+            at_events: If given, (block index, state before, state after) is appended for each
+                sample that raises events: `before` is the state a block ending just before that
+                sample would leave (its measures those of the sample before), `after` the state
+                the sample leaves. A caller that runs an event's sample another way (replay's
+                pipeline cycle) resumes from them instead of checking the samples in between again.
 
         Each check is evaluated over the whole block as array operations (the singularity
         measures by a numpy forward kinematics, engine/singularity.py), only to find the
@@ -698,18 +723,35 @@ class JumpDetector:
             if labels is not None and len(labels) != n_rows:
                 raise InputError(f'{name} must have {n_rows} entries to match t_s, got {len(labels)}')
         q, qd, qdd, tau = arrays
-        exact = self._screen(t, q, qd, qdd, tau, branches, segments)
+        exact, singular = self._screen(t, q, qd, qdd, tau, branches, segments)
         events: list[JumpEvent] = []
         state = self.state
         base = state.count
         done = 0
         mark = state.condition() if snapshots is not None else None
+        last_row = n_rows - 1
+        measured = True  # whether the state's measures are the last sample's
         for k in exact.tolist():
-            if k > done:
+            carried = k > done
+            if carried:
                 self._carry(base, done, k, t, q, tau, branches)
-            events.extend(self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
-                                       None if tau is None else tau[k], None if branches is None else branches[k],
-                                       None if segments is None else segments[k], origin_s))
+            before = state.copy() if at_events is not None else None
+            # The last sample's singularity check always runs: its measures are what the block leaves.
+            sing = singular is None or k == last_row or bool(singular[k])
+            found = self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
+                                 None if tau is None else tau[k], None if branches is None else branches[k],
+                                 None if segments is None else segments[k], origin_s, sing)
+            if found:
+                events.extend(found)
+                if before is not None:
+                    if carried or not measured:
+                        # A block ending at k - 1 checks it exactly: its measures are the last ones.
+                        self.measure(q[k - 1], before.measures)
+                    after = state.copy()
+                    if not sing:
+                        self.measure(q[k], after.measures)
+                    at_events.append((k, before, after))
+            measured = sing
             done = k + 1
             if mark is not None:
                 now = state.condition()
@@ -723,20 +765,23 @@ class JumpDetector:
 
     def _screen(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray | None, qdd: np.ndarray | None,
                 tau: np.ndarray | None, branches: Sequence[Any] | None,
-                segments: Sequence[StepClass | None] | None) -> np.ndarray:
+                segments: Sequence[StepClass | None] | None) -> tuple[np.ndarray, np.ndarray | None]:
         """Indices of the samples of a block that need the exact check (sorted; the first
-        and the last always)."""
+        and the last always), and (N,) where that check must include the singularity
+        measures (None: everywhere). Elsewhere the measures are surely on one side of every
+        threshold and the singularity state cannot change: only the latest measures would,
+        which the block's last sample leaves exact."""
         n_rows = t.shape[0]
         every = np.arange(n_rows)
         if n_rows < self.SCREEN_MIN_SAMPLES or self._screen_fk is None:
-            return every
+            return every, None
         state = self.state
         rows = [a for a in (q, qd, qdd, tau) if a is not None]
         # Invalid input (non-finite values, times that do not increase): the whole block
         # exactly, as it is rare and its skipped fields make the differences irregular.
         if not np.isfinite(t).all() or not all(np.isfinite(a).all() for a in rows) or (
                 n_rows > 1 and not (t[1:] > t[:-1]).all()) or (state.t_last is not None and t[0] <= state.t_last):
-            return every
+            return every, None
         need = np.zeros(n_rows, dtype=bool)
         need[0] = need[-1] = True
         if segments is not None:
@@ -801,19 +846,21 @@ class JumpDetector:
             sing += [('wrist', th.wrist_enter_rad, th.wrist_leave_rad, meas['wrist'], meas['wrist']),
                      ('elbow', th.elbow_enter_rad, th.elbow_leave_rad, meas['elbow'], meas['elbow']),
                      ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m, meas['shoulder'], meas['shoulder'])]
+        singular = np.zeros(n_rows, dtype=bool)
         for name, enter, leave, lo, hi in sing:
             on, off = hi < enter - eps, lo > leave + eps  # surely in, surely out
             unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
             initial = np.array([state.sing_active[name]])
-            need |= unsure | _changes(on[:, None], off[:, None], initial)
+            singular |= unsure | _changes(on[:, None], off[:, None], initial)
             if not unsure.any():
                 continue
             # After an unsure sample the state is the exact check's: the next sure one is exact too.
             sure = on | off
             last_unsure = np.maximum.accumulate(np.where(unsure, every, -1))
             last_sure = np.maximum.accumulate(np.where(sure, every, -1))
-            need[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
-        return np.flatnonzero(need)
+            singular[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
+        need |= singular
+        return np.flatnonzero(need), singular
 
     def _flip_candidates(self, q: np.ndarray) -> np.ndarray:
         """(N,) the samples of a block where _wrist_flip could find a flip, and after each
@@ -874,8 +921,9 @@ class JumpDetector:
             state.branch = branches[last]
 
     def _sample(self, t_s: float, q: Any, qd: Any, qdd: Any, tau: Any, branch: Any, segment: StepClass | None,
-                origin_s: float | None) -> list[JumpEvent]:
-        """The exact check of one sample (see update())."""
+                origin_s: float | None, singular: bool = True) -> list[JumpEvent]:
+        """The exact check of one sample (see update()); singular False skips the singularity
+        check where the block's screen found it cannot change anything (update_block)."""
         index = self.state.count
         self.state.count += 1
         events: list[JumpEvent] = []
@@ -892,7 +940,8 @@ class JumpDetector:
         if q is not None:
             self._check_positions(t, index, q, branch, events, segment)
             self._check_limits(t, index, q, events)
-            self._check_singularity(t, index, q, events)
+            if singular:
+                self._check_singularity(t, index, q, events)
             self.state.q_prev[:] = q
             self.state.t_q = t
             # Kept with its q: a label arriving with a bad q is compared at the next good one.
