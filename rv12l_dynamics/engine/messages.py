@@ -439,6 +439,10 @@ class JointStateLayout:
         return tuple(runs)
 
 
+_NO_EFFORT = np.zeros(0)
+_NO_EFFORT.flags.writeable = False
+
+
 class JointStateDecoder:
     """sensor_msgs/JointState straight from its CDR bytes, for the live node's 1 kHz input.
 
@@ -478,7 +482,7 @@ class JointStateDecoder:
     def effort(self, raw: bytes) -> np.ndarray:
         """The effort array (N m) of the message decode() read last (empty when it has none)."""
         n, offset = self._effort
-        return np.frombuffer(raw, '<f8', n, offset)
+        return np.frombuffer(raw, '<f8', n, offset) if n else _NO_EFFORT
 
     def _learn(self, raw: bytes) -> bool:
         try:

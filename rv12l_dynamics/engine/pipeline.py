@@ -222,8 +222,9 @@ class TorquePipeline:
         # Messages refused before being decoded (malformed CDR, over the byte cap), by input.
         self.undecoded = {'joint_states': 0, 'joint_trajectory': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
-        self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._names_cache: tuple[tuple[str, ...], np.ndarray | None] | None = None  # see _joint_index
         self._margin_bounds: tuple | None = None  # see _inside_margin
+        self._limits_list: tuple | None = None  # see _beyond_limits
         self._zero = np.zeros(n)
         self._no_clamp = np.zeros(n, dtype=bool)
         self._clock_s = -math.inf  # the latest now_s seen
@@ -312,14 +313,16 @@ class TorquePipeline:
                     self._not_the_arm = key
                     self.joint_states_not_the_arm += 1
                     return None
-                self._names_cache = (key, self.robot.index_of(key))
-            idx = self._names_cache[1]
+            idx = self._joint_index(key)
             if len(position) != len(key):
                 raise InputError(f'{len(position)} positions for {len(key)} names')
             if len(velocity) not in (0, len(key)):
                 raise InputError(f'{len(velocity)} velocities for {len(key)} names')
-            q = np.asarray(position, dtype=float)[idx]
-            qd = np.asarray(velocity, dtype=float)[idx] if len(velocity) else self._zero
+            q = np.asarray(position, dtype=float)
+            qd = np.asarray(velocity, dtype=float) if len(velocity) else self._zero
+            if idx is not None:
+                q = q[idx]
+                qd = qd[idx] if len(velocity) else qd
             # The common case in Python numbers (numpy's calls on 6 values cost ~10 times more):
             # every position within its limits and the margin, so finite, and the velocities'
             # sum finite, so each; anything else goes through the checks that say what is wrong.
@@ -330,6 +333,16 @@ class TorquePipeline:
             self._names_cache = None
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
         return self._take_joint_state(q, qd, stamp_s, now_s)
+
+    def _joint_index(self, names: tuple[str, ...]) -> np.ndarray | None:
+        """robot.index_of(names), kept while the names are the same; None when they are the
+        arm's joints in model order (a driver's usual message): its arrays are taken without
+        the fancy index (~0.4 us a call on 6 values)."""
+        if self._names_cache is None or self._names_cache[0] != names:
+            idx = self.robot.index_of(names)
+            in_order = len(names) == len(idx) and idx.tolist() == list(range(len(idx)))
+            self._names_cache = (names, None if in_order else idx)
+        return self._names_cache[1]
 
     def _inside_margin(self, q_rad: list[float]) -> bool:
         """No position (rad) beyond_limits() with the margin (NaN is not inside)."""
@@ -376,7 +389,8 @@ class TorquePipeline:
         # A stamp slightly ahead orders the next ones from the node's time, not its own.
         self.state_stamp_s = min(stamp_s, now_s)
         self.state_arrival_s = now_s
-        self._clear('joint_states', now_s)
+        if 'joint_states' in self.faults:
+            self._clear('joint_states', now_s)
         if self.pending_trajectory is not None:
             traj, came_s = self.pending_trajectory
             self.pending_trajectory = None
@@ -805,7 +819,8 @@ class TorquePipeline:
             # of the rigid-body torque, leaves it out).
             tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
         # (A finite sum is all finite: Python numbers, ten times cheaper than numpy's all() here.)
-        finite = math.isfinite(sum(tau_rnea.tolist())) or bool(np.isfinite(tau_rnea).all())
+        tau_list = tau_rnea.tolist()
+        finite = math.isfinite(sum(tau_list)) or bool(np.isfinite(tau_rnea).all())
         if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'
@@ -828,7 +843,7 @@ class TorquePipeline:
         limits = cfg.effort_limits_nm
         tau = tau_rnea
         clamped = self._no_clamp
-        if any(abs(x) > lim for x, lim in zip(tau.tolist(), limits.tolist())):
+        if self._beyond_limits(tau_list, limits):
             clamped = np.abs(tau) > limits
             self.clamp_count += 1
             if cfg.clamp_efforts:
@@ -840,6 +855,18 @@ class TorquePipeline:
             self._serve(predicted, now_s, result)
         self.last = result
         return result
+
+    def _beyond_limits(self, tau_nm: list[float], limits_nm: np.ndarray) -> bool:
+        """Any |torque| (N m, Python numbers) above its effort limit (N m): a plain loop over
+        the limits as a list, kept while the limits array is the same (any() over a generator
+        and limits.tolist() each cycle cost three times as much)."""
+        cached = self._limits_list
+        if cached is None or cached[0] is not limits_nm:
+            cached = self._limits_list = (limits_nm, limits_nm.tolist())
+        for x, lim in zip(tau_nm, cached[1]):
+            if x > lim or -x > lim:
+                return True
+        return False
 
     def _serve(self, predicted: tuple[int, Timeline], now_s: float, result: CycleResult) -> None:
         """The cycle's events from the trajectory's preview: those of its rows since the last
@@ -900,8 +927,7 @@ class TorquePipeline:
         self.have_state = True
         self.state_stamp_s = min(float(stamp_s[-1]), float(now_s[-1]))
         self.state_arrival_s = float(now_s[-1])
-        if self._names_cache is None or self._names_cache[0] != names:
-            self._names_cache = (names, self.robot.index_of(names))
+        self._joint_index(names)
         self._clock_s = max(self._clock_s, float(now_s[-1]))
         self._clear_block('joint_states', now_s)
 

@@ -382,7 +382,8 @@ class ContactSupervisor:
         if self.t0_s is None:
             self.t0_s = float(np.atleast_1d(t_s)[0])
         if effort_nm is None or np.size(effort_nm) != np.size(q):
-            self.without_effort += np.size(t_s)
+            # (A float t_s: the node's one sample a cycle; np.size() of a float costs ~2 us.)
+            self.without_effort += 1 if isinstance(t_s, float) else np.size(t_s)
             return []
         t_s = np.atleast_1d(np.asarray(t_s, dtype=float))
         q2, qd2 = np.atleast_2d(q), np.atleast_2d(qd)

@@ -247,6 +247,9 @@ class TorqueNode(Node):
         # (None when its output is off: outputs.*)
         self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
                            if values['outputs.effort_commands'] else None)
+        # The effort command's serialized bytes straight to rclpy's C++ publisher (Publisher.handle):
+        # Publisher.publish() adds a context manager and two isinstance() checks, ~1 us a cycle.
+        self._publish_effort = self.effort_pub.handle.publish_raw if self.effort_pub is not None else None
         self.jtc_pub = None
         if values['outputs.joint_trajectory_controller']:
             self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
@@ -454,7 +457,8 @@ class TorqueNode(Node):
             logger.warn(reason)
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
-        if self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
+        if len(raw) > self.values['inputs.max_message_bytes'] and self._too_big(
+                'joint_states', raw, 'inputs.max_message_bytes'):
             return
         decoded = self._js_decoder.decode(raw)
         if decoded is None:  # not little-endian plain CDR: rclpy's conversion
@@ -684,9 +688,10 @@ class TorqueNode(Node):
             idx = self._command_index
             # (Not np.take(out=): into the message's unaligned floats it costs five times more.)
             self._effort_out[:] = result.tau_nm[idx]
-            if self.effort_pub is not None:
-                self.effort_pub.publish(self._effort_raw.bytes())
-        self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
+            if self._publish_effort is not None:
+                self._publish_effort(self._effort_raw.bytes())
+        if result.unchecked:  # (served by the preview: checked already)
+            self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
         if start >= self._listen_next:
             self._listen_next = start + 1.0 / LISTENERS_PER_S
             self._ff_heard = self.feedforward_pub.get_subscription_count() > 0
