@@ -430,6 +430,19 @@ def run_cycle(args: argparse.Namespace) -> int:
         p.cycle(now_s)
         supervision()
 
+    # The floor rclpy sets: what the bare node's timer callback does each tick (run_bare: the
+    # clock, a Float64MultiArray of 6 filled and published), and a publication of the node's
+    # effort bytes through rclpy's Publisher.publish, on a publisher of the same QoS.
+    from std_msgs.msg import Float64MultiArray
+
+    bare_pub = node.create_publisher(Float64MultiArray, 'bench_bare_commands', 10)
+    bare_msg, bare_clock = Float64MultiArray(), node.get_clock()
+
+    def bare_tick():
+        bare_msg.data = [bare_clock.now().nanoseconds * 1e-9, 0.0, 1.0, 2.0, 3.0, 4.0]
+        bare_pub.publish(bare_msg)
+
+    effort_bytes = node._effort_raw.bytes()
     parts = {
         'whole cycle (joint_states callback)': whole,
         '  pipeline.joint_state': lambda: p.joint_state(NAMES, pos[1], vel[1], 1.0, node.now_s()),
@@ -438,6 +451,8 @@ def run_cycle(args: argparse.Namespace) -> int:
         '    dynamics.terms': lambda: dyn.terms(q, qd, qdd, None, 'tool'),
         '    detector.update': detector,
         '  node clock now()': node.get_clock().now,
+        'rclpy floor: bare node tick (now, fill, publish)': bare_tick,
+        'rclpy floor: Publisher.publish(effort bytes)': lambda: bare_pub.publish(effort_bytes),
     }
     print(f'# bench_loop cycle: CPU per call (thread time), best of {args.repeats} x {args.cycles}, '
           f'paced {args.pace_us:g} us; load {load()}')
@@ -455,7 +470,7 @@ def run_cycle(args: argparse.Namespace) -> int:
                 if args.pace_us:
                     time.sleep(args.pace_us * 1e-6)
             best = min(best, total / args.cycles)
-        print(f'{name:40s} {1e6 * best:8.1f} us')
+        print(f'{name:48s} {1e6 * best:8.1f} us')
         if fn is whole:
             tl = p.evaluations.get(p.sampler.generation)
             print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
@@ -463,6 +478,24 @@ def run_cycle(args: argparse.Namespace) -> int:
                   f'{getattr(p.preview, "rows", p.preview and p.preview.timeline.rows)} rows '
                   f'(HORIZON_S {preview.HORIZON_S:g} s), '
                   f'evaluated now {tl.rows if tl else 0} of {getattr(tl, "total_rows", "?")} rows')
+    if args.count_calls:
+        # Calls per whole cycle (sys.setprofile): Python functions and C functions the cycle
+        # enters, the bench's own feed left out. A count the machine's load does not change.
+        counts = {'call': 0, 'c_call': 0}
+        own = {'feed', 'supervision', 'pack_into', 'divmod', 'time_ns', 'monotonic'}
+
+        def count(frame, event, arg):
+            if event == 'call' and frame.f_code.co_name not in own:
+                counts['call'] += 1
+            elif event == 'c_call' and getattr(arg, '__name__', '') not in own:
+                counts['c_call'] += 1
+
+        sys.setprofile(count)
+        for _ in range(args.count_calls):
+            feed()
+        sys.setprofile(None)
+        print(f'calls per whole cycle: {counts["call"] / args.count_calls:.1f} Python, '
+              f'{counts["c_call"] / args.count_calls:.1f} C (of {args.count_calls} cycles)')
     if args.profile:
         import cProfile
         import pstats
@@ -718,6 +751,8 @@ def main() -> int:
     c.add_argument('--repeats', type=int, default=5)
     c.add_argument('--pace-us', type=float, default=0.0, help='sleep between calls, us (0: back to back)')
     c.add_argument('--profile', type=int, default=0, help='also print the top N functions of cProfile')
+    c.add_argument('--count-calls', type=int, default=0, metavar='N',
+                   help='also count the Python and C calls per whole cycle over N cycles (sys.setprofile)')
     c.add_argument('--seam-s', type=float, default=3600.0, help='the trajectory\'s length, s (default 3600)')
     c.add_argument('--horizon-s', type=float, default=None,
                    help='the preview at receipt covers this much, s (default the node\'s preview.HORIZON_S): '

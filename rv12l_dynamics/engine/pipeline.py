@@ -123,7 +123,7 @@ class PreparedTrajectory:
     preview: Preview | None = None
 
 
-@dataclass
+@dataclass(slots=True)  # (made every cycle: slots make it and its reads cheaper)
 class CycleResult:
     """What one control cycle decided.
 
@@ -226,6 +226,7 @@ class TorquePipeline:
         self._margin_bounds: tuple | None = None  # see _inside_margin
         self._limits_list: tuple | None = None  # see _beyond_limits
         self._zero = np.zeros(n)
+        self._sample_shape = (3, n)
         self._no_clamp = np.zeros(n, dtype=bool)
         self._clock_s = -math.inf  # the latest now_s seen
         # Per trajectory generation (TrajectorySample.generation): its start (s) and its
@@ -352,7 +353,10 @@ class TorquePipeline:
         if bounds is None or bounds[0] != margin or bounds[1] is not lim:
             bounds = self._margin_bounds = (margin, lim, (lim.lower_rad - margin).tolist(),
                                             (lim.upper_rad + margin).tolist())
-        return all(lo <= x <= hi for lo, x, hi in zip(bounds[2], q_rad, bounds[3]))
+        for lo, x, hi in zip(bounds[2], q_rad, bounds[3]):  # (a loop: all() over a generator costs more)
+            if not lo <= x <= hi:
+                return False
+        return True
 
     def _check_joint_state(self, q: np.ndarray, qd: np.ndarray, stamp_s: float) -> None:
         """Raise InputError with what is wrong with a measured state (model order, rad, rad/s)."""
@@ -749,7 +753,8 @@ class TorquePipeline:
         if 'clock' in self.faults:
             self._clear('clock', now_s)
         stale_state = self.joint_state_stale(now_s)
-        sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
+        # (Into an array of the cycle's own: its rows are the result's q, qd, qdd, not copied.)
+        sample = self.sampler.sample(now_s, np.empty(self._sample_shape)) if self.sampler.has_trajectory else None
         traj_stale = False
         if cfg.command_source == 'trajectory':
             use_traj = True
@@ -781,7 +786,7 @@ class TorquePipeline:
             self.faults.pop('freshness', None)
             self.stale_cause = None
             if use_traj:
-                q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
+                q, qd, qdd = sample.q_rad, sample.qd_rad_s, sample.qdd_rad_s2
                 source = 'trajectory'
                 evaluated = self.evaluations.get(sample.generation)
                 if evaluated is not None:

@@ -747,8 +747,11 @@ class TrajectorySampler:
                      origins=origins, hold=hold, coef=coef, phases=phases, segments=segments,
                      generations=generations)
 
-    def sample(self, t_s: float) -> TrajectorySample:
+    def sample(self, t_s: float, out: np.ndarray | None = None) -> TrajectorySample:
         """The desired state at t_s (s, the clock of set()'s now_s), in model joint order.
+
+        out: a (3, n) float64 array the sample is written into (rows q, qd, qdd), the arrays
+        returned being its rows; None: the sampler's own buffers (see TrajectorySample).
 
         Depends only on t_s and the set() calls so far, not on earlier samples (the cached
         segment index only speeds the search up). Times before the latest set()'s now_s
@@ -770,13 +773,19 @@ class TrajectorySampler:
             if not (0 < k < len(bounds) - 1 and bounds[k] <= t_s < bounds[k + 1]):
                 k = int(np.searchsorted(bounds, t_s, side='right')) - 1
                 if k < 0:
-                    self._out[:] = plan.before
-                    return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
-                                            0, plan.before_generation)
+                    if out is None:
+                        self._out[:] = plan.before
+                        return TrajectorySample(self._q, self._qd, self._qdd, Phase.BEFORE_START,
+                                                0, plan.before_generation)
+                    out[:] = plan.before
+                    return TrajectorySample(out[0], out[1], out[2], Phase.BEFORE_START, 0, plan.before_generation)
             lo, hi, hold, origin, phase, segment, generation = plan.segment(k)
         _fill_powers(self._powers_flat, 0.0 if hold else t_s - origin)
-        np.dot(self._powers, plan.coef[plan.hint], out=self._out)
-        return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
+        if out is None:
+            np.dot(self._powers, plan.coef[plan.hint], out=self._out)
+            return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
+        np.dot(self._powers, plan.coef[plan.hint], out=out)
+        return TrajectorySample(out[0], out[1], out[2], phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample at each of times_s (s): (T, n) arrays of q, qd, qdd, each row what sample()

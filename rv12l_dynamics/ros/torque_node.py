@@ -212,7 +212,9 @@ class TorqueNode(Node):
         self.pipeline = TorquePipeline(self.robot, self._pipeline_config(values),
                                        thresholds_from_params(values, self.robot))
         self._extending = False  # an extension job is with the worker
-        self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
+        order = [self.robot.joint_names.index(j) for j in self.joints]
+        # (All the model's joints in model order, the default: a slice, a third of a fancy index's cost.)
+        self._command_index = slice(None) if order == list(range(self.robot.nq)) else np.array(order)
         self.add_pre_set_parameters_callback(self._as_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # An integer given at start-up for a double is stored as an integer by rclpy; stored
@@ -283,6 +285,11 @@ class TorqueNode(Node):
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
         self._name = self.get_name()
         self._clock_handle = self.get_clock().handle
+        if not self._start_up['use_sim_time'] and self.get_clock().clock_type == ClockType.ROS_TIME:
+            # ROS time without /clock is rcl's system time, CLOCK_REALTIME, as time.time_ns()
+            # reads it; use_sim_time cannot change at run time (refuse_fixed_ros_parameters).
+            # A twentieth of rclpy's read (its handle's lock and a time point object).
+            self.now_ns = time.time_ns
         # ~/feedforward and ~/torque_terms are for people and recorders; forward_command_controller
         # takes only the commands. Unheard, they are not filled, and the eq. 2 breakdown (three
         # Pinocchio calls) is not computed. Who listens is looked up LISTENERS_PER_S times a
