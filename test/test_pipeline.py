@@ -365,6 +365,29 @@ def test_joint_states_naming_none_of_the_arm_joints_are_not_the_arms(robot):
     assert reason and 'joints missing: joint_4, joint_5, joint_6' in reason
 
 
+
+def test_joint_states_in_any_order_alternating_with_model_order_land_in_model_order(robot):
+    """joint_states in model order are taken without an index (the common case); a message in
+    another order, with a positioner's joint among them, right after, is reordered, and the
+    next one in model order is not (the kept index follows the names of each message)."""
+    p = TorquePipeline(robot)
+    q = np.array([0.5, 1.0, 0.3, 0.2, 0.6, 0.1])
+    qd = np.array([0.01, 0.02, 0.03, 0.04, 0.05, 0.06])
+    order = [4, 2, 0, 5, 1, 3]
+    names = tuple(robot.joint_names[i] for i in order)
+    for k in (0.0, 0.1, 0.2):
+        t = 1.0 + k
+        assert p.joint_state(robot.joint_names, q + k, qd + k, t, t) is None
+        np.testing.assert_array_equal(p.q_meas, q + k)
+        np.testing.assert_array_equal(p.qd_meas, qd + k)
+        shuffled = ('positioner_1',) + names
+        assert p.joint_state(shuffled, [9.0, *(q + k)[order]], [9.0, *(qd + k)[order]], t + 0.005, t + 0.005) is None
+        np.testing.assert_array_equal(p.q_meas, q + k)
+        np.testing.assert_array_equal(p.qd_meas, qd + k)
+        assert p.joint_state(names, (q + k)[order], [], t + 0.006, t + 0.006) is None  # no velocities: zero
+        np.testing.assert_array_equal(p.q_meas, q + k)
+        np.testing.assert_array_equal(p.qd_meas, np.zeros(6))
+
 def _two_points(q0, q1, t1_s=1.0):
     return JointTrajectoryData(('joint_1', 'joint_2', 'joint_3', 'joint_4', 'joint_5', 'joint_6'), 0.0,
                                np.array([0.5, 0.5 + t1_s]), np.vstack([q0, q1]), None, None)

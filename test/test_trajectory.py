@@ -278,6 +278,23 @@ def test_sample_reuses_its_buffers_and_does_not_depend_on_the_previous_sample():
     np.testing.assert_array_equal(sampler.sample(101.0).q_rad, forward)  # backwards: bisect
 
 
+
+def test_sample_into_an_array_is_sample_bit_for_bit_in_every_phase():
+    """sample(t, out) (the control cycle's: no copies) writes what sample(t) returns, before
+    the start, between points and after the end, and returns out's rows."""
+    sampler = active(make_traj('quintic', start_s=101.0), now_s=100.0, state=(ZERO + 0.1, ZERO, ZERO))
+    phases = set()
+    for t in (99.0, 100.5, 101.0, 101.3, 102.2, 103.0, 110.0):
+        out = np.full((3, N), np.nan)
+        mine = sampler.sample(t, out)
+        own = sampler.sample(t)
+        phases.add(own.phase)
+        assert (mine.phase, mine.segment, mine.generation) == (own.phase, own.segment, own.generation)
+        for a, b, row in zip((mine.q_rad, mine.qd_rad_s, mine.qdd_rad_s2), (own.q_rad, own.qd_rad_s, own.qdd_rad_s2), out):
+            np.testing.assert_array_equal(a, b)
+            assert np.shares_memory(a, row) and not np.shares_memory(a, own.q_rad)
+    assert len(phases) >= 3, phases
+
 def test_sample_before_set_or_at_nan_raises():
     sampler = TrajectorySampler(NAMES)
     with pytest.raises(TrajectoryError, match='no trajectory has been set'):
