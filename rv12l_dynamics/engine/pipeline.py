@@ -131,7 +131,7 @@ class PreparedTrajectory:
     preview: Preview | None = None
 
 
-@dataclass
+@dataclass(slots=True)  # (made every cycle: slots make it and its reads cheaper)
 class CycleResult:
     """What one control cycle decided.
 
@@ -230,9 +230,11 @@ class TorquePipeline:
         # Messages refused before being decoded (malformed CDR, over the byte cap), by input.
         self.undecoded = {'joint_states': 0, 'joint_trajectory': 0, 'tool_wrench': 0}
         self.last: CycleResult | None = None
-        self._names_cache: tuple[tuple[str, ...], np.ndarray] | None = None
+        self._names_cache: tuple[tuple[str, ...], np.ndarray | None] | None = None  # see _joint_index
         self._margin_bounds: tuple | None = None  # see _inside_margin
+        self._limits_list: tuple | None = None  # see _beyond_limits
         self._zero = np.zeros(n)
+        self._sample_shape = (3, n)
         self._no_clamp = np.zeros(n, dtype=bool)
         self._clock_s = -math.inf  # the latest now_s seen
         # Per trajectory generation (TrajectorySample.generation): its start (s) and its
@@ -320,14 +322,16 @@ class TorquePipeline:
                     self._not_the_arm = key
                     self.joint_states_not_the_arm += 1
                     return None
-                self._names_cache = (key, self.robot.index_of(key))
-            idx = self._names_cache[1]
+            idx = self._joint_index(key)
             if len(position) != len(key):
                 raise InputError(f'{len(position)} positions for {len(key)} names')
             if len(velocity) not in (0, len(key)):
                 raise InputError(f'{len(velocity)} velocities for {len(key)} names')
-            q = np.asarray(position, dtype=float)[idx]
-            qd = np.asarray(velocity, dtype=float)[idx] if len(velocity) else self._zero
+            q = np.asarray(position, dtype=float)
+            qd = np.asarray(velocity, dtype=float) if len(velocity) else self._zero
+            if idx is not None:
+                q = q[idx]
+                qd = qd[idx] if len(velocity) else qd
             # The common case in Python numbers (numpy's calls on 6 values cost ~10 times more):
             # every position within its limits and the margin, so finite, and the velocities'
             # sum finite, so each; anything else goes through the checks that say what is wrong.
@@ -339,6 +343,16 @@ class TorquePipeline:
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
         return self._take_joint_state(q, qd, stamp_s, now_s)
 
+    def _joint_index(self, names: tuple[str, ...]) -> np.ndarray | None:
+        """robot.index_of(names), kept while the names are the same; None when they are the
+        arm's joints in model order (a driver's usual message): its arrays are taken without
+        the fancy index (~0.4 us a call on 6 values)."""
+        if self._names_cache is None or self._names_cache[0] != names:
+            idx = self.robot.index_of(names)
+            in_order = len(names) == len(idx) and idx.tolist() == list(range(len(idx)))
+            self._names_cache = (names, None if in_order else idx)
+        return self._names_cache[1]
+
     def _inside_margin(self, q_rad: list[float]) -> bool:
         """No position (rad) beyond_limits() with the margin (NaN is not inside)."""
         margin = self.config.joint_state_limit_margin_rad
@@ -347,7 +361,10 @@ class TorquePipeline:
         if bounds is None or bounds[0] != margin or bounds[1] is not lim:
             bounds = self._margin_bounds = (margin, lim, (lim.lower_rad - margin).tolist(),
                                             (lim.upper_rad + margin).tolist())
-        return all(lo <= x <= hi for lo, x, hi in zip(bounds[2], q_rad, bounds[3]))
+        for lo, x, hi in zip(bounds[2], q_rad, bounds[3]):  # (a loop: all() over a generator costs more)
+            if not lo <= x <= hi:
+                return False
+        return True
 
     def _check_joint_state(self, q: np.ndarray, qd: np.ndarray, stamp_s: float) -> None:
         """Raise InputError with what is wrong with a measured state (model order, rad, rad/s)."""
@@ -384,7 +401,8 @@ class TorquePipeline:
         # A stamp slightly ahead orders the next ones from the node's time, not its own.
         self.state_stamp_s = min(stamp_s, now_s)
         self.state_arrival_s = now_s
-        self._clear('joint_states', now_s)
+        if 'joint_states' in self.faults:
+            self._clear('joint_states', now_s)
         if self.pending_trajectory is not None and self.config.activate_pending:
             traj, came_s = self.pending_trajectory
             self.pending_trajectory = None
@@ -763,7 +781,8 @@ class TorquePipeline:
         if 'clock' in self.faults:
             self._clear('clock', now_s)
         stale_state = self.joint_state_stale(now_s)
-        sample = self.sampler.sample(now_s) if self.sampler.has_trajectory else None
+        # (Into an array of the cycle's own: its rows are the result's q, qd, qdd, not copied.)
+        sample = self.sampler.sample(now_s, np.empty(self._sample_shape)) if self.sampler.has_trajectory else None
         traj_stale = False
         if cfg.command_source == 'trajectory':
             use_traj = True
@@ -795,7 +814,7 @@ class TorquePipeline:
             self.faults.pop('freshness', None)
             self.stale_cause = None
             if use_traj:
-                q, qd, qdd = sample.q_rad.copy(), sample.qd_rad_s.copy(), sample.qdd_rad_s2.copy()
+                q, qd, qdd = sample.q_rad, sample.qd_rad_s, sample.qdd_rad_s2
                 source = 'trajectory'
                 evaluated = self.evaluations.get(sample.generation)
                 if evaluated is not None:
@@ -833,7 +852,8 @@ class TorquePipeline:
             # of the rigid-body torque, leaves it out).
             tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
         # (A finite sum is all finite: Python numbers, ten times cheaper than numpy's all() here.)
-        finite = math.isfinite(sum(tau_rnea.tolist())) or bool(np.isfinite(tau_rnea).all())
+        tau_list = tau_rnea.tolist()
+        finite = math.isfinite(sum(tau_list)) or bool(np.isfinite(tau_rnea).all())
         if not finite and not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(qdd).all()):
             # A trajectory sample that overflowed (huge positions over tiny steps).
             tau_rnea, source = None, 'none'
@@ -856,7 +876,7 @@ class TorquePipeline:
         limits = cfg.effort_limits_nm
         tau = tau_rnea
         clamped = self._no_clamp
-        if any(abs(x) > lim for x, lim in zip(tau.tolist(), limits.tolist())):
+        if self._beyond_limits(tau_list, limits):
             clamped = np.abs(tau) > limits
             self.clamp_count += 1
             if cfg.clamp_efforts:
@@ -868,6 +888,18 @@ class TorquePipeline:
             self._serve(predicted, now_s, result)
         self.last = result
         return result
+
+    def _beyond_limits(self, tau_nm: list[float], limits_nm: np.ndarray) -> bool:
+        """Any |torque| (N m, Python numbers) above its effort limit (N m): a plain loop over
+        the limits as a list, kept while the limits array is the same (any() over a generator
+        and limits.tolist() each cycle cost three times as much)."""
+        cached = self._limits_list
+        if cached is None or cached[0] is not limits_nm:
+            cached = self._limits_list = (limits_nm, limits_nm.tolist())
+        for x, lim in zip(tau_nm, cached[1]):
+            if x > lim or -x > lim:
+                return True
+        return False
 
     def _serve(self, predicted: tuple[int, Timeline], now_s: float, result: CycleResult) -> None:
         """The cycle's events from the trajectory's preview: those of its rows since the last
@@ -928,8 +960,7 @@ class TorquePipeline:
         self.have_state = True
         self.state_stamp_s = min(float(stamp_s[-1]), float(now_s[-1]))
         self.state_arrival_s = float(now_s[-1])
-        if self._names_cache is None or self._names_cache[0] != names:
-            self._names_cache = (names, self.robot.index_of(names))
+        self._joint_index(names)
         self._clock_s = max(self._clock_s, float(now_s[-1]))
         self._clear_block('joint_states', now_s)
 

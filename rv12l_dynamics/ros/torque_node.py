@@ -229,7 +229,9 @@ class TorqueNode(Node):
         self.pipeline = TorquePipeline(self.robot, self._pipeline_config(values),
                                        thresholds_from_params(values, self.robot))
         self._extending = False  # an extension job is with the worker
-        self._command_index = np.array([self.robot.joint_names.index(j) for j in self.joints])
+        order = [self.robot.joint_names.index(j) for j in self.joints]
+        # (All the model's joints in model order, the default: a slice, a third of a fancy index's cost.)
+        self._command_index = slice(None) if order == list(range(self.robot.nq)) else np.array(order)
         self.add_pre_set_parameters_callback(self._as_declared_types)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # An integer given at start-up for a double is stored as an integer by rclpy; stored
@@ -264,6 +266,9 @@ class TorqueNode(Node):
         # (None when its output is off: outputs.*)
         self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
                            if values['outputs.effort_commands'] else None)
+        # The effort command's serialized bytes straight to rclpy's C++ publisher (Publisher.handle):
+        # Publisher.publish() adds a context manager and two isinstance() checks, ~1 us a cycle.
+        self._publish_effort = self.effort_pub.handle.publish_raw if self.effort_pub is not None else None
         self.jtc_pub = None
         if values['outputs.joint_trajectory_controller']:
             self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
@@ -297,6 +302,11 @@ class TorqueNode(Node):
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
         self._name = self.get_name()
         self._clock_handle = self.get_clock().handle
+        if not self._start_up['use_sim_time'] and self.get_clock().clock_type == ClockType.ROS_TIME:
+            # ROS time without /clock is rcl's system time, CLOCK_REALTIME, as time.time_ns()
+            # reads it; use_sim_time cannot change at run time (refuse_fixed_ros_parameters).
+            # A twentieth of rclpy's read (its handle's lock and a time point object).
+            self.now_ns = time.time_ns
         # ~/feedforward and ~/torque_terms are for people and recorders; forward_command_controller
         # takes only the commands. Unheard, they are not filled, and the eq. 2 breakdown (three
         # Pinocchio calls) is not computed. Who listens is looked up LISTENERS_PER_S times a
@@ -472,7 +482,8 @@ class TorqueNode(Node):
             logger.warn(reason)
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
-        if self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
+        if len(raw) > self.values['inputs.max_message_bytes'] and self._too_big(
+                'joint_states', raw, 'inputs.max_message_bytes'):
             return
         decoded = self._js_decoder.decode(raw)
         if decoded is None:  # not little-endian plain CDR: rclpy's conversion
@@ -722,9 +733,10 @@ class TorqueNode(Node):
             idx = self._command_index
             # (Not np.take(out=): into the message's unaligned floats it costs five times more.)
             self._effort_out[:] = result.tau_nm[idx]
-            if self.effort_pub is not None:
-                self.effort_pub.publish(self._effort_raw.bytes())
-        self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
+            if self._publish_effort is not None:
+                self._publish_effort(self._effort_raw.bytes())
+        if result.unchecked:  # (served by the preview: checked already)
+            self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
         if start >= self._listen_next:
             self._listen_next = start + 1.0 / LISTENERS_PER_S
             self._ff_heard = self.feedforward_pub.get_subscription_count() > 0
