@@ -191,6 +191,25 @@ class TrajectoryWorker:
             self.done.append(result)
 
 
+# rclpy releases whose Publisher.handle is the C++ publisher with publish_raw(bytes), as read in
+# rclpy 7.1's publisher.py; any other release goes through Publisher.publish.
+_RAW_PUBLISH_RCLPY = ('7.1.',)
+
+
+def _raw_publish(pub):
+    """A callable publishing serialized bytes on `pub`: straight to rclpy's C++ publisher where the
+    installed rclpy is one this was read against (Publisher.publish() adds a context manager and two
+    isinstance() checks, ~1 us a cycle; the node destroys its publishers only after its cycles have
+    stopped), otherwise Publisher.publish."""
+    try:
+        from importlib.metadata import version
+        known = version('ros-jazzy-rclpy').startswith(_RAW_PUBLISH_RCLPY)
+    except Exception:  # noqa: BLE001 - a source install of rclpy has no such distribution
+        known = False
+    raw = getattr(pub.handle, 'publish_raw', None) if known else None
+    return raw if raw is not None else pub.publish
+
+
 class TorqueNode(Node):
     """Feedforward joint torques for ros2_control's forward_command_controller, and each
     accepted trajectory with its feedforward efforts for a joint_trajectory_controller.
@@ -266,9 +285,7 @@ class TorqueNode(Node):
         # (None when its output is off: outputs.*)
         self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
                            if values['outputs.effort_commands'] else None)
-        # The effort command's serialized bytes straight to rclpy's C++ publisher (Publisher.handle):
-        # Publisher.publish() adds a context manager and two isinstance() checks, ~1 us a cycle.
-        self._publish_effort = self.effort_pub.handle.publish_raw if self.effort_pub is not None else None
+        self._publish_effort = _raw_publish(self.effort_pub) if self.effort_pub is not None else None
         self.jtc_pub = None
         if values['outputs.joint_trajectory_controller']:
             self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
