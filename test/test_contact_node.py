@@ -8,6 +8,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
@@ -96,12 +97,19 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         cell.close()
 
 
-def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env):
+@pytest.mark.parametrize('late_s', [0.0, 1.5])
+def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env, late_s):
     """Review (issue 17): the residual did not take off the measured tool_wrench, so a welding
     force the node compensates, and the drives push against, was an ERROR `contact`. The force
     ramps up over 2 s and the thresholds are 2.5 times the default, so that a wrench delivered
     even 0.5 s after the joint_states that carry it (two topics, a loaded machine) moves the
-    residual by less than its threshold; the full force unsubtracted is 2.6 times it (joint_5)."""
+    residual by less than its threshold; the full force unsubtracted is 2.6 times it (joint_5).
+
+    late_s: both topics come that long after their stamps (a driver's and a sensor's latency,
+    or a publisher catching up after a stall: beside CPU burners this test's states came 2.3 s
+    after their stamps), longer than wrench_timeout_s. The state stamped t carries the force of
+    the wrench stamped t however late both come (failed before: the wrench judged stale by the
+    node clock at the state's arrival, 'contact ... residual +67.1 N m on joint_5')."""
     robot = RobotModel.default()
     thresholds = ','.join(f'{2.5 * DEFAULT_THRESHOLD_FRACTION * e:.6f}' for e in robot.limits.effort_nm)
     cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
@@ -110,12 +118,12 @@ def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env):
         dyn = InverseDynamics(robot)
         zero = np.zeros(6)
         cell.wait_efforts()
-        stamp = cell.peer.now_s()
+        stamp = cell.peer.now_s()  # after wait_efforts' states: the stream's stamps in order after theirs
         start = time.monotonic()
         steps = int(3.0 / 0.002)
         for k in range(steps):
             stamp += 0.002
-            while cell.peer.now_s() < stamp:
+            while cell.peer.now_s() < stamp + late_s:
                 time.sleep(0.0005)
             force = FORCE_N * min(1.0, max(0.0, (k - 250) / 1000))  # 0.5 s still, 2 s ramp, 0.5 s full
             effort = dyn.torque(Q_HOME, zero, zero, force, WrenchFrame.BASE)

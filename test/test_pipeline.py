@@ -617,3 +617,28 @@ def test_a_far_approach_says_whether_the_trajectory_or_lagging_joint_states_are_
     assert "check the trajectory's points" not in lag
     assert STATE_LAGS not in fresh and 'fix the joint_states' not in fresh
     assert "the trajectory's point 0 is joint_2 0.300 rad from where the arm is" in fresh
+
+
+def test_the_wrench_of_a_state_is_judged_by_its_stamps_however_late_both_came(robot):
+    """A joint state and the tool_wrench of its stamp, both come 1.5 s late (> wrench_timeout_s
+    1 s): the residual's wrench is that one, while the cycle at the state's arrival has none
+    (too old to be in this command's torques). A wrench that stopped coming is stale for the
+    state too, by its stamps and by its arrivals. (The node judged the residual's by the clock
+    at arrival: the welding force was a contact when the states came late.)"""
+    p = TorquePipeline(robot, PipelineConfig(wrench_timeout_s=1.0))
+    assert p.wrench_of_state()[0] is None  # none came yet
+    force = [0.0, 0.0, -1000.0]
+    assert p.tool_wrench(robot.base_link, force, [0.0, 0.0, 0.0], 100.0, 101.5) is None
+    assert p.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 100.002, 101.502) is None
+    wrench, frame = p.wrench_of_state()
+    np.testing.assert_array_equal(wrench, [*force, 0.0, 0.0, 0.0])
+    assert frame == 'base'
+    assert p.cycle(101.502).tau_nm is not None and 'tool_wrench' in p.faults  # the command's: stale
+    # No wrench stamped after 100.0 s: stale for a state stamped 1.2 s later, however it came.
+    assert p.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 101.2, 101.6) is None
+    assert p.wrench_of_state()[0] is None
+    # Stamped ahead, but the wrench's last arrival 1.2 s before this state's: stale too.
+    p2 = TorquePipeline(robot, PipelineConfig(wrench_timeout_s=1.0))
+    p2.tool_wrench(robot.base_link, force, [0.0, 0.0, 0.0], 100.0, 100.0)
+    p2.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 100.002, 101.2)
+    assert p2.wrench_of_state()[0] is None

@@ -757,7 +757,7 @@ class Replayer:
             c.t0_s = self.t0_ns * 1e-9  # its status's times since the first input, as the summary's
         started = c.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas,
                            np.asarray(msg.effort, dtype=float)[self._contact_idx[1]],
-                           *p.fresh_wrench(p.state_arrival_s))  # the welding force is no contact
+                           *p.wrench_of_state())  # the welding force is no contact
         if self.record and c.residual_nm is not None:
             self.residual_rows.append((p.state_stamp_s, c.residual_nm.copy()))
         contacts = self.summary.contacts

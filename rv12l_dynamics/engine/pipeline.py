@@ -704,20 +704,34 @@ class TorquePipeline:
                     '(the URDF\'s joint names and the driver\'s must agree)')
         return out
 
-    def fresh_wrench(self, now_s: float) -> tuple[np.ndarray | None, str]:
-        """The process wrench in force at now_s (s) and its frame ('tool' or 'base'), as the
-        cycle uses it; None when none came or it is stale (the cycle reports that)."""
-        return self._wrench_now(now_s, report=False)
+    def wrench_of_state(self) -> tuple[np.ndarray | None, str]:
+        """The process wrench that the last accepted joint state's efforts carry, and its frame
+        ('tool' or 'base'); None when none came or it is stale for that state.
+
+        Judged in the state's own terms, stamp against stamp and arrival against arrival: a
+        driver and a force sensor both delivering late (a loaded machine, a backlog) still pair
+        the state stamped t with the wrench stamped t. (Judged by the node clock at the
+        state's arrival, a state that came more than wrench_timeout_s after its stamp lost the
+        wrench of its own stamp, and the welding force its efforts carry was a contact: seen
+        beside CPU burners, states 2.3 s late.)"""
+        return self._wrench_in_force(self.state_stamp_s, self.state_arrival_s)
 
     def _wrench_now(self, now_s: float, report: bool = True) -> tuple[np.ndarray | None, str]:
+        """The process wrench in the torques of the cycle at now_s (s)."""
+        return self._wrench_in_force(now_s, now_s, report)
+
+    def _wrench_in_force(self, stamp_s: float, arrival_s: float,
+                         report: bool = False) -> tuple[np.ndarray | None, str]:
+        """The wrench for a moment stamped stamp_s (s) that came (or is now) at arrival_s (s);
+        report: its going stale is a fault (the cycle's, at arrival_s)."""
         timeout = self.config.wrench_timeout_s
         if self.wrench_arrival_s == -math.inf:
             return None, 'tool'
-        age = max(now_s - self.wrench_stamp_s, now_s - self.wrench_arrival_s)
+        age = max(stamp_s - self.wrench_stamp_s, arrival_s - self.wrench_arrival_s)
         if timeout > 0 and age > timeout:
             if report and 'tool_wrench' not in self.faults:
                 self._fault('tool_wrench', f'tool_wrench stale ({age:.3f} s old > {timeout:g} s): '
-                            'treated as zero', now_s)
+                            'treated as zero', arrival_s)
             return None, 'tool'
         return self.wrench, self.wrench_frame
 

@@ -494,7 +494,7 @@ class TorqueNode(Node):
         p = self.pipeline
         started = contact.update(np.array([p.state_stamp_s]), p.q_meas, p.qd_meas,
                                  np.asarray(effort, dtype=float)[self._contact_index[1]],
-                                 *p.fresh_wrench(p.state_arrival_s))  # the welding force is no contact
+                                 *p.wrench_of_state())  # the welding force is no contact
         if started:
             status = self._contact_status()
             self.get_logger().error(f'{status.name}: {status.message}')
