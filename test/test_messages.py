@@ -267,7 +267,7 @@ def test_an_annotated_trajectory_encodes_as_rosbags_serializes_it(n_joints, n_po
     raw = encode_joint_trajectory(ann, 'base_link')
     assert raw == bytes(TS.serialize_cdr(_rosbags_trajectory(ann, 'base_link'), 'trajectory_msgs/msg/JointTrajectory'))
     if n_points:  # and the node's own decoder reads it back
-        back = decode_joint_trajectory(raw, max_names=n_joints, max_points=n_points)
+        back = decode_joint_trajectory(bytes(raw), max_names=n_joints, max_points=n_points)
         np.testing.assert_array_equal(back.positions, fields[0])
         np.testing.assert_array_equal(back.accelerations, fields[2])
         np.testing.assert_array_equal(np.round(back.time_from_start_s * 1e9), t_ns)

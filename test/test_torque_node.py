@@ -1244,11 +1244,15 @@ def test_an_accepted_trajectory_goes_to_joint_trajectory_controller_with_its_eff
     assert all('read-only' in r.reason or 'read only' in r.reason.lower() for r in results), [r.reason for r in results]
 
 
-def test_effort_commands_off_leaves_the_controller_route(ros_env, robot, dyn):
+@pytest.mark.parametrize('receiver', ['process', 'node'])
+def test_effort_commands_off_leaves_the_controller_route(ros_env, robot, dyn, receiver):
     """outputs.effort_commands false: nobody publishes effort_controller/commands (no publisher
-    at all), the cycles go on (~/feedforward), and the JTC gets its trajectory."""
+    at all), the cycles go on (~/feedforward), and the JTC gets its trajectory: from the
+    receiver process when there is one (inputs.trajectory_receiver process, the default: its
+    big publication would stall the loop), else from the node. The node counts the receiver's
+    publisher as its own (no ERROR 'another publisher' on the one command output in use)."""
     c = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
-                       '-p', 'outputs.effort_commands:=false'])
+                       '-p', 'outputs.effort_commands:=false', '-p', f'inputs.trajectory_receiver:={receiver}'])
     try:
         def cycling():
             c.publish_state()
@@ -1256,8 +1260,18 @@ def test_effort_commands_off_leaves_the_controller_route(ros_env, robot, dyn):
         assert c.peer.wait_for(cycling, 15, 0.005), c.node.output()
         assert c.peer.publishers_of('effort_controller/commands') == []
         assert not c.peer.efforts
+        since = time.monotonic()
         _controller_route_trajectory(c, robot, dyn)
-        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == ['/torque_node']
+        publisher = '/torque_node_trajectory_receiver' if receiver == 'process' else '/torque_node'
+        assert c.peer.publishers_of('joint_trajectory_controller/joint_trajectory') == [publisher]
+
+        def checked():
+            c.publish_state()
+            return latest_status(c.peer, 'command publishers', since) is not None
+        assert c.peer.wait_for(checked, 15, 0.005), c.node.output()
+        status = latest_status(c.peer, 'command publishers', since)
+        assert level(status) == 0, status.message
+        assert status.message == 'sole publisher on /joint_trajectory_controller/joint_trajectory', status.message
     finally:
         c.close()
 

@@ -5,6 +5,7 @@ says when the receiver dies and starts another, and leaves none behind when it e
 from __future__ import annotations
 
 import os
+import pickle
 import re
 import signal
 import threading
@@ -14,7 +15,8 @@ import numpy as np
 import pytest
 
 from rv12l_dynamics.engine.trajectory import JointTrajectoryData
-from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Ready, Refused, Unread, read_trajectory, send
+from rv12l_dynamics.engine.trajectory_transfer import (ControllerTrajectory, OutcomeReader, Ready, Refused, Unread,
+                                                       read_trajectory, send)
 
 from test_faults import NAMES, Rig, kv, latest, level
 from test_robustness import big_trajectory_bytes
@@ -44,8 +46,11 @@ def test_outcomes_come_through_the_pipe_as_they_were_sent():
     q = np.radians(np.arange(600.0).reshape(100, 6))
     regular = JointTrajectoryData(tuple(NAMES), 12.5, np.arange(100) * 0.01, q, q * 2, None)
     ragged = JointTrajectoryData(('joint_1',), 0.0, np.array([0.1, 0.2]), [np.array([1.0]), np.array([])], [], [])
-    got = _round_trip(regular, ragged, Unread('cannot decode (x)'), Refused('trajectory rejected: y'), Ready())
-    a, b, unread, refused, ready, end = got
+    cdr = os.urandom(3 << 20)  # the node's trajectory for a JTC, down the receiver's stdin: 3 MiB, > a pipe's buffer
+    got = _round_trip(regular, ragged, Unread('cannot decode (x)'), Refused('trajectory rejected: y'), Ready(),
+                      ControllerTrajectory(pickle.PickleBuffer(cdr)))
+    a, b, unread, refused, ready, to_controller, end = got
+    assert bytes(to_controller.cdr) == cdr
     a, b = a.unpack(), b.unpack()
     assert a.joint_names == regular.joint_names and a.start_time_s == 12.5 and a.accelerations is None
     for field in ('time_from_start_s', 'positions', 'velocities'):
@@ -132,9 +137,17 @@ def test_a_killed_receiver_is_reported_and_another_started(ros_env):
         assert re.search(rf'ERROR.*the trajectory receiver process ended \(pid {pid}, killed by signal 9\).*'
                          r'started another', rig.node.output()), rig.node.output()[-3000:]
         wait_commands(rig)  # the node commanded throughout
-        # The new receiver takes trajectories.
+        # The new receiver takes trajectories, and publishes the one made for a JTC.
         assert rig.peer.wait_for(lambda: rig.node.output().count('taking /joint_trajectory') == 2, 15)
         assert_trajectories_taken(rig, since)
+
+        def to_controller():
+            with rig.peer.lock:
+                return len(rig.peer.controller_trajectories) >= 1
+        assert rig.peer.wait_for(to_controller, 20), rig.node.output()[-3000:]
+        # (the killed one's publisher may stay in the graph until DDS times it out)
+        assert set(rig.peer.publishers_of('joint_trajectory_controller/joint_trajectory')) == {
+            '/torque_node_trajectory_receiver'}
     finally:
         rig.close()
 

@@ -156,7 +156,7 @@ def controller_message(dynamics: InverseDynamics, traj: JointTrajectoryData, rec
                        rate_hz: float = DEFAULT_RATE_HZ, *, joints: Sequence[str] | None = None,
                        effort_limits_nm: np.ndarray | None = None, max_points: int = DEFAULT_MAX_POINTS,
                        between_chunks: Callable[[], bool] | None = None,
-                       friction: bool = True) -> tuple[AnnotatedTrajectory, bytes] | None:
+                       friction: bool = True) -> tuple[AnnotatedTrajectory, memoryview] | None:
     """A received trajectory (as decoded, accepted by the node at received_s, s) annotated, and
     the CDR bytes of its JointTrajectory for joint_trajectory_controller; see annotate()
     (None: given up)."""

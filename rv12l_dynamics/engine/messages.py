@@ -161,11 +161,16 @@ def _point_starts(counts: tuple[int, ...], first: int, n_points: int):
     return a, b, starts, odd, 4 + int(starts[-1] + sizes[-1])
 
 
-def encode_joint_trajectory(traj: AnnotatedTrajectory, frame_id: str = '') -> bytes:
+def encode_joint_trajectory(traj: AnnotatedTrajectory, frame_id: str = '') -> memoryview:
     """The CDR bytes (little-endian) of the trajectory_msgs/JointTrajectory of an annotated
     trajectory (engine.annotate), as rclpy's serialize_message() of that message gives them:
     numpy writes the points at computed offsets, in slices of DECODE_CHUNK_POINTS, where
-    rclpy's conversion of 100 000 point objects would hold the GIL for seconds."""
+    rclpy's conversion of 100 000 point objects would hold the GIL for seconds.
+
+    A memoryview of the buffer written (bytes(...) for rclpy's publish): a 99 999-point seam
+    at 1 kHz is 23 MB, and a zero-filled bytearray of that size then bytes() of it held the
+    GIL ~20 ms in one call (the node's control loop with it); numpy's calloc'ed buffer is
+    filled slice by slice, and the trajectory receiver's pipe takes the view as it is."""
     head = bytearray(b'\x00\x01\x00\x00')
 
     def u32(value: int) -> None:
@@ -187,11 +192,11 @@ def encode_joint_trajectory(traj: AnnotatedTrajectory, frame_id: str = '') -> by
     n_points, n = traj.positions.shape
     u32(n_points)
     if n_points == 0:
-        return bytes(head)
+        return memoryview(bytes(head))
     counts = (n,) * len(POINT_FIELDS)
     a, b, starts, odd, end = _point_starts(counts, len(head), n_points)
-    raw = bytearray(end)
-    raw[:len(head)] = head
+    raw = np.zeros(end, dtype=np.uint8)  # (calloc: its pages are touched as the slices are written)
+    raw[:len(head)] = np.frombuffer(head, dtype=np.uint8)
     u32v = np.frombuffer(raw, '<u4', (end - 4) // 4, 4)
     f64 = np.frombuffer(raw, '<f8', (end - 4) // 8, 4)
     i32 = u32v.view('<i4')
@@ -206,7 +211,7 @@ def encode_joint_trajectory(traj: AnnotatedTrajectory, frame_id: str = '') -> by
         t = (s + np.where(o, b.time_at, a.time_at)) // 4
         i32[t] = sec_ns[0][sl]
         u32v[t + 1] = sec_ns[1][sl]
-    return bytes(raw)
+    return memoryview(raw)
 
 
 def decode_joint_trajectory(raw: bytes, *, max_names: int, max_points: int) -> JointTrajectoryData:

@@ -4,8 +4,11 @@ The node reads its trajectories either itself or through a receiver process
 (ros/trajectory_receiver.py) that takes the message, so that the node's process never copies a
 big one (taking an 8.8 MB message stalled a 2 ms timer of the same process 19-46 ms, the GIL held
 by rmw's copy; one in another process 7-10 ms: bench/bench_take_stall.py). Both call read_trajectory();
-the receiver sends its outcome with send() and the node reads it back with OutcomeReader. Nothing
-here imports ROS.
+the receiver sends its outcome with send() and the node reads it back with OutcomeReader. The
+other way, down the receiver's stdin, the node sends the trajectory it made for
+joint_trajectory_controller (ControllerTrajectory) for the receiver to publish: publishing 21.6 MB
+of CDR held the node's GIL 34-44 ms (bench/bench_big_inputs.py), writing it to a pipe does not.
+Nothing here imports ROS.
 """
 
 from __future__ import annotations
@@ -41,6 +44,15 @@ class Refused:
 @dataclass(frozen=True)
 class Ready:
     """The receiver's first message: it subscribes, messages published from now on reach it."""
+
+
+@dataclass(frozen=True)
+class ControllerTrajectory:
+    """The node to its receiver: publish this serialized JointTrajectory (CDR bytes) on the
+    joint_trajectory_controller topic. cdr goes out of band (a PickleBuffer: no copy into the
+    pickle) and is read back as a memoryview of a buffer of its own."""
+
+    cdr: pickle.PickleBuffer | memoryview
 
 
 @dataclass(frozen=True)
@@ -101,7 +113,7 @@ _FRAME = struct.Struct('<QI')  # pickle bytes, out-of-band buffers
 _LENGTH = struct.Struct('<Q')
 
 
-def send(fd: int, outcome: Outcome | Ready) -> None:
+def send(fd: int, outcome: Outcome | Ready | ControllerTrajectory) -> None:
     """Write one outcome to the pipe fd (a trajectory as a PackedTrajectory): a frame header,
     the pickle, then the arrays' bytes as they are (pickle protocol 5, out of band), so the
     reader copies them straight into their buffers."""
@@ -135,7 +147,7 @@ class OutcomeReader:
     def __init__(self, fd: int) -> None:
         self._file = os.fdopen(fd, 'rb', buffering=0)
 
-    def read(self) -> PackedTrajectory | Unread | Refused | Ready | None:
+    def read(self) -> PackedTrajectory | Unread | Refused | Ready | ControllerTrajectory | None:
         """The next outcome as sent (a trajectory packed); None when the writer has closed
         the pipe (or died)."""
         frame = self._exactly(_FRAME.size)

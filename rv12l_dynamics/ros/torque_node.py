@@ -49,7 +49,7 @@ from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 from rv12l_dynamics.engine.supervision import ClockWatch, ReportLimiter, command_publishers_status
 from rv12l_dynamics.engine.trajectory_transfer import (
     PackedTrajectory, Refused, Unread, byte_cap_reason, read_trajectory)
-from rv12l_dynamics.ros.trajectory_receiver import TrajectoryReceiver, trajectory_qos
+from rv12l_dynamics.ros.trajectory_receiver import RECEIVER_SUFFIX, TrajectoryReceiver, trajectory_qos
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 
 def _numeric(spec) -> bool:
@@ -98,6 +98,9 @@ whether it still runs: a trajectory waits at most this long more than one taken 
 RECEIVER_READY_TIMEOUT_S = 10.0
 """How long (s) the node's start waits for its trajectory receiver to subscribe: once it
 commands, a trajectory published is taken (a start ~0.5-1 s longer)."""
+
+CONTROLLER_TOPIC = 'joint_trajectory_controller/joint_trajectory'
+"""Where the accepted trajectory goes with its feedforward efforts (outputs.joint_trajectory_controller)."""
 
 
 LOG_PREPARED_POINTS = 10_000
@@ -268,12 +271,20 @@ class TorqueNode(Node):
         self._js_decoder = JointStateDecoder()
         self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
         self._trajectory_topic = self.resolve_topic_name('joint_trajectory')
+        self._controller_topic = (self.resolve_topic_name(CONTROLLER_TOPIC)
+                                  if values['outputs.joint_trajectory_controller'] else '')
+        if self._controller_topic == self._trajectory_topic:
+            raise InputError(
+                f'joint_trajectory and {CONTROLLER_TOPIC} are both {self._controller_topic}: the node would '
+                'take its own output for a new trajectory, again and again. Remap one of them, or set '
+                'outputs.joint_trajectory_controller:=false')
         self._receiver = None
         if values['inputs.trajectory_receiver'] == 'process':
             self._receiver = TrajectoryReceiver(
                 node_name=self.get_name(), namespace=self.get_namespace(), topic=self._trajectory_topic,
                 domain_id=self.context.get_domain_id(), max_bytes=values['inputs.max_trajectory_bytes'],
-                max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points)
+                max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points,
+                controller_topic=self._controller_topic, controller_depth=depth)
             self._receiver.start()
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
@@ -286,15 +297,12 @@ class TorqueNode(Node):
         self.effort_pub = (self.create_publisher(Float64MultiArray, 'effort_controller/commands', qos)
                            if values['outputs.effort_commands'] else None)
         self._publish_effort = _raw_publish(self.effort_pub) if self.effort_pub is not None else None
+        # The trajectory for a JTC: published by the receiver process when there is one (its
+        # 20 MB publication held this process's GIL 34-44 ms), else by the node.
+        self._reliable = reliable
         self.jtc_pub = None
-        if values['outputs.joint_trajectory_controller']:
-            self.jtc_pub = self.create_publisher(JointTrajectory, 'joint_trajectory_controller/joint_trajectory',
-                                                 reliable)
-            if self.jtc_pub.topic_name == self._trajectory_topic:
-                raise InputError(
-                    f'joint_trajectory and joint_trajectory_controller/joint_trajectory are both '
-                    f'{self.jtc_pub.topic_name}: the node would take its own output for a new trajectory, '
-                    'again and again. Remap one of them, or set outputs.joint_trajectory_controller:=false')
+        if self._controller_topic and self._receiver is None:
+            self._publish_controller_here()
         self._accepted_seen = 0  # pipeline.trajectories_accepted when last looked at
         self._annotation_dynamics: InverseDynamics | None = None  # the worker thread's own
         self.feedforward_pub = self.create_publisher(JointState, '~/feedforward', reliable)
@@ -597,6 +605,8 @@ class TorqueNode(Node):
             self.get_logger().error(line)
             if receiver.fell_back:
                 self._subscribe_trajectories()
+                if self._controller_topic:
+                    self._publish_controller_here()
             self._send([receiver.status(self._name, self.values['diagnostics.hardware_id'])])
 
     def _receiver_statuses(self) -> tuple:
@@ -687,9 +697,13 @@ class TorqueNode(Node):
         """A trajectory made active: its annotated copy for joint_trajectory_controller is made
         and sent from the worker thread (after any trajectory waiting to be prepared)."""
         self._accepted_seen = self.pipeline.trajectories_accepted
-        if self.jtc_pub is not None:
+        if self._controller_topic:
             self._worker.submit_background(self._send_to_controller, traj, received_s,
                                            self.pipeline.sampler.generation)
+
+    def _publish_controller_here(self) -> None:
+        """The node's own publisher of the trajectory for a JTC (no receiver, or it fell back)."""
+        self.jtc_pub = self.create_publisher(JointTrajectory, CONTROLLER_TOPIC, self._reliable)
 
     def _send_to_controller(self, traj, received_s: float, generation: int) -> None:
         """In the worker thread: annotate, encode and publish (rclpy's publish is thread-safe)."""
@@ -716,8 +730,20 @@ class TorqueNode(Node):
         if made is None or superseded():
             return
         ann, raw = made
-        self.jtc_pub.publish(raw)
-        line = (f'sent to {self.jtc_pub.topic_name}: {len(ann.time_from_start_ns)} points '
+        receiver, jtc_pub = self._receiver, self.jtc_pub
+        if receiver is not None and not receiver.fell_back:
+            why_not = receiver.publish_to_controller(raw)
+            if why_not:
+                self.get_logger().error(f'the trajectory in force was not sent to {self._controller_topic}: '
+                                        f'{why_not}; the next accepted trajectory is')
+                return
+        elif jtc_pub is not None:
+            jtc_pub.publish(bytes(raw))  # (rclpy takes bytes: a copy, holding the GIL)
+        else:  # (the receiver fell back, its publisher not yet made in the loop's thread)
+            self.get_logger().error(f'the trajectory in force was not sent to {self._controller_topic}: the node '
+                                    'is taking over from its trajectory receiver; the next accepted trajectory is')
+            return
+        line = (f'sent to {self._controller_topic}: {len(ann.time_from_start_ns)} points '
                 f'({ann.rate_hz:g} Hz and the received ones) with feedforward efforts')
         if ann.clamped_points:
             self.get_logger().warn(f'{line}, clamped to the effort limits at {ann.clamped_points} points')
@@ -864,12 +890,18 @@ class TorqueNode(Node):
         """Another publisher on the effort topic, or another node of this name: ERROR, logged."""
         self._graph_next = now + GRAPH_CHECK_PERIOD_S
         # The command output in use: the effort stream, else the trajectory for a JTC.
-        command_pub = self.effort_pub if self.effort_pub is not None else self.jtc_pub
-        topic = command_pub.topic_name if command_pub is not None else '(no command output)'
-        publishers = ([_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic)]
-                      if command_pub is not None else [])
+        own = self.get_fully_qualified_name()
+        if self.effort_pub is not None:
+            topic, ours = self.effort_pub.topic_name, own
+        else:  # the trajectory for a JTC, from this node or its receiver process
+            topic = self._controller_topic or '(no command output)'
+            ours = (_qualified(self.get_namespace(), self.get_name() + RECEIVER_SUFFIX)
+                    if self._receiver is not None and not self._receiver.fell_back else own)
+        publishers = ([own if name == ours else name for name in
+                       (_qualified(p.node_namespace, p.node_name) for p in self.get_publishers_info_by_topic(topic))]
+                      if self._controller_topic or self.effort_pub is not None else [])
         nodes = [_qualified(ns, name) for name, ns in self.get_node_names_and_namespaces()]
-        status = command_publishers_status(self._name, self.get_fully_qualified_name(), topic, publishers, nodes,
+        status = command_publishers_status(self._name, own, topic, publishers, nodes,
                                            self.values['diagnostics.hardware_id'])
         problem = status.message if status.level != diagnostics.OK else None
         if self._reports.due('publishers', problem, now):

@@ -9,6 +9,13 @@ message over inputs.max_trajectory_bytes unread, decodes the others (read_trajec
 node would) and sends the outcome down a pipe (engine/trajectory_transfer), where the node's
 thread reads it with the GIL released and its worker prepares it as any other.
 
+The receiver also publishes what the node sends the other way, down its stdin: the accepted
+trajectory annotated for joint_trajectory_controller (outputs.joint_trajectory_controller). A
+99 999-point seam makes 21.6 MB of CDR, and publishing it held the node's GIL 34-44 ms (the
+loop's longest gap at 500 Hz, bench/bench_big_inputs.py); writing it to this pipe releases the
+GIL, and the copy into DDS happens here. So in this mode the controller's trajectory comes from
+'<node>_trajectory_receiver', not from the node.
+
 Lifetimes: the receiver ends when the node does, however the node ends (its stdin, a pipe from
 the node, reaches end of file; and PR_SET_PDEATHSIG); it ignores SIGINT, so that Ctrl-C in a
 terminal stops the node, not the receiver under it. The node sees the receiver end (the
@@ -23,13 +30,15 @@ from collections import deque
 import ctypes
 import os
 from pathlib import Path
+import pickle
 import signal
 import subprocess
 import sys
 import threading
 import time
 
-from rv12l_dynamics.engine.trajectory_transfer import OutcomeReader, Ready, Unread, byte_cap_reason, read_trajectory, send
+from rv12l_dynamics.engine.trajectory_transfer import (ControllerTrajectory, OutcomeReader, Ready, Unread,
+                                                       byte_cap_reason, read_trajectory, send)
 
 RECEIVER_SUFFIX = '_trajectory_receiver'
 """The receiver's node name: the node's name with this suffix, in the node's namespace."""
@@ -68,10 +77,15 @@ class TrajectoryReceiver:
     """
 
     def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int,
-                 max_bytes: int, max_names: int, max_points: int) -> None:
+                 max_bytes: int, max_names: int, max_points: int,
+                 controller_topic: str = '', controller_depth: int = 10) -> None:
+        """controller_topic: where the receiver publishes what publish_to_controller() sends it
+        (the resolved joint_trajectory_controller topic, reliable, KEEP_LAST controller_depth);
+        empty for none."""
         self._command = [
             '--topic', topic, '--domain', str(domain_id),
             '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
+            '--controller-topic', controller_topic, '--controller-depth', str(controller_depth),
             '--ros-args', '-r', f'__node:={node_name}{RECEIVER_SUFFIX}', '-r', f'__ns:={namespace}']
         # The package as this process imports it (a colcon install, a source tree on PYTHONPATH).
         package_parent = str(Path(__file__).resolve().parents[2])
@@ -90,6 +104,7 @@ class TrajectoryReceiver:
         self._started_s = 0.0
         self._ended_s = 0.0
         self._stopping = False
+        self._stdin_lock = threading.Lock()  # the worker writes, stop() closes
 
     def start(self) -> None:
         read_fd, write_fd = os.pipe()
@@ -183,6 +198,21 @@ class TrajectoryReceiver:
         return diagnostics.Status(diagnostics.OK, f'{node_name}: trajectory receiver',
                                   f'taking {self.topic} in process {self.proc.pid}', hardware_id, values)
 
+    def publish_to_controller(self, cdr) -> str | None:
+        """In the worker thread: hand a serialized JointTrajectory (bytes-like, not copied) to
+        the receiver, which publishes it on controller_topic. The GIL is released while the pipe takes it (a
+        receiver busy taking a trajectory makes this wait, not the loop). None when handed
+        over, else why not (the receiver has ended or is ending)."""
+        with self._stdin_lock:
+            proc = self.proc
+            if self._stopping or self.fell_back or proc is None or proc.poll() is not None:
+                return 'the trajectory receiver process, which publishes it, is not running'
+            try:
+                send(proc.stdin.fileno(), ControllerTrajectory(pickle.PickleBuffer(cdr)))
+            except (OSError, ValueError) as err:  # its end of the pipe closed (it died)
+                return f'the trajectory receiver process, which publishes it, ended ({type(err).__name__}: {err})'
+        return None
+
     def stop(self, timeout_s: float = 2.0) -> None:
         """End the receiver (it sees its stdin close); killed if it lingers."""
         self._stopping = True
@@ -190,16 +220,18 @@ class TrajectoryReceiver:
         if proc is None or proc.poll() is not None:
             return
         try:
-            proc.stdin.close()
+            with self._stdin_lock:
+                proc.stdin.close()
             proc.wait(timeout_s)
         except (OSError, subprocess.TimeoutExpired):
             proc.kill()
             proc.wait()
 
 
-def _die_with_parent(stop: threading.Event) -> None:
+def _die_with_parent(stop: threading.Event, to_controller) -> None:
     """Stop when the node ends: its end of stdin closes (any death, kill -9 too), or the
-    kernel's PR_SET_PDEATHSIG sends SIGTERM."""
+    kernel's PR_SET_PDEATHSIG sends SIGTERM. What the node sends down stdin before that
+    (ControllerTrajectory) goes to to_controller."""
     parent = os.getppid()
     try:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -211,9 +243,12 @@ def _die_with_parent(stop: threading.Event) -> None:
         stop.set()
 
     def watch_stdin() -> None:
-        while sys.stdin.buffer.read(4096):
-            pass
-        stop.set()
+        reader = OutcomeReader(sys.stdin.fileno())
+        try:
+            while isinstance(item := reader.read(), ControllerTrajectory):
+                to_controller(bytes(item.cdr))
+        finally:  # end of file (the node is gone), or what is not a frame: the node is broken
+            stop.set()
 
     threading.Thread(target=watch_stdin, name='parent_watch', daemon=True).start()
 
@@ -226,9 +261,25 @@ def main(argv: list[str] | None = None) -> int:
     for name in ('--fd', '--domain', '--max-bytes', '--max-names', '--max-points'):
         parser.add_argument(name, type=int, required=True)
     parser.add_argument('--topic', required=True)
+    parser.add_argument('--controller-topic', default='')
+    parser.add_argument('--controller-depth', type=int, default=10)
     args = parser.parse_args(argv[:cut])
     stop = threading.Event()
-    _die_with_parent(stop)
+    controller: list = []  # its publisher, once made
+
+    def to_controller(cdr: bytes) -> None:
+        # (Said on stderr, which is the node's: this process's logger is not the node's.)
+        if not controller:
+            print(f'trajectory_receiver: not started yet, the trajectory for {args.controller_topic or "(none)"} '
+                  'is dropped', file=sys.stderr, flush=True)
+            return
+        try:
+            controller[0].publish(cdr)
+        except Exception as err:  # noqa: BLE001 - said; the receiver goes on taking trajectories
+            print(f'trajectory_receiver: publishing on {args.controller_topic} failed ({type(err).__name__}: {err})',
+                  file=sys.stderr, flush=True)
+
+    _die_with_parent(stop, to_controller)
     # (Not niced: on a busy machine a niced receiver fell far behind a burst of trajectories.)
 
     import rclpy
@@ -254,6 +305,13 @@ def main(argv: list[str] | None = None) -> int:
             stop.set()  # the node is gone
 
     node.create_subscription(JointTrajectory, args.topic, on_trajectory, trajectory_qos(), raw=True)
+    if args.controller_topic:
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        controller.append(node.create_publisher(
+            JointTrajectory, args.controller_topic,
+            QoSProfile(depth=args.controller_depth, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE)))
     with lock:
         send(args.fd, Ready())
     node.get_logger().info(f'taking {args.topic} for {node.get_namespace().rstrip("/")}/'
