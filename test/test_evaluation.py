@@ -4,6 +4,7 @@ path), byte for byte, and the carried state makes a split block the same as a wh
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -44,6 +45,14 @@ def _motions(robot):
     qh = np.tile([0.4, 0.6, 0.5, -1.0, 0.0, 0.5], (len(tw), 1))
     qh[:, 4] = np.radians(6.25 + 2.0 * np.sin(2 * np.pi * tw * 1.5)) + rng.normal(0, 1e-4, len(tw))
     out['hover'] = (tw, qh, np.zeros_like(qh), np.zeros_like(qh))
+    # The elbow through its singularity (stretched at q3 = 0), then the wrist centre across axis
+    # 1 (the shoulder's, near q3 = 1.31), the other joints moving: the screen's first level
+    # decides the samples far from them, its second those near.
+    te = np.arange(0.0, 2.5 + dt / 2, dt)
+    u = te / te[-1]
+    qe = np.tile([0.2, 0.6, 0.0, 0.3, 0.7, 0.1], (len(te), 1)) + u[:, None] * [0.3, 0.1, 0.0, 0.5, -0.2, -0.5]
+    qe[:, 2] = np.interp(u, [0.0, 0.4, 1.0], [0.25, -0.25, 1.5])
+    out['elbow_shoulder'] = (te, qe, np.gradient(qe, dt, axis=0), np.zeros_like(qe))
     # An instant wrist flip (the other IK solution of one pose).
     q_a = np.array([0.4, 0.6, 0.5, -1.0, 0.3, 0.5])
     q_b = q_a + [0, 0, 0, math.pi, 0, -math.pi]
@@ -73,7 +82,8 @@ def _same_state(a: DetectorState, b: DetectorState) -> None:
     assert {k: v.tobytes() for k, v in a.active.items()} == {k: v.tobytes() for k, v in b.active.items()}
 
 
-@pytest.mark.parametrize('name', ['smooth', 'jump', 'velocity', 'limit', 'wrist', 'hover', 'flip'])
+@pytest.mark.parametrize('name', ['smooth', 'jump', 'velocity', 'limit', 'wrist', 'hover', 'elbow_shoulder',
+                                  'flip'])
 def test_a_block_of_n_is_n_blocks_of_one(robot, name):
     t, q, qd, qdd = _motions(robot)[name]
     whole = Engine(robot).evaluate(t, q, qd, qdd)
@@ -111,7 +121,7 @@ def test_the_carried_state_makes_split_blocks_one(robot, cuts):
     _same_state(state, whole.state)
 
 
-@pytest.mark.parametrize('name', ['jump', 'velocity', 'limit', 'wrist', 'hover', 'flip'])
+@pytest.mark.parametrize('name', ['jump', 'velocity', 'limit', 'wrist', 'hover', 'elbow_shoulder', 'flip'])
 def test_the_states_around_an_event_are_those_of_the_blocks_that_end_there(robot, name):
     # Replay resumes from them (bags/columnar.py) instead of checking the samples before an
     # event a second time: `before` must be what a block ending just before the event's row
@@ -150,18 +160,75 @@ def test_batched_dynamics_are_the_per_sample_terms(dyn):
             assert getattr(ref, name).tobytes() == got[name][k].tobytes(), (name, k)
 
 
-def test_singularity_screen_is_close_to_the_detector(robot):
-    from rv12l_dynamics.engine.singularity import SingularityScreen
+def _variants():
+    """The bundled arm and others whose geometry the screen's bounds must hold for: a forearm
+    offset and tilt at joint 4 (still a spherical wrist), joint 3 moved forward, an elbow offset
+    that breaks the spherical wrist (the Jacobian's measure alone), a UR-like arm."""
+    import re
+
+    from rv12l_dynamics.robot.model import RobotModel, default_urdf_path
+
+    text = default_urdf_path().read_text()
+    j4 = re.search(r'<joint name="joint_4".*?</joint>', text, re.S).group(0)
+    return {'rv12l': RobotModel.default(),
+            'offset wrist': RobotModel(text.replace(j4, j4.replace('<origin xyz="0 0 0" rpy="0 0 0"/>',
+                                                                   '<origin xyz="0.1 0.02 0" rpy="0 0.2 0.1"/>'))),
+            'tilted': RobotModel(text.replace('<origin xyz="0 0 0.703" rpy="0 0 0"/>',
+                                              '<origin xyz="0.3515 0 0.6088" rpy="0 0 0"/>')),
+            'bent': RobotModel(text.replace('<origin xyz="0 0 0.608" rpy="0 0 0"/>',
+                                            '<origin xyz="0.05 0 0.608" rpy="0 0 0"/>')),
+            'ur5e-like': RobotModel(str(Path(__file__).parent / 'data' / 'ur5e_like.urdf'))}
+
+
+@pytest.mark.parametrize('name', ['rv12l', 'offset wrist', 'tilted', 'bent', 'ur5e-like'])
+def test_the_screen_bounds_how_far_each_measure_moves(name):
+    # The first level bounds a sample's measures by sum_i L_i |dq_i| from an anchor's: no pair
+    # of configurations, near or far apart, may move a measure (or the scaled Jacobian, in the
+    # Frobenius norm) by more.
+    robot = _variants()[name]
+    det = JumpDetector(robot)
+    screen = det._screen_fk
+    assert screen.lipschitz is not None
+    assert screen.measures_of_arm == (('jacobian', 'wrist', 'elbow', 'shoulder') if name in (
+        'rv12l', 'offset wrist', 'tilted') else ('jacobian',))
+    rng = np.random.default_rng(7)
+    for scale in (1e-3, 0.1, 3.0):
+        qa = rng.uniform(-3, 3, size=(400, 6))
+        qb = qa + rng.normal(0.0, scale, size=qa.shape)
+        bound = np.abs(qb - qa) @ screen.lipschitz
+        ka, kb = screen._kinematics(qa.T), screen._kinematics(qb.T)
+        moved = np.sqrt(((ka['jt'] - kb['jt']) ** 2).sum(axis=(0, 1)))
+        assert (moved <= bound[:, 0] + 1e-12).all()
+        for col, m in enumerate(screen.measures_of_arm[1:], start=1):
+            assert (np.abs(ka[m] - kb[m]) <= bound[:, col] + 1e-12).all(), m
+    # The screen's forward kinematics is the detector's (Pinocchio's) to rounding.
+    for k in range(0, 400, 20):
+        exact = det.measure(qa[k])
+        sv = np.linalg.svd(ka['jt'][:, :, k], compute_uv=False)
+        assert abs(sv[-1] / sv[0] - exact['jacobian_inv_cond']) < 1e-12
+        for m in screen.measures_of_arm[1:]:
+            assert abs(ka[m][k] - exact[f'{m}_{"m" if m == "shoulder" else "rad"}']) < 1e-12
+
+
+def test_singularity_screen_holds_the_detector_measures(robot):
+    from rv12l_dynamics.engine.singularity import ANCHOR_ROWS, SingularityScreen
 
     det = JumpDetector(robot)
     screen = SingularityScreen(det)
     rng = np.random.default_rng(4)
-    q = rng.uniform(-3, 3, size=(300, 6))
-    q[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
-    m = screen.measures(q, det.thresholds)
-    for k in range(300):
-        exact = det.measure(q[k])
-        for name in ('wrist', 'elbow', 'shoulder'):
-            assert abs(exact[f'{name}_{"m" if name == "shoulder" else "rad"}'] - m[name][k]) < 1e-9
-        lo, hi = m['jacobian_lo'][k], m['jacobian_hi'][k]
-        assert lo - 1e-12 <= exact['jacobian_inv_cond'] <= hi + 1e-12
+    jumpy = rng.uniform(-3, 3, size=(300, 6))
+    jumpy[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
+    # A smooth sweep of all joints through the wrist singularity (the first level decides the
+    # runs far from it, the second those near a threshold).
+    u = np.linspace(0.0, 1.0, 40 * ANCHOR_ROWS + 7)[:, None]
+    sweep = np.array([0.3, 0.2, -0.8, -1.0, 0.8, 0.5]) + u * np.array([0.5, 0.3, -0.4, 1.0, -1.1, -1.0])
+    for q in (jumpy, sweep):
+        m = screen.measures(np.ascontiguousarray(q.T), det.thresholds)
+        for k in range(len(q)):
+            exact = det.measure(q[k])
+            for name, key in (('wrist', 'wrist_rad'), ('elbow', 'elbow_rad'), ('shoulder', 'shoulder_m'),
+                              ('jacobian', 'jacobian_inv_cond')):
+                assert m[f'{name}_lo'][k] - 1e-12 <= exact[key] <= m[f'{name}_hi'][k] + 1e-12, (name, k)
+    # Both levels took part in the sweep: bounds (lo < hi) far from the thresholds, the
+    # measures themselves (lo = hi) near them.
+    assert (m['wrist_lo'] < m['wrist_hi']).any() and (m['wrist_lo'] == m['wrist_hi'])[ANCHOR_ROWS:].any()

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.engine.singularity import SING_MARGIN, ScreenUnavailable, SingularityScreen
+from rv12l_dynamics.engine.singularity import ScreenUnavailable, SingularityScreen, sure
 from rv12l_dynamics.robot.ik import geometric_branch
 
 if TYPE_CHECKING:
@@ -791,86 +791,89 @@ class JumpDetector:
         if branches is not None:
             need[1:] |= np.fromiter((branches[k] != branches[k - 1] for k in range(1, n_rows)), dtype=bool,
                                     count=n_rows - 1)
+        # Samples last from here: with the joints first, each operation runs along the samples
+        # (a (6,) threshold broadcast along rows of six, or any() across them, costs several
+        # times the whole row-wise pass). The same element-wise arithmetic as the exact check's.
+        q_t = np.ascontiguousarray(q.T)
         dt = t[1:] - t[:-1]
         if n_rows > 1:
             # Position jumps and wraps (the threshold as _check_positions computes it).
-            thr = np.minimum(self._pos_rel[None, :] * dt[:, None], self._pos_abs[None, :])
-            need[1:] |= (np.abs(q[1:] - q[:-1]) > thr).any(axis=1)
+            thr = np.minimum(self._pos_rel[:, None] * dt[None, :], self._pos_abs[:, None])
+            need[1:] |= (np.abs(q_t[:, 1:] - q_t[:, :-1]) > thr).any(axis=0)
         th = self.thresholds
         if self._geometry is not None:
-            need |= self._flip_candidates(q)
-        # (kind, on, off): `off` made only where the condition can be set (most blocks: nowhere).
+            need |= self._flip_candidates(q_t)
+        # (kind, on, off): (n, N) each; `off` made only where the condition can be set (most blocks: nowhere).
         levels: list[tuple[JumpKind, np.ndarray, Callable[[], np.ndarray]]] = []
-        inside_lim = self._half_range[None, :] - np.abs(q - self._mid[None, :])
-        levels.append((JumpKind.LIMIT_PROXIMITY, inside_lim < self._margin, lambda: inside_lim > self._margin_clear))
-        levels.append((JumpKind.JOINT_LIMIT, inside_lim < 0.0, lambda: inside_lim > self._viol_clear))
+        inside_lim = self._half_range[:, None] - np.abs(q_t - self._mid[:, None])
+        levels.append((JumpKind.LIMIT_PROXIMITY, inside_lim < self._margin[:, None],
+                       lambda: inside_lim > self._margin_clear[:, None]))
+        levels.append((JumpKind.JOINT_LIMIT, inside_lim < 0.0, lambda: inside_lim > self._viol_clear[:, None]))
         if qd is not None:
-            v = np.abs(qd)
-            levels.append((JumpKind.VELOCITY, v > self._vel, lambda: v < self._vel_clear))
+            v = np.abs(qd.T, order='C')
+            levels.append((JumpKind.VELOCITY, v > self._vel[:, None], lambda: v < self._vel_clear[:, None]))
         if qdd is not None:
-            a = np.abs(qdd)
-            levels.append((JumpKind.ACCELERATION, a > self._acc, lambda: a < self._acc_clear))
+            a = np.abs(qdd.T, order='C')
+            levels.append((JumpKind.ACCELERATION, a > self._acc[:, None], lambda: a < self._acc_clear[:, None]))
         if tau is not None:
             # Row 0 against the state's last torques, as _check_torques takes it (none: no rate).
-            absd = np.empty_like(tau)
-            np.abs(tau[1:] - tau[:-1], out=absd[1:])
+            tau_t = np.ascontiguousarray(tau.T)
+            absd = np.empty_like(tau_t)
+            np.abs(tau_t[:, 1:] - tau_t[:, :-1], out=absd[:, 1:])
             step_dt = np.empty(n_rows)
             step_dt[1:] = dt
             first = state.t_tau is not None
             if first:
-                np.abs(tau[0] - state.tau_prev, out=absd[0])
+                np.abs(tau_t[:, 0] - state.tau_prev, out=absd[:, 0])
                 step_dt[0] = t[0] - state.t_tau
             else:
-                absd[0] = 0.0
+                absd[:, 0] = 0.0
                 step_dt[0] = 1.0
-            need |= (absd > self._step).any(axis=1)
-            rate = absd / step_dt[:, None]
-            on_rate = rate > self._rate
+            need |= (absd > self._step[:, None]).any(axis=0)
+            rate = absd / step_dt[None, :]
+            on_rate = rate > self._rate[:, None]
             if not first:
-                on_rate[0] = False
+                on_rate[:, 0] = False
 
             def off_rate() -> np.ndarray:
-                off = rate < self._rate_clear
+                off = rate < self._rate_clear[:, None]
                 if not first:
-                    off[0] = False
+                    off[:, 0] = False
                 return off
             levels.append((JumpKind.TORQUE_RATE, on_rate, off_rate))
         for kind, on, off in levels:
             initial = state.active[kind]
             if initial.any() or on.any():
-                need |= _changes(on, off(), initial)
-        meas = self._screen_fk.measures(q, th)
-        eps = SING_MARGIN
-        sing = [('jacobian', th.jacobian_enter, th.jacobian_leave, meas['jacobian_lo'], meas['jacobian_hi'])]
-        if self._geometry is not None:
-            sing += [('wrist', th.wrist_enter_rad, th.wrist_leave_rad, meas['wrist'], meas['wrist']),
-                     ('elbow', th.elbow_enter_rad, th.elbow_leave_rad, meas['elbow'], meas['elbow']),
-                     ('shoulder', th.shoulder_enter_m, th.shoulder_leave_m, meas['shoulder'], meas['shoulder'])]
+                need |= _changes(on.T, off().T, initial)
+        screen = self._screen_fk
+        meas = screen.measures(q_t, th)  # an interval holding each measure, per sample
         singular = np.zeros(n_rows, dtype=bool)
-        for name, enter, leave, lo, hi in sing:
-            on, off = hi < enter - eps, lo > leave + eps  # surely in, surely out
-            unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
+        for name in screen.measures_of_arm:
+            on, off, unsure = sure(meas[f'{name}_lo'], meas[f'{name}_hi'], *screen.thresholds_of(name, th))
             initial = np.array([state.sing_active[name]])
-            singular |= unsure | _changes(on[:, None], off[:, None], initial)
+            if initial[0] or on.any():
+                singular |= _changes(on[:, None], off[:, None], initial)
             if not unsure.any():
                 continue
+            singular |= unsure
             # After an unsure sample the state is the exact check's: the next sure one is exact too.
-            sure = on | off
+            known = on | off
             last_unsure = np.maximum.accumulate(np.where(unsure, every, -1))
-            last_sure = np.maximum.accumulate(np.where(sure, every, -1))
-            singular[1:] |= sure[1:] & (last_unsure[:-1] > last_sure[:-1])
+            last_known = np.maximum.accumulate(np.where(known, every, -1))
+            singular[1:] |= known[1:] & (last_unsure[:-1] > last_known[:-1])
         need |= singular
         return np.flatnonzero(need), singular
 
-    def _flip_candidates(self, q: np.ndarray) -> np.ndarray:
-        """(N,) the samples of a block where _wrist_flip could find a flip, and after each
-        such one the samples up to the next one outside the band around q5 = 0 (a flip found
-        moves the anchor there). The test is _wrist_flip's, against the anchor each sample
-        would see if no flip were found: the last sample outside the band before it."""
+    def _flip_candidates(self, q_t: np.ndarray) -> np.ndarray:
+        """(N,) the samples of a block (q_t (n, N) rad, samples last) where _wrist_flip could
+        find a flip, and after each such one the samples up to the next one outside the band
+        around q5 = 0 (a flip found moves the anchor there). The test is _wrist_flip's, against
+        the anchor each sample would see if no flip were found: the last sample outside the
+        band before it."""
         th = self.thresholds
-        n_rows = q.shape[0]
+        n_rows = q_t.shape[1]
         rows = np.arange(n_rows)
-        q4, q5, q6 = q[:, 3], q[:, 4], q[:, 5]
+        q4, q5, q6 = q_t[3], q_t[4], q_t[5]
         outside = np.abs(q5) >= th.wrist_flip_zone_rad
         last_out = np.maximum.accumulate(np.where(outside, rows, -1))
         before = np.empty(n_rows, dtype=np.int64)  # the anchor's row before each sample; -1: the state's

@@ -1,11 +1,18 @@
-"""The singularity measures of the jump detector for many samples at once, approximately:
-a numpy forward kinematics of the whole block with the samples last, and an interval holding
-each Jacobian's inverse condition number. Only to decide where the exact per-sample
-measures (JumpDetector, Pinocchio) must run: a value within SING_MARGIN of a threshold, or
-an interval reaching one, sends its sample to the exact check.
+"""The singularity measures of the jump detector for many samples at once, as intervals that
+hold them. Only to decide where the exact per-sample measures (JumpDetector, Pinocchio) must
+run: an interval within SING_MARGIN of a threshold sends its sample to the exact check.
+
+Two levels. The first takes the measures every ANCHOR_ROWS-th sample (a numpy forward
+kinematics, and the Jacobian's singular values) and bounds the samples in between by how far
+the joints moved from the anchors either side: each measure, and the Jacobian, is Lipschitz
+in q with constants read from the chain's geometry (SingularityScreen.lipschitz). Where such
+a bound reaches a threshold, the second takes the measures of every sample of that run (the
+forward kinematics of each, and an interval holding each Jacobian's inverse condition number).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -21,6 +28,23 @@ SING_MARGIN = 1e-6
 """Margin (rad, m, or 1 for the inverse condition number) around the singularity thresholds
 within which the approximate measures send a sample to the exact detector. The numpy
 forward kinematics agrees with Pinocchio's to ~1e-14."""
+
+ANCHOR_ROWS = 32
+"""The first level takes the measures every ANCHOR_ROWS-th sample (and the last), and bounds
+the samples in between from the anchors either side (at 1 kHz: 16 ms at most from one)."""
+
+MEASURES = ('jacobian', 'wrist', 'elbow', 'shoulder')
+"""The measures, in the order of the columns of SingularityScreen.lipschitz."""
+
+
+def sure(lo: np.ndarray, hi: np.ndarray, enter: float, leave: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a measure held in [lo, hi] is surely below `enter` (the condition sets), surely
+    above `leave` (it clears), and where neither nor surely between them (the exact check
+    decides): (on, off, unsure), SING_MARGIN about each threshold."""
+    eps = SING_MARGIN
+    on, off = hi < enter - eps, lo > leave + eps
+    unsure = ((lo < enter + eps) & ~on) | ((hi > leave - eps) & ~off)
+    return on, off, unsure
 
 
 class ScreenUnavailable(Exception):
@@ -132,20 +156,138 @@ class SingularityScreen:
         self.nv = model.nv
         if self.nv != len(self.joints):
             raise ScreenUnavailable('the singularity screen needs one velocity per joint')
+        self.measures_of_arm = MEASURES if self.geo is not None else MEASURES[:1]
+        self.lipschitz = self._lipschitz()
 
-    def measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        """Per sample: wrist, elbow, shoulder (approximate values) and jacobian_lo, jacobian_hi
-        (an interval holding the inverse condition number)."""
-        rows = len(q)
-        parts = [self._measures(q[i:i + self.BLOCK], thresholds) for i in range(0, max(rows, 1), self.BLOCK)]
+    def _lipschitz(self) -> np.ndarray | None:
+        """L (nv, len(measures_of_arm)): between any two samples a and b, measure m changes by
+        at most sum_i L[i, m] |q_b,i - q_a,i| (rad, m, or for the Jacobian's column: the
+        Frobenius norm of J_b - J_a, J the scaled tool Jacobian), each L[i, m] bounding
+        |d measure / d q_i| everywhere (so along the straight path from a to b). None when the
+        chain is not the serial one these are derived for (every sample takes the second level).
+
+        Turning joint i by dθ turns what comes after it rigidly about its axis, which passes
+        through its frame's origin p_i: a direction after it by at most |dθ|, a point x by at
+        most dist(x, axis i) |dθ| <= |x - p_i| |dθ|; what comes before it does not move.
+        Bounds on distances are sums of the placements' lengths along the chain."""
+        n = len(self.joints)
+        if self.tool_joint != n or any(parent != j or iq != j for j, (parent, *_, iq) in enumerate(self.joints)):
+            return None
+        t = [np.zeros(3) if pp is None else pp for _, _, pp, *_ in self.joints]  # t[j - 1]: joint j's offset
+        rp = [np.eye(3) if r is None else r for _, r, *_ in self.joints]
+        axis = [a for *_, a, _, _, _ in self.joints]
+        length = [float(np.linalg.norm(x)) for x in t]
+        # rho[j - 1] >= |p_tool - p_j|.
+        rho = [sum(length[j:]) + float(np.linalg.norm(self.tool_p)) for j in range(1, n + 1)]
+        arm2 = self.arm ** 2
+        # Column j of J is (a_j x (p_tool - p_j) / arm, a_j). Joint i < j turns it whole (it moves
+        # by at most its norm, sqrt(1 + rho_j^2 / arm^2) per rad); joint i >= j moves only
+        # p_tool, by at most rho_i per rad, so its linear part by rho_i / arm.
+        jac = [math.sqrt(sum(1.0 + rho[j - 1] ** 2 / arm2 for j in range(i + 1, n + 1)) + i * rho[i - 1] ** 2 / arm2)
+               for i in range(1, n + 1)]
+        columns = [jac]
+        geo = self.geo
+        if geo is not None:
+            # (geometry of _WristGeometry: joints 2, 3, 5; axes of 4 and 6; n == 6). Wrist: the
+            # angle of the lines of axes 4 and 6. Joints 1-3 turn both, 4 turns axis 6 about
+            # axis 4, 6 turns it about itself: only 5 changes it, by at most |dq5|.
+            wrist = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+            # The wrist centre w = p5 + R5 c5 (c5 in joint 5's frame, c5 = c_par + c_perp about
+            # axis 5) moves with joint 5 by dist(w, axis 5) = |c_perp|, with joint 4 by
+            # dist(w, axis 4) <= |s_perp| + |c_perp|, s = t5 + Rp5 c_par in joint 4's frame, split
+            # about axis 4; not with joint 6.
+            c5 = np.asarray(geo.centre_in_j5, dtype=float)
+            c_par = (c5 @ axis[4]) * axis[4]
+            c_perp = float(np.linalg.norm(c5 - c_par))
+            s = t[4] + rp[4] @ c_par
+            s_par = (s @ axis[3]) * axis[3]
+            s_perp = float(np.linalg.norm(s - s_par))
+            moves4, moves5 = s_perp + c_perp, c_perp
+            # f = w - p3 = R3 (t4 + Rp4 R4(q4) (s + ...)): |f| between f_min and f_max.
+            f_min = float(np.linalg.norm(t[3] + rp[3] @ s_par)) - s_perp - c_perp
+            f_max = length[3] + float(np.linalg.norm(s)) + c_perp
+            if not f_min > 0.0:
+                return None
+            # Elbow: the angle of the lines of u = p3 - p2 and f. Joint 1 turns both, joint 2
+            # (p2 on its axis) both; joint 3 (p3 on its axis) turns f, by at most |dq3|; joints
+            # 4, 5 move w, turning f by at most |dw| / |f|.
+            elbow = [0.0, 0.0, 1.0, moves4 / f_min, moves5 / f_min, 0.0]
+            # Shoulder: the distance of w from axis 1, which joint 1 turns w about; joint 2 moves
+            # w by at most |w - p2| <= |t3| + f_max per rad, joint 3 by |f| <= f_max.
+            shoulder = [0.0, length[2] + f_max, f_max, moves4, moves5, 0.0]
+            columns += [wrist, elbow, shoulder]
+        return np.array(columns, dtype=float).T
+
+    def measures(self, q_t: np.ndarray, thresholds) -> dict[str, np.ndarray]:
+        """Per sample of q_t (nq, N) rad, samples last, an interval holding each measure:
+        jacobian_lo, jacobian_hi (the inverse condition number), wrist_lo, wrist_hi, ...
+        (those of measures_of_arm), (N,) each."""
+        rows = q_t.shape[1]
+        if self.lipschitz is None or rows <= 2 * ANCHOR_ROWS:
+            return self._runs(q_t, thresholds)
+        # First level: the measures at the anchors, bounds from them in between.
+        anchors = np.arange(0, rows, ANCHOR_ROWS)
+        if anchors[-1] != rows - 1:
+            anchors = np.append(anchors, rows - 1)
+        at = self._kinematics(q_t[:, anchors])
+        sv = np.linalg.svd(np.moveaxis(at.pop('jt'), -1, 0), compute_uv=False)
+        smin, smax = sv[:, -1], sv[:, 0]
+        before = np.arange(rows) // ANCHOR_ROWS
+        after = np.minimum(before + 1, len(anchors) - 1)
+        # How far each sample is from its anchors, per measure: sum_i L_i |q_i - q_anchor,i|.
+        reach = [self.lipschitz.T @ np.abs(q_t - q_t[:, anchors[side]]) for side in (before, after)]
+        out: dict[str, np.ndarray] = {}
+        unsure = np.zeros(rows, dtype=bool)
+        for col, name in enumerate(self.measures_of_arm):
+            lo = np.full(rows, -np.inf)
+            hi = np.full(rows, np.inf)
+            for side, d in zip((before, after), reach):
+                d = d[col]
+                if name == 'jacobian':
+                    # Weyl: each singular value moves at most |J - J_anchor|_2 <= d.
+                    s0, s1 = smin[side], smax[side]
+                    with np.errstate(divide='ignore', invalid='ignore'):
+                        lo_s = np.maximum(s0 - d, 0.0) / (s1 + d)
+                        hi_s = np.where(s1 - d > 0.0, (s0 + d) / (s1 - d), np.inf)
+                else:
+                    m = at[name][side]
+                    lo_s, hi_s = m - d, m + d
+                np.maximum(lo, lo_s, out=lo)
+                np.minimum(hi, hi_s, out=hi)
+            if name == 'jacobian':  # the anchors' own value, as the second level takes it
+                lo[anchors] = hi[anchors] = _inv_cond(sv)
+            out[f'{name}_lo'], out[f'{name}_hi'] = lo, hi
+            enter, leave = self.thresholds_of(name, thresholds)
+            unsure |= sure(lo, hi, enter, leave)[2]
+        if unsure.any():
+            # Second level, on the whole runs between two anchors where a bound reaches a threshold.
+            runs = np.unique(np.flatnonzero(unsure) // ANCHOR_ROWS)
+            idx = (runs[:, None] * ANCHOR_ROWS + np.arange(ANCHOR_ROWS)).reshape(-1)
+            idx = idx[idx < rows]
+            fine = self._runs(q_t[:, idx], thresholds)
+            for key, value in fine.items():
+                out[key][idx] = value
+        return out
+
+    def thresholds_of(self, name: str, thresholds) -> tuple[float, float]:
+        """(enter, leave) of measure `name` (MEASURES) in JumpThresholds."""
+        unit = {'jacobian': '', 'wrist': '_rad', 'elbow': '_rad', 'shoulder': '_m'}[name]
+        return getattr(thresholds, f'{name}_enter{unit}'), getattr(thresholds, f'{name}_leave{unit}')
+
+    def _runs(self, q_t: np.ndarray, thresholds) -> dict[str, np.ndarray]:
+        """The second level: every sample's forward kinematics, BLOCK samples a pass."""
+        rows = q_t.shape[1]
+        parts = [self._measures(q_t[:, i:i + self.BLOCK], thresholds) for i in range(0, max(rows, 1), self.BLOCK)]
         if len(parts) == 1:
             return parts[0]
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
-    def _measures(self, q: np.ndarray, thresholds) -> dict[str, np.ndarray]:
-        rows = len(q)
-        qt = np.ascontiguousarray(q.T)
-        sin_q, cos_q = np.sin(qt), np.cos(qt)
+    def _kinematics(self, q_t: np.ndarray) -> dict[str, np.ndarray]:
+        """The numpy forward kinematics of samples q_t (nq, N), samples last: 'jt' the scaled
+        tool Jacobians (6, nv, N), world axes, samples last; and the wrist, elbow, shoulder
+        measures (N,)."""
+        rows = q_t.shape[1]
+        sin_q, cos_q = np.sin(q_t), np.cos(q_t)
         # Forward kinematics with the samples last: rot[j] (3, 3, N), pos[j] (3, N), axes (3, N)
         rot: dict[int, np.ndarray] = {0: np.eye(3)[:, :, None]}
         pos: dict[int, np.ndarray] = {0: np.zeros((3, 1))}
@@ -191,31 +333,7 @@ class SingularityScreen:
             lin[...] = _cross(a, p_tool - pos[j])
             lin *= inv_arm
             jt[3:, j - 1] = a
-        out: dict[str, np.ndarray] = {}
-        # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
-        # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
-        # singular values are computed where that interval reaches a threshold.
-        enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
-        eps = SING_MARGIN
-
-        def straddles(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-            return ((lo < enter + eps) & (hi > enter - eps)) | ((lo < leave + eps) & (hi > leave - eps))
-
-        lo, hi = _inv_cond_interval(jt, SVD_ANCHOR)
-        need = straddles(lo, hi)
-        if need.any():
-            # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
-            # SVD_ANCHOR-sample runs (an interval as tight as both), then the exact values.
-            runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
-            at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
-            at = at[at < rows]
-            lo2, hi2 = _inv_cond_interval(jt[:, :, at], SVD_SUB)
-            lo[at] = np.maximum(lo[at], lo2)
-            hi[at] = np.minimum(hi[at], hi2)
-            idx = at[straddles(lo[at], hi[at])]
-            if len(idx):
-                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(np.moveaxis(jt[:, :, idx], -1, 0), compute_uv=False))
-        out['jacobian_lo'], out['jacobian_hi'] = lo, hi
+        out: dict[str, np.ndarray] = {'jt': jt}
         geo = self.geo
         if geo is not None:
             a4 = axes[geo.v4 + 1]
@@ -237,4 +355,35 @@ class SingularityScreen:
             along = a1 @ v
             o = v - along * a1[:, None]
             out['shoulder'] = np.sqrt((o * o).sum(0))
+        return out
+
+    def _measures(self, q_t: np.ndarray, thresholds) -> dict[str, np.ndarray]:
+        """The second level (see measures()) of samples q_t (nq, N): the wrist, elbow and
+        shoulder measures of each (lo = hi), and an interval holding the inverse condition number."""
+        out = self._kinematics(q_t)
+        jt = out.pop('jt')
+        rows = q_t.shape[1]
+        # Inverse condition number: exact singular values every SVD_ANCHOR-th sample, and in
+        # between Weyl's bound |s_i(J) - s_i(J_a)| <= |J - J_a|_F gives an interval; the
+        # singular values are computed where that interval reaches a threshold.
+        enter, leave = thresholds.jacobian_enter, thresholds.jacobian_leave
+        lo, hi = _inv_cond_interval(jt, SVD_ANCHOR)
+        need = sure(lo, hi, enter, leave)[2]
+        if need.any():
+            # Where an interval reaches a threshold: anchors every SVD_SUB-th sample of those
+            # SVD_ANCHOR-sample runs (an interval as tight as both), then the exact values.
+            runs = np.unique(np.flatnonzero(need) // SVD_ANCHOR)
+            at = (runs[:, None] * SVD_ANCHOR + np.arange(SVD_ANCHOR)).reshape(-1)
+            at = at[at < rows]
+            lo2, hi2 = _inv_cond_interval(jt[:, :, at], SVD_SUB)
+            lo[at] = np.maximum(lo[at], lo2)
+            hi[at] = np.minimum(hi[at], hi2)
+            idx = at[sure(lo[at], hi[at], enter, leave)[2]]
+            if len(idx):
+                lo[idx] = hi[idx] = _inv_cond(np.linalg.svd(np.moveaxis(jt[:, :, idx], -1, 0), compute_uv=False))
+        out['jacobian_lo'], out['jacobian_hi'] = lo, hi
+        for name in MEASURES[1:]:
+            if name in out:
+                value = out.pop(name)
+                out[f'{name}_lo'] = out[f'{name}_hi'] = value
         return out
