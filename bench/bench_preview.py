@@ -7,7 +7,9 @@ to make it active (install_trajectory). Timed for the paper's 5 s seam (points e
 stamped to start now, previewed at --rate (default 1 kHz), against the per-sample detector
 over the same rows in the same run (what a preview one sample at a time would cost).
 The CPU time of the thread (time.thread_time) is printed beside the wall time: on a loaded
-machine the wall time also counts the waits for a core.
+machine the wall time also counts the waits for a core; and the thread's minor page faults
+(getrusage). The C heap is kept as the tree's torque_node main() keeps it
+(rv12l_dynamics.heap.keep_heap, in the trees that have it).
 
 With --dds, the same trajectory over loopback DDS to a torque_node process (the tree on
 PYTHONPATH, or each --pythonpath tree in turn, --rounds times): from the publication of its
@@ -38,6 +40,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
 import statistics
 import time
 
@@ -97,21 +100,29 @@ def main() -> int:
     raw = serialize_message(msg)  # header stamp 0: starts when it comes
     if args.dds:
         return over_dds(args, raw, seam.q[0], robot.joint_names, len(seam.t_s))
+    try:  # as the tree's torque_node main() does (trees before it do not)
+        from rv12l_dynamics.heap import keep_heap
+    except ImportError:
+        heap = 'not kept (no rv12l_dynamics.heap)'
+    else:
+        heap = 'kept' if keep_heap() else 'not kept (no glibc)'
     config = PipelineConfig(control_rate_hz=args.rate, trajectory_velocity_margin=1e3,
                             preview_on_jump='reject' if args.hold_s > 0 else 'warn')
     p = TorquePipeline(robot, config)
     now = 100.0
     p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
     p.cycle(now)
-    total, preview, install, cpu = [], [], [], []
+    total, preview, install, cpu, faults = [], [], [], [], []
     for _ in range(args.repeats + 1):  # the first one warms up (imports, the worker's engine)
         now += duration_s + 5.0
         p.joint_state(robot.joint_names, seam.q[0], np.zeros(6), now, now)
+        f0 = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt
         t0, c0 = time.perf_counter(), time.thread_time()
         request = p.trajectory_request(now)
         traj = decode_joint_trajectory(raw, max_names=6, max_points=p.sampler.max_points)
         prepared = p.prepare_trajectory(request, traj)
         t1, c1 = time.perf_counter(), time.thread_time()
+        faults.append(resource.getrusage(resource.RUSAGE_THREAD).ru_minflt - f0)
         reason = p.install_trajectory(prepared, now)
         t2 = time.perf_counter()
         assert reason is None and prepared.preview is not None, reason
@@ -120,12 +131,12 @@ def main() -> int:
         preview.append(prepared.preview.elapsed_s)
         install.append(t2 - t1)
         p.cycle(now + duration_s + 1.0)  # past its end: the next one starts from rest
-    total, preview, install, cpu = total[1:], preview[1:], install[1:], cpu[1:]
+    total, preview, install, cpu, faults = total[1:], preview[1:], install[1:], cpu[1:], faults[1:]
     rows = prepared.preview.timeline.rows
     events = prepared.preview.events
     if args.hold_s > 0:
         print(f'# bench_preview --hold-s: the paper\'s seam held to {duration_s:g} s, previewed whole at {args.rate:g} Hz '
-              f'= {rows} rows; {args.repeats} repeats; load {load()}')
+              f'= {rows} rows; {args.repeats} repeats; load {load()}; C heap {heap}')
         print(f'  the evaluation (preview_plan): median {1e3 * statistics.median(preview):.1f} ms = '
               f'{1e3 * statistics.median(preview) / duration_s:.2f} ms per s of trajectory; thread CPU of the whole '
               f'preparation {1e3 * statistics.median(cpu) / duration_s:.2f} ms per s')
@@ -146,10 +157,11 @@ def main() -> int:
 
     print(f'# bench_preview: the paper\'s {paper.SEAM_DURATION_S:g} s seam ({len(seam.t_s)} points, '
           f'{"jumping" if args.jump else "smooth"} start) previewed at {args.rate:g} Hz = {rows} rows, '
-          f'{len(events)} events; {args.repeats} repeats; load {load()}')
+          f'{len(events)} events; {args.repeats} repeats; load {load()}; C heap {heap}')
     print(f'bytes -> preview (decode, validate, splines, steps, evaluation)  {ms(total)}')
     print(f'  the same, CPU time of the thread                                {ms(cpu)}')
     print(f'  of which the evaluation (preview_plan)                          {ms(preview)}')
+    print(f'  minor page faults of the thread, per preview                    median {statistics.median(faults):7.0f}')
     print(f'install_trajectory (the loop thread)                              {ms(install)}')
     print(f'per-sample detector alone over the same rows (1 run)          {1e3 * per_sample:9.2f} ms '
           f'({per_sample / statistics.median(preview):.1f} x the whole evaluation)')

@@ -8,6 +8,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from rv12l_dynamics.errors import Rv12lError
+from rv12l_dynamics.heap import keep_heap
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -34,6 +35,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     refused, with a one-line message)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    keep_heap()  # replay and plan evaluate in blocks: without page faults (heap.py)
     try:
         return int(args.run(args) or 0)
     except Rv12lError as err:

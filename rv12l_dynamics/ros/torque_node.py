@@ -35,6 +35,7 @@ from rv12l_dynamics.engine import diagnostics
 from rv12l_dynamics.engine import preview as preview_module
 from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
+from rv12l_dynamics.heap import keep_heap
 from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
 from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, JointStateDecoder, stamp_s, wrench_parts)
@@ -1112,6 +1113,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'torque_node: error: ROS 2 refused the arguments: {err}', file=sys.stderr)
         return 2
     node = None
+    keep_heap()  # each trajectory's preview, evaluated in blocks, without page faults (heap.py)
     try:
         _refuse_keys_given_twice(sys.argv if argv is None else argv)
         node = TorqueNode()
