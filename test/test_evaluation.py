@@ -48,7 +48,7 @@ def _motions(robot):
     # The elbow through its singularity (stretched at q3 = 0), then the wrist centre across axis
     # 1 (the shoulder's, near q3 = 1.31), the other joints moving: the screen's first level
     # decides the samples far from them, its second those near.
-    te = np.arange(0.0, 2.5 + dt / 2, dt)
+    te = np.arange(0.0, 4.5 + dt / 2, dt)  # over singularity.LEVEL1_MIN_ROWS samples
     u = te / te[-1]
     qe = np.tile([0.2, 0.6, 0.0, 0.3, 0.7, 0.1], (len(te), 1)) + u[:, None] * [0.3, 0.1, 0.0, 0.5, -0.2, -0.5]
     qe[:, 2] = np.interp(u, [0.0, 0.4, 1.0], [0.25, -0.25, 1.5])
@@ -211,7 +211,7 @@ def test_the_screen_bounds_how_far_each_measure_moves(name):
 
 
 def test_singularity_screen_holds_the_detector_measures(robot):
-    from rv12l_dynamics.engine.singularity import ANCHOR_ROWS, SingularityScreen
+    from rv12l_dynamics.engine.singularity import ANCHOR_ROWS, LEVEL1_MIN_ROWS, SingularityScreen
 
     det = JumpDetector(robot)
     screen = SingularityScreen(det)
@@ -220,7 +220,7 @@ def test_singularity_screen_holds_the_detector_measures(robot):
     jumpy[:50, 4] = rng.uniform(-0.05, 0.05, 50)  # near the wrist singularity
     # A smooth sweep of all joints through the wrist singularity (the first level decides the
     # runs far from it, the second those near a threshold).
-    u = np.linspace(0.0, 1.0, 40 * ANCHOR_ROWS + 7)[:, None]
+    u = np.linspace(0.0, 1.0, LEVEL1_MIN_ROWS + 7)[:, None]
     sweep = np.array([0.3, 0.2, -0.8, -1.0, 0.8, 0.5]) + u * np.array([0.5, 0.3, -0.4, 1.0, -1.1, -1.0])
     for q in (jumpy, sweep):
         m = screen.measures(np.ascontiguousarray(q.T), det.thresholds)

@@ -180,7 +180,11 @@ def step_segments(t_s: np.ndarray, segment: np.ndarray, generation: np.ndarray,
     if not steps:
         return None
     mine = generation == ours if ours is not None else np.ones(len(t_s), dtype=bool)
-    out = [steps.get(s) if o else None for s, o in zip(segment.tolist(), mine.tolist())]
+    # Most rows lie in no classified step: only the few that do are looked up.
+    out: list[StepClass | None] = [None] * len(t_s)
+    at = np.flatnonzero(mine & np.isin(segment, np.fromiter(steps, dtype=np.int64, count=len(steps))))
+    for k, s in zip(at.tolist(), segment[at].tolist()):
+        out[k] = steps[s]
     for c in steps.values():
         over = np.flatnonzero((t_s[1:] > c.begin_s) & (t_s[:-1] < c.end_s)) + 1
         for k in over.tolist():

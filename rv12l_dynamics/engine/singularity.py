@@ -33,6 +33,13 @@ ANCHOR_ROWS = 32
 """The first level takes the measures every ANCHOR_ROWS-th sample (and the last), and bounds
 the samples in between from the anchors either side (at 1 kHz: 16 ms at most from one)."""
 
+LEVEL1_MIN_ROWS = 4096
+"""Blocks shorter than this take the second level only. The first level's anchors cost a
+fixed ~1 ms a block (numpy calls on a few dozen samples) and its bounds ~0.5 us a sample:
+measured on replay's blocks of a 300 s bag (~1000 rows each, a third of them near a
+threshold), the first level cost 2.2 us a row against 1.4 for the second alone; the two were
+even at 4000 rows; on the paper's seam (5002 rows, far from every threshold) 1.8 ms against 8."""
+
 MEASURES = ('jacobian', 'wrist', 'elbow', 'shoulder')
 """The measures, in the order of the columns of SingularityScreen.lipschitz."""
 
@@ -223,7 +230,7 @@ class SingularityScreen:
         jacobian_lo, jacobian_hi (the inverse condition number), wrist_lo, wrist_hi, ...
         (those of measures_of_arm), (N,) each."""
         rows = q_t.shape[1]
-        if self.lipschitz is None or rows <= 2 * ANCHOR_ROWS:
+        if self.lipschitz is None or rows < LEVEL1_MIN_ROWS:
             return self._runs(q_t, thresholds)
         # First level: the measures at the anchors, bounds from them in between.
         anchors = np.arange(0, rows, ANCHOR_ROWS)
