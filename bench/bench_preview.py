@@ -421,14 +421,15 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     marks = [line.split()[1:3] for line in log if line.startswith('PREVIEW_STAGE ')]
     out = []
     for k in range(1, args.repeats + 1):
-        # The stages of trajectory k: from the first `taken` after its publication until the
-        # next publication (each stage's first; the worker's CPU the one after its start).
+        # The stages of trajectory k: from the first `taken` after its publication (or, a tree
+        # whose trajectory receiver process takes it, the worker's start) until the next
+        # publication (each stage's first; the worker's CPU the one after its start).
         s: dict[str, float] = {'sent': sent[k], 'received': lat[k]}
         end = sent[k + 1] if k + 1 < len(sent) else math.inf
         window = False
         for name, value in marks:
             v = float(value)
-            if name == 'taken' and sent[k] <= v < end:
+            if name in ('taken', 'worker_start') and sent[k] <= v < end:
                 window = True
             elif name != 'worker_cpu_s' and not (sent[k] <= v < end):
                 if window and v >= end:
