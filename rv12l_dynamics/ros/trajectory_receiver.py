@@ -220,8 +220,14 @@ class TrajectoryReceiver:
         if proc is None or proc.poll() is not None:
             return
         try:
-            with self._stdin_lock:
+            # The worker may be writing a trajectory for the controller that the receiver does
+            # not read (stuck): then it is killed, which ends that write too.
+            if not self._stdin_lock.acquire(timeout=timeout_s):
+                raise subprocess.TimeoutExpired(proc.args, timeout_s)
+            try:
                 proc.stdin.close()
+            finally:
+                self._stdin_lock.release()
             proc.wait(timeout_s)
         except (OSError, subprocess.TimeoutExpired):
             proc.kill()
