@@ -217,6 +217,19 @@ class Peer:
             time.sleep(period_s)
         return predicate()
 
+    def call(self, request: Callable, tries: int = 3, each_s: float = 10.0):
+        """request(): a service call's future (a parameter service's: asking again is
+        harmless); its result. Asked again when no answer comes within each_s: Fast DDS's
+        service drops its response when the client's response reader is not matched yet,
+        100 ms after the request came (ros2/ros2#1253). wait_for_service does not wait for that
+        match, and on a loaded machine it came later: a first request was never answered
+        (test_node_safety beside CPU-bound work)."""
+        for _ in range(tries):
+            future = request()
+            if self.wait_for(future.done, each_s):
+                return future.result()
+        raise AssertionError(f'no answer to {tries} requests, {each_s:g} s each')
+
     def close(self) -> None:
         # The spin thread must be out of spin_once before the node goes: destroying a node an
         # executor is still waiting on crashed the test process (rclpy, under load). A thread

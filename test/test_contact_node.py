@@ -161,17 +161,14 @@ def test_a_threshold_fraction_that_would_not_apply_is_refused(ros_env):
 
         getter = cell.peer.node.create_client(GetParameters, '/torque_node/get_parameters')
         assert getter.wait_for_service(timeout_sec=10.0)
-        got = getter.call_async(GetParameters.Request(names=['contact.threshold_nm']))
-        assert cell.peer.wait_for(got.done, 10.0)
+        got = cell.peer.call(lambda: getter.call_async(GetParameters.Request(names=['contact.threshold_nm'])))
         # (the node answering is the one this test started, not another in the domain)
-        assert list(got.result().values[0].double_array_value) == [50.0, 100.0, 40.0, 8.0, 8.0, 4.0]
+        assert list(got.values[0].double_array_value) == [50.0, 100.0, 40.0, 8.0, 8.0, 4.0]
         client = cell.peer.node.create_client(SetParameters, '/torque_node/set_parameters')
         assert client.wait_for_service(timeout_sec=10.0)
         value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.01)
-        future = client.call_async(SetParameters.Request(
-            parameters=[ParameterMsg(name='contact.threshold_fraction', value=value)]))
-        assert cell.peer.wait_for(future.done, 10.0)
-        result = future.result().results[0]
+        result = cell.peer.call(lambda: client.call_async(SetParameters.Request(
+            parameters=[ParameterMsg(name='contact.threshold_fraction', value=value)]))).results[0]
         assert not result.successful and 'contact.threshold_nm gives the thresholds' in result.reason, cell.node.output()
     finally:
         cell.close()

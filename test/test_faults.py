@@ -506,9 +506,9 @@ def parameter_client(peer):
     return client
 
 
-def call(peer, future):
-    assert peer.wait_for(future.done, 10)
-    return future.result()
+def call(peer, request):
+    """request(): a parameter service call's future; its result (Peer.call: asked again if lost)."""
+    return peer.call(request)
 
 
 INVALID = [
@@ -537,16 +537,16 @@ def test_invalid_runtime_parameters_are_refused(rig, dyn):
     rig.wait_output(expected)
     client = parameter_client(rig.peer)
     names = sorted({n for n, _ in INVALID})
-    before = {n: v for n, v in zip(names, call(rig.peer, client.get_parameters(names)).values)}
+    before = {n: v for n, v in zip(names, call(rig.peer, lambda: client.get_parameters(names)).values)}
     reasons = {}
     for name, value in INVALID:
-        res = call(rig.peer, client.set_parameters([Parameter(name, value=value)])).results[0]
+        res = call(rig.peer, lambda: client.set_parameters([Parameter(name, value=value)])).results[0]
         assert not res.successful, (name, value)
         assert res.reason, (name, value)
         reasons[f'{name}={value!r}'] = res.reason
-    after = {n: v for n, v in zip(names, call(rig.peer, client.get_parameters(names)).values)}
+    after = {n: v for n, v in zip(names, call(rig.peer, lambda: client.get_parameters(names)).values)}
     assert after == before
-    batch = call(rig.peer, client.set_parameters_atomically(
+    batch = call(rig.peer, lambda: client.set_parameters_atomically(
         [Parameter('payload.mass_kg', value=4.0), Parameter('payload.com_m', value=[0.0])])).result
     assert not batch.successful and 'payload.com_m' in batch.reason, batch
     time.sleep(0.2)
@@ -558,7 +558,7 @@ def test_invalid_runtime_parameters_are_refused(rig, dyn):
     # not their container.
     assert 'must be 3 finite numbers' in reasons['payload.com_m=[0.0, 0.1]'], reasons
     assert 'every value must be >= 0' in reasons['payload.inertia_kgm2=[0.1, -0.1, 0.1]'], reasons
-    ok = call(rig.peer, client.set_parameters([Parameter('payload.mass_kg', value=6.0),
+    ok = call(rig.peer, lambda: client.set_parameters([Parameter('payload.mass_kg', value=6.0),
                                                Parameter('payload.com_m', value=[0.0, 0.05, 0.2])])).results
     assert all(x.successful for x in ok), ok
     from rv12l_dynamics.robot.payload import Payload

@@ -28,7 +28,7 @@ def rig(ros_env):
 
 def set_one(rig, name, value):
     client = parameter_client(rig.peer)
-    return call(rig.peer, client.set_parameters([Parameter(name, value=value)])).results[0]
+    return call(rig.peer, lambda: client.set_parameters([Parameter(name, value=value)])).results[0]
 
 
 def wait_efforts_after(rig, t0, n=20):
@@ -97,7 +97,7 @@ def test_use_sim_time_cannot_be_switched_on_at_run_time(rig):
     res = set_one(rig, 'use_sim_time', True)
     assert not res.successful and 'use_sim_time is fixed at start-up' in res.reason, res
     client = parameter_client(rig.peer)
-    value = call(rig.peer, client.get_parameters(['use_sim_time'])).values[0]
+    value = call(rig.peer, lambda: client.get_parameters(['use_sim_time'])).values[0]
     assert value.bool_value is False
     t0 = time.monotonic()
     time.sleep(0.5)

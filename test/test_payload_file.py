@@ -100,9 +100,8 @@ def test_torque_node_commands_the_torch_of_the_payload_file_and_keeps_it(robot, 
         client = peer.node.create_client(SetParameters, '/torque_node/set_parameters')
         assert client.wait_for_service(timeout_sec=10.0)
         value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=12.0)
-        future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(name='payload.mass_kg', value=value)]))
-        assert peer.wait_for(future.done, 10.0)
-        result = future.result().results[0]
+        result = peer.call(lambda: client.call_async(SetParameters.Request(
+            parameters=[ParameterMsg(name='payload.mass_kg', value=value)]))).results[0]
         assert not result.successful and 'payload_file' in result.reason, result.reason
     finally:
         peer.close()

@@ -440,7 +440,7 @@ def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 15, 0.005)
     continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
                   and level(s) >= 1 and 'event.t_s' in values(s)]
-    assert continuity, 'no trajectory-continuity warning for the branch flip'
+    assert continuity, f'no trajectory-continuity warning for the branch flip; the node said:\n{cell.node.output()}'
     first = continuity[0]
     event_t = float(values(first)['event.t_s'])
     # The spline between the two samples either side of the flip carries it; the detector
@@ -723,9 +723,8 @@ def set_parameters(peer, **params):
 
     client = AsyncParameterClient(peer.node, 'torque_node')
     assert client.wait_for_services(timeout_sec=10.0)
-    future = client.set_parameters([Parameter(k.replace('__', '.'), value=v) for k, v in params.items()])
-    assert peer.wait_for(future.done, 10)
-    return future.result().results
+    return peer.call(lambda: client.set_parameters([Parameter(k.replace('__', '.'), value=v)
+                                                    for k, v in params.items()])).results
 
 
 def get_parameter_types(peer, *names):
@@ -734,9 +733,7 @@ def get_parameter_types(peer, *names):
 
     client = AsyncParameterClient(peer.node, 'torque_node')
     assert client.wait_for_services(timeout_sec=10.0)
-    future = client.get_parameters(list(names))
-    assert peer.wait_for(future.done, 10)
-    return [v.type for v in future.result().values]
+    return [v.type for v in peer.call(lambda: client.get_parameters(list(names))).values]
 
 
 def test_runtime_parameters_are_validated(cell, dyn, robot):
