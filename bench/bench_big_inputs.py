@@ -235,6 +235,8 @@ def main() -> int:
                         help='SCHED_FIFO priority of the node (thread_priority) and of the peer that stamps '
                              'the commands: other work on the machine then delays neither (0: normal scheduling)')
     args = parser.parse_args()
+    if args.log:
+        Path(args.log).mkdir(parents=True, exist_ok=True)  # (it opened a log in a folder not made)
     if args.cmd == 'peer':
         return run_peer(args)
     trees = args.pythonpath or [str(HERE.parent.parent)]
