@@ -78,13 +78,14 @@ def test_joint_state_decoder_reads_what_rclpy_serializes():
             msg = deserialize_message(raw, JointState)
             assert got is not None
             assert got[0] == tuple(msg.name)
-            assert got[1].tobytes() == np.asarray(msg.position, float).tobytes()
-            assert got[2].tobytes() == np.asarray(msg.velocity, float).tobytes()
+            # (Tuples of Python floats: the same doubles, bit for bit.)
+            assert np.asarray(got[1], float).tobytes() == np.asarray(msg.position, float).tobytes()
+            assert np.asarray(got[2], float).tobytes() == np.asarray(msg.velocity, float).tobytes()
             assert got[3] == stamp_s(msg.header.stamp)
 
 
 def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
-    from rv12l_dynamics.engine.messages import JointStateDecoder
+    from rv12l_dynamics.engine.messages import FLOATS_AS_PYTHON, JointStateDecoder
 
     dec = JointStateDecoder()
     six = [f'joint_{i}' for i in range(1, 7)]
@@ -94,6 +95,11 @@ def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
     assert dec.decode(rclpy_joint_state(renamed, np.ones(6), np.zeros(6)))[0] == tuple(renamed)
     nan = dec.decode(rclpy_joint_state(six, [np.nan] * 6, np.zeros(6)))
     assert np.isnan(nan[1]).all()  # decoded as sent: the pipeline rejects it
+    # More values than FLOATS_AS_PYTHON: a numpy view of the bytes, the same doubles.
+    many = [f'j{i}' for i in range(FLOATS_AS_PYTHON + 1)]
+    long = dec.decode(rclpy_joint_state(many, np.arange(len(many), dtype=float), np.ones(len(many))))
+    assert isinstance(long[1], np.ndarray) and long[1].tolist() == list(range(len(many)))
+    assert type(dec.decode(rclpy_joint_state(six, np.ones(6), np.zeros(6)))[1]) is tuple
     raw = rclpy_joint_state(six, np.ones(6), np.zeros(6))
     assert dec.decode(raw[:40]) is None  # truncated
     assert dec.decode(b'\x00\x00' + raw[2:]) is None  # big-endian encapsulation: rclpy decodes those
@@ -102,7 +108,7 @@ def test_joint_state_decoder_notices_a_changed_layout_and_refuses_other_bytes():
     # rosbags' serializer writes no end padding; both are read.
     ts_raw = bytes(TS.serialize_cdr(joint_state((5, 6), np.arange(6.0), np.ones(6), []), 'sensor_msgs/msg/JointState'))
     got = dec.decode(ts_raw)
-    assert got[1].tolist() == list(np.arange(6.0)) and got[3] == 5 + 6e-9
+    assert list(got[1]) == list(np.arange(6.0)) and got[3] == 5 + 6e-9
 
 
 # -- trajectory_msgs/JointTrajectory from its CDR bytes ------------------------------------

@@ -7,6 +7,7 @@ numbers whether it came over DDS or out of a bag. Nothing here imports ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import operator
 import struct
 from typing import TYPE_CHECKING, Any
 
@@ -15,7 +16,7 @@ import numpy as np
 from rv12l_dynamics.engine.trajectory import JointTrajectoryData, TrajectoryError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
 
     from rv12l_dynamics.engine.annotate import AnnotatedTrajectory
 
@@ -356,7 +357,10 @@ class SerializedTemplate:
 
     def set_stamp_ns(self, t_ns: int) -> None:
         """Header stamp from integer nanoseconds (as rclpy's Time.to_msg())."""
-        self._stamp[0], self._stamp[1] = divmod(t_ns, 1_000_000_000)
+        if self._stamp is None:
+            raise ValueError('the template has no header stamp')
+        # (Packed into the buffer as the view's two uint32: its two stores cost three times more.)
+        _STAMP_UINT32.pack_into(self.buf, 4, *divmod(t_ns, 1_000_000_000))
 
     def bytes(self) -> bytes:
         return bytes(self.buf)
@@ -446,6 +450,29 @@ class JointStateLayout:
 
 _NO_EFFORT = np.zeros(0)
 _NO_EFFORT.flags.writeable = False
+_STAMP = struct.Struct('<iI')
+_STAMP_UINT32 = struct.Struct('<II')
+
+FLOATS_AS_PYTHON = 64
+"""joint_states arrays of at most this many values are decoded as tuples of Python floats (a
+driver's 6 to some dozens of joints); longer ones as numpy views of the bytes (no copy)."""
+
+
+class _FloatView:
+    """struct.Struct's unpack_from for a long float64 array: a numpy view of the bytes."""
+
+    def __init__(self, count: int) -> None:
+        self.count = count
+
+    def unpack_from(self, raw: bytes, offset: int) -> np.ndarray:
+        return np.frombuffer(raw, '<f8', self.count, offset)
+
+
+def _float_reader(count: int) -> struct.Struct | _FloatView:
+    return struct.Struct(f'<{count}d') if count <= FLOATS_AS_PYTHON else _FloatView(count)
+
+
+_NO_FLOATS = _float_reader(0)
 
 
 class JointStateDecoder:
@@ -461,28 +488,27 @@ class JointStateDecoder:
 
     def __init__(self) -> None:
         self._size = -1
-        self._runs: tuple[tuple[int, int, bytes], ...] = ()
+        # The layout's meaningful bytes: the runs of them taken out of a message by one C call
+        # (operator.itemgetter of their slices; a Python loop over the runs cost half as much
+        # again), and the known layout's.
+        self._fixed_of = operator.itemgetter(slice(0, 0), slice(0, 0))
+        self._fixed: tuple[bytes, ...] = (b'-',)
         self._names: tuple[str, ...] = ()
-        self._arrays: tuple[tuple[int, int], tuple[int, int]] = ((0, 0), (0, 0))
+        # The position and velocity arrays: the reader of their floats each, and where they start.
+        self._arrays: tuple = (_NO_FLOATS, 0, _NO_FLOATS, 0)
         self._effort: tuple[int, int] = (0, 0)
 
-    def decode(self, raw: bytes) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, float] | None:
-        """(names, position rad, velocity rad/s, header stamp s) of the message; None if the
+    def decode(self, raw: bytes) -> tuple[tuple[str, ...], Sequence[float], Sequence[float], float] | None:
+        """(names, position rad, velocity rad/s, header stamp s) of the message, the arrays as
+        tuples of Python floats (struct's unpack: a third of np.frombuffer's cost, and the
+        pipeline checks Python numbers; numpy views beyond FLOATS_AS_PYTHON values); None if the
         bytes are not little-endian plain CDR of a JointState (decode it another way)."""
-        if len(raw) != self._size or not self._known(raw):
+        if len(raw) != self._size or self._fixed_of(raw) != self._fixed:
             if not self._learn(raw):
                 return None
-        sec, nanosec = struct.unpack_from('<iI', raw, 4)
-        (n_pos, o_pos), (n_vel, o_vel) = self._arrays
-        return (self._names, np.frombuffer(raw, '<f8', n_pos, o_pos), np.frombuffer(raw, '<f8', n_vel, o_vel),
-                sec + nanosec * 1e-9)
-
-    def _known(self, raw: bytes) -> bool:
-        """Its meaningful bytes are the known layout's (a loop: any() over a generator costs more)."""
-        for a, b, known in self._runs:
-            if raw[a:b] != known:
-                return False
-        return True
+        sec, nanosec = _STAMP.unpack_from(raw, 4)
+        pos, o_pos, vel, o_vel = self._arrays
+        return self._names, pos.unpack_from(raw, o_pos), vel.unpack_from(raw, o_vel), sec + nanosec * 1e-9
 
     def effort(self, raw: bytes) -> np.ndarray:
         """The effort array (N m) of the message decode() read last (empty when it has none)."""
@@ -494,7 +520,11 @@ class JointStateDecoder:
             lay = JointStateLayout.parse(raw)
         except ValueError:
             return False
-        self._size, self._runs, self._names = lay.size, lay.fixed_runs(raw), lay.names
-        self._arrays = ((lay.counts[0], lay.offsets[0]), (lay.counts[1], lay.offsets[1]))
+        runs = lay.fixed_runs(raw)
+        # (Two slices at least: itemgetter of one returns the slice, not a tuple of it.)
+        self._fixed_of = operator.itemgetter(slice(0, 0), *(slice(a, b) for a, b, _ in runs))
+        self._fixed = (b'', *(known for _, _, known in runs))
+        self._size, self._names = lay.size, lay.names
+        self._arrays = (_float_reader(lay.counts[0]), lay.offsets[0], _float_reader(lay.counts[1]), lay.offsets[1])
         self._effort = (lay.counts[2], lay.offsets[2])
         return True

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import struct
 import threading
 from typing import TYPE_CHECKING
 
@@ -144,6 +145,7 @@ class CycleResult:
         breakdown: The eq. 2 breakdown (before clamping), or the function that computes it
             (read `terms`: the breakdown costs three more Pinocchio calls, made only if asked).
         clamped: Per joint, True where the torque was beyond its effort limit.
+        any_clamped: Whether any is (the diagnostics schedule's test, no look at the array).
         events: Jump events first detected this cycle (filled by TorquePipeline.check, or
             by command() from the trajectory's preview: see `predicted`).
         unchecked: True between command() and check(): the jump detector has yet to see
@@ -174,6 +176,7 @@ class CycleResult:
     step: StepClass | None = None
     origin_s: float | None = None
     predicted: bool = False
+    any_clamped: bool = False
 
     @property
     def terms(self) -> TorqueTerms | None:
@@ -199,6 +202,7 @@ class TorquePipeline:
         n = robot.nq
         self.q_meas = np.zeros(n)
         self.qd_meas = np.zeros(n)
+        self._pack_state = struct.Struct(f'={n}d')  # n native doubles: q_meas's, qd_meas's
         self.have_state = False
         self.state_stamp_s = -math.inf
         self.state_arrival_s = -math.inf
@@ -317,27 +321,38 @@ class TorquePipeline:
             self.joint_states_not_the_arm += 1
             return None
         try:
-            if self._names_cache is None or self._names_cache[0] != key:
-                if not set(self.robot.joint_names).intersection(key):
-                    self._not_the_arm = key
-                    self.joint_states_not_the_arm += 1
-                    return None
-            idx = self._joint_index(key)
-            if len(position) != len(key):
-                raise InputError(f'{len(position)} positions for {len(key)} names')
-            if len(velocity) not in (0, len(key)):
-                raise InputError(f'{len(velocity)} velocities for {len(key)} names')
-            q = np.asarray(position, dtype=float)
-            qd = np.asarray(velocity, dtype=float) if len(velocity) else self._zero
-            if idx is not None:
-                q = q[idx]
-                qd = qd[idx] if len(velocity) else qd
+            cache = self._names_cache
+            if cache is not None and cache[0] is key:
+                idx = cache[1]  # (JointStateDecoder's names: one tuple while the layout holds)
+            else:
+                if cache is None or cache[0] != key:
+                    if not set(self.robot.joint_names).intersection(key):
+                        self._not_the_arm = key
+                        self.joint_states_not_the_arm += 1
+                        return None
+                idx = self._joint_index(key)
+            n, n_vel = len(key), len(velocity)
+            if len(position) != n:
+                raise InputError(f'{len(position)} positions for {n} names')
+            if n_vel not in (0, n):
+                raise InputError(f'{n_vel} velocities for {n} names')
+            if idx is None and type(position) is tuple and type(velocity) is tuple:
+                # Python floats in model order (JointStateDecoder's): checked as they are, taken
+                # into q_meas by _take_joint_state, no array of their own made.
+                q, qd = position, velocity if n_vel else self._zero
+                q_values, qd_values = position, velocity
+            else:
+                q = np.asarray(position, dtype=float)
+                qd = np.asarray(velocity, dtype=float) if n_vel else self._zero
+                if idx is not None:
+                    q = q[idx]
+                    qd = qd[idx] if n_vel else qd
+                q_values, qd_values = q.tolist(), qd.tolist()
             # The common case in Python numbers (numpy's calls on 6 values cost ~10 times more):
             # every position within its limits and the margin, so finite, and the velocities'
             # sum finite, so each; anything else goes through the checks that say what is wrong.
-            if not (self._inside_margin(q.tolist()) and math.isfinite(sum(qd.tolist()))
-                    and math.isfinite(stamp_s)):
-                self._check_joint_state(q, qd, stamp_s)
+            if not (self._inside_margin(q_values) and math.isfinite(sum(qd_values)) and math.isfinite(stamp_s)):
+                self._check_joint_state(np.asarray(q, dtype=float), np.asarray(qd, dtype=float), stamp_s)
         except InputError as err:
             self._names_cache = None
             return self._fault('joint_states', f'joint_states rejected: {err}', now_s)
@@ -386,8 +401,9 @@ class TorquePipeline:
                 + (', the last good state held' if self.have_state else '')
                 + degrees_hint(v, lim.lower_rad[i], lim.upper_rad[i]))
 
-    def _take_joint_state(self, q: np.ndarray, qd: np.ndarray, stamp_s: float, now_s: float) -> str | None:
-        """A valid state: kept unless its stamp is out of order (the reason then)."""
+    def _take_joint_state(self, q: Sequence[float], qd: Sequence[float], stamp_s: float, now_s: float) -> str | None:
+        """A valid state (model order, rad and rad/s: arrays, or Python floats): kept unless its
+        stamp is out of order (the reason then)."""
         if stamp_s > now_s + FUTURE_STAMP_S:
             return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is '
                                f'{stamp_s - now_s:.3f} s ahead of the node clock ({now_s:.6f} s); '
@@ -395,8 +411,16 @@ class TorquePipeline:
         if stamp_s < self.state_stamp_s and self.have_state:
             return self._fault('joint_states', f'joint_states rejected: stamp {stamp_s:.6f} s is older '
                                f'than the last one ({self.state_stamp_s:.6f} s)', now_s)
-        self.q_meas[:] = q
-        self.qd_meas[:] = qd
+        if type(q) is tuple:
+            # Python floats (joint_state()'s fast path) packed into the arrays' buffers: numpy's
+            # assignment of a tuple looks at each item's type first, several times the cost.
+            self._pack_state.pack_into(self.q_meas, 0, *q)
+        else:
+            self.q_meas[:] = q
+        if type(qd) is tuple:
+            self._pack_state.pack_into(self.qd_meas, 0, *qd)
+        else:
+            self.qd_meas[:] = qd
         self.have_state = True
         # A stamp slightly ahead orders the next ones from the node's time, not its own.
         self.state_stamp_s = min(stamp_s, now_s)
@@ -734,10 +758,6 @@ class TorquePipeline:
         beside CPU burners, states 2.3 s late.)"""
         return self._wrench_in_force(self.state_stamp_s, self.state_arrival_s)
 
-    def _wrench_now(self, now_s: float, report: bool = True) -> tuple[np.ndarray | None, str]:
-        """The process wrench in the torques of the cycle at now_s (s)."""
-        return self._wrench_in_force(now_s, now_s, report)
-
     def _wrench_in_force(self, stamp_s: float, arrival_s: float,
                          report: bool = False) -> tuple[np.ndarray | None, str]:
         """The wrench for a moment stamped stamp_s (s) that came (or is now) at arrival_s (s);
@@ -792,7 +812,8 @@ class TorquePipeline:
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
         self._clock_s = now_s
-        if 'clock' in self.faults:
+        faults = self.faults  # (empty in most cycles: one test for the three looks below)
+        if faults and 'clock' in faults:
             self._clear('clock', now_s)
         stale_state = self.joint_state_stale(now_s)
         # (Into an array of the cycle's own: its rows are the result's q, qd, qdd, not copied.)
@@ -825,7 +846,8 @@ class TorquePipeline:
                 return result
             q, qd, qdd, source = self.q_meas.copy(), self._zero.copy(), self._zero.copy(), 'gravity_hold'
         else:
-            self.faults.pop('freshness', None)
+            if faults:
+                faults.pop('freshness', None)
             self.stale_cause = None
             if use_traj:
                 q, qd, qdd = sample.q_rad, sample.qd_rad_s, sample.qdd_rad_s2
@@ -849,7 +871,7 @@ class TorquePipeline:
                 origin_s = origin if origin is not None else self.origin_s
             else:
                 q, qd, qdd, source = self.q_meas.copy(), self.qd_meas.copy(), self._zero.copy(), 'measured'
-        wrench, frame = self._wrench_now(now_s)
+        wrench, frame = self._wrench_in_force(now_s, now_s, report=True)  # the cycle's, now
         if source == 'gravity_hold':
             wrench = None
         if wrench is not None and np.any(wrench):
@@ -861,7 +883,7 @@ class TorquePipeline:
             self._served_s[sample.generation] = now_s
         dyn = self.dynamics
         tau_rnea = dyn.torque_unchecked(q, qd, qdd, wrench, frame)
-        if self.config.friction_feedforward and dyn.robot.friction is not None:
+        if cfg.friction_feedforward and dyn.robot.friction is not None:
             # An identified model's joint friction at the commanded velocity (the breakdown,
             # of the rigid-body torque, leaves it out).
             tau_rnea = tau_rnea + friction_torque(qd, *dyn.robot.friction)
@@ -885,19 +907,21 @@ class TorquePipeline:
                                  breakdown if tau_rnea is not None else None, self._no_clamp)
             self.last = result
             return result
-        if 'output' in self.faults:
+        if faults and 'output' in faults:
             self._clear('output', now_s)
         limits = cfg.effort_limits_nm
         tau = tau_rnea
         clamped = self._no_clamp
-        if self._beyond_limits(tau_list, limits):
+        beyond = self._beyond_limits(tau_list, limits)
+        if beyond:
             clamped = np.abs(tau) > limits
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
         result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped,
                              unchecked=source != 'gravity_hold' and predicted is None,
-                             tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s, predicted=predicted is not None)
+                             tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s, predicted=predicted is not None,
+                             any_clamped=beyond)
         if predicted is not None:
             self._serve(predicted, now_s, result)
         self.last = result
@@ -1029,7 +1053,7 @@ class TorquePipeline:
         if not finite.all():
             special |= ~finite
             q, qd, qdd = (np.where(finite[:, None], a, 0.0) for a in (q, qd, qdd))
-        live = None  # the cycles with a wrench in their torques (_wrench_now)
+        live = None  # the cycles with a wrench in their torques (command's _wrench_in_force)
         if wrench is not None:
             have = wrench_arrival_s > -math.inf
             w_age = np.maximum(now_s - wrench_stamp_s, now_s - wrench_arrival_s)
@@ -1108,7 +1132,8 @@ class TorquePipeline:
             True, 'trajectory' if cb.use[last] else 'measured', cb.tau_nm[last].copy(), cb.q_rad[last].copy(),
             cb.qd_rad_s[last].copy(), cb.qdd_rad_s2[last].copy(),
             TorqueTerms(**{k: v[last].copy() for k, v in cb.terms.items()}), cb.clamped[last].copy(), [],
-            tau_rnea_nm=cb.tau_rnea_nm[last].copy(), origin_s=origin, predicted=bool(cb.served[last] >= 0))
+            tau_rnea_nm=cb.tau_rnea_nm[last].copy(), origin_s=origin, predicted=bool(cb.served[last] >= 0),
+            any_clamped=bool(cb.any_clamped[last]))
         return n_cl
 
     # -- diagnostics ----------------------------------------------------------------------
@@ -1245,9 +1270,17 @@ class DiagnosticsSchedule:
         the effort-limits status. `new_incidents` holds the statuses of the incidents that
         started this cycle (the node logs them).
         """
-        clamped = True in result.clamped.tolist()  # (any(): ten times the cost on 6 values)
-        clamp_started = clamped and not self._was_clamped
-        self._was_clamped = clamped
+        clamped = result.any_clamped
+        was_clamped, self._was_clamped = self._was_clamped, clamped
+        nxt = self.next_s
+        if (not result.events and (was_clamped or not clamped) and nxt is not None
+                and nxt - self.period_s <= now_s < nxt):
+            # Nothing due, the case of most cycles: no event, no clamp starting, and the
+            # periodic set not yet due with the clock not gone back (one chained comparison).
+            if self.new_incidents:
+                self.new_incidents = []
+            return None
+        clamp_started = clamped and not was_clamped
         self.new_incidents = []
         started = diagnostics.started_incidents(pipeline.detector, result.events) if result.events else []
         statuses = None

@@ -6,6 +6,7 @@ import array
 from dataclasses import dataclass
 from enum import IntEnum
 import math
+import struct
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -477,24 +478,18 @@ def _fill_powers(flat, tau: float) -> None:
     """Rows of the powers (3, 6), given flat (18,): d^r/dtau^r of tau^j, so that
     powers @ coef = (q, qd, qdd).
 
-    Only the entries that depend on tau are written; the constant ones are set once.
-    (The sampler's flat buffer is an array.array: Python writes into it three times faster
-    than into a numpy array.)
+    All 18 written by one struct pack into the buffer (an array.array; twelve item stores cost
+    half as much again), the constant ones as _new_powers sets them.
     """
     t2 = tau * tau
     t3 = t2 * tau
-    flat[1] = tau
-    flat[2] = t2
-    flat[3] = t3
-    flat[4] = t2 * t2
-    flat[5] = t3 * t2
-    flat[8] = 2.0 * tau
-    flat[9] = 3.0 * t2
-    flat[10] = 4.0 * t3
-    flat[11] = 5.0 * t2 * t2
-    flat[15] = 6.0 * tau
-    flat[16] = 12.0 * t2
-    flat[17] = 20.0 * t3
+    _POWERS.pack_into(flat, 0,
+                      1.0, tau, t2, t3, t2 * t2, t3 * t2,
+                      0.0, 1.0, 2.0 * tau, 3.0 * t2, 4.0 * t3, 5.0 * t2 * t2,
+                      0.0, 0.0, 2.0, 6.0 * tau, 12.0 * t2, 20.0 * t3)
+
+
+_POWERS = struct.Struct('=18d')  # (native doubles: the array.array's)
 
 
 def _new_powers() -> tuple[array.array, np.ndarray]:
@@ -528,14 +523,15 @@ class _Plan:
     generations: np.ndarray  # (K,) int
     hint: int = -1
     # Segment `hint` as Python numbers: lower bound, upper bound, hold, origin, phase,
-    # segment, generation (numpy scalars cost several times more in the per-cycle sample).
-    cached: tuple = (math.inf, -math.inf, True, 0.0, Phase.FINISHED, 0, 0)
+    # segment, generation (numpy scalars cost several times more in the per-cycle sample),
+    # and its coefficients' view coef[hint] (an index less a cycle).
+    cached: tuple = (math.inf, -math.inf, True, 0.0, Phase.FINISHED, 0, 0, None)
 
     def segment(self, k: int) -> tuple:
         """Segment k's cached tuple (see `cached`), made the hint."""
         self.hint = k
         self.cached = (float(self.bounds[k]), float(self.bounds[k + 1]), bool(self.hold[k]), float(self.origins[k]),
-                       Phase(int(self.phases[k])), int(self.segments[k]), int(self.generations[k]))
+                       Phase(int(self.phases[k])), int(self.segments[k]), int(self.generations[k]), self.coef[k])
         return self.cached
 
 
@@ -765,7 +761,7 @@ class TrajectorySampler:
             raise TrajectoryError('no trajectory has been set')
         if not math.isfinite(t_s):
             raise TrajectoryError(f'sample time must be finite, got {t_s!r}')
-        lo, hi, hold, origin, phase, segment, generation = plan.cached
+        lo, hi, hold, origin, phase, segment, generation, coef = plan.cached
         # Control loops sample forward: try the cached segment and its successor first.
         if not (lo <= t_s < hi):
             bounds = plan.bounds
@@ -779,12 +775,13 @@ class TrajectorySampler:
                                                 0, plan.before_generation)
                     out[:] = plan.before
                     return TrajectorySample(out[0], out[1], out[2], Phase.BEFORE_START, 0, plan.before_generation)
-            lo, hi, hold, origin, phase, segment, generation = plan.segment(k)
+            lo, hi, hold, origin, phase, segment, generation, coef = plan.segment(k)
         _fill_powers(self._powers_flat, 0.0 if hold else t_s - origin)
+        # (np.matmul, a ufunc: np.dot's Python dispatcher is a call more; the same BLAS product.)
         if out is None:
-            np.dot(self._powers, plan.coef[plan.hint], out=self._out)
+            np.matmul(self._powers, coef, out=self._out)
             return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
-        np.dot(self._powers, plan.coef[plan.hint], out=out)
+        np.matmul(self._powers, coef, out=out)
         return TrajectorySample(out[0], out[1], out[2], phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -818,7 +815,7 @@ def sample_plan(plan: _Plan, times_s: np.ndarray) -> SampledBlock:
 
     The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
     _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS call
-    sample()'s np.dot makes, through a stacked matmul.
+    sample()'s np.matmul makes, stacked.
     """
     times = np.asarray(times_s, dtype=float).reshape(-1)
     k = np.searchsorted(plan.bounds, times, side='right') - 1
@@ -863,7 +860,7 @@ def _evaluate(plan: _Plan, t: float, out: np.ndarray) -> np.ndarray:
         return out
     flat, powers = _new_powers()  # (fresh: prepare() may run in another thread than sample())
     _fill_powers(flat, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
-    np.dot(powers, plan.coef[k], out=out)
+    np.matmul(powers, plan.coef[k], out=out)
     return out
 
 

@@ -200,17 +200,19 @@ _RAW_PUBLISH_RCLPY = ('7.1.',)
 
 
 def _raw_publish(pub):
-    """A callable publishing serialized bytes on `pub`: straight to rclpy's C++ publisher where the
-    installed rclpy is one this was read against (Publisher.publish() adds a context manager and two
-    isinstance() checks, ~1 us a cycle; the node destroys its publishers only after its cycles have
-    stopped), otherwise Publisher.publish."""
+    """A callable publishing a serialized message (bytes or a bytearray: an output template's
+    buffer, copied by the call) on `pub`: straight to rclpy's C++ publisher where the installed
+    rclpy is one this was read against (Publisher.publish() adds a context manager and two
+    isinstance() checks, ~1 us a cycle; its pybind11 std::string argument takes a bytearray, no
+    bytes() copy of our own; the node destroys its publishers only after its cycles have
+    stopped), otherwise Publisher.publish of its bytes."""
     try:
         from importlib.metadata import version
         known = version('ros-jazzy-rclpy').startswith(_RAW_PUBLISH_RCLPY)
     except Exception:  # noqa: BLE001 - a source install of rclpy has no such distribution
         known = False
     raw = getattr(pub.handle, 'publish_raw', None) if known else None
-    return raw if raw is not None else pub.publish
+    return raw if raw is not None else lambda message: pub.publish(bytes(message))
 
 
 class TorqueNode(Node):
@@ -238,7 +240,7 @@ class TorqueNode(Node):
         for spec in robot_parameters(self.robot):
             self._declare(spec)
         values = {name: spec.validate(self.get_parameter(name).value) for name, spec in self.table.items()}
-        self.values = values
+        self._set_values(values)
         # What the node started with: at run time limits may only be made stricter than this,
         # and use_sim_time not changed at all.
         self._start_up = dict(values, use_sim_time=self.get_parameter('use_sim_time').value)
@@ -325,6 +327,12 @@ class TorqueNode(Node):
         self._position_out, self._velocity_out, self._ff_effort_out = self._ff_raw.arrays
         self.terms_buf = self._terms_raw.arrays[0].reshape(len(TORQUE_TERMS), n)
         self._terms_rows = tuple(zip(TORQUE_TERMS, self.terms_buf))  # (term, its row's view)
+        self._publish_ff = _raw_publish(self.feedforward_pub)
+        self._publish_terms = _raw_publish(self.terms_pub)
+        # (Published as they are: the templates' buffers, patched in place.)
+        self._effort_buf, self._ff_buf, self._terms_buf = self._effort_raw.buf, self._ff_raw.buf, self._terms_raw.buf
+        # All the model's joints in model order (the default): the cycle's arrays go out unindexed.
+        self._command_all = isinstance(self._command_index, slice)
         self._name = self.get_name()
         self._clock_handle = self.get_clock().handle
         if not self._start_up['use_sim_time'] and self.get_clock().clock_type == ClockType.ROS_TIME:
@@ -401,6 +409,13 @@ class TorqueNode(Node):
             out.append(p)
         return out
 
+    def _set_values(self, values: dict) -> None:
+        """The parameters in force, and the two the cycle reads, as attributes (a dict lookup
+        each a cycle saved; the parameters change only here)."""
+        self.values = values
+        self._hardware_id = values['diagnostics.hardware_id']
+        self._max_message_bytes = values['inputs.max_message_bytes']
+
     def _pipeline_config(self, values):
         config = config_from_params(values, self.robot)
         # A long trajectory's preview is evaluated on ahead by the worker (keep_previews_ahead),
@@ -447,7 +462,7 @@ class TorqueNode(Node):
                 payload = payload_from_params(merged)
         except Rv12lError as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self.values = merged
+        self._set_values(merged)
         schedule = getattr(self, 'schedule', None)  # (not yet made while __init__ retypes integers)
         if schedule is not None and merged['diagnostics.period_s'] != schedule.period_s:
             schedule.set_period(merged['diagnostics.period_s'], self.now_s())
@@ -507,8 +522,7 @@ class TorqueNode(Node):
             logger.warn(reason)
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
-        if len(raw) > self.values['inputs.max_message_bytes'] and self._too_big(
-                'joint_states', raw, 'inputs.max_message_bytes'):
+        if len(raw) > self._max_message_bytes and self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
             return
         decoded = self._js_decoder.decode(raw)
         if decoded is None:  # not little-endian plain CDR: rclpy's conversion
@@ -521,14 +535,15 @@ class TorqueNode(Node):
             effort = msg.effort
         else:
             effort = self._js_decoder.effort(raw)
-        not_the_arm = self.pipeline.joint_states_not_the_arm
+        pipeline = self.pipeline
+        not_the_arm = pipeline.joint_states_not_the_arm
         now_ns = self.now_ns()  # the state's arrival, and the cycle it triggers (one clock read)
-        reason = self.pipeline.joint_state(*decoded, now_ns * 1e-9)
+        reason = pipeline.joint_state(*decoded, now_ns * 1e-9)
         if reason:  # (also on /diagnostics: input validation)
             self.get_logger().warn(reason, throttle_duration_sec=1.0)
-        elif self.contact is not None and self.pipeline.joint_states_not_the_arm == not_the_arm:
+        elif self.contact is not None and pipeline.joint_states_not_the_arm == not_the_arm:
             self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
-        if self.pipeline.pending_trajectory is not None:
+        if pipeline.pending_trajectory is not None:
             self._take_pending()  # the trajectory that waited for this first state, to the worker
         if self._triggered:
             self._on_cycle(now_ns)
@@ -771,15 +786,16 @@ class TorqueNode(Node):
         if now_ns is None:
             now_ns = self.now_ns()
         now_s = now_ns * 1e-9
-        result = self.pipeline.command(now_s)
+        pipeline = self.pipeline
+        result = pipeline.command(now_s)
+        idx = self._command_index
         if result.publish:
-            idx = self._command_index
             # (Not np.take(out=): into the message's unaligned floats it costs five times more.)
-            self._effort_out[:] = result.tau_nm[idx]
+            self._effort_out[:] = result.tau_nm if self._command_all else result.tau_nm[idx]
             if self._publish_effort is not None:
-                self._publish_effort(self._effort_raw.bytes())
+                self._publish_effort(self._effort_buf)
         if result.unchecked:  # (served by the preview: checked already)
-            self.pipeline.check(result, now_s)  # after the command is out: it changes no torque
+            pipeline.check(result, now_s)  # after the command is out: it changes no torque
         if start >= self._listen_next:
             self._listen_next = start + 1.0 / LISTENERS_PER_S
             self._ff_heard = self.feedforward_pub.get_subscription_count() > 0
@@ -787,22 +803,24 @@ class TorqueNode(Node):
         if result.publish and self.state_schedule.due(now_s):
             if self._ff_heard:
                 self._ff_raw.set_stamp_ns(now_ns)
-                self._position_out[:] = result.q_rad[idx]
-                self._velocity_out[:] = result.qd_rad_s[idx]
+                if self._command_all:
+                    self._position_out[:] = result.q_rad
+                    self._velocity_out[:] = result.qd_rad_s
+                else:
+                    self._position_out[:] = result.q_rad[idx]
+                    self._velocity_out[:] = result.qd_rad_s[idx]
                 self._ff_effort_out[:] = self._effort_out
-                self.feedforward_pub.publish(self._ff_raw.bytes())
+                self._publish_ff(self._ff_buf)
             if self._terms_heard:
                 terms = result.terms
                 for name, row in self._terms_rows:
                     row[:] = getattr(terms, name)[idx]
-                self.terms_pub.publish(self._terms_raw.bytes())
-        due = self.schedule.due(self.pipeline, result, now_s, self._name,
-                                self.values['diagnostics.hardware_id'])
+                self._publish_terms(self._terms_buf)
+        due = self.schedule.due(pipeline, result, now_s, self._name, self._hardware_id)
         if due is not None:
             statuses, periodic = due
             if periodic:
-                statuses.append(self.timer_stats.status(self._name, start,
-                                                        self.values['diagnostics.hardware_id']))
+                statuses.append(self.timer_stats.status(self._name, start, self._hardware_id))
                 statuses += (self._clock_status, self._publishers_status, *self._receiver_statuses())
                 if self.contact is not None:
                     statuses.append(self._contact_status())
