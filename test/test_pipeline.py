@@ -665,3 +665,34 @@ def test_the_wrench_of_a_state_is_judged_by_its_stamps_however_late_both_came(ro
     p2.tool_wrench(robot.base_link, force, [0.0, 0.0, 0.0], 100.0, 100.0)
     p2.joint_state(robot.joint_names, np.zeros(6), np.zeros(6), 100.002, 101.2)
     assert p2.wrench_of_state()[0] is None
+
+
+# -- joint_states as Python floats (JointStateDecoder's tuples) or as arrays: one outcome --
+
+@pytest.mark.parametrize('case', ['good', 'nan position', 'inf velocity', 'beyond margin', 'no velocity',
+                                  'huge velocities'])
+def test_joint_state_takes_tuples_as_it_takes_arrays(robot, case):
+    """The decoder's tuples of floats take joint_state()'s fast path (checked as Python numbers,
+    packed into q_meas): the same state kept, the same rejection, bit for bit, as arrays."""
+    q = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0]) + 1e-13 * np.arange(6)
+    qd = np.linspace(-0.3, 0.4, 6)
+    if case == 'nan position':
+        q[2] = np.nan
+    elif case == 'inf velocity':
+        qd[4] = np.inf
+    elif case == 'beyond margin':
+        q[1] = robot.limits.upper_rad[1] + 0.5
+    elif case == 'no velocity':
+        qd = np.zeros(0)
+    elif case == 'huge velocities':
+        qd = np.full(6, 1.7e308)  # their sum overflows: each is finite, the state is good
+    names = tuple(robot.joint_names)
+    outcomes = []
+    for position, velocity in ((q, qd), (tuple(q.tolist()), tuple(qd.tolist()))):
+        p = TorquePipeline(robot)
+        reason = p.joint_state(names, position, velocity, 1.0, 1.0)
+        outcomes.append((reason, p.have_state, p.q_meas.tobytes(), p.qd_meas.tobytes()))
+    assert outcomes[0] == outcomes[1]
+    assert (outcomes[0][0] is None) == (case in ('good', 'no velocity', 'huge velocities'))
+    if case == 'good':
+        assert outcomes[1][2] == q.tobytes() and outcomes[1][3] == qd.tobytes()

@@ -473,6 +473,7 @@ class LoopTimer:
         self.target_rate_hz = float(target_rate_hz)
         self.paced = paced
         self._period_s = 1.0 / self.target_rate_hz
+        self._late_gap_s = 1.5 * self._period_s  # a gap above it skipped cycles
         self._last_start: float | None = None
         self._window_start: float | None = None
         self._reset_window()
@@ -486,13 +487,14 @@ class LoopTimer:
 
     def cycle(self, start_s: float, end_s: float) -> None:
         """Record one cycle that began at start_s and finished its work at end_s (s)."""
-        if self._last_start is not None:
-            gap = start_s - self._last_start
-            if gap > 1.5 * self._period_s:
+        last = self._last_start
+        if last is not None:
+            gap = start_s - last
+            if gap > self._late_gap_s:
                 self._missed += round(gap / self._period_s) - 1
             if gap > self._longest_gap_s:
                 self._longest_gap_s = gap
-        if self._window_start is None:
+        elif self._window_start is None:  # (the first cycle: status() sets it from then on)
             self._window_start = start_s
         self._last_start = start_s
         busy = end_s - start_s

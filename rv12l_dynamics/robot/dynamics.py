@@ -77,6 +77,12 @@ class InverseDynamics:
         self._zero = np.zeros(robot.nq)
         # Below the diagonal of the joint-space inertia, for mass_matrix's symmetrising.
         self._lower = np.tril_indices(robot.nq, -1)
+        # Whether pin.rnea hands back a view of data.tau (refilled by the next call) rather than
+        # an array of its own, as Pinocchio 3's binding does (returned by value): seen on two
+        # calls, so that the per-cycle torque is copied only if it must be (~0.3 us a cycle).
+        first = pin.rnea(self.model, self.data, self._zero, self._zero, self._zero)
+        self._rnea_aliases = bool(np.shares_memory(first, pin.rnea(self.model, self.data, self._zero,
+                                                                   self._zero, self._zero)))
 
     def _check(self, q, qd, qdd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = self.robot
@@ -121,7 +127,9 @@ class InverseDynamics:
     def _rnea(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, w: np.ndarray | None,
               frame: WrenchFrame | str) -> np.ndarray:
         """torque() on checked arrays and a checked wrench (None for none)."""
-        tau = pin.rnea(self.model, self.data, q, qd, qdd).copy()
+        tau = pin.rnea(self.model, self.data, q, qd, qdd)
+        if self._rnea_aliases:
+            tau = tau.copy()
         # The wrench's share is the breakdown's external term, added: the terms sum to the
         # torque exactly, and a block of samples takes the batched RNEA (terms_batch).
         return tau if w is None else tau + self._external(q, w, frame)
