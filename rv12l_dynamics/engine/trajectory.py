@@ -777,11 +777,12 @@ class TrajectorySampler:
                     return TrajectorySample(out[0], out[1], out[2], Phase.BEFORE_START, 0, plan.before_generation)
             lo, hi, hold, origin, phase, segment, generation, coef = plan.segment(k)
         _fill_powers(self._powers_flat, 0.0 if hold else t_s - origin)
-        # (np.matmul, a ufunc: np.dot's Python dispatcher is a call more; the same BLAS product.)
+        # (np.dot, not np.matmul: the same BLAS product, but matmul's gufunc machinery, an
+        # NpyIter each call, cost more in the cycle than dot's Python dispatcher, perf-sampled.)
         if out is None:
-            np.matmul(self._powers, coef, out=self._out)
+            np.dot(self._powers, coef, out=self._out)
             return TrajectorySample(self._q, self._qd, self._qdd, phase, segment, generation)
-        np.matmul(self._powers, coef, out=out)
+        np.dot(self._powers, coef, out=out)
         return TrajectorySample(out[0], out[1], out[2], phase, segment, generation)
 
     def sample_many(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -815,7 +816,7 @@ def sample_plan(plan: _Plan, times_s: np.ndarray) -> SampledBlock:
 
     The segment search is searchsorted (bisect_right) on the plan's bounds; the powers are
     _fill_powers' element-wise products; each (3, 6) @ (6, n) product is the same BLAS call
-    sample()'s np.matmul makes, stacked.
+    sample()'s np.dot makes, through a stacked matmul.
     """
     times = np.asarray(times_s, dtype=float).reshape(-1)
     k = np.searchsorted(plan.bounds, times, side='right') - 1
@@ -860,7 +861,7 @@ def _evaluate(plan: _Plan, t: float, out: np.ndarray) -> np.ndarray:
         return out
     flat, powers = _new_powers()  # (fresh: prepare() may run in another thread than sample())
     _fill_powers(flat, 0.0 if plan.hold[k] else t - float(plan.origins[k]))
-    np.matmul(powers, plan.coef[k], out=out)
+    np.dot(powers, plan.coef[k], out=out)
     return out
 
 
