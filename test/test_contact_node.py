@@ -23,7 +23,11 @@ FORCE_N = np.array([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0])
 
 
 def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env):
-    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
+    # qos.depth 1000 (the peer's too): every joint state reaches the observer, however late, so
+    # the latency in stamp time does not depend on scheduling (with 10, a node stalled beside
+    # CPU-bound work dropped the first 0.15 s of pushed states and raised it 164 ms in).
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0',
+                          '-p', 'qos.depth:=1000'])
     try:
         seen: list[bool] = []
         lock = threading.Lock()

@@ -602,14 +602,18 @@ def test_wrench_in_tool_and_base_frames(cell, dyn):
     cell.wait_efforts(5)
     w = np.array([30.0, -20.0, 80.0, 1.0, -2.0, 0.5])
     for frame_id, frame in (('tool0', 'tool'), ('base_link', 'base')):
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
+        expected = dyn.torque(cell.q, cell.qd, np.zeros(6), w, frame)
+
+        def commanded():  # (until the command carries this wrench: it may come late under load)
             cell.peer.publish_wrench(frame_id, w[:3], w[3:])
             cell.publish_state()
-            time.sleep(0.005)
+            with cell.peer.lock:
+                last = cell.peer.efforts[-1][1] if cell.peer.efforts else None
+            return last is not None and np.allclose(last, expected, rtol=1e-9, atol=1e-9)
+        assert cell.peer.wait_for(commanded, 30, 0.005), cell.node.output()[-3000:]
         with cell.peer.lock:
             last = cell.peer.efforts[-1][1]
-        np.testing.assert_allclose(last, dyn.torque(cell.q, cell.qd, np.zeros(6), w, frame), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
     since = time.monotonic()
     cell.peer.publish_wrench('camera_link', w[:3], w[3:])
     assert cell.peer.wait_for(lambda: (s := latest_status(cell.peer, 'input validation', since)) is not None
