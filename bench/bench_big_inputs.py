@@ -14,7 +14,9 @@ another, pre-serialized (so that its own work does not pace them):
 * names_1e6: a one-point trajectory naming 10^6 joints;
 * positions_2e7: a one-point trajectory with 2x10^7 positions (160 MB, over the default
   inputs.max_trajectory_bytes of 64 MiB);
-* joint_states_names_1e6: a joint_states message with 10^6 names (over inputs.max_message_bytes).
+* joint_states_names_1e6: a joint_states message with 10^6 names (over inputs.max_message_bytes);
+* joint_states_names_1e6_again: the same message once more (rclpy's take of it in the node
+  touches fresh pages the first time, those the kept heap holds the next: rv12l_dynamics/heap.py).
 
 Printed per phase (from its first publication to the next phase's): the longest gap between
 two effort commands arriving at the peer that overlaps the phase, ms (at 500 Hz a command is
@@ -114,14 +116,15 @@ def inputs() -> list[tuple[str, str, list[bytes], float]]:
         sec=(i + 1) // 1000, nanosec=(i + 1) % 1000 * 1_000_000)) for i in range(99_999)])
     one = [JointTrajectoryPoint(positions=q, time_from_start=Duration(sec=1))]
     names = [f'joint_{i}' for i in range(1_000_000)]
+    big_state = serialize_message(JointState(name=names, position=array.array('d', bytes(8 * len(names)))))
     return [
         ('traj_99999', 'joint_trajectory', [long], 0.0),
         ('traj_99999_x5', 'joint_trajectory', [long] * 5, 1.0),
         ('names_1e6', 'joint_trajectory', [trajectory(names, one)], 0.0),
         ('positions_2e7', 'joint_trajectory', [trajectory(NAMES, [JointTrajectoryPoint(
             positions=array.array('d', bytes(8 * 20_000_000)), time_from_start=Duration(sec=1))])], 0.0),
-        ('joint_states_names_1e6', 'joint_states', [serialize_message(JointState(
-            name=names, position=array.array('d', bytes(8 * len(names)))))], 0.0),
+        ('joint_states_names_1e6', 'joint_states', [big_state], 0.0),
+        ('joint_states_names_1e6_again', 'joint_states', [big_state], 0.0),
     ]
 
 
