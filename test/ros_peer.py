@@ -154,6 +154,16 @@ class Peer:
         with self.lock:
             self.feedforward.append(msg)
 
+    def feedforward_past(self, stamp_s: float) -> bool:
+        """A ~/feedforward message stamped after stamp_s (s, node clock) has come: all those
+        stamped before it are here then (one reliable writer keeps its order), however late a
+        loaded machine lets this process take them. Waiting for the clock to pass stamp_s does
+        not say so: the node's messages may still be on their way (a test that counted the
+        feedforward of a window then found none at load 9)."""
+        with self.lock:
+            m = self.feedforward[-1] if self.feedforward else None
+        return m is not None and m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 > stamp_s
+
     def _terms(self, msg: Float64MultiArray) -> None:
         with self.lock:
             self.terms.append(msg)

@@ -300,7 +300,7 @@ def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(pati
     sampler = TrajectorySampler(robot.joint_names)
     sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.2, (Q_A, None, None))
     t_check = rig.peer.now_s() + 0.3
-    assert rig.peer.wait_for(lambda: rig.peer.now_s() > t_check + 0.2, 5)
+    assert rig.peer.wait_for(lambda: rig.peer.feedforward_past(t_check + 0.2), 30), rig.node.output()
     with rig.peer.lock:
         after = [m for m in rig.peer.feedforward if t_check < stamp(m) < start + traj.t_s[-1]]
     assert after
@@ -357,7 +357,7 @@ def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
         r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_A))
         traj = plan_joint(robot, Q_A, Q_B, 2.0, 0.01)
         start = publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, 0.3)
-        assert r.peer.wait_for(lambda: r.peer.now_s() > start + traj.t_s[-1] + 0.5, 10)
+        assert r.peer.wait_for(lambda: r.peer.feedforward_past(start + traj.t_s[-1] + 0.5), 30), r.node.output()
         sampler = TrajectorySampler(robot.joint_names)
         sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.3,
                     (Q_A, None, None))

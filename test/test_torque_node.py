@@ -160,7 +160,8 @@ def test_trajectory_torques_equal_the_core(patient_cell, robot, dyn):
     lead_s = 3.0
     start = cell.peer.now_s() + lead_s
     cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10 + lead_s, 0.005)
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(start + t[-1] + 0.2))[1],
+                              30 + lead_s, 0.005), cell.node.output()
     # The same samples, computed here by the core: the trajectory sampler and the RNEA.
     sampler = TrajectorySampler(robot.joint_names)
     sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - lead_s, (Q_HOME, None, None))
@@ -322,7 +323,8 @@ def test_a_trajectory_before_the_first_joint_states_is_previewed_when_they_come(
             cell.node.output()
         status, stamp_s = _preview(cell.peer, since)
         assert level(status) == 0 and stamp_s < start, (status.message, stamp_s - start)
-        cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 15, 0.005)
+        assert cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(start + t[-1] + 0.2))[1],
+                                  30, 0.005), cell.node.output()
         accepted = latest_status(cell.peer, 'input validation', since)
         assert accepted is not None and values(accepted).get('trajectories_accepted') == '1', cell.node.output()
         said = [s.message for _, arr in cell.peer.diagnostics for s in arr.status] + cell.node.output().splitlines()
@@ -390,7 +392,8 @@ def test_with_preview_reject_a_flip_is_refused_and_never_executed(ros_env, robot
         s = latest_status(cell.peer, 'input validation', since)
         assert level(s) == 2 and values(s)['trajectories_rejected'] == '1' and 'preview.on_jump' in s.message
         assert level(_preview(cell.peer, since)[0]) == 2
-        cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.2)[1], 10, 0.005)
+        assert cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(start + t[-1] + 0.2))[1],
+                                  30, 0.005), cell.node.output()
         with cell.peer.lock:
             during = [m for m in cell.peer.feedforward
                       if start <= m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 <= start + t[-1]]
@@ -437,9 +440,15 @@ def test_jump_in_trajectory_raises_warning_within_one_cycle(loose_cell, robot):
     cell = loose_cell
     seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     jump_t = start + t[20]
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 0.3)[1], 15, 0.005)
-    continuity = [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
-                  and level(s) >= 1 and 'event.t_s' in values(s)]
+
+    def continuity_statuses():
+        return [s for _, s in cell.peer.statuses(since) if s.name == 'torque_node: trajectory continuity'
+                and level(s) >= 1 and 'event.t_s' in values(s)]
+    # Until the node's cycles are past the trajectory here (not this process's clock: on a loaded
+    # machine the node's statuses may still be on their way), then for the status itself.
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(start + t[-1] + 0.3))[1], 30, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), continuity_statuses())[1], 5, 0.005)
+    continuity = continuity_statuses()
     assert continuity, f'no trajectory-continuity warning for the branch flip; the node said:\n{cell.node.output()}'
     first = continuity[0]
     event_t = float(values(first)['event.t_s'])
@@ -457,7 +466,7 @@ def test_a_branch_flip_is_one_status_with_count_torques_remedy_and_an_error_in_t
     cell = loose_cell
     seam, window, t, start, since = _send_flip(cell, robot, 3.0)  # (0.5: passed at load 18)
     # Until a periodic set (1 Hz) after the flip has come.
-    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.now_s() > start + t[-1] + 1.5)[1], 20, 0.005)
+    cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(start + t[-1] + 1.5))[1], 30, 0.005)
     with cell.peer.lock:
         arrays = [arr for tm, arr in cell.peer.diagnostics if tm >= since]
     flip = [(arr, s) for arr in arrays for s in arr.status
