@@ -589,3 +589,21 @@ def test_a_trajectory_stamped_far_ahead_is_previewed_without_its_wait(tmp_path, 
     rate_hz = float(v['rate_hz'])
     assert int(v['samples']) <= seam_s * rate_hz + LEAD_ROWS + 3, v
     assert float(v['wait_s']) > 590 and 'queued: starts in' in previews[-1].message, previews[-1].message
+
+
+def test_the_preview_status_says_queued_only_until_the_trajectory_starts(tmp_path, setup):
+    """The periodic sets repeat the `trajectory preview` status: once the trajectory has started
+    it says how far it is, no longer 'queued: starts in 0.2 s' (the receipt's wait: a user saw
+    it 9 s after a planned seam's start)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    replay_bag(BAGS / 'paper_seam_smooth', tmp_path / 'out', ReplayOptions(), setup=setup)
+    with AnyReader([tmp_path / 'out'], default_typestore=ts) as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        previews = [s.message for c, _, raw in reader.messages(connections=conns)
+                    for s in ts.deserialize_cdr(raw, c.msgtype).status if s.name.endswith('trajectory preview')]
+    # (The bag's first set after the receipt is 0.8 s into the seam.)
+    assert previews and not [m for m in previews if 'queued' in m], previews
+    assert 'running: 0.800 s of 5.000 s' in previews[0] and 'running: 4.800 s of 5.000 s' in previews[-1], previews

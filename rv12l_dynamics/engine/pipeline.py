@@ -1182,7 +1182,7 @@ class TorquePipeline:
             hardware_id, [('cycles_beyond_limits', str(self.clamp_count)),
                           *[(f'limit_nm.{j}', f'{v:g}') for j, v in zip(self.robot.joint_names, self.config.effort_limits_nm)]]))
         if self.preview is not None:
-            out.append(self.preview.status(node_name, self.robot.joint_names, hardware_id))
+            out.append(self.preview.status(node_name, self.robot.joint_names, hardware_id, now_s))
         return out
 
     def _over_limit(self, i: int, demanded_nm: float, commanded_nm: float) -> str:

@@ -233,10 +233,13 @@ class Preview:
                 f'{e.cause}. What to do: {diagnostics.remedy(e)} (preview.on_jump is "reject": the '
                 'trajectory in force goes on)')
 
-    def status(self, node_name: str, joint_names, hardware_id: str = '') -> diagnostics.Status:
+    def status(self, node_name: str, joint_names, hardware_id: str = '',
+               now_s: float | None = None) -> diagnostics.Status:
         """The `trajectory preview` status: level the worst predicted event; message the count
         and the first of the worst; KeyValues per event (time from start, joint, kind,
-        magnitude, threshold, severity) and the peak torque share of each joint's limit."""
+        magnitude, threshold, severity) and the peak torque share of each joint's limit.
+        now_s (s, the node's clock; None: at receipt) says where the trajectory is then: still
+        queued, running or ended (the periodic sets repeat the status long after receipt)."""
         events = self.events
         duration = self.end_s - self.activation_s
         values = [('events', str(len(events))), ('samples', str(self.rows)), ('rate_hz', f'{self.rate_hz:g}'),
@@ -258,9 +261,14 @@ class Preview:
             top = max(events, key=lambda e: e.severity)
             message = (f'{len(events)} event(s) predicted over {duration:.3f} s; first {top.severity.name}: '
                        f'{top.kind.value} at {top.t_s - self.origin_s:.3f} s from the start: {top.cause}')
-        if self.wait_s > 0:
-            message += (f'; queued: starts in {self.wait_s:.6g} s (a trajectory received before then replaces it '
+        wait_s = self.wait_s if now_s is None else self.activation_s - now_s
+        if wait_s > 0:
+            message += (f'; queued: starts in {wait_s:.6g} s (a trajectory received before then replaces it '
                         'from its own start)')
+        elif now_s is not None and now_s <= self.activation_s + self.motion_s:
+            message += f'; running: {now_s - self.activation_s:.3f} s of {self.motion_s:.3f} s'
+        elif now_s is not None:
+            message += f'; ended {now_s - self.activation_s - self.motion_s:.3f} s ago'
         if self.motion_s > duration:
             message += (f' (the first {duration:.0f} s of {self.motion_s:.0f} s previewed, HORIZON_S; the rest '
                         'is checked as it runs)')
