@@ -219,6 +219,18 @@ def test_plan_takes_the_node_s_jump_thresholds_from_its_params_file(tmp_path):
     assert bad.returncode != 0 and 'missing.yaml' in bad.stderr and 'Traceback' not in bad.stderr
 
 
+def test_plan_warns_of_a_misspelt_parameter_in_its_params_file(tmp_path):
+    """Review: `control_rte_hz` in the params file was ignored by plan without a word, where
+    replay and the node warn of it (a misspelt name leaves its default in force)."""
+    params = tmp_path / 'node.yaml'
+    params.write_text('/**/torque_node:\n  ros__parameters:\n    control_rte_hz: 500.0\n'
+                      '    jumps:\n      position_jump_factor: 1.5\n')
+    run = rv12l('plan', *SEAM, '--initial', *PAPER_Q2_DEG, '--params-file', str(params), '--json')
+    assert run.returncode == 0, run.stderr
+    assert 'not declared by torque_node' in run.stderr and 'control_rte_hz' in run.stderr
+    assert json.loads(run.stdout)['ok']
+
+
 @pytest.mark.parametrize('branch', ['front/down/noflip', 'front/down/flip'])
 def test_branch_starts_on_its_solution_with_the_fewest_whole_turns(branch):
     """Review: `--branch front/down/noflip` started at joint_6 = -327.07 deg (the advisor's #6)

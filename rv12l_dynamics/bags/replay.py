@@ -943,6 +943,14 @@ def setup_from_options(options: ReplayOptions) -> NodeSetup:
         raise ReplayError(f'{err}{where}') from err
 
 
+def ignored_note(setup: NodeSetup) -> str | None:
+    """The one-line warning for the given parameters torque_node does not declare (a misspelt
+    name: the node ignores it and keeps the default), or None."""
+    if not setup.ignored:
+        return None
+    return 'parameters not declared by torque_node (ignored, as the node does): ' + ', '.join(setup.ignored)
+
+
 def replay_bag(bag: str | Path, output: str | Path | None = None, options: ReplayOptions | None = None,
                setup: NodeSetup | None = None) -> ReplaySummary:
     """Replay `bag` through the pipeline and write what torque_node would have published.
@@ -971,9 +979,8 @@ def replay_bag(bag: str | Path, output: str | Path | None = None, options: Repla
     topics = TopicMap(options.namespace, options.remaps)
     setup = setup or setup_from_options(options)
     summary = ReplaySummary(bag, Path(output) if output is not None else None, setup.joints)
-    if setup.ignored:
-        summary.warnings.append('parameters not declared by torque_node (ignored, as the node does): '
-                                + ', '.join(setup.ignored))
+    if (note := ignored_note(setup)) is not None:
+        summary.warnings.append(note)
     target = None
     if output is not None:
         target = claim(output, BAG, options.force, inputs=[bag])

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 from pathlib import Path
+import sys
 
 import numpy as np
 
@@ -289,10 +290,15 @@ def _node_thresholds(params_file: Path | None, robot):
     """The jump thresholds a node run with this params file uses (None: the defaults)."""
     if params_file is None:
         return None
-    from rv12l_dynamics.bags.replay import ReplayOptions, setup_from_options
+    from rv12l_dynamics.bags.replay import ReplayOptions, ignored_note, setup_from_options
     from rv12l_dynamics.engine.node_config import thresholds_from_params
 
-    return thresholds_from_params(setup_from_options(ReplayOptions(params_file=params_file)).values, robot)
+    setup = setup_from_options(ReplayOptions(params_file=params_file))
+    if (note := ignored_note(setup)) is not None:
+        # As replay and the node say it: a misspelt name would otherwise leave its default in force
+        # without a word.
+        print(f'rv12l plan: warning: {note}', file=sys.stderr)
+    return thresholds_from_params(setup.values, robot)
 
 
 def _smooth(args) -> dict:
