@@ -45,6 +45,7 @@ def test_paper_first_vector_jumps_at_joint_1_limit(seam_jump):
     assert len(tr.jumps) == 1
     ev = tr.jumps[0]
     assert ev.cause == 'joint_limit' and 'joint_1' in ev.detail
+    assert 'would need -179.7 deg, 0.22 deg past its limit' in ev.detail, ev.detail
     assert ev.time_s == pytest.approx(2.35)
     assert ev.branch_before == 'back/up/flip' and ev.branch_after == 'front/down/flip'
     assert math.degrees(ev.jump_rad[0]) == pytest.approx(179.4, abs=0.3)

@@ -450,7 +450,9 @@ def _diagnose(solver: IKSolver, pose, seeds, branch, prev, step, lower, upper, n
     if step(cont) is None:
         out = np.flatnonzero((cont < lower - 1e-9) | (cont > upper + 1e-9))
         if out.size:
-            parts = [f'{names[j]} would need {math.degrees(cont[j]):.1f} deg '
+            # (With how far past: 360.0003 deg printed as 360.0 beside a 360.0 limit read as within.)
+            parts = [f'{names[j]} would need {math.degrees(cont[j]):.1f} deg, '
+                     f'{math.degrees(max(lower[j] - cont[j], cont[j] - upper[j])):.2g} deg past its limit '
                      f'(limits {math.degrees(lower[j]):.1f} .. {math.degrees(upper[j]):.1f})' for j in out]
             return 'joint_limit', 'joint limit: ' + ', '.join(parts)
     th = detector.thresholds
