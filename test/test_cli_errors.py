@@ -100,6 +100,17 @@ def test_wrong_count_of_numbers_exits_2(args):
     assert out.returncode == 2 and 'expected 6 arguments' in out.stderr and 'Traceback' not in out.stderr
 
 
+@pytest.mark.parametrize('args', [[*PLAN, '--duraton', '5'], ['replay', str(BAG), '--froce']])
+def test_a_misspelt_option_is_named_with_its_subcommand(args):
+    """The subcommand's usage and name (the top level's 'rv12l: error: unrecognized arguments'
+    did not say which command's options to read)."""
+    out = rv12l(*args)
+    assert out.returncode == 2 and 'Traceback' not in out.stderr, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last == f'rv12l {args[0]}: error: unrecognized arguments: {" ".join(args[-2:]) if args[-1] == "5" else args[-1]}', last
+    assert f'usage: rv12l {args[0]}' in out.stderr
+
+
 def test_failed_plan_leaves_no_bag(tmp_path):
     bag = tmp_path / 'bag'
     out = rv12l(*PLAN, '--duration', '5', '--initial', '0', '0', '0', '0', '0', '0', '-o', str(bag))

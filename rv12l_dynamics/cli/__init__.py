@@ -27,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name in COMMANDS:
         importlib.import_module(f'rv12l_dynamics.cli.{name}').add_parser(sub)
+    parser.set_defaults(subcommands=sub.choices)  # (name -> its parser: see main)
     return parser
 
 
@@ -34,7 +35,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for a user's mistake, 3 for an output the disk
     refused, with a one-line message)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        # The subcommand's usage and name, not the top level's ('rv12l: error: unrecognized
+        # arguments: --duraton 5' after `rv12l plan ...`).
+        args.subcommands[args.command].error(f'unrecognized arguments: {" ".join(unknown)}')
     keep_heap()  # replay and plan evaluate in blocks: without page faults (heap.py)
     try:
         return int(args.run(args) or 0)
