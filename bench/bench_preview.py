@@ -196,8 +196,12 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
           'medians of intervals do not add up to the median total)')
     rows = [('publish -> taken (DDS, take, dispatch)', 'sent', 'taken'),
             ('taken -> worker starts', 'taken', 'worker_start'),
+            ('publish -> outcome read (receiver: DDS, take, decode, pipe)', 'sent', 'outcome_read'),
+            ('outcome read -> queued (the loop\'s thread takes it)', 'outcome_read', 'queued'),
+            ('queued -> worker starts', 'queued', 'worker_start'),
             ('decode', 'worker_start', 'decoded'),
             ('validate, splines', 'decoded', 'evaluating'),
+            ('worker start -> evaluating (unpack, validate, splines)', 'worker_start', 'evaluating'),
             ('steps + evaluation', 'evaluating', 'evaluated'),
             ('evaluated -> prepared', 'evaluated', 'prepared'),
             ('prepared -> handed to the loop', 'prepared', 'handed'),
@@ -421,7 +425,7 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     marks = [line.split()[1:3] for line in log if line.startswith('PREVIEW_STAGE ')]
     out = []
     for k in range(1, args.repeats + 1):
-        # The stages of trajectory k: from the first `taken` after its publication (or, a tree
+        # The stages of trajectory k: from the first `taken` or `outcome_read` after its publication (or, a tree
         # whose trajectory receiver process takes it, the worker's start) until the next
         # publication (each stage's first; the worker's CPU the one after its start).
         s: dict[str, float] = {'sent': sent[k], 'received': lat[k]}
@@ -429,7 +433,7 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
         window = False
         for name, value in marks:
             v = float(value)
-            if name in ('taken', 'worker_start') and sent[k] <= v < end:
+            if name in ('taken', 'outcome_read', 'worker_start') and sent[k] <= v < end:
                 window = True
             elif name != 'worker_cpu_s' and not (sent[k] <= v < end):
                 if window and v >= end:

@@ -8,6 +8,9 @@ same in both processes), one line to stdout each: `PREVIEW_STAGE <name> <value>`
 
 Stages (absent when the tree does not pass there):
   taken         the joint_trajectory callback starts (DDS delivery and rclpy's take done)
+  outcome_read  (trajectory receiver process) its outcome read from the pipe, in the node's
+                reading thread (DDS, the receiver's take and decode, the pipe done)
+  queued        the loop's thread queues it for the worker
   worker_start  the worker thread starts preparing it (it holds the GIL)
   decoded       its bytes decoded and validated (read_trajectory)
   evaluating    splines built, steps about to be classified and the preview evaluated
@@ -29,6 +32,7 @@ import time
 
 def main() -> int:
     from rv12l_dynamics.engine import pipeline as pipeline_module
+    from rv12l_dynamics.engine import trajectory_transfer as transfer
     from rv12l_dynamics.ros import torque_node as tn
 
     lock = threading.Lock()
@@ -58,6 +62,9 @@ def main() -> int:
         setattr(owner, name, wrapper)
 
     wrap(tn.TorqueNode, '_on_trajectory_raw', before='taken')
+    # (The receiver process's own reader of its stdin is in that process: not wrapped.)
+    wrap(transfer.OutcomeReader, 'read', after='outcome_read')
+    wrap(tn.TorqueNode, '_queue_trajectory', before='queued')
     wrap(tn.TorqueNode, '_prepare_trajectory', before='worker_start', after='prepared', thread_cpu=True)
     wrap(tn, 'read_trajectory', after='decoded')
     wrap(pipeline_module.TorquePipeline, '_preview', before='evaluating', after='evaluated')

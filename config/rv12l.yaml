@@ -202,12 +202,13 @@
       # "process" (the default): a receiver process the node starts (and restarts, and
       # ends with it) takes, byte-caps and decodes joint_trajectory, so that a big
       # message does not stall the control loop (160 MB over the cap: 259-1108 -> 8-14
-      # ms here, under load), at ~70 MiB of RSS, up to 10 ms more before a trajectory is
-      # taken and a longer start (the node waits for the receiver to subscribe: first
-      # command 11-15 s against 5-9 s at load 11-13); it is its own DDS participant: a
-      # publisher that waits for joint_trajectory's subscriber waits for it. "node": the
-      # node takes joint_trajectory itself (a big one stalls the loop while rclpy takes
-      # it). (read-only: fixed at start-up)
+      # ms here, under load), at ~70 MiB of RSS, a few ms more before a trajectory is
+      # taken (its take, decode and pipe: ~4 ms for the paper's 5 s seam) and a longer
+      # start (the node waits for the receiver to subscribe: first command 11-15 s
+      # against 5-9 s at load 11-13); it is its own DDS participant: a publisher that
+      # waits for joint_trajectory's subscriber waits for it. "node": the node takes
+      # joint_trajectory itself (a big one stalls the loop while rclpy takes it). (read-
+      # only: fixed at start-up)
       trajectory_receiver: "process"
     qos:
       # History depth of every subscription and publisher (1 to 10000), but

@@ -282,3 +282,60 @@ def test_the_receiver_is_this_trees_whatever_the_working_directory(ros_env, tmp_
         assert 'receiver process ended' not in rig.node.output(), rig.node.output()[-3000:]
     finally:
         rig.close()
+
+
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_the_receivers_trajectory_wakes_the_node(ros_env, monkeypatch, executor):
+    """In the node's own process (real rclpy, its receiver process, real DDS): with the node's
+    poll of the receiver put off for an hour, a trajectory the receiver reads is taken all the
+    same: the thread that reads the receiver's pipe wakes the executor's thread, under either
+    executor the node spins. (With the poll alone, nothing would be taken for an hour.)"""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from rv12l_dynamics.ros import torque_node as tn
+    from rv12l_dynamics.ros.trajectory_receiver import trajectory_qos
+
+    monkeypatch.setattr(tn, 'RECEIVER_POLL_PERIOD_S', 3600.0)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # (this process and the receiver's)
+    q0 = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    node = peer = executor_ = None
+    try:
+        node = tn.TorqueNode(context=ctx, parameter_overrides=[Parameter('inputs.trajectory_receiver', value='process')])
+        assert node._receiver is not None
+        executor_ = EventsExecutor(context=ctx) if executor == 'events' else SingleThreadedExecutor(context=ctx)
+        executor_.add_node(node)
+        peer = rclpy.create_node('peer', context=ctx)
+        pub = peer.create_publisher(JointTrajectory, 'joint_trajectory', trajectory_qos())
+
+        def spin_until(done, timeout_s) -> bool:
+            deadline = time.monotonic() + timeout_s
+            while not done() and time.monotonic() < deadline:
+                now = node.now_s()
+                node.pipeline.joint_state(NAMES, q0, np.zeros(6), now, now)
+                executor_.spin_once(timeout_sec=0.01)
+            return done()
+
+        assert spin_until(lambda: pub.get_subscription_count() >= 1, 30.0), 'the receiver did not subscribe'
+        msg = JointTrajectory(joint_names=list(NAMES))
+        for t_s, dq in ((0.5, 0.0), (1.0, 0.05)):
+            msg.points.append(JointTrajectoryPoint(positions=(q0 + dq).tolist(), velocities=[0.0] * 6))
+            msg.points[-1].time_from_start.sec, msg.points[-1].time_from_start.nanosec = int(t_s), int(t_s % 1 * 1e9)
+        pub.publish(msg)
+        assert spin_until(lambda: node.pipeline.trajectories_accepted >= 1, 30.0), (
+            f'not taken: rejected {node.pipeline.trajectories_rejected}, waiting {len(node._trajectories_waiting)}, '
+            f'received {len(node._receiver.received)}')
+    finally:
+        if executor_ is not None:
+            executor_.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if peer is not None:
+            peer.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -91,9 +91,11 @@ The control loop, woken for a cycle, waits up to this long for the GIL the prepa
 holds (the default 5 ms, two or three times a cycle, made gaps of 10-15 ms at 500 Hz)."""
 
 
-RECEIVER_POLL_PERIOD_S = 0.01
-"""How often (s, steady clock) the node takes what its trajectory receiver sent, and looks
-whether it still runs: a trajectory waits at most this long more than one taken in the node."""
+RECEIVER_POLL_PERIOD_S = 0.1
+"""How often (s, steady clock) the node looks whether its trajectory receiver still runs (a
+process whose pipe has ended may linger: TrajectoryReceiver.poll) and takes what it sent. An
+outcome does not wait for this: its reading thread wakes the loop's thread at once
+(_wake_for_receiver); polled every 10 ms instead, a trajectory waited ~5 ms more on average."""
 
 
 RECEIVER_READY_TIMEOUT_S = 10.0
@@ -287,7 +289,8 @@ class TorqueNode(Node):
                 node_name=self.get_name(), namespace=self.get_namespace(), topic=self._trajectory_topic,
                 domain_id=self.context.get_domain_id(), max_bytes=values['inputs.max_trajectory_bytes'],
                 max_names=len(self.pipeline.sampler.joint_names), max_points=self.pipeline.sampler.max_points,
-                controller_topic=self._controller_topic, controller_depth=depth)
+                controller_topic=self._controller_topic, controller_depth=depth,
+                on_outcome=self._wake_for_receiver)
             self._receiver.start()
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
@@ -606,6 +609,19 @@ class TorqueNode(Node):
     def _subscribe_trajectories(self) -> None:
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory_raw,
                                  trajectory_qos(), raw=True)
+
+    def _wake_for_receiver(self) -> None:
+        """In the receiver's reading thread: have the executor's thread run _on_receiver now.
+        executor.create_task is thread-safe in both executors the node spins (it wakes the
+        executor); a GuardCondition is not an option: rclpy's EventsExecutor refuses nodes that
+        have one ("Guard conditions not supported"). Not spun yet, or being shut down: the poll
+        (RECEIVER_POLL_PERIOD_S) takes it."""
+        executor = self.executor
+        if executor is not None:
+            try:
+                executor.create_task(self._on_receiver)
+            except Exception:  # noqa: BLE001 - an executor shutting down refuses it: the poll or nobody takes it
+                pass
 
     def _on_receiver(self) -> None:
         """What the trajectory receiver sent, into the queue; its end said and handled."""

@@ -78,10 +78,12 @@ class TrajectoryReceiver:
 
     def __init__(self, *, node_name: str, namespace: str, topic: str, domain_id: int,
                  max_bytes: int, max_names: int, max_points: int,
-                 controller_topic: str = '', controller_depth: int = 10) -> None:
+                 controller_topic: str = '', controller_depth: int = 10, on_outcome=None) -> None:
         """controller_topic: where the receiver publishes what publish_to_controller() sends it
         (the resolved joint_trajectory_controller topic, reliable, KEEP_LAST controller_depth);
-        empty for none."""
+        empty for none. on_outcome(): called in the reading thread after each outcome is in
+        `received`, and when the receiver's pipe ends (the node wakes its loop's thread with it,
+        instead of waiting for its next poll)."""
         self._command = [
             '--topic', topic, '--domain', str(domain_id),
             '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
@@ -105,6 +107,7 @@ class TrajectoryReceiver:
         self._ended_s = 0.0
         self._stopping = False
         self._stdin_lock = threading.Lock()  # the worker writes, stop() closes
+        self._on_outcome = on_outcome or (lambda: None)
 
     def start(self) -> None:
         read_fd, write_fd = os.pipe()
@@ -138,10 +141,12 @@ class TrajectoryReceiver:
                     self._ready.set()
                 else:
                     self.received.append(outcome)
+                    self._on_outcome()
         finally:
             reader.close()
             self._ended_s = time.monotonic()
             self._ended.set()
+            self._on_outcome()
 
     def wait_ready(self, timeout_s: float) -> bool:
         """Wait until the receiver subscribes (True), it ends or timeout_s passes (False)."""
