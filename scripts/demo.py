@@ -31,6 +31,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
@@ -44,6 +46,7 @@ if 'ROS_DOMAIN_ID' not in os.environ:
     _DOMAIN, _DOMAIN_LOCK = claim_domain()
     os.environ['ROS_DOMAIN_ID'] = str(_DOMAIN)
 
+PAPER_SMOOTH_Q0_DEG = (49.977, 67.675, 70.594, 94.864, 71.475, 32.93)
 SEAMS = {
     'paper_seam_jump': 'initial configuration (-130.02, -2.95, 70.594, 72.93, -81.23, -68.48) deg',
     'paper_seam_smooth': 'initial configuration (49.977, 67.675, 70.594, 94.864, 71.475, 32.93) deg',
@@ -80,6 +83,12 @@ def advise() -> None:
         print(f'recommended: {best.branch}, q0 = ({q0_deg}) deg')
     else:
         print(f'no start recommended: {advice.reason}')
+    # The bags played next are the paper's two starts, not the recommendation: say where the
+    # smooth one stands in the ranking (a viewer saw one start recommended and another played).
+    paper = np.radians(PAPER_SMOOTH_Q0_DEG)
+    smooth = min(advice.branches, key=lambda b: float(np.max(np.abs(np.asarray(b.q0_rad) - paper))))
+    print(f"the demo plays the paper's two starts; its smooth one is {smooth.branch}, "
+          + ('also without a jump' if smooth.ok else 'with a jump in this model'))
 
 
 def node_executable() -> str:

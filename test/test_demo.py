@@ -16,6 +16,7 @@ def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_pa
                          env=ros_env, capture_output=True, text=True, timeout=600)  # (163-238 s at load 16-17)
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'recommended: front/down/' in out.stdout
+    assert "the demo plays the paper's two starts; its smooth one is front/down/noflip, also without a jump" in out.stdout
     for seam in ('paper_seam_jump', 'paper_seam_smooth'):
         report = tmp_path / 'demo' / seam / 'report'
         for name in ('report.html', 'positions.png', 'torques.png', 'torque_terms.png', 'series.csv', 'events.csv'):
