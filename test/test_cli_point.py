@@ -115,3 +115,11 @@ def test_point_tables_give_their_units():
     out = subprocess.run([sys.executable, '-m', 'rv12l_dynamics.cli', 'point', '--pose', '0.3', '-0.6', '1.8', '20',
                           '40', '60'], capture_output=True, text=True, check=True, timeout=60).stdout
     assert '(sigma_min: smallest singular value of the tool Jacobian, 0 at a singularity; no single unit' in out, out
+
+
+def test_the_branch_table_prints_no_negative_zero_torque():
+    """A torque of -1e-13 N m (joint_1 at this pose, front/down) was printed '-0.0'."""
+    out = rv12l('point', '--pose', '0.3', '-0.6', '1.8', '20', '40', '60')
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if line.startswith(('front/', 'back/'))]
+    assert len(rows) == 8 and not [r for r in rows if ' -0.0 ' in f' {r} '], rows

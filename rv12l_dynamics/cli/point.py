@@ -248,7 +248,9 @@ def run_pose(args: argparse.Namespace) -> int:
               + '  ' + ''.join(f'{"tau" + str(i + 1) + " N m":>10}' for i in range(n)) + f'{"sigma_min":>10}')
         for sol, terms, rec in records:
             print(f'{sol.label:<18}' + ''.join(f'{math.degrees(v):>9.2f}' for v in sol.q) + '  '
-                  + ''.join(f'{v:>10.1f}' for v in terms.tau) + f'{rec["closeness"]["sigma_min"]:>10.4f}')
+                  # (+ 0.0: a -1e-13 N m is printed 0.0, not -0.0)
+                  + ''.join(f'{round(v, 1) + 0.0:>10.1f}' for v in terms.tau.tolist())
+                  + f'{rec["closeness"]["sigma_min"]:>10.4f}')
         print(f'(sigma_min: {SIGMA_MIN_NOTE})')
     _print_wrench(args, robot)
     return 0
