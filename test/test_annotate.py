@@ -116,3 +116,20 @@ def test_a_long_annotation_pauses_between_chunks_and_can_give_up(robot, dyn):
     sampler.set(checked, START_S + checked.time_from_start_s[0], (checked.positions[0], checked.velocities[0], None))
     q, _, _ = sampler.sample_many(START_S + whole.time_from_start_ns * 1e-9)
     np.testing.assert_allclose(whole.positions, q, atol=1e-9)
+
+
+def test_dense_times_merge_the_given_and_added_times_as_a_sorted_union():
+    # (Merged at insertion points, not sorted again: strictly increasing, every given time once,
+    # even two that round to the same ns, the added ones inside and half a step off the given.)
+    rng = np.random.default_rng(7)
+    for n, rate_hz, cap in ((20, 100.0, 50), (200, 100.0, 10_000), (5000, 1000.0, 8000), (300, 1e4, 3000)):
+        tfs = np.cumsum(rng.uniform(1e-4, 0.05, n))
+        tfs[n // 2] = tfs[n // 2 - 1] + 2e-10  # rounds to the previous point's ns
+        times, rate = dense_times_ns(tfs, rate_hz, cap)
+        given = np.round(tfs * 1e9).astype(np.int64)
+        assert rate > 0 and np.all(np.diff(times) > 0) and len(times) <= cap
+        assert np.isin(given, times).all()
+        added = np.setdiff1d(times, given)
+        assert len(added) > 0 and added.min() > given[0] and added.max() < given[-1]
+        after = np.searchsorted(given, added)
+        assert np.minimum(given[after] - added, added - given[after - 1]).min() >= 1e9 / rate / 2

@@ -79,7 +79,7 @@ def dense_times_ns(time_from_start_s: np.ndarray, rate_hz: float,
     """The points' times (int64 ns from the start): every given one, and between the first and
     the last one every 1/rate_hz s (but within half of that of a given one); at most max_points
     in all (the rate lowered to fit, or only the given times when they fill the cap).
-    Returns (times, the rate used in Hz)."""
+    time_from_start_s: increasing (trajectory.validate()'s). Returns (times, the rate used in Hz)."""
     given = np.round(np.asarray(time_from_start_s, dtype=float) * 1e9).astype(np.int64)
     span_ns = int(given[-1] - given[0])
     room = max_points - given.shape[0]
@@ -94,7 +94,19 @@ def dense_times_ns(time_from_start_s: np.ndarray, rate_hz: float,
     # microseconds divides by their fifth power), intervals at most 1.5 / rate_hz.
     after = np.searchsorted(given, extra)
     gap = np.minimum(given[np.minimum(after, len(given) - 1)] - extra, extra - given[np.maximum(after - 1, 0)])
-    return np.union1d(given, extra[(extra < given[-1]) & (gap >= step_ns / 2)]), rate
+    keep = (extra < given[-1]) & (gap >= step_ns / 2)
+    # Both are sorted: merged at the insertion points, not sorted again (np.union1d's sort of
+    # 10^5 times held the GIL 11-14 ms in the worker thread, the control loop's longest gap
+    # while five 99 999-point trajectories came; bench/bench_big_inputs.py). A kept extra time
+    # is never a given one (gap > 0); given times equal after the rounding to ns go once.
+    extra, after = extra[keep], after[keep]
+    times = np.empty(given.shape[0] + extra.shape[0], dtype=np.int64)
+    at = after + np.arange(extra.shape[0])
+    is_given = np.ones(times.shape[0], dtype=bool)
+    is_given[at] = False
+    times[at] = extra
+    times[is_given] = given
+    return times[np.concatenate(([True], times[1:] != times[:-1]))], rate
 
 
 def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: float = DEFAULT_RATE_HZ, *,
