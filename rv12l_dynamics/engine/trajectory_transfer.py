@@ -160,14 +160,19 @@ class OutcomeReader:
             return None
         buffers = []
         for (n,) in _LENGTH.iter_unpack(lengths):
-            buf = self._exactly(n)
+            # Not zero-filled (a bytearray is, with the GIL held: its pages faulted in there, 3-5 ms
+            # of the node's GIL for a 99 999-point trajectory's 5.6 MB on a loaded 2-core machine,
+            # the control loop waiting); numpy's uninitialized buffer is touched by readinto(),
+            # the GIL released.
+            buf = self._exactly(n, memoryview(np.empty(n, dtype=np.uint8)))
             if buf is None:
                 return None
             buffers.append(buf)
         return pickle.loads(head, buffers=buffers)
 
-    def _exactly(self, n: int) -> bytearray | None:
-        buf = bytearray(n)
+    def _exactly(self, n: int, buf=None) -> bytearray | memoryview | None:
+        """n bytes read into buf (writable, n bytes long; None: a new bytearray); None at the pipe's end."""
+        buf = bytearray(n) if buf is None else buf
         view = memoryview(buf)
         while view:
             got = self._file.readinto(view)
