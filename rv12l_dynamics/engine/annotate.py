@@ -141,26 +141,29 @@ def annotate(dynamics: InverseDynamics, checked: JointTrajectoryData, rate_hz: f
     t_s = start + times_ns * 1e-9
     # The given points at the very times the sampler's segments start (not a rounding before).
     t_s[np.searchsorted(times_ns, np.round(tfs * 1e9).astype(np.int64))] = start + tfs
+    order = np.arange(len(model)) if joints is None else np.array([model.index(j) for j in joints])
+    # Clamped and put in the output's joint order chunk by chunk: over a whole 10^5-point
+    # trajectory, abs/compare and the four column reorders held the GIL 6 and 14-19 ms (the
+    # worker's, the control loop waiting; bench_big_inputs.py, x5).
     q, qd, qdd, effort = (np.empty((len(t_s), len(model))) for _ in range(4))
+    clamped = 0
     for lo in range(0, len(t_s), CHUNK_POINTS):
         sl = slice(lo, lo + CHUNK_POINTS)
-        q[sl], qd[sl], qdd[sl] = sampler.sample_many(t_s[sl])
-        effort[sl] = dynamics.torque_batch(q[sl], qd[sl], qdd[sl])
+        q_c, qd_c, qdd_c = sampler.sample_many(t_s[sl])
+        tau = dynamics.torque_batch(q_c, qd_c, qdd_c)
         if friction and dynamics.robot.friction is not None:
-            effort[sl] += friction_torque(qd[sl], *dynamics.robot.friction)
+            tau += friction_torque(qd_c, *dynamics.robot.friction)
+        if effort_limits_nm is not None:
+            over = np.abs(tau) > effort_limits_nm
+            clamped += int(np.count_nonzero(over.any(axis=1)))
+            np.clip(tau, -effort_limits_nm, effort_limits_nm, out=tau)  # (the same values where not over)
+        q[sl], qd[sl], qdd[sl], effort[sl] = q_c[:, order], qd_c[:, order], qdd_c[:, order], tau[:, order]
         if between_chunks is not None and between_chunks():
             return None
-    clamped = 0
-    if effort_limits_nm is not None:
-        over = np.abs(effort) > effort_limits_nm
-        clamped = int(np.count_nonzero(over.any(axis=1)))
-        if clamped:
-            effort = np.clip(effort, -effort_limits_nm, effort_limits_nm)
-    order = np.arange(len(model)) if joints is None else np.array([model.index(j) for j in joints])
     return AnnotatedTrajectory(
         joint_names=tuple(model[i] for i in order), start_time_s=float(received_stamp_s),
-        time_from_start_ns=times_ns, positions=q[:, order], velocities=qd[:, order],
-        accelerations=qdd[:, order], effort=effort[:, order], rate_hz=rate,
+        time_from_start_ns=times_ns, positions=q, velocities=qd,
+        accelerations=qdd, effort=effort, rate_hz=rate,
         clamped_points=clamped)
 
 

@@ -442,14 +442,38 @@ def _check_parts(parts, grid, names: Sequence[str], limits: TrajectoryLimits) ->
         raise LimitsError(speed_problem, None)
 
 
+SPLINE_SLICE_SEGMENTS = 4096
+"""Segments per slice in _spline_coefficients() and _zeros(): numpy's arithmetic gives the GIL up
+only between Python-level steps, and over 10^5 segments at once the quintic's ~40 operations held
+it 4-19 ms (the trajectory worker's, while the control loop waited; bench_big_inputs.py, x5)."""
+
+
+def _zeros(shape: tuple[int, ...]) -> np.ndarray:
+    """np.zeros(shape), zero-filled SPLINE_SLICE_SEGMENTS rows at a time: np.zeros of a 99 999-point
+    plan's 28.8 MB (calloc from a reused heap: a memset, its pages faulted in) held the GIL 14-18 ms."""
+    out = np.empty(shape)
+    for lo in range(0, shape[0], SPLINE_SLICE_SEGMENTS):
+        out[lo:lo + SPLINE_SLICE_SEGMENTS] = 0.0
+    return out
+
+
 def _spline_coefficients(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
                          durations: np.ndarray, out: np.ndarray) -> None:
     """Write into out (K, 6, n) every segment's polynomial, as JTC's interpolate_between_points.
 
     q(tau) = sum_j out[k, j] tau^j, rad, with tau in s since the segment start: linear if only
     positions are given, cubic with velocities, quintic with velocities and accelerations.
-    Rows a linear or cubic spline does not use are left as they are (zero).
+    Rows a linear or cubic spline does not use are left as they are (zero). In slices of
+    SPLINE_SLICE_SEGMENTS segments (element-wise: the same values as in one go).
     """
+    for lo in range(0, durations.shape[0], SPLINE_SLICE_SEGMENTS):
+        hi = lo + SPLINE_SLICE_SEGMENTS
+        _spline_slice(q[lo:hi + 1], None if v is None else v[lo:hi + 1], None if a is None else a[lo:hi + 1],
+                      durations[lo:hi], out[lo:hi])
+
+
+def _spline_slice(q: np.ndarray, v: np.ndarray | None, a: np.ndarray | None,
+                  durations: np.ndarray, out: np.ndarray) -> None:
     T1 = durations[:, None]
     T2 = T1 * T1
     T3 = T2 * T1
@@ -705,7 +729,7 @@ class TrajectorySampler:
         drop = max(0, int(np.searchsorted(origins, activation, side='right')) - 1)
         n_old = 0 if kept is None else kept[2] - kept[1]
         n_new = len(origins) - drop
-        coef = np.zeros((n_old + n_new + drop, 6, self._n))  # dropped rows are computed, then cut
+        coef = _zeros((n_old + n_new + drop, 6, self._n))  # dropped rows are computed, then cut
         if kept is not None:
             old, first, last = kept
             coef[:n_old] = old.coef[first:last]
