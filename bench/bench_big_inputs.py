@@ -18,8 +18,10 @@ another, pre-serialized (so that its own work does not pace them):
 
 Printed per phase (from its first publication to the next phase's): the longest gap between
 two effort commands arriving at the peer that overlaps the phase, ms (at 500 Hz a command is
-due every 2 ms), the commands that arrived, and the largest RSS of the node and of its child
-processes (the trajectory receiver), MiB. The figures depend on the machine and its
+due every 2 ms), how many such gaps were longer than 10 ms (issue 13's target; one stall of
+the whole machine makes the longest, the count tells it from a stall per input), the commands
+that arrived, and the largest RSS of the node and of its child processes (the trajectory
+receiver), MiB. The figures depend on the machine and its
 load, printed with them. Run two trees in one call to compare them, e.g. before and after:
 
     bench/bench_big_inputs.py --pythonpath /work/main --pythonpath .
@@ -56,6 +58,9 @@ from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, rss_ki
 
 PHASE_S = 3.0
 """Seconds each phase lasts after its (last) publication."""
+
+LONG_GAP_S = 0.010
+"""A gap between two effort commands longer than this is counted (issue 13 item 3's target)."""
 
 
 
@@ -193,8 +198,9 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo
         # Every gap that overlaps the phase (one that spans two phases counts in both).
         over = (arrivals[:-1] < end) & (arrivals[1:] > start)
         gap = float(np.max(gaps[over])) if over.any() else end - start
+        n_long = int((gaps[over] > LONG_GAP_S).sum()) if over.any() else 1
         n = int(((arrivals[:-1] >= start) & (arrivals[:-1] < end)).sum())
-        rows[phase] = (gap * 1e3, n, rss.get(phase, 0) / 1024, child_rss.get(phase, 0) / 1024)
+        rows[phase] = (gap * 1e3, n_long, n, rss.get(phase, 0) / 1024, child_rss.get(phase, 0) / 1024)
     return {'rows': rows, 'alive': alive, 'log': (tmp / f'node_{domain}.log').read_text()}
 
 
@@ -257,10 +263,10 @@ def main() -> int:
                   f'torque_node at {args.rate:g} Hz'
                   f'{f", SCHED_FIFO {args.fifo} (node and peer)" if args.fifo else ""}, load average {load()}, '
                   f'node {"alive" if res["alive"] else "DEAD"} at the end')
-            print(f'  {"phase":24s} {"longest gap ms":>15s} {"commands":>9s} {"max RSS MiB":>12s} '
-                  f'{"children MiB":>13s}')
-            for phase, (gap, n, rss, child) in res['rows'].items():
-                print(f'  {phase:24s} {gap:15.1f} {n:9d} {rss:12.1f} {child:13.1f}')
+            print(f'  {"phase":24s} {"longest gap ms":>15s} {"gaps > 10 ms":>13s} {"commands":>9s} '
+                  f'{"max RSS MiB":>12s} {"children MiB":>13s}')
+            for phase, (gap, n_long, n, rss, child) in res['rows'].items():
+                print(f'  {phase:24s} {gap:15.1f} {n_long:13d} {n:9d} {rss:12.1f} {child:13.1f}')
             interesting = [line for line in res['log'].splitlines()
                            if 'prepared in' in line or 'rejected' in line or 'rror' in line or 'receiver' in line]
             for line in interesting[:12]:
