@@ -107,12 +107,36 @@ def test_branch_flip_between_two_ik_solutions_of_one_pose(robot):
     assert e.magnitude == pytest.approx(abs(Q_SMOOTH - Q_JUMPY).max())
 
 
-def test_branch_label_change_on_continuous_motion_is_a_warning(robot):
-    t, q, qd, qdd = quintic(Q_SMOOTH, Q_END, 1.0, 0.01)
-    branches = [('front', 'up', 'noflip')] * 50 + [('front', 'down', 'noflip')] * (len(t) - 50)
-    events = detect_all(robot, t, q, qd, qdd, branches=branches)
-    assert summary(events) == [(50, JumpKind.BRANCH_FLIP, None)]
-    assert events[0].severity is Severity.WARN and 'elbow flipped' in events[0].cause
+# config/program_ten_seams.yaml: its home and the start of seam_01, 4.26 s apart by the air
+# move; joint_3 passes through the stretched arm (the elbow singularity) on the way.
+Q_HOME = np.radians([0.0, 60.0, 60.0, 0.0, 60.0, 0.0])
+Q_SEAM_01 = np.radians([47.22, 41.67, -96.18, -2.94, 88.54, -172.23])
+
+
+def test_a_continuous_pass_through_the_elbow_singularity_is_no_branch_flip_with_labels_or_without(robot):
+    """Review: `rv12l program config/program_ten_seams.yaml` warned of a branch_flip at 1.87 s
+    (air move to seam_01) that the node, replaying the program's bag, never reports. The
+    planner's labels changed front/down -> front/up as joint_3 passed through the stretched arm,
+    and detect_all classified every label change; the node reads the labels only where a
+    joint steps beyond its speed threshold or joint_5 crosses zero. One rule for both: the
+    singularity is reported, the continuous change of label is not."""
+    det = JumpDetector(robot)
+    t, q, qd, qdd = quintic(Q_HOME, Q_SEAM_01, 4.26, 0.01)
+    labels = [det.branch_label(x) for x in q]
+    assert labels[0] == 'front/down/noflip' and labels[-1] == 'front/up/noflip'
+    with_labels = detect_all(robot, t, q, qd, qdd, branches=labels)
+    without = detect_all(robot, t, q, qd, qdd)
+    assert [(e.index, e.kind, e.joint, e.severity) for e in with_labels] == \
+        [(e.index, e.kind, e.joint, e.severity) for e in without]
+    assert JumpKind.BRANCH_FLIP not in {e.kind for e in with_labels}
+    assert JumpKind.SINGULARITY in {e.kind for e in with_labels}
+    # The node's rule for the same samples sent as a trajectory's points: no step to classify.
+    assert det.classify_trajectory(t, q, Q_HOME, -1.0, 0.0) == {}
+    # A label change where a joint does jump is still classified, from the given labels.
+    t2 = np.arange(10) * 0.01
+    q2 = np.array([Q_JUMPY] * 5 + [Q_SMOOTH] * 5)
+    events = detect_all(robot, t2, q2, branches=['back/up/flip'] * 5 + ['front/up/noflip'] * 5)
+    assert summary(events) == [(5, JumpKind.BRANCH_FLIP, None)]
 
 
 def _tool_pose(robot, q):

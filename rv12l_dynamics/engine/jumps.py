@@ -1051,12 +1051,14 @@ class JumpDetector:
 
         if branch is not None and self.state.branch is not None and branch != self.state.branch:
             # Labels given (the planner): the step between the two samples, classified as the
-            # node and replay classify a trajectory's points.
+            # node and replay classify a trajectory's points; a continuous motion is none (it
+            # goes on below, as the node's samples do).
             step_class = self.classify_step(self.state.q_prev, q, dt, self.state.branch, branch)
-            events.append(self._step_event(t, index, step_class))
-            if self._geometry is not None:
-                self._wrist_flip(index, q)
-            return
+            if step_class is not None:
+                events.append(self._step_event(t, index, step_class))
+                if self._geometry is not None:
+                    self._wrist_flip(index, q)
+                return
 
         events.extend(wraps)
         absorbed: set[int] = set()
@@ -1112,7 +1114,9 @@ class JumpDetector:
         """What the step from q_a to q_b (rad) in dt_s (s) is, or None for an ordinary motion.
 
         One rule for the planner's samples (labels given) and a trajectory's points (labels
-        from ik.geometric_branch): a branch flip when the shoulder or elbow label changes, a
+        from ik.geometric_branch), looked at only where a joint steps beyond its threshold or
+        q5 changes sign (else None, whatever the labels): a branch flip when the shoulder or
+        elbow label changes, a
         wrist flip when q5 changes sign while q4 and q6 swing opposite ways by at least
         wrist_flip_swing_rad, a wrap when the only jumps are whole turns, else a position jump
         when a joint cannot cover its step at position_jump_factor x its speed limit.
@@ -1132,9 +1136,14 @@ class JumpDetector:
         jump = fast & ~wrap
         geo = self._geometry is not None
         sign_change = geo and (q_a[4] > 0.0) != (q_b[4] > 0.0)
+        # Only a step that jumps or takes joint_5 across zero is classified, labels given or
+        # not: the node reads a trajectory's labels at those steps alone (steps_to_classify),
+        # so a label that changes on a continuous motion (joint_3 through the stretched arm:
+        # the elbow singularity, which the singularity check reports) is no event for the
+        # planner either (review: `rv12l program` warned of a branch_flip its replay lacked).
+        if not (fast.any() or sign_change):
+            return None
         if label_a is None and label_b is None:
-            if not (fast.any() or sign_change):
-                return None
             label_a, label_b = self.branch_label(q_a), self.branch_label(q_b)
         parts_a, parts_b = _branch_parts(label_a), _branch_parts(label_b)
         if parts_a is not None and parts_b is not None:
