@@ -231,3 +231,28 @@ def test_a_step_coarser_than_the_jump_detector_can_judge_is_refused(robot):
     wide = JumpThresholds.for_robot(robot).replace(position_jump_rad=20.0)
     assert JumpDetector(robot, wide).coarsest_step_s > 0.5
     plan_seam(robot, *START, *END, 5.0, 0.5, q_start_deg=PAPER_Q2_DEG, with_torques=False, thresholds=wide)
+
+
+def test_a_planned_air_move_s_detector_events_are_what_the_replay_of_its_bag_finds(robot, dyn, tmp_path):
+    """Review: `rv12l program config/program_ten_seams.yaml` warned of 5 WARNs (a branch_flip at
+    1.87 s in the air move from home to seam_01 among them); the replay of its bag found 3. This
+    is that air move alone (home_deg to seam_01's chosen start, 4.26 s): joint_3 passes through
+    the stretched arm and the elbow label changes, continuously. The planner's detector, fed the
+    planner's labels, and the node replaying the bag report the same events."""
+    from rv12l_dynamics.bags.replay import replay_bag
+
+    q_home = np.radians([0.0, 60.0, 60.0, 0.0, 60.0, 0.0])
+    q_seam = np.radians([47.22, 41.67, -96.18, -2.94, 88.54, -172.23])
+    traj = plan_joint(robot, q_home, q_seam, 4.26, 0.01)
+    assert traj.branches[0] != traj.branches[-1]  # front/down -> front/up: the case at hand
+    traj.tau = dyn.torque_batch(traj.q, traj.qd, traj.qdd)
+    planned = traj.detect(robot)
+    summary = replay_bag(write_bag(traj, tmp_path / 'air_move'))
+    replayed = summary.events
+    assert [(e.kind, e.joint, e.severity) for e in planned] == \
+        [(e.kind, e.joint, e.severity) for e in replayed], summary.format()
+    assert planned, 'the pass through the elbow singularity is reported (as a singularity)'
+    # Same time within two planner samples: the node samples the trajectory's spline at its
+    # own rate, the planner has its points every 10 ms.
+    for p, r in zip(planned, replayed):
+        assert abs(p.t_s - r.t_from_start_s) <= 0.02, (p, r)
