@@ -51,7 +51,7 @@ def test_the_whole_program_is_one_continuous_motion_within_the_speed_limits(plan
     assert traj.tau is not None and traj.tau.shape == traj.q.shape
 
 
-def test_the_cli_writes_one_bag_that_replays_without_a_jump(tmp_path, capsys):
+def test_the_cli_writes_one_bag_that_replays_without_a_jump(tmp_path, capsys, plan):
     bag = tmp_path / 'program_bag'
     assert main(['program', str(THREE), '-o', str(bag)]) == 0
     out = capsys.readouterr().out
@@ -63,6 +63,9 @@ def test_the_cli_writes_one_bag_that_replays_without_a_jump(tmp_path, capsys):
     assert summary.inputs['joint_trajectory'] == 1 and not summary.rejected, summary.format()
     assert summary.commands > 0
     assert not [e for e in summary.events if e.severity.name == 'ERROR'], summary.format()
+    # What the program's warnings count is what the node finds replaying the bag (one rule).
+    assert [(e.kind, e.joint, e.severity) for e in plan.trajectory.detections] == \
+        [(e.kind, e.joint, e.severity) for e in summary.events], summary.format()
     # the report says it is a program, with the seams' branches, and shades them
     out = tmp_path / 'out'
     assert main(['replay', str(bag), '-o', str(out)]) == 0
