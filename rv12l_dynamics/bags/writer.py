@@ -78,6 +78,7 @@ class BagWriter:
         plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
         self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
         self.conns: dict[str, Any] = {}
+        self._heads: dict[tuple[tuple[int, ...], tuple[int, ...]], np.ndarray] = {}  # _record_heads'
         try:
             self.writer.open()
         except Exception as err:  # noqa: BLE001 - rosbags raises several kinds
@@ -178,6 +179,23 @@ class BagWriter:
         writer.min_timestamp = min(t_list[0], writer.min_timestamp)
         writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
 
+    def _record_heads(self, ids: tuple[int, ...], sizes: tuple[int, ...]) -> np.ndarray:
+        """One row of _cycles_mcap's records (sizes: bytes per record) with what does not
+        change from row to row: opcode 5, record length, channel id, sequence 0 (times and
+        data zero). Kept per (ids, sizes): a replay writes a few such sets."""
+        cache = self._heads
+        head = cache.get((ids, sizes))
+        if head is None:
+            head = np.zeros(sum(sizes), dtype=np.uint8)
+            off = 0
+            for cid, size in zip(ids, sizes):
+                head[off] = 0x05
+                head[off + 1:off + 9].view('<u8')[0] = size - 9
+                head[off + 9:off + 11].view('<u2')[0] = cid
+                off += size
+            cache[(ids, sizes)] = head
+        return head
+
     def _cycles_mcap(self, conns: Sequence[Any], t_ns: np.ndarray, arrays: Sequence[np.ndarray]) -> None:
         """The records McapWriter.write makes, message for message (opcode 5, length, channel,
         sequence 0, log and publish time, data), built with numpy and appended to the pending
@@ -187,20 +205,46 @@ class BagWriter:
         n, k = len(t_ns), len(conns)
         ids = [c.id for c in conns]
         sizes = [31 + a.shape[1] for a in arrays]
-        buf = np.empty((n, sum(sizes)), dtype=np.uint8)
-        off = 0
+        row_bytes = sum(sizes)
+        buf = np.empty((n, row_bytes), dtype=np.uint8)
+        # The bytes every row shares (opcode, length, channel, sequence 0), then per row its
+        # times and data: fewer numpy calls for the short stretches between events.
+        buf[:] = self._record_heads(tuple(ids), tuple(sizes))
         t = np.asarray(t_ns, dtype=np.int64).astype('<u8')
-        for cid, arr, size in zip(ids, arrays, sizes):
-            ln = arr.shape[1]
-            buf[:, off] = 0x05
-            buf[:, off + 1:off + 9].view('<u8')[:, 0] = 22 + ln
-            buf[:, off + 9:off + 11].view('<u2')[:, 0] = cid
-            buf[:, off + 11:off + 15] = 0
+        offs = []
+        off = 0
+        for arr, size in zip(arrays, sizes):
+            offs.append(off)
             buf[:, off + 15:off + 23].view('<u8')[:, 0] = t
             buf[:, off + 23:off + 31].view('<u8')[:, 0] = t
             buf[:, off + 31:off + size] = arr
             off += size
         flat = memoryview(buf.reshape(-1))
+        chunk = storage.chunk
+        tell0 = chunk.bio.tell()
+        if tell0 + n * row_bytes - sizes[-1] <= MCAP_CHUNK_BYTES:
+            # Every record but perhaps the last ends within the chunk: all of them go into it
+            # (the loop below, whose first pass would take them all), the index entries of a
+            # channel at a fixed offset in each row.
+            chunk.bio.write(flat)
+            starts = tell0 + row_bytes * np.arange(n, dtype=np.int64)
+            for j, cid in enumerate(ids):
+                entries = np.empty((n, 2), dtype='<u8')
+                entries[:, 0] = t
+                entries[:, 1] = starts + offs[j]
+                chunk.msgs[cid].append(entries)
+                storage.channel_stats[cid] += n
+                writer.counts[cid] += n
+            lo, hi = int(t_ns[0]), int(t_ns[-1])
+            chunk.message_start_time = min(lo, chunk.message_start_time)
+            chunk.message_end_time = max(hi, chunk.message_end_time)
+            storage.message_start_time = min(lo, storage.message_start_time)
+            storage.message_end_time = max(hi, storage.message_end_time)
+            writer.min_timestamp = min(lo, writer.min_timestamp)
+            writer.max_timestamp = max(hi, writer.max_timestamp)
+            if chunk.bio.tell() > MCAP_CHUNK_BYTES:
+                storage.close_chunk()
+            return
         rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
         kinds = np.tile(np.arange(k), n)
         t_all = np.repeat(np.asarray(t_ns, dtype=np.int64), k)

@@ -192,9 +192,13 @@ def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> li
             out.append(inc)
         else:
             inc.events.append(e)
-            r = _rank(e)
-            if r < top[g]:
-                inc.primary, top[g] = e, r
+            # The kind's priority decides most comparisons: the whole rank only where it ties
+            # or beats the primary's (an incident of thousands of torque findings after a
+            # jump is ranked at the cost of a dict look-up per finding).
+            if _PRIORITY_INDEX[e.kind] <= top[g][0]:
+                r = _rank(e)
+                if r < top[g]:
+                    inc.primary, top[g] = e, r
     return out
 
 

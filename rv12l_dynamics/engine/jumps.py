@@ -731,7 +731,18 @@ class JumpDetector:
         mark = state.condition() if snapshots is not None else None
         last_row = n_rows - 1
         measured = True  # whether the state's measures are the last sample's
-        for k in exact.tolist():
+        rows = exact.tolist()
+        # The singularity measures the exact checks take, found for all their rows at once
+        # (measure_rows: one stacked SVD); a block the screen passed is finite, so each of
+        # them reaches its singularity check.
+        pre: dict[int, dict[str, float]] = {}
+        if singular is not None:
+            sing_rows = [k for k in rows if k == last_row or singular[k]]
+            pre = dict(zip(sing_rows, self.measure_rows(q[sing_rows])))
+        # (row, dict) of the states kept at events whose measures are filled after the loop,
+        # at once: measures are a function of q alone, and nothing reads those states before.
+        pending: list[tuple[int, dict[str, float]]] = []
+        for k in rows:
             carried = k > done
             if carried:
                 self._carry(base, done, k, t, q, tau, branches)
@@ -740,16 +751,16 @@ class JumpDetector:
             sing = singular is None or k == last_row or bool(singular[k])
             found = self._sample(t[k], q[k], None if qd is None else qd[k], None if qdd is None else qdd[k],
                                  None if tau is None else tau[k], None if branches is None else branches[k],
-                                 None if segments is None else segments[k], origin_s, sing)
+                                 None if segments is None else segments[k], origin_s, sing, pre.get(k))
             if found:
                 events.extend(found)
                 if before is not None:
                     if carried or not measured:
                         # A block ending at k - 1 checks it exactly: its measures are the last ones.
-                        self.measure(q[k - 1], before.measures)
+                        pending.append((k - 1, before.measures))
                     after = state.copy()
                     if not sing:
-                        self.measure(q[k], after.measures)
+                        pending.append((k, after.measures))
                     at_events.append((k, before, after))
             measured = sing
             done = k + 1
@@ -758,6 +769,8 @@ class JumpDetector:
                 if now != mark:
                     mark = now
                     snapshots.append((k, state.copy()))
+        if pending:
+            self.measure_rows(q[[k for k, _ in pending]], [m for _, m in pending])
         return events
 
     SCREEN_MIN_SAMPLES = 16
@@ -924,9 +937,11 @@ class JumpDetector:
             state.branch = branches[last]
 
     def _sample(self, t_s: float, q: Any, qd: Any, qdd: Any, tau: Any, branch: Any, segment: StepClass | None,
-                origin_s: float | None, singular: bool = True) -> list[JumpEvent]:
+                origin_s: float | None, singular: bool = True,
+                measured: dict[str, float] | None = None) -> list[JumpEvent]:
         """The exact check of one sample (see update()); singular False skips the singularity
-        check where the block's screen found it cannot change anything (update_block)."""
+        check where the block's screen found it cannot change anything (update_block);
+        `measured`: the singularity measures of q, found already (update_block's batch)."""
         index = self.state.count
         self.state.count += 1
         events: list[JumpEvent] = []
@@ -944,7 +959,7 @@ class JumpDetector:
             self._check_positions(t, index, q, branch, events, segment)
             self._check_limits(t, index, q, events)
             if singular:
-                self._check_singularity(t, index, q, events)
+                self._check_singularity(t, index, q, events, measured)
             self.state.q_prev[:] = q
             self.state.t_q = t
             # Kept with its q: a label arriving with a bad q is compared at the next good one.
@@ -1356,10 +1371,16 @@ class JumpDetector:
         self._level(JumpKind.TORQUE_RATE, t, index, rate, self._rate, self._rate_clear, dtau, 'N m/s',
                     Severity.WARN, 'torque rate {v:+.0f} N m/s is above {lim:.0f} N m/s', events, stepped)
 
-    def _check_singularity(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent]) -> None:
+    def _check_singularity(self, t: float, index: int, q: np.ndarray, events: list[JumpEvent],
+                           measured: dict[str, float] | None = None) -> None:
         """Closeness to a singularity: the Jacobian's inverse condition number, and the
-        wrist, elbow and shoulder configurations of a spherical-wrist arm, with hysteresis."""
-        measures = self.measure(q, self.state.measures)
+        wrist, elbow and shoulder configurations of a spherical-wrist arm, with hysteresis
+        (`measured`: q's measures, found already)."""
+        measures = self.state.measures
+        if measured is None:
+            self.measure(q, measures)
+        else:
+            measures.update(measured)
         inv_cond = measures['jacobian_inv_cond']
         th = self.thresholds
         if self._geometry is not None:
@@ -1373,53 +1394,76 @@ class JumpDetector:
 
     def measure(self, q: np.ndarray, measures: dict[str, float] | None = None) -> dict[str, float]:
         """The singularity measures of q (rad): jacobian_inv_cond (1), and for a spherical
-        wrist wrist_rad, elbow_rad, shoulder_m; into `measures` if given. No state changes."""
-        if measures is None:
-            measures = {}
+        wrist wrist_rad, elbow_rad, shoulder_m; into `measures` if given. No state changes.
+        measure_rows() of one row."""
+        return self.measure_rows(np.asarray(q, dtype=float)[None, :], [{} if measures is None else measures])[0]
+
+    def measure_rows(self, q: np.ndarray, into: list[dict[str, float]] | None = None) -> list[dict[str, float]]:
+        """measure() of each row of q (m, n) rad (into: one dict per row to fill, else new
+        ones). Pinocchio's Jacobian row by row, their singular values in one stacked SVD:
+        numpy's per-call overhead of a 6 x 6 SVD (~70 us) is most of a measure, and LAPACK
+        takes each matrix of the stack as it takes one alone (the same values, bit for bit)."""
+        m = q.shape[0]
+        out = [{} for _ in range(m)] if into is None else into
+        if not m:
+            return out
         model, data = self._model, self._data
-        pin.computeJointJacobians(model, data, q)  # also the joint placements data.oMi
-        pin.updateFramePlacement(model, data, self._tool)
-        jac = pin.getFrameJacobian(model, data, self._tool, pin.LOCAL)
-        # Divide the linear rows by the arm length so m/rad and rad/rad rows compare.
-        jac[:3] *= 1.0 / self._arm_length_m
-        sv = np.linalg.svd(jac, compute_uv=False)
-        inv_cond = float(sv[-1] / sv[0]) if sv[0] > 0.0 else 0.0
-        measures['jacobian_inv_cond'] = inv_cond
+        jacs = np.empty((m, 6, model.nv))
         geo = self._geometry
-        if geo is not None:
-            jw = data.J  # world-frame joint Jacobian: angular rows are the joint axes
-            oMi = data.oMi
-            # Axis 1 does not move with q: its point and direction were taken once.
-            (p1x, p1y, p1z), (a1x, a1y, a1z) = geo.axis1
-            a4x, a4y, a4z = jw[3:, geo.v4].tolist()
-            a6x, a6y, a6z = jw[3:, geo.v6].tolist()
-            m5 = oMi[geo.j5]
-            if geo.centre_is_origin:
-                wx, wy, wz = m5.translation.tolist()
-            else:
-                wx, wy, wz = (m5.rotation @ geo.centre_in_j5 + m5.translation).tolist()
-            p2x, p2y, p2z = oMi[geo.j2].translation.tolist()
-            p3x, p3y, p3z = oMi[geo.j3].translation.tolist()
-            # Wrist: angle between axes 4 and 6, folded to [0, pi/2] (parallel or antiparallel).
-            cx, cy, cz = a4y * a6z - a4z * a6y, a4z * a6x - a4x * a6z, a4x * a6y - a4y * a6x
-            wrist = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), abs(a4x * a6x + a4y * a6y + a4z * a6z))
-            # Elbow: angle of the forearm (joint 3 -> wrist centre) from the line of joints 2-3.
-            ux, uy, uz = p3x - p2x, p3y - p2y, p3z - p2z
-            un = math.sqrt(ux * ux + uy * uy + uz * uz) or 1.0
-            ux, uy, uz = ux / un, uy / un, uz / un
-            fx, fy, fz = wx - p3x, wy - p3y, wz - p3z
-            along = fx * ux + fy * uy + fz * uz
-            ox, oy, oz = fx - along * ux, fy - along * uy, fz - along * uz
-            elbow = math.atan2(math.sqrt(ox * ox + oy * oy + oz * oz), abs(along))
-            # Shoulder: distance of the wrist centre from axis 1.
-            vx, vy, vz = wx - p1x, wy - p1y, wz - p1z
-            along = vx * a1x + vy * a1y + vz * a1z
-            ox, oy, oz = vx - along * a1x, vy - along * a1y, vz - along * a1z
-            shoulder = math.sqrt(ox * ox + oy * oy + oz * oz)
-            measures['wrist_rad'] = wrist
-            measures['elbow_rad'] = elbow
-            measures['shoulder_m'] = shoulder
-        return measures
+        scale = 1.0 / self._arm_length_m
+        for r in range(m):
+            measures = out[r]
+            pin.computeJointJacobians(model, data, q[r])  # also the joint placements data.oMi
+            pin.updateFramePlacement(model, data, self._tool)
+            jac = jacs[r]
+            jac[:] = pin.getFrameJacobian(model, data, self._tool, pin.LOCAL)
+            # Divide the linear rows by the arm length so m/rad and rad/rad rows compare.
+            jac[:3] *= scale
+            # First in a new dict's order (the statuses list them so); its value after the SVD.
+            measures['jacobian_inv_cond'] = 0.0
+            if geo is not None:
+                self._wrist_elbow_shoulder(data, geo, measures)
+        sv = np.linalg.svd(jacs, compute_uv=False)
+        for measures, lo, hi in zip(out, sv[:, -1].tolist(), sv[:, 0].tolist()):
+            measures['jacobian_inv_cond'] = lo / hi if hi > 0.0 else 0.0
+        return out
+
+    @staticmethod
+    def _wrist_elbow_shoulder(data: Any, geo: _WristGeometry, measures: dict[str, float]) -> None:
+        """wrist_rad, elbow_rad, shoulder_m of the configuration `data` holds (after
+        computeJointJacobians), into `measures`."""
+        jw = data.J  # world-frame joint Jacobian: angular rows are the joint axes
+        oMi = data.oMi
+        # Axis 1 does not move with q: its point and direction were taken once.
+        (p1x, p1y, p1z), (a1x, a1y, a1z) = geo.axis1
+        a4x, a4y, a4z = jw[3:, geo.v4].tolist()
+        a6x, a6y, a6z = jw[3:, geo.v6].tolist()
+        m5 = oMi[geo.j5]
+        if geo.centre_is_origin:
+            wx, wy, wz = m5.translation.tolist()
+        else:
+            wx, wy, wz = (m5.rotation @ geo.centre_in_j5 + m5.translation).tolist()
+        p2x, p2y, p2z = oMi[geo.j2].translation.tolist()
+        p3x, p3y, p3z = oMi[geo.j3].translation.tolist()
+        # Wrist: angle between axes 4 and 6, folded to [0, pi/2] (parallel or antiparallel).
+        cx, cy, cz = a4y * a6z - a4z * a6y, a4z * a6x - a4x * a6z, a4x * a6y - a4y * a6x
+        wrist = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), abs(a4x * a6x + a4y * a6y + a4z * a6z))
+        # Elbow: angle of the forearm (joint 3 -> wrist centre) from the line of joints 2-3.
+        ux, uy, uz = p3x - p2x, p3y - p2y, p3z - p2z
+        un = math.sqrt(ux * ux + uy * uy + uz * uz) or 1.0
+        ux, uy, uz = ux / un, uy / un, uz / un
+        fx, fy, fz = wx - p3x, wy - p3y, wz - p3z
+        along = fx * ux + fy * uy + fz * uz
+        ox, oy, oz = fx - along * ux, fy - along * uy, fz - along * uz
+        elbow = math.atan2(math.sqrt(ox * ox + oy * oy + oz * oz), abs(along))
+        # Shoulder: distance of the wrist centre from axis 1.
+        vx, vy, vz = wx - p1x, wy - p1y, wz - p1z
+        along = vx * a1x + vy * a1y + vz * a1z
+        ox, oy, oz = vx - along * a1x, vy - along * a1y, vz - along * a1z
+        shoulder = math.sqrt(ox * ox + oy * oy + oz * oz)
+        measures['wrist_rad'] = wrist
+        measures['elbow_rad'] = elbow
+        measures['shoulder_m'] = shoulder
 
     def _hysteresis(self, t: float, index: int, name: str, value: float, enter: float, leave: float,
                     inv_cond: float, events: list[JumpEvent]) -> None:
