@@ -22,6 +22,7 @@ from importlib.metadata import PackageNotFoundError, version
 from io import BytesIO
 from pathlib import Path
 import sqlite3
+import struct
 import types
 from typing import TYPE_CHECKING, Any
 
@@ -111,7 +112,35 @@ class BagWriter:
 
     def write(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
         """One message (serialized CDR) at log time t_ns."""
-        self.writer.write(self.connection(topic, msgtype), t_ns, data)
+        conn = self.connection(topic, msgtype)
+        if self.fast == 'mcap':
+            self._message_mcap(conn.id, t_ns, data)
+        else:
+            self.writer.write(conn, t_ns, data)
+
+    def _message_mcap(self, cid: int, t: int, data: bytes | memoryview) -> None:
+        """What Writer.write and McapWriter.write do for one message, the record packed in one
+        call (a replay writes each cycle the pipeline runs itself so, three messages a cycle;
+        rosbags' write builds the record field by field in a BytesIO). write_rows keeps
+        rosbags' write: the bags it makes (write_bag) are rosbags' own, message by message."""
+        writer = self.writer
+        storage = writer.storage
+        chunk = storage.chunk
+        storage.message_start_time = min(t, storage.message_start_time)
+        storage.message_end_time = max(t, storage.message_end_time)
+        storage.channel_stats[cid] += 1
+        chunk.message_start_time = min(t, chunk.message_start_time)
+        chunk.message_end_time = max(t, chunk.message_end_time)
+        bio = chunk.bio
+        chunk.msgs[cid].append((t, bio.tell()))
+        size = data.nbytes if isinstance(data, memoryview) else len(data)
+        bio.write(_MESSAGE_HEAD.pack(0x05, 22 + size, cid, 0, t, t))
+        bio.write(data)
+        if bio.tell() > MCAP_CHUNK_BYTES:
+            storage.close_chunk()
+        writer.counts[cid] += 1
+        writer.min_timestamp = min(t, writer.min_timestamp)
+        writer.max_timestamp = max(t, writer.max_timestamp)
 
     def write_rows(self, rows: Sequence[tuple[Any, int, bytes | memoryview]]) -> None:
         """(connection, log time ns, data) rows, in this order."""
@@ -330,6 +359,10 @@ def write_bag(path: str | Path | Target, messages: Iterable[tuple[str, str, int,
 
 
 # -- rosbags' internals, behind the version check ------------------------------------------
+
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
+"""An MCAP Message record's head: opcode 5, record length (u64), channel id (u16), sequence
+(u32, 0 as rosbags writes it), log time and publish time (u64 ns)."""
 
 def _fast_kind(writer) -> str | None:
     """'sqlite3' / 'mcap' when rosbags' writer has the internals the fast writes use, uncompressed."""

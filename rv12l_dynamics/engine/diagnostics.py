@@ -369,7 +369,10 @@ def detector_statuses(detector: JumpDetector, node_name: str, now_s: float, hold
         elif mine:
             # Findings of this check that are the consequence of another check's incident.
             level = max(level, max(int(e.severity) for e in mine))
-            top = min(mine, key=_rank)
+            # min(mine, key=_rank) (the first of the best), ranked among the kind of best
+            # priority only: a torque incident's thousands of rate findings need no rank.
+            best = min(_PRIORITY_INDEX[e.kind] for e in mine)
+            top = min((e for e in mine if _PRIORITY_INDEX[e.kind] == best), key=_rank)
             message = (f'{top.cause} ({len(mine)} finding(s)); part of the {inc.primary.kind.value}'
                        f'{_t_rel(inc.primary)}: see {node_name}: {inc.check}')
             values.extend(event_values(top))
