@@ -22,6 +22,7 @@ from importlib.metadata import PackageNotFoundError, version
 from io import BytesIO
 from pathlib import Path
 import sqlite3
+import struct
 import types
 from typing import TYPE_CHECKING, Any
 
@@ -78,6 +79,7 @@ class BagWriter:
         plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
         self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
         self.conns: dict[str, Any] = {}
+        self._heads: dict[tuple[tuple[int, ...], tuple[int, ...]], np.ndarray] = {}  # _record_heads'
         try:
             self.writer.open()
         except Exception as err:  # noqa: BLE001 - rosbags raises several kinds
@@ -110,7 +112,35 @@ class BagWriter:
 
     def write(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
         """One message (serialized CDR) at log time t_ns."""
-        self.writer.write(self.connection(topic, msgtype), t_ns, data)
+        conn = self.connection(topic, msgtype)
+        if self.fast == 'mcap':
+            self._message_mcap(conn.id, t_ns, data)
+        else:
+            self.writer.write(conn, t_ns, data)
+
+    def _message_mcap(self, cid: int, t: int, data: bytes | memoryview) -> None:
+        """What Writer.write and McapWriter.write do for one message, the record packed in one
+        call (a replay writes each cycle the pipeline runs itself so, three messages a cycle;
+        rosbags' write builds the record field by field in a BytesIO). write_rows keeps
+        rosbags' write: the bags it makes (write_bag) are rosbags' own, message by message."""
+        writer = self.writer
+        storage = writer.storage
+        chunk = storage.chunk
+        storage.message_start_time = min(t, storage.message_start_time)
+        storage.message_end_time = max(t, storage.message_end_time)
+        storage.channel_stats[cid] += 1
+        chunk.message_start_time = min(t, chunk.message_start_time)
+        chunk.message_end_time = max(t, chunk.message_end_time)
+        bio = chunk.bio
+        chunk.msgs[cid].append((t, bio.tell()))
+        size = data.nbytes if isinstance(data, memoryview) else len(data)
+        bio.write(_MESSAGE_HEAD.pack(0x05, 22 + size, cid, 0, t, t))
+        bio.write(data)
+        if bio.tell() > MCAP_CHUNK_BYTES:
+            storage.close_chunk()
+        writer.counts[cid] += 1
+        writer.min_timestamp = min(t, writer.min_timestamp)
+        writer.max_timestamp = max(t, writer.max_timestamp)
 
     def write_rows(self, rows: Sequence[tuple[Any, int, bytes | memoryview]]) -> None:
         """(connection, log time ns, data) rows, in this order."""
@@ -178,6 +208,23 @@ class BagWriter:
         writer.min_timestamp = min(t_list[0], writer.min_timestamp)
         writer.max_timestamp = max(t_list[-1], writer.max_timestamp)
 
+    def _record_heads(self, ids: tuple[int, ...], sizes: tuple[int, ...]) -> np.ndarray:
+        """One row of _cycles_mcap's records (sizes: bytes per record) with what does not
+        change from row to row: opcode 5, record length, channel id, sequence 0 (times and
+        data zero). Kept per (ids, sizes): a replay writes a few such sets."""
+        cache = self._heads
+        head = cache.get((ids, sizes))
+        if head is None:
+            head = np.zeros(sum(sizes), dtype=np.uint8)
+            off = 0
+            for cid, size in zip(ids, sizes):
+                head[off] = 0x05
+                head[off + 1:off + 9].view('<u8')[0] = size - 9
+                head[off + 9:off + 11].view('<u2')[0] = cid
+                off += size
+            cache[(ids, sizes)] = head
+        return head
+
     def _cycles_mcap(self, conns: Sequence[Any], t_ns: np.ndarray, arrays: Sequence[np.ndarray]) -> None:
         """The records McapWriter.write makes, message for message (opcode 5, length, channel,
         sequence 0, log and publish time, data), built with numpy and appended to the pending
@@ -187,20 +234,46 @@ class BagWriter:
         n, k = len(t_ns), len(conns)
         ids = [c.id for c in conns]
         sizes = [31 + a.shape[1] for a in arrays]
-        buf = np.empty((n, sum(sizes)), dtype=np.uint8)
-        off = 0
+        row_bytes = sum(sizes)
+        buf = np.empty((n, row_bytes), dtype=np.uint8)
+        # The bytes every row shares (opcode, length, channel, sequence 0), then per row its
+        # times and data: fewer numpy calls for the short stretches between events.
+        buf[:] = self._record_heads(tuple(ids), tuple(sizes))
         t = np.asarray(t_ns, dtype=np.int64).astype('<u8')
-        for cid, arr, size in zip(ids, arrays, sizes):
-            ln = arr.shape[1]
-            buf[:, off] = 0x05
-            buf[:, off + 1:off + 9].view('<u8')[:, 0] = 22 + ln
-            buf[:, off + 9:off + 11].view('<u2')[:, 0] = cid
-            buf[:, off + 11:off + 15] = 0
+        offs = []
+        off = 0
+        for arr, size in zip(arrays, sizes):
+            offs.append(off)
             buf[:, off + 15:off + 23].view('<u8')[:, 0] = t
             buf[:, off + 23:off + 31].view('<u8')[:, 0] = t
             buf[:, off + 31:off + size] = arr
             off += size
         flat = memoryview(buf.reshape(-1))
+        chunk = storage.chunk
+        tell0 = chunk.bio.tell()
+        if tell0 + n * row_bytes - sizes[-1] <= MCAP_CHUNK_BYTES:
+            # Every record but perhaps the last ends within the chunk: all of them go into it
+            # (the loop below, whose first pass would take them all), the index entries of a
+            # channel at a fixed offset in each row.
+            chunk.bio.write(flat)
+            starts = tell0 + row_bytes * np.arange(n, dtype=np.int64)
+            for j, cid in enumerate(ids):
+                entries = np.empty((n, 2), dtype='<u8')
+                entries[:, 0] = t
+                entries[:, 1] = starts + offs[j]
+                chunk.msgs[cid].append(entries)
+                storage.channel_stats[cid] += n
+                writer.counts[cid] += n
+            lo, hi = int(t_ns[0]), int(t_ns[-1])
+            chunk.message_start_time = min(lo, chunk.message_start_time)
+            chunk.message_end_time = max(hi, chunk.message_end_time)
+            storage.message_start_time = min(lo, storage.message_start_time)
+            storage.message_end_time = max(hi, storage.message_end_time)
+            writer.min_timestamp = min(lo, writer.min_timestamp)
+            writer.max_timestamp = max(hi, writer.max_timestamp)
+            if chunk.bio.tell() > MCAP_CHUNK_BYTES:
+                storage.close_chunk()
+            return
         rec_sizes = np.tile(np.asarray(sizes, dtype=np.int64), n)
         kinds = np.tile(np.arange(k), n)
         t_all = np.repeat(np.asarray(t_ns, dtype=np.int64), k)
@@ -286,6 +359,10 @@ def write_bag(path: str | Path | Target, messages: Iterable[tuple[str, str, int,
 
 
 # -- rosbags' internals, behind the version check ------------------------------------------
+
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
+"""An MCAP Message record's head: opcode 5, record length (u64), channel id (u16), sequence
+(u32, 0 as rosbags writes it), log time and publish time (u64 ns)."""
 
 def _fast_kind(writer) -> str | None:
     """'sqlite3' / 'mcap' when rosbags' writer has the internals the fast writes use, uncompressed."""

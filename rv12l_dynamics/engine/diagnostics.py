@@ -192,9 +192,13 @@ def incidents(events: Iterable[JumpEvent], hold_s: float = DEFAULT_HOLD_S) -> li
             out.append(inc)
         else:
             inc.events.append(e)
-            r = _rank(e)
-            if r < top[g]:
-                inc.primary, top[g] = e, r
+            # The kind's priority decides most comparisons: the whole rank only where it ties
+            # or beats the primary's (an incident of thousands of torque findings after a
+            # jump is ranked at the cost of a dict look-up per finding).
+            if _PRIORITY_INDEX[e.kind] <= top[g][0]:
+                r = _rank(e)
+                if r < top[g]:
+                    inc.primary, top[g] = e, r
     return out
 
 
@@ -365,7 +369,10 @@ def detector_statuses(detector: JumpDetector, node_name: str, now_s: float, hold
         elif mine:
             # Findings of this check that are the consequence of another check's incident.
             level = max(level, max(int(e.severity) for e in mine))
-            top = min(mine, key=_rank)
+            # min(mine, key=_rank) (the first of the best), ranked among the kind of best
+            # priority only: a torque incident's thousands of rate findings need no rank.
+            best = min(_PRIORITY_INDEX[e.kind] for e in mine)
+            top = min((e for e in mine if _PRIORITY_INDEX[e.kind] == best), key=_rank)
             message = (f'{top.cause} ({len(mine)} finding(s)); part of the {inc.primary.kind.value}'
                        f'{_t_rel(inc.primary)}: see {node_name}: {inc.check}')
             values.extend(event_values(top))
