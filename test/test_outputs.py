@@ -275,7 +275,10 @@ def test_write_failure_injected_is_exit_3(tmp_path, monkeypatch, capsys):
     def full(*_a, **_k):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
+    # Each message's write and the bag's close (where the pending MCAP chunk goes to disk): the
+    # writer's fast path packs a replay's messages itself, past Writer.write (bags/writer.py).
     monkeypatch.setattr(rosbags.rosbag2.Writer, 'write', full)
+    monkeypatch.setattr(rosbags.rosbag2.Writer, 'close', full)
     assert cli_main(['replay', str(BAGS / 'gravity_only'), '-o', str(tmp_path / 'out'), '--no-columnar']) == 3
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f'rv12l replay: error: cannot write output bag {tmp_path / "out"}: No space left on device']
