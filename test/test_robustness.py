@@ -670,3 +670,40 @@ def test_a_trajectory_over_the_byte_cap_is_refused_unread(ros_env, limits, dyn):
         finish(rig, dyn)
     finally:
         rig.close()
+
+
+def test_joint_states_and_wrenches_over_the_byte_cap_are_refused_unread(rig, dyn):
+    """A joint_states of 200 000 names (5.4 MB) and a wrench with a 100 kB frame id, both far
+    over inputs.max_message_bytes: refused unread (the node's reader thread sizes each message
+    before Python holds it: capped_subscription.py), counted, and the node commands on."""
+    import array
+
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+
+    names = [f'joint_{i}' for i in range(200_000)]
+    big_state = serialize_message(JointState(name=names, position=array.array('d', bytes(8 * len(names)))))
+    from std_msgs.msg import Header
+    big_wrench = serialize_message(WrenchStamped(header=Header(frame_id="x" * 100_000)))
+    for topic, pub, raw in (('joint_states', rig.peer.joint_state_pub, big_state),
+                            ('tool_wrench', rig.peer.wrench_pub, big_wrench)):
+        since = time.monotonic()
+        pub.publish(raw)
+        COUNTS[f'{topic}.over_byte_cap'] = 1
+        # (Counted on /diagnostics; the reason there or in the log: the next good state may
+        # clear the status's message before the periodic set goes out, and the log is
+        # throttled to one refusal a second.)
+        text = f'{topic} rejected: {len(raw)} bytes, more than inputs.max_message_bytes (65536) (refused unread)'
+
+        def counted():
+            rig.good_state()
+            s = latest(rig.peer, 'input validation', since)
+            return (s is not None and kv(s)[f'{topic}_undecoded'] == '1'
+                    and (text in s.message or text in rig.node.output()))
+        assert rig.peer.wait_for(counted, 15, 0.005), (latest(rig.peer, 'input validation', since),
+                                                       rig.node.output()[-3000:])
+        after = len(rig.peer.efforts)
+        assert rig.peer.wait_for(lambda: (rig.good_state(), len(rig.peer.efforts) > after + 5)[1], 15, 0.005), \
+            f'no effort commands after the {topic} message over the cap'
+        rig.check_wire()
+    finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))

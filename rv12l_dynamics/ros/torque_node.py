@@ -36,6 +36,7 @@ from rv12l_dynamics.engine import preview as preview_module
 from rv12l_dynamics.engine.annotate import controller_message
 from rv12l_dynamics.errors import InputError, Rv12lError
 from rv12l_dynamics.heap import keep_heap
+from rv12l_dynamics.ros import capped_subscription
 from rv12l_dynamics.engine.encoder import OutputEncoder, diagnostic_array
 from rv12l_dynamics.engine.messages import (
     TORQUE_TERMS, JointStateDecoder, stamp_s, wrench_parts)
@@ -274,7 +275,7 @@ class TorqueNode(Node):
         qos = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=reliability)
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self._js_decoder = JointStateDecoder()
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
+        self._subscribe_inputs(qos, depth)
         self._trajectory_topic = self.resolve_topic_name('joint_trajectory')
         self._controller_topic = (self.resolve_topic_name(CONTROLLER_TOPIC)
                                   if values['outputs.joint_trajectory_controller'] else '')
@@ -295,7 +296,6 @@ class TorqueNode(Node):
             self.create_timer(RECEIVER_POLL_PERIOD_S, self._on_receiver, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._subscribe_trajectories()
-        self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
         # Trajectories wait here (at most qos.depth) while the one before is being prepared.
         self._trajectories_waiting: deque = deque()
         self._worker = TrajectoryWorker(self._prepare_trajectory)
@@ -390,6 +390,9 @@ class TorqueNode(Node):
                 'outputs.effort_commands and outputs.joint_trajectory_controller are both false: no effort command '
                 'and no trajectory for joint_trajectory_controller is published; the torques go to ~/feedforward '
                 'and ~/torque_terms, the checks to /diagnostics. Set one of them true to command the arm')
+        # (Last: its thread takes from here on; what comes before the first cycle waits in the inbox.)
+        if self._inputs is not None:
+            self._inputs.start()
 
     # -- set-up ---------------------------------------------------------------------------
 
@@ -525,6 +528,54 @@ class TorqueNode(Node):
         else:
             logger.warn(reason)
 
+    def _subscribe_inputs(self, qos: QoSProfile, depth: int) -> None:
+        """joint_states and tool_wrench: taken by a thread of the node, each sized before Python
+        holds it (capped_subscription.py: a message far over inputs.max_message_bytes stalled
+        the loop while rclpy copied it); where that is not supported, by the executor."""
+        cap = self._max_message_bytes
+        self._input_handlers = {'joint_states': self._on_joint_state_raw, 'tool_wrench': self._on_wrench_raw}
+        self._inputs = None
+        self._wake_pending = False
+        why = capped_subscription.supported()
+        if why is None:
+            self._inputs = capped_subscription.CappedReader(
+                self, [('joint_states', JointState, qos, cap), ('tool_wrench', WrenchStamped, qos, cap)],
+                depth=depth, wake=self._wake_for_inputs)
+        else:
+            self.get_logger().warn(f'joint_states and tool_wrench are taken by the executor ({why}): a message far '
+                                   'over inputs.max_message_bytes stalls the loop while rclpy copies it')
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
+            self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
+        # With a timer the cycle empties the inbox before it reads the clock; with cycle_trigger
+        # joint_states each message wakes the executor's thread (_wake_for_inputs).
+        timer_driven = self.values['cycle_trigger'] != 'joint_states'
+        self._cycle_inbox = self._inputs.inbox if self._inputs is not None and timer_driven else deque()
+
+    def _wake_for_inputs(self) -> None:
+        """In the reader's thread, after each message: with cycle_trigger "joint_states", have
+        the executor's thread run _drain_inputs (and so the cycle) now; one wake at a time."""
+        if not self._triggered or self._wake_pending:
+            return
+        executor = self.executor
+        if executor is not None:
+            try:
+                executor.create_task(self._drain_inputs)
+                self._wake_pending = True
+            except Exception:  # noqa: BLE001 - an executor shutting down refuses it
+                pass
+
+    def _drain_inputs(self) -> None:
+        """The messages the reader has taken, in order, through their callbacks (loop's thread)."""
+        self._wake_pending = False  # (first: a message put in after this wakes again)
+        inbox = self._inputs.inbox
+        while inbox:
+            item = inbox.popleft()
+            if type(item) is tuple:
+                self._input_handlers[item[0]](item[1])
+            else:
+                self._rejected(item.topic, byte_cap_reason(item.size_bytes, 'inputs.max_message_bytes',
+                                                           self._max_message_bytes) + ' (refused unread)')
+
     def _on_joint_state_raw(self, raw: bytes) -> None:
         if len(raw) > self._max_message_bytes and self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
             return
@@ -651,6 +702,8 @@ class TorqueNode(Node):
         return self._worker.native_id
 
     def destroy_node(self) -> None:
+        if self._inputs is not None:
+            self._inputs.stop()
         if self._receiver is not None:
             self._receiver.stop()
         super().destroy_node()
@@ -800,6 +853,8 @@ class TorqueNode(Node):
     def _on_cycle(self, now_ns: int | None = None) -> None:
         """One control cycle at now_ns (the node clock, ns; None: read now)."""
         start = time.perf_counter()
+        if self._cycle_inbox:  # (timer-driven: the states and wrenches taken since the last cycle)
+            self._drain_inputs()
         if now_ns is None:
             now_ns = self.now_ns()
         now_s = now_ns * 1e-9
