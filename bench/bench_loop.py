@@ -408,6 +408,14 @@ def run_cycle(args: argparse.Namespace) -> int:
     node._on_trajectory_raw(serialize_message(trajectory_msg(args.seam_s, time.time_ns())))
     while p.trajectories_accepted == 0:
         feed()
+    # What the worker does for it meanwhile (the copy annotated for a JTC: some seconds of a long
+    # seam, at a short switch interval that makes this thread hand the GIL over and over, +7 us a
+    # cycle measured) done first: a job queued behind it. The figures are the cycle's own.
+    from threading import Event
+    worker_idle = Event()
+    node._worker.submit_background(worker_idle.set)
+    while not worker_idle.is_set():
+        feed()
     served = [0, 0]  # whole cycles measured, of which served by the preview
 
     def whole():
@@ -451,6 +459,7 @@ def run_cycle(args: argparse.Namespace) -> int:
         '    dynamics.terms': lambda: dyn.terms(q, qd, qdd, None, 'tool'),
         '    detector.update': detector,
         '  node clock now()': node.get_clock().now,
+        '  node.now_ns() (the cycle\'s read of that clock)': node.now_ns,
         'rclpy floor: bare node tick (now, fill, publish)': bare_tick,
         'rclpy floor: Publisher.publish(effort bytes)': lambda: bare_pub.publish(effort_bytes),
     }
@@ -470,7 +479,7 @@ def run_cycle(args: argparse.Namespace) -> int:
                 if args.pace_us:
                     time.sleep(args.pace_us * 1e-6)
             best = min(best, total / args.cycles)
-        print(f'{name:48s} {1e6 * best:8.1f} us')
+        print(f'{name:50s} {1e6 * best:8.1f} us')
         if fn is whole:
             tl = p.evaluations.get(p.sampler.generation)
             print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
