@@ -462,6 +462,7 @@ def run_cycle(args: argparse.Namespace) -> int:
         '  node.now_ns() (the cycle\'s read of that clock)': node.now_ns,
         'rclpy floor: bare node tick (now, fill, publish)': bare_tick,
         'rclpy floor: Publisher.publish(effort bytes)': lambda: bare_pub.publish(effort_bytes),
+        'this harness: an empty call (in every line above)': lambda: None,
     }
     print(f'# bench_loop cycle: CPU per call (thread time), best of {args.repeats} x {args.cycles}, '
           f'paced {args.pace_us:g} us; load {load()}')
