@@ -413,7 +413,11 @@ def run_cycle(args: argparse.Namespace) -> int:
     # cycle measured) done first: a job queued behind it. The figures are the cycle's own.
     from threading import Event
     worker_idle = Event()
-    node._worker.submit_background(worker_idle.set)
+    submit = getattr(node._worker, 'submit_background', None)  # (a tree from before it: none)
+    if submit is None:
+        worker_idle.set()
+    else:
+        submit(worker_idle.set)
     while not worker_idle.is_set():
         feed()
     served = [0, 0]  # whole cycles measured, of which served by the preview
