@@ -409,8 +409,8 @@ def run_cycle(args: argparse.Namespace) -> int:
     while p.trajectories_accepted == 0:
         feed()
     # What the worker does for it meanwhile (the copy annotated for a JTC: some seconds of a long
-    # seam, at a short switch interval that makes this thread hand the GIL over and over, +7 us a
-    # cycle measured) done first: a job queued behind it. The figures are the cycle's own.
+    # seam, at a short switch interval that makes this thread hand the GIL over and over: +1 to +8 us
+    # a cycle, measured) done first: a job queued behind it. The figures are the cycle's own.
     from threading import Event
     worker_idle = Event()
     submit = getattr(node._worker, 'submit_background', None)  # (a tree from before it: none)
