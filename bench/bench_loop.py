@@ -408,6 +408,18 @@ def run_cycle(args: argparse.Namespace) -> int:
     node._on_trajectory_raw(serialize_message(trajectory_msg(args.seam_s, time.time_ns())))
     while p.trajectories_accepted == 0:
         feed()
+    # What the worker does for it meanwhile (the copy annotated for a JTC: some seconds of a long
+    # seam, at a short switch interval that makes this thread hand the GIL over and over: +1 to +8 us
+    # a cycle, measured) done first: a job queued behind it. The figures are the cycle's own.
+    from threading import Event
+    worker_idle = Event()
+    submit = getattr(node._worker, 'submit_background', None)  # (a tree from before it: none)
+    if submit is None:
+        worker_idle.set()
+    else:
+        submit(worker_idle.set)
+    while not worker_idle.is_set():
+        feed()
     served = [0, 0]  # whole cycles measured, of which served by the preview
 
     def whole():
@@ -451,8 +463,10 @@ def run_cycle(args: argparse.Namespace) -> int:
         '    dynamics.terms': lambda: dyn.terms(q, qd, qdd, None, 'tool'),
         '    detector.update': detector,
         '  node clock now()': node.get_clock().now,
+        '  node.now_ns() (the cycle\'s read of that clock)': node.now_ns,
         'rclpy floor: bare node tick (now, fill, publish)': bare_tick,
         'rclpy floor: Publisher.publish(effort bytes)': lambda: bare_pub.publish(effort_bytes),
+        'this harness: an empty call (in every line above)': lambda: None,
     }
     print(f'# bench_loop cycle: CPU per call (thread time), best of {args.repeats} x {args.cycles}, '
           f'paced {args.pace_us:g} us; load {load()}')
@@ -470,7 +484,7 @@ def run_cycle(args: argparse.Namespace) -> int:
                 if args.pace_us:
                     time.sleep(args.pace_us * 1e-6)
             best = min(best, total / args.cycles)
-        print(f'{name:48s} {1e6 * best:8.1f} us')
+        print(f'{name:50s} {1e6 * best:8.1f} us')
         if fn is whole:
             tl = p.evaluations.get(p.sampler.generation)
             print(f'# {served[1]} of {served[0]} whole cycles served by the trajectory\'s preview (its events '
