@@ -11,7 +11,7 @@ ctypes, which releases the GIL for the call: rmw's copies (and their page faults
 the loop runs. The thread then looks at the length: a message over its cap is counted and
 dropped unread, never copied into a Python object (its buffer is given back, so RSS does not
 keep it); one under it is copied into bytes (a few hundred bytes for the arm's state) and put
-in an inbox that the loop's thread empties (TorqueNode._drain_inputs). The messages are the
+in its topic's inbox that the loop's thread empties (TorqueNode._drain_inputs). The messages are the
 same bytes rclpy would have given the callback, in the same order.
 
 This reaches inside rclpy (its C subscription handle, _rclpy.WaitSet) and rcl's C API, so it is
@@ -27,6 +27,7 @@ import ctypes
 from dataclasses import dataclass
 import re
 import threading
+import time
 from typing import Callable
 
 SUPPORTED_RCLPY_MAJOR = 7
@@ -48,6 +49,13 @@ class _Uint8Array(ctypes.Structure):  # rcutils/types/uint8_array.h: rcl_seriali
 
 
 _RCL_RET_OK = 0
+_RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401  # rcl/types.h
+
+REFUSED_KEPT = 4096
+"""Refusals kept for the loop's thread to count (see CappedReader)."""
+
+TAKE_ERROR_PAUSE_S = 0.001
+"""The reader's pause after a take that rcl failed with an error, s."""
 _MESSAGE_INFO_BYTES = 512  # rmw_message_info_t is ~80 bytes: room to spare, never read
 
 
@@ -76,6 +84,7 @@ class _Rcl:
     init: Callable
     fini: Callable
     resize: Callable
+    reset_error: Callable
     allocator: _Allocator
 
 
@@ -107,7 +116,9 @@ def supported() -> str | None:
             resize.argtypes = (ctypes.POINTER(_Uint8Array), ctypes.c_size_t)
             for f in (init, fini, resize):
                 f.restype = ctypes.c_int
-            _RCL = _Rcl(take, init, fini, resize, get_allocator())
+            reset_error = rcutils.rcutils_reset_error
+            reset_error.argtypes, reset_error.restype = (), None
+            _RCL = _Rcl(take, init, fini, resize, reset_error, get_allocator())
         except (OSError, AttributeError) as err:
             return f'rcl not reachable through ctypes ({err})'
     return None
@@ -122,13 +133,17 @@ class TooBig:
 
 
 class CappedReader:
-    """One thread taking the given subscriptions: each message ends in `inbox` as
-    (topic, bytes) or a TooBig, and wake() is called after each (from this thread).
+    """One thread taking the given subscriptions: each message's bytes end in its topic's
+    deque in `inboxes`, each one over its cap as a TooBig in `refused`, and wake() is called
+    after each (from this thread).
 
     topics: (topic as the node resolves it, message type, QoS profile, cap in bytes) each.
     The subscriptions belong to `node` (they show in its graph as any other), but no executor
-    sees them. The inbox is bounded: when the loop's thread falls more than `depth` messages
-    behind, the oldest go (as DDS's KEEP_LAST drops them when nobody takes).
+    sees them. Each topic's inbox is bounded: when the loop's thread falls more than `depth`
+    messages of it behind, its oldest go (as DDS's KEEP_LAST drops them when nobody takes); a
+    flood on one topic never pushes out another's. `refused` is bounded far above what can
+    come between two cycles (REFUSED_KEPT messages over a 1 KiB cap at least), so every
+    refusal is counted.
     """
 
     def __init__(self, node, topics, *, depth: int, wake: Callable[[], None] = lambda: None) -> None:
@@ -146,7 +161,9 @@ class CappedReader:
             with node.handle:
                 sub = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())
             self._subs.append((topic, sub, cap))
-        self.inbox: deque = deque(maxlen=max(1, depth) * len(self._subs))
+        self.inboxes: dict[str, deque] = {topic: deque(maxlen=max(1, depth)) for topic, _, _ in self._subs}
+        self.refused: deque = deque(maxlen=REFUSED_KEPT)
+        self.take_errors = 0  # takes rcl failed with an error (not "nothing to take"), since the start
         self._wake = wake
         self._stop = _rclpy.GuardCondition(node.context.handle)
         self._stopping = False
@@ -169,11 +186,12 @@ class CappedReader:
             pass
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
-        if not self._thread.is_alive():
+        if not self._thread.is_alive() and self._subs:
             for _, sub, _ in self._subs:
                 sub.destroy_when_not_in_use()
+            self._stop.destroy_when_not_in_use()
             _RCL.fini(ctypes.byref(self._buffer))
-        self._subs = []
+            self._subs = []
 
     def _run(self) -> None:
         try:
@@ -186,7 +204,7 @@ class CappedReader:
     def _loop(self) -> None:
         _rclpy = self._rclpy
         wait_set = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, self._node.context.handle)
-        buffer, info, take, inbox, wake = self._buffer, self._info, _RCL.take, self.inbox, self._wake
+        buffer, info, take, refused, wake = self._buffer, self._info, _RCL.take, self.refused, self._wake
         ref = ctypes.byref(buffer)
         while not self._stopping:
             wait_set.clear_entities()
@@ -200,18 +218,25 @@ class CappedReader:
             for topic, sub, cap in self._subs:
                 if sub.pointer not in ready:
                     continue
+                inbox = self.inboxes[topic]
                 while not self._stopping:  # every message waiting, in order
                     with sub:
                         ret = take(sub.pointer, ref, info, None)  # (ctypes: the GIL released)
                     if ret != _RCL_RET_OK:
-                        break  # RCL_RET_SUBSCRIPTION_TAKE_FAILED: none left (or an error: the next wait says)
+                        if ret != _RCL_RET_SUBSCRIPTION_TAKE_FAILED:  # (that one: none left)
+                            # rcl's error state is this thread's: reset, or the next one is
+                            # printed as overwriting it. A pause: no busy loop on a failing take.
+                            self.take_errors += 1
+                            _RCL.reset_error()
+                            time.sleep(TAKE_ERROR_PAUSE_S)
+                        break
                     size = buffer.buffer_length
                     if size > cap:
-                        inbox.append(TooBig(topic, size))
+                        refused.append(TooBig(topic, size))
                         if buffer.buffer_capacity > SMALL_BUFFER_BYTES:
                             _RCL.resize(ref, SMALL_BUFFER_BYTES)
                     else:
-                        inbox.append((topic, ctypes.string_at(buffer.buffer, size)))
+                        inbox.append(ctypes.string_at(buffer.buffer, size))
                     wake()
 
     def alive(self) -> bool:

@@ -549,7 +549,10 @@ class TorqueNode(Node):
         # With a timer the cycle empties the inbox before it reads the clock; with cycle_trigger
         # joint_states each message wakes the executor's thread (_wake_for_inputs).
         timer_driven = self.values['cycle_trigger'] != 'joint_states'
-        self._cycle_inbox = self._inputs.inbox if self._inputs is not None and timer_driven else deque()
+        inboxes = self._inputs.inboxes if self._inputs is not None and timer_driven else {}
+        self._states_in = inboxes.get('joint_states', ())
+        self._wrenches_in = inboxes.get('tool_wrench', ())
+        self._refused_in = self._inputs.refused if self._inputs is not None and timer_driven else ()
 
     def _wake_for_inputs(self) -> None:
         """In the reader's thread, after each message: with cycle_trigger "joint_states", have
@@ -567,14 +570,16 @@ class TorqueNode(Node):
     def _drain_inputs(self) -> None:
         """The messages the reader has taken, in order, through their callbacks (loop's thread)."""
         self._wake_pending = False  # (first: a message put in after this wakes again)
-        inbox = self._inputs.inbox
-        while inbox:
-            item = inbox.popleft()
-            if type(item) is tuple:
-                self._input_handlers[item[0]](item[1])
-            else:
-                self._rejected(item.topic, byte_cap_reason(item.size_bytes, 'inputs.max_message_bytes',
-                                                           self._max_message_bytes) + ' (refused unread)')
+        inputs = self._inputs
+        refused = inputs.refused
+        while refused:
+            item = refused.popleft()
+            self._rejected(item.topic, byte_cap_reason(item.size_bytes, 'inputs.max_message_bytes',
+                                                       self._max_message_bytes) + ' (refused unread)')
+        for topic, inbox in inputs.inboxes.items():  # (joint_states first: the wrench is paired with them)
+            handle = self._input_handlers[topic]
+            while inbox:
+                handle(inbox.popleft())
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
         if len(raw) > self._max_message_bytes and self._too_big('joint_states', raw, 'inputs.max_message_bytes'):
@@ -853,7 +858,7 @@ class TorqueNode(Node):
     def _on_cycle(self, now_ns: int | None = None) -> None:
         """One control cycle at now_ns (the node clock, ns; None: read now)."""
         start = time.perf_counter()
-        if self._cycle_inbox:  # (timer-driven: the states and wrenches taken since the last cycle)
+        if self._states_in or self._wrenches_in or self._refused_in:  # (timer: taken since the last cycle)
             self._drain_inputs()
         if now_ns is None:
             now_ns = self.now_ns()
