@@ -561,11 +561,13 @@ class TorqueNode(Node):
             return
         executor = self.executor
         if executor is not None:
+            # The flag before the task: set after it, a drain run in between would clear it
+            # first, and no message would wake the loop again.
+            self._wake_pending = True
             try:
                 executor.create_task(self._drain_inputs)
-                self._wake_pending = True
             except Exception:  # noqa: BLE001 - an executor shutting down refuses it
-                pass
+                self._wake_pending = False
 
     def _drain_inputs(self) -> None:
         """The messages the reader has taken, in order, through their callbacks (loop's thread)."""
@@ -913,7 +915,10 @@ class TorqueNode(Node):
 
     def _on_watchdog(self) -> None:
         """With cycle_trigger "joint_states": once they have gone stale, cycle now and start
-        the control-rate timer."""
+        the control-rate timer. (Also a backstop for the reader's wake: a message taken before
+        the executor spun, with none after it, waits for no one else.)"""
+        if self._inputs is not None and (self._inputs.refused or any(self._inputs.inboxes.values())):
+            self._drain_inputs()
         if self._hold_timer.is_canceled() and self.pipeline.joint_state_stale(self.now_s()):
             self._on_cycle()
             self._hold_timer.reset()
