@@ -707,3 +707,45 @@ def test_joint_states_and_wrenches_over_the_byte_cap_are_refused_unread(rig, dyn
             f'no effort commands after the {topic} message over the cap'
         rig.check_wire()
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
+
+
+
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_with_cycle_trigger_joint_states_a_state_taken_before_the_spin_is_answered(ros_env, executor):
+    """cycle_trigger joint_states, the node in this process (real rclpy and DDS, the peer a
+    participant of its own): one state, taken by the node's reader thread before the node is
+    spun, and no other after it, is answered with a command once the node spins. Its wake found
+    no executor (node.executor None until spin adds the node), so it sat in the inbox with no
+    cycle until a next state came (attack10: no command in 20 s over DDS in 1 of 3 starts)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from rv12l_dynamics.ros.torque_node import TorqueNode, spin
+
+    peer = Peer(int(ros_env['ROS_DOMAIN_ID']))
+    # (The default context: spin() runs the node's own executors on it, as main() does.)
+    rclpy.init(domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    stop = threading.Event()
+    spinner = None
+    try:
+        node = TorqueNode(parameter_overrides=[
+            Parameter('cycle_trigger', value='joint_states'), Parameter('executor', value=executor),
+            Parameter('joint_state_timeout_s', value=60.0), Parameter('inputs.trajectory_receiver', value='node')])
+        assert node._inputs is not None, 'the reader is not supported here: nothing to test'
+        # (The command must find the peer's subscription matched: no other comes.)
+        assert peer.wait_for(lambda: peer.joint_state_pub.get_subscription_count() > 0
+                             and node.effort_pub.get_subscription_count() > 0, 30, 0.001)
+        peer.publish_joint_state(NAMES, Q_GOOD, np.zeros(6))
+        assert peer.wait_for(lambda: len(node._inputs.inbox) > 0, 30, 0.001), 'the reader took nothing'
+        spinner = threading.Thread(target=spin, args=(node, executor, stop.is_set), daemon=True)
+        spinner.start()
+        # (Stale only after 60 s: until then a cycle comes only with a state.)
+        assert peer.wait_for(lambda: len(peer.efforts) > 0, 10, 0.01), 'the state taken before the spin: no command'
+    finally:
+        stop.set()
+        if spinner is not None:
+            spinner.join(10)
+        peer.close()
+        if spinner is None or not spinner.is_alive():
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -558,11 +558,14 @@ class TorqueNode(Node):
             return
         executor = self.executor
         if executor is not None:
+            # Set before the task exists: set after, the executor's thread could run the task
+            # in between (a GIL switch at create_task's return) and the flag would stay True
+            # with no task to clear it: no message woken again, ever.
+            self._wake_pending = True
             try:
                 executor.create_task(self._drain_inputs)
-                self._wake_pending = True
             except Exception:  # noqa: BLE001 - an executor shutting down refuses it
-                pass
+                self._wake_pending = False
 
     def _drain_inputs(self) -> None:
         """The messages the reader has taken, in order, through their callbacks (loop's thread)."""
@@ -909,6 +912,10 @@ class TorqueNode(Node):
     def _on_watchdog(self) -> None:
         """With cycle_trigger "joint_states": once they have gone stale, cycle now and start
         the control-rate timer."""
+        if self._inputs is not None and self._inputs.inbox:
+            # A message no wake reached (within WATCHDOG_PERIOD_S): one taken before the node
+            # was spun (self.executor None then) was never answered while no other came.
+            self._drain_inputs()
         if self._hold_timer.is_canceled() and self.pipeline.joint_state_stale(self.now_s()):
             self._on_cycle()
             self._hold_timer.reset()
