@@ -749,3 +749,63 @@ def test_with_cycle_trigger_joint_states_a_state_taken_before_the_spin_is_answer
         if spinner is None or not spinner.is_alive():
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+FLOOD = '''
+import array, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node('flooder')
+pub = node.create_publisher(JointState, 'joint_states', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+n = int(sys.argv[1]) // 12
+raw = serialize_message(JointState(name=['j'] * n, position=array.array('d', bytes(8 * n))))
+while pub.get_subscription_count() == 0:
+    time.sleep(0.01)
+print(len(raw), flush=True)
+end = time.monotonic() + float(sys.argv[2])
+sent = 0
+while time.monotonic() < end:
+    pub.publish(raw)
+    sent += 1
+print(sent, flush=True)
+'''
+
+
+def test_a_flood_of_joint_states_just_over_the_byte_cap_does_not_stall_the_loop(rig, ros_env):
+    """joint_states of 88 kB (just over inputs.max_message_bytes, 64 KiB) published as fast as
+    a process can (10-14 kHz here) for 4 s: each is refused unread and counted, and the 500 Hz
+    loop keeps most of its rate. Each refusal's throttled log call cost the loop's thread
+    0.40-0.44 ms in rclpy even when the line was dropped: the loop fell to 9-81 cycles/s of 500
+    during such a flood (attack10, load 2-2.6; 454-475 once decided before rclpy's logger).
+    (A third of the rate measured just before, in the same run: a wide margin both ways.)"""
+    import subprocess
+    import sys
+
+    def cycles_per_s(seconds):
+        n0, t0 = len(rig.peer.efforts), time.monotonic()
+        time.sleep(seconds)
+        return (len(rig.peer.efforts) - n0) / (time.monotonic() - t0)
+
+    before = cycles_per_s(2.0)
+    flood = subprocess.Popen([sys.executable, '-c', FLOOD, '88000', '4.0'], env=ros_env,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        size = int(flood.stdout.readline())  # (matched: the flood starts)
+        time.sleep(0.5)
+        during = cycles_per_s(3.0)
+        sent = int(flood.stdout.readline())
+    finally:
+        flood.kill()
+        flood.wait()
+    assert size > 65536
+    assert rig.node.alive()
+    s = latest(rig.peer, 'input validation')
+    assert rig.peer.wait_for(lambda: (rig.good_state(), int(kv(latest(rig.peer, 'input validation'))
+                                                            ['joint_states_undecoded']) > 0)[1], 15, 0.01), s
+    COUNTS['joint_states.over_byte_cap_flood'] = sent
+    MEASURED['over_cap_flood_cycles_per_s_before_during'] = (before, during)
+    assert during > before / 3, f'{during:.0f} cycles/s during the flood of {sent} messages, {before:.0f} before'
+    rig.check_wire()

@@ -108,6 +108,9 @@ CONTROLLER_TOPIC = 'joint_trajectory_controller/joint_trajectory'
 
 
 LOG_PREPARED_POINTS = 10_000
+
+LOG_THROTTLE_S = 1.0
+"""At most one log line a second for each throttled kind of refused input, s (steady time)."""
 """A trajectory of at least this many points is logged when made active, with the time its
 preparation took and the control cycles that ran meanwhile."""
 
@@ -233,6 +236,7 @@ class TorqueNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('torque_node', **kwargs)
+        self._log_next: dict[str, float] = {}  # a throttled log line's site: when it may go out next (monotonic, s)
         # The robot's own parameters (per-joint maps keyed by joint name, thresholds derived
         # from its limits) can only be declared once the robot they describe is loaded.
         for spec in NODE_PARAMETERS:
@@ -514,19 +518,27 @@ class TorqueNode(Node):
 
     def _log_refusal(self, name: str, reason: str, throttled: bool = False) -> None:
         """A refused input's log line, at its level in input validation (an operator reading
-        the log sees the severity /diagnostics gives); throttled: at most one a second."""
-        # One call per severity and throttle: rclpy raises ValueError when one call site
-        # changes either between calls.
-        logger = self.get_logger()
-        error = fault_level(name) >= diagnostics.ERROR
-        if throttled and error:
-            logger.error(reason, throttle_duration_sec=1.0)
-        elif throttled:
-            logger.warn(reason, throttle_duration_sec=1.0)
-        elif error:
-            logger.error(reason)
+        the log sees the severity /diagnostics gives); throttled: at most one a second for
+        each input (_log_due)."""
+        if throttled and not self._log_due(name):
+            return
+        # One call per severity: rclpy raises ValueError when one call site changes it.
+        if fault_level(name) >= diagnostics.ERROR:
+            self.get_logger().error(reason)
         else:
-            logger.warn(reason)
+            self.get_logger().warn(reason)
+
+    def _log_due(self, site: str) -> bool:
+        """Whether a throttled log line of `site` goes out now: at most one every
+        LOG_THROTTLE_S of steady time. Decided here, not by rclpy's throttle_duration_sec: that
+        costs 0.40-0.44 ms a call even when it drops the line (measured, attack10), so refused
+        messages stalled the loop's thread by that much each (a flood of 88 kB joint_states over
+        inputs.max_message_bytes at 11 kHz: the 500 Hz loop at 38 cycles/s)."""
+        now = time.monotonic()
+        if now < self._log_next.get(site, -math.inf):
+            return False
+        self._log_next[site] = now + LOG_THROTTLE_S
+        return True
 
     def _subscribe_inputs(self, qos: QoSProfile, depth: int) -> None:
         """joint_states and tool_wrench: taken by a thread of the node, each sized before Python
@@ -597,9 +609,9 @@ class TorqueNode(Node):
         not_the_arm = pipeline.joint_states_not_the_arm
         now_ns = self.now_ns()  # the state's arrival, and the cycle it triggers (one clock read)
         reason = pipeline.joint_state(*decoded, now_ns * 1e-9)
-        if reason:  # (also on /diagnostics: input validation)
-            self.get_logger().warn(reason, throttle_duration_sec=1.0)
-        elif self.contact is not None and pipeline.joint_states_not_the_arm == not_the_arm:
+        if reason and self._log_due('joint_states state'):  # (also on /diagnostics: input validation)
+            self.get_logger().warn(reason)
+        elif not reason and self.contact is not None and pipeline.joint_states_not_the_arm == not_the_arm:
             self._supervise_contact(decoded[0], effort)  # an accepted state of the arm
         if pipeline.pending_trajectory is not None:
             self._take_pending()  # the trajectory that waited for this first state, to the worker
@@ -848,8 +860,8 @@ class TorqueNode(Node):
             return
         frame_id, force, torque, stamp = wrench_parts(msg)
         reason = self.pipeline.tool_wrench(frame_id, force, torque, stamp, self.now_s())
-        if reason:
-            self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        if reason and self._log_due('tool_wrench value'):
+            self.get_logger().warn(reason)
 
     # -- the cycle ------------------------------------------------------------------------
 
