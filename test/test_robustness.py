@@ -707,3 +707,106 @@ def test_joint_states_and_wrenches_over_the_byte_cap_are_refused_unread(rig, dyn
             f'no effort commands after the {topic} message over the cap'
         rig.check_wire()
     finish(rig, dyn, also=lambda: rig.peer.publish_wrench('tool0', [0.0] * 3, [0.0] * 3))
+
+
+
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+def test_with_cycle_trigger_joint_states_a_state_taken_before_the_spin_is_answered(ros_env, executor):
+    """cycle_trigger joint_states, the node in this process (real rclpy and DDS, the peer a
+    participant of its own): one state, taken by the node's reader thread before the node is
+    spun, and no other after it, is answered with a command once the node spins. Its wake found
+    no executor (node.executor None until spin adds the node), so it sat in the inbox with no
+    cycle until a next state came (attack10: no command in 20 s over DDS in 1 of 3 starts)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from rv12l_dynamics.ros.torque_node import TorqueNode, spin
+
+    peer = Peer(int(ros_env['ROS_DOMAIN_ID']))
+    # (The default context: spin() runs the node's own executors on it, as main() does.)
+    rclpy.init(domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    stop = threading.Event()
+    spinner = None
+    try:
+        node = TorqueNode(parameter_overrides=[
+            Parameter('cycle_trigger', value='joint_states'), Parameter('executor', value=executor),
+            Parameter('joint_state_timeout_s', value=60.0), Parameter('inputs.trajectory_receiver', value='node')])
+        assert node._inputs is not None, 'the reader is not supported here: nothing to test'
+        # (The command must find the peer's subscription matched: no other comes.)
+        assert peer.wait_for(lambda: peer.joint_state_pub.get_subscription_count() > 0
+                             and node.effort_pub.get_subscription_count() > 0, 30, 0.001)
+        peer.publish_joint_state(NAMES, Q_GOOD, np.zeros(6))
+        assert peer.wait_for(lambda: len(node._inputs.inboxes['joint_states']) > 0, 30, 0.001), 'the reader took nothing'
+        spinner = threading.Thread(target=spin, args=(node, executor, stop.is_set), daemon=True)
+        spinner.start()
+        # (Stale only after 60 s: until then a cycle comes only with a state.)
+        assert peer.wait_for(lambda: len(peer.efforts) > 0, 10, 0.01), 'the state taken before the spin: no command'
+    finally:
+        stop.set()
+        if spinner is not None:
+            spinner.join(10)
+        peer.close()
+        if spinner is None or not spinner.is_alive():
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+FLOOD = '''
+import array, sys, time
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node('flooder')
+pub = node.create_publisher(JointState, 'joint_states', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+n = int(sys.argv[1]) // 12
+raw = serialize_message(JointState(name=['j'] * n, position=array.array('d', bytes(8 * n))))
+while pub.get_subscription_count() == 0:
+    time.sleep(0.01)
+print(len(raw), flush=True)
+end = time.monotonic() + float(sys.argv[2])
+sent = 0
+while time.monotonic() < end:
+    pub.publish(raw)
+    sent += 1
+print(sent, flush=True)
+'''
+
+
+def test_a_flood_of_joint_states_just_over_the_byte_cap_does_not_stall_the_loop(rig, ros_env):
+    """joint_states of 88 kB (just over inputs.max_message_bytes, 64 KiB) published as fast as
+    a process can (10-14 kHz here) for 4 s: each is refused unread and counted, and the 500 Hz
+    loop keeps most of its rate. Each refusal's throttled log call cost the loop's thread
+    0.40-0.44 ms in rclpy even when the line was dropped: the loop fell to 9-81 cycles/s of 500
+    during such a flood (attack10, load 2-2.6; 454-475 once decided before rclpy's logger).
+    (A tenth of the rate measured just before, in the same run: the stalled loop kept 0.3
+    cycles/s in this test, the fixed one most of its rate, also beside two CPU-bound processes.)"""
+    import subprocess
+    import sys
+
+    def cycles_per_s(seconds):
+        n0, t0 = len(rig.peer.efforts), time.monotonic()
+        time.sleep(seconds)
+        return (len(rig.peer.efforts) - n0) / (time.monotonic() - t0)
+
+    before = cycles_per_s(2.0)
+    flood = subprocess.Popen([sys.executable, '-c', FLOOD, '88000', '4.0'], env=ros_env,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        size = int(flood.stdout.readline())  # (matched: the flood starts)
+        time.sleep(0.5)
+        during = cycles_per_s(3.0)
+        sent = int(flood.stdout.readline())
+    finally:
+        flood.kill()
+        flood.wait()
+    assert size > 65536
+    assert rig.node.alive()
+    s = latest(rig.peer, 'input validation')
+    assert rig.peer.wait_for(lambda: (rig.good_state(), int(kv(latest(rig.peer, 'input validation'))
+                                                            ['joint_states_undecoded']) > 0)[1], 15, 0.01), s
+    COUNTS['joint_states.over_byte_cap_flood'] = sent
+    MEASURED['over_cap_flood_cycles_per_s_before_during'] = (before, during)
+    assert during > before / 10, f'{during:.0f} cycles/s during the flood of {sent} messages, {before:.0f} before'
+    rig.check_wire()
