@@ -210,6 +210,16 @@
       # joint_trajectory itself (a big one stalls the loop while rclpy takes it). (read-
       # only: fixed at start-up)
       trajectory_receiver: "process"
+      # "thread" (the default): a thread of the node takes joint_states and tool_wrench
+      # through rcl with the GIL released and sizes each message before Python holds it,
+      # so that one far over inputs.max_message_bytes does not stall the loop (27.6 MB:
+      # 58-72 -> 3 ms here); with cycle_trigger "joint_states" each message then hops
+      # from that thread to the executor's: more CPU (1 kHz, quiet: 57 -> 73 % of a
+      # core) and latency (in->out median 336 -> 470 us). "executor": rclpy's executor
+      # takes them, as before (a big one stalls the loop while rclpy copies it). Without
+      # support for the thread (an rclpy other than 7.x) the executor takes them, said
+      # in the log. (read-only: fixed at start-up)
+      state_reader: "thread"
     qos:
       # History depth of every subscription and publisher (1 to 10000), but
       # joint_trajectory's, which keeps every message until taken (a burst is counted,

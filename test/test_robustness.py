@@ -695,8 +695,8 @@ def test_joint_states_and_wrenches_over_the_byte_cap_are_refused_unread(rig, dyn
         # throttled to one refusal a second.)
         text = f'{topic} rejected: {len(raw)} bytes, more than inputs.max_message_bytes (65536) (refused unread)'
 
-        def counted():
-            rig.good_state()
+        def counted():  # (no good states meanwhile: 10 of them would push the big one out of the
+            # peer's KEEP_LAST history before DDS has delivered all its fragments, under load)
             s = latest(rig.peer, 'input validation', since)
             return (s is not None and kv(s)[f'{topic}_undecoded'] == '1'
                     and (text in s.message or text in rig.node.output()))
@@ -810,3 +810,30 @@ def test_a_flood_of_joint_states_just_over_the_byte_cap_does_not_stall_the_loop(
     MEASURED['over_cap_flood_cycles_per_s_before_during'] = (before, during)
     assert during > before / 10, f'{during:.0f} cycles/s during the flood of {sent} messages, {before:.0f} before'
     rig.check_wire()
+
+
+def test_with_the_executor_as_state_reader_a_big_joint_states_is_refused_after_rclpys_take(ros_env, limits, dyn):
+    """inputs.state_reader "executor": rclpy's executor takes joint_states (no reader thread),
+    and one over the byte cap is still refused and counted, after the take (no "unread")."""
+    import array
+
+    from rclpy.serialization import serialize_message
+
+    rig = Rig(ros_env, limits, ['-p', 'inputs.state_reader:=executor'])
+    try:
+        rig.wait_started()
+        names = [f'joint_{i}' for i in range(20_000)]
+        raw = serialize_message(JointState(name=names, position=array.array('d', bytes(8 * len(names)))))
+        since = time.monotonic()
+        rig.peer.joint_state_pub.publish(raw)
+        text = f'joint_states rejected: {len(raw)} bytes, more than inputs.max_message_bytes (65536)'
+
+        def counted():  # (no good states meanwhile: they could push the big one out of the peer's history)
+            s = latest(rig.peer, 'input validation', since)
+            return s is not None and kv(s)['joint_states_undecoded'] == '1' and text in rig.node.output()
+        assert rig.peer.wait_for(counted, 15, 0.005), rig.node.output()[-3000:]
+        assert f'{text} (refused unread)' not in rig.node.output()
+        assert 'taken by the executor' not in rig.node.output()  # (asked for: no warning)
+        finish(rig, dyn)
+    finally:
+        rig.close()

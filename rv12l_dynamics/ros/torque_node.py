@@ -548,14 +548,16 @@ class TorqueNode(Node):
         self._input_handlers = {'joint_states': self._on_joint_state_raw, 'tool_wrench': self._on_wrench_raw}
         self._inputs = None
         self._wake_pending = False
-        why = capped_subscription.supported()
+        why = (capped_subscription.supported() if self.values['inputs.state_reader'] == 'thread'
+               else 'inputs.state_reader "executor"')
         if why is None:
             self._inputs = capped_subscription.CappedReader(
                 self, [('joint_states', JointState, qos, cap), ('tool_wrench', WrenchStamped, qos, cap)],
                 depth=depth, wake=self._wake_for_inputs)
         else:
-            self.get_logger().warn(f'joint_states and tool_wrench are taken by the executor ({why}): a message far '
-                                   'over inputs.max_message_bytes stalls the loop while rclpy copies it')
+            if self.values['inputs.state_reader'] == 'thread':
+                self.get_logger().warn(f'joint_states and tool_wrench are taken by the executor ({why}): a message '
+                                       'far over inputs.max_message_bytes stalls the loop while rclpy copies it')
             self.create_subscription(JointState, 'joint_states', self._on_joint_state_raw, qos, raw=True)
             self.create_subscription(WrenchStamped, 'tool_wrench', self._on_wrench_raw, qos, raw=True)
         # With a timer the cycle empties the inbox before it reads the clock; with cycle_trigger
