@@ -535,20 +535,21 @@ def test_bad_wrenches(rig, dyn, limits):
     one()
     print(f'\nbad wrenches by kind: {kinds}')
     assert_reported(rig, since, 'tool_wrench rejected')
-    # 1e12 N along the tool's x axis: every joint it loads is clamped to its limit.
+    # 1e12 N along the tool's x axis: every joint it loads is clamped to its limit. Published
+    # until a clamped command comes (not for a fixed window: on a loaded machine the commands of
+    # a 0.3 s window all came before the node had taken the first such wrench, once).
     since = time.monotonic()
     start = len(rig.peer.efforts)
-    end = time.monotonic() + 0.3
     COUNTS['tool_wrench.1e12_N'] = 0
-    while time.monotonic() < end:
+
+    def clamped():
         rig.peer.publish_wrench('tool0', [1e12, 0.0, 0.0], [0.0, 0.0, 0.0])
         COUNTS['tool_wrench.1e12_N'] += 1
         rig.good_state()
-        time.sleep(0.004)
+        with rig.peer.lock:
+            return any(np.any(np.isclose(np.abs(d), limits, rtol=1e-12)) for _, d in rig.peer.efforts[start:])
+    assert rig.peer.wait_for(clamped, 15, 0.004), 'no clamped effort command under a 1e12 N wrench'
     rig.check_wire()
-    with rig.peer.lock:
-        clamped = [d for _, d in rig.peer.efforts[start:] if np.any(np.isclose(np.abs(d), limits, rtol=1e-12))]
-    assert clamped, 'no clamped effort command under a 1e12 N wrench'
     # The effort-limits status is in the periodic set (diagnostics.period_s): the wrench goes
     # on until one has come, or it would have expired by then on a slow machine.
     good = rig.good_state
