@@ -339,3 +339,36 @@ def test_the_receivers_trajectory_wakes_the_node(ros_env, monkeypatch, executor)
         if peer is not None:
             peer.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_restarted_receiver_runs_as_the_node_was_started_not_as_its_loop(ros_env):
+    """Started from the loop's thread, a restarted receiver inherited thread_priority's SCHED_FIFO
+    and cpu_affinity's core (the first one, started before them, had neither): decoding a big
+    trajectory it would take a core from the loop at the loop's priority."""
+    from test_torque_node import _schedules
+
+    def cpus_of(pid):  # the CPUs each of its threads may use
+        return {frozenset(os.sched_getaffinity(int(tid))) for tid in os.listdir(f'/proc/{pid}/task')}
+
+    mine = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    core = max(os.sched_getaffinity(0))
+    rig = Rig(ros_env, [*PROCESS, '-p', 'thread_priority:=10', '-p', f'cpu_affinity:={core}'])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        first = receiver_pid(rig)
+        since = time.monotonic()
+        os.kill(first, signal.SIGKILL)
+        s = rig.wait_status('trajectory receiver', lambda s: kv(s)['deaths'] == '1' and 'pid' in kv(s), since)
+        second = int(kv(s)['pid'])
+        assert second != first
+        assert rig.peer.wait_for(lambda: rig.node.output().count('taking /joint_trajectory') == 2, 30), \
+            rig.node.output()[-3000:]  # (its threads made)
+        schedules = _schedules(second)
+        assert set().union(*schedules.values()) == {mine}, schedules
+        assert cpus_of(second) == {frozenset(os.sched_getaffinity(0))}, cpus_of(second)
+        if os.geteuid() == 0:  # allowed here: the node's loop is under SCHED_FIFO 10 on its core
+            assert (1, 10) in set().union(*_schedules(rig.node.proc.pid).values())
+            assert cpus_of(rig.node.proc.pid) == {frozenset({core})}
+    finally:
+        rig.close()

@@ -85,7 +85,7 @@ class TrajectoryReceiver:
         `received`, and when the receiver's pipe ends (the node wakes its loop's thread with it,
         instead of waiting for its next poll)."""
         self._command = [
-            '--topic', topic, '--domain', str(domain_id),
+            '--topic', topic, '--domain', str(domain_id), *_schedule_args(),
             '--max-bytes', str(max_bytes), '--max-names', str(max_names), '--max-points', str(max_points),
             '--controller-topic', controller_topic, '--controller-depth', str(controller_depth),
             '--ros-args', '-r', f'__node:={node_name}{RECEIVER_SUFFIX}', '-r', f'__ns:={namespace}']
@@ -239,6 +239,36 @@ class TrajectoryReceiver:
             proc.wait()
 
 
+def _schedule_args() -> list[str]:
+    """The scheduling this process has now (before torque_node's main puts its threads under
+    thread_priority and cpu_affinity), for every receiver it starts, the first and the restarted.
+
+    A child inherits the policy and the CPUs of the thread that forks it: the first receiver
+    is started before the node's threads go under SCHED_FIFO, a restarted one from the
+    loop's thread, and ran at the loop's real-time priority and on its core (a receiver
+    decoding a big trajectory there takes a core from the loop: FIFO threads of one priority
+    do not take turns)."""
+    try:
+        policy = os.sched_getscheduler(0)
+        return ['--policy', str(policy), '--priority', str(os.sched_getparam(0).sched_priority),
+                '--cpus', ','.join(map(str, sorted(os.sched_getaffinity(0))))]
+    except (OSError, AttributeError):  # not Linux
+        return []
+
+
+def _take_schedule(policy: int, priority: int, cpus: str) -> None:
+    """At the receiver's start, while it has one thread (those it starts inherit): the
+    scheduling the node had when it was made (_schedule_args); said on stderr if refused."""
+    try:
+        if cpus:
+            os.sched_setaffinity(0, {int(c) for c in cpus.split(',')})
+        if policy >= 0 and (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, priority):
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (OSError, AttributeError, ValueError) as err:
+        print(f'trajectory_receiver: could not take the node\'s scheduling ({err}): it runs as it was started',
+              file=sys.stderr, flush=True)
+
+
 def _die_with_parent(stop: threading.Event, to_controller) -> None:
     """Stop when the node ends: its end of stdin closes (any death, kill -9 too), or the
     kernel's PR_SET_PDEATHSIG sends SIGTERM. What the node sends down stdin before that
@@ -272,9 +302,13 @@ def main(argv: list[str] | None = None) -> int:
     for name in ('--fd', '--domain', '--max-bytes', '--max-names', '--max-points'):
         parser.add_argument(name, type=int, required=True)
     parser.add_argument('--topic', required=True)
+    parser.add_argument('--policy', type=int, default=-1)
+    parser.add_argument('--priority', type=int, default=0)
+    parser.add_argument('--cpus', default='')
     parser.add_argument('--controller-topic', default='')
     parser.add_argument('--controller-depth', type=int, default=10)
     args = parser.parse_args(argv[:cut])
+    _take_schedule(args.policy, args.priority, args.cpus)
     stop = threading.Event()
     controller: list = []  # its publisher, once made
 
