@@ -257,6 +257,44 @@ BURST = 200
 """Trajectories of the burst: 20 times qos.depth."""
 
 
+@pytest.mark.parametrize('mode', ['process', 'node'])
+def test_a_burst_of_refused_trajectories_is_reported_together_not_an_array_and_a_line_each(ros_env, mode):
+    """Each refused trajectory published its own /diagnostics array at once and, refused at
+    install (validation), its own log line: a flood of them took the loop's thread. Now a
+    refusal is out at once unless an array went out within REFUSAL_REPORT_MIN_S, the others
+    together at its end (the last one's counts too), and the log says at most one a second."""
+    from rv12l_dynamics.ros.torque_node import LOG_THROTTLE_S, REFUSAL_REPORT_MIN_S
+
+    rig = Rig(ros_env, ['-p', f'inputs.trajectory_receiver:={mode}'])
+    try:
+        rig.driver()
+        wait_commands(rig)
+        since = time.monotonic()
+        lines_before = rig.node.output().count('trajectory rejected')
+        for i in range(BURST):
+            rig.peer.publish_trajectory(NAMES, [0.5, 0.5 - 0.01 * (i + 1)], [np.zeros(6), np.full(6, 0.1)])
+
+        def counted():
+            s = latest(rig.peer, 'input validation', since)
+            return s is not None and int(kv(s)['trajectories_rejected']) == BURST
+        assert rig.peer.wait_for(counted, 60, 0.05), latest(rig.peer, 'input validation', since)
+        elapsed_s = time.monotonic() - since
+        with rig.peer.lock:
+            arrays = [arr for t, arr in rig.peer.diagnostics if t >= since]
+        # The arrays of refusals (not the periodic set, which has the OK statuses too), by the
+        # node's stamp: never two within REFUSAL_REPORT_MIN_S (a little less for the clock read).
+        refusals = [arr.header.stamp.sec + arr.header.stamp.nanosec * 1e-9 for arr in arrays
+                    if all(level(st) != 0 for st in arr.status)
+                    and any(st.name == 'torque_node: input validation' for st in arr.status)]
+        assert len(refusals) >= 2, len(refusals)
+        assert min(np.diff(refusals)) > 0.8 * REFUSAL_REPORT_MIN_S, np.diff(refusals)
+        lines = rig.node.output().count('trajectory rejected') - lines_before
+        assert 1 <= lines <= elapsed_s / LOG_THROTTLE_S + 2, (lines, elapsed_s)
+        assert rig.node.alive()
+    finally:
+        rig.close()
+
+
 def test_the_receiver_is_this_trees_whatever_the_working_directory(ros_env, tmp_path):
     """The node started from a folder holding another rv12l_dynamics (a source checkout beside
     an install, an old tree): its receiver is the node's own. With `python -m` the working

@@ -114,6 +114,12 @@ preparation took and the control cycles that ran meanwhile."""
 LOG_THROTTLE_S = 1.0
 """At most one log line a second for each throttled kind of refused input, s (steady time)."""
 
+REFUSAL_REPORT_MIN_S = 0.05
+"""A refused trajectory's statuses go out at once, but at most one such array per this many s
+(steady time); refusals within it go out together at its end. One array per refusal held the
+500 Hz loop at 366-427 cycles/s, with gaps of 74-83 ms, under a flood of refused trajectories
+(at load 3.4-4.3)."""
+
 
 WORKER_THREAD_NAME = 'rv12l_worker'
 """The trajectory worker's thread name for the kernel (top -H, /proc/PID/task/TID/comm)."""
@@ -237,6 +243,8 @@ class TorqueNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('torque_node', **kwargs)
         self._log_next: dict[str, float] = {}  # a throttled log line's site: when it may go out next (monotonic, s)
+        self._refusal_report_next = -math.inf  # when a refusal's statuses may go out at once next (monotonic, s)
+        self._refusal_report_pending = False  # a refusal since then, not yet published
         # The robot's own parameters (per-joint maps keyed by joint name, thresholds derived
         # from its limits) can only be declared once the robot they describe is loaded.
         for spec in NODE_PARAMETERS:
@@ -514,7 +522,7 @@ class TorqueNode(Node):
         reason = self.pipeline.input_rejected(topic, reason, self.now_s(), undecoded=undecoded)
         self._log_refusal(topic, reason, throttled=True)
         if topic == 'joint_trajectory':
-            self._publish_diagnostics()
+            self._report_refusal()
 
     def _log_refusal(self, name: str, reason: str, throttled: bool = False) -> None:
         """A refused input's log line, at its level in input validation (an operator reading
@@ -782,8 +790,8 @@ class TorqueNode(Node):
                 continue
             reason = self.pipeline.install_trajectory(prepared, now_s)  # (its preview is out: _prepare_trajectory)
             if reason:
-                self._log_refusal('joint_trajectory', reason)
-                self._publish_diagnostics()
+                self._log_refusal('joint_trajectory', reason, throttled=True)
+                self._report_refusal()
                 continue
             if self.pipeline.trajectories_accepted != self._accepted_seen:
                 self._accepted(prepared.traj, prepared.request.now_s)
@@ -920,6 +928,9 @@ class TorqueNode(Node):
             self._send(statuses)
         for status in self.schedule.new_incidents:
             self._log_incident(status)
+        if self._refusal_report_pending and time.monotonic() >= self._refusal_report_next:
+            self._refusal_report_pending = False
+            self._report_refusal()
         worker = self._worker
         if worker.busy:
             worker.cycles_while_busy += 1
@@ -1035,8 +1046,18 @@ class TorqueNode(Node):
         elif status.level == diagnostics.WARN:
             self.get_logger().warn(f'{status.name}: {status.message}')
 
+    def _report_refusal(self) -> None:
+        """A trajectory refused: its statuses out now, or with those of the refusals that
+        follow at the end of REFUSAL_REPORT_MIN_S (_on_cycle) if an array went out within it."""
+        now = time.monotonic()
+        if now < self._refusal_report_next:
+            self._refusal_report_pending = True
+            return
+        self._refusal_report_next = now + REFUSAL_REPORT_MIN_S
+        self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
-        """Publish the statuses now (a rejected trajectory is reported at once)."""
+        """Publish the statuses that are not OK now (a refused trajectory: _report_refusal)."""
         statuses = self.pipeline.statuses(self.get_name(), self.now_s(), self.values['diagnostics.hardware_id'])
         self._send([s for s in statuses if s.level != diagnostics.OK])
 
