@@ -232,3 +232,24 @@ def test_singularity_screen_holds_the_detector_measures(robot):
     # Both levels took part in the sweep: bounds (lo < hi) far from the thresholds, the
     # measures themselves (lo = hi) near them.
     assert (m['wrist_lo'] < m['wrist_hi']).any() and (m['wrist_lo'] == m['wrist_hi'])[ANCHOR_ROWS:].any()
+
+
+def test_singular_value_bounds_hold_the_svd():
+    """The screen's anchors take intervals of the singular values from J^T J's eigenvalues:
+    they hold LAPACK's SVD values, near a singularity too (where squaring loses the most)."""
+    from rv12l_dynamics.engine.singularity import _singular_bounds
+
+    rng = np.random.default_rng(7)
+    jacs = rng.normal(size=(400, 6, 6))
+    u, s, vt = np.linalg.svd(jacs[200:])
+    s[:, -1] = np.geomspace(1e-9, 1e-2, 200)  # nearly singular, down to 1e-9 of the largest
+    jacs[200:] = np.matmul(u * s[:, None, :], vt)
+    sv = np.linalg.svd(jacs, compute_uv=False)
+    smin_lo, smin_hi, smax_lo, smax_hi = _singular_bounds(jacs)
+    assert (smin_lo <= sv[:, -1]).all() and (sv[:, -1] <= smin_hi).all()
+    assert (smax_lo <= sv[:, 0]).all() and (sv[:, 0] <= smax_hi).all()
+    # Far narrower than the screen's margin where the detector's thresholds are (an inverse
+    # condition number of ~0.005): the anchors send no more samples to the exact check.
+    from rv12l_dynamics.engine.singularity import SING_MARGIN
+    near = sv[:, -1] / sv[:, 0] > 1e-3
+    assert (smin_hi - smin_lo)[near].max() < 1e-2 * SING_MARGIN

@@ -97,6 +97,27 @@ def _inv_cond(sv: np.ndarray) -> np.ndarray:
         return np.where(sv[:, 0] > 0.0, sv[:, -1] / sv[:, 0], 0.0)
 
 
+SV_BOUND_ULPS = 1024.0
+"""The error allowed the squared singular values of a scaled tool Jacobian J (6 x 6) found as
+the eigenvalues of J^T J, in units of eps |J|_F^2: forming J^T J errs by at most ~6 eps |J|_F^2
+(six-term dot products), LAPACK's symmetric eigensolver by a small multiple of eps |J^T J|_2
+(backward stable), and Weyl's theorem moves each eigenvalue by no more than the sum."""
+
+
+def _singular_bounds(jacs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(smin_lo, smin_hi, smax_lo, smax_hi), (m,) each: intervals holding the smallest and the
+    largest singular value of each Jacobian of jacs (m, 6, nv), from the eigenvalues of J^T J.
+    For the screen's anchors only: half the cost of np.linalg.svd on a stack of 6 x 6 (0.75
+    against 1.3 ms for the paper's seam's 157 anchors), and not the detector's own values
+    (measure_rows' SVD), which the exact checks take."""
+    gram = np.matmul(jacs.transpose(0, 2, 1), jacs)
+    eig = np.linalg.eigvalsh(gram)  # ascending
+    delta = SV_BOUND_ULPS * np.finfo(float).eps * np.einsum('mij,mij->m', jacs, jacs)
+    lo_min, hi_min = np.maximum(eig[:, 0] - delta, 0.0), eig[:, 0] + delta
+    lo_max, hi_max = np.maximum(eig[:, -1] - delta, 0.0), eig[:, -1] + delta
+    return np.sqrt(lo_min), np.sqrt(hi_min), np.sqrt(lo_max), np.sqrt(hi_max)
+
+
 def _inv_cond_interval(jt: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) holding each Jacobian's inverse condition number, for Jacobians jt (rows,
     cols, N) with the samples last: singular values of every step-th matrix (the anchors:
@@ -237,8 +258,8 @@ class SingularityScreen:
         if anchors[-1] != rows - 1:
             anchors = np.append(anchors, rows - 1)
         at = self._kinematics(q_t[:, anchors])
-        sv = np.linalg.svd(np.moveaxis(at.pop('jt'), -1, 0), compute_uv=False)
-        smin, smax = sv[:, -1], sv[:, 0]
+        # Intervals of the anchors' singular values (not the values: a bound, at half an SVD's cost).
+        smin_lo, smin_hi, smax_lo, smax_hi = _singular_bounds(np.moveaxis(at.pop('jt'), -1, 0))
         before = np.arange(rows) // ANCHOR_ROWS
         after = np.minimum(before + 1, len(anchors) - 1)
         # How far each sample is from its anchors, per measure: sum_i L_i |q_i - q_anchor,i|.
@@ -251,18 +272,17 @@ class SingularityScreen:
             for side, d in zip((before, after), reach):
                 d = d[col]
                 if name == 'jacobian':
-                    # Weyl: each singular value moves at most |J - J_anchor|_2 <= d.
-                    s0, s1 = smin[side], smax[side]
+                    # Weyl: each singular value moves at most |J - J_anchor|_2 <= d (at the
+                    # anchor itself d = 0: the interval of its own values).
                     with np.errstate(divide='ignore', invalid='ignore'):
-                        lo_s = np.maximum(s0 - d, 0.0) / (s1 + d)
-                        hi_s = np.where(s1 - d > 0.0, (s0 + d) / (s1 - d), np.inf)
+                        lo_s = np.maximum(smin_lo[side] - d, 0.0) / (smax_hi[side] + d)
+                        s1 = smax_lo[side] - d
+                        hi_s = np.where(s1 > 0.0, (smin_hi[side] + d) / s1, np.inf)
                 else:
                     m = at[name][side]
                     lo_s, hi_s = m - d, m + d
                 np.maximum(lo, lo_s, out=lo)
                 np.minimum(hi, hi_s, out=hi)
-            if name == 'jacobian':  # the anchors' own value, as the second level takes it
-                lo[anchors] = hi[anchors] = _inv_cond(sv)
             out[f'{name}_lo'], out[f'{name}_hi'] = lo, hi
             enter, leave = self.thresholds_of(name, thresholds)
             unsure |= sure(lo, hi, enter, leave)[2]
