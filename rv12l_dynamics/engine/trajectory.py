@@ -315,7 +315,8 @@ def _limit_violation(names: Sequence[str], j: int, value: float, limits: Traject
 
 
 def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
-                 start_state: np.ndarray | None = None, activation_s: float | None = None) -> None:
+                 start_state: np.ndarray | None = None, activation_s: float | None = None,
+                 splines: np.ndarray | None = None) -> None:
     """Refuse a trajectory (validated, model order) that leaves the position limits or whose
     splines move faster than the speed limits allow, at its points or between them.
 
@@ -331,6 +332,9 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
             activation_s (s) when it starts; None: the approach is not checked (not known
             yet). The approach may start outside the limits (a measured state past one): it
             is allowed as far out as it starts.
+        splines: (K, 6, n) the coefficients of these splines as _spline_coefficients() gives
+            them, the approach's first if it is checked, then each segment's (the plan's:
+            TrajectorySampler.prepare() computes them once for both); None: computed here.
 
     Raises:
         TrajectoryError: naming the joint, the time from the trajectory's start (s), the
@@ -364,12 +368,16 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
         """(where, coefficients (K, 6, n), durations (K,) s, starts from the start (K,) s,
         lower, upper, speed limits) of the approach, then of chunks of segments, in time order."""
         n = q.shape[1]
-        if start_state is not None and activation_s is not None and traj.start_time_s + tfs[0] > activation_s:
-            coef = np.zeros((1, 6, n))
+        approach = start_state is not None and activation_s is not None and traj.start_time_s + tfs[0] > activation_s
+        if approach:
             dur = np.array([traj.start_time_s + tfs[0] - activation_s])
-            _spline_coefficients(np.vstack([start_state[0], q[0]]),
-                                 None if v is None else np.vstack([start_state[1], v[0]]),
-                                 None if a is None else np.vstack([start_state[2], a[0]]), dur, coef)
+            if splines is not None:
+                coef = splines[:1]
+            else:
+                coef = np.zeros((1, 6, n))
+                _spline_coefficients(np.vstack([start_state[0], q[0]]),
+                                     None if v is None else np.vstack([start_state[1], v[0]]),
+                                     None if a is None else np.vstack([start_state[2], a[0]]), dur, coef)
             yield (APPROACH, coef, dur,
                    np.array([activation_s - traj.start_time_s]),
                    np.minimum(lo, start_state[0]), np.maximum(hi, start_state[0]),
@@ -382,8 +390,12 @@ def check_limits(traj: JointTrajectoryData, limits: TrajectoryLimits, *,
                 last = min(first + CHECK_CHUNK_SAMPLES // m, stop)
                 sl = slice(first, last + 1)
                 dur = np.diff(tfs[sl])
-                coef = np.zeros((last - first, 6, n))
-                _spline_coefficients(q[sl], None if v is None else v[sl], None if a is None else a[sl], dur, coef)
+                if splines is not None:
+                    coef = splines[int(approach) + first:int(approach) + last]
+                else:
+                    coef = np.zeros((last - first, 6, n))
+                    _spline_coefficients(q[sl], None if v is None else v[sl], None if a is None else a[sl], dur,
+                                         coef)
                 yield first, coef, dur, tfs[first:last], lo, hi, vmax, m
 
     def samples(longest_s: float) -> int:
@@ -693,9 +705,12 @@ class TrajectorySampler:
             before_generation, kept = generation, None
         else:
             start_state, before, before_generation, kept = state, _held(state[0]), generation, None
+        with np.errstate(over='ignore', invalid='ignore'):  # (splines too large to be finite: refused below)
+            new, splines = self._new_plan(checked, activation, start_state, generation, before, before_generation,
+                                          kept=kept)
         if limits is not None:
-            check_limits(checked, limits, start_state=start_state, activation_s=activation)
-        new = self._new_plan(checked, activation, start_state, generation, before, before_generation, kept=kept)
+            # The plan's splines, checked: computed once (twice, they cost ~0.3 ms of a 501-point seam's preview).
+            check_limits(checked, limits, start_state=start_state, activation_s=activation, splines=splines)
         if not np.all(np.isfinite(new.coef)):
             raise TrajectoryError('the trajectory\'s splines are not finite: its positions or velocities '
                                   'are too large for its time steps')
@@ -716,8 +731,10 @@ class TrajectorySampler:
 
     def _new_plan(self, checked: JointTrajectoryData, activation: float, start_state: np.ndarray,
                   generation: int, before: np.ndarray, before_generation: int,
-                  kept: tuple[_Plan, int, int] | None = None) -> _Plan:
-        """The plan: kept segments [first, last) of an old plan, then the new trajectory's."""
+                  kept: tuple[_Plan, int, int] | None = None) -> tuple[_Plan, np.ndarray]:
+        """The plan: kept segments [first, last) of an old plan, then the new trajectory's; and
+        the new trajectory's splines (K, 6, n), the approach's first if any, dropped ones
+        included (check_limits' `splines`)."""
         times = checked.start_time_s + checked.time_from_start_s  # absolute point times, s
         q, v, a = checked.positions, checked.velocities, checked.accelerations
         n_points = times.shape[0]
@@ -745,6 +762,7 @@ class TrajectorySampler:
             # 2e-7 s to rounding, which bends a 10 ms quintic into a torque blip)
             _spline_coefficients(q, v, a, np.diff(checked.time_from_start_s), mine[int(approach):-1])
         mine[-1, 0] = q[-1]  # the hold after the last point
+        splines = mine[:-1]
         if drop:
             coef = np.concatenate([coef[:n_old], mine[drop:]])
         hold = np.zeros(len(origins), dtype=bool)
@@ -765,7 +783,7 @@ class TrajectorySampler:
         bounds = np.append(bounds, math.inf)  # sentinel: the last segment never ends
         return _Plan(before=before, before_generation=before_generation, bounds=bounds,
                      origins=origins, hold=hold, coef=coef, phases=phases, segments=segments,
-                     generations=generations)
+                     generations=generations), splines
 
     def sample(self, t_s: float, out: np.ndarray | None = None) -> TrajectorySample:
         """The desired state at t_s (s, the clock of set()'s now_s), in model joint order.
