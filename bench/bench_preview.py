@@ -231,6 +231,16 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
                   'status within --gap)')
         else:
             print(f'{tree or "(PYTHONPATH)"}: no preview status arrived ({lost} trajectories); see the node log')
+    # Where the slowest trajectory of each tree lost its time (the max is the target's "every time").
+    for tree in trees:
+        got = [(x, s) for x, s in results[tree] if x == x]
+        if not got:
+            continue
+        worst, s = max(got, key=lambda r: r[0])
+        parts = ', '.join(f'{label.split(" (")[0]} {1e3 * (s[b] - s[a]):.2f}' for label, a, b in rows
+                          if a in s and b in s and s[a] == s[a] and s[b] == s[b])
+        print(f'{tree or "(PYTHONPATH)"}: slowest {1e3 * worst:.2f} ms: {parts}; worker CPU '
+              f'{1e3 * s.get("worker_cpu_s", math.nan):.2f} ms')
     if len(trees) == 2:
         a, b = ([x for x, _ in results[t] if x == x] for t in trees)
         if a and b:
@@ -371,7 +381,10 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     def on_diag(msg: DiagnosticArray) -> None:
         t = time.monotonic()
         for st in msg.status:
-            if st.name.endswith(': trajectory preview'):
+            # Not the periodic sets' repeat of the last preview (it says the trajectory is running
+            # or ended): taken for the new one's, it cut a latency to ~1 ms.
+            if st.name.endswith(': trajectory preview') and '; running: ' not in st.message and (
+                    '; ended ' not in st.message):
                 with lock:
                     arrivals.append((t, st.message))
     me.create_subscription(DiagnosticArray, '/diagnostics', on_diag, qos)
