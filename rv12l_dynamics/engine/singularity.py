@@ -107,9 +107,9 @@ the eigenvalues of J^T J, in units of eps |J|_F^2: forming J^T J errs by at most
 def _singular_bounds(jacs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(smin_lo, smin_hi, smax_lo, smax_hi), (m,) each: intervals holding the smallest and the
     largest singular value of each Jacobian of jacs (m, 6, nv), from the eigenvalues of J^T J.
-    For the screen's anchors only: half the cost of np.linalg.svd on a stack of 6 x 6 (0.75
-    against 1.3 ms for the paper's seam's 157 anchors), and not the detector's own values
-    (measure_rows' SVD), which the exact checks take."""
+    For the screen's anchors only: two thirds of the cost of np.linalg.svd on a stack of 6 x 6
+    (the paper's seam's 158 anchors: 0.54 against 0.80 ms of thread CPU), and not the detector's
+    own values (measure_rows' SVD), which the exact checks take."""
     gram = np.matmul(jacs.transpose(0, 2, 1), jacs)
     eig = np.linalg.eigvalsh(gram)  # ascending
     delta = SV_BOUND_ULPS * np.finfo(float).eps * np.einsum('mij,mij->m', jacs, jacs)
