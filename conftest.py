@@ -72,7 +72,22 @@ def ros_env():
     try:
         yield env
     finally:
+        _stop_leftovers(str(domain))
         lock.close()
+
+
+def _stop_leftovers(domain: str) -> None:
+    """Stop the nodes a test started in `domain` and left running (a failed assertion before
+    their stop): alive, they would keep the domain from every later run (domains.processes_in)
+    and load the machine for the rest of the session."""
+    ros_peer = sys.modules.get('ros_peer')
+    if ros_peer is None:
+        return
+    mine = [n for n in ros_peer.STARTED if n.domain == domain]
+    for node in mine:
+        if node.alive():
+            node.stop()
+    ros_peer.STARTED[:] = [n for n in ros_peer.STARTED if n.domain != domain]
 
 
 @pytest.fixture(scope='session')

@@ -52,10 +52,17 @@ def node_command() -> list[str]:
     return [str(Path(sys.prefix) / 'bin' / 'torque_node')]
 
 
+STARTED: list[NodeProcess] = []
+"""Every NodeProcess of this test process: conftest's ros_env stops those of its domain that a
+test left running (a failed assertion before its stop), before the domain is released."""
+
+
 class NodeProcess:
     """torque_node as a child process, stopped with SIGINT (as Ctrl-C in a terminal)."""
 
     def __init__(self, env: dict[str, str], args: list[str] = (), command: list[str] | None = None) -> None:
+        self.domain = env.get('ROS_DOMAIN_ID')
+        STARTED.append(self)
         self.log_path = Path(os.environ.get('PYTEST_TMP', '/tmp')) / f'torque_node_{os.getpid()}_{time.monotonic_ns()}.log'
         self.log = open(self.log_path, 'w+')
         self.proc = subprocess.Popen([*(command or node_command()), '--ros-args', *args], env=env,

@@ -49,3 +49,29 @@ def test_benchmarks_take_their_domain_through_the_lock():
             '(or none: a free one is taken)'), res.stderr
     finally:
         lock.close()
+
+
+def test_a_domain_a_live_process_uses_is_never_given():
+    """A process started in a domain outlives the run that held it (a benchmark ended by a
+    signal left its torque_node running, unlocked; a test then took that domain and read the
+    benchmark node's ~/feedforward for its own node's): while it lives, no run gets the domain."""
+    import os
+
+    domain, lock = claim_domain()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    orphan = subprocess.Popen([sys.executable, '-c', 'import time; print(1, flush=True); time.sleep(60)'],
+                              env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert orphan.stdout.readline().strip() == '1'
+        lock.close()  # its holder ends; the process it started lives on
+        with pytest.raises(DomainTaken, match=rf'ROS domain {domain} is in use .*processes {orphan.pid}\b'):
+            claim_domain(domain)
+        mine, lock = claim_domain(start=domain)
+        assert mine != domain
+        lock.close()
+    finally:
+        orphan.kill()
+        orphan.wait()
+    again, lock = claim_domain(domain)
+    assert again == domain
+    lock.close()
