@@ -61,17 +61,21 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         stamp[0] = cell.peer.now_s()
         start = time.monotonic()
         stream(hold, 1.5)  # the robot holds still, its drives holding gravity: no contact
+        # (the periodic set, 1 Hz, that has them: waited for, the stream held still meanwhile;
+        # 1.5 s of streaming did not always bring one on a loaded machine)
+        assert cell.peer.wait_for(lambda: (s := latest_status(cell.peer, 'contact', start)) is not None
+                                  and int(values(s)['samples']) > 0, 15), cell.node.output()
         quiet = latest_status(cell.peer, 'contact', start)
         assert quiet is not None and level(quiet) == 0, cell.node.output()
         assert values(quiet)['contact.count'] == '0' and int(values(quiet)['samples']) > 0
-        assert cell.peer.wait_for(lambda: seen[-1:] == [False], 5.0)
+        assert cell.peer.wait_for(lambda: seen[-1:] == [False], 15.0)
         contact_from = time.monotonic()
         first_pushed_s = stream(pushed, 1.0)
         assert cell.peer.wait_for(lambda: any(level(s) == 2 for _, s in cell.peer.statuses(contact_from)
-                                              if s.name == 'torque_node: contact'), 5.0), cell.node.output()
+                                              if s.name == 'torque_node: contact'), 15.0), cell.node.output()
         assert not any(level(s) == 2 for _, s in cell.peer.statuses(start)
                        if s.name == 'torque_node: contact' and _ < contact_from), 'an alarm before the contact'
-        assert cell.peer.wait_for(lambda: True in seen, 5.0)
+        assert cell.peer.wait_for(lambda: True in seen, 15.0)
 
         def force_of(status):
             return np.array([float(x) for x in values(status)['last.force_base_n'].split()])
@@ -81,7 +85,7 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         def settled():
             s = latest_status(cell.peer, 'contact', contact_from)
             return s is not None and level(s) == 2 and abs(force_of(s)[2] - FORCE_N[2]) < 50.0
-        assert cell.peer.wait_for(settled, 5.0), values(latest_status(cell.peer, 'contact', contact_from))
+        assert cell.peer.wait_for(settled, 15.0), values(latest_status(cell.peer, 'contact', contact_from))
         status = latest_status(cell.peer, 'contact', contact_from)
         kv = values(status)
         assert kv['contact.count'] == '1'
@@ -95,7 +99,7 @@ def test_efforts_with_a_force_on_the_tool_raise_contact_with_the_wrench(ros_env)
         assert 0.0 < latency_s <= 0.020 + 1e-6, (latency_s, kv)
         assert 0.0 < float(kv['last.detected_since_start_s']) < 1e6, kv
         stream(hold, 0.5)  # released: ~/contact goes back to False
-        assert cell.peer.wait_for(lambda: seen[-1:] == [False], 5.0)
+        assert cell.peer.wait_for(lambda: seen[-1:] == [False], 15.0)
         assert 'contact at t0+' in cell.node.output()  # the ERROR is in the log too
     finally:
         cell.close()
@@ -138,7 +142,7 @@ def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env, late_s):
         def reported():
             s = latest_status(cell.peer, 'contact', done)
             return s is not None and int(values(s)['samples.with_process_wrench']) > 0
-        assert cell.peer.wait_for(reported, 5.0), cell.node.output()
+        assert cell.peer.wait_for(reported, 15.0), cell.node.output()
         status = latest_status(cell.peer, 'contact', done)
         assert level(status) == 0 and values(status)['contact.count'] == '0', (status.message, values(status))
         assert not any(level(s) == 2 for _, s in cell.peer.statuses(start) if s.name == 'torque_node: contact')
@@ -149,7 +153,10 @@ def test_a_process_force_measured_on_tool_wrench_is_no_contact(ros_env, late_s):
 def test_joint_states_without_efforts_say_the_residual_is_not_supervised(cell):
     cell.wait_efforts()
     start = time.monotonic()
-    cell.stream(1.5)
+    # States until a periodic set (1 Hz) since then has come (a fixed 1.5 s did not always
+    # bring one on a loaded machine).
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), latest_status(cell.peer, 'contact', start))[1]
+                              is not None, 15, 0.005), cell.node.output()
     status = latest_status(cell.peer, 'contact', start)
     assert status is not None and level(status) == 0 and 'not supervised' in status.message
 

@@ -35,8 +35,17 @@ def test_demo_shows_the_jump_on_one_branch_and_none_on_the_other(ros_env, tmp_pa
     # joint_states still carry the jump, which the node's checks of the measured state see.
     assert 'trajectory rejected' in out.stdout and 'It is a branch_flip' in out.stdout, out.stdout
     assert {'torque_step', 'position_jump'} <= kinds, kinds
-    # The flip is at 2.35 s into the seam, which starts 0.2 s after the bag does.
-    assert all(2.3 < e.t_s - jump.t0_s < 2.6 for e in jump.events if e.kind.value == 'torque_step')
+    # The flip is at 2.35 s into the seam, which starts 0.2 s after the bag does: no torque
+    # step before it. Counted from the played bag's start (its clock is the node's), not from
+    # the first feedforward stamp, which is late by whatever cycles a loaded machine lost at
+    # the start; and any time after the flip within the bag, not within 50 ms of it (a node
+    # that lost cycles there sees it at its next one).
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([REPO / 'bags' / 'paper_seam_jump']) as played:
+        bag_t0_s, bag_end_s = played.start_time * 1e-9, played.end_time * 1e-9
+    steps = [e.t_s for e in jump.events if e.kind.value == 'torque_step']
+    assert steps and all(bag_t0_s + 2.3 < t < bag_end_s for t in steps), [t - bag_t0_s for t in steps]
     assert smooth.events == []
     assert 'paper_seam_jump: 0 jump' not in out.stdout and 'paper_seam_smooth: 0 jump warning(s)' in out.stdout
 

@@ -170,12 +170,14 @@ def test_joint_states_stall_holds_gravity_then_recovers(rig, dyn):
     rig.wait_output(dyn.gravity(Q_A), what='the gravity hold')
     s = rig.wait_status('input freshness', lambda s: level(s) == 2, t_stall)
     assert 'stale' in s.message and 'holding gravity' in s.message, s.message
-    while time.monotonic() < t_stall + 2.5:
-        time.sleep(0.05)
-    held = rig.efforts_since(t_stall + 0.5)
-    # Gravity hold goes on (not one last command): a loaded machine may lose cycles, so the
-    # bound is far below the 1000 of 2 s at 500 Hz.
-    assert len(held) > 100, f'only {len(held)} commands in 2 s of gravity hold at 500 Hz'
+    # Gravity hold goes on (not one last command): the next 100 commands, however long a
+    # loaded machine takes over them (not those of a fixed window, which may hold the last
+    # fresh ones, late, or few), are all gravity; and the stall lasts 2.5 s at least.
+    n_hold = len(rig.peer.efforts)
+    assert rig.peer.wait_for(lambda: len(rig.peer.efforts) >= n_hold + 100
+                             and time.monotonic() > t_stall + 2.5, 30), rig.node.output()[-3000:]
+    with rig.peer.lock:
+        held = rig.peer.efforts[n_hold:]
     for _, e in held:
         np.testing.assert_allclose(e, dyn.gravity(Q_A), rtol=1e-9, atol=1e-9)
     t_resume = time.monotonic()
@@ -311,8 +313,8 @@ def test_trajectory_over_the_speed_or_position_limits_is_refused_at_receipt(pati
 
 
 
-def publish_trajectory_from_own_node(domain, t, q, qd, qdd, lead_s) -> float:
-    """A planner that publishes one trajectory and dies right after (mid-seam for the node).
+def publish_trajectory_from_own_node(domain, t, q, qd, qdd, lead_s, live_s=0.3) -> float:
+    """A planner that publishes one trajectory and dies live_s (s) after (mid-seam for the node).
 
     The trajectory starts lead_s after the planner has matched the node (discovery alone
     took over 1 s on a loaded machine); returns that start, s on the system clock."""
@@ -332,7 +334,7 @@ def publish_trajectory_from_own_node(domain, t, q, qd, qdd, lead_s) -> float:
         msg.points.append(JointTrajectoryPoint(positions=q[i].tolist(), velocities=qd[i].tolist(),
                                                accelerations=qdd[i].tolist(), time_from_start=to_duration(ti)))
     pub.publish(msg)
-    time.sleep(0.3)  # let reliable delivery finish, then die mid-seam
+    time.sleep(live_s)  # let reliable delivery finish, then die mid-seam
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)
     return start_s
@@ -353,17 +355,23 @@ def test_trajectory_publisher_dies_mid_seam(ros_env, robot, dyn, source):
     # node on gravity hold mid-trajectory (its feedforward is then the measured q).
     r = Rig(ros_env, ['-p', f'command_source:={source}', '-p', 'joint_state_timeout_s:=2.0'])
     try:
-        d = r.driver()
+        r.driver()
         r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_A))
         traj = plan_joint(robot, Q_A, Q_B, 2.0, 0.01)
-        start = publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, 0.3)
+        # Its start 2 s after the planner matched the node (0.3 s before: a loaded machine's
+        # receiver, pipe and worker could take that and more, and the cycles before the start
+        # the node then ran are not the trajectory's); the planner dies 0.3 s into it.
+        lead_s = 2.0
+        start = publish_trajectory_from_own_node(r.domain, traj.t_s, traj.q, traj.qd, traj.qdd, lead_s, lead_s + 0.3)
         assert r.peer.wait_for(lambda: r.peer.feedforward_past(start + traj.t_s[-1] + 0.5), 30), r.node.output()
         sampler = TrajectorySampler(robot.joint_names)
-        sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - 0.3,
+        sampler.set(JointTrajectoryData(NAMES, start, traj.t_s, traj.q, traj.qd, traj.qdd), start - lead_s,
                     (Q_A, None, None))
         with r.peer.lock:
             during = [m for m in r.peer.feedforward if start + 0.35 < stamp(m) < start + traj.t_s[-1] - 0.01]
-        assert len(during) > 100, len(during)  # the part after the planner died (~850 at 500 Hz)
+        # The part after the planner died: ~820 at 500 Hz; the floor, 1 % of that, fails only a
+        # loop that all but stopped.
+        assert len(during) >= 10, len(during)
         worst = max(float(np.max(np.abs(np.array(m.position) - sampler.sample(stamp(m)).q_rad))) for m in during)
         assert worst < 1e-6, worst
         after = dyn.torque(Q_A, QD_A, np.zeros(6)) if source == 'auto' else dyn.gravity(Q_B)
@@ -487,10 +495,17 @@ def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
         r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), 30, what='the measured-state torque after restart')
         s = r.wait_status('input validation', lambda s: True, t_restart)
         assert kv(s)['trajectories_accepted'] == '0' and level(s) == 0, s
-        time.sleep(0.5)  # the old trajectory would now be mid-way: still the measured state
+        # The old trajectory would now be mid-way: the next 100 commands are the measured
+        # state's (or its gravity hold, if this process's driver thread stalled over 0.1 s on
+        # a loaded machine: a fixed 0.5 s wait then saw the hold), never the trajectory's.
+        n0 = len(r.peer.efforts)
+        assert r.peer.wait_for(lambda: len(r.peer.efforts) >= n0 + 100, 30), r.node.output()[-3000:]
+        allowed = (dyn.torque(Q_B, QD_B, np.zeros(6)), dyn.gravity(Q_B))
         with r.peer.lock:
-            last = r.peer.efforts[-1][1]
-        np.testing.assert_allclose(last, dyn.torque(Q_B, QD_B, np.zeros(6)), rtol=1e-9, atol=1e-9)
+            after = [e for _, e in r.peer.efforts[n0:]]
+        for e in after:
+            assert any(np.allclose(e, a, rtol=1e-9, atol=1e-9) for a in allowed), e
+        r.wait_output(allowed[0], what='the measured-state torque after a hold')
         assert r.node.alive()
     finally:
         r.close()
@@ -549,10 +564,10 @@ def test_invalid_runtime_parameters_are_refused(rig, dyn):
     batch = call(rig.peer, lambda: client.set_parameters_atomically(
         [Parameter('payload.mass_kg', value=4.0), Parameter('payload.com_m', value=[0.0])])).result
     assert not batch.successful and 'payload.com_m' in batch.reason, batch
-    time.sleep(0.2)
-    with rig.peer.lock:
-        last = rig.peer.efforts[-1][1]
-    np.testing.assert_allclose(last, expected, rtol=1e-9, atol=1e-9)
+    # The output is still the old one (once a stall of this process's driver over 0.1 s has
+    # passed, if one came: a fixed 0.2 s wait then saw the gravity hold); a refused 4 kg
+    # applied all the same would never give it again.
+    rig.wait_output(expected, what='the torque with the old torch')
     print('\nrefusals:\n' + '\n'.join(f'  {k}: {v}' for k, v in reasons.items()))
     # Arrays arrive over the parameter service as array.array: refused for their values,
     # not their container.

@@ -487,7 +487,9 @@ def test_huge_trajectory_is_capped_without_stalling(rig, dyn):
         th.join()
     with rig.peer.lock:
         times = [t for t, _ in rig.peer.efforts if t > t0 - 0.2]
-    gap = float(np.max(np.diff(times)))
+    # (printed, not asserted: bench/bench_big_inputs.py measures it; nan, not a crash, if a
+    # loaded machine delivered fewer than two commands meanwhile)
+    gap = float(np.max(np.diff(times))) if len(times) > 1 else math.nan
     print(f'\n200k-point trajectory: longest gap between effort commands {gap * 1e3:.1f} ms')
     MEASURED['huge_trajectory_max_gap_ms'] = round(gap * 1e3, 1)
     s = latest(rig.peer, 'input validation', t0)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-import time
 
 import numpy as np
 
@@ -40,16 +39,26 @@ def test_replay_writes_the_same_messages_at_the_lower_rate(tmp_path: Path):
 
 
 def test_live_node_at_a_lower_state_rate(ros_env):
-    c = Cell(ros_env, ['-p', 'state_publish_rate_hz:=50.0', '-p', 'control_rate_hz:=500.0'])
+    """~/feedforward at 10 Hz of a 500 Hz loop, the effort command every cycle.
+
+    The rate is read from the feedforward stamps (the node's clock), not from what came in a
+    window of this process's time: on a loaded machine messages of before the window come in
+    it. The efforts (no stamps) are compared with the feedforward over the same stretch: more
+    than 3 per feedforward message fails only a loop under 30 cycles/s (before: 50 Hz and a
+    factor of 3, a loop under 150 cycles/s)."""
+    c = Cell(ros_env, ['-p', 'state_publish_rate_hz:=10.0', '-p', 'control_rate_hz:=500.0'])
     try:
         c.wait_efforts(10)
         n_eff, n_ff = len(c.peer.efforts), len(c.peer.feedforward)
-        t0 = time.monotonic()
-        c.stream(1.0)
-        span = time.monotonic() - t0
-        ff = len(c.peer.feedforward) - n_ff
-        eff = len(c.peer.efforts) - n_eff
-        assert ff <= 50 * span + 3 and ff >= 10
-        assert eff > 3 * ff  # the effort command still goes out every cycle
+        # Until 20 feedforward messages have come (2 s at 10 Hz; 30 s allowed).
+        assert c.peer.wait_for(lambda: (c.publish_state(), len(c.peer.feedforward) >= n_ff + 20)[1], 30, 0.005), \
+            c.node.output()
+        with c.peer.lock:
+            ff = c.peer.feedforward[n_ff:]
+            eff = len(c.peer.efforts) - n_eff
+        stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in ff])
+        span = stamps[-1] - stamps[0]
+        assert len(ff) - 1 <= 10 * span + 1, (len(ff), span)  # no more than the state rate allows
+        assert eff > 3 * len(ff), (eff, len(ff))  # the effort command still goes out every cycle
     finally:
         c.close()
