@@ -208,10 +208,13 @@ class Peer:
         self.wait_trajectory_subscriber()
         self.trajectory_pub.publish(msg)
 
-    def wait_trajectory_subscriber(self, timeout_s: float = 15.0) -> None:
+    def wait_trajectory_subscriber(self, timeout_s: float = 60.0) -> None:
         """Until joint_trajectory has a subscriber (the node's receiver process is discovered
-        apart from the node: a trajectory published before would reach nobody)."""
-        self.wait_for(lambda: self.trajectory_pub.get_subscription_count() > 0, timeout_s)
+        apart from the node: a trajectory published before would reach nobody). 60 s, and
+        asserted: at a load of 12 the receiver subscribed 12 s after the node started (15 s,
+        not asserted: a trajectory published to nobody, failing later, unexplained)."""
+        assert self.wait_for(lambda: self.trajectory_pub.get_subscription_count() > 0, timeout_s), (
+            f'no subscriber on joint_trajectory (the node\'s trajectory receiver) within {timeout_s:g} s')
 
     def publish_wrench(self, frame_id: str, force, torque, stamp_s: float | None = None) -> None:
         msg = WrenchStamped()

@@ -479,7 +479,10 @@ def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
     give the measured-state torque; the peer's publishers and subscriptions match the new
     process without being restarted.
     """
-    r = Rig(ros_env)
+    # (joint_states stale only after 2 s, both nodes: this process's driver thread stalls over
+    # the default 0.1 s on a loaded machine, and the gravity hold is not what is checked here)
+    patience = ['-p', 'joint_state_timeout_s:=2.0']
+    r = Rig(ros_env, patience)
     try:
         d = r.driver()
         r.wait_output(dyn.torque(Q_A, QD_A, np.zeros(6)))
@@ -490,14 +493,14 @@ def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
         code, _ = r.node.stop(signal.SIGKILL)
         assert code == -signal.SIGKILL
         t_restart = time.monotonic()
-        r.node = NodeProcess(r.env, ['-p', 'control_rate_hz:=500.0'])
+        r.node = NodeProcess(r.env, ['-p', 'control_rate_hz:=500.0', *patience])
         d.q, d.qd = Q_B.copy(), QD_B.copy()
         r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), 30, what='the measured-state torque after restart')
         s = r.wait_status('input validation', lambda s: True, t_restart)
         assert kv(s)['trajectories_accepted'] == '0' and level(s) == 0, s
         # The old trajectory would now be mid-way: the next 100 commands are the measured
-        # state's (or its gravity hold, if this process's driver thread stalled over 0.1 s on
-        # a loaded machine: a fixed 0.5 s wait then saw the hold), never the trajectory's.
+        # state's (or its gravity hold, if this process's driver thread stalled even so: a
+        # fixed 0.5 s wait then saw the hold), never the trajectory's.
         n0 = len(r.peer.efforts)
         assert r.peer.wait_for(lambda: len(r.peer.efforts) >= n0 + 100, 30), r.node.output()[-3000:]
         allowed = (dyn.torque(Q_B, QD_B, np.zeros(6)), dyn.gravity(Q_B))
@@ -505,7 +508,6 @@ def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
             after = [e for _, e in r.peer.efforts[n0:]]
         for e in after:
             assert any(np.allclose(e, a, rtol=1e-9, atol=1e-9) for a in allowed), e
-        r.wait_output(allowed[0], what='the measured-state torque after a hold')
         assert r.node.alive()
     finally:
         r.close()

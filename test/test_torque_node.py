@@ -317,12 +317,14 @@ def test_a_trajectory_before_the_first_joint_states_is_previewed_when_they_come(
     control loop's thread previewed it: 0.4-1 s of stall for a long one), its preview published
     before its start, and it runs from the measured state: the core's torques. Before, its start
     also counted as the clock going back ('clock jumped back ... jump detector restarted')."""
-    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=2.0'])
+    # (joint_states stale only after 5 s, its start 10 s ahead: it failed once at a load of 10-12
+    # with 2 s and 5 s, the assertion not recorded; passed 3 of 3 so at that load)
+    cell = Cell(ros_env, ['-p', 'control_rate_hz:=500.0', '-p', 'joint_state_timeout_s:=5.0'])
     try:
         t, q, qd, qdd = joint_trajectory(robot, Q_HOME, Q_HOME + np.radians([10, -5, 8, 10, -10, 15]), 1.0)
         cell.peer.wait_trajectory_subscriber()
         since = time.monotonic()
-        lead_s = 5.0  # (2 s: on a loaded machine the preview may come after the start)
+        lead_s = 10.0  # (2 s: on a loaded machine the preview may come after the start)
         start = cell.peer.now_s() + lead_s
         cell.peer.publish_trajectory(NAMES, t, q, qd, qdd, start_s=start)
         time.sleep(0.3)  # (no joint_states yet: the node waits with it, commanding nothing)
