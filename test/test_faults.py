@@ -112,7 +112,7 @@ class Rig:
         with self.peer.lock:
             return [(t, d) for t, d in self.peer.efforts if t > t0]
 
-    def wait_output(self, expected, timeout_s=15.0, what=''):
+    def wait_output(self, expected, timeout_s=60.0, what=''):  # (60 s: a node's start took 15 s and more at load 10)
         def ok():
             with self.peer.lock:
                 last = self.peer.efforts[-1][1] if self.peer.efforts else None
@@ -495,7 +495,7 @@ def test_sigkill_and_restart_keeps_no_state(ros_env, robot, dyn):
         t_restart = time.monotonic()
         r.node = NodeProcess(r.env, ['-p', 'control_rate_hz:=500.0', *patience])
         d.q, d.qd = Q_B.copy(), QD_B.copy()
-        r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), 30, what='the measured-state torque after restart')
+        r.wait_output(dyn.torque(Q_B, QD_B, np.zeros(6)), what='the measured-state torque after restart')
         s = r.wait_status('input validation', lambda s: True, t_restart)
         assert kv(s)['trajectories_accepted'] == '0' and level(s) == 0, s
         # The old trajectory would now be mid-way: the next 100 commands are the measured

@@ -606,14 +606,22 @@ def _invalid_trajectories_are_rejected_and_the_old_one_stays(cell, robot):
         assert cell.peer.wait_for(rejected, 15, 0.005), label
         status = latest_status(cell.peer, 'input validation', since)
         assert level(status) == 2 and 'trajectory rejected' in status.message, (label, status.message)
-    # The first trajectory is still the one followed: the feedforward position is on it.
+    # The first trajectory is still the one followed: the feedforward positions of the cycles
+    # from now on are on it. (Not the last feedforward received: at load 10 that was stamped
+    # before the trajectory took over, prepared 3.5 s after its start, as JTC takes a late one;
+    # it was accepted before now, so it runs from before now.)
+    t_check = cell.peer.now_s()
+    assert cell.peer.wait_for(lambda: (cell.publish_state(), cell.peer.feedforward_past(t_check + 0.1))[1],
+                              30, 0.005), cell.node.output()
     sampler = TrajectorySampler(robot.joint_names)
     sampler.set(JointTrajectoryData(NAMES, start, t, q, qd, qdd), start - 0.2, (Q_HOME, None, None))
     with cell.peer.lock:
-        m = cell.peer.feedforward[-1]
-    ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-    assert ts < start + t[-1]
-    np.testing.assert_allclose(m.position, sampler.sample(ts).q_rad, atol=1e-6)
+        after = [m for m in cell.peer.feedforward if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 >= t_check]
+    assert after and t_check + 0.1 < start + t[-1]
+    for m in after:
+        ts = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        if ts < start + t[-1]:
+            np.testing.assert_allclose(m.position, sampler.sample(ts).q_rad, atol=1e-6, err_msg=f'{ts - start:.3f} s in')
 
 
 def test_nan_joint_states_never_reach_the_wire(cell, dyn):
