@@ -52,10 +52,17 @@ def node_command() -> list[str]:
     return [str(Path(sys.prefix) / 'bin' / 'torque_node')]
 
 
+STARTED: list[NodeProcess] = []
+"""Every NodeProcess of this test process: conftest's ros_env stops those of its domain that a
+test left running (a failed assertion before its stop), before the domain is released."""
+
+
 class NodeProcess:
     """torque_node as a child process, stopped with SIGINT (as Ctrl-C in a terminal)."""
 
     def __init__(self, env: dict[str, str], args: list[str] = (), command: list[str] | None = None) -> None:
+        self.domain = env.get('ROS_DOMAIN_ID')
+        STARTED.append(self)
         self.log_path = Path(os.environ.get('PYTEST_TMP', '/tmp')) / f'torque_node_{os.getpid()}_{time.monotonic_ns()}.log'
         self.log = open(self.log_path, 'w+')
         self.proc = subprocess.Popen([*(command or node_command()), '--ros-args', *args], env=env,
@@ -201,10 +208,13 @@ class Peer:
         self.wait_trajectory_subscriber()
         self.trajectory_pub.publish(msg)
 
-    def wait_trajectory_subscriber(self, timeout_s: float = 15.0) -> None:
+    def wait_trajectory_subscriber(self, timeout_s: float = 60.0) -> None:
         """Until joint_trajectory has a subscriber (the node's receiver process is discovered
-        apart from the node: a trajectory published before would reach nobody)."""
-        self.wait_for(lambda: self.trajectory_pub.get_subscription_count() > 0, timeout_s)
+        apart from the node: a trajectory published before would reach nobody). 60 s, and
+        asserted: at a load of 12 the receiver subscribed 12 s after the node started (15 s,
+        not asserted: a trajectory published to nobody, failing later, unexplained)."""
+        assert self.wait_for(lambda: self.trajectory_pub.get_subscription_count() > 0, timeout_s), (
+            f'no subscriber on joint_trajectory (the node\'s trajectory receiver) within {timeout_s:g} s')
 
     def publish_wrench(self, frame_id: str, force, torque, stamp_s: float | None = None) -> None:
         msg = WrenchStamped()
