@@ -122,7 +122,7 @@ class Rig:
             assert np.all(np.isfinite(arr)), f'non-finite effort on the wire: {data}'
             assert np.all(np.abs(arr) <= self.limits * (1 + 1e-12)), f'effort beyond the limits: {data}'
 
-    def recover(self, dyn, q=None, qd=None, timeout_s=15.0):
+    def recover(self, dyn, q=None, qd=None, timeout_s=60.0):  # (15 s ran out at load 10)
         """Good joint_states with a fresh state until the output is the core's torque for it."""
         self.q = np.radians([-20.0, 45.0, 10.0, 30.0, -35.0, 60.0]) if q is None else q
         self.qd = np.array([0.1, -0.05, 0.08, 0.2, -0.1, 0.15]) if qd is None else qd
@@ -136,7 +136,7 @@ class Rig:
         assert self.peer.wait_for(back, timeout_s, 0.004), 'output did not return to the core torque'
         return expected
 
-    def wait_valid(self, timeout_s=15.0):
+    def wait_valid(self, timeout_s=60.0):
         """Good joint_states until the input validation status reads 'inputs valid' again."""
         since = time.monotonic()
 
@@ -642,7 +642,8 @@ def test_a_big_trajectory_is_prepared_while_the_node_commands_then_executed(rig,
         with rig.peer.lock:
             last = rig.peer.efforts[-1][1] if rig.peer.efforts else None
         return last is not None and np.allclose(last, expected, rtol=1e-9, atol=1e-9)
-    assert rig.peer.wait_for(executing, 30, 0.004), rig.node.output()[-3000:]
+    # (60 s: at load 10 the 8.8 MB reached the node 30 s after the publish)
+    assert rig.peer.wait_for(executing, 60, 0.004), rig.node.output()[-3000:]
     s = latest(rig.peer, 'input validation', t0)
     assert s is None or kv(s)['trajectories_rejected'] == '0', s
     log = rig.node.output()

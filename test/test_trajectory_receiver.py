@@ -145,9 +145,13 @@ def test_a_killed_receiver_is_reported_and_another_started(ros_env):
             with rig.peer.lock:
                 return len(rig.peer.controller_trajectories) >= 1
         assert rig.peer.wait_for(to_controller, 20), rig.node.output()[-3000:]
-        # (the killed one's publisher may stay in the graph until DDS times it out)
-        assert set(rig.peer.publishers_of('joint_trajectory_controller/joint_trajectory')) == {
-            '/torque_node_trajectory_receiver'}
+        # (the killed one's publisher may stay in the graph until DDS times it out, under load
+        # with its node's name not yet known: '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_')
+        def only_the_new_one():
+            return set(rig.peer.publishers_of('joint_trajectory_controller/joint_trajectory')) == {
+                '/torque_node_trajectory_receiver'}
+        assert rig.peer.wait_for(only_the_new_one, 60, 0.1), rig.peer.publishers_of(
+            'joint_trajectory_controller/joint_trajectory')
     finally:
         rig.close()
 

@@ -116,9 +116,10 @@ LOG_THROTTLE_S = 1.0
 
 REFUSAL_REPORT_MIN_S = 0.05
 """A refused trajectory's statuses go out at once, but at most one such array per this many s
-(steady time); refusals within it go out together at its end. One array per refusal held the
-500 Hz loop at 366-427 cycles/s, with gaps of 74-83 ms, under a flood of refused trajectories
-(at load 3.4-4.3)."""
+(steady time); refusals within it go out together at its end. One array per refusal (and a
+log line each, refused at install) held the 500 Hz loop at 361-367 cycles/s, longest gaps 45-50
+ms, under a 3 s flood of refused trajectories from another process; 451-475 cycles/s, 9.5-10.0
+ms with this (quiet machine, two interleaved pairs, a scratch flood)."""
 
 
 WORKER_THREAD_NAME = 'rv12l_worker'
