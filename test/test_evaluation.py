@@ -140,6 +140,40 @@ def test_the_states_around_an_event_are_those_of_the_blocks_that_end_there(robot
         assert before.resumes_like(before.with_tallies_of(after)) and not before.resumes_like(after)
 
 
+@pytest.mark.parametrize('name', ['jump', 'velocity', 'limit', 'wrist', 'hover', 'elbow_shoulder', 'flip'])
+def test_a_detector_takes_the_evaluation_s_check_of_an_event_s_sample(robot, name):
+    # Replay's pipeline cycle takes the evaluation's check of an event's sample instead of
+    # checking it a second time (bags/columnar.py): the events, the state and the history must
+    # be those of its own check; another sample, or another state, is checked as usual.
+    from dataclasses import replace
+
+    t, q, qd, qdd = _motions(robot)[name]
+    whole = Engine(robot).evaluate(t, q, qd, qdd, at_events=True)
+    checked = whole.checked()
+    assert sorted(checked) == [k for k, _, _ in whole.at_events]
+    tau = whole.tau_rnea_nm
+    own, took, probe = JumpDetector(robot), JumpDetector(robot), JumpDetector(robot)
+    probed = 0
+    for k in range(len(t)):
+        c = checked.get(k)
+        if c is not None and probed < 3:
+            probed += 1
+            blank = replace(c, events=())  # an outcome the real check never gives: shows which was used
+            probe.state = took.state.copy()
+            assert probe.update(t[k], q[k], qd[k], qdd[k], tau[k], checked=blank) == []
+            off = q[k].copy()
+            off[0] = np.nextafter(off[0], np.inf)
+            probe.state = took.state.copy()
+            assert probe.update(t[k], off, qd[k], qdd[k], tau[k], checked=blank)
+            probe.state = took.state.copy()
+            probe.state.count += 1
+            assert probe.update(t[k], q[k], qd[k], qdd[k], tau[k], checked=blank)
+        assert took.update(t[k], q[k], qd[k], qdd[k], tau[k], checked=c) == own.update(t[k], q[k], qd[k], qdd[k], tau[k])
+    assert probed
+    _same_state(took.state, own.state)
+    assert list(took.history) == list(own.history)
+
+
 def test_state_copy_is_independent(robot):
     t, q, qd, qdd = _motions(robot)['jump']
     engine = Engine(robot)

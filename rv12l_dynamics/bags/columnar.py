@@ -307,7 +307,8 @@ class ColumnarRunner:
         cfg = p.config
         self.engine = Engine(p.robot, self.det.thresholds, effort_limits_nm=cfg.effort_limits_nm,
                              clamp_efforts=cfg.clamp_efforts)
-        self.evaluated = None  # (first cycle, end, the cycles with events) of the stretch _detect evaluated
+        # (first cycle, end, the cycles with events, their CheckedSample by cycle) of the stretch _detect evaluated
+        self.evaluated = None
 
     # -- writing --
 
@@ -589,7 +590,10 @@ class ColumnarRunner:
                 break
             t = perf_counter()
             self._sync_inputs(i + int(self.mi[s]))
-            rep.cycle(int(c[s]))
+            # A cycle with events the stretch's evaluation found: the pipeline's detector takes
+            # that check of its sample (if it is the cycle's, from the state it stands in).
+            ev = self.evaluated
+            rep.cycle(int(c[s]), None if ev is None else ev[3].get(s))
             rep.k += 1
             self.seconds['general'] += perf_counter() - t
             self.stats['general_cycles'] += 1
@@ -643,7 +647,7 @@ class ColumnarRunner:
                 self.evaluated = None
                 self.seconds['detector'] += perf_counter() - t
                 return b
-            self.evaluated = (a, b, rows, {a + k: (before, after) for k, before, after in ev.at_events})
+            self.evaluated = (a, b, rows, {a + k: checked for k, checked in ev.checked().items()})
         start, _stop, rows, around = self.evaluated
         end = min(b, _first_at_or_after(rows, a))
         if end > a:
@@ -652,8 +656,8 @@ class ColumnarRunner:
             # to the next event leaves the evaluation's state before that event, whose samples
             # need no second check. Elsewhere (a stretch cut by a diagnostics period, a cycle
             # the pipeline ran that the evaluation did not see), the detector checks them.
-            if end in around and (a == start or (a - 1 in around and det.state.resumes_like(around[a - 1][1]))):
-                det.state = around[end][0].with_tallies_of(det.state)
+            if end in around and (a == start or (a - 1 in around and det.state.resumes_like(around[a - 1].after))):
+                det.state = around[end].before.with_tallies_of(det.state)
                 self.stats['resumed'] += 1
             else:
                 sl = slice(a, end)

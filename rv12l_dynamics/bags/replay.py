@@ -33,7 +33,7 @@ from rv12l_dynamics.engine.trajectory import JointTrajectoryData
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Mapping, Sequence
 
-    from rv12l_dynamics.engine.jumps import JumpEvent
+    from rv12l_dynamics.engine.jumps import CheckedSample, JumpEvent
     from rv12l_dynamics.robot.model import RobotModel
     from rv12l_dynamics.engine.pipeline import CycleResult, TorquePipeline
 
@@ -793,11 +793,13 @@ class Replayer:
 
     # -- the cycle, as torque_node._on_cycle --
 
-    def cycle(self, t_ns: int) -> None:
+    def cycle(self, t_ns: int, checked: CheckedSample | None = None) -> None:
+        """The timer cycle at t_ns (ns); checked: its sample as the fast path's evaluation
+        checked it (TorquePipeline.check's)."""
         now = t_ns * 1e-9
         p = self.pipeline
         cause = p.stale_cause
-        result = p.cycle(now)
+        result = p.cycle(now, checked)
         s = self.summary
         s.cycles += 1
         if p.stale and p.have_state and p.config.joint_state_timeout_s > 0 and p.stale_cause in ('stamps', 'arrival'):

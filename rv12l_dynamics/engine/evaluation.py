@@ -32,7 +32,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpThresholds, StepClass
+from rv12l_dynamics.engine.jumps import (CheckedSample, DetectorState, JumpDetector, JumpEvent, JumpThresholds,
+                                          StepClass)
 from rv12l_dynamics.engine.trajectory import sample_plan
 from rv12l_dynamics.robot.dynamics import InverseDynamics
 
@@ -95,6 +96,19 @@ class Evaluation:
     def events_in(self, after_s: float, until_s: float) -> list[JumpEvent]:
         """The events of the rows with after_s < t <= until_s (s)."""
         return [e for e in self.events if after_s < e.t_s <= until_s]
+
+    def checked(self) -> dict[int, CheckedSample]:
+        """Per row of at_events (evaluate(at_events=True)), its exact check as a CheckedSample:
+        a detector that stands where this evaluation stood before that row takes it
+        (JumpDetector.update(checked=)) instead of checking the row a second time."""
+        by_row: dict[int, list[JumpEvent]] = {}
+        for e in self.events:
+            by_row.setdefault(e.index - self.first_index, []).append(e)
+        seg = self.segments
+        return {k: CheckedSample(float(self.t_s[k]), self.q_rad[k], self.qd_rad_s[k], self.qdd_rad_s2[k],
+                                 self.tau_rnea_nm[k], None, None if seg is None else seg[k], self.origin_s,
+                                 before, after, tuple(by_row[k]))
+                for k, before, after in self.at_events}
 
 
 class Engine:

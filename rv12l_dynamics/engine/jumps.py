@@ -533,19 +533,63 @@ class DetectorState:
                 and self.active.keys() == other.active.keys())
 
     def with_tallies_of(self, other: DetectorState) -> DetectorState:
-        """A copy of this state with the event tallies (counts, last) of `other`."""
-        return _replace(self.copy(), counts=dict(other.counts), last=dict(other.last))
-
-    def copy(self) -> DetectorState:
-        """An independent copy (arrays and maps copied; events and steps are immutable)."""
+        """An independent copy of this state with the event tallies (counts, last) of `other`
+        (arrays and maps copied; events and steps are immutable)."""
         # Not dataclasses.replace, which goes through __init__: a third of the time, and
-        # update_block(at_events=...) takes one before every exact sample.
+        # update_block(at_events=...) takes one before every exact sample, replay two more at
+        # every event's cycle.
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__, q_prev=self.q_prev.copy(), tau_prev=self.tau_prev.copy(),
                             active={k: v.copy() for k, v in self.active.items()},
                             sing_active=dict(self.sing_active), bad_input=dict(self.bad_input),
-                            counts=dict(self.counts), last=dict(self.last), measures=dict(self.measures))
+                            counts=dict(other.counts), last=dict(other.last), measures=dict(self.measures))
         return new
+
+    def copy(self) -> DetectorState:
+        """An independent copy (see with_tallies_of)."""
+        return self.with_tallies_of(self)
+
+
+@dataclass(eq=False)  # (not frozen: replay makes one per event's sample, and frozen fields cost a setattr each)
+class CheckedSample:
+    """One sample an update_block checked exactly and found events in (a row of its
+    at_events), kept for a caller that runs the same sample again another way (bag replay's
+    pipeline cycle): update(..., checked=) takes its outcome instead of checking it a second
+    time when the sample and the detector's state are these.
+
+    Attributes:
+        t_s: Sample time, s.
+        q_rad, qd_rad_s, qdd_rad_s2, tau_nm: The sample's inputs (n,), rad, rad/s, rad/s^2,
+            N m (qd, qdd, tau None where the block had none).
+        branch, segment, origin_s: Its branch label, classified step and events' origin (s).
+        before, after: The state before the sample (after carrying the samples before it)
+            and the state it left (update_block's at_events).
+        events: The events it raised, in the order the check found them.
+    """
+
+    t_s: float
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray | None
+    qdd_rad_s2: np.ndarray | None
+    tau_nm: np.ndarray | None
+    branch: Any
+    segment: StepClass | None
+    origin_s: float | None
+    before: DetectorState
+    after: DetectorState
+    events: tuple[JumpEvent, ...]
+
+    def same_sample(self, t_s: float, q: Any, qd: Any, qdd: Any, tau: Any, branch: Any,
+                    segment: StepClass | None, origin_s: float | None) -> bool:
+        """Whether update()'s arguments are this sample, byte for byte."""
+        def same(a: np.ndarray | None, b: Any) -> bool:
+            if a is None or b is None:
+                return a is None and b is None
+            return isinstance(b, np.ndarray) and b.dtype == a.dtype and b.tobytes() == a.tobytes()
+
+        return (t_s == self.t_s and segment is self.segment and origin_s == self.origin_s
+                and branch == self.branch and same(self.q_rad, q) and same(self.qd_rad_s, qd)
+                and same(self.qdd_rad_s2, qdd) and same(self.tau_nm, tau))
 
 
 class JumpDetector:
@@ -656,7 +700,7 @@ class JumpDetector:
     def update(self, t_s: float, q: Sequence[float] | np.ndarray, qd: Sequence[float] | np.ndarray | None = None,
                qdd: Sequence[float] | np.ndarray | None = None, tau: Sequence[float] | np.ndarray | None = None,
                branch: Any = None, segment: StepClass | None = None,
-               origin_s: float | None = None) -> list[JumpEvent]:
+               origin_s: float | None = None, checked: CheckedSample | None = None) -> list[JumpEvent]:
         """Check one sample and return the events it raises (usually none): update_block()
         for a block of one sample (the exact check every screened-out sample of a block gets).
 
@@ -674,11 +718,24 @@ class JumpDetector:
                 wrist flips of its samples are part of it.
             origin_s: The trajectory's start (or the stream's), s on the clock of t_s: the
                 events' t_from_start_s; None leaves it None.
+            checked: This sample as another detector's update_block already checked it
+                (CheckedSample, from an Engine's evaluation): when the arguments are its
+                sample and this detector stands where that one stood before it (the same
+                state but for the event tallies), the state it left and its events are taken
+                (counted here as found) instead of checking it again; otherwise ignored.
 
         A non-finite value, or a time that does not increase, is an INVALID_INPUT event
         (ERROR): the bad field is skipped and the state keeps the last good values. A vector
         of the wrong length is a caller's bug and raises InputError.
         """
+        if checked is not None and checked.same_sample(t_s, q, qd, qdd, tau, branch, segment, origin_s) \
+                and self.state.resumes_like(checked.before):
+            # The same code from the same state on the same sample leaves the same state and
+            # events (update_block's exact check is _sample): only the tallies are this detector's.
+            self.state = checked.after.with_tallies_of(self.state)
+            events = list(checked.events)
+            self.record(events)
+            return events
         return self._sample(t_s, q, qd, qdd, tau, branch, segment, origin_s)
 
     def update_block(self, t_s: Sequence[float] | np.ndarray, q: np.ndarray, qd: np.ndarray | None = None,

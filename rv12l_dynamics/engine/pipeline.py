@@ -18,7 +18,8 @@ import numpy as np
 from rv12l_dynamics.robot.dynamics import InverseDynamics, TorqueTerms
 from rv12l_dynamics.errors import InputError
 from rv12l_dynamics.engine.evaluation import Engine
-from rv12l_dynamics.engine.jumps import DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds, StepClass
+from rv12l_dynamics.engine.jumps import (CheckedSample, DetectorState, JumpDetector, JumpEvent, JumpKind, JumpThresholds,
+                                          StepClass)
 from rv12l_dynamics.engine.preview import (
     CHUNK_ROWS, REJECT_MAX_S, Preview, Timeline, motion_s, preview_plan, refusal_too_long)
 from rv12l_dynamics.robot.friction import friction_torque
@@ -773,23 +774,26 @@ class TorquePipeline:
             return None, 'tool'
         return self.wrench, self.wrench_frame
 
-    def cycle(self, now_s: float) -> CycleResult:
-        """One control cycle at time now_s (s): command(), then check()."""
+    def cycle(self, now_s: float, checked: CheckedSample | None = None) -> CycleResult:
+        """One control cycle at time now_s (s): command(), then check() (`checked`: see there)."""
         result = self.command(now_s)
-        self.check(result, now_s)
+        self.check(result, now_s, checked)
         return result
 
-    def check(self, result: CycleResult, now_s: float) -> list:
+    def check(self, result: CycleResult, now_s: float, checked: CheckedSample | None = None) -> list:
         """The jump detector's look at the cycle command() computed; its new events.
 
         Apart from command() so that the node can put the effort command on the wire first:
         nothing here changes the torques, and the detector is half a cycle's CPU.
+        checked: the cycle's sample as an evaluation of its block already checked it (bag
+        replay's fast path, Evaluation.checked): taken by the detector if it is this cycle's
+        sample from the detector's state (JumpDetector.update's checked), else ignored.
         """
         if result.unchecked:
             result.unchecked = False
             tau = result.tau_rnea_nm if result.tau_rnea_nm is not None else result.terms.tau
             result.events = self.detector.update(now_s, result.q_rad, result.qd_rad_s, result.qdd_rad_s2, tau,
-                                                 segment=result.step, origin_s=result.origin_s)
+                                                 segment=result.step, origin_s=result.origin_s, checked=checked)
             if result.events and any(diagnostics.GROUP_OF[e.kind] == 'motion' for e in result.events):
                 self._incident_torques(result, tau)
         return result.events
