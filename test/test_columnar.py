@@ -664,7 +664,8 @@ def test_a_wrench_all_along_takes_the_fast_path(frame_id, setup, tmp_path):
 
 def test_dense_events_on_the_fast_path(setup, tmp_path):
     """A 0.4 rad position blip every 0.1 s (10 ms long): each event's cycles go through the
-    pipeline's cycle, the cycles between them through the fast path, byte for byte."""
+    pipeline's cycle, the cycles between them through the fast path, byte for byte, and no
+    sample is checked twice."""
     def blips(t_s: float):
         q, qd = sine(t_s)
         if (t_s % 0.1) < 0.01:
@@ -677,6 +678,9 @@ def test_dense_events_on_the_fast_path(setup, tmp_path):
     f = both(bag, tmp_path, setup)
     assert len(f.events) >= 20
     assert f.columnar['fast_cycles'] > 3 * f.columnar['general_cycles'], f.columnar
+    # Each stretch's samples are checked once, by its evaluation: the event cycles take its
+    # check of their samples, and the detector the states it left before and after them.
+    assert f.columnar['resumed'] > 0 and f.columnar['rechecked'] == 0, f.columnar
 
 
 def test_far_out_positions_and_a_positioners_joint_states_agree(setup, tmp_path):

@@ -297,7 +297,7 @@ class ColumnarRunner:
         self.dyn = p.dynamics
         self.encoder = rep.encoder
         self.stats = {'fast_cycles': 0, 'general_cycles': 0, 'blocks': 0, 'general_messages': 0,
-                      'resumed': 0}
+                      'resumed': 0, 'rechecked': 0}
         self.seconds = dict.fromkeys(('read', 'decode', 'sample', 'dynamics', 'screen', 'detector', 'encode',
                                       'write', 'general'), 0.0)
         """Wall time (s) per part of the fast path, for the benchmark's profile."""
@@ -307,7 +307,8 @@ class ColumnarRunner:
         cfg = p.config
         self.engine = Engine(p.robot, self.det.thresholds, effort_limits_nm=cfg.effort_limits_nm,
                              clamp_efforts=cfg.clamp_efforts)
-        # (first cycle, end, the cycles with events, their CheckedSample by cycle) of the stretch _detect evaluated
+        # (first cycle, end, the cycles with events, their CheckedSample by cycle, the state left at
+        # the end) of the stretch _detect evaluated
         self.evaluated = None
 
     # -- writing --
@@ -647,19 +648,25 @@ class ColumnarRunner:
                 self.evaluated = None
                 self.seconds['detector'] += perf_counter() - t
                 return b
-            self.evaluated = (a, b, rows, {a + k: checked for k, checked in ev.checked().items()})
-        start, _stop, rows, around = self.evaluated
+            self.evaluated = (a, b, rows, {a + k: checked for k, checked in ev.checked().items()}, ev.state)
+        start, stop, rows, around, left = self.evaluated
         end = min(b, _first_at_or_after(rows, a))
         if end > a:
             # The detector stands where the evaluation stood (at its start, or after an event's
             # cycle that left the state the evaluation's check of that row left): the stretch up
-            # to the next event leaves the evaluation's state before that event, whose samples
-            # need no second check. Elsewhere (a stretch cut by a diagnostics period, a cycle
-            # the pipeline ran that the evaluation did not see), the detector checks them.
-            if end in around and (a == start or (a - 1 in around and det.state.resumes_like(around[a - 1].after))):
+            # to the next event leaves the evaluation's state before that event, and the one
+            # after the last event the state the evaluation left at its end; their samples need
+            # no second check. Elsewhere (a stretch cut by a diagnostics period, a cycle the
+            # pipeline ran that the evaluation did not see), the detector checks them.
+            resumes = a == start or (a - 1 in around and det.state.resumes_like(around[a - 1].after))
+            if resumes and end in around:
                 det.state = around[end].before.with_tallies_of(det.state)
                 self.stats['resumed'] += 1
+            elif resumes and end == stop:
+                det.state = left.with_tallies_of(det.state)
+                self.stats['resumed'] += 1
             else:
+                self.stats['rechecked'] += 1
                 sl = slice(a, end)
                 events = det.update_block(nowc[sl], q[sl], qd[sl], qdd[sl], tau[sl])
                 if events:
@@ -712,7 +719,7 @@ class ColumnarRunner:
         L = b - 1
         sl = slice(a, b)
         c = self.c[sl]
-        q, qd, qdd, tau, tau_out = cb.q_rad, cb.qd_rad_s, cb.qdd_rad_s2, cb.tau_rnea_nm, cb.tau_nm
+        q, qd, qdd, tau_out = cb.q_rad, cb.qd_rad_s, cb.qdd_rad_s2, cb.tau_nm
         terms = cb.terms
         idx = rep.idx
         tau_cmd = tau_out[sl][:, idx]
