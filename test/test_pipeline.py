@@ -42,6 +42,29 @@ def test_command_then_check_is_cycle_on_a_seam_that_jumps(robot):
     assert 'branch_flip' in kinds or 'position_jump' in kinds or 'velocity' in kinds, kinds
 
 
+def test_a_cycle_takes_the_breakdown_its_block_computed_for_its_sample(robot):
+    """Bag replay's fast path hands the cycles the pipeline runs itself the block's breakdown
+    of their sample (CycleBlock.computed): taken for that very sample, bit for bit what the
+    cycle computes itself; another sample's is not taken."""
+    rng = np.random.default_rng(5)
+    q, qd = rng.uniform(-1.0, 1.0, (4, 6)), rng.uniform(-1.0, 1.0, (4, 6))
+    now = 10.0 + 0.001 * np.arange(4)
+    own, took = TorquePipeline(robot), TorquePipeline(robot)
+    cb = took.command_block(now, q, qd, now - 1e-4, now - 1e-4)
+    for k in range(4):
+        for p in (own, took):
+            p.joint_state(robot.joint_names, q[k], qd[k], now[k] - 1e-4, now[k] - 1e-4)
+        a = own.command(now[k])
+        other = took.command(now[k], cb.computed((k + 1) % 4))
+        assert callable(other.breakdown)  # not this sample's: computed as usual
+        row = cb.computed(k)
+        b = took.command(now[k], row)
+        assert b.breakdown is row.terms
+        assert a.tau_rnea_nm.tobytes() == b.tau_rnea_nm.tobytes()
+        for name in ('tau', 'inertial', 'coriolis_centrifugal', 'gravity', 'external'):
+            assert getattr(a.terms, name).tobytes() == getattr(b.terms, name).tobytes(), name
+
+
 @pytest.mark.parametrize('wrench_from_s, horizon_s', [(None, None), (12.36, None), (None, 0.25)])
 def test_the_cycles_serve_the_events_the_per_cycle_detector_finds(robot, wrench_from_s, horizon_s, monkeypatch):
     """With the preview (the default) the cycles take the trajectory's events from its

@@ -591,10 +591,11 @@ class ColumnarRunner:
                 break
             t = perf_counter()
             self._sync_inputs(i + int(self.mi[s]))
-            # A cycle with events the stretch's evaluation found: the pipeline's detector takes
-            # that check of its sample (if it is the cycle's, from the state it stands in).
+            # The pipeline takes the block's breakdown of the cycle's sample, and at a cycle with
+            # events the stretch's evaluation's check of it (each if it is the cycle's sample,
+            # the check if from the state the detector stands in).
             ev = self.evaluated
-            rep.cycle(int(c[s]), None if ev is None else ev[3].get(s))
+            rep.cycle(int(c[s]), None if ev is None else ev[3].get(s), cb.computed(s))
             rep.k += 1
             self.seconds['general'] += perf_counter() - t
             self.stats['general_cycles'] += 1

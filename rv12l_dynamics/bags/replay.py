@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
     from rv12l_dynamics.engine.jumps import CheckedSample, JumpEvent
     from rv12l_dynamics.robot.model import RobotModel
-    from rv12l_dynamics.engine.pipeline import CycleResult, TorquePipeline
+    from rv12l_dynamics.engine.pipeline import ComputedSample, CycleResult, TorquePipeline
 
 NODE_NAME = 'torque_node'
 
@@ -793,13 +793,13 @@ class Replayer:
 
     # -- the cycle, as torque_node._on_cycle --
 
-    def cycle(self, t_ns: int, checked: CheckedSample | None = None) -> None:
-        """The timer cycle at t_ns (ns); checked: its sample as the fast path's evaluation
-        checked it (TorquePipeline.check's)."""
+    def cycle(self, t_ns: int, checked: CheckedSample | None = None, computed: ComputedSample | None = None) -> None:
+        """The timer cycle at t_ns (ns); checked, computed: its sample as the fast path's
+        evaluation checked it and its block computed it (TorquePipeline.cycle's)."""
         now = t_ns * 1e-9
         p = self.pipeline
         cause = p.stale_cause
-        result = p.cycle(now, checked)
+        result = p.cycle(now, checked, computed)
         s = self.summary
         s.cycles += 1
         if p.stale and p.have_state and p.config.joint_state_timeout_s > 0 and p.stale_cause in ('stamps', 'arrival'):

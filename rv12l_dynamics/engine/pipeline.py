@@ -774,9 +774,10 @@ class TorquePipeline:
             return None, 'tool'
         return self.wrench, self.wrench_frame
 
-    def cycle(self, now_s: float, checked: CheckedSample | None = None) -> CycleResult:
-        """One control cycle at time now_s (s): command(), then check() (`checked`: see there)."""
-        result = self.command(now_s)
+    def cycle(self, now_s: float, checked: CheckedSample | None = None,
+              computed: ComputedSample | None = None) -> CycleResult:
+        """One control cycle at time now_s (s): command(), then check() (`computed`, `checked`: see there)."""
+        result = self.command(now_s, computed)
         self.check(result, now_s, checked)
         return result
 
@@ -809,9 +810,14 @@ class TorquePipeline:
         peak[worse] = demanded[worse]
         cmd[worse] = result.tau_nm[worse]
 
-    def command(self, now_s: float) -> CycleResult:
+    def command(self, now_s: float, computed: ComputedSample | None = None) -> CycleResult:
         """The torques of the control cycle at time now_s (s): choose the source, compute,
-        clamp. The result is unchecked (see check()) unless nothing was computed."""
+        clamp. The result is unchecked (see check()) unless nothing was computed.
+
+        computed: this cycle's sample as a block computed it already (bag replay's fast path:
+        CycleBlock.computed): its eq. 2 breakdown is the result's if it is this cycle's sample
+        (ComputedSample.breakdown_of), instead of the breakdown's three Pinocchio calls.
+        """
         cfg = self.config
         if now_s < self._clock_s:
             self._clock_went_back(now_s)
@@ -922,7 +928,8 @@ class TorquePipeline:
             self.clamp_count += 1
             if cfg.clamp_efforts:
                 tau = np.clip(tau, -limits, limits)
-        result = CycleResult(True, source, tau, q, qd, qdd, breakdown, clamped,
+        known = None if computed is None or w is not None else computed.breakdown_of(q, qd, qdd, tau_rnea)
+        result = CycleResult(True, source, tau, q, qd, qdd, breakdown if known is None else known, clamped,
                              unchecked=source != 'gravity_hold' and predicted is None,
                              tau_rnea_nm=tau_rnea, step=step, origin_s=origin_s, predicted=predicted is not None,
                              any_clamped=beyond)
@@ -1132,10 +1139,10 @@ class TorquePipeline:
         if cb.use[last] and cb.generation is not None:
             step_origin = self.steps.get(int(cb.generation[last]), (None, None))[0]
             origin = origin if step_origin is None else step_origin
+        row = cb.computed(last)
         self.last = CycleResult(
-            True, 'trajectory' if cb.use[last] else 'measured', cb.tau_nm[last].copy(), cb.q_rad[last].copy(),
-            cb.qd_rad_s[last].copy(), cb.qdd_rad_s2[last].copy(),
-            TorqueTerms(**{k: v[last].copy() for k, v in cb.terms.items()}), cb.clamped[last].copy(), [],
+            True, 'trajectory' if cb.use[last] else 'measured', cb.tau_nm[last].copy(), row.q_rad, row.qd_rad_s,
+            row.qdd_rad_s2, row.terms, cb.clamped[last].copy(), [],
             tau_rnea_nm=cb.tau_rnea_nm[last].copy(), origin_s=origin, predicted=bool(cb.served[last] >= 0),
             any_clamped=bool(cb.any_clamped[last]))
         return n_cl
@@ -1234,6 +1241,35 @@ class CycleBlock:
     served: np.ndarray
     generation: np.ndarray | None
     special: np.ndarray
+
+    def computed(self, row: int) -> ComputedSample:
+        """One cycle's sample and its eq. 2 breakdown (copies of its rows)."""
+        return ComputedSample(self.q_rad[row].copy(), self.qd_rad_s[row].copy(), self.qdd_rad_s2[row].copy(),
+                              TorqueTerms(**{k: v[row].copy() for k, v in self.terms.items()}))
+
+
+@dataclass
+class ComputedSample:
+    """A cycle's sample as a block computed it (CycleBlock.computed): q, qd, qdd (n,) rad,
+    rad/s, rad/s^2, and its eq. 2 breakdown (N m), the demanded torque in terms.tau."""
+
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    qdd_rad_s2: np.ndarray
+    terms: TorqueTerms
+
+    def breakdown_of(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau_nm: np.ndarray) -> TorqueTerms | None:
+        """The breakdown, if it is that of a sample q, qd, qdd with torque tau_nm (N m) and no
+        wrench: the same inputs and torque byte for byte, the block's row without a wrench
+        either (external all +0.0, as terms() makes it without one). terms_batch's rows are
+        terms()' bit for bit (test_evaluation), so it is what the cycle's own breakdown would
+        be. Else None."""
+        t = self.terms
+        if (tau_nm is None or any(t.external.tobytes()) or tau_nm.tobytes() != t.tau.tobytes()
+                or q.tobytes() != self.q_rad.tobytes() or qd.tobytes() != self.qd_rad_s.tobytes()
+                or qdd.tobytes() != self.qdd_rad_s2.tobytes()):
+            return None
+        return t
 
 
 class DiagnosticsSchedule:
