@@ -284,9 +284,13 @@ def write_suite_bag(kind: str, path: Path, seconds: float, rate_hz: float, stora
 
 def replay_command(bag: Path, out: Path, rate_hz: float, repo: Path = REPO) -> tuple[float, str, float]:
     """Wall time (s), stdout and CPU time (user + system, s) of the one-shot `rv12l replay BAG
-    -o OUT` in a new process, with the package of checkout `repo`."""
+    -o OUT` in a new process, with the package of checkout `repo`. OUT is removed first: every
+    run writes a new bag (with --force over the last run's, each would first read that bag's
+    metadata.yaml, 25 MB for 30 events a second, and the suite's first run alone would not)."""
     import resource
     import subprocess
+
+    shutil.rmtree(out, ignore_errors=True)
 
     # The checkout first; other entries kept (an extra site, say), other checkouts of the package not.
     rest = [x for x in os.environ.get('PYTHONPATH', '').split(os.pathsep) if x and not (Path(x) / 'rv12l_dynamics').is_dir()]

@@ -90,33 +90,30 @@ class Target:
         return str(self.path)
 
 
-def _listed_files(metadata: Path) -> list[str] | str:
-    """The storage files a bag's metadata.yaml lists, or why it cannot be read."""
-    from ruamel.yaml import YAML
-
-    try:
-        doc = YAML(typ='safe').load(metadata.read_text(encoding='utf-8'))
-        files = doc['rosbag2_bagfile_information']['relative_file_paths']
-        return [str(f) for f in files]
-    except Exception as err:  # noqa: BLE001 - any unreadable metadata is a reason to refuse
-        return f'its metadata.yaml is not a rosbag2 one ({type(err).__name__})'
-
-
 WRITER_KEY = 'rv12l_dynamics.writer'
 """custom_data key every bag this package writes carries (bags/writer.py): only such a bag may
 --force replace; a bag recorded by `ros2 bag record` or another tool is the user's."""
 WRITER_MARK = 'rv12l_dynamics'
 
 
-def _written_by_us(metadata: Path) -> bool:
+def _bag_info(metadata: Path) -> tuple[list[str], bool] | str:
+    """The storage files a bag's metadata.yaml lists and whether this package wrote the bag
+    (its custom_data carries WRITER_KEY), or why the metadata cannot be read. Parsed once: a
+    replay's metadata holds every event it found (25 MB for 30 events a second)."""
     from ruamel.yaml import YAML
 
     try:
         doc = YAML(typ='safe').load(metadata.read_text(encoding='utf-8'))
-        custom = doc['rosbag2_bagfile_information'].get('custom_data') or {}
-        return custom.get(WRITER_KEY) == WRITER_MARK
+        info = doc['rosbag2_bagfile_information']
+        files = [str(f) for f in info['relative_file_paths']]
+    except Exception as err:  # noqa: BLE001 - any unreadable metadata is a reason to refuse
+        return f'its metadata.yaml is not a rosbag2 one ({type(err).__name__})'
+    try:
+        custom = info.get('custom_data') or {}
+        ours = custom.get(WRITER_KEY) == WRITER_MARK
     except Exception:  # noqa: BLE001 - unreadable: not known to be ours
-        return False
+        ours = False
+    return files, ours
 
 
 def bag_foreign(path: Path) -> str | None:
@@ -124,10 +121,11 @@ def bag_foreign(path: Path) -> str | None:
     holding nothing but its metadata and storage files."""
     if not (path / 'metadata.yaml').is_file():
         return 'not a ROS 2 bag directory (no metadata.yaml)'
-    listed = _listed_files(path / 'metadata.yaml')
-    if isinstance(listed, str):
-        return listed
-    if not _written_by_us(path / 'metadata.yaml'):
+    info = _bag_info(path / 'metadata.yaml')
+    if isinstance(info, str):
+        return info
+    listed, ours = info
+    if not ours:
         return ('a bag this package did not write (recorded by ros2 bag or another tool, or by a version '
                 'before the mark): --force replaces only bags rv12l_dynamics wrote')
     # sqlite's journal files sit beside a .db3 that was open when its writer died.
