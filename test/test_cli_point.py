@@ -93,6 +93,24 @@ def test_point_prints_the_tool_pose_of_its_joint_values():
     assert best < 1e-6, best
 
 
+def test_ik_takes_the_pose_as_point_does():
+    """`rv12l ik --pose X Y Z A O T` and `--quat` (as `rv12l point` takes a pose) give the
+    solutions of the six positional numbers; the reexpressed note comes with --pose too."""
+    typed = ['1', '0.2', '0.8', '0', '150', '0']
+    ref = json.loads(rv12l('ik', *typed, '--json').stdout)
+    by_pose = json.loads(rv12l('ik', '--pose', *typed, '--json').stdout)
+    assert by_pose == ref
+    assert ref['note'] is not None
+    from rv12l_dynamics.robot.rotations import matrix_to_quat
+
+    quat = matrix_to_quat(np.asarray(ref['pose'])[:3, :3]).tolist()
+    by_quat = json.loads(rv12l('ik', '--quat', *typed[:3], *map(repr, quat), '--json').stdout)
+    assert [s['label'] for s in by_quat['solutions']] == [s['label'] for s in ref['solutions']]
+    np.testing.assert_allclose([s['q_rad'] for s in by_quat['solutions']], [s['q_rad'] for s in ref['solutions']],
+                               atol=1e-9)
+    assert by_quat['note'] is None
+
+
 def test_ik_says_when_it_reexpresses_the_typed_angles():
     out = rv12l('ik', '1', '0.2', '0.8', '0', '150', '0').stdout
     assert 'note: A O T (0, 150, 0) deg is the same orientation as (180, 30, 180) deg' in out, out
