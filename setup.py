@@ -35,8 +35,8 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            f'rv12l = {PACKAGE}.cli:main',
-            f'torque_node = {PACKAGE}.ros.torque_node:main',
+            f'rv12l = {PACKAGE}.entry_points:rv12l',
+            f'torque_node = {PACKAGE}.entry_points:torque_node',
         ],
     },
 )

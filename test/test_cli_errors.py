@@ -186,3 +186,62 @@ def test_an_endless_file_is_refused_not_read_whole():
         load_program('/dev/zero', RobotModel.default())
     with pytest.raises(ParamsFileError, match='larger than 16000000 bytes'):
         read('/dev/zero')
+
+
+def _interrupt(cmd: list[str], after_s: float, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run cmd, send it SIGINT (Ctrl-C) after_s after its start, and wait for its end. SIGINT
+    is the default action in the child even where this process ignores it (a background job)."""
+    import signal
+    import time
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(after_s)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+@pytest.fixture(scope='module')
+def minute_bag(tmp_path_factory):
+    """A 60 s, 1 kHz joint_states bag: a replay of it lasts a second or more."""
+    import numpy as np
+
+    from rv12l_dynamics.reference.synthbags import Recording, write_recording
+
+    def states(t_s: float):
+        w = np.arange(1, 7) * 0.3
+        return 0.5 * np.sin(w * t_s), 0.5 * w * np.cos(w * t_s)
+
+    rec = Recording(tuple(f'joint_{i}' for i in range(1, 7)), states=states, states_duration_s=60.0,
+                    state_rate_hz=1000.0)
+    return write_recording(rec, tmp_path_factory.mktemp('minute') / 'minute', 'mcap')
+
+
+@pytest.mark.parametrize('after_s', [0.15, 1.0])
+def test_ctrl_c_ends_rv12l_with_one_line_and_no_output(after_s, minute_bag, tmp_path):
+    """Ctrl-C while `rv12l replay` imports (0.15 s) or replays: one line, exit 130, and no
+    output folder (it is written atomically). Before, a KeyboardInterrupt traceback. Where the
+    machine was fast enough to finish first: exit 0 and a whole output."""
+    out = tmp_path / 'out'
+    done = _interrupt([*RV12L, 'replay', str(minute_bag), '-o', str(out)], after_s)
+    assert 'Traceback' not in done.stderr, done.stderr
+    assert done.returncode in (0, 130), (done.returncode, done.stderr)
+    if done.returncode == 130:
+        assert done.stderr.strip() in ('rv12l: interrupted', 'rv12l replay: interrupted'), done.stderr
+        assert not out.exists() and list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+    else:
+        assert (out / 'metadata.yaml').is_file()
+
+
+def test_ctrl_c_while_torque_node_starts_ends_it_with_one_line(ros_env):
+    """Ctrl-C 0.2 s after `torque_node` starts (it is importing rclpy and Pinocchio then): one
+    line and exit 130, not a KeyboardInterrupt traceback; later, the node's own clean stop (0)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from ros_peer import node_command
+
+    done = _interrupt(node_command(), 0.2, env=ros_env)
+    assert 'Traceback' not in done.stderr, done.stderr
+    assert done.returncode in (0, 130), (done.returncode, done.stderr)
+    if done.returncode == 130:
+        assert done.stderr.strip() == 'torque_node: interrupted while starting', done.stderr

@@ -7,6 +7,7 @@ import importlib
 import sys
 from typing import TYPE_CHECKING
 
+from rv12l_dynamics.entry_points import interrupted
 from rv12l_dynamics.errors import Rv12lError
 from rv12l_dynamics.heap import keep_heap
 
@@ -48,6 +49,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return getattr(err, 'exit_status', 2)
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt:
+        # (what it was writing is not left behind: outputs are atomic, bags/outputs.py)
+        return interrupted(f'rv12l {args.command}')
 
 
 if __name__ == '__main__':

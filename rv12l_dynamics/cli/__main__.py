@@ -2,6 +2,6 @@
 
 import sys
 
-from rv12l_dynamics.cli import main
+from rv12l_dynamics.entry_points import rv12l
 
-sys.exit(main())
+sys.exit(rv12l())

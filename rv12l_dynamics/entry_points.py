@@ -1,0 +1,41 @@
+"""The console scripts `rv12l` and `torque_node` (also what `ros2 run rv12l_dynamics ...` runs).
+
+They import the package here, inside a function, not in the script's own first line: the imports
+(rclpy, Pinocchio, numpy, rosbags) take a second or more, and a Ctrl-C during them (a user who
+changed their mind, `ros2 launch` stopping a node that is still starting) ended the command with
+a KeyboardInterrupt traceback. Now it ends with one line and exit status 130 (128 + SIGINT, the
+shell's convention). A command that was interrupted has written nothing it had not finished:
+outputs are written atomically (bags/writer.py, bags/outputs.py).
+"""
+
+from __future__ import annotations
+
+import sys
+
+INTERRUPTED_EXIT = 130
+"""Exit status of a command ended by Ctrl-C (SIGINT) before it was done."""
+
+
+def interrupted(what: str, when: str = '') -> int:
+    """Say that `what` was interrupted (`when`: ' while starting', say), on stderr; the exit
+    status to return."""
+    print(f'{what}: interrupted{when}', file=sys.stderr)
+    return INTERRUPTED_EXIT
+
+
+def rv12l() -> int:
+    try:
+        from rv12l_dynamics.cli import main
+
+        return main()  # (which names the subcommand that was interrupted)
+    except KeyboardInterrupt:
+        return interrupted('rv12l')
+
+
+def torque_node() -> int:
+    try:
+        from rv12l_dynamics.ros.torque_node import main
+
+        return main()  # (from its first line on, SIGINT stops the node cleanly: StopOnSignal)
+    except KeyboardInterrupt:
+        return interrupted('torque_node', ' while starting')
