@@ -56,7 +56,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
-from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, rss_kib, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, rss_kib, spawn, stop  # noqa: E402
 
 PHASE_S = 3.0
 """Seconds each phase lasts after its (last) publication."""
@@ -146,12 +146,12 @@ def one_tree(tree: str | None, rate: float, domain: int, phases, tmp: Path, fifo
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (str(Path(tree).resolve()), env.get('PYTHONPATH'))))
     log = open(tmp / f'node_{domain}.log', 'w')
     # (a tree before the parameter says it ignores it, and takes trajectories itself)
-    node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
+    node = spawn([*node_command(), '--ros-args', '-p', f'control_rate_hz:={rate}',
                              '-p', f'thread_priority:={fifo}', '-p', f'inputs.trajectory_receiver:={receiver}',
                              *(a for p in params for a in ('-p', p))],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     out = tmp / f'arrivals_{domain}.bin'
-    peer = subprocess.Popen([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
+    peer = spawn([*(['chrt', '-f', str(fifo)] if fifo else []), sys.executable, str(HERE), 'peer',
                              '--out', str(out)], env=env)
     context = Context()
     rclpy.init(context=context, domain_id=domain)

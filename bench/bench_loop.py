@@ -51,6 +51,8 @@ import time
 
 import numpy as np
 
+from children import spawn  # noqa: E402,F401 - (the other benchmarks take it from here too)
+
 HERE = Path(__file__).resolve()
 NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 Q_HOME = np.radians([10.0, 30.0, 20.0, -15.0, 40.0, 5.0])
@@ -628,14 +630,14 @@ def one_run(args: argparse.Namespace, subject: str, executor: str, mode: str, tm
     else:
         cmd = [sys.executable, str(HERE), 'bare', '--rate', str(args.rate), '--executor', executor,
                '--mode', 'timer' if mode == 'timer' else 'echo']
-    subj = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+    subj = spawn(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
     commands_only = args.subscriber == 'commands'
-    rec = subprocess.Popen([sys.executable, str(HERE), 'rec', '--rate', str(args.rate), '--out', str(tmp / f'{tag}_rec.npz'),
+    rec = spawn([sys.executable, str(HERE), 'rec', '--rate', str(args.rate), '--out', str(tmp / f'{tag}_rec.npz'),
                             *(['--bare'] if subject == 'bare' else []),
                             *(['--commands-only'] if commands_only else [])],
                            env=env, stdout=log, stderr=subprocess.STDOUT)
     total = args.warmup + args.seconds + 1.0
-    pub = subprocess.Popen([sys.executable, str(HERE), 'pub', '--rate', str(args.rate), '--seconds', str(total),
+    pub = spawn([sys.executable, str(HERE), 'pub', '--rate', str(args.rate), '--seconds', str(total),
                             '--out', str(tmp / f'{tag}_js.npy'),
                             *(['--wait-js'] if (subject == 'node' or mode == 'joint_states') else []),
                             *(['--trajectory'] if subject == 'node' else [])],

@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import HERE, claim, load, node_command, ros_env, rss_kib, stop  # noqa: E402
+from bench_loop import HERE, claim, load, node_command, ros_env, rss_kib, spawn, stop  # noqa: E402
 
 
 def main() -> int:
@@ -54,11 +54,11 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix='bench_memory_') as tmpdir:
         tmp = Path(tmpdir)
         log = open(tmp / 'processes.log', 'w')
-        node = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}',
+        node = spawn([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}',
                                  '-p', f'executor:={args.executor}'], env=env, stdout=log, stderr=subprocess.STDOUT)
-        rec = subprocess.Popen([sys.executable, str(HERE), 'rec', '--rate', str(args.rate), '--out', str(tmp / 'rec.npz')],
+        rec = spawn([sys.executable, str(HERE), 'rec', '--rate', str(args.rate), '--out', str(tmp / 'rec.npz')],
                                env=env, stdout=log, stderr=subprocess.STDOUT)
-        pub = subprocess.Popen([sys.executable, str(HERE), 'pub', '--rate', str(args.rate),
+        pub = spawn([sys.executable, str(HERE), 'pub', '--rate', str(args.rate),
                                 '--seconds', str(total_s + args.warmup + 5.0), '--out', str(tmp / 'js.npy'),
                                 '--wait-js', '--trajectory', '--traj-every', str(args.traj_every)],
                                env=env, stdout=subprocess.PIPE, stderr=log, text=True)

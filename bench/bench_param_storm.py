@@ -42,7 +42,7 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import NAMES, Q_HOME, claim, cpu_s, load, node_command, ros_env, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, cpu_s, load, node_command, ros_env, spawn, stop  # noqa: E402
 
 REQUESTS = (
     ('diagnostics.hardware_id', 'x' * 100_000), ('diagnostics.period_s', 1e-6),
@@ -125,10 +125,10 @@ def main() -> int:
     env = ros_env(args.domain)
     if args.pythonpath:
         env['PYTHONPATH'] = os.pathsep.join(filter(None, (args.pythonpath, env.get('PYTHONPATH'))))
-    proc = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.control_rate}'],
+    proc = spawn([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.control_rate}'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rec_file = tempfile.NamedTemporaryFile(prefix='storm_efforts_', suffix='.txt', delete=False).name
-    rec = subprocess.Popen([sys.executable, os.path.abspath(__file__), 'rec', rec_file], env=ros_env(args.domain))
+    rec = spawn([sys.executable, os.path.abspath(__file__), 'rec', rec_file], env=ros_env(args.domain))
 
     context = Context()
     rclpy.init(context=context, domain_id=args.domain)

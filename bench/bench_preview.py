@@ -65,6 +65,8 @@ def main() -> int:
                         help='with --dds: the tree the node imports rv12l_dynamics from (repeat: one node per tree, '
                              'in turn; before/after in one run)')
     parser.add_argument('--rounds', type=int, default=1, help='with --dds: rounds over the --pythonpath trees')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='with --dds: another parameter for every node (repeat)')
     parser.add_argument('--before-states', action='store_true',
                         help='with --dds: one trajectory per node, sent before its first joint_states (see above)')
     args = parser.parse_args()
@@ -263,7 +265,7 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from bench_loop import node_command, ros_env, stop
+    from bench_loop import node_command, ros_env, spawn, stop
 
     figures: dict[str | None, list[tuple[float, float]]] = {t: [] for t in trees}
     for _ in range(args.rounds):
@@ -272,7 +274,7 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
             if tree:
                 env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
             log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
-            node = subprocess.Popen([*node_command(), '--ros-args',
+            node = spawn([*node_command(), '--ros-args',
                                      '-p', f'control_rate_hz:={args.rate}', '-p', 'trajectory_velocity_margin:=1000.0',
                                      '-p', 'joint_state_timeout_s:=2.0'],
                                     env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -359,15 +361,16 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from bench_loop import ros_env, stop
+    from bench_loop import ros_env, spawn, stop
 
     env = ros_env(domain)
     if tree:
         env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
     log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
-    node = subprocess.Popen([sys.executable, str(Path(__file__).resolve().parent / 'preview_stages.py'),
+    node = spawn([sys.executable, str(Path(__file__).resolve().parent / 'preview_stages.py'),
                              '--ros-args', '-p', f'control_rate_hz:={args.rate}',
-                             '-p', 'trajectory_velocity_margin:=1000.0'],
+                             '-p', 'trajectory_velocity_margin:=1000.0',
+                             *(x for param in args.param for x in ('-p', param))],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     context = Context()
     rclpy.init(context=context, domain_id=domain)

@@ -28,7 +28,7 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, stop  # noqa: E402
+from bench_loop import NAMES, Q_HOME, claim, load, node_command, ros_env, spawn, stop  # noqa: E402
 
 
 def main() -> int:
@@ -87,7 +87,7 @@ def main() -> int:
         time.sleep(0.5)  # the previous node's effort commands still in flight
         first.clear()
         t0 = time.monotonic()
-        proc = subprocess.Popen([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}'], env=env,
+        proc = spawn([*node_command(), '--ros-args', '-p', f'control_rate_hz:={args.rate}'], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
         def read_log(p=proc):

@@ -33,6 +33,8 @@ import subprocess
 import sys
 import time
 
+from children import spawn  # noqa: E402
+
 HERE = Path(__file__).resolve()
 TOPIC = 'bench_take_cost/joint_states'
 
@@ -94,7 +96,7 @@ def main() -> int:
     rclpy.init()
     node = rclpy.create_node('bench_take_cost')
     sub = node.create_subscription(JointState, TOPIC, lambda _raw: None, _qos(), raw=True)
-    pub = subprocess.Popen([sys.executable, str(HERE), 'pub', '--names', args.names, '--repeats', str(args.repeats)],
+    pub = spawn([sys.executable, str(HERE), 'pub', '--names', args.names, '--repeats', str(args.repeats)],
                            env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     print(f'load average {"/".join(f"{x:.2f}" for x in os.getloadavg())}', flush=True)
     print(f'{"names":>9s} {"MB":>7s} {"wall ms":>9s} {"CPU ms":>8s} {"CPU ms/MB":>10s} {"faults":>7s}')

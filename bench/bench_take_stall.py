@@ -25,10 +25,11 @@ import os
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'  # before rclpy is imported
 
 import argparse
-import subprocess
 import sys
 import threading
 import time
+
+from children import spawn  # noqa: E402
 
 TOPIC = 'bench_take_stall/big'
 
@@ -155,9 +156,9 @@ def main() -> int:
     print(f'load average {os.getloadavg()[0]:.2f}; {args.count} {what}, 1 s apart')
     print(f'  {"set-up":<15}{"longest gap ms":>16}{"p99.9 ms":>10}{"taken here":>12}')
     for setup in ('nobody', 'in-process', 'other thread', 'other process'):
-        procs = [subprocess.Popen([*me, 'pub'])]
+        procs = [spawn([*me, 'pub'])]
         if setup == 'other process':
-            procs.append(subprocess.Popen([*me, 'rx']))
+            procs.append(spawn([*me, 'rx']))
         worst, p999, taken = timed(args.domain, setup, seconds, args.joint_states)
         for p in procs:
             p.wait(timeout=60)

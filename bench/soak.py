@@ -32,6 +32,8 @@ import time
 
 import numpy as np
 
+from children import spawn  # noqa: E402
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import rclpy  # noqa: E402
@@ -225,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(domain))
     exe = Path(sys.prefix) / 'bin' / 'torque_node'
     log = open(Path(os.environ.get('TMPDIR', '/tmp')) / f'soak_torque_node_{os.getpid()}.log', 'w+')
-    proc = subprocess.Popen([str(exe), '--ros-args', '-p', f'control_rate_hz:={args.rate_hz}',
+    proc = spawn([str(exe), '--ros-args', '-p', f'control_rate_hz:={args.rate_hz}',
                              '-p', f'executor:={args.executor}'], env=env, stdout=log, stderr=subprocess.STDOUT)
     robot = RobotModel.default()
     peer = Peer(domain, robot, args.joint_states_hz, args.trajectory_every_s, args.seed)
