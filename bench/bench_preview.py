@@ -224,6 +224,12 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
         print(f'{label:{width}}{cells}')
     cells = ''.join(f'{med([s.get("worker_cpu_s", math.nan) for _, s in results[t]]):>30}' for t in trees)
     print(f'{"worker thread CPU (start -> prepared)":{width}}{cells}')
+    for key, label in (('worker_waits', 'worker: voluntary switches (GIL waits)'),
+                       ('worker_preempted', 'worker: involuntary switches')):
+        vals = [[s[key] for _, s in results[t] if key in s] for t in trees]
+        if any(vals):
+            cells = ''.join(f'{statistics.median(v) if v else "-":>30}' for v in vals)
+            print(f'{label + ", median":{width}}{cells}')
     for tree in trees:
         lat = [x for x, _ in results[tree] if x == x]
         lost = sum(1 for x, _ in results[tree] if x != x)
@@ -344,6 +350,10 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
     return 0
 
 
+COUNTS = ('worker_cpu_s', 'worker_waits', 'worker_preempted')
+"""Stages of preview_stages.py that are amounts of the worker's interval, not times."""
+
+
 def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     """One torque_node (preview_stages.py, `tree` first on its PYTHONPATH): [(latency s, stages)]
     of --repeats trajectories after one that warms it up, its exit status, its log's name."""
@@ -451,7 +461,7 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
             v = float(value)
             if name in ('taken', 'outcome_read', 'worker_start') and sent[k] <= v < end:
                 window = True
-            elif name != 'worker_cpu_s' and not (sent[k] <= v < end):
+            elif name not in COUNTS and not (sent[k] <= v < end):
                 if window and v >= end:
                     break
                 continue

@@ -20,11 +20,14 @@ Stages (absent when the tree does not pass there):
   publishing    the `trajectory preview` status is about to be built and published
   published     ... published (rclpy's publish returned; the log line written if not OK)
 worker_cpu_s: the worker thread's CPU time (time.thread_time) from worker_start to prepared, s:
-the rest of that interval it waited for the GIL or a core.
+the rest of that interval it waited for the GIL or a core. worker_waits, worker_preempted: its
+voluntary context switches in that interval (it slept: for the GIL, mostly) and involuntary ones
+(the kernel gave its core to another thread).
 """
 
 from __future__ import annotations
 
+import resource
 import sys
 import threading
 import time
@@ -52,6 +55,7 @@ def main() -> int:
             if before:
                 say(before, time.monotonic())
             c = time.thread_time() if thread_cpu else 0.0
+            r = resource.getrusage(resource.RUSAGE_THREAD) if thread_cpu else None
             try:
                 return original(*args, **kwargs)
             finally:
@@ -59,6 +63,9 @@ def main() -> int:
                     say(after, time.monotonic())
                 if thread_cpu:
                     say('worker_cpu_s', time.thread_time() - c)
+                    r1 = resource.getrusage(resource.RUSAGE_THREAD)
+                    say('worker_waits', r1.ru_nvcsw - r.ru_nvcsw)
+                    say('worker_preempted', r1.ru_nivcsw - r.ru_nivcsw)
         setattr(owner, name, wrapper)
 
     wrap(tn.TorqueNode, '_on_trajectory_raw', before='taken')
