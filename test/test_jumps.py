@@ -63,6 +63,32 @@ def test_absolute_threshold_binds_on_coarse_sampling(robot):
     assert events[0].threshold == pytest.approx(0.24)
 
 
+def test_a_step_after_a_gap_says_the_gap_not_a_fast_motion(robot):
+    """A loop starved for 3.5 s (or a pause in its input) commands a 1.2 rad step at 0.35 rad/s,
+    well within the speed limit: the absolute cap flags it (the output did step), and the cause
+    says the samples were far apart, so that the stall is looked for. A step too fast for the
+    speed limit says nothing of a gap."""
+    t = np.array([0.0, 0.001, 0.002, 3.4916, 3.4926])
+    q = np.tile(Q_SMOOTH, (5, 1))
+    q[3:, 3] -= 1.2217
+    events = detect_all(robot, t, q)
+    assert summary(events) == [(3, JumpKind.POSITION_JUMP, 'joint_4')]
+    e = events[0]
+    assert e.severity is Severity.ERROR
+    assert 'joint_4 moved -1.2217 rad in 3.4896 s' in e.cause
+    assert 'The samples are 3.4896 s apart' in e.cause and 'a stalled loop' in e.cause, e.cause
+    from rv12l_dynamics.engine.diagnostics import remedy
+
+    assert 'loop timing' in remedy(e) and 'cannot move that far' not in remedy(e), remedy(e)
+    t2 = np.arange(6) * 0.2  # 5 Hz: 0.9 rad in 0.2 s is 4.5 rad/s, beyond 1.5 x joint_1's limit
+    q2 = np.tile(Q_SMOOTH, (6, 1))
+    q2[3:, 0] += 0.9
+    fast = detect_all(robot, t2, q2)
+    assert summary(fast) == [(3, JumpKind.POSITION_JUMP, 'joint_1')]
+    assert 'apart' not in fast[0].cause, fast[0].cause
+    assert 'cannot move that far' in remedy(fast[0])
+
+
 def test_wrap_around_is_not_a_position_jump(robot):
     t, q, qd, qdd = quintic(Q_SMOOTH, Q_END, 2.0, 0.01)
     q[80:, 5] -= 2 * math.pi  # joint_6 written one turn lower from sample 80 (still within +-360 deg)

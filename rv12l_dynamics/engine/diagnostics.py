@@ -8,7 +8,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from rv12l_dynamics.errors import InputError
-from rv12l_dynamics.engine.jumps import JumpKind
+from rv12l_dynamics.engine.jumps import AFTER_A_GAP, JumpKind
 from rv12l_dynamics.engine.trajectory import STATE_LAG_REMEDY, STATE_LAGS
 
 if TYPE_CHECKING:
@@ -269,6 +269,10 @@ def remedy(event: JumpEvent) -> str:
                 'trajectory\'s positions (numpy.unwrap) before sending them')
     if event.point == 0 and STATE_LAGS in event.cause:
         return STATE_LAG_REMEDY
+    if k is JumpKind.POSITION_JUMP and AFTER_A_GAP in event.cause:
+        return ('find why the samples were so far apart: the loop timing status (a starved control loop) and the '
+                'inputs\' (joint_states or the trajectory paused) at this time. The motion itself was within the '
+                'speed limit; the step on the output came from the gap')
     if k is JumpKind.POSITION_JUMP:
         return (f'{joints} cannot move that far in that time: check the trajectory\'s points here, give it more '
                 f'time, or re-plan it ({plan})')

@@ -40,6 +40,11 @@ SHOULDER_FRACTION = 0.05
 """Shoulder singularity default: wrist centre within 5 % of the arm length of axis 1."""
 
 
+AFTER_A_GAP = 'the output stepped after a gap between samples (a stalled loop, a pause in the input)'
+"""In a position jump's cause where only the absolute cap flagged a move within the speed bound
+(engine/diagnostics.py gives it its own remedy)."""
+
+
 class JumpKind(str, Enum):
     """What a JumpEvent is about."""
 
@@ -1097,11 +1102,20 @@ class JumpDetector:
             if i in absorbed:
                 continue
             name = self.joint_names[i]
+            # Only the absolute cap (meant for the control period) flagged a move within the speed
+            # bound: the samples are far apart (a loop starved for seconds, a pause in the input),
+            # and the output did step that far, but the motion itself was not too fast: said, so
+            # that the stall is looked for, not a fault in the trajectory.
+            gap = ('' if abs(step) > self._pos_rel[i] * dt else
+                   f'. The samples are {dt:.4f} s apart, longer than this check judges at {name}\'s speed limit '
+                   f'({self._pos_abs[i] / self._pos_rel[i]:.4f} s): within the limit, a move this long reads as a '
+                   f'jump; {AFTER_A_GAP}')
             events.append(JumpEvent(
                 t, index, name, JumpKind.POSITION_JUMP,
                 f'{name} moved {step:+.4f} rad in {dt:.4f} s ({abs(step) / dt:.1f} rad/s); threshold {th:.4f} rad '
                 f'= min(absolute {self._pos_abs[i]:.4f} rad, {self.thresholds.position_jump_factor:g} x '
-                f'{self._vlim[i]:.2f} rad/s x {dt:.4f} s)', abs(step), th, 'rad', Severity.ERROR, joints=(name,)))
+                f'{self._vlim[i]:.2f} rad/s x {dt:.4f} s){gap}', abs(step), th, 'rad', Severity.ERROR,
+                joints=(name,)))
 
     def _step_event(self, t: float, index: int, c: StepClass) -> JumpEvent:
         joint = None if c.kind is JumpKind.BRANCH_FLIP else (
