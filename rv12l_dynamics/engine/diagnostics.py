@@ -270,9 +270,10 @@ def remedy(event: JumpEvent) -> str:
     if event.point == 0 and STATE_LAGS in event.cause:
         return STATE_LAG_REMEDY
     if k is JumpKind.POSITION_JUMP and AFTER_A_GAP in event.cause:
-        return ('find why the samples were so far apart: the loop timing status (a starved control loop) and the '
-                'inputs\' (joint_states or the trajectory paused) at this time. The motion itself was within the '
-                'speed limit; the step on the output came from the gap')
+        return ('find why the samples were so far apart: in the node, the loop timing status (a starved control '
+                'loop) and the inputs\' (joint_states or the trajectory paused) at this time; in a plan or a bag, '
+                'sample it at the control rate. The motion itself was within the speed limit; the step came from '
+                'the gap')
     if k is JumpKind.POSITION_JUMP:
         return (f'{joints} cannot move that far in that time: check the trajectory\'s points here, give it more '
                 f'time, or re-plan it ({plan})')

@@ -40,7 +40,8 @@ SHOULDER_FRACTION = 0.05
 """Shoulder singularity default: wrist centre within 5 % of the arm length of axis 1."""
 
 
-AFTER_A_GAP = 'the output stepped after a gap between samples (a stalled loop, a pause in the input)'
+AFTER_A_GAP = ('the output stepped after a gap between samples (a stalled loop, a paused input, or samples '
+               'too coarse for this check)')
 """In a position jump's cause where only the absolute cap flagged a move within the speed bound
 (engine/diagnostics.py gives it its own remedy)."""
 
