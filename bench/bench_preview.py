@@ -65,6 +65,8 @@ def main() -> int:
                         help='with --dds: the tree the node imports rv12l_dynamics from (repeat: one node per tree, '
                              'in turn; before/after in one run)')
     parser.add_argument('--rounds', type=int, default=1, help='with --dds: rounds over the --pythonpath trees')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='with --dds: another parameter for every node (repeat)')
     parser.add_argument('--before-states', action='store_true',
                         help='with --dds: one trajectory per node, sent before its first joint_states (see above)')
     args = parser.parse_args()
@@ -222,6 +224,12 @@ def over_dds(args, raw: bytes, q0, names, points: int) -> int:
         print(f'{label:{width}}{cells}')
     cells = ''.join(f'{med([s.get("worker_cpu_s", math.nan) for _, s in results[t]]):>30}' for t in trees)
     print(f'{"worker thread CPU (start -> prepared)":{width}}{cells}')
+    for key, label in (('worker_waits', 'worker: voluntary switches (GIL waits)'),
+                       ('worker_preempted', 'worker: involuntary switches')):
+        vals = [[s[key] for _, s in results[t] if key in s] for t in trees]
+        if any(vals):
+            cells = ''.join(f'{statistics.median(v) if v else "-":>30}' for v in vals)
+            print(f'{label + ", median":{width}}{cells}')
     for tree in trees:
         lat = [x for x, _ in results[tree] if x == x]
         lost = sum(1 for x, _ in results[tree] if x != x)
@@ -263,7 +271,7 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
     from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
-    from bench_loop import node_command, ros_env, stop
+    from bench_loop import node_command, ros_env, spawn, stop
 
     figures: dict[str | None, list[tuple[float, float]]] = {t: [] for t in trees}
     for _ in range(args.rounds):
@@ -272,7 +280,7 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
             if tree:
                 env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
             log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
-            node = subprocess.Popen([*node_command(), '--ros-args',
+            node = spawn([*node_command(), '--ros-args',
                                      '-p', f'control_rate_hz:={args.rate}', '-p', 'trajectory_velocity_margin:=1000.0',
                                      '-p', 'joint_state_timeout_s:=2.0'],
                                     env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -342,6 +350,10 @@ def before_states(args, raw: bytes, q0, names, domain: int, trees) -> int:
     return 0
 
 
+COUNTS = ('worker_cpu_s', 'worker_waits', 'worker_preempted')
+"""Stages of preview_stages.py that are amounts of the worker's interval, not times."""
+
+
 def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     """One torque_node (preview_stages.py, `tree` first on its PYTHONPATH): [(latency s, stages)]
     of --repeats trajectories after one that warms it up, its exit status, its log's name."""
@@ -359,15 +371,16 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from bench_loop import ros_env, stop
+    from bench_loop import ros_env, spawn, stop
 
     env = ros_env(domain)
     if tree:
         env['PYTHONPATH'] = tree + (os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else '')
     log = tempfile.NamedTemporaryFile('w+', prefix='bench_preview_node_', suffix='.log', delete=False)
-    node = subprocess.Popen([sys.executable, str(Path(__file__).resolve().parent / 'preview_stages.py'),
+    node = spawn([sys.executable, str(Path(__file__).resolve().parent / 'preview_stages.py'),
                              '--ros-args', '-p', f'control_rate_hz:={args.rate}',
-                             '-p', 'trajectory_velocity_margin:=1000.0'],
+                             '-p', 'trajectory_velocity_margin:=1000.0',
+                             *(x for param in args.param for x in ('-p', param))],
                             env=env, stdout=log, stderr=subprocess.STDOUT)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -448,7 +461,7 @@ def one_node(args, raw: bytes, q0, names, domain: int, tree: str | None):
             v = float(value)
             if name in ('taken', 'outcome_read', 'worker_start') and sent[k] <= v < end:
                 window = True
-            elif name != 'worker_cpu_s' and not (sent[k] <= v < end):
+            elif name not in COUNTS and not (sent[k] <= v < end):
                 if window and v >= end:
                     break
                 continue
