@@ -189,13 +189,23 @@ def test_an_endless_file_is_refused_not_read_whole():
 
 
 def _interrupt(cmd: list[str], after_s: float, env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run cmd, send it SIGINT (Ctrl-C) after_s after its start, and wait for its end. SIGINT
-    is the default action in the child even where this process ignores it (a background job)."""
+    """Run cmd, send it SIGINT (Ctrl-C) after_s after it has loaded numpy (which the package's
+    imports load, after the console script's own first line: so the signal comes inside the
+    command, whatever the machine's load), and wait for its end. SIGINT is the default action in
+    the child even where this process ignores it (a background job)."""
     import signal
     import time
 
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 60.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        try:
+            if '_multiarray_umath' in Path(f'/proc/{proc.pid}/maps').read_text():
+                break
+        except OSError:
+            pass
+        time.sleep(0.005)
     time.sleep(after_s)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
@@ -218,9 +228,9 @@ def minute_bag(tmp_path_factory):
     return write_recording(rec, tmp_path_factory.mktemp('minute') / 'minute', 'mcap')
 
 
-@pytest.mark.parametrize('after_s', [0.15, 1.0])
+@pytest.mark.parametrize('after_s', [0.0, 1.0])
 def test_ctrl_c_ends_rv12l_with_one_line_and_no_output(after_s, minute_bag, tmp_path):
-    """Ctrl-C while `rv12l replay` imports (0.15 s) or replays: one line, exit 130, and no
+    """Ctrl-C while `rv12l replay` imports (as numpy is loaded) or replays: one line, exit 130, and no
     output folder (it is written atomically). Before, a KeyboardInterrupt traceback. Where the
     machine was fast enough to finish first: exit 0 and a whole output."""
     out = tmp_path / 'out'
@@ -235,12 +245,12 @@ def test_ctrl_c_ends_rv12l_with_one_line_and_no_output(after_s, minute_bag, tmp_
 
 
 def test_ctrl_c_while_torque_node_starts_ends_it_with_one_line(ros_env):
-    """Ctrl-C 0.2 s after `torque_node` starts (it is importing rclpy and Pinocchio then): one
-    line and exit 130, not a KeyboardInterrupt traceback; later, the node's own clean stop (0)."""
+    """Ctrl-C while `torque_node` starts (as it loads numpy, among rclpy and Pinocchio): one line
+    and exit 130, not a KeyboardInterrupt traceback; later, the node's own clean stop (0)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from ros_peer import node_command
 
-    done = _interrupt(node_command(), 0.2, env=ros_env)
+    done = _interrupt(node_command(), 0.0, env=ros_env)
     assert 'Traceback' not in done.stderr, done.stderr
     assert done.returncode in (0, 130), (done.returncode, done.stderr)
     if done.returncode == 130:
