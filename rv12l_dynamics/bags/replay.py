@@ -1171,6 +1171,38 @@ def _replay_one(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary 
         return BagFailure(bag, output, str(err), getattr(err, 'exit_status', 2))
 
 
+_STOPPED = None
+"""In a pool worker of replay_folder: the Event its parent sets when it was interrupted."""
+
+
+def _worker_start(stopped) -> None:
+    """A pool worker ignores SIGINT except while it replays a bag (_replay_in_worker): a Ctrl-C
+    between two bags would end it with a traceback of its own."""
+    import signal
+
+    global _STOPPED
+    _STOPPED = stopped
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _replay_in_worker(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | BagFailure:
+    """_replay_one in a pool worker: a SIGINT (a terminal's Ctrl-C reaches every worker, the parent
+    passes on one it got alone) stops the bag, its partial output removed; once the parent was
+    interrupted, a bag already handed to this worker is not begun."""
+    import signal
+
+    from rv12l_dynamics.entry_points import interrupt_once
+
+    signal.signal(signal.SIGINT, interrupt_once)  # (a second one must not cut the cleanup short)
+    try:
+        # (after the handler: the parent sets the event before it signals the workers)
+        if _STOPPED is not None and _STOPPED.is_set():
+            raise KeyboardInterrupt
+        return _replay_one(args)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def replay_folder(folder: str | Path, options: ReplayOptions | None = None, workers: int | None = None,
                   table: str | Path | None = None, output_dir: str | Path | None = None
                   ) -> tuple[list[ReplaySummary], list[BagFailure], Path | None]:
@@ -1209,8 +1241,27 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
     if workers == 1:
         results = [_replay_one(j) for j in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(_replay_one, jobs))
+        # Interrupted (Ctrl-C, or SIGINT to this process alone), the workers stop the bags they
+        # replay and begin no other: before, those queued still ran to the end, writing (with
+        # --force, replacing) outputs after the interrupt and holding the exit back for them.
+        import multiprocessing
+        import signal
+
+        context = multiprocessing.get_context()
+        stopped = context.Event()
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_start,
+                                 initargs=(stopped,)) as pool:
+            try:
+                results = list(pool.map(_replay_in_worker, jobs))
+            except KeyboardInterrupt:
+                stopped.set()
+                for process in list((getattr(pool, '_processes', None) or {}).values()):
+                    try:
+                        os.kill(process.pid, signal.SIGINT)
+                    except (ProcessLookupError, AttributeError):
+                        pass
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
     summaries = [r for r in results if isinstance(r, ReplaySummary)]
     errors = [r for r in results if isinstance(r, BagFailure)]
     rows = [r.row() for r in results]

@@ -76,21 +76,26 @@ class BagWriter:
         self.target = target
         self.ts = ts if ts is not None else typestore()
         self.stage = Staging(target, inner=bag_inner(target))
-        plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
-        self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
-        self.conns: dict[str, Any] = {}
-        self._heads: dict[tuple[tuple[int, ...], tuple[int, ...]], np.ndarray] = {}  # _record_heads'
         try:
-            self.writer.open()
-        except Exception as err:  # noqa: BLE001 - rosbags raises several kinds
+            plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
+            self.writer = Writer(self.stage.path, version=9, storage_plugin=plugin)
+            self.conns: dict[str, Any] = {}
+            self._heads: dict[tuple[tuple[int, ...], tuple[int, ...]], np.ndarray] = {}  # _record_heads'
+            try:
+                self.writer.open()
+            except Exception as err:  # noqa: BLE001 - rosbags raises several kinds
+                if is_write_failure(err):
+                    raise WriteFailed(f'cannot write output bag {target.path}: {failure_text(err)}') from err
+                raise BagWriterError(f'cannot create output bag {target.path}: {err}') from err
+            self.fast = _fast_kind(self.writer) if fast and rosbags_version().startswith(FAST_ROSBAGS) else None
+            """'sqlite3' or 'mcap' when the many-message writes take the fast way, else None."""
+            if self.fast == 'mcap':
+                _install_fast_close_chunk(self.writer.storage)
+        except BaseException:
+            # Whatever it was, a Ctrl-C too (no caller holds this writer yet to abort it): before,
+            # a KeyboardInterrupt here left the partial folder behind (test_cli_errors).
             self.stage.abort()
-            if is_write_failure(err):
-                raise WriteFailed(f'cannot write output bag {target.path}: {failure_text(err)}') from err
-            raise BagWriterError(f'cannot create output bag {target.path}: {err}') from err
-        self.fast = _fast_kind(self.writer) if fast and rosbags_version().startswith(FAST_ROSBAGS) else None
-        """'sqlite3' or 'mcap' when the many-message writes take the fast way, else None."""
-        if self.fast == 'mcap':
-            _install_fast_close_chunk(self.writer.storage)
+            raise
 
     def __enter__(self) -> BagWriter:
         return self
