@@ -10,6 +10,7 @@ outputs are written atomically (bags/writer.py, bags/outputs.py).
 
 from __future__ import annotations
 
+import signal
 import sys
 
 INTERRUPTED_EXIT = 130
@@ -23,7 +24,23 @@ def interrupted(what: str, when: str = '') -> int:
     return INTERRUPTED_EXIT
 
 
+def interrupt_once(signum: int = signal.SIGINT, frame=None) -> None:
+    """SIGINT handler: KeyboardInterrupt the first time, the later ones ignored. A second Ctrl-C
+    (users press it twice) came while the first one's cleanup ran, removing a partial output, or
+    while the interpreter ended: a partial output left behind, an 'Exception ignored in threading'
+    traceback, or exit -2 instead of 130 (seen 3 times out of 3, 2 SIGINTs 10-200 ms apart)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def _take_sigint() -> None:
+    # Not where SIGINT is ignored (a background job, nohup): it stays so.
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, interrupt_once)
+
+
 def rv12l() -> int:
+    _take_sigint()
     try:
         from rv12l_dynamics.cli import main
 
@@ -33,6 +50,7 @@ def rv12l() -> int:
 
 
 def torque_node() -> int:
+    _take_sigint()
     try:
         from rv12l_dynamics.ros.torque_node import main
 

@@ -55,4 +55,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from rv12l_dynamics.entry_points import rv12l
+
+    sys.exit(rv12l())  # (as the console script: its SIGINT handling)
