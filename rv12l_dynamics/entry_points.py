@@ -21,14 +21,22 @@ def interrupted(what: str, when: str = '') -> int:
     """Say that `what` was interrupted (`when`: ' while starting', say), on stderr; the exit
     status to return."""
     print(f'{what}: interrupted{when}', file=sys.stderr)
+    # A `python -m` run ended by SIGINT (exit -2) after this line, whatever we return, in 2 of
+    # 7 single Ctrl-Cs 0.5 s into `python -m rv12l_dynamics.cli replay` (0 of 13 with this
+    # line). The interrupts traced then had landed inside an exec() of a string (dataclasses'
+    # generated __init__ as the package imports): CPython 3.11 marks a KeyboardInterrupt that
+    # leaves such code as unhandled (pythonrun.c run_eval_code_obj), and an exec() of a string
+    # clears the mark. (A plain exec('raise KeyboardInterrupt') does not reproduce it: cause
+    # not pinned down further.)
+    exec('')  # noqa: S102
     return INTERRUPTED_EXIT
 
 
 def interrupt_once(signum: int = signal.SIGINT, frame=None) -> None:
     """SIGINT handler: KeyboardInterrupt the first time, the later ones ignored. A second Ctrl-C
-    (users press it twice) came while the first one's cleanup ran, removing a partial output, or
-    while the interpreter ended: a partial output left behind, an 'Exception ignored in threading'
-    traceback, or exit -2 instead of 130 (seen 3 times out of 3, 2 SIGINTs 10-200 ms apart)."""
+    (users press it twice) could come while the first one's cleanup ran (removing a partial
+    output: cut short, left behind) or as the interpreter ended: an 'Exception ignored in
+    threading._shutdown' KeyboardInterrupt traceback (1 of 3 runs, 2 SIGINTs 10 ms apart)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt
 

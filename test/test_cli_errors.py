@@ -282,12 +282,11 @@ def _interrupt_repeatedly(cmd: list[str], after_s: float, every_s: float) -> tup
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err), first
 
 
-@pytest.mark.xfail(reason='still exit -2 (no traceback) in 3 of 6 runs by hand through python -m: cause not found',
-                   strict=False)
 def test_ctrl_c_pressed_again_and_again_still_ends_with_one_line(minute_bag, tmp_path):
-    """SIGINT every 20 ms from 0.5 s into a replay on: one line, exit 130, nothing left. Before, the
-    later ones landed in the first one's cleanup or in the interpreter's end: 'Exception ignored in
-    threading._shutdown' with a KeyboardInterrupt traceback, or exit -2 (3 times out of 3 by hand)."""
+    """SIGINT every 20 ms from 0.5 s into a replay on: one line, exit 130, nothing left. Before, a
+    later one landed in the interpreter's end: 'Exception ignored in threading._shutdown' with a
+    KeyboardInterrupt traceback (once in 3 by hand), or exit -2 after the one line (3 in 6 runs
+    of this test before entry_points.interrupted cleared CPython's mark: see there)."""
     out = tmp_path / 'out'
     done, _ = _interrupt_repeatedly([*RV12L, 'replay', str(minute_bag), '-o', str(out)], 0.5, 0.02)
     assert 'Traceback' not in done.stderr and 'Exception ignored' not in done.stderr, done.stderr
@@ -335,3 +334,4 @@ def test_a_bag_writer_interrupted_while_it_opens_leaves_nothing(tmp_path, monkey
     with pytest.raises(KeyboardInterrupt):
         BagWriter(claim(tmp_path / 'out', BAG))
     assert list(tmp_path.iterdir()) == []
+
