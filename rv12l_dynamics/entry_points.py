@@ -21,13 +21,11 @@ def interrupted(what: str, when: str = '') -> int:
     """Say that `what` was interrupted (`when`: ' while starting', say), on stderr; the exit
     status to return."""
     print(f'{what}: interrupted{when}', file=sys.stderr)
-    # A `python -m` run ended by SIGINT (exit -2) after this line, whatever we return, in 2 of
-    # 7 single Ctrl-Cs 0.5 s into `python -m rv12l_dynamics.cli replay` (0 of 13 with this
-    # line). The interrupts traced then had landed inside an exec() of a string (dataclasses'
-    # generated __init__ as the package imports): CPython 3.11 marks a KeyboardInterrupt that
-    # leaves such code as unhandled (pythonrun.c run_eval_code_obj), and an exec() of a string
-    # clears the mark. (A plain exec('raise KeyboardInterrupt') does not reproduce it: cause
-    # not pinned down further.)
+    # CPython marks a KeyboardInterrupt that leaves code run by exec() of a string as unhandled
+    # (pythonrun.c run_eval_code_obj sets _Py_UnhandledKeyboardInterrupt), even one caught later,
+    # and then ends the interpreter with SIGINT (bpo-1054041, Modules/main.c): a Ctrl-C that landed
+    # in dataclasses' generated code as the package imported made a `python -m` run exit -2 after
+    # this line (2 of 7 runs). The next exec() of a string clears the mark.
     exec('')  # noqa: S102
     return INTERRUPTED_EXIT
 
@@ -37,8 +35,17 @@ def interrupt_once(signum: int = signal.SIGINT, frame=None) -> None:
     (users press it twice) could come while the first one's cleanup ran (removing a partial
     output: cut short, left behind) or as the interpreter ended: an 'Exception ignored in
     threading._shutdown' KeyboardInterrupt traceback (1 of 3 runs, 2 SIGINTs 10 ms apart)."""
+    global _interrupted
+    _interrupted = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt
+
+
+_interrupted = False
+"""Whether interrupt_once was called: a KeyboardInterrupt raised inside a C extension's import
+can come out as another exception (numpy's: 'ImportError: PyCapsule_Import could not import
+module "datetime"', seen once in 18 Ctrl-Cs as torque_node started); after a Ctrl-C, that one
+is the interruption too."""
 
 
 def _take_sigint() -> None:
@@ -55,6 +62,10 @@ def rv12l() -> int:
         return main()  # (which names the subcommand that was interrupted)
     except KeyboardInterrupt:
         return interrupted('rv12l')
+    except Exception:
+        if _interrupted:
+            return interrupted('rv12l')
+        raise
 
 
 def torque_node() -> int:
@@ -65,3 +76,7 @@ def torque_node() -> int:
         return main()  # (from its first line on, SIGINT stops the node cleanly: StopOnSignal)
     except KeyboardInterrupt:
         return interrupted('torque_node', ' while starting')
+    except Exception:
+        if _interrupted:
+            return interrupted('torque_node', ' while starting')
+        raise

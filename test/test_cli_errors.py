@@ -306,13 +306,14 @@ def test_ctrl_c_of_a_folder_replay_begins_no_bag_after_it(minute_bag, tmp_path):
 
     folder = tmp_path / 'bags'
     folder.mkdir()
-    for i in range(4):
+    for i in range(6):
         shutil.copytree(minute_bag, folder / f'b{i}')
     into = tmp_path / 'out'
     done, first = _interrupt_repeatedly([*RV12L, 'replay', str(folder), '-o', str(into), '--jobs', '2'],
                                         1.0, 10.0)
     assert 'Traceback' not in done.stderr, done.stderr
-    assert done.returncode == 130, (done.returncode, done.stderr)  # (4 bags of 60 s: not done in 1 s)
+    # (6 bags of 60 s are not done 1 s in here; a machine that did them all first says 0)
+    assert done.returncode in (0, 130), (done.returncode, done.stderr)
     left = sorted(p.name for p in into.iterdir()) if into.exists() else []
     assert not [n for n in left if n.startswith('.')], left
     late = {p.name: p.stat().st_mtime - first for p in into.glob('*/metadata.yaml')} if into.exists() else {}

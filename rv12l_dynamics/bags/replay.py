@@ -1175,14 +1175,16 @@ _STOPPED = None
 """In a pool worker of replay_folder: the Event its parent sets when it was interrupted."""
 
 
-def _worker_start(stopped) -> None:
+def _worker_start(stopped, pids) -> None:
     """A pool worker ignores SIGINT except while it replays a bag (_replay_in_worker): a Ctrl-C
-    between two bags would end it with a traceback of its own."""
+    between two bags would end it with a traceback of its own. It tells its parent its pid
+    (`pids`, a queue), which the parent signals when it is interrupted alone."""
     import signal
 
     global _STOPPED
     _STOPPED = stopped
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pids.put(os.getpid())
 
 
 def _replay_in_worker(args: tuple[Path, Path | None, ReplayOptions]) -> ReplaySummary | BagFailure:
@@ -1247,18 +1249,24 @@ def replay_folder(folder: str | Path, options: ReplayOptions | None = None, work
         import multiprocessing
         import signal
 
+        import queue
+
         context = multiprocessing.get_context()
-        stopped = context.Event()
+        stopped, pids = context.Event(), context.Queue()
         with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_start,
-                                 initargs=(stopped,)) as pool:
+                                 initargs=(stopped, pids)) as pool:
             try:
                 results = list(pool.map(_replay_in_worker, jobs))
             except KeyboardInterrupt:
                 stopped.set()
-                for process in list((getattr(pool, '_processes', None) or {}).values()):
+                while True:  # the workers started so far (each put its pid as it started)
                     try:
-                        os.kill(process.pid, signal.SIGINT)
-                    except (ProcessLookupError, AttributeError):
+                        pid = pids.get(timeout=0.05)
+                    except queue.Empty:
+                        break
+                    try:
+                        os.kill(pid, signal.SIGINT)
+                    except ProcessLookupError:
                         pass
                 pool.shutdown(wait=True, cancel_futures=True)
                 raise
