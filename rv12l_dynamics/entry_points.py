@@ -54,12 +54,20 @@ def _take_sigint() -> None:
         signal.signal(signal.SIGINT, interrupt_once)
 
 
+def _done(status: int) -> int:
+    """The command's status, SIGINT ignored from now on: the work is done and its outputs are
+    whole, and a Ctrl-C while the interpreter ends made the exit -2 with no line (a replay that
+    had printed its summary, in 1 of 6 runs of test_ctrl_c_ends_rv12l_with_one_line_and_no_output)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return status
+
+
 def rv12l() -> int:
     _take_sigint()
     try:
         from rv12l_dynamics.cli import main
 
-        return main()  # (which names the subcommand that was interrupted)
+        return _done(main())  # (main names the subcommand that was interrupted)
     except KeyboardInterrupt:
         return interrupted('rv12l')
     except Exception:
@@ -73,7 +81,7 @@ def torque_node() -> int:
     try:
         from rv12l_dynamics.ros.torque_node import main
 
-        return main()  # (from its first line on, SIGINT stops the node cleanly: StopOnSignal)
+        return _done(main())  # (from main's first line on, SIGINT stops the node cleanly: StopOnSignal)
     except KeyboardInterrupt:
         return interrupted('torque_node', ' while starting')
     except Exception:

@@ -230,16 +230,20 @@ def minute_bag(tmp_path_factory):
 
 @pytest.mark.parametrize('after_s', [0.0, 1.0])
 def test_ctrl_c_ends_rv12l_with_one_line_and_no_output(after_s, minute_bag, tmp_path):
-    """Ctrl-C while `rv12l replay` imports (as numpy is loaded) or replays: one line, exit 130, and no
-    output folder (it is written atomically). Before, a KeyboardInterrupt traceback. Where the
-    machine was fast enough to finish first: exit 0 and a whole output."""
+    """Ctrl-C while `rv12l replay` imports (as numpy is loaded) or replays: one line, exit 130, and
+    no half-written output (it is written whole, then renamed). Before, a KeyboardInterrupt
+    traceback. Where the replay was done first: exit 0 and a whole output."""
     out = tmp_path / 'out'
     done = _interrupt([*RV12L, 'replay', str(minute_bag), '-o', str(out)], after_s)
     assert 'Traceback' not in done.stderr, done.stderr
     assert done.returncode in (0, 130), (done.returncode, done.stderr)
+    # Never a half-written output nor a partial folder left: the output is absent or whole (a
+    # Ctrl-C that lands as the finished replay prints its summary is still 'interrupted').
+    assert [p.name for p in tmp_path.iterdir()] in ([], ['out']), list(tmp_path.iterdir())
+    if out.exists():
+        assert (out / 'metadata.yaml').is_file() and len(list(out.glob('*.mcap'))) == 1, list(out.iterdir())
     if done.returncode == 130:
         assert done.stderr.strip() in ('rv12l: interrupted', 'rv12l replay: interrupted'), done.stderr
-        assert not out.exists() and list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
     else:
         assert (out / 'metadata.yaml').is_file()
 
