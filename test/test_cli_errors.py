@@ -188,11 +188,10 @@ def test_an_endless_file_is_refused_not_read_whole():
         read('/dev/zero')
 
 
-def _interrupt(cmd: list[str], after_s: float, env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run cmd, send it SIGINT (Ctrl-C) after_s after it has loaded numpy (which the package's
-    imports load, after the console script's own first line: so the signal comes inside the
-    command, whatever the machine's load), and wait for its end. SIGINT is the default action in
-    the child even where this process ignores it (a background job)."""
+def _started(cmd: list[str], env: dict | None = None) -> subprocess.Popen:
+    """cmd started, once it has loaded numpy (which the package's imports load, after the console
+    script's own first line: what follows comes inside the command, whatever the machine's load).
+    SIGINT is the default action in the child even where this process ignores it (a background job)."""
     import signal
     import time
 
@@ -206,6 +205,15 @@ def _interrupt(cmd: list[str], after_s: float, env: dict | None = None) -> subpr
         except OSError:
             pass
         time.sleep(0.005)
+    return proc
+
+
+def _interrupt(cmd: list[str], after_s: float, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run cmd (_started), send it SIGINT (Ctrl-C) after_s later, and wait for its end."""
+    import signal
+    import time
+
+    proc = _started(cmd, env)
     time.sleep(after_s)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
@@ -267,16 +275,8 @@ def _interrupt_repeatedly(cmd: list[str], after_s: float, every_s: float) -> tup
     import signal
     import time
 
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = _started(cmd)
     deadline = time.monotonic() + 60.0
-    while proc.poll() is None and time.monotonic() < deadline:
-        try:
-            if '_multiarray_umath' in Path(f'/proc/{proc.pid}/maps').read_text():
-                break
-        except OSError:
-            pass
-        time.sleep(0.005)
     time.sleep(after_s)
     first = time.time()
     while proc.poll() is None and time.monotonic() < deadline + 60.0:
